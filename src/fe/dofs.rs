@@ -1,0 +1,298 @@
+//! Degrees of freedom: global node numbering on the patch elements, hanging nodes, boundary
+//! nodes and the sparsity pattern.
+//!
+//! # Conventions
+//! A system has `n_fields` scalar fields (Poisson 1; Navier–Stokes `v_x, v_y, p`; Fully
+//! Eulerian FSI `v_x, v_y, p, u_x, u_y`), all discretized with the same element. Global dof
+//! `node * n_fields + field` (node-wise blocking); local dof `field * 9 + local_node`.
+//! Nodes are numbered in order of first appearance in the Morton-ordered patches, which gives
+//! the matrix a small bandwidth.
+
+use super::element::{FeQ, CHILD_NODES, FACE_NODES, N_NODES};
+use crate::mesh::{forest::CellId, PointKey, QuadMesh, INTERIOR};
+use crate::solver::sparse::SparsityPattern;
+use rustc_hash::FxHashMap;
+
+/// A node whose value is fixed by its neighbours along a coarser edge.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HangingNode {
+    /// The constrained node.
+    pub node: usize,
+    /// Master nodes and weights (2 for Q1, 3 for Q2; weights sum to 1).
+    pub masters: Vec<(usize, f64)>,
+}
+
+/// Node numbering and per-patch node lists for one mesh and element.
+#[derive(Clone, Debug)]
+pub struct DofHandler {
+    fe: FeQ,
+    n_fields: usize,
+    patch_nodes: Vec<[usize; N_NODES]>,
+    node_points: Vec<[f64; 2]>,
+    node_index: FxHashMap<PointKey, usize>,
+    hanging: Vec<HangingNode>,
+    is_hanging: Vec<bool>,
+    boundary_nodes: Vec<(usize, u8)>,
+}
+
+impl DofHandler {
+    /// Numbers the nodes of `mesh` for `n_fields` fields of element `fe`.
+    pub fn new(mesh: &QuadMesh, fe: FeQ, n_fields: usize) -> Self {
+        assert!(n_fields >= 1);
+        let n_patches = mesh.n_patches();
+        let mut node_index: FxHashMap<PointKey, usize> =
+            FxHashMap::with_capacity_and_hasher(mesh.n_active_cells() + 64, Default::default());
+        let mut node_points = Vec::with_capacity(mesh.n_active_cells() + 64);
+        let mut patch_nodes = Vec::with_capacity(n_patches);
+        for p in 0..n_patches {
+            let parent = mesh.patch(p);
+            let mut nodes = [0; N_NODES];
+            for b in 0..3u64 {
+                for a in 0..3u64 {
+                    let (x, y) = parent.sub_point(a, b, 1);
+                    let key = mesh.point_key(parent.root, x, y);
+                    let next = node_points.len();
+                    let id = *node_index.entry(key).or_insert(next);
+                    if id == next {
+                        node_points.push(mesh.point_coords(parent.root, x, y));
+                    }
+                    nodes[(a + 3 * b) as usize] = id;
+                }
+            }
+            patch_nodes.push(nodes);
+        }
+        let n_nodes = node_points.len();
+        // Hanging nodes: midpoints of cell edges on the patch boundary that are nodes.
+        let mut hanging = Vec::new();
+        let mut is_hanging = vec![false; n_nodes];
+        let mut boundary_nodes = Vec::new();
+        for p in 0..n_patches {
+            let parent = mesh.patch(p);
+            for f in 0..4 {
+                let id = mesh.face_boundary_id(&parent, f);
+                if id != INTERIOR {
+                    for ln in FACE_NODES[f] {
+                        boundary_nodes.push((patch_nodes[p][ln], id));
+                    }
+                }
+            }
+            for k in 0..4 {
+                let cell = parent.child(k);
+                let (kx, ky) = (k & 1, k >> 1);
+                // Faces of child k on the patch boundary.
+                let faces = [if kx == 0 { 0 } else { 1 }, if ky == 0 { 2 } else { 3 }];
+                for f in faces {
+                    if mesh.face_boundary_id(&cell, f) != INTERIOR {
+                        continue;
+                    }
+                    let Some(h) = face_midpoint_node(mesh, &cell, f, &node_index) else {
+                        continue;
+                    };
+                    if is_hanging[h] {
+                        continue;
+                    }
+                    is_hanging[h] = true;
+                    // Position along the patch face: first or second half.
+                    let first_half = if f < 2 { ky == 0 } else { kx == 0 };
+                    let w = fe.hanging_weights(first_half);
+                    let masters: Vec<(usize, f64)> = match fe {
+                        FeQ::Q1 => {
+                            let cn = CHILD_NODES[k];
+                            let fv = crate::mesh::coarse::FACE_VERTICES[f];
+                            vec![
+                                (patch_nodes[p][cn[fv[0]]], w[0]),
+                                (patch_nodes[p][cn[fv[1]]], w[1]),
+                            ]
+                        }
+                        FeQ::Q2 => FACE_NODES[f]
+                            .iter()
+                            .zip(w)
+                            .map(|(&ln, &w)| (patch_nodes[p][ln], w))
+                            .collect(),
+                    };
+                    hanging.push(HangingNode { node: h, masters });
+                }
+            }
+        }
+        boundary_nodes.sort_unstable();
+        boundary_nodes.dedup();
+        Self {
+            fe,
+            n_fields,
+            patch_nodes,
+            node_points,
+            node_index,
+            hanging,
+            is_hanging,
+            boundary_nodes,
+        }
+    }
+
+    /// The element.
+    pub fn fe(&self) -> FeQ {
+        self.fe
+    }
+
+    /// Number of scalar fields.
+    pub fn n_fields(&self) -> usize {
+        self.n_fields
+    }
+
+    /// Number of nodes.
+    pub fn n_nodes(&self) -> usize {
+        self.node_points.len()
+    }
+
+    /// Number of degrees of freedom (`n_nodes * n_fields`).
+    pub fn n_dofs(&self) -> usize {
+        self.node_points.len() * self.n_fields
+    }
+
+    /// Number of patches (elements).
+    pub fn n_patches(&self) -> usize {
+        self.patch_nodes.len()
+    }
+
+    /// Global dof of `(node, field)`.
+    #[inline]
+    pub fn dof(&self, node: usize, field: usize) -> usize {
+        node * self.n_fields + field
+    }
+
+    /// The nine global nodes of patch `p`.
+    #[inline]
+    pub fn patch_nodes(&self, p: usize) -> &[usize; N_NODES] {
+        &self.patch_nodes[p]
+    }
+
+    /// Physical positions of the nine nodes of patch `p`.
+    pub fn patch_points(&self, p: usize) -> [[f64; 2]; N_NODES] {
+        self.patch_nodes[p].map(|n| self.node_points[n])
+    }
+
+    /// Position of node `n`.
+    pub fn node_point(&self, n: usize) -> [f64; 2] {
+        self.node_points[n]
+    }
+
+    /// All node positions.
+    pub fn node_points(&self) -> &[[f64; 2]] {
+        &self.node_points
+    }
+
+    /// The node at a mesh point, if any.
+    pub fn node_at(&self, key: PointKey) -> Option<usize> {
+        self.node_index.get(&key).copied()
+    }
+
+    /// Hanging nodes with their masters.
+    pub fn hanging_nodes(&self) -> &[HangingNode] {
+        &self.hanging
+    }
+
+    /// Whether node `n` is hanging.
+    pub fn is_hanging(&self, n: usize) -> bool {
+        self.is_hanging[n]
+    }
+
+    /// Nodes on the domain boundary with their boundary ids (a corner node appears once per id).
+    pub fn boundary_nodes(&self) -> &[(usize, u8)] {
+        &self.boundary_nodes
+    }
+
+    /// The sparsity pattern of the system matrix: every field of every effective node of a
+    /// patch couples with every field of every other.
+    pub fn sparsity_pattern(&self) -> SparsityPattern {
+        let n_nodes = self.n_nodes();
+        let masters = self.master_lookup();
+        // Effective node lists per patch.
+        let mut eff: Vec<Vec<usize>> = Vec::with_capacity(self.n_patches());
+        let mut buf = Vec::with_capacity(32);
+        for p in 0..self.n_patches() {
+            self.effective_nodes_with(p, &masters, &mut buf);
+            eff.push(buf.clone());
+        }
+        // Node -> patches incidence (CSR).
+        let mut count = vec![0usize; n_nodes + 1];
+        for e in &eff {
+            for &n in e {
+                count[n + 1] += 1;
+            }
+        }
+        for i in 0..n_nodes {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut incid = vec![0usize; count[n_nodes]];
+        for (p, e) in eff.iter().enumerate() {
+            for &n in e {
+                incid[fill[n]] = p;
+                fill[n] += 1;
+            }
+        }
+        let nf = self.n_fields;
+        let mut row_ptr = Vec::with_capacity(n_nodes * nf + 1);
+        row_ptr.push(0);
+        let mut col_idx = Vec::new();
+        let mut nbrs = Vec::with_capacity(64);
+        for n in 0..n_nodes {
+            nbrs.clear();
+            nbrs.push(n);
+            for &p in &incid[count[n]..count[n + 1]] {
+                // A hanging node's own row holds only its diagonal.
+                if !self.is_hanging[n] {
+                    nbrs.extend_from_slice(&eff[p]);
+                }
+            }
+            nbrs.sort_unstable();
+            nbrs.dedup();
+            for _field in 0..nf {
+                for &m in &nbrs {
+                    col_idx.extend((0..nf).map(|g| m * nf + g));
+                }
+                row_ptr.push(col_idx.len());
+            }
+        }
+        SparsityPattern::new(n_nodes * nf, n_nodes * nf, row_ptr, col_idx)
+    }
+
+    /// For each node: index into `hanging` or `usize::MAX`.
+    pub fn master_lookup(&self) -> Vec<usize> {
+        let mut m = vec![usize::MAX; self.n_nodes()];
+        for (i, h) in self.hanging.iter().enumerate() {
+            m[h.node] = i;
+        }
+        m
+    }
+
+    /// Effective nodes of patch `p`: its nodes with hanging nodes replaced by their masters,
+    /// sorted and unique. `lookup` is [`Self::master_lookup`].
+    pub fn effective_nodes_with(&self, p: usize, lookup: &[usize], out: &mut Vec<usize>) {
+        out.clear();
+        for &n in &self.patch_nodes[p] {
+            if lookup[n] == usize::MAX {
+                out.push(n);
+            } else {
+                out.extend(self.hanging[lookup[n]].masters.iter().map(|m| m.0));
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+    }
+}
+
+fn face_midpoint_node(
+    mesh: &QuadMesh,
+    cell: &CellId,
+    f: usize,
+    index: &FxHashMap<PointKey, usize>,
+) -> Option<usize> {
+    let (a, b) = match f {
+        0 => (0, 1),
+        1 => (2, 1),
+        2 => (1, 0),
+        _ => (1, 2),
+    };
+    let (x, y) = cell.sub_point(a, b, 1);
+    index.get(&mesh.point_key(cell.root, x, y)).copied()
+}

@@ -1,0 +1,235 @@
+//! Shape functions mapped to a physical patch at the points of a quadrature rule.
+//!
+//! [`FeValues`] holds the reference tables of one element and one rule (computed once) and,
+//! after [`FeValues::reinit`] on a patch, the physical points, gradients and `JxW` values.
+//! It allocates only when created, never per patch or per point.
+
+use super::element::{FeQ, N_NODES};
+use super::quadrature::Quadrature;
+
+/// Per-point values of the nine patch shape functions on one physical patch.
+#[derive(Clone, Debug)]
+pub struct FeValues {
+    fe: FeQ,
+    quad: Quadrature,
+    ref_values: Vec<[f64; N_NODES]>,
+    ref_grads: Vec<[[f64; 2]; N_NODES]>,
+    support: Vec<&'static [usize]>,
+    points: Vec<[f64; 2]>,
+    grads: Vec<[[f64; 2]; N_NODES]>,
+    jxw: Vec<f64>,
+}
+
+impl FeValues {
+    /// Tables of `fe` at the points of `quad` (a rule on the patch reference square).
+    pub fn new(fe: FeQ, quad: Quadrature) -> Self {
+        let n = quad.len();
+        let mut ref_values = Vec::with_capacity(n);
+        let mut ref_grads = Vec::with_capacity(n);
+        let mut support = Vec::with_capacity(n);
+        for &p in &quad.points {
+            let (v, g) = fe.shape(p);
+            ref_values.push(v);
+            ref_grads.push(g);
+            support.push(fe.support(p));
+        }
+        Self {
+            fe,
+            quad,
+            ref_values,
+            ref_grads,
+            support,
+            points: vec![[0.0; 2]; n],
+            grads: vec![[[0.0; 2]; N_NODES]; n],
+            jxw: vec![0.0; n],
+        }
+    }
+
+    /// The standard rule for `fe` on a patch: `n × n` Gauss points on each of the four cells,
+    /// with `n = degree + 1`.
+    pub fn standard(fe: FeQ) -> Self {
+        Self::new(fe, Quadrature::gauss_subdivided(fe.degree() + 1, 1))
+    }
+
+    /// The element.
+    pub fn fe(&self) -> FeQ {
+        self.fe
+    }
+
+    /// Number of quadrature points.
+    pub fn n_points(&self) -> usize {
+        self.quad.len()
+    }
+
+    /// Maps the tables to the patch with node positions `nodes` (lexicographic, see
+    /// [`super::element`]). Returns the smallest Jacobian determinant; a non-positive value means
+    /// a degenerate or inverted patch.
+    pub fn reinit(&mut self, nodes: &[[f64; 2]; N_NODES]) -> f64 {
+        let mut min_det = f64::INFINITY;
+        for q in 0..self.quad.len() {
+            let (v, g) = (&self.ref_values[q], &self.ref_grads[q]);
+            let mut x = [0.0; 2];
+            let mut jac = [[0.0; 2]; 2]; // jac[i][j] = ∂x_i/∂s_j
+            for &n in self.support[q] {
+                for i in 0..2 {
+                    x[i] += nodes[n][i] * v[n];
+                    jac[i][0] += nodes[n][i] * g[n][0];
+                    jac[i][1] += nodes[n][i] * g[n][1];
+                }
+            }
+            let det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0];
+            min_det = min_det.min(det);
+            let inv_det = 1.0 / det;
+            // ∇_x φ = J^{-T} ∇_s φ.
+            let (a, b, c, d) = (jac[0][0], jac[0][1], jac[1][0], jac[1][1]);
+            for n in 0..N_NODES {
+                let (gs, gt) = (g[n][0], g[n][1]);
+                self.grads[q][n] = [(d * gs - c * gt) * inv_det, (-b * gs + a * gt) * inv_det];
+            }
+            self.points[q] = x;
+            self.jxw[q] = det * self.quad.weights[q];
+        }
+        min_det
+    }
+
+    /// Shape function values at point `q` (all nine; zero outside the support).
+    #[inline]
+    pub fn values(&self, q: usize) -> &[f64; N_NODES] {
+        &self.ref_values[q]
+    }
+
+    /// Physical gradients at point `q`.
+    #[inline]
+    pub fn grads(&self, q: usize) -> &[[f64; 2]; N_NODES] {
+        &self.grads[q]
+    }
+
+    /// Local nodes whose shape functions may be nonzero at point `q`.
+    #[inline]
+    pub fn support(&self, q: usize) -> &'static [usize] {
+        self.support[q]
+    }
+
+    /// Physical position of point `q`.
+    #[inline]
+    pub fn point(&self, q: usize) -> [f64; 2] {
+        self.points[q]
+    }
+
+    /// Jacobian determinant times quadrature weight at point `q`.
+    #[inline]
+    pub fn jxw(&self, q: usize) -> f64 {
+        self.jxw[q]
+    }
+
+    /// Reference position of point `q` on the patch.
+    #[inline]
+    pub fn reference_point(&self, q: usize) -> [f64; 2] {
+        self.quad.points[q]
+    }
+}
+
+/// Maps a reference point of a patch to physical coordinates (isoparametric map of `fe`).
+pub fn map_point(fe: FeQ, nodes: &[[f64; 2]; N_NODES], p: [f64; 2]) -> [f64; 2] {
+    let (v, _) = fe.shape(p);
+    let mut x = [0.0; 2];
+    for n in fe.support(p) {
+        x[0] += v[*n] * nodes[*n][0];
+        x[1] += v[*n] * nodes[*n][1];
+    }
+    x
+}
+
+/// Finds the reference point of a physical point `x` on a patch by Newton's method on the
+/// isoparametric map. Returns `None` if it does not converge or the point lies outside the
+/// patch (with a small tolerance).
+pub fn inverse_map(fe: FeQ, nodes: &[[f64; 2]; N_NODES], x: [f64; 2]) -> Option<[f64; 2]> {
+    let mut p = [0.5, 0.5];
+    for _ in 0..30 {
+        let (v, g) = fe.shape(p);
+        let mut r = [-x[0], -x[1]];
+        let mut jac = [[0.0; 2]; 2];
+        for n in 0..N_NODES {
+            for i in 0..2 {
+                r[i] += nodes[n][i] * v[n];
+                jac[i][0] += nodes[n][i] * g[n][0];
+                jac[i][1] += nodes[n][i] * g[n][1];
+            }
+        }
+        let det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0];
+        if det.abs() < 1e-300 {
+            return None;
+        }
+        let ds = (jac[1][1] * r[0] - jac[0][1] * r[1]) / det;
+        let dt = (-jac[1][0] * r[0] + jac[0][0] * r[1]) / det;
+        p = [p[0] - ds, p[1] - dt];
+        // Keep Q1 iterates in a sane range; points far outside are rejected below.
+        p = [p[0].clamp(-1.0, 2.0), p[1].clamp(-1.0, 2.0)];
+        if ds.abs() + dt.abs() < 1e-14 {
+            break;
+        }
+    }
+    let tol = 1e-10;
+    let inside = p.iter().all(|&c| (-tol..=1.0 + tol).contains(&c));
+    if !inside {
+        return None;
+    }
+    let y = map_point(fe, nodes, p);
+    let scale = nodes
+        .iter()
+        .fold(0.0f64, |m, n| m.max(n[0].abs()).max(n[1].abs()))
+        .max(1.0);
+    ((y[0] - x[0]).abs() + (y[1] - x[1]).abs() < 1e-9 * scale)
+        .then_some([p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0)])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn skewed_patch() -> [[f64; 2]; 9] {
+        // A bilinear image of [0,1]^2: x = 2s + 0.3t + 0.2st, y = 0.1s + t.
+        let f = |s: f64, t: f64| [2.0 * s + 0.3 * t + 0.2 * s * t, 0.1 * s + t];
+        let mut n = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                n[a + 3 * b] = f(a as f64 / 2.0, b as f64 / 2.0);
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn area_and_gradients_of_linear_functions() {
+        let nodes = skewed_patch();
+        for fe in [FeQ::Q1, FeQ::Q2] {
+            let mut fv = FeValues::standard(fe);
+            assert!(fv.reinit(&nodes) > 0.0);
+            // Area of the bilinear patch = ∫ det J = 2*1 - 0.3*0.1 + (0.2*1)/2 ... compute exactly:
+            // det = (2 + 0.2t)(1) - (0.3 + 0.2s)(0.1) → mean = 2 + 0.1 - 0.03 - 0.01 = 2.06.
+            let area: f64 = (0..fv.n_points()).map(|q| fv.jxw(q)).sum();
+            assert!((area - 2.06).abs() < 1e-13, "{fe:?}: {area}");
+            // The interpolant of f = 3x - 2y has gradient (3, -2) everywhere.
+            let coef: Vec<f64> = nodes.iter().map(|x| 3.0 * x[0] - 2.0 * x[1]).collect();
+            for q in 0..fv.n_points() {
+                let g = fv.grads(q);
+                let gx: f64 = (0..9).map(|n| coef[n] * g[n][0]).sum();
+                let gy: f64 = (0..9).map(|n| coef[n] * g[n][1]).sum();
+                assert!((gx - 3.0).abs() < 1e-12 && (gy + 2.0).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn inverse_map_round_trip() {
+        let nodes = skewed_patch();
+        for fe in [FeQ::Q1, FeQ::Q2] {
+            for p in [[0.1, 0.2], [0.7, 0.4], [0.5, 0.5], [1.0, 0.0]] {
+                let x = map_point(fe, &nodes, p);
+                let q = inverse_map(fe, &nodes, x).unwrap();
+                assert!((q[0] - p[0]).abs() < 1e-10 && (q[1] - p[1]).abs() < 1e-10);
+            }
+            assert!(inverse_map(fe, &nodes, [5.0, 5.0]).is_none());
+        }
+    }
+}

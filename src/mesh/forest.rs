@@ -1,0 +1,489 @@
+//! The forest of quadtrees: active cells of a hanging-node mesh with patch structure.
+//!
+//! # Representation
+//! A cell is addressed by its root (a coarse cell), its level `l` and integer position
+//! `(ix, iy)` in the root's reference square, `0 <= ix, iy < 2^l`; it covers
+//! `[ix, ix+1] × [iy, iy+1] / 2^l`. The mesh stores only the active cells, sorted by root and by
+//! the Morton (z-order) code of their lower-left corner. Two different active cells never share
+//! that corner (cells with a common lower-left corner are nested), so the order is total.
+//!
+//! # Patch structure
+//! Every active cell has its three siblings active too (refinement and coarsening act on whole
+//! sibling groups), so in Morton order the active cells come in consecutive groups of four
+//! children of one parent — the *patches*. Patch `P` owns cells `4P .. 4P+4` in the order
+//! `(0,0), (1,0), (0,1), (1,1)`, and the nine vertices of its children are the nodes of a Q2
+//! element on the parent. The patch mesh is a valid coarser mesh (used by LPS and the DWR
+//! weights).
+//!
+//! # 2:1 balance
+//! Active cells sharing an edge differ by at most one level, so an edge carries at most one
+//! hanging node and constraints never chain.
+
+use super::coarse::{CoarseMesh, INTERIOR};
+use crate::error::{Error, Result};
+use rustc_hash::FxHashSet;
+use std::sync::Arc;
+
+/// Deepest level a cell may have (integer coordinates use `MAX_LEVEL + 2` bits per root side,
+/// so that quarter points of the finest edges are representable).
+pub const MAX_LEVEL: u8 = 26;
+const SHIFT: u32 = MAX_LEVEL as u32 + 2;
+const SIDE: u64 = 1 << SHIFT;
+
+/// An active cell: root, level and position in the root's reference square.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct CellId {
+    /// Index of the coarse cell.
+    pub root: u32,
+    /// Refinement level (0 = the coarse cell itself).
+    pub level: u8,
+    /// Position in x at this level, `< 2^level`.
+    pub ix: u32,
+    /// Position in y at this level, `< 2^level`.
+    pub iy: u32,
+}
+
+impl CellId {
+    /// Integer root coordinates (at resolution `2^-SHIFT`) of the cell point `(a, b) / 2^k`
+    /// relative to the cell's lower-left corner, for `a, b <= 2^k`.
+    #[inline]
+    pub fn sub_point(&self, a: u64, b: u64, k: u32) -> (u64, u64) {
+        let s = SHIFT - self.level as u32;
+        (
+            (((self.ix as u64) << k) + a) << (s - k),
+            (((self.iy as u64) << k) + b) << (s - k),
+        )
+    }
+
+    /// The parent cell (for `level >= 1`).
+    pub fn parent(&self) -> CellId {
+        CellId {
+            root: self.root,
+            level: self.level - 1,
+            ix: self.ix / 2,
+            iy: self.iy / 2,
+        }
+    }
+
+    /// Child `c` in lexicographic order.
+    pub fn child(&self, c: usize) -> CellId {
+        CellId {
+            root: self.root,
+            level: self.level + 1,
+            ix: 2 * self.ix + (c & 1) as u32,
+            iy: 2 * self.iy + (c >> 1) as u32,
+        }
+    }
+
+    /// Which child of its parent this cell is (lexicographic index 0..4).
+    pub fn child_index(&self) -> usize {
+        (self.ix & 1) as usize + 2 * (self.iy & 1) as usize
+    }
+
+    fn morton(&self) -> (u32, u64) {
+        let s = MAX_LEVEL - self.level;
+        (
+            self.root,
+            interleave((self.ix as u64) << s, (self.iy as u64) << s),
+        )
+    }
+}
+
+fn spread(mut v: u64) -> u64 {
+    v &= 0xffff_ffff;
+    v = (v | (v << 16)) & 0x0000_ffff_0000_ffff;
+    v = (v | (v << 8)) & 0x00ff_00ff_00ff_00ff;
+    v = (v | (v << 4)) & 0x0f0f_0f0f_0f0f_0f0f;
+    v = (v | (v << 2)) & 0x3333_3333_3333_3333;
+    (v | (v << 1)) & 0x5555_5555_5555_5555
+}
+
+fn interleave(x: u64, y: u64) -> u64 {
+    spread(x) | (spread(y) << 1)
+}
+
+/// A mesh point identified exactly and independently of the cell it is seen from.
+///
+/// Points are given by integer root coordinates; a point on a root's corner or edge is mapped to
+/// the coarse vertex or to the coarse edge with a canonical parameter, so neighbouring roots agree.
+pub type PointKey = u128;
+
+/// The active cells of a refined coarse mesh with patch structure and 2:1 balance.
+#[derive(Clone, Debug)]
+pub struct QuadMesh {
+    coarse: Arc<CoarseMesh>,
+    cells: Vec<CellId>,
+}
+
+/// What became of each old active cell in a refinement.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum CellFate {
+    /// The cell is still active, at this new index.
+    Kept(usize),
+    /// The cell was refined; its four children start at this new index (lexicographic order).
+    Refined(usize),
+    /// The cell was coarsened away; its parent is active at this new index.
+    Coarsened(usize),
+}
+
+impl QuadMesh {
+    /// The coarse mesh refined `n_global` times (at least once, so that patches exist).
+    ///
+    /// # Errors
+    /// If `n_global` is 0 or larger than [`MAX_LEVEL`].
+    pub fn new(coarse: Arc<CoarseMesh>, n_global: u8) -> Result<Self> {
+        if n_global == 0 || n_global > MAX_LEVEL {
+            return Err(Error::InvalidParameter {
+                name: "refinements".into(),
+                reason: format!("need 1 <= refinements <= {MAX_LEVEL}, got {n_global}"),
+            });
+        }
+        let mut cells = Vec::new();
+        for r in 0..coarse.n_cells() as u32 {
+            let n = 1u32 << n_global;
+            for iy in 0..n {
+                for ix in 0..n {
+                    cells.push(CellId {
+                        root: r,
+                        level: n_global,
+                        ix,
+                        iy,
+                    });
+                }
+            }
+        }
+        let mut mesh = Self { coarse, cells };
+        mesh.sort();
+        Ok(mesh)
+    }
+
+    fn sort(&mut self) {
+        self.cells.sort_unstable_by_key(|c| c.morton());
+    }
+
+    /// The coarse mesh.
+    pub fn coarse(&self) -> &Arc<CoarseMesh> {
+        &self.coarse
+    }
+
+    /// Active cells in Morton order.
+    pub fn cells(&self) -> &[CellId] {
+        &self.cells
+    }
+
+    /// Number of active cells.
+    pub fn n_active_cells(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// Number of patches (groups of four sibling cells).
+    pub fn n_patches(&self) -> usize {
+        self.cells.len() / 4
+    }
+
+    /// The parent cell of patch `p`.
+    pub fn patch(&self, p: usize) -> CellId {
+        self.cells[4 * p].parent()
+    }
+
+    /// The key of the point with integer root coordinates `(x, y)` in root `r`.
+    pub fn point_key(&self, r: u32, x: u64, y: u64) -> PointKey {
+        let cm = &self.coarse;
+        let corner = |x: u64, y: u64| -> Option<usize> {
+            match (x, y) {
+                (0, 0) => Some(0),
+                (SIDE, 0) => Some(1),
+                (0, SIDE) => Some(2),
+                (SIDE, SIDE) => Some(3),
+                _ => None,
+            }
+        };
+        if let Some(k) = corner(x, y) {
+            return cm.cell(r as usize)[k] as u128;
+        }
+        let face_t = if x == 0 {
+            Some((0, y))
+        } else if x == SIDE {
+            Some((1, y))
+        } else if y == 0 {
+            Some((2, x))
+        } else if y == SIDE {
+            Some((3, x))
+        } else {
+            None
+        };
+        if let Some((f, t)) = face_t {
+            let e = cm.cell_edge(r as usize, f) as u128;
+            let t = if cm.face_is_forward(r as usize, f) {
+                t
+            } else {
+                SIDE - t
+            };
+            return (1u128 << 126) | (e << 64) | t as u128;
+        }
+        (2u128 << 126) | ((r as u128) << 64) | ((x as u128) << 32) | y as u128
+    }
+
+    /// Physical coordinates of the point with integer root coordinates `(x, y)` in root `r`.
+    pub fn point_coords(&self, r: u32, x: u64, y: u64) -> [f64; 2] {
+        let s = SIDE as f64;
+        self.coarse
+            .map_point(r as usize, x as f64 / s, y as f64 / s)
+    }
+
+    /// Key of vertex `(a, b)` (each 0 or 1) of cell `c`.
+    pub fn vertex_key(&self, c: &CellId, a: u64, b: u64) -> PointKey {
+        let (x, y) = c.sub_point(a, b, 0);
+        self.point_key(c.root, x, y)
+    }
+
+    /// Boundary id of face `f` of cell `c` ([`INTERIOR`] if the face is not on the domain boundary).
+    pub fn face_boundary_id(&self, c: &CellId, f: usize) -> u8 {
+        let n = (1u32 << c.level) - 1;
+        let on_root_face = match f {
+            0 => c.ix == 0,
+            1 => c.ix == n,
+            2 => c.iy == 0,
+            _ => c.iy == n,
+        };
+        if on_root_face {
+            self.coarse.boundary_id(c.root as usize, f)
+        } else {
+            INTERIOR
+        }
+    }
+
+    /// Keys of all active vertices.
+    pub fn vertex_keys(&self) -> FxHashSet<PointKey> {
+        let mut set =
+            FxHashSet::with_capacity_and_hasher(self.cells.len() + 64, Default::default());
+        for c in &self.cells {
+            for b in 0..2 {
+                for a in 0..2 {
+                    set.insert(self.vertex_key(c, a, b));
+                }
+            }
+        }
+        set
+    }
+
+    /// Refines the cells with `flags[i] == true`, together with their siblings (patch
+    /// structure), plus whatever 2:1 balance requires. Returns the new mesh and the fate of
+    /// each old cell.
+    ///
+    /// # Errors
+    /// If a cell would exceed [`MAX_LEVEL`].
+    pub fn refine(&self, flags: &[bool]) -> Result<(QuadMesh, Vec<CellFate>)> {
+        assert_eq!(flags.len(), self.cells.len());
+        // Whole sibling groups.
+        let mut refine: Vec<bool> = (0..self.n_patches())
+            .flat_map(|p| {
+                let any = flags[4 * p..4 * p + 4].iter().any(|&f| f);
+                [any; 4]
+            })
+            .collect();
+        let mut mesh = self.clone();
+        // The cell list and the fates after all passes are composed through `origin`:
+        // for each current cell, the old cell it descends from.
+        let mut origin: Vec<usize> = (0..self.cells.len()).collect();
+        loop {
+            if refine.iter().all(|&r| !r) {
+                break;
+            }
+            let mut cells = Vec::with_capacity(mesh.cells.len() + 3 * refine.len());
+            let mut new_origin = Vec::with_capacity(cells.capacity());
+            for (i, c) in mesh.cells.iter().enumerate() {
+                if refine[i] {
+                    if c.level >= MAX_LEVEL {
+                        return Err(Error::InvalidParameter {
+                            name: "refinement".into(),
+                            reason: format!("cell would exceed the maximum level {MAX_LEVEL}"),
+                        });
+                    }
+                    for k in 0..4 {
+                        cells.push(c.child(k));
+                        new_origin.push(origin[i]);
+                    }
+                } else {
+                    cells.push(*c);
+                    new_origin.push(origin[i]);
+                }
+            }
+            mesh.cells = cells;
+            origin = new_origin;
+            // Children of one cell stay contiguous and in Morton order: no re-sort needed.
+            refine = mesh.unbalanced_cells();
+        }
+        // Fates: an old cell is kept if it maps to exactly one new cell of the same level.
+        let mut fates = vec![CellFate::Kept(usize::MAX); self.cells.len()];
+        let mut first = vec![usize::MAX; self.cells.len()];
+        for (j, &o) in origin.iter().enumerate() {
+            if first[o] == usize::MAX {
+                first[o] = j;
+            }
+        }
+        for (i, c) in self.cells.iter().enumerate() {
+            let j = first[i];
+            fates[i] = if mesh.cells[j] == *c {
+                CellFate::Kept(j)
+            } else {
+                CellFate::Refined(j)
+            };
+        }
+        Ok((mesh, fates))
+    }
+
+    /// Cells that violate 2:1 balance (a neighbour across an edge is two or more levels finer),
+    /// widened to whole sibling groups.
+    fn unbalanced_cells(&self) -> Vec<bool> {
+        let keys = self.vertex_keys();
+        let mut flags = vec![false; self.cells.len()];
+        for p in 0..self.n_patches() {
+            let bad = self.cells[4 * p..4 * p + 4].iter().any(|c| {
+                // Quarter points of each edge: a vertex there means a much finer neighbour.
+                const QUARTERS: [[(u64, u64); 2]; 4] = [
+                    [(0, 1), (0, 3)],
+                    [(4, 1), (4, 3)],
+                    [(1, 0), (3, 0)],
+                    [(1, 4), (3, 4)],
+                ];
+                QUARTERS.iter().flatten().any(|&(a, b)| {
+                    let (x, y) = c.sub_point(a, b, 2);
+                    keys.contains(&self.point_key(c.root, x, y))
+                })
+            });
+            if bad {
+                flags[4 * p..4 * p + 4].iter_mut().for_each(|f| *f = true);
+            }
+        }
+        flags
+    }
+
+    /// Checks the invariants: sorted, patch structure, 2:1 balance. Used by tests.
+    pub fn check_invariants(&self) -> std::result::Result<(), String> {
+        if self.cells.len() % 4 != 0 {
+            return Err("number of cells is not a multiple of 4".into());
+        }
+        for w in self.cells.windows(2) {
+            if w[0].morton() >= w[1].morton() {
+                return Err(format!("cells out of order: {:?} {:?}", w[0], w[1]));
+            }
+        }
+        for p in 0..self.n_patches() {
+            let parent = self.cells[4 * p].parent();
+            for k in 0..4 {
+                if self.cells[4 * p + k] != parent.child(k) {
+                    return Err(format!("patch {p} is not a sibling group"));
+                }
+            }
+        }
+        if self.unbalanced_cells().iter().any(|&b| b) {
+            return Err("2:1 balance violated".into());
+        }
+        Ok(())
+    }
+
+    /// Minimum and maximum level of the active cells.
+    pub fn level_range(&self) -> (u8, u8) {
+        let lo = self.cells.iter().map(|c| c.level).min().unwrap_or(0);
+        let hi = self.cells.iter().map(|c| c.level).max().unwrap_or(0);
+        (lo, hi)
+    }
+
+    /// The four vertex coordinates of cell `i` (lexicographic order).
+    pub fn cell_vertices(&self, i: usize) -> [[f64; 2]; 4] {
+        let c = &self.cells[i];
+        [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(a, b)| {
+            let (x, y) = c.sub_point(a, b, 0);
+            self.point_coords(c.root, x, y)
+        })
+    }
+
+    /// Diameter of cell `i` (longer diagonal of its vertex quadrilateral).
+    pub fn cell_diameter(&self, i: usize) -> f64 {
+        let v = self.cell_vertices(i);
+        let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        d(v[0], v[3]).max(d(v[1], v[2]))
+    }
+
+    /// Smallest cell diameter.
+    pub fn h_min(&self) -> f64 {
+        (0..self.cells.len())
+            .map(|i| self.cell_diameter(i))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Largest cell diameter.
+    pub fn h_max(&self) -> f64 {
+        (0..self.cells.len())
+            .map(|i| self.cell_diameter(i))
+            .fold(0.0, f64::max)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::coarse;
+    use super::*;
+
+    fn unit() -> Arc<CoarseMesh> {
+        Arc::new(coarse::rectangle([0.0, 0.0], [1.0, 1.0], 2, 1).unwrap())
+    }
+
+    #[test]
+    fn global_refinement_has_patches() {
+        let m = QuadMesh::new(unit(), 2).unwrap();
+        assert_eq!(m.n_active_cells(), 2 * 16);
+        m.check_invariants().unwrap();
+        // Vertices: 9 x 5 grid.
+        assert_eq!(m.vertex_keys().len(), 9 * 5);
+    }
+
+    #[test]
+    fn local_refinement_keeps_balance() {
+        let mut m = QuadMesh::new(unit(), 1).unwrap();
+        // Refine repeatedly at the corner (0,0): the balance closure must kick in.
+        for _ in 0..5 {
+            let flags: Vec<bool> = (0..m.n_active_cells())
+                .map(|i| {
+                    let v = m.cell_vertices(i);
+                    v[0][0] < 1e-12 && v[0][1] < 1e-12
+                })
+                .collect();
+            let (m2, fates) = m.refine(&flags).unwrap();
+            m2.check_invariants().unwrap();
+            // Refined cells map to their children.
+            for (i, f) in fates.iter().enumerate() {
+                match *f {
+                    CellFate::Kept(j) => assert_eq!(m2.cells()[j], m.cells()[i]),
+                    CellFate::Refined(j) => assert_eq!(m2.cells()[j].parent(), m.cells()[i]),
+                    CellFate::Coarsened(_) => unreachable!(),
+                }
+            }
+            m = m2;
+        }
+        let (lo, hi) = m.level_range();
+        assert_eq!(hi, 6);
+        assert!(lo <= 3, "the far corner should stay coarse, got level {lo}");
+    }
+
+    #[test]
+    fn keys_agree_across_roots() {
+        // The shared edge x = 0.5 between the two roots must give one vertex per point.
+        let m = QuadMesh::new(unit(), 3).unwrap();
+        assert_eq!(m.vertex_keys().len(), 17 * 9);
+    }
+
+    #[test]
+    fn morton_order_of_children() {
+        let c = CellId {
+            root: 0,
+            level: 3,
+            ix: 5,
+            iy: 2,
+        };
+        let kids: Vec<_> = (0..4).map(|k| c.child(k).morton()).collect();
+        assert!(kids.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(c.child(3).child_index(), 3);
+    }
+}

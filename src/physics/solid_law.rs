@@ -1,0 +1,522 @@
+//! Eulerian St. Venant–Kirchhoff material law, pointwise on $2\times 2$ matrices.
+//!
+//! # What this module owns
+//!
+//! The constitutive law of the solid in the Fully Eulerian formulation: the Cauchy stress
+//! $\sigma_s$ as a function of the Eulerian deformation gradient $\nabla\mathbf u$ at one point
+//! (Lemma 6.1, Problem 6.2 of the seed), its directional derivative and its full fourth-order
+//! tangent (Lemma 6.9), the determinant $J$ and its derivative, and — for verification only — the
+//! Lagrangian first Piola–Kirchhoff stress. It does **not** own quadrature, shape functions,
+//! domain affiliation (`ips`), or the density $\rho_s = J\hat\rho_s$ of (6.2)/(6.3), which the
+//! element code forms from [`jacobian_det`].
+//!
+//! Everything here takes and returns plain numbers and `nalgebra::Matrix2<f64>`; nothing allocates.
+//!
+//! # Conventions
+//!
+//! * Gradients are stored row-by-component: `grad_u[(i, j)]` $= \partial u_i/\partial x_j$.
+//! * $\mathbf u(x) = x - X(x)$ is the Eulerian deformation, $X$ the initial point, so the
+//!   inverse map $T(x) = x - \mathbf u(x)$ has gradient
+//!   $$\mathbf F = \nabla T = I - \nabla\mathbf u = \hat{\mathbf F}^{-1},\qquad
+//!   J = \det\mathbf F = \hat J^{-1} \qquad\text{(6.1)}.$$
+//! * Directional derivatives in direction $\mathbf w$ are written with $W := \nabla\mathbf w$.
+//!
+//! # The stress (Lemma 6.1, Problem 6.2)
+//!
+//! $$\mathbf E = \tfrac12\left(\mathbf F^{-T}\mathbf F^{-1} - I\right),\qquad
+//!   \Sigma = 2\mu\,\mathbf E + \lambda\operatorname{tr}(\mathbf E)\,I,\qquad
+//!   \sigma_s = J\,\mathbf F^{-1}\,\Sigma\,\mathbf F^{-T}.$$
+//!
+//! With $\hat{\mathbf F} = \mathbf F^{-1}$ this is exactly the Piola push-forward
+//! $\hat J^{-1}\hat{\mathbf F}\hat\Sigma\hat{\mathbf F}^T$ of the Lagrangian SVK law
+//! $\hat\Sigma = 2\mu\hat{\mathbf E} + \lambda\operatorname{tr}(\hat{\mathbf E})I$,
+//! $\hat{\mathbf E} = \frac12(\hat{\mathbf F}^T\hat{\mathbf F}-I)$; see
+//! [`SvkEulerian::piola_lagrangian`] and the test `eulerian_equals_push_forward_of_lagrangian`.
+//!
+//! # The derivative (Lemma 6.9)
+//!
+//! Write $A := \mathbf F^{-1}$ and $B := A\,W = \mathbf F^{-1}\nabla\mathbf w$. Then
+//!
+//! * (i)   $d\mathbf F(\mathbf w) = -W$,
+//! * (iii) $dA(\mathbf w) = -A\,d\mathbf F\,A = A\,W\,A = B\,A$
+//!   (the seed prints $\mathbf F^{-1}\nabla\mathbf w\,\nabla\mathbf F^{-1}$; the second $\nabla$
+//!   is a typo, the correct expression is $\mathbf F^{-1}\nabla\mathbf w\,\mathbf F^{-1}$),
+//! * (iv)  $dA^T(\mathbf w) = A^T W^T A^T$,
+//! * (v)   $dJ(\mathbf w) = J\operatorname{tr}(A\,d\mathbf F) = -J\operatorname{tr}(B)$,
+//!   i.e. $\partial J/\partial(\nabla\mathbf u) = -J\mathbf F^{-T} = -\operatorname{cof}\mathbf F$,
+//! * (vi)  $d\mathbf E(\mathbf w) = \frac12\left(A^TW^TA^TA + A^TAWA\right)
+//!   = A^T\operatorname{sym}(B)\,A =: D$,
+//!
+//! and by the product rule, using $J A\Sigma A^T = \sigma_s$ to collect terms,
+//!
+//! $$d\sigma_s(\mathbf w) = -\operatorname{tr}(B)\,\sigma_s + B\,\sigma_s + \sigma_s B^T +
+//!   J\,A\left(2\mu D + \lambda\operatorname{tr}(D)\,I\right)A^T .$$
+//!
+//! The fourth-order tangent $\mathbb C_{kl} := \partial\sigma_s/\partial(\nabla\mathbf u)_{kl}$ is
+//! this formula with $W = e_k e_l^T$, so that $d\sigma_s(\mathbf w) = \sum_{k,l}\mathbb C_{kl}W_{kl}$.
+//! Both are checked against central finite differences of [`SvkEulerian::stress`] in the tests.
+//!
+//! # Admissibility
+//!
+//! The law is physical only for $J > 0$ (orientation-preserving inverse map). The functions here
+//! do not refuse other inputs, because a Newton iterate may pass through them transiently:
+//! for $J \ne 0$ everything is evaluated by the same formulas (and is smooth in $\nabla\mathbf u$);
+//! for $J = 0$ ($\mathbf F$ singular) the stress and its derivatives are `NaN` matrices, so a
+//! residual built from them is visibly non-finite. Callers that need a guard use
+//! [`is_admissible`] or [`SvkEulerian::try_stress`].
+
+use nalgebra::Matrix2;
+
+/// Eulerian deformation gradient $\mathbf F = I - \nabla\mathbf u$ (Problem 6.2).
+#[inline]
+pub fn deformation_gradient(grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+    Matrix2::identity() - grad_u
+}
+
+/// $J = \det\mathbf F = \det(I - \nabla\mathbf u)$, the inverse of the Lagrangian $\hat J$ (6.1).
+///
+/// It scales the solid density, $\rho_s = J\hat\rho_s$ (6.3).
+#[inline]
+pub fn jacobian_det(grad_u: &Matrix2<f64>) -> f64 {
+    det2(&deformation_gradient(grad_u))
+}
+
+/// $\partial J/\partial(\nabla\mathbf u)$, entry $(k,l)$ = $\partial J/\partial(\nabla\mathbf u)_{kl}$.
+///
+/// From Lemma 6.9 (v), $dJ(\mathbf w) = -J\operatorname{tr}(\mathbf F^{-1}\nabla\mathbf w)
+/// = -J\mathbf F^{-T}:\nabla\mathbf w$, so the result is $-J\mathbf F^{-T} = -\operatorname{cof}\mathbf F$.
+/// The cofactor form is used, so this is finite and correct even for singular $\mathbf F$.
+#[inline]
+pub fn jacobian_det_derivative(grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+    -cofactor2(&deformation_gradient(grad_u))
+}
+
+/// `true` iff $J = \det(I - \nabla\mathbf u)$ is finite and strictly positive, i.e. the inverse
+/// map $x \mapsto x - \mathbf u(x)$ is locally invertible and orientation preserving, which is
+/// where the Eulerian stress is physically meaningful.
+#[inline]
+pub fn is_admissible(grad_u: &Matrix2<f64>) -> bool {
+    let j = jacobian_det(grad_u);
+    j.is_finite() && j > 0.0
+}
+
+/// Eulerian Green–Lagrange strain $\mathbf E = \frac12(\mathbf F^{-T}\mathbf F^{-1} - I)$ (Lemma 6.1).
+///
+/// `NaN` entries if $\mathbf F$ is singular.
+#[inline]
+pub fn green_strain_eulerian(grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+    let a = inverse2(&deformation_gradient(grad_u));
+    0.5 * (a.transpose() * a - Matrix2::identity())
+}
+
+/// The St. Venant–Kirchhoff material in Eulerian coordinates (Lemma 6.1) with Lamé
+/// parameters $\mu$ (`mu`, shear modulus $\mu_s$) and $\lambda$ (`lambda`, $\lambda_s$).
+///
+/// Invariant expected by the physics (not enforced): `mu > 0`, `lambda > -mu` (2D).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SvkEulerian {
+    /// Shear modulus $\mu_s$.
+    pub mu: f64,
+    /// First Lamé parameter $\lambda_s$.
+    pub lambda: f64,
+}
+
+/// Quantities shared by the stress and all its derivatives at one $\nabla\mathbf u$.
+struct SvkState {
+    /// $A = \mathbf F^{-1}$.
+    a: Matrix2<f64>,
+    /// $J = \det\mathbf F$.
+    j: f64,
+    /// $\sigma_s$.
+    sigma: Matrix2<f64>,
+}
+
+impl SvkEulerian {
+    /// Material with the given Lamé parameters.
+    pub fn new(mu: f64, lambda: f64) -> Self {
+        Self { mu, lambda }
+    }
+
+    /// Material from the shear modulus $\mu$ and Poisson ratio $\nu$ (the form in which the
+    /// Turek–Hron benchmarks give the solid): $\lambda = 2\mu\nu/(1-2\nu)$.
+    ///
+    /// # Panics
+    /// In debug builds if $\nu \ge 1/2$ (incompressible limit, $\lambda = \infty$).
+    pub fn from_shear_poisson(mu: f64, nu: f64) -> Self {
+        debug_assert!(nu < 0.5, "Poisson ratio must be < 1/2, got {nu}");
+        Self {
+            mu,
+            lambda: 2.0 * mu * nu / (1.0 - 2.0 * nu),
+        }
+    }
+
+    /// Eulerian second Piola–Kirchhoff tensor $\Sigma = 2\mu\mathbf E + \lambda\operatorname{tr}(\mathbf E)I$.
+    #[inline]
+    fn sigma_of_strain(&self, e: &Matrix2<f64>) -> Matrix2<f64> {
+        2.0 * self.mu * e + Matrix2::identity() * (self.lambda * e.trace())
+    }
+
+    #[inline]
+    fn state(&self, grad_u: &Matrix2<f64>) -> SvkState {
+        let f = deformation_gradient(grad_u);
+        let j = det2(&f);
+        let a = inverse2(&f);
+        let e = 0.5 * (a.transpose() * a - Matrix2::identity());
+        let sigma = j * a * self.sigma_of_strain(&e) * a.transpose();
+        SvkState { a, j, sigma }
+    }
+
+    /// Derivative of $\sigma_s$ in direction $W = \nabla\mathbf w$ from a precomputed state
+    /// (formula in the module docs).
+    #[inline]
+    fn derivative_from_state(&self, s: &SvkState, grad_w: &Matrix2<f64>) -> Matrix2<f64> {
+        let b = s.a * grad_w;
+        let sym_b = 0.5 * (b + b.transpose());
+        let d = s.a.transpose() * sym_b * s.a;
+        -b.trace() * s.sigma
+            + b * s.sigma
+            + s.sigma * b.transpose()
+            + s.j * s.a * self.sigma_of_strain(&d) * s.a.transpose()
+    }
+
+    /// Cauchy stress $\sigma_s = J\mathbf F^{-1}(2\mu\mathbf E + \lambda\operatorname{tr}(\mathbf E)I)\mathbf F^{-T}$
+    /// (Lemma 6.1) at a point with Eulerian deformation gradient `grad_u`.
+    ///
+    /// Symmetric up to rounding. Evaluated for any non-singular $\mathbf F$, also for $J<0$
+    /// (see [`is_admissible`]); `NaN` entries if $\mathbf F$ is singular.
+    #[inline]
+    pub fn stress(&self, grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+        self.state(grad_u).sigma
+    }
+
+    /// [`Self::stress`] if [`is_admissible`]`(grad_u)` ($J>0$), otherwise `None`.
+    #[inline]
+    pub fn try_stress(&self, grad_u: &Matrix2<f64>) -> Option<Matrix2<f64>> {
+        is_admissible(grad_u).then(|| self.stress(grad_u))
+    }
+
+    /// Directional derivative $\frac{d\sigma_s}{d\mathbf u}(\mathbf w)$ at `grad_u` in the direction
+    /// with gradient `grad_w` $=\nabla\mathbf w$ (Lemma 6.9 (i)–(vi)):
+    ///
+    /// $$d\sigma_s(\mathbf w) = -\operatorname{tr}(B)\sigma_s + B\sigma_s + \sigma_s B^T +
+    ///   J A(2\mu D + \lambda\operatorname{tr}(D)I)A^T,$$
+    /// $A = \mathbf F^{-1}$, $B = A\nabla\mathbf w$, $D = A^T\operatorname{sym}(B)A = d\mathbf E(\mathbf w)$.
+    ///
+    /// Linear in `grad_w`; symmetric up to rounding. `NaN` entries if $\mathbf F$ is singular.
+    #[inline]
+    pub fn stress_derivative(&self, grad_u: &Matrix2<f64>, grad_w: &Matrix2<f64>) -> Matrix2<f64> {
+        let s = self.state(grad_u);
+        self.derivative_from_state(&s, grad_w)
+    }
+
+    /// Fourth-order tangent: entry `[k][l]` is $\partial\sigma_s/\partial(\nabla\mathbf u)_{kl}$,
+    /// so that `stress_derivative(grad_u, W)` $=\sum_{k,l}$ `tangent[k][l] * W[(k,l)]`.
+    ///
+    /// For an element Jacobian with vector shape function $\mathbf w = \varphi\,e_k$ one has
+    /// $(\nabla\mathbf w)_{kl} = \partial_l\varphi$, so the needed derivative is
+    /// $\sum_l$ `tangent[k][l]` $\partial_l\varphi$: the tangent is computed once per quadrature
+    /// point and contracted with all shape-function gradients.
+    #[inline]
+    pub fn stress_tangent(&self, grad_u: &Matrix2<f64>) -> [[Matrix2<f64>; 2]; 2] {
+        self.stress_and_tangent(grad_u).1
+    }
+
+    /// [`Self::stress`] and [`Self::stress_tangent`] together, sharing $\mathbf F^{-1}$, $J$ and
+    /// $\sigma_s$ (what a Newton assembly needs at each quadrature point).
+    #[inline]
+    pub fn stress_and_tangent(
+        &self,
+        grad_u: &Matrix2<f64>,
+    ) -> (Matrix2<f64>, [[Matrix2<f64>; 2]; 2]) {
+        let s = self.state(grad_u);
+        let unit = |k: usize, l: usize| {
+            let mut w = Matrix2::zeros();
+            w[(k, l)] = 1.0;
+            w
+        };
+        let tangent = [
+            [
+                self.derivative_from_state(&s, &unit(0, 0)),
+                self.derivative_from_state(&s, &unit(0, 1)),
+            ],
+            [
+                self.derivative_from_state(&s, &unit(1, 0)),
+                self.derivative_from_state(&s, &unit(1, 1)),
+            ],
+        ];
+        (s.sigma, tangent)
+    }
+
+    /// Lagrangian SVK first Piola–Kirchhoff stress $\hat P = \hat{\mathbf F}\hat\Sigma$,
+    /// $\hat{\mathbf F} = I + \hat\nabla\hat{\mathbf u}$,
+    /// $\hat\Sigma = 2\mu\hat{\mathbf E} + \lambda\operatorname{tr}(\hat{\mathbf E})I$,
+    /// $\hat{\mathbf E} = \frac12(\hat{\mathbf F}^T\hat{\mathbf F} - I)$ (proof of Lemma 6.1).
+    ///
+    /// For comparison only: the Cauchy stress is its push-forward
+    /// $\sigma = \hat J^{-1}\hat P\hat{\mathbf F}^T$, and with $\nabla\mathbf u = I - \hat{\mathbf F}^{-1}$
+    /// it equals [`Self::stress`]. `grad_uhat[(i,j)]` $=\partial\hat u_i/\partial\hat x_j$.
+    #[inline]
+    pub fn piola_lagrangian(&self, grad_uhat: &Matrix2<f64>) -> Matrix2<f64> {
+        let f_hat = Matrix2::identity() + grad_uhat;
+        let e_hat = 0.5 * (f_hat.transpose() * f_hat - Matrix2::identity());
+        f_hat * self.sigma_of_strain(&e_hat)
+    }
+}
+
+/// Determinant of a 2x2 matrix, written out (no LU).
+#[inline]
+fn det2(m: &Matrix2<f64>) -> f64 {
+    m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)]
+}
+
+/// Cofactor matrix, $\operatorname{cof} M = \det(M) M^{-T}$.
+#[inline]
+fn cofactor2(m: &Matrix2<f64>) -> Matrix2<f64> {
+    Matrix2::new(m[(1, 1)], -m[(1, 0)], -m[(0, 1)], m[(0, 0)])
+}
+
+/// Inverse of a 2x2 matrix by the adjugate; a `NaN` matrix if singular (see module docs).
+#[inline]
+fn inverse2(m: &Matrix2<f64>) -> Matrix2<f64> {
+    let det = det2(m);
+    if det == 0.0 {
+        return Matrix2::repeat(f64::NAN);
+    }
+    cofactor2(m).transpose() / det
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Turek–Hron CSM/FSI-like parameters ($\mu_s = 0.5\cdot10^6$, $\nu_s = 0.4$).
+    fn material() -> SvkEulerian {
+        SvkEulerian::from_shear_poisson(0.5e6, 0.4)
+    }
+
+    /// Deterministic pseudo-random numbers in $[-1, 1)$ (no `rand` dependency).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        }
+        /// A matrix with Frobenius norm exactly `size`.
+        fn matrix(&mut self, size: f64) -> Matrix2<f64> {
+            let m = Matrix2::new(self.next(), self.next(), self.next(), self.next());
+            m * (size / m.norm())
+        }
+    }
+
+    /// Gradients with $|\nabla\mathbf u|_F \in \{0.05, \dots, 0.5\}$ (so $J>0$ always).
+    fn sample_gradients() -> Vec<Matrix2<f64>> {
+        let mut rng = Lcg(12345);
+        let mut out = vec![
+            Matrix2::new(0.5, 0.0, 0.0, 0.0),
+            Matrix2::new(0.0, 0.5, 0.0, 0.0),
+            Matrix2::new(0.3, -0.2, 0.1, -0.3),
+        ];
+        for i in 1..=10 {
+            out.push(rng.matrix(0.05 * i as f64));
+        }
+        out
+    }
+
+    fn rel_err(a: &Matrix2<f64>, b: &Matrix2<f64>) -> f64 {
+        (a - b).norm() / b.norm()
+    }
+
+    fn linear_elastic(m: &SvkEulerian, g: &Matrix2<f64>) -> Matrix2<f64> {
+        let eps = 0.5 * (g + g.transpose());
+        2.0 * m.mu * eps + Matrix2::identity() * (m.lambda * eps.trace())
+    }
+
+    fn rotation(theta: f64) -> Matrix2<f64> {
+        let (s, c) = theta.sin_cos();
+        Matrix2::new(c, -s, s, c)
+    }
+
+    #[test]
+    fn lame_from_poisson() {
+        let m = material();
+        assert!((m.lambda - 2.0e6).abs() < 1e-6);
+        assert_eq!(
+            SvkEulerian::new(1.0, 2.0),
+            SvkEulerian {
+                mu: 1.0,
+                lambda: 2.0
+            }
+        );
+    }
+
+    #[test]
+    fn stress_vanishes_without_deformation() {
+        let s = material().stress(&Matrix2::zeros());
+        assert_eq!(s, Matrix2::zeros());
+        assert_eq!(jacobian_det(&Matrix2::zeros()), 1.0);
+    }
+
+    #[test]
+    fn small_deformation_is_linear_elasticity_to_second_order() {
+        let m = material();
+        let mut rng = Lcg(7);
+        for _ in 0..5 {
+            let g0 = rng.matrix(1.0);
+            let err = |s: f64| (m.stress(&(s * g0)) - linear_elastic(&m, &(s * g0))).norm();
+            let mut s = 1e-2;
+            for _ in 0..4 {
+                let ratio = err(s) / err(0.5 * s);
+                assert!((3.8..4.2).contains(&ratio), "ratio {ratio} at size {s}");
+                // The error is second order relative to the linear stress itself.
+                assert!(err(s) < 10.0 * s * linear_elastic(&m, &(s * g0)).norm());
+                s *= 0.5;
+            }
+        }
+    }
+
+    #[test]
+    fn stress_derivative_matches_central_differences() {
+        let m = material();
+        let mut rng = Lcg(99);
+        let h = 1e-6;
+        let mut worst: f64 = 0.0;
+        for g in sample_gradients() {
+            for _ in 0..3 {
+                let w = rng.matrix(1.0);
+                let fd = (m.stress(&(g + h * w)) - m.stress(&(g - h * w))) / (2.0 * h);
+                let an = m.stress_derivative(&g, &w);
+                worst = worst.max(rel_err(&fd, &an));
+            }
+        }
+        assert!(worst < 1e-7, "worst relative error {worst:e}");
+    }
+
+    #[test]
+    fn stress_tangent_matches_central_differences_and_derivative() {
+        let m = material();
+        let h = 1e-6;
+        let mut rng = Lcg(3);
+        for g in sample_gradients() {
+            let (sigma, c) = m.stress_and_tangent(&g);
+            assert_eq!(sigma, m.stress(&g));
+            assert_eq!(c, m.stress_tangent(&g));
+            let (mut err2, mut norm2) = (0.0, 0.0);
+            for k in 0..2 {
+                for l in 0..2 {
+                    let mut e = Matrix2::zeros();
+                    e[(k, l)] = h;
+                    let fd = (m.stress(&(g + e)) - m.stress(&(g - e))) / (2.0 * h);
+                    err2 += (fd - c[k][l]).norm_squared();
+                    norm2 += c[k][l].norm_squared();
+                }
+            }
+            let rel = (err2 / norm2).sqrt();
+            assert!(rel < 1e-7, "tangent relative error {rel:e} at {g}");
+            // Contraction of the tangent reproduces the directional derivative.
+            let w = rng.matrix(1.0);
+            let mut contracted = Matrix2::zeros();
+            for k in 0..2 {
+                for l in 0..2 {
+                    contracted += c[k][l] * w[(k, l)];
+                }
+            }
+            assert!(rel_err(&contracted, &m.stress_derivative(&g, &w)) < 1e-13);
+        }
+    }
+
+    #[test]
+    fn stress_and_derivative_are_symmetric() {
+        let m = material();
+        let mut rng = Lcg(5);
+        for g in sample_gradients() {
+            let s = m.stress(&g);
+            assert!((s - s.transpose()).norm() <= 1e-13 * s.norm(), "{s}");
+            let ds = m.stress_derivative(&g, &rng.matrix(1.0));
+            assert!((ds - ds.transpose()).norm() <= 1e-13 * ds.norm(), "{ds}");
+        }
+    }
+
+    #[test]
+    fn jacobian_derivative_matches_central_differences_and_lemma() {
+        let h = 1e-6;
+        let mut rng = Lcg(11);
+        for g in sample_gradients() {
+            let dj = jacobian_det_derivative(&g);
+            for k in 0..2 {
+                for l in 0..2 {
+                    let mut e = Matrix2::zeros();
+                    e[(k, l)] = h;
+                    let fd = (jacobian_det(&(g + e)) - jacobian_det(&(g - e))) / (2.0 * h);
+                    assert!((fd - dj[(k, l)]).abs() < 1e-9, "{fd} vs {}", dj[(k, l)]);
+                }
+            }
+            // Lemma 6.9 (v): dJ(w) = -J tr(F^{-1} ∇w).
+            let w = rng.matrix(1.0);
+            let f = deformation_gradient(&g);
+            let lemma = -jacobian_det(&g) * (f.try_inverse().unwrap() * w).trace();
+            assert!((dj.component_mul(&w).sum() - lemma).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn rigid_rotation_is_stress_free() {
+        // x̂ = x - u(x) = Rᵀx  ⇒  F = Rᵀ, ∇u = I - Rᵀ.
+        for m in [SvkEulerian::new(1.0, 1.5), material()] {
+            for theta in [0.1, 0.5, 1.0, std::f64::consts::FRAC_PI_2, 2.5, -3.0] {
+                let g = Matrix2::identity() - rotation(theta).transpose();
+                let s = m.stress(&g);
+                assert!(s.norm() <= 1e-12 * (m.mu + m.lambda), "θ={theta}: {s}");
+                assert!((jacobian_det(&g) - 1.0).abs() < 1e-14);
+                assert!(green_strain_eulerian(&g).norm() < 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn stress_is_objective() {
+        // Superposed rotation Q: F̂' = Q F̂ ⇒ F' = F Qᵀ ⇒ σ' = Q σ Qᵀ.
+        let m = material();
+        for g in sample_gradients() {
+            let q = rotation(0.7);
+            let g_rot = Matrix2::identity() - deformation_gradient(&g) * q.transpose();
+            let expected = q * m.stress(&g) * q.transpose();
+            assert!(rel_err(&m.stress(&g_rot), &expected) < 1e-12);
+        }
+    }
+
+    #[test]
+    fn eulerian_equals_push_forward_of_lagrangian() {
+        // Homogeneous deformation x = F̂ x̂: ∇u = I - F̂^{-1}, σ = Ĵ^{-1} P̂ F̂ᵀ.
+        let m = material();
+        for g_hat in sample_gradients() {
+            let f_hat = Matrix2::identity() + g_hat;
+            let j_hat = f_hat.determinant();
+            let g = Matrix2::identity() - f_hat.try_inverse().unwrap();
+            let push = m.piola_lagrangian(&g_hat) * f_hat.transpose() / j_hat;
+            assert!(rel_err(&m.stress(&g), &push) < 1e-12);
+            assert!((jacobian_det(&g) * j_hat - 1.0).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn admissibility() {
+        assert!(is_admissible(&Matrix2::zeros()));
+        // F = -I is a rotation by π in 2D: admissible.
+        assert!(is_admissible(&(2.0 * Matrix2::identity())));
+        // F = diag(-1, 1): reflection, J = -1; stress is still evaluated.
+        let reflect = Matrix2::new(2.0, 0.0, 0.0, 0.0);
+        assert!(!is_admissible(&reflect));
+        assert!(material().try_stress(&reflect).is_none());
+        assert!(material().stress(&reflect).iter().all(|x| x.is_finite()));
+        // F = 0: singular, NaN stress, finite J derivative.
+        let singular = Matrix2::identity();
+        assert!(!is_admissible(&singular));
+        assert!(material().stress(&singular).iter().all(|x| x.is_nan()));
+        assert_eq!(jacobian_det_derivative(&singular), Matrix2::zeros());
+        let ok = Matrix2::new(0.1, 0.0, 0.0, 0.1);
+        assert_eq!(material().try_stress(&ok), Some(material().stress(&ok)));
+    }
+}

@@ -1,0 +1,3 @@
+//! Benchmarks: geometry, parameters and reference values, and their drivers.
+
+pub mod poisson;

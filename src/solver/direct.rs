@@ -1,0 +1,612 @@
+//! Sparse direct solution of the linear systems `A x = b` and `Aᵀ x = b` by LU factorization
+//! (faer's sparse LU with partial pivoting and a fill-reducing column ordering).
+//!
+//! This module owns the [`LinearSolver`] trait (the interface Newton and the adjoint/dual
+//! solves use, so that an iterative solver can be swapped in later) and its direct
+//! implementation [`DirectSolver`].
+//!
+//! # Conventions
+//!
+//! * Matrices are the crate's CSR [`SparseMatrix`]; they must be square.
+//! * The symbolic analysis (column ordering, elimination tree, supernodal structure) depends
+//!   only on the [`SparsityPattern`]. It is computed on the first [`LinearSolver::factorize`]
+//!   and kept; later factorizations with the *same pattern* (the same `Arc`, or an equal pattern
+//!   behind another `Arc`) only redo the numeric factorization. A different pattern triggers a
+//!   new symbolic analysis.
+//! * **No copy of the structure.** The CSR arrays of `A` (`row_ptr`, `col_idx`, values) are
+//!   exactly the CSC arrays of `Aᵀ`, so faer is handed `Aᵀ` as a zero-copy CSC view and
+//!   factorizes `Aᵀ = P₁ᵀ L U P₂`. A solve with `A` is then a *transposed* solve with these
+//!   factors and a solve with `Aᵀ` is a plain one. Partial (row) pivoting of `Aᵀ` is column
+//!   pivoting of `A`; both are equally stable.
+//! * Singularity: faer reports structurally singular matrices itself. A numerically zero pivot
+//!   is not reported by faer (it divides by zero), so after every numeric factorization one
+//!   probe solve with a right-hand side of ones is made and a non-finite result is reported as
+//!   a singular matrix. Every solve also checks its result for NaN/inf.
+//! * All failures are [`Error::LinearSolver`] with `solver = "direct LU (faer)"`; no
+//!   user-reachable path panics.
+//! * Parallelism defaults to [`Par::Seq`] (faster than rayon on small core counts); see
+//!   [`DirectSolver::with_parallelism`].
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par};
+
+use crate::error::{Error, Result};
+use crate::solver::sparse::{SparseMatrix, SparsityPattern};
+
+/// Name reported in [`Error::LinearSolver`] and by [`LinearSolver::name`].
+const SOLVER_NAME: &str = "direct LU (faer)";
+
+/// Builds the crate error for this solver.
+fn lu_error(reason: impl Into<String>) -> Error {
+    Error::LinearSolver {
+        solver: SOLVER_NAME.into(),
+        reason: reason.into(),
+    }
+}
+
+/// A solver for square sparse linear systems `A x = b` and `Aᵀ x = b`.
+///
+/// Usage: [`factorize`](LinearSolver::factorize) (or otherwise set up) once per matrix, then
+/// any number of [`solve_in_place`](LinearSolver::solve_in_place) /
+/// [`solve_transpose_in_place`](LinearSolver::solve_transpose_in_place) calls.
+pub trait LinearSolver {
+    /// Prepares the solver for the matrix `a` (for a direct solver: computes its factorization).
+    ///
+    /// # Errors
+    /// [`Error::LinearSolver`] if `a` is not square, contains non-finite values, is singular,
+    /// or the factorization fails for another reason (e.g. out of memory). After an error the
+    /// solver holds no usable factorization until the next successful call.
+    fn factorize(&mut self, a: &SparseMatrix) -> Result<()>;
+
+    /// Overwrites `b` with the solution `x` of `A x = b`, `A` being the last factorized matrix.
+    ///
+    /// # Errors
+    /// [`Error::LinearSolver`] if no factorization is available, `b.len()` differs from the
+    /// matrix dimension, or the solution is not finite.
+    fn solve_in_place(&self, b: &mut [f64]) -> Result<()>;
+
+    /// Overwrites `b` with the solution `x` of `Aᵀ x = b`, `A` being the last factorized matrix.
+    ///
+    /// # Errors
+    /// As [`solve_in_place`](LinearSolver::solve_in_place).
+    fn solve_transpose_in_place(&self, b: &mut [f64]) -> Result<()>;
+
+    /// A short human-readable name of the solver, for logs and error messages.
+    fn name(&self) -> &str;
+}
+
+/// Sparse LU solver (faer) that keeps the symbolic analysis of the sparsity pattern and reuses
+/// it for every numeric refactorization on the same pattern.
+///
+/// See the [module documentation](self) for the storage convention (faer factorizes `Aᵀ`).
+#[derive(Debug)]
+pub struct DirectSolver {
+    /// Parallelism used for factorization and solves.
+    par: Par,
+    /// Pattern the symbolic analysis belongs to.
+    pattern: Option<Arc<SparsityPattern>>,
+    /// Symbolic factorization of `Aᵀ` for `pattern`.
+    symbolic: Option<SymbolicLu<usize>>,
+    /// Numeric factors of `Aᵀ`; valid only when `factorized` is true.
+    numeric: NumericLu<usize, f64>,
+    /// Whether `numeric` holds a successful factorization matching `symbolic`.
+    factorized: bool,
+    n_factorizations: usize,
+    n_symbolic_factorizations: usize,
+    last_symbolic_seconds: f64,
+    last_numeric_seconds: f64,
+}
+
+impl Default for DirectSolver {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl DirectSolver {
+    /// A solver with no factorization yet, sequential execution ([`Par::Seq`]).
+    pub fn new() -> Self {
+        Self {
+            par: Par::Seq,
+            pattern: None,
+            symbolic: None,
+            numeric: NumericLu::new(),
+            factorized: false,
+            n_factorizations: 0,
+            n_symbolic_factorizations: 0,
+            last_symbolic_seconds: 0.0,
+            last_numeric_seconds: 0.0,
+        }
+    }
+
+    /// Sets the parallelism of factorization and solves (default [`Par::Seq`]).
+    pub fn with_parallelism(mut self, par: Par) -> Self {
+        self.par = par;
+        self
+    }
+
+    /// The parallelism in use.
+    pub fn parallelism(&self) -> Par {
+        self.par
+    }
+
+    /// Number of successful numeric factorizations so far.
+    pub fn n_factorizations(&self) -> usize {
+        self.n_factorizations
+    }
+
+    /// Number of symbolic analyses computed so far (one per distinct sparsity pattern seen in
+    /// sequence).
+    pub fn n_symbolic_factorizations(&self) -> usize {
+        self.n_symbolic_factorizations
+    }
+
+    /// Wall time in seconds of the last symbolic analysis (0 before the first one).
+    pub fn last_symbolic_seconds(&self) -> f64 {
+        self.last_symbolic_seconds
+    }
+
+    /// Wall time in seconds of the last numeric factorization, including the singularity probe
+    /// solve (0 before the first one).
+    pub fn last_numeric_seconds(&self) -> f64 {
+        self.last_numeric_seconds
+    }
+
+    /// Whether a usable factorization is held (the last [`LinearSolver::factorize`] succeeded).
+    pub fn is_factorized(&self) -> bool {
+        self.factorized
+    }
+
+    /// Dimension of the factorized matrix, if a factorization is held.
+    pub fn dim(&self) -> Option<usize> {
+        if self.factorized {
+            self.pattern.as_ref().map(|p| p.n_rows())
+        } else {
+            None
+        }
+    }
+
+    /// Zero-copy CSC view of `Aᵀ` from the CSR pattern of `A`.
+    fn transpose_view(p: &SparsityPattern) -> SymbolicSparseColMatRef<'_, usize> {
+        // `SparsityPattern` guarantees `row_ptr` of length n+1, non-decreasing, and sorted,
+        // unique, in-range column indices per row, so `new_checked` cannot panic here.
+        SymbolicSparseColMatRef::new_checked(p.n_cols(), p.n_rows(), p.row_ptr(), None, p.col_idx())
+    }
+
+    /// Makes sure `self.symbolic` belongs to `pattern`, recomputing it if needed.
+    fn ensure_symbolic(&mut self, pattern: &Arc<SparsityPattern>) -> Result<()> {
+        if let (Some(old), Some(_)) = (&self.pattern, &self.symbolic) {
+            if Arc::ptr_eq(old, pattern) {
+                return Ok(());
+            }
+            if **old == **pattern {
+                // Same structure behind another Arc: keep the analysis, remember the new Arc
+                // so the next check is a pointer comparison.
+                self.pattern = Some(Arc::clone(pattern));
+                return Ok(());
+            }
+        }
+        self.pattern = None;
+        self.symbolic = None;
+        self.factorized = false;
+        let t = Instant::now();
+        let symbolic = factorize_symbolic_lu(Self::transpose_view(pattern), Default::default())
+            .map_err(|e| lu_error(format!("symbolic factorization failed: {e:?}")))?;
+        self.last_symbolic_seconds = t.elapsed().as_secs_f64();
+        self.n_symbolic_factorizations += 1;
+        self.symbolic = Some(symbolic);
+        self.pattern = Some(Arc::clone(pattern));
+        Ok(())
+    }
+
+    /// The current factors, or an error if there are none.
+    fn lu(&self) -> Result<LuRef<'_, usize, f64>> {
+        match (&self.symbolic, self.factorized) {
+            (Some(symbolic), true) => Ok(LuRef::new_unchecked(symbolic, &self.numeric)),
+            _ => Err(lu_error(
+                "solve requested before a successful factorization",
+            )),
+        }
+    }
+
+    /// Solves with the stored factors of `Aᵀ`; `transpose_of_factors` selects `(Aᵀ)ᵀ = A`.
+    fn solve_impl(&self, b: &mut [f64], transpose_of_factors: bool) -> Result<()> {
+        let lu = self.lu()?;
+        let n = lu.symbolic().nrows();
+        if b.len() != n {
+            return Err(lu_error(format!(
+                "right-hand side has length {} but the matrix has dimension {n}",
+                b.len()
+            )));
+        }
+        let req = lu.symbolic().solve_in_place_scratch::<f64>(1, self.par);
+        let mut mem = MemBuffer::try_new(req)
+            .map_err(|_| lu_error("out of memory allocating solve workspace"))?;
+        let stack = MemStack::new(&mut mem);
+        let rhs = MatMut::from_column_major_slice_mut(b, n, 1);
+        if transpose_of_factors {
+            lu.solve_transpose_in_place_with_conj(Conj::No, rhs, self.par, stack);
+        } else {
+            lu.solve_in_place_with_conj(Conj::No, rhs, self.par, stack);
+        }
+        if let Some(i) = b.iter().position(|v| !v.is_finite()) {
+            return Err(lu_error(format!(
+                "solution is not finite (entry {i} = {}); the matrix is singular or badly \
+                 conditioned, or the right-hand side is not finite",
+                b[i]
+            )));
+        }
+        Ok(())
+    }
+
+    /// Numeric factorization of `Aᵀ` with the current symbolic analysis.
+    fn factorize_numeric(&mut self, a: &SparseMatrix) -> Result<()> {
+        self.factorized = false;
+        let Some(symbolic) = &self.symbolic else {
+            return Err(lu_error("internal: no symbolic factorization"));
+        };
+        let t = Instant::now();
+        let at = SparseColMatRef::new(Self::transpose_view(a.pattern()), a.values());
+        let req: StackReq =
+            symbolic.factorize_numeric_lu_scratch::<f64>(self.par, Default::default());
+        let mut mem = MemBuffer::try_new(req)
+            .map_err(|_| lu_error("out of memory allocating factorization workspace"))?;
+        symbolic
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                at,
+                self.par,
+                MemStack::new(&mut mem),
+                Default::default(),
+            )
+            .map_err(|e| lu_error(format!("numeric factorization failed: {e:?}")))?;
+        self.factorized = true;
+        // faer does not report numerically zero pivots (it divides by them); a probe solve
+        // exposes them as non-finite values.
+        let mut probe = vec![1.0; a.n_rows()];
+        if self.solve_impl(&mut probe, true).is_err() {
+            self.factorized = false;
+            return Err(lu_error(
+                "matrix is numerically singular (zero pivot: the probe solve produced non-finite \
+                 values)",
+            ));
+        }
+        self.last_numeric_seconds = t.elapsed().as_secs_f64();
+        self.n_factorizations += 1;
+        Ok(())
+    }
+}
+
+impl LinearSolver for DirectSolver {
+    /// Factorizes `a`, reusing the symbolic analysis if `a.pattern()` is the pattern of the
+    /// previous call (pointer-equal `Arc` or equal contents).
+    ///
+    /// # Errors
+    /// [`Error::LinearSolver`] if `a` is not square, has a non-finite entry, is structurally or
+    /// numerically singular, or faer fails (e.g. out of memory).
+    fn factorize(&mut self, a: &SparseMatrix) -> Result<()> {
+        self.factorized = false;
+        if a.n_rows() != a.n_cols() {
+            return Err(lu_error(format!(
+                "matrix is not square ({} x {})",
+                a.n_rows(),
+                a.n_cols()
+            )));
+        }
+        if let Some(k) = a.values().iter().position(|v| !v.is_finite()) {
+            let p = a.pattern();
+            let row = p.row_ptr().partition_point(|&s| s <= k) - 1;
+            return Err(lu_error(format!(
+                "matrix entry ({row}, {}) is not finite ({})",
+                p.col_idx()[k],
+                a.values()[k]
+            )));
+        }
+        self.ensure_symbolic(a.pattern())?;
+        self.factorize_numeric(a)
+    }
+
+    /// Solves `A x = b` in place (a transposed solve with the stored factors of `Aᵀ`).
+    ///
+    /// # Errors
+    /// [`Error::LinearSolver`] if there is no factorization, `b` has the wrong length, or the
+    /// solution is not finite.
+    fn solve_in_place(&self, b: &mut [f64]) -> Result<()> {
+        self.solve_impl(b, true)
+    }
+
+    /// Solves `Aᵀ x = b` in place (a plain solve with the stored factors of `Aᵀ`).
+    ///
+    /// # Errors
+    /// As [`LinearSolver::solve_in_place`].
+    fn solve_transpose_in_place(&self, b: &mut [f64]) -> Result<()> {
+        self.solve_impl(b, false)
+    }
+
+    fn name(&self) -> &str {
+        SOLVER_NAME
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 2D 5-point Laplacian on an `m x m` grid (Dirichlet), plus a nonsymmetric upwind
+    /// convection term of strength `c` in x and `0.5 c` in y, plus `shift` on the diagonal.
+    fn convection_diffusion(m: usize, c: f64, shift: f64) -> SparseMatrix {
+        let idx = |i: usize, j: usize| i * m + j;
+        let mut rows = Vec::with_capacity(m * m);
+        for i in 0..m {
+            for j in 0..m {
+                let mut r = vec![idx(i, j)];
+                if i > 0 {
+                    r.push(idx(i - 1, j));
+                }
+                if i + 1 < m {
+                    r.push(idx(i + 1, j));
+                }
+                if j > 0 {
+                    r.push(idx(i, j - 1));
+                }
+                if j + 1 < m {
+                    r.push(idx(i, j + 1));
+                }
+                r.sort_unstable();
+                rows.push(r);
+            }
+        }
+        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(m * m, &rows)));
+        for i in 0..m {
+            for j in 0..m {
+                let k = idx(i, j);
+                a.add(k, k, 4.0 + c + 0.5 * c + shift);
+                if i > 0 {
+                    a.add(k, idx(i - 1, j), -1.0 - 0.5 * c);
+                }
+                if i + 1 < m {
+                    a.add(k, idx(i + 1, j), -1.0);
+                }
+                if j > 0 {
+                    a.add(k, idx(i, j - 1), -1.0 - c);
+                }
+                if j + 1 < m {
+                    a.add(k, idx(i, j + 1), -1.0);
+                }
+            }
+        }
+        a
+    }
+
+    /// Saddle-point-like matrix `[[K, Bᵀ], [B, 0]]` with a zero (1,1)... (2,2) block whose
+    /// diagonal entries are *stored* zeros, so pivoting is required.
+    fn saddle_point(nu: usize) -> SparseMatrix {
+        let np = nu / 2;
+        let n = nu + np;
+        let mut rows: Vec<Vec<usize>> = vec![Vec::new(); n];
+        for (i, row) in rows.iter_mut().enumerate().take(nu) {
+            row.push(i);
+            if i > 0 {
+                row.push(i - 1);
+            }
+            if i + 1 < nu {
+                row.push(i + 1);
+            }
+            row.push(nu + i / 2);
+        }
+        for p in 0..np {
+            let row = &mut rows[nu + p];
+            row.extend([2 * p, 2 * p + 1, nu + p]);
+        }
+        for r in &mut rows {
+            r.sort_unstable();
+            r.dedup();
+        }
+        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(n, &rows)));
+        for i in 0..nu {
+            a.add(i, i, 2.0 + 0.01 * i as f64);
+            if i > 0 {
+                a.add(i, i - 1, -1.0);
+            }
+            if i + 1 < nu {
+                a.add(i, i + 1, -0.7);
+            }
+            let b = if i % 2 == 0 { 1.0 } else { -0.5 };
+            a.add(i, nu + i / 2, b);
+            a.add(nu + i / 2, i, b);
+        }
+        // (2,2) block: stored zeros on the diagonal.
+        a
+    }
+
+    fn rhs(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.3)
+            .collect()
+    }
+
+    fn norm(v: &[f64]) -> f64 {
+        v.iter().map(|x| x * x).sum::<f64>().sqrt()
+    }
+
+    fn rel_residual(a: &SparseMatrix, x: &[f64], b: &[f64], transpose: bool) -> f64 {
+        let mut ax = vec![0.0; b.len()];
+        if transpose {
+            a.matvec_transpose_into(x, &mut ax);
+        } else {
+            a.matvec_into(x, &mut ax);
+        }
+        let r: Vec<f64> = ax.iter().zip(b).map(|(p, q)| p - q).collect();
+        norm(&r) / norm(b)
+    }
+
+    fn check_solves(a: &SparseMatrix) {
+        let mut s = DirectSolver::new();
+        s.factorize(a).expect("factorization");
+        let b = rhs(a.n_rows());
+        let mut x = b.clone();
+        s.solve_in_place(&mut x).unwrap();
+        let r = rel_residual(a, &x, &b, false);
+        assert!(r < 1e-12, "residual {r}");
+        let mut y = b.clone();
+        s.solve_transpose_in_place(&mut y).unwrap();
+        let rt = rel_residual(a, &y, &b, true);
+        assert!(rt < 1e-12, "transposed residual {rt}");
+        // A is nonsymmetric: the two solutions must differ.
+        let d: Vec<f64> = x.iter().zip(&y).map(|(p, q)| p - q).collect();
+        assert!(norm(&d) > 1e-6 * norm(&x));
+    }
+
+    #[test]
+    fn solve_and_transpose_solve_convection_diffusion() {
+        check_solves(&convection_diffusion(30, 3.0, 0.0));
+    }
+
+    #[test]
+    fn solve_and_transpose_solve_saddle_point() {
+        let a = saddle_point(40);
+        assert_eq!(a.get(45, 45), 0.0);
+        check_solves(&a);
+    }
+
+    #[test]
+    fn refactorization_reuses_symbolic_and_matches_fresh_solver() {
+        let mut a = convection_diffusion(30, 1.0, 0.0);
+        let b = rhs(a.n_rows());
+        let mut s = DirectSolver::new();
+        s.factorize(&a).unwrap();
+        assert_eq!(
+            (s.n_factorizations(), s.n_symbolic_factorizations()),
+            (1, 1)
+        );
+
+        // New values on the same pattern (same Arc).
+        let a2 = convection_diffusion(30, 5.0, 0.3);
+        a.values_mut().copy_from_slice(a2.values());
+        s.factorize(&a).unwrap();
+        assert_eq!(
+            (s.n_factorizations(), s.n_symbolic_factorizations()),
+            (2, 1)
+        );
+        let mut x_reused = b.clone();
+        s.solve_in_place(&mut x_reused).unwrap();
+        let mut xt_reused = b.clone();
+        s.solve_transpose_in_place(&mut xt_reused).unwrap();
+
+        // Equal pattern behind a different Arc: still no new symbolic analysis.
+        s.factorize(&a2).unwrap();
+        assert_eq!(
+            (s.n_factorizations(), s.n_symbolic_factorizations()),
+            (3, 1)
+        );
+
+        let mut fresh = DirectSolver::new();
+        fresh.factorize(&a).unwrap();
+        let mut x_fresh = b.clone();
+        fresh.solve_in_place(&mut x_fresh).unwrap();
+        let mut xt_fresh = b.clone();
+        fresh.solve_transpose_in_place(&mut xt_fresh).unwrap();
+
+        for (u, v) in [(&x_reused, &x_fresh), (&xt_reused, &xt_fresh)] {
+            let d: Vec<f64> = u.iter().zip(v.iter()).map(|(p, q)| p - q).collect();
+            assert!(
+                norm(&d) <= 1e-14 * norm(v),
+                "difference {}",
+                norm(&d) / norm(v)
+            );
+        }
+        assert!(rel_residual(&a, &x_reused, &b, false) < 1e-12);
+
+        // A different pattern triggers a new symbolic analysis, and then works.
+        let c = convection_diffusion(20, 1.0, 0.0);
+        s.factorize(&c).unwrap();
+        assert_eq!(s.n_symbolic_factorizations(), 2);
+        assert_eq!(s.dim(), Some(400));
+        let bc = rhs(400);
+        let mut xc = bc.clone();
+        s.solve_in_place(&mut xc).unwrap();
+        assert!(rel_residual(&c, &xc, &bc, false) < 1e-12);
+        assert!(s.last_symbolic_seconds() >= 0.0 && s.last_numeric_seconds() > 0.0);
+    }
+
+    #[test]
+    fn singular_matrices_are_errors_not_panics() {
+        // Numerically singular: a row of stored zeros.
+        let mut a = convection_diffusion(10, 1.0, 0.0);
+        let p = Arc::clone(a.pattern());
+        for k in p.row_ptr()[37]..p.row_ptr()[38] {
+            a.values_mut()[k] = 0.0;
+        }
+        let mut s = DirectSolver::new();
+        let e = s.factorize(&a).unwrap_err();
+        assert!(matches!(e, Error::LinearSolver { .. }), "{e}");
+        assert!(!s.is_factorized());
+        let mut b = vec![1.0; 100];
+        assert!(s.solve_in_place(&mut b).is_err());
+
+        // Structurally singular: an empty row.
+        let rows = vec![vec![0, 1], vec![], vec![1, 2]];
+        let mut z = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(3, &rows)));
+        z.add(0, 0, 1.0);
+        z.add(0, 1, 2.0);
+        z.add(2, 1, 3.0);
+        z.add(2, 2, 4.0);
+        let e = DirectSolver::new().factorize(&z).unwrap_err();
+        assert!(matches!(e, Error::LinearSolver { .. }), "{e}");
+
+        // Rank-deficient with all diagonals nonzero: [[1, 1], [1, 1]].
+        let mut r = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(
+            2,
+            &[vec![0, 1], vec![0, 1]],
+        )));
+        r.values_mut().copy_from_slice(&[1.0, 1.0, 1.0, 1.0]);
+        assert!(DirectSolver::new().factorize(&r).is_err());
+
+        // The solver recovers after an error once given a regular matrix.
+        let good = convection_diffusion(10, 1.0, 0.0);
+        s.factorize(&good).unwrap();
+        s.solve_in_place(&mut b).unwrap();
+    }
+
+    #[test]
+    fn misuse_is_reported() {
+        let s = DirectSolver::new();
+        let mut b = vec![1.0; 4];
+        assert!(matches!(
+            s.solve_in_place(&mut b),
+            Err(Error::LinearSolver { .. })
+        ));
+        assert!(s.solve_transpose_in_place(&mut b).is_err());
+
+        // Non-square.
+        let rect = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(
+            3,
+            &[vec![0, 2], vec![1]],
+        )));
+        let mut s = DirectSolver::new();
+        let e = s.factorize(&rect).unwrap_err();
+        assert!(e.to_string().contains("not square"), "{e}");
+
+        // Wrong rhs length.
+        let a = convection_diffusion(5, 0.0, 0.0);
+        s.factorize(&a).unwrap();
+        let mut short = vec![1.0; 24];
+        let e = s.solve_in_place(&mut short).unwrap_err();
+        assert!(e.to_string().contains("length"), "{e}");
+
+        // Non-finite matrix entry and non-finite rhs.
+        let mut bad = a.clone();
+        bad.values_mut()[3] = f64::NAN;
+        assert!(s.factorize(&bad).is_err());
+        s.factorize(&a).unwrap();
+        let mut nan_rhs = vec![1.0; 25];
+        nan_rhs[2] = f64::INFINITY;
+        assert!(s.solve_in_place(&mut nan_rhs).is_err());
+        assert_eq!(s.name(), "direct LU (faer)");
+    }
+}

@@ -1,0 +1,4 @@
+//! Linear algebra: sparse matrices, the direct solver, Newton's method.
+
+pub mod direct;
+pub mod sparse;
