@@ -22,6 +22,7 @@ pub mod error;
 pub mod fe;
 pub mod ips;
 pub mod mesh;
+pub mod output;
 pub mod physics;
 pub mod problems;
 pub mod solver;

@@ -107,11 +107,7 @@ fn interpolant_is_continuous_across_hanging_edges() {
             }
             eprintln!("{fe:?}: {n_checked} points on hanging edges, max jump {worst:.2e}");
             assert!(n_checked > 20);
-            // On curved roots a Q2 patch edge is a parabola through its nodes while the fine side
-            // places its nodes on the exact map, so only straight-edged meshes are checked to 1e-13.
-            if mesh.coarse().n_cells() == 4 {
-                assert!(worst < 1e-13, "{fe:?}: jump {worst}");
-            }
+            assert!(worst < 1e-13, "{fe:?}: jump {worst}");
         }
     }
 }

@@ -66,6 +66,8 @@ pub struct PatchContext<'a> {
     pub nodes: &'a [[f64; 2]; N_NODES],
     /// Local coefficients of the current solution (`field * 9 + node`), if one was given.
     pub solution: Option<&'a [f64]>,
+    /// Boundary ids of the patch's four faces ([`crate::mesh::INTERIOR`] if interior).
+    pub face_ids: [u8; 4],
 }
 
 /// Computes the local system of one patch.
@@ -264,6 +266,7 @@ impl<'a> Assembler<'a> {
             patch: p,
             nodes: &points,
             solution: solution.map(|_| &st.solution[..]),
+            face_ids: self.dofs.patch_face_ids(p),
         };
         kernel.local_system(&ctx, &mut st.scratch, &mut st.local);
     }

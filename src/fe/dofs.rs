@@ -33,6 +33,7 @@ pub struct DofHandler {
     hanging: Vec<HangingNode>,
     is_hanging: Vec<bool>,
     boundary_nodes: Vec<(usize, u8)>,
+    patch_face_ids: Vec<[u8; 4]>,
 }
 
 impl DofHandler {
@@ -66,8 +67,10 @@ impl DofHandler {
         let mut hanging = Vec::new();
         let mut is_hanging = vec![false; n_nodes];
         let mut boundary_nodes = Vec::new();
+        let mut patch_face_ids = Vec::with_capacity(n_patches);
         for p in 0..n_patches {
             let parent = mesh.patch(p);
+            patch_face_ids.push([0, 1, 2, 3].map(|f| mesh.face_boundary_id(&parent, f)));
             for f in 0..4 {
                 let id = mesh.face_boundary_id(&parent, f);
                 if id != INTERIOR {
@@ -114,6 +117,17 @@ impl DofHandler {
                 }
             }
         }
+        // Place each hanging node on the coarse side's edge (the straight Q1 cell edge, or the
+        // Q2 patch edge's parabola), so the mesh is geometrically conforming: the fine cells then
+        // tile exactly what the coarse cell leaves, also inside curved roots.
+        for h in &hanging {
+            let mut x = [0.0; 2];
+            for &(m, w) in &h.masters {
+                x[0] += w * node_points[m][0];
+                x[1] += w * node_points[m][1];
+            }
+            node_points[h.node] = x;
+        }
         boundary_nodes.sort_unstable();
         boundary_nodes.dedup();
         Self {
@@ -125,6 +139,7 @@ impl DofHandler {
             hanging,
             is_hanging,
             boundary_nodes,
+            patch_face_ids,
         }
     }
 
@@ -163,6 +178,12 @@ impl DofHandler {
     #[inline]
     pub fn patch_nodes(&self, p: usize) -> &[usize; N_NODES] {
         &self.patch_nodes[p]
+    }
+
+    /// Boundary ids of the four faces of patch `p` ([`INTERIOR`] for interior faces).
+    #[inline]
+    pub fn patch_face_ids(&self, p: usize) -> [u8; 4] {
+        self.patch_face_ids[p]
     }
 
     /// Physical positions of the nine nodes of patch `p`.

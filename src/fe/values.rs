@@ -233,3 +233,154 @@ mod tests {
         }
     }
 }
+
+/// Shape functions on one face of a patch: points, values, gradients, `JxW` and outward normals.
+#[derive(Clone, Debug)]
+pub struct FaceValues {
+    fe: FeQ,
+    n_1d: usize,
+    ref_points: Vec<[f64; 2]>,
+    weights: Vec<f64>,
+    values: Vec<[f64; N_NODES]>,
+    grads: Vec<[[f64; 2]; N_NODES]>,
+    points: Vec<[f64; 2]>,
+    normals: Vec<[f64; 2]>,
+    jxw: Vec<f64>,
+}
+
+impl FaceValues {
+    /// Face values with `n_1d` Gauss points on each of the two cell edges of a patch face.
+    pub fn new(fe: FeQ, n_1d: usize) -> Self {
+        let m = 2 * n_1d;
+        Self {
+            fe,
+            n_1d,
+            ref_points: vec![[0.0; 2]; m],
+            weights: vec![0.0; m],
+            values: vec![[0.0; N_NODES]; m],
+            grads: vec![[[0.0; 2]; N_NODES]; m],
+            points: vec![[0.0; 2]; m],
+            normals: vec![[0.0; 2]; m],
+            jxw: vec![0.0; m],
+        }
+    }
+
+    /// Number of points.
+    pub fn n_points(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Evaluates on face `f` (numbered as in [`crate::mesh::coarse`]) of the patch `nodes`.
+    pub fn reinit(&mut self, nodes: &[[f64; 2]; N_NODES], f: usize) {
+        let (x1, w1) = super::quadrature::gauss_1d(self.n_1d);
+        let mut k = 0;
+        for half in 0..2 {
+            for (t, w) in x1.iter().zip(&w1) {
+                let t = 0.5 * (half as f64 + t);
+                let p = match f {
+                    0 => [0.0, t],
+                    1 => [1.0, t],
+                    2 => [t, 0.0],
+                    _ => [t, 1.0],
+                };
+                self.ref_points[k] = p;
+                self.weights[k] = 0.5 * w;
+                k += 1;
+            }
+        }
+        for q in 0..self.points.len() {
+            let (v, g) = self.fe.shape(self.ref_points[q]);
+            let mut x = [0.0; 2];
+            let mut jac = [[0.0; 2]; 2];
+            for n in 0..N_NODES {
+                for i in 0..2 {
+                    x[i] += nodes[n][i] * v[n];
+                    jac[i][0] += nodes[n][i] * g[n][0];
+                    jac[i][1] += nodes[n][i] * g[n][1];
+                }
+            }
+            let det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0];
+            let (a, b, c, d) = (jac[0][0], jac[0][1], jac[1][0], jac[1][1]);
+            for n in 0..N_NODES {
+                let (gs, gt) = (g[n][0], g[n][1]);
+                self.grads[q][n] = [(d * gs - c * gt) / det, (-b * gs + a * gt) / det];
+            }
+            // Tangent along the face parameter.
+            let tan = if f < 2 {
+                [jac[0][1], jac[1][1]]
+            } else {
+                [jac[0][0], jac[1][0]]
+            };
+            let len = tan[0].hypot(tan[1]);
+            self.normals[q] = if f == 1 || f == 2 {
+                [tan[1] / len, -tan[0] / len]
+            } else {
+                [-tan[1] / len, tan[0] / len]
+            };
+            self.values[q] = v;
+            self.points[q] = x;
+            self.jxw[q] = len * self.weights[q];
+        }
+    }
+
+    /// Values at point `q`.
+    #[inline]
+    pub fn values(&self, q: usize) -> &[f64; N_NODES] {
+        &self.values[q]
+    }
+
+    /// Physical gradients at point `q`.
+    #[inline]
+    pub fn grads(&self, q: usize) -> &[[f64; 2]; N_NODES] {
+        &self.grads[q]
+    }
+
+    /// Outward unit normal at point `q`.
+    #[inline]
+    pub fn normal(&self, q: usize) -> [f64; 2] {
+        self.normals[q]
+    }
+
+    /// Physical position of point `q`.
+    #[inline]
+    pub fn point(&self, q: usize) -> [f64; 2] {
+        self.points[q]
+    }
+
+    /// Length element times weight at point `q`.
+    #[inline]
+    pub fn jxw(&self, q: usize) -> f64 {
+        self.jxw[q]
+    }
+}
+
+#[cfg(test)]
+mod face_tests {
+    use super::*;
+
+    #[test]
+    fn face_lengths_and_normals_of_unit_square() {
+        let mut nodes = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                nodes[a + 3 * b] = [a as f64 / 2.0 * 2.0, b as f64 / 2.0];
+            }
+        }
+        let expect = [[-1.0, 0.0], [1.0, 0.0], [0.0, -1.0], [0.0, 1.0]];
+        let lens = [1.0, 1.0, 2.0, 2.0];
+        for fe in [FeQ::Q1, FeQ::Q2] {
+            let mut fv = FaceValues::new(fe, 2);
+            for f in 0..4 {
+                fv.reinit(&nodes, f);
+                let len: f64 = (0..fv.n_points()).map(|q| fv.jxw(q)).sum();
+                assert!((len - lens[f]).abs() < 1e-14);
+                for q in 0..fv.n_points() {
+                    let n = fv.normal(q);
+                    assert!(
+                        (n[0] - expect[f][0]).abs() < 1e-14 && (n[1] - expect[f][1]).abs() < 1e-14
+                    );
+                }
+            }
+        }
+    }
+}

@@ -1,3 +1,4 @@
 //! Benchmarks: geometry, parameters and reference values, and their drivers.
 
+pub mod dfg;
 pub mod poisson;

@@ -24,6 +24,11 @@
 //!   a singular matrix. Every solve also checks its result for NaN/inf.
 //! * All failures are [`Error::LinearSolver`] with `solver = "direct LU (faer)"`; no
 //!   user-reachable path panics.
+//! * Fill-reducing ordering ([`Ordering`]): by default faer's own pipeline (COLAMD, then an
+//!   automatic choice between simplicial and supernodal LU). [`Ordering::Amd`] orders
+//!   `A + Aᵀ` with AMD and drives faer's supernodal LU directly; it gives much less fill on
+//!   finite-element patterns but, in our measurements, is not faster (see
+//!   `tests::ordering_benchmark`).
 //! * Parallelism defaults to [`Par::Seq`] (faster than rayon on small core counts); see
 //!   [`DirectSolver::with_parallelism`].
 
@@ -31,7 +36,14 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::perm::PermRef;
+use faer::sparse::linalg::lu::supernodal::{
+    factorize_supernodal_numeric_lu, factorize_supernodal_numeric_lu_scratch,
+    factorize_supernodal_symbolic_lu, factorize_supernodal_symbolic_lu_scratch, SupernodalLu,
+    SymbolicSupernodalLu,
+};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
+use faer::sparse::linalg::{amd, qr};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par};
 
@@ -80,6 +92,49 @@ pub trait LinearSolver {
     fn name(&self) -> &str;
 }
 
+/// Fill-reducing column ordering used by [`DirectSolver`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Ordering {
+    /// COLAMD on the columns of the factorized matrix, faer's default pipeline (which also
+    /// chooses between its simplicial and supernodal LU).
+    #[default]
+    Colamd,
+    /// AMD on the pattern of `A + Aᵀ`, always with faer's supernodal LU. Usually less fill
+    /// for matrices with a (nearly) symmetric pattern, such as finite-element matrices.
+    Amd,
+}
+
+/// Symbolic analysis for [`Ordering::Amd`]: faer's high-level `SymbolicLu` cannot take a
+/// user ordering, so the supernodal pieces are driven directly.
+#[derive(Debug)]
+struct AmdSymbolic {
+    col_perm_fwd: Vec<usize>,
+    col_perm_inv: Vec<usize>,
+    supernodal: SymbolicSupernodalLu<usize>,
+    /// CSC structure of the transpose of the factorized matrix (that is, `A` itself in CSC),
+    /// needed by the supernodal numeric factorization, and for each of its entries the
+    /// position of the value in the CSR value array of `A`.
+    t_col_ptr: Vec<usize>,
+    t_row_idx: Vec<usize>,
+    t_src: Vec<usize>,
+}
+
+/// Numeric factors for [`Ordering::Amd`].
+#[derive(Debug, Default)]
+struct AmdNumeric {
+    lu: SupernodalLu<usize, f64>,
+    row_perm_fwd: Vec<usize>,
+    row_perm_inv: Vec<usize>,
+    t_val: Vec<f64>,
+}
+
+/// Symbolic analysis of `Aᵀ`, by ordering.
+#[derive(Debug)]
+enum Symbolic {
+    Faer(SymbolicLu<usize>),
+    Amd(AmdSymbolic),
+}
+
 /// Sparse LU solver (faer) that keeps the symbolic analysis of the sparsity pattern and reuses
 /// it for every numeric refactorization on the same pattern.
 ///
@@ -90,10 +145,14 @@ pub struct DirectSolver {
     par: Par,
     /// Pattern the symbolic analysis belongs to.
     pattern: Option<Arc<SparsityPattern>>,
+    /// Fill-reducing ordering used for the next symbolic analysis.
+    ordering: Ordering,
     /// Symbolic factorization of `Aᵀ` for `pattern`.
-    symbolic: Option<SymbolicLu<usize>>,
-    /// Numeric factors of `Aᵀ`; valid only when `factorized` is true.
+    symbolic: Option<Symbolic>,
+    /// Numeric factors of `Aᵀ` ([`Ordering::Colamd`]); valid only when `factorized` is true.
     numeric: NumericLu<usize, f64>,
+    /// Numeric factors of `Aᵀ` ([`Ordering::Amd`]); valid only when `factorized` is true.
+    numeric_amd: AmdNumeric,
     /// Whether `numeric` holds a successful factorization matching `symbolic`.
     factorized: bool,
     n_factorizations: usize,
@@ -114,8 +173,10 @@ impl DirectSolver {
         Self {
             par: Par::Seq,
             pattern: None,
+            ordering: Ordering::Colamd,
             symbolic: None,
             numeric: NumericLu::new(),
+            numeric_amd: AmdNumeric::default(),
             factorized: false,
             n_factorizations: 0,
             n_symbolic_factorizations: 0,
@@ -128,6 +189,23 @@ impl DirectSolver {
     pub fn with_parallelism(mut self, par: Par) -> Self {
         self.par = par;
         self
+    }
+
+    /// Sets the fill-reducing ordering (default [`Ordering::Colamd`]). Changing it discards
+    /// any symbolic analysis already held.
+    pub fn with_ordering(mut self, ordering: Ordering) -> Self {
+        if ordering != self.ordering {
+            self.ordering = ordering;
+            self.pattern = None;
+            self.symbolic = None;
+            self.factorized = false;
+        }
+        self
+    }
+
+    /// The fill-reducing ordering in use.
+    pub fn ordering(&self) -> Ordering {
+        self.ordering
     }
 
     /// The parallelism in use.
@@ -194,9 +272,21 @@ impl DirectSolver {
         self.pattern = None;
         self.symbolic = None;
         self.factorized = false;
+        // faer 0.24 does not shrink the internal arrays of a reused `NumericLu` when the
+        // dimension changes (its solve then panics on a col_ptr length check), so start over.
+        self.numeric = NumericLu::new();
+        self.numeric_amd = AmdNumeric::default();
         let t = Instant::now();
-        let symbolic = factorize_symbolic_lu(Self::transpose_view(pattern), Default::default())
-            .map_err(|e| lu_error(format!("symbolic factorization failed: {e:?}")))?;
+        let symbolic = match self.ordering {
+            Ordering::Colamd => Symbolic::Faer(
+                factorize_symbolic_lu(Self::transpose_view(pattern), Default::default())
+                    .map_err(|e| lu_error(format!("symbolic factorization failed: {e:?}")))?,
+            ),
+            Ordering::Amd => Symbolic::Amd(
+                amd_symbolic(pattern)
+                    .map_err(|e| lu_error(format!("symbolic factorization failed: {e:?}")))?,
+            ),
+        };
         self.last_symbolic_seconds = t.elapsed().as_secs_f64();
         self.n_symbolic_factorizations += 1;
         self.symbolic = Some(symbolic);
@@ -204,35 +294,66 @@ impl DirectSolver {
         Ok(())
     }
 
-    /// The current factors, or an error if there are none.
-    fn lu(&self) -> Result<LuRef<'_, usize, f64>> {
-        match (&self.symbolic, self.factorized) {
-            (Some(symbolic), true) => Ok(LuRef::new_unchecked(symbolic, &self.numeric)),
-            _ => Err(lu_error(
-                "solve requested before a successful factorization",
-            )),
-        }
-    }
-
     /// Solves with the stored factors of `Aᵀ`; `transpose_of_factors` selects `(Aᵀ)ᵀ = A`.
     fn solve_impl(&self, b: &mut [f64], transpose_of_factors: bool) -> Result<()> {
-        let lu = self.lu()?;
-        let n = lu.symbolic().nrows();
+        let (Some(symbolic), Some(pattern), true) =
+            (&self.symbolic, &self.pattern, self.factorized)
+        else {
+            return Err(lu_error(
+                "solve requested before a successful factorization",
+            ));
+        };
+        let n = pattern.n_rows();
         if b.len() != n {
             return Err(lu_error(format!(
                 "right-hand side has length {} but the matrix has dimension {n}",
                 b.len()
             )));
         }
-        let req = lu.symbolic().solve_in_place_scratch::<f64>(1, self.par);
+        let req = match symbolic {
+            Symbolic::Faer(s) => s.solve_in_place_scratch::<f64>(1, self.par),
+            Symbolic::Amd(_) => faer::sparse::linalg::lu::supernodal::solve_in_place_scratch::<
+                usize,
+                f64,
+            >(n, 1, self.par),
+        };
         let mut mem = MemBuffer::try_new(req)
             .map_err(|_| lu_error("out of memory allocating solve workspace"))?;
         let stack = MemStack::new(&mut mem);
         let rhs = MatMut::from_column_major_slice_mut(b, n, 1);
-        if transpose_of_factors {
-            lu.solve_transpose_in_place_with_conj(Conj::No, rhs, self.par, stack);
-        } else {
-            lu.solve_in_place_with_conj(Conj::No, rhs, self.par, stack);
+        match symbolic {
+            Symbolic::Faer(s) => {
+                let lu = LuRef::new_unchecked(s, &self.numeric);
+                if transpose_of_factors {
+                    lu.solve_transpose_in_place_with_conj(Conj::No, rhs, self.par, stack);
+                } else {
+                    lu.solve_in_place_with_conj(Conj::No, rhs, self.par, stack);
+                }
+            }
+            Symbolic::Amd(s) => {
+                let num = &self.numeric_amd;
+                let row_perm = PermRef::new_checked(&num.row_perm_fwd, &num.row_perm_inv, n);
+                let col_perm = PermRef::new_checked(&s.col_perm_fwd, &s.col_perm_inv, n);
+                if transpose_of_factors {
+                    num.lu.solve_transpose_in_place_with_conj(
+                        row_perm,
+                        col_perm,
+                        Conj::No,
+                        rhs,
+                        self.par,
+                        stack,
+                    );
+                } else {
+                    num.lu.solve_in_place_with_conj(
+                        row_perm,
+                        col_perm,
+                        Conj::No,
+                        rhs,
+                        self.par,
+                        stack,
+                    );
+                }
+            }
         }
         if let Some(i) = b.iter().position(|v| !v.is_finite()) {
             return Err(lu_error(format!(
@@ -252,19 +373,54 @@ impl DirectSolver {
         };
         let t = Instant::now();
         let at = SparseColMatRef::new(Self::transpose_view(a.pattern()), a.values());
-        let req: StackReq =
-            symbolic.factorize_numeric_lu_scratch::<f64>(self.par, Default::default());
-        let mut mem = MemBuffer::try_new(req)
-            .map_err(|_| lu_error("out of memory allocating factorization workspace"))?;
-        symbolic
-            .factorize_numeric_lu(
-                &mut self.numeric,
-                at,
-                self.par,
-                MemStack::new(&mut mem),
-                Default::default(),
-            )
-            .map_err(|e| lu_error(format!("numeric factorization failed: {e:?}")))?;
+        let oom = |_| lu_error("out of memory allocating factorization workspace");
+        let failed = |e| lu_error(format!("numeric factorization failed: {e:?}"));
+        match symbolic {
+            Symbolic::Faer(symbolic) => {
+                let req: StackReq =
+                    symbolic.factorize_numeric_lu_scratch::<f64>(self.par, Default::default());
+                let mut mem = MemBuffer::try_new(req).map_err(oom)?;
+                symbolic
+                    .factorize_numeric_lu(
+                        &mut self.numeric,
+                        at,
+                        self.par,
+                        MemStack::new(&mut mem),
+                        Default::default(),
+                    )
+                    .map_err(failed)?;
+            }
+            Symbolic::Amd(s) => {
+                let n = a.n_rows();
+                let num = &mut self.numeric_amd;
+                num.t_val.clear();
+                num.t_val.extend(s.t_src.iter().map(|&k| a.values()[k]));
+                num.row_perm_fwd.resize(n, 0);
+                num.row_perm_inv.resize(n, 0);
+                let t_sym =
+                    SymbolicSparseColMatRef::new_checked(n, n, &s.t_col_ptr, None, &s.t_row_idx);
+                let t_mat = SparseColMatRef::new(t_sym, &num.t_val);
+                let col_perm = PermRef::new_checked(&s.col_perm_fwd, &s.col_perm_inv, n);
+                let req = factorize_supernodal_numeric_lu_scratch::<usize, f64>(
+                    &s.supernodal,
+                    Default::default(),
+                );
+                let mut mem = MemBuffer::try_new(req).map_err(oom)?;
+                factorize_supernodal_numeric_lu(
+                    &mut num.row_perm_fwd,
+                    &mut num.row_perm_inv,
+                    &mut num.lu,
+                    at,
+                    t_mat,
+                    col_perm,
+                    &s.supernodal,
+                    self.par,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                )
+                .map_err(failed)?;
+            }
+        }
         self.factorized = true;
         // faer does not report numerically zero pivots (it divides by them); a probe solve
         // exposes them as non-finite values.
@@ -280,6 +436,91 @@ impl DirectSolver {
         self.n_factorizations += 1;
         Ok(())
     }
+}
+
+/// Symbolic analysis of `Aᵀ` (the CSC view of the CSR pattern of `A`) with an AMD ordering of
+/// `A + Aᵀ`, mirroring what faer's `factorize_symbolic_lu` does after its COLAMD step.
+fn amd_symbolic(p: &SparsityPattern) -> std::result::Result<AmdSymbolic, String> {
+    let n = p.n_rows();
+    let nnz = p.n_nonzeros();
+    let m = DirectSolver::transpose_view(p);
+
+    // Transpose of `m` (= A in CSC) with the map back to CSR value positions.
+    let mut t_col_ptr = vec![0usize; n + 1];
+    for &r in p.col_idx() {
+        t_col_ptr[r + 1] += 1;
+    }
+    for j in 0..n {
+        t_col_ptr[j + 1] += t_col_ptr[j];
+    }
+    let mut next = t_col_ptr[..n].to_vec();
+    let mut t_row_idx = vec![0usize; nnz];
+    let mut t_src = vec![0usize; nnz];
+    for c in 0..n {
+        for k in p.row_ptr()[c]..p.row_ptr()[c + 1] {
+            let r = p.col_idx()[k];
+            t_row_idx[next[r]] = c;
+            t_src[next[r]] = k;
+            next[r] += 1;
+        }
+    }
+    let t = SymbolicSparseColMatRef::new_checked(n, n, &t_col_ptr, None, &t_row_idx);
+
+    let req = StackReq::any_of(&[
+        amd::order_scratch::<usize>(n, nnz),
+        qr::col_etree_scratch::<usize>(n, n),
+        qr::postorder_scratch::<usize>(n),
+        qr::column_counts_aat_scratch::<usize>(n, n),
+        factorize_supernodal_symbolic_lu_scratch::<usize>(n, n),
+    ]);
+    let mut mem = MemBuffer::try_new(req).map_err(|_| "out of memory".to_string())?;
+    let stack = MemStack::new(&mut mem);
+
+    let mut col_perm_fwd = vec![0usize; n];
+    let mut col_perm_inv = vec![0usize; n];
+    amd::order(
+        &mut col_perm_fwd,
+        &mut col_perm_inv,
+        m,
+        amd::Control::default(),
+        stack,
+    )
+    .map_err(|e| format!("AMD ordering: {e:?}"))?;
+    let col_perm = PermRef::new_checked(&col_perm_fwd, &col_perm_inv, n);
+
+    let mut etree = vec![0usize; n];
+    let etree = qr::col_etree(m, Some(col_perm), &mut etree, stack);
+    let mut post = vec![0usize; n];
+    qr::postorder(&mut post, etree, stack);
+    let mut col_counts = vec![0usize; n];
+    let mut min_col = vec![0usize; n];
+    qr::column_counts_ata(
+        &mut col_counts,
+        &mut min_col,
+        t,
+        Some(col_perm),
+        etree,
+        &post,
+        stack,
+    );
+    let supernodal = factorize_supernodal_symbolic_lu(
+        m,
+        Some(col_perm),
+        &min_col,
+        etree,
+        &col_counts,
+        stack,
+        Default::default(),
+    )
+    .map_err(|e| format!("supernodal structure: {e:?}"))?;
+    Ok(AmdSymbolic {
+        col_perm_fwd,
+        col_perm_inv,
+        supernodal,
+        t_col_ptr,
+        t_row_idx,
+        t_src,
+    })
 }
 
 impl LinearSolver for DirectSolver {
@@ -424,6 +665,79 @@ mod tests {
         a
     }
 
+    /// Grid Laplacian-like operator on an `m x m` grid with `k` fully coupled unknowns per
+    /// node (dense `k x k` blocks for every node pair of the 5-point stencil), nonsymmetric.
+    fn block_grid(m: usize, k: usize) -> SparseMatrix {
+        let node = |i: usize, j: usize| i * m + j;
+        let mut rows = Vec::with_capacity(m * m * k);
+        let mut nbrs = Vec::new();
+        for i in 0..m {
+            for j in 0..m {
+                nbrs.clear();
+                nbrs.push(node(i, j));
+                if i > 0 {
+                    nbrs.push(node(i - 1, j));
+                }
+                if i + 1 < m {
+                    nbrs.push(node(i + 1, j));
+                }
+                if j > 0 {
+                    nbrs.push(node(i, j - 1));
+                }
+                if j + 1 < m {
+                    nbrs.push(node(i, j + 1));
+                }
+                nbrs.sort_unstable();
+                let cols: Vec<usize> = nbrs
+                    .iter()
+                    .flat_map(|&q| (0..k).map(move |c| q * k + c))
+                    .collect();
+                for _ in 0..k {
+                    rows.push(cols.clone());
+                }
+            }
+        }
+        let n = m * m * k;
+        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(n, &rows)));
+        let p = Arc::clone(a.pattern());
+        for r in 0..n {
+            for (pos, &c) in (p.row_ptr()[r]..).zip(p.row(r)) {
+                let (nr, nc) = (r / k, c / k);
+                let (cr, cc) = (r % k, c % k);
+                let v = if nr == nc {
+                    if cr == cc {
+                        4.0 * k as f64 + 1.0
+                    } else {
+                        0.3 / (1.0 + cr as f64 + 2.0 * cc as f64)
+                    }
+                } else {
+                    let s = if nc > nr { -1.0 } else { -0.8 };
+                    if cr == cc {
+                        s
+                    } else {
+                        0.05 * s / (1.0 + (cr + cc) as f64)
+                    }
+                };
+                a.values_mut()[pos] = v;
+            }
+        }
+        a
+    }
+
+    /// Number of supernodes of the symbolic analysis (parsed from faer's `Debug` output, since
+    /// the field is private), 0 for the simplicial path. Benchmark only.
+    fn supernode_count(s: &DirectSolver) -> usize {
+        let d = format!("{:?}", s.symbolic);
+        d.find("supernode_ptr: [").map_or(0, |i| {
+            let rest = &d[i + 16..];
+            rest[..rest.find(']').unwrap_or(0)].matches(',').count()
+        })
+    }
+
+    fn is_supernodal(s: &DirectSolver) -> bool {
+        format!("{:?}", s.symbolic).contains("Supernodal")
+    }
+
     fn rhs(n: usize) -> Vec<f64> {
         (0..n)
             .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.3)
@@ -446,7 +760,12 @@ mod tests {
     }
 
     fn check_solves(a: &SparseMatrix) {
-        let mut s = DirectSolver::new();
+        check_solves_with(a, Ordering::Colamd);
+        check_solves_with(a, Ordering::Amd);
+    }
+
+    fn check_solves_with(a: &SparseMatrix, ordering: Ordering) {
+        let mut s = DirectSolver::new().with_ordering(ordering);
         s.factorize(a).expect("factorization");
         let b = rhs(a.n_rows());
         let mut x = b.clone();
@@ -475,10 +794,137 @@ mod tests {
     }
 
     #[test]
+    fn supernodal_path_solves_and_detects_singularity() {
+        let mut a = block_grid(30, 3);
+        check_solves(&a);
+        let mut s = DirectSolver::new();
+        s.factorize(&a).unwrap();
+        assert!(is_supernodal(&s), "expected the supernodal code path");
+        // Refactorization on the supernodal path matches a fresh factorization bitwise.
+        a.values_mut()
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, v)| *v *= 1.0 + 1e-3 * (i % 7) as f64);
+        s.factorize(&a).unwrap();
+        let mut f = DirectSolver::new();
+        f.factorize(&a).unwrap();
+        let b = rhs(a.n_rows());
+        let (mut x1, mut x2) = (b.clone(), b.clone());
+        s.solve_in_place(&mut x1).unwrap();
+        f.solve_in_place(&mut x2).unwrap();
+        assert_eq!(x1, x2);
+        // Zero row (stored zeros) on the supernodal path.
+        let p = Arc::clone(a.pattern());
+        for k in p.row_ptr()[1234]..p.row_ptr()[1235] {
+            a.values_mut()[k] = 0.0;
+        }
+        let e = s.factorize(&a).unwrap_err();
+        assert!(e.to_string().contains("singular"), "{e}");
+        let mut s = DirectSolver::new().with_ordering(Ordering::Amd);
+        let e = s.factorize(&a).unwrap_err();
+        assert!(e.to_string().contains("singular"), "{e}");
+        let e = s
+            .factorize(&convection_diffusion(10, 1.0, 0.0))
+            .and_then(|()| {
+                let rows = vec![vec![0, 1], vec![], vec![1, 2]];
+                let z = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(3, &rows)));
+                s.factorize(&z)
+            });
+        assert!(e.is_err());
+    }
+
+    /// nnz(L) + nnz(U) (counting the diagonal once) of a simplicial LU of `Aᵀ` with the
+    /// column ordering of `s`'s symbolic analysis. Slow; for the benchmark only.
+    fn factor_nnz_with_ordering(s: &DirectSolver, a: &SparseMatrix) -> usize {
+        use faer::sparse::linalg::lu::simplicial;
+        let n = a.n_rows();
+        let (fwd, inv): (Vec<usize>, Vec<usize>) = match s.symbolic.as_ref().unwrap() {
+            Symbolic::Faer(f) => {
+                let (fw, iv) = f.col_perm().arrays();
+                (fw.to_vec(), iv.to_vec())
+            }
+            Symbolic::Amd(m) => (m.col_perm_fwd.clone(), m.col_perm_inv.clone()),
+        };
+        let col_perm = PermRef::new_checked(&fwd, &inv, n);
+        let at = SparseColMatRef::new(DirectSolver::transpose_view(a.pattern()), a.values());
+        let mut lu = simplicial::SimplicialLu::<usize, f64>::new();
+        let (mut rf, mut ri) = (vec![0usize; n], vec![0usize; n]);
+        let mut mem = MemBuffer::new(simplicial::factorize_simplicial_numeric_lu_scratch::<
+            usize,
+            f64,
+        >(n, n));
+        simplicial::factorize_simplicial_numeric_lu(
+            &mut rf,
+            &mut ri,
+            &mut lu,
+            at,
+            col_perm,
+            MemStack::new(&mut mem),
+        )
+        .unwrap();
+        lu.l_factor_unsorted().compute_nnz() + lu.u_factor_unsorted().compute_nnz() - n
+    }
+
+    /// `cargo test --release -- --ignored --nocapture ordering_benchmark`; grid size from
+    /// `BENCH_GRID` (default 300), exact factor nnz (slow simplicial run) if `BENCH_NNZ=1`.
+    #[test]
+    #[ignore]
+    fn ordering_benchmark() {
+        let m: usize = std::env::var("BENCH_GRID")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(300);
+        let with_nnz = std::env::var("BENCH_NNZ").is_ok_and(|v| v == "1");
+        let t = Instant::now();
+        let a = block_grid(m, 5);
+        eprintln!(
+            "grid {m}x{m}, 5 coupled unknowns/node: n = {}, nnz(A) = {} (assembly {:.2} s)",
+            a.n_rows(),
+            a.pattern().n_nonzeros(),
+            t.elapsed().as_secs_f64()
+        );
+        let b = rhs(a.n_rows());
+        for ordering in [Ordering::Colamd, Ordering::Amd] {
+            let mut s = DirectSolver::new().with_ordering(ordering);
+            s.factorize(&a).unwrap();
+            let first = s.last_numeric_seconds();
+            s.factorize(&a).unwrap();
+            let mut x = b.clone();
+            let ts = Instant::now();
+            s.solve_in_place(&mut x).unwrap();
+            let solve = ts.elapsed().as_secs_f64();
+            let res = rel_residual(&a, &x, &b, false);
+            let nnz = if with_nnz {
+                format!("{}", factor_nnz_with_ordering(&s, &a))
+            } else {
+                "n/a".into()
+            };
+            eprintln!(
+                "{ordering:?}: symbolic {:.2} s, numeric {:.2} s (refactor {:.2} s), solve {:.3} s, \
+                 residual {res:.1e}, supernodes {}, nnz(L+U) {nnz}",
+                s.last_symbolic_seconds(),
+                first,
+                s.last_numeric_seconds(),
+                solve,
+                supernode_count(&s),
+            );
+        }
+    }
+
+    #[test]
     fn refactorization_reuses_symbolic_and_matches_fresh_solver() {
+        refactorization_with(Ordering::Colamd);
+    }
+
+    #[test]
+    fn refactorization_reuses_symbolic_and_matches_fresh_solver_amd() {
+        refactorization_with(Ordering::Amd);
+    }
+
+    fn refactorization_with(ordering: Ordering) {
         let mut a = convection_diffusion(30, 1.0, 0.0);
         let b = rhs(a.n_rows());
-        let mut s = DirectSolver::new();
+        let mut s = DirectSolver::new().with_ordering(ordering);
         s.factorize(&a).unwrap();
         assert_eq!(
             (s.n_factorizations(), s.n_symbolic_factorizations()),
@@ -505,7 +951,7 @@ mod tests {
             (3, 1)
         );
 
-        let mut fresh = DirectSolver::new();
+        let mut fresh = DirectSolver::new().with_ordering(ordering);
         fresh.factorize(&a).unwrap();
         let mut x_fresh = b.clone();
         fresh.solve_in_place(&mut x_fresh).unwrap();
@@ -545,6 +991,7 @@ mod tests {
         let mut s = DirectSolver::new();
         let e = s.factorize(&a).unwrap_err();
         assert!(matches!(e, Error::LinearSolver { .. }), "{e}");
+        eprintln!("zero row: {e}");
         assert!(!s.is_factorized());
         let mut b = vec![1.0; 100];
         assert!(s.solve_in_place(&mut b).is_err());
@@ -558,6 +1005,7 @@ mod tests {
         z.add(2, 2, 4.0);
         let e = DirectSolver::new().factorize(&z).unwrap_err();
         assert!(matches!(e, Error::LinearSolver { .. }), "{e}");
+        eprintln!("structurally singular: {e}");
 
         // Rank-deficient with all diagonals nonzero: [[1, 1], [1, 1]].
         let mut r = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(

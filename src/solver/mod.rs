@@ -1,4 +1,5 @@
 //! Linear algebra: sparse matrices, the direct solver, Newton's method.
 
 pub mod direct;
+pub mod newton;
 pub mod sparse;

@@ -1,0 +1,371 @@
+//! Stationary incompressible Navier–Stokes equations with local projection stabilization (LPS).
+//!
+//! Unknowns `U = (v_x, v_y, p)` (fields 0, 1, 2), equal-order Q1 or Q2. For all test functions
+//! `Φ = (φ, ξ)` the residual is
+//! \[ R(U)(Φ) = (ρ\, v·∇v, φ) + (σ_f, ∇φ) - (ρν\,∇v^T n, φ)_{Γ_{out}} + (\operatorname{div} v, ξ)
+//!   + \sum_P α_P (∇(p - i_{2h}p), ∇(ξ - i_{2h}ξ))_P, \]
+//! with the symmetric Cauchy stress `σ_f = ρν(∇v + ∇vᵀ) - pI` (as in the fluid part of the
+//! seed's Problem 6.7). The outflow term turns the natural condition of the symmetric form into
+//! the classical do-nothing condition `ρν ∂_n v - p n = 0` on `Γ_out` (seed §6.6.3).
+//!
+//! The LPS term (DESIGN §2.2) uses the patch-wise bilinear interpolation `i_{2h}` onto the
+//! patch's four corners and `α_P = α_0 h_P² / (ρ(ν + |\bar v|_P h_P))`, `\bar v` the mean nodal
+//! velocity of the patch. It acts on the pressure only.
+//!
+//! The element Jacobian is the exact derivative of the element residual, including the
+//! dependence of `α_P` on the velocity; a unit test compares it with finite differences.
+
+use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
+use crate::fe::values::FaceValues;
+use crate::fe::{FeQ, FeValues, N_NODES};
+
+/// Field indices.
+pub const VX: usize = 0;
+/// Field index of `v_y`.
+pub const VY: usize = 1;
+/// Field index of the pressure.
+pub const P: usize = 2;
+
+/// Material and stabilization parameters of the fluid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FluidParams {
+    /// Density `ρ_f` (kg/m³).
+    pub rho: f64,
+    /// Kinematic viscosity `ν_f` (m²/s).
+    pub nu: f64,
+    /// LPS pressure stabilization constant `α_0` (dimensionless).
+    pub alpha0: f64,
+    /// Boundary ids with the do-nothing outflow condition.
+    pub outflow_ids: Vec<u8>,
+}
+
+/// The Navier–Stokes patch kernel.
+#[derive(Clone, Debug)]
+pub struct NavierStokes {
+    /// The element.
+    pub fe: FeQ,
+    /// Parameters.
+    pub params: FluidParams,
+}
+
+/// Per-thread scratch of [`NavierStokes`].
+pub struct NsScratch {
+    fv: FeValues,
+    face: FaceValues,
+    stiffness: [[f64; N_NODES]; N_NODES],
+}
+
+/// `Π[n][m]`: value at patch node `n` of the patch-bilinear function of corner `m` (zero for
+/// non-corner `m`); `i_{2h} p = Π p`.
+pub fn corner_interpolation() -> [[f64; N_NODES]; N_NODES] {
+    let mut pi = [[0.0; N_NODES]; N_NODES];
+    for n in 0..N_NODES {
+        let (s, t) = ((n % 3) as f64 / 2.0, (n / 3) as f64 / 2.0);
+        for (m, (a, b)) in [
+            (0, (1.0 - s, 1.0 - t)),
+            (2, (s, 1.0 - t)),
+            (6, (1.0 - s, t)),
+            (8, (s, t)),
+        ] {
+            pi[n][m] = a * b;
+        }
+    }
+    pi
+}
+
+/// The LPS matrix `Mᵀ K M` with `M = I - Π` and `K` the patch stiffness matrix.
+pub fn fluctuation_stiffness(k: &[[f64; N_NODES]; N_NODES]) -> [[f64; N_NODES]; N_NODES] {
+    let pi = corner_interpolation();
+    let mut m = [[0.0; N_NODES]; N_NODES];
+    for i in 0..N_NODES {
+        for j in 0..N_NODES {
+            m[i][j] = if i == j { 1.0 } else { 0.0 } - pi[i][j];
+        }
+    }
+    let mut km = [[0.0; N_NODES]; N_NODES];
+    for i in 0..N_NODES {
+        for j in 0..N_NODES {
+            km[i][j] = (0..N_NODES).map(|l| k[i][l] * m[l][j]).sum();
+        }
+    }
+    let mut s = [[0.0; N_NODES]; N_NODES];
+    for i in 0..N_NODES {
+        for j in 0..N_NODES {
+            s[i][j] = (0..N_NODES).map(|l| m[l][i] * km[l][j]).sum();
+        }
+    }
+    s
+}
+
+/// Patch diameter from its node positions (longer diagonal).
+pub fn patch_diameter(nodes: &[[f64; 2]; N_NODES]) -> f64 {
+    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    d(nodes[0], nodes[8]).max(d(nodes[2], nodes[6]))
+}
+
+/// The LPS coefficient `α_P` and its derivative with respect to every nodal velocity
+/// (`dα[c][n]` for component `c`, node `n`).
+pub fn lps_coefficient(
+    alpha0: f64,
+    rho: f64,
+    nu: f64,
+    h: f64,
+    vx: &[f64],
+    vy: &[f64],
+) -> (f64, [[f64; N_NODES]; 2]) {
+    let mean = [vx.iter().sum::<f64>() / 9.0, vy.iter().sum::<f64>() / 9.0];
+    // A tiny regularization keeps |v̄| differentiable at rest.
+    let eps = 1e-14;
+    let norm = (mean[0] * mean[0] + mean[1] * mean[1] + eps * eps).sqrt();
+    let denom = nu + norm * h;
+    let alpha = alpha0 * h * h / (rho * denom);
+    let mut d = [[0.0; N_NODES]; 2];
+    for c in 0..2 {
+        let dmean = -alpha * h / denom * mean[c] / norm;
+        d[c] = [dmean / 9.0; N_NODES];
+    }
+    (alpha, d)
+}
+
+impl PatchKernel for NavierStokes {
+    type Scratch = NsScratch;
+
+    fn scratch(&self) -> NsScratch {
+        NsScratch {
+            fv: FeValues::standard(self.fe),
+            face: FaceValues::new(self.fe, self.fe.degree() + 1),
+            stiffness: [[0.0; N_NODES]; N_NODES],
+        }
+    }
+
+    fn local_system(&self, ctx: &PatchContext, s: &mut NsScratch, out: &mut LocalSystem) {
+        let c = ctx
+            .solution
+            .expect("Navier–Stokes needs the current iterate");
+        let (rho, nu) = (self.params.rho, self.params.nu);
+        let mu = rho * nu;
+        let n = out.n;
+        let jac = out.want_matrix;
+        s.fv.reinit(ctx.nodes);
+        s.stiffness = [[0.0; N_NODES]; N_NODES];
+        let fv = &s.fv;
+        let cv = [&c[0..9], &c[9..18]];
+        let cp = &c[18..27];
+        for q in 0..fv.n_points() {
+            let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
+            let sup = fv.support(q);
+            let mut v = [0.0; 2];
+            let mut gv = [[0.0; 2]; 2]; // gv[a][b] = ∂_b v_a
+            let mut p = 0.0;
+            for &k in sup {
+                for a in 0..2 {
+                    v[a] += cv[a][k] * phi[k];
+                    gv[a][0] += cv[a][k] * g[k][0];
+                    gv[a][1] += cv[a][k] * g[k][1];
+                }
+                p += cp[k] * phi[k];
+            }
+            let div = gv[0][0] + gv[1][1];
+            let conv = [
+                v[0] * gv[0][0] + v[1] * gv[0][1],
+                v[0] * gv[1][0] + v[1] * gv[1][1],
+            ];
+            for &i in sup {
+                for a in 0..2 {
+                    let visc: f64 = (0..2).map(|b| (gv[a][b] + gv[b][a]) * g[i][b]).sum();
+                    out.vector[a * 9 + i] += w * (rho * conv[a] * phi[i] + mu * visc - p * g[i][a]);
+                }
+                out.vector[18 + i] += w * div * phi[i];
+                for &j in sup {
+                    s.stiffness[i][j] += w * (g[i][0] * g[j][0] + g[i][1] * g[j][1]);
+                }
+            }
+            if !jac {
+                continue;
+            }
+            for &i in sup {
+                for &j in sup {
+                    let v_grad_j = v[0] * g[j][0] + v[1] * g[j][1];
+                    let gij = g[i][0] * g[j][0] + g[i][1] * g[j][1];
+                    for a in 0..2 {
+                        let row = (a * 9 + i) * n;
+                        for cc in 0..2 {
+                            let mut val =
+                                rho * phi[j] * gv[a][cc] * phi[i] + mu * g[j][a] * g[i][cc];
+                            if a == cc {
+                                val += rho * v_grad_j * phi[i] + mu * gij;
+                            }
+                            out.matrix[row + cc * 9 + j] += w * val;
+                        }
+                        out.matrix[row + 18 + j] -= w * phi[j] * g[i][a];
+                        out.matrix[(18 + i) * n + a * 9 + j] += w * g[j][a] * phi[i];
+                    }
+                }
+            }
+        }
+        // Local projection stabilization of the pressure.
+        let h = patch_diameter(ctx.nodes);
+        let (alpha, dalpha) = lps_coefficient(self.params.alpha0, rho, nu, h, cv[0], cv[1]);
+        let sm = fluctuation_stiffness(&s.stiffness);
+        for i in 0..N_NODES {
+            let sp: f64 = (0..N_NODES).map(|j| sm[i][j] * cp[j]).sum();
+            out.vector[18 + i] += alpha * sp;
+            if jac {
+                let row = (18 + i) * n;
+                for j in 0..N_NODES {
+                    out.matrix[row + 18 + j] += alpha * sm[i][j];
+                    for cc in 0..2 {
+                        out.matrix[row + cc * 9 + j] += dalpha[cc][j] * sp;
+                    }
+                }
+            }
+        }
+        // Do-nothing correction on outflow faces: -(ρν ∇vᵀ n, φ).
+        for f in 0..4 {
+            if !self.params.outflow_ids.contains(&ctx.face_ids[f]) {
+                continue;
+            }
+            s.face.reinit(ctx.nodes, f);
+            let fc = &s.face;
+            for q in 0..fc.n_points() {
+                let (phi, g, w, nrm) = (fc.values(q), fc.grads(q), fc.jxw(q), fc.normal(q));
+                let mut gv = [[0.0; 2]; 2];
+                for k in 0..N_NODES {
+                    for a in 0..2 {
+                        gv[a][0] += cv[a][k] * g[k][0];
+                        gv[a][1] += cv[a][k] * g[k][1];
+                    }
+                }
+                for i in 0..N_NODES {
+                    if phi[i] == 0.0 {
+                        continue;
+                    }
+                    for a in 0..2 {
+                        let t: f64 = (0..2).map(|b| gv[b][a] * nrm[b]).sum();
+                        out.vector[a * 9 + i] -= w * mu * t * phi[i];
+                        if jac {
+                            for j in 0..N_NODES {
+                                for cc in 0..2 {
+                                    out.matrix[(a * 9 + i) * n + cc * 9 + j] -=
+                                        w * mu * g[j][a] * nrm[cc] * phi[i];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A skewed, curved patch (biquadratic image of the unit square).
+    pub fn test_patch() -> [[f64; 2]; 9] {
+        let f = |s: f64, t: f64| {
+            [
+                0.1 * s + 0.02 * t + 0.01 * s * t + 0.005 * t * t,
+                0.004 * s + 0.09 * t - 0.006 * s * s,
+            ]
+        };
+        let mut n = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                n[a + 3 * b] = f(a as f64 / 2.0, b as f64 / 2.0);
+            }
+        }
+        n
+    }
+
+    /// Compares the kernel's matrix with central differences of its vector.
+    pub fn check_jacobian<K: PatchKernel>(
+        kernel: &K,
+        n_fields: usize,
+        nodes: &[[f64; 2]; 9],
+        face_ids: [u8; 4],
+        c0: &[f64],
+    ) -> f64 {
+        let mut scratch = kernel.scratch();
+        let mut out = LocalSystem::new(n_fields);
+        let ctx = PatchContext {
+            patch: 0,
+            nodes,
+            solution: Some(c0),
+            face_ids,
+        };
+        kernel.local_system(&ctx, &mut scratch, &mut out);
+        let n = out.n;
+        let jac = out.matrix.clone();
+        let scale = jac.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let mut worst = 0.0f64;
+        let mut c = c0.to_vec();
+        for j in 0..n {
+            let h = 1e-6 * (1.0 + c0[j].abs());
+            let mut r = [vec![0.0; n], vec![0.0; n]];
+            for (k, sign) in [(0, 1.0), (1, -1.0)] {
+                c[j] = c0[j] + sign * h;
+                let mut o = LocalSystem::new(n_fields);
+                o.want_matrix = false;
+                let ctx = PatchContext {
+                    patch: 0,
+                    nodes,
+                    solution: Some(&c),
+                    face_ids,
+                };
+                kernel.local_system(&ctx, &mut scratch, &mut o);
+                r[k] = o.vector;
+            }
+            c[j] = c0[j];
+            for i in 0..n {
+                let fd = (r[0][i] - r[1][i]) / (2.0 * h);
+                worst = worst.max((fd - jac[i * n + j]).abs() / scale);
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        let nodes = test_patch();
+        for fe in [FeQ::Q1, FeQ::Q2] {
+            let kernel = NavierStokes {
+                fe,
+                params: FluidParams {
+                    rho: 1.3,
+                    nu: 0.01,
+                    alpha0: 0.5,
+                    outflow_ids: vec![1],
+                },
+            };
+            let c: Vec<f64> = (0..27)
+                .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4 + if k >= 18 { 2.0 } else { 0.0 })
+                .collect();
+            // With an outflow face (face 1) and without.
+            for ids in [[255, 1, 255, 255], [255; 4]] {
+                let err = check_jacobian(&kernel, 3, &nodes, ids, &c);
+                assert!(err < 1e-7, "{fe:?}: relative Jacobian error {err:e}");
+            }
+        }
+    }
+
+    #[test]
+    fn lps_vanishes_on_patch_bilinear_pressure() {
+        let mut k = [[0.0; 9]; 9];
+        // Any symmetric K: the fluctuation of a patch-bilinear function is zero.
+        for i in 0..9 {
+            for j in 0..9 {
+                k[i][j] = 1.0 / (1.0 + (i as f64 - j as f64).abs());
+            }
+        }
+        let s = fluctuation_stiffness(&k);
+        let p: Vec<f64> = (0..9)
+            .map(|n| 1.0 + 2.0 * (n % 3) as f64 - (n / 3) as f64 + 0.5 * ((n % 3) * (n / 3)) as f64)
+            .collect();
+        for row in &s {
+            let v: f64 = row.iter().zip(&p).map(|(a, b)| a * b).sum();
+            assert!(v.abs() < 1e-13);
+        }
+    }
+}

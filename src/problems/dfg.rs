@@ -1,0 +1,345 @@
+//! The DFG flow around a cylinder, benchmark 2D-1 (Schäfer & Turek 1996): stationary flow at
+//! Re = 20 in `[0, 2.2] × [0, 0.41]` around a cylinder of diameter 0.1 centred at (0.2, 0.2).
+//!
+//! Quantities: drag and lift coefficients `c = 2F / (ρ Ū² D)`, both as a boundary integral of
+//! the fluid stress over the cylinder and as the Babuška–Miller residual `F = -R(U_h)(Ψ_h)`
+//! (DESIGN §2.7), and the pressure difference `Δp = p(0.15, 0.2) - p(0.25, 0.2)`.
+
+use crate::assembly::{norms, Assembler};
+use crate::error::{Error, Result};
+use crate::fe::values::FaceValues;
+use crate::fe::{AffineConstraints, DofHandler, FeQ, N_NODES};
+use crate::mesh::{coarse, CoarseMesh, QuadMesh};
+use crate::physics::navier_stokes::{FluidParams, NavierStokes, P, VX, VY};
+use crate::solver::direct::DirectSolver;
+use crate::solver::newton::{self, AssembledSystem, NewtonReport, NewtonSettings};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Channel length.
+pub const LENGTH: f64 = 2.2;
+/// Channel height.
+pub const HEIGHT: f64 = 0.41;
+/// Cylinder centre.
+pub const CENTER: [f64; 2] = [0.2, 0.2];
+/// Cylinder radius.
+pub const RADIUS: f64 = 0.05;
+/// Boundary ids of the coarse mesh.
+pub mod ids {
+    /// Inflow, x = 0.
+    pub const INFLOW: u8 = 0;
+    /// Outflow, x = L.
+    pub const OUTFLOW: u8 = 1;
+    /// Bottom wall.
+    pub const BOTTOM: u8 = 2;
+    /// Top wall.
+    pub const TOP: u8 = 3;
+    /// The cylinder.
+    pub const CYLINDER: u8 = 4;
+}
+
+/// Reference values (BENCHMARKS §1).
+pub mod reference {
+    /// Drag coefficient (Nabh 1998; John & Matthies 2001).
+    pub const DRAG: f64 = 5.57953523384;
+    /// Lift coefficient.
+    pub const LIFT: f64 = 0.010618948146;
+    /// Pressure difference.
+    pub const DP: f64 = 0.11752016697;
+}
+
+/// Parameters of a DFG 2D-1 run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DfgParams {
+    /// Fluid density ρ (kg/m³).
+    pub rho: f64,
+    /// Kinematic viscosity ν (m²/s).
+    pub nu: f64,
+    /// Mean inflow velocity Ū (m/s); the parabola's maximum is 1.5 Ū.
+    pub inflow: f64,
+    /// The element.
+    pub element: FeQ,
+    /// LPS constant α_0.
+    pub alpha0: f64,
+    /// Newton settings.
+    pub newton: NewtonSettings,
+}
+
+impl Default for DfgParams {
+    fn default() -> Self {
+        Self {
+            rho: 1.0,
+            nu: 1e-3,
+            inflow: 0.2,
+            element: FeQ::Q1,
+            alpha0: 0.5,
+            newton: NewtonSettings::default(),
+        }
+    }
+}
+
+impl DfgParams {
+    /// Checks every parameter.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        positive("rho-f", self.rho)?;
+        positive("viscosity", self.nu)?;
+        positive("inflow", self.inflow)?;
+        if !(self.alpha0.is_finite() && self.alpha0 >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "alpha0".into(),
+                reason: "must be finite and >= 0".into(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Checks that a parameter is finite and positive.
+pub fn positive(name: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::InvalidParameter {
+            name: name.into(),
+            reason: format!("must be finite and positive, got {v}"),
+        })
+    }
+}
+
+/// The coarse mesh of the DFG channel.
+pub fn coarse_mesh() -> Arc<CoarseMesh> {
+    Arc::new(
+        coarse::channel_with_hole(LENGTH, HEIGHT, CENTER, RADIUS)
+            .expect("the DFG channel is valid"),
+    )
+}
+
+/// Results on one mesh.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct DfgResult {
+    /// Unknowns.
+    pub n_dofs: usize,
+    /// Active cells.
+    pub n_cells: usize,
+    /// Smallest cell diameter.
+    pub h_min: f64,
+    /// Drag coefficient, residual form.
+    pub drag: f64,
+    /// Lift coefficient, residual form.
+    pub lift: f64,
+    /// Drag coefficient, boundary integral.
+    pub drag_boundary: f64,
+    /// Lift coefficient, boundary integral.
+    pub lift_boundary: f64,
+    /// Pressure difference.
+    pub dp: f64,
+    /// Newton's report.
+    pub newton: NewtonReport,
+    /// Setup seconds (dofs, constraints, pattern).
+    pub t_setup: f64,
+    /// Total seconds.
+    pub t_total: f64,
+}
+
+/// The state of a solved DFG problem, for functionals, estimators and output.
+pub struct DfgSolution {
+    /// Dof handler.
+    pub dofs: DofHandler,
+    /// Constraints (real data).
+    pub constraints: AffineConstraints,
+    /// The kernel.
+    pub kernel: NavierStokes,
+    /// Nodal solution.
+    pub x: Vec<f64>,
+}
+
+/// The inflow profile `v_x(0, y)` for mean velocity `mean`.
+pub fn inflow_profile(mean: f64, y: f64) -> f64 {
+    4.0 * 1.5 * mean * y * (HEIGHT - y) / (HEIGHT * HEIGHT)
+}
+
+/// Constraints of the DFG problem: hanging nodes, parabolic inflow, no-slip walls and cylinder.
+pub fn constraints(dofs: &DofHandler, mean: f64) -> AffineConstraints {
+    let mut c = AffineConstraints::hanging_nodes(dofs);
+    c.add_dirichlet(dofs, &[ids::BOTTOM, ids::TOP, ids::CYLINDER], VX, |_| 0.0);
+    c.add_dirichlet(dofs, &[ids::BOTTOM, ids::TOP, ids::CYLINDER], VY, |_| 0.0);
+    c.add_dirichlet(dofs, &[ids::INFLOW], VX, |x| inflow_profile(mean, x[1]));
+    c.add_dirichlet(dofs, &[ids::INFLOW], VY, |_| 0.0);
+    c.close();
+    c
+}
+
+/// Solves DFG 2D-1 on `mesh`, starting from `initial` (or from rest) and evaluates the
+/// functionals.
+///
+/// # Errors
+/// Invalid parameters, Newton or linear solver failure.
+pub fn solve(
+    mesh: &QuadMesh,
+    params: &DfgParams,
+    initial: Option<&dyn Fn([f64; 2]) -> [f64; 3]>,
+) -> Result<(DfgResult, DfgSolution)> {
+    params.validate()?;
+    let t0 = Instant::now();
+    let dofs = DofHandler::new(mesh, params.element, 3);
+    let cons = constraints(&dofs, params.inflow);
+    let assembler = Assembler::new(&dofs);
+    let t_setup = t0.elapsed().as_secs_f64();
+    let kernel = NavierStokes {
+        fe: params.element,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            outflow_ids: vec![ids::OUTFLOW],
+        },
+    };
+    let mut x = vec![0.0; dofs.n_dofs()];
+    if let Some(f) = initial {
+        for n in 0..dofs.n_nodes() {
+            let u = f(dofs.node_point(n));
+            for k in 0..3 {
+                x[dofs.dof(n, k)] = u[k];
+            }
+        }
+    }
+    cons.distribute(&mut x);
+    let system = AssembledSystem::new(&assembler, &kernel, &cons);
+    let mut solver = DirectSolver::new();
+    let report = newton::solve(&system, &mut x, &mut solver, &params.newton)?;
+    let (drag_boundary, lift_boundary) = boundary_forces(&dofs, &x, params);
+    let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x, params);
+    let dp = pressure_difference(&dofs, &x)?;
+    drop(system);
+    drop(assembler);
+    let solution = DfgSolution {
+        dofs,
+        constraints: cons,
+        kernel,
+        x,
+    };
+    let result = DfgResult {
+        n_dofs: solution.dofs.n_dofs(),
+        n_cells: mesh.n_active_cells(),
+        h_min: mesh.h_min(),
+        drag,
+        lift,
+        drag_boundary,
+        lift_boundary,
+        dp,
+        newton: report,
+        t_setup,
+        t_total: t0.elapsed().as_secs_f64(),
+    };
+    Ok((result, solution))
+}
+
+/// Force coefficients scale `2 / (ρ Ū² D)`.
+pub fn coefficient_scale(params: &DfgParams) -> f64 {
+    2.0 / (params.rho * params.inflow * params.inflow * 2.0 * RADIUS)
+}
+
+/// Drag and lift coefficients as boundary integrals `F = -∫_Γ σ n ds` over the cylinder
+/// (`n` the fluid's outward normal), `σ = ρν(∇v + ∇vᵀ) - pI`.
+pub fn boundary_forces(dofs: &DofHandler, x: &[f64], params: &DfgParams) -> (f64, f64) {
+    let nf = dofs.n_fields();
+    let mu = params.rho * params.nu;
+    let mut fv = FaceValues::new(dofs.fe(), dofs.fe().degree() + 2);
+    let mut force = [0.0; 2];
+    for p in 0..dofs.n_patches() {
+        let ids = dofs.patch_face_ids(p);
+        for f in 0..4 {
+            if ids[f] != ids::CYLINDER {
+                continue;
+            }
+            let nodes = dofs.patch_points(p);
+            fv.reinit(&nodes, f);
+            let gn = dofs.patch_nodes(p);
+            for q in 0..fv.n_points() {
+                let (phi, g) = (fv.values(q), fv.grads(q));
+                let mut gv = [[0.0; 2]; 2];
+                let mut pr = 0.0;
+                for k in 0..N_NODES {
+                    for a in 0..2 {
+                        let c = x[gn[k] * nf + a];
+                        gv[a][0] += c * g[k][0];
+                        gv[a][1] += c * g[k][1];
+                    }
+                    pr += x[gn[k] * nf + P] * phi[k];
+                }
+                let n = fv.normal(q);
+                for a in 0..2 {
+                    let sn: f64 = (0..2)
+                        .map(|b| {
+                            (mu * (gv[a][b] + gv[b][a]) - if a == b { pr } else { 0.0 }) * n[b]
+                        })
+                        .sum();
+                    force[a] -= sn * fv.jxw(q);
+                }
+            }
+        }
+    }
+    let s = coefficient_scale(params);
+    (s * force[0], s * force[1])
+}
+
+/// The Babuška–Miller test function: `e_k` at the velocity nodes on the cylinder, zero elsewhere,
+/// hanging values from the constraints.
+pub fn cylinder_test_function(dofs: &DofHandler, component: usize) -> Vec<f64> {
+    let mut psi = vec![0.0; dofs.n_dofs()];
+    for &(n, id) in dofs.boundary_nodes() {
+        if id == ids::CYLINDER {
+            psi[dofs.dof(n, component)] = 1.0;
+        }
+    }
+    let mut h = AffineConstraints::hanging_nodes(dofs);
+    h.close();
+    h.distribute(&mut psi);
+    psi
+}
+
+/// Drag and lift coefficients as residuals `F = -R(U_h)(Ψ_h)`.
+pub fn residual_forces(
+    dofs: &DofHandler,
+    assembler: &Assembler,
+    kernel: &NavierStokes,
+    x: &[f64],
+    params: &DfgParams,
+) -> (f64, f64) {
+    let mut none = AffineConstraints::new(dofs.n_dofs());
+    none.close();
+    let mut r = vec![0.0; dofs.n_dofs()];
+    assembler.assemble_vector(kernel, &none, Some(x), &mut r, false);
+    let s = coefficient_scale(params);
+    let f = |k: usize| {
+        let psi = cylinder_test_function(dofs, k);
+        -s * r.iter().zip(&psi).map(|(a, b)| a * b).sum::<f64>()
+    };
+    (f(VX), f(VY))
+}
+
+/// `Δp = p(0.15, 0.2) - p(0.25, 0.2)`.
+///
+/// # Errors
+/// If a point is not found in the mesh.
+pub fn pressure_difference(dofs: &DofHandler, x: &[f64]) -> Result<f64> {
+    let at = |pt: [f64; 2]| -> Result<f64> {
+        let loc = norms::locate_point(dofs, pt).ok_or_else(|| Error::InvalidParameter {
+            name: "point".into(),
+            reason: format!("{pt:?} not in the mesh"),
+        })?;
+        Ok(norms::evaluate(dofs, x, P, &loc).0)
+    };
+    Ok(at([0.15, 0.2])? - at([0.25, 0.2])?)
+}
+
+/// Helper for callers that only need the FE type of a run.
+pub fn element_name(fe: FeQ) -> &'static str {
+    match fe {
+        FeQ::Q1 => "q1",
+        FeQ::Q2 => "q2",
+    }
+}

@@ -1,0 +1,253 @@
+//! Damped Newton's method with a backtracking line search on the residual norm.
+//!
+//! The iterate satisfies the real constraints (Dirichlet data, hanging nodes); updates satisfy
+//! the homogeneous ones. Each iteration assembles the Jacobian and residual, refactorizes the
+//! matrix (reusing the symbolic analysis of the pattern), solves, and backtracks the step until
+//! the residual norm decreases. Every iteration is reported; a failure returns the residual
+//! history.
+
+use super::direct::LinearSolver;
+use super::sparse::SparseMatrix;
+use crate::error::{Error, Result};
+use crate::fe::AffineConstraints;
+use std::time::Instant;
+
+/// A nonlinear system `R(x) = 0` on a fixed dof set.
+pub trait NonlinearSystem {
+    /// Residual at `x`; constrained entries zero.
+    ///
+    /// # Errors
+    /// If the residual cannot be evaluated (e.g. an inverted solid deformation).
+    fn residual(&self, x: &[f64], r: &mut [f64]) -> Result<()>;
+    /// Jacobian and residual at `x`; constrained rows and columns decoupled.
+    ///
+    /// # Errors
+    /// As [`Self::residual`].
+    fn jacobian(&self, x: &[f64], a: &mut SparseMatrix, r: &mut [f64]) -> Result<()>;
+    /// Homogeneous constraints of the updates.
+    fn update_constraints(&self) -> &AffineConstraints;
+    /// A zero matrix on the system's pattern.
+    fn new_matrix(&self) -> SparseMatrix;
+}
+
+/// Settings of Newton's method.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct NewtonSettings {
+    /// Stop when `‖R‖ <= abs_tol`.
+    pub abs_tol: f64,
+    /// Stop when `‖R‖ <= rel_tol ‖R_0‖`.
+    pub rel_tol: f64,
+    /// Maximum number of iterations.
+    pub max_iterations: usize,
+    /// Maximum number of step halvings per iteration.
+    pub max_backtracks: usize,
+    /// Print one line per iteration to stderr.
+    pub verbose: bool,
+}
+
+impl Default for NewtonSettings {
+    fn default() -> Self {
+        Self {
+            abs_tol: 1e-10,
+            rel_tol: 1e-12,
+            max_iterations: 30,
+            max_backtracks: 8,
+            verbose: false,
+        }
+    }
+}
+
+/// One Newton iteration.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct NewtonStep {
+    /// Residual norm before the step.
+    pub residual: f64,
+    /// Accepted step length.
+    pub step_length: f64,
+    /// Seconds spent assembling.
+    pub t_assembly: f64,
+    /// Seconds spent factorizing.
+    pub t_factorization: f64,
+    /// Seconds spent in triangular solves.
+    pub t_solve: f64,
+}
+
+/// What Newton's method did.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct NewtonReport {
+    /// The iterations.
+    pub steps: Vec<NewtonStep>,
+    /// Final residual norm.
+    pub final_residual: f64,
+}
+
+impl NewtonReport {
+    /// Number of iterations (linear solves).
+    pub fn iterations(&self) -> usize {
+        self.steps.len()
+    }
+    /// Residual norms, first to last.
+    pub fn history(&self) -> Vec<f64> {
+        let mut h: Vec<f64> = self.steps.iter().map(|s| s.residual).collect();
+        h.push(self.final_residual);
+        h
+    }
+    /// Total seconds in assembly, factorization and solves.
+    pub fn times(&self) -> (f64, f64, f64) {
+        self.steps.iter().fold((0.0, 0.0, 0.0), |t, s| {
+            (t.0 + s.t_assembly, t.1 + s.t_factorization, t.2 + s.t_solve)
+        })
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Solves `R(x) = 0` starting from `x` (which must satisfy the constraints).
+///
+/// # Errors
+/// [`Error::NewtonFailed`] with the residual history if the iteration limit is reached, the
+/// line search finds no decrease, or the residual is not finite; linear solver errors as they
+/// come.
+pub fn solve(
+    system: &dyn NonlinearSystem,
+    x: &mut [f64],
+    solver: &mut dyn LinearSolver,
+    settings: &NewtonSettings,
+) -> Result<NewtonReport> {
+    let n = x.len();
+    let mut a = system.new_matrix();
+    let mut r = vec![0.0; n];
+    let mut trial = vec![0.0; n];
+    let mut r_trial = vec![0.0; n];
+    let mut report = NewtonReport::default();
+    system.residual(x, &mut r)?;
+    let mut res = norm(&r);
+    let res0 = res;
+    let fail = |report: &NewtonReport, res: f64, reason: String| Error::NewtonFailed {
+        iterations: report.steps.len(),
+        reason,
+        history: {
+            let mut h = report.history();
+            h.pop();
+            h.push(res);
+            h
+        },
+    };
+    loop {
+        if !res.is_finite() {
+            return Err(fail(&report, res, "residual is not finite".into()));
+        }
+        if res <= settings.abs_tol || res <= settings.rel_tol * res0 {
+            report.final_residual = res;
+            return Ok(report);
+        }
+        if report.steps.len() >= settings.max_iterations {
+            return Err(fail(
+                &report,
+                res,
+                format!(
+                    "no convergence within {} iterations",
+                    settings.max_iterations
+                ),
+            ));
+        }
+        let t0 = Instant::now();
+        system.jacobian(x, &mut a, &mut r)?;
+        let t_assembly = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        solver.factorize(&a)?;
+        let t_factorization = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
+        solver.solve_in_place(&mut dx)?;
+        system.update_constraints().distribute(&mut dx);
+        let t_solve = t2.elapsed().as_secs_f64();
+        // Backtracking.
+        let mut lambda = 1.0;
+        let mut accepted = None;
+        for _ in 0..=settings.max_backtracks {
+            for i in 0..n {
+                trial[i] = x[i] + lambda * dx[i];
+            }
+            let ok = system.residual(&trial, &mut r_trial).is_ok();
+            let rt = if ok { norm(&r_trial) } else { f64::INFINITY };
+            if rt.is_finite() && rt < (1.0 - 1e-4 * lambda) * res {
+                accepted = Some(rt);
+                break;
+            }
+            lambda *= 0.5;
+        }
+        let Some(rt) = accepted else {
+            return Err(fail(
+                &report,
+                res,
+                "line search found no decrease of the residual".into(),
+            ));
+        };
+        if settings.verbose {
+            eprintln!(
+                "  newton {:2}: |R| = {:.3e} -> {:.3e} (step {:.3})",
+                report.steps.len(),
+                res,
+                rt,
+                lambda
+            );
+        }
+        report.steps.push(NewtonStep {
+            residual: res,
+            step_length: lambda,
+            t_assembly,
+            t_factorization,
+            t_solve,
+        });
+        x.copy_from_slice(&trial);
+        std::mem::swap(&mut r, &mut r_trial);
+        res = rt;
+    }
+}
+
+/// A nonlinear system given by a patch kernel on an assembler.
+pub struct AssembledSystem<'a, K: crate::assembly::PatchKernel> {
+    /// The assembler (mesh, dofs, pattern, colouring).
+    pub assembler: &'a crate::assembly::Assembler<'a>,
+    /// The kernel computing local residuals and Jacobians.
+    pub kernel: &'a K,
+    /// Homogeneous constraints of the updates.
+    pub constraints: AffineConstraints,
+}
+
+impl<'a, K: crate::assembly::PatchKernel> AssembledSystem<'a, K> {
+    /// The system of `kernel` with the homogeneous version of `constraints` for the updates.
+    pub fn new(
+        assembler: &'a crate::assembly::Assembler<'a>,
+        kernel: &'a K,
+        constraints: &AffineConstraints,
+    ) -> Self {
+        Self {
+            assembler,
+            kernel,
+            constraints: constraints.homogenized(),
+        }
+    }
+}
+
+impl<K: crate::assembly::PatchKernel> NonlinearSystem for AssembledSystem<'_, K> {
+    fn residual(&self, x: &[f64], r: &mut [f64]) -> Result<()> {
+        self.assembler
+            .assemble_vector(self.kernel, &self.constraints, Some(x), r, false);
+        Ok(())
+    }
+    fn jacobian(&self, x: &[f64], a: &mut SparseMatrix, r: &mut [f64]) -> Result<()> {
+        self.assembler
+            .assemble_system(self.kernel, &self.constraints, Some(x), a, r, false);
+        Ok(())
+    }
+    fn update_constraints(&self) -> &AffineConstraints {
+        &self.constraints
+    }
+    fn new_matrix(&self) -> SparseMatrix {
+        self.assembler.new_matrix()
+    }
+}
