@@ -5,6 +5,7 @@ pub mod constraints;
 pub mod dofs;
 pub mod element;
 pub mod quadrature;
+pub mod transfer;
 pub mod values;
 
 pub use constraints::AffineConstraints;
