@@ -177,26 +177,9 @@ pub fn constraints(dofs: &DofHandler, mean: f64) -> AffineConstraints {
 ///
 /// # Errors
 /// Invalid parameters, Newton or linear solver failure.
-pub fn solve(
-    mesh: &QuadMesh,
-    params: &DfgParams,
-    initial: Option<&dyn Fn([f64; 2]) -> [f64; 3]>,
-) -> Result<(DfgResult, DfgSolution)> {
+pub fn solve(mesh: &QuadMesh, params: &DfgParams, initial: Option<&dyn Fn([f64; 2]) -> [f64; 3]>) -> Result<(DfgResult, DfgSolution)> {
     params.validate()?;
-    let t0 = Instant::now();
     let dofs = DofHandler::new(mesh, params.element, 3);
-    let cons = constraints(&dofs, params.inflow);
-    let assembler = Assembler::new(&dofs);
-    let t_setup = t0.elapsed().as_secs_f64();
-    let kernel = NavierStokes {
-        fe: params.element,
-        params: FluidParams {
-            rho: params.rho,
-            nu: params.nu,
-            alpha0: params.alpha0,
-            outflow_ids: vec![ids::OUTFLOW],
-        },
-    };
     let mut x = vec![0.0; dofs.n_dofs()];
     if let Some(f) = initial {
         for n in 0..dofs.n_nodes() {
@@ -206,6 +189,24 @@ pub fn solve(
             }
         }
     }
+    solve_from(mesh, params, dofs, x)
+}
+
+/// Solves DFG 2D-1 on `mesh` with the dof handler `dofs`, starting Newton from `x` (whose
+/// constrained values are overwritten with the boundary data).
+///
+/// # Errors
+/// Invalid parameters, Newton or linear solver failure.
+pub fn solve_from(mesh: &QuadMesh, params: &DfgParams, dofs: DofHandler, mut x: Vec<f64>) -> Result<(DfgResult, DfgSolution)> {
+    params.validate()?;
+    let t0 = Instant::now();
+    let cons = constraints(&dofs, params.inflow);
+    let assembler = Assembler::new(&dofs);
+    let t_setup = t0.elapsed().as_secs_f64();
+    let kernel = NavierStokes {
+        fe: params.element,
+        params: FluidParams { rho: params.rho, nu: params.nu, alpha0: params.alpha0, outflow_ids: vec![ids::OUTFLOW] },
+    };
     cons.distribute(&mut x);
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
     let mut solver = DirectSolver::new();
@@ -215,12 +216,7 @@ pub fn solve(
     let dp = pressure_difference(&dofs, &x)?;
     drop(system);
     drop(assembler);
-    let solution = DfgSolution {
-        dofs,
-        constraints: cons,
-        kernel,
-        x,
-    };
+    let solution = DfgSolution { dofs, constraints: cons, kernel, x };
     let result = DfgResult {
         n_dofs: solution.dofs.n_dofs(),
         n_cells: mesh.n_active_cells(),
@@ -342,4 +338,150 @@ pub fn element_name(fe: FeQ) -> &'static str {
         FeQ::Q1 => "q1",
         FeQ::Q2 => "q2",
     }
+}
+
+/// A sequence of uniformly refined DFG 2D-1 meshes.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DfgStudy {
+    /// Physical and numerical parameters.
+    pub params: DfgParams,
+    /// Global refinements of the coarse mesh on the first mesh (at least 1).
+    pub first_refinements: u8,
+    /// Number of meshes.
+    pub cycles: usize,
+    /// Stop before a mesh with more unknowns than this.
+    pub max_dofs: usize,
+    /// Write a VTU file of every solution.
+    pub write_vtu: bool,
+}
+
+impl Default for DfgStudy {
+    fn default() -> Self {
+        Self { params: DfgParams::default(), first_refinements: 1, cycles: 4, max_dofs: 2_000_000, write_vtu: true }
+    }
+}
+
+/// Rough number of unknowns of the DFG mesh after `refinements` global refinements (three
+/// fields on about `92 · 4^r` cells), used to refuse too large problems before they start.
+pub fn estimated_dofs(refinements: u8) -> usize {
+    3 * (92usize << (2 * refinements as usize)) + 3 * (100usize << refinements)
+}
+
+/// The record entry of one solved mesh.
+pub fn cycle_record(cycle: usize, r: &DfgResult) -> crate::output::record::CycleRecord {
+    use crate::output::record::{keys, CycleRecord};
+    let (ta, tf, ts) = r.newton.times();
+    let mut rec = CycleRecord {
+        cycle,
+        n_dofs: r.n_dofs,
+        n_cells: r.n_cells,
+        h_min: r.h_min,
+        newton_iterations: r.newton.iterations(),
+        ..Default::default()
+    };
+    for (k, v) in [
+        (keys::DRAG, r.drag),
+        (keys::LIFT, r.lift),
+        (keys::DRAG_BOUNDARY, r.drag_boundary),
+        (keys::LIFT_BOUNDARY, r.lift_boundary),
+        (keys::DP, r.dp),
+    ] {
+        rec.values.insert(k.to_string(), v);
+    }
+    for (k, v) in [("setup", r.t_setup), ("assembly", ta), ("factorization", tf), ("solve", ts), ("total", r.t_total)] {
+        rec.times.insert(k.to_string(), v);
+    }
+    rec
+}
+
+/// Runs the study: solves on each mesh (starting Newton from the previous solution), pushes
+/// one cycle per mesh to `writer` (which rewrites `record.json` after every cycle) and calls
+/// `observer` after each cycle.
+///
+/// # Errors
+/// Invalid parameters, a problem larger than `max_dofs` on the first mesh, Newton or solver
+/// failures, output errors.
+pub fn run_study(
+    study: &DfgStudy,
+    mut writer: Option<&mut crate::output::record::RecordWriter>,
+    observer: &mut dyn FnMut(&DfgResult),
+) -> Result<Vec<DfgResult>> {
+    study.params.validate()?;
+    if study.first_refinements == 0 || study.first_refinements > 12 {
+        return Err(Error::InvalidParameter {
+            name: "refinements".into(),
+            reason: format!("need 1 <= refinements <= 12, got {}", study.first_refinements),
+        });
+    }
+    if estimated_dofs(study.first_refinements) > study.max_dofs {
+        return Err(Error::InvalidParameter {
+            name: "max-dofs".into(),
+            reason: format!(
+                "the first mesh has about {} unknowns, more than --max-dofs {}",
+                estimated_dofs(study.first_refinements),
+                study.max_dofs
+            ),
+        });
+    }
+    let mut results = Vec::new();
+    let mut previous: Option<(QuadMesh, DfgSolution)> = None;
+    for cycle in 0..study.cycles {
+        let level = study.first_refinements + cycle as u8;
+        if estimated_dofs(level) > study.max_dofs {
+            break;
+        }
+        let mesh = QuadMesh::new(coarse_mesh(), level)?;
+        let (result, sol) = match &previous {
+            None => solve(&mesh, &study.params, None)?,
+            Some((old_mesh, old)) => {
+                let new_dofs = DofHandler::new(&mesh, study.params.element, 3);
+                let x0 = crate::fe::transfer::interpolate(old_mesh, &old.dofs, &old.x, &mesh, &new_dofs);
+                solve_from(&mesh, &study.params, new_dofs, x0)?
+            }
+        };
+        if let Some(w) = writer.as_deref_mut() {
+            w.push_cycle(cycle_record(cycle, &result))?;
+            if study.write_vtu {
+                let path = w.dir().join(format!("dfg_{cycle:02}.vtu"));
+                crate::output::fields::write_solution(&path, &mesh, &sol.dofs, &sol.x, &[("p", P)], &[("velocity", [VX, VY])], &[])?;
+            }
+        }
+        observer(&result);
+        results.push(result);
+        previous = Some((mesh, sol));
+    }
+    Ok(results)
+}
+
+/// Writes `drag_convergence.png` into `dir`: relative errors of the residual and boundary drag
+/// (and of the lift) against the number of unknowns, log-log, with reference slopes.
+///
+/// # Errors
+/// Output errors.
+pub fn write_plots(results: &[DfgResult], element: FeQ, dir: &std::path::Path) -> Result<()> {
+    use crate::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
+    let rel = |v: f64, r: f64| ((v - r) / r).abs();
+    let series = |label: &str, f: &dyn Fn(&DfgResult) -> f64| Series {
+        label: label.to_string(),
+        points: results.iter().map(|r| (r.n_dofs as f64, f(r))).collect(),
+        style: SeriesStyle::LinePoints,
+    };
+    let e = element_name(element).to_uppercase();
+    let plot = LinePlot {
+        title: format!("DFG 2D-1, {e}: relative errors against unknowns"),
+        x_label: "unknowns".into(),
+        y_label: "relative error".into(),
+        log_x: true,
+        log_y: true,
+        series: vec![
+            series(&format!("drag, residual ({e})"), &|r| rel(r.drag, reference::DRAG)),
+            series(&format!("drag, boundary ({e})"), &|r| rel(r.drag_boundary, reference::DRAG)),
+            series(&format!("lift, residual ({e})"), &|r| rel(r.lift, reference::LIFT)),
+            series(&format!("dp ({e})"), &|r| rel(r.dp, reference::DP)),
+        ],
+        // In 2D, N ~ h^-2: O(h) is slope -1/2 and O(h^2) slope -1 against unknowns.
+        reference_slopes: vec![(-0.5, "O(h)".into()), (-1.0, "O(h^2)".into())],
+        ..Default::default()
+    };
+    write_line_plot(&dir.join(format!("dfg_convergence_{}.png", element_name(element))), &plot, (900, 650))
 }
