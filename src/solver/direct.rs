@@ -27,8 +27,10 @@
 //! * Fill-reducing ordering ([`Ordering`]): by default faer's own pipeline (COLAMD, then an
 //!   automatic choice between simplicial and supernodal LU). [`Ordering::Amd`] orders
 //!   `A + Aᵀ` with AMD and drives faer's supernodal LU directly; it gives much less fill on
-//!   finite-element patterns but, in our measurements, is not faster (see
-//!   `tests::ordering_benchmark`).
+//!   finite-element patterns, *but* faer's supernodal LU allocates the static structure
+//!   bound of the column elimination tree (the Cholesky factor of `AᵀA`), which COLAMD
+//!   minimizes and AMD does not; with AMD that bound is far larger, so time and memory are
+//!   several times worse (see `tests::ordering_benchmark`). Keep the default.
 //! * Parallelism defaults to [`Par::Seq`] (faster than rayon on small core counts); see
 //!   [`DirectSolver::with_parallelism`].
 
@@ -99,8 +101,9 @@ pub enum Ordering {
     /// chooses between its simplicial and supernodal LU).
     #[default]
     Colamd,
-    /// AMD on the pattern of `A + Aᵀ`, always with faer's supernodal LU. Usually less fill
-    /// for matrices with a (nearly) symmetric pattern, such as finite-element matrices.
+    /// AMD on the pattern of `A + Aᵀ`, always with faer's supernodal LU. Less true fill on
+    /// (nearly) symmetric patterns, but faer's supernodal storage follows the `AᵀA` bound,
+    /// which is much larger for this ordering: slower and far more memory (experimental).
     Amd,
 }
 
@@ -624,8 +627,8 @@ mod tests {
         a
     }
 
-    /// Saddle-point-like matrix `[[K, Bᵀ], [B, 0]]` with a zero (1,1)... (2,2) block whose
-    /// diagonal entries are *stored* zeros, so pivoting is required.
+    /// Saddle-point-like matrix `[[K, Bᵀ], [B, 0]]` whose (2,2) block has *stored* zero
+    /// diagonal entries, so pivoting is required.
     fn saddle_point(nu: usize) -> SparseMatrix {
         let np = nu / 2;
         let n = nu + np;
@@ -1056,5 +1059,8 @@ mod tests {
         nan_rhs[2] = f64::INFINITY;
         assert!(s.solve_in_place(&mut nan_rhs).is_err());
         assert_eq!(s.name(), "direct LU (faer)");
+        // The trait is object safe (Newton takes `&mut dyn LinearSolver`).
+        let dyn_solver: &mut dyn LinearSolver = &mut s;
+        dyn_solver.factorize(&a).unwrap();
     }
 }
