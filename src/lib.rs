@@ -23,6 +23,7 @@ pub mod fe;
 pub mod ips;
 pub mod mesh;
 pub mod output;
+pub mod perf;
 pub mod physics;
 pub mod problems;
 pub mod solver;

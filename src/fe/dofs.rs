@@ -43,7 +43,9 @@ impl DofHandler {
         let n_patches = mesh.n_patches();
         let mut node_index: FxHashMap<PointKey, usize> =
             FxHashMap::with_capacity_and_hasher(mesh.n_active_cells() + 64, Default::default());
-        let mut node_points = Vec::with_capacity(mesh.n_active_cells() + 64);
+        // Root coordinates of each node in order of numbering; positions are mapped afterwards
+        // in parallel.
+        let mut node_roots: Vec<(u32, u64, u64)> = Vec::with_capacity(mesh.n_active_cells() + 64);
         let mut patch_nodes = Vec::with_capacity(n_patches);
         for p in 0..n_patches {
             let parent = mesh.patch(p);
@@ -52,16 +54,20 @@ impl DofHandler {
                 for a in 0..3u64 {
                     let (x, y) = parent.sub_point(a, b, 1);
                     let key = mesh.point_key(parent.root, x, y);
-                    let next = node_points.len();
+                    let next = node_roots.len();
                     let id = *node_index.entry(key).or_insert(next);
                     if id == next {
-                        node_points.push(mesh.point_coords(parent.root, x, y));
+                        node_roots.push((parent.root, x, y));
                     }
                     nodes[(a + 3 * b) as usize] = id;
                 }
             }
             patch_nodes.push(nodes);
         }
+        let mut node_points: Vec<[f64; 2]> = {
+            use rayon::prelude::*;
+            node_roots.par_iter().map(|&(r, x, y)| mesh.point_coords(r, x, y)).collect()
+        };
         let n_nodes = node_points.len();
         // Hanging nodes: midpoints of cell edges on the patch boundary that are nodes.
         let mut hanging = Vec::new();
@@ -252,27 +258,41 @@ impl DofHandler {
             }
         }
         let nf = self.n_fields;
+        // Rows in parallel, by chunks of nodes; chunks are concatenated in order.
+        use rayon::prelude::*;
+        let chunk = 2048;
+        let parts: Vec<(Vec<usize>, Vec<usize>)> = (0..n_nodes.div_ceil(chunk))
+            .into_par_iter()
+            .map(|ck| {
+                let mut lens = Vec::with_capacity(chunk * nf);
+                let mut cols = Vec::with_capacity(chunk * nf * 9 * nf);
+                let mut nbrs = Vec::with_capacity(64);
+                for n in ck * chunk..((ck + 1) * chunk).min(n_nodes) {
+                    nbrs.clear();
+                    nbrs.push(n);
+                    for &p in &incid[count[n]..count[n + 1]] {
+                        nbrs.extend_from_slice(&eff[p]);
+                    }
+                    nbrs.sort_unstable();
+                    nbrs.dedup();
+                    for _field in 0..nf {
+                        for &m in &nbrs {
+                            cols.extend((0..nf).map(|g| m * nf + g));
+                        }
+                        lens.push(nbrs.len() * nf);
+                    }
+                }
+                (lens, cols)
+            })
+            .collect();
         let mut row_ptr = Vec::with_capacity(n_nodes * nf + 1);
         row_ptr.push(0);
-        let mut col_idx = Vec::new();
-        let mut nbrs = Vec::with_capacity(64);
-        for n in 0..n_nodes {
-            nbrs.clear();
-            nbrs.push(n);
-            for &p in &incid[count[n]..count[n + 1]] {
-                // A hanging node's own row holds only its diagonal.
-                if !self.is_hanging[n] {
-                    nbrs.extend_from_slice(&eff[p]);
-                }
+        let mut col_idx = Vec::with_capacity(parts.iter().map(|p| p.1.len()).sum());
+        for (lens, cols) in parts {
+            for l in lens {
+                row_ptr.push(row_ptr.last().unwrap() + l);
             }
-            nbrs.sort_unstable();
-            nbrs.dedup();
-            for _field in 0..nf {
-                for &m in &nbrs {
-                    col_idx.extend((0..nf).map(|g| m * nf + g));
-                }
-                row_ptr.push(col_idx.len());
-            }
+            col_idx.extend_from_slice(&cols);
         }
         SparsityPattern::new(n_nodes * nf, n_nodes * nf, row_ptr, col_idx)
     }

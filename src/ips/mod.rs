@@ -1,6 +1,7 @@
 //! The Initial Point Set: reference solids `Ŝ` and the domain affiliation
 //! `χ_s(x) = [x - u(x) ∈ Ŝ]` (seed Def. 6.6).
 
+pub mod affiliation;
 pub mod reference_solid;
 
 pub use reference_solid::ReferenceSolid;

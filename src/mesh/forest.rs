@@ -98,6 +98,16 @@ fn spread(mut v: u64) -> u64 {
     (v | (v << 1)) & 0x5555_5555_5555_5555
 }
 
+/// Inverse of [`spread`]: the even bits of `v`, packed.
+fn compact(v: u64) -> u64 {
+    let mut v = v & 0x5555_5555_5555_5555;
+    v = (v | (v >> 1)) & 0x3333_3333_3333_3333;
+    v = (v | (v >> 2)) & 0x0f0f_0f0f_0f0f_0f0f;
+    v = (v | (v >> 4)) & 0x00ff_00ff_00ff_00ff;
+    v = (v | (v >> 8)) & 0x0000_ffff_0000_ffff;
+    (v | (v >> 16)) & 0x0000_0000_ffff_ffff
+}
+
 fn interleave(x: u64, y: u64) -> u64 {
     spread(x) | (spread(y) << 1)
 }
@@ -138,28 +148,19 @@ impl QuadMesh {
                 reason: format!("need 1 <= refinements <= {MAX_LEVEL}, got {n_global}"),
             });
         }
-        let mut cells = Vec::new();
-        for r in 0..coarse.n_cells() as u32 {
-            let n = 1u32 << n_global;
-            for iy in 0..n {
-                for ix in 0..n {
-                    cells.push(CellId {
-                        root: r,
-                        level: n_global,
-                        ix,
-                        iy,
-                    });
-                }
-            }
-        }
-        let mut mesh = Self { coarse, cells };
-        mesh.sort();
+        // Cells of each root directly in Morton order: the i-th cell of a root has the
+        // de-interleaved bits of i as its position.
+        let n = 1u64 << (2 * n_global as u32);
+        let cells: Vec<CellId> = (0..coarse.n_cells() as u32)
+            .flat_map(|r| {
+                (0..n).map(move |i| CellId { root: r, level: n_global, ix: compact(i) as u32, iy: compact(i >> 1) as u32 })
+            })
+            .collect();
+        let mesh = Self { coarse, cells };
+        debug_assert!(mesh.cells.windows(2).all(|w| w[0].morton() < w[1].morton()));
         Ok(mesh)
     }
 
-    fn sort(&mut self) {
-        self.cells.sort_unstable_by_key(|c| c.morton());
-    }
 
     /// The coarse mesh.
     pub fn coarse(&self) -> &Arc<CoarseMesh> {

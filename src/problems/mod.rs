@@ -1,4 +1,5 @@
 //! Benchmarks: geometry, parameters and reference values, and their drivers.
 
+pub mod csm;
 pub mod dfg;
 pub mod poisson;

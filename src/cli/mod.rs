@@ -1,0 +1,320 @@
+//! The `eulerfsi` command line: parsing, configuration files, validation, progress and the
+//! closing summary. The numerics live in the library; this module only turns what a user typed
+//! into library calls and library results into files and a screen of text.
+//!
+//! # Layout
+//! * [`Cli`] holds the global options ([`GlobalArgs`]) and one [`Benchmark`] subcommand.
+//! * Each benchmark has its own module with an `Args` struct (clap + serde, one field per long
+//!   flag) that implements [`BenchmarkCommand`]. Adding a benchmark is one [`Benchmark`] variant,
+//!   one match arm in [`Benchmark::execute`] and the module with its `run` function.
+//! * [`config`] merges a TOML or JSON file under the command line: a key is a long flag name
+//!   without the dashes, a flag given on the command line wins over the file, an unknown key is
+//!   an error.
+//!
+//! # Order of events
+//! parse → merge the config file → validate every parameter → build the thread pool → create
+//! the output directory → compute. Everything a user can get wrong is therefore reported before
+//! the first matrix is assembled.
+//!
+//! # Exit codes
+//! `0` success; `2` usage, configuration, parameter and file errors (clap's own code for usage
+//! errors); `1` numerical failures (Newton, linear solver). Errors are printed as
+//! `error: <message>` on stderr.
+
+pub mod config;
+pub mod dfg;
+pub mod progress;
+pub mod summary;
+
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use eulerfsi::error::Error;
+
+/// Exit code of usage, configuration, parameter and file errors.
+pub const EXIT_USAGE: u8 = 2;
+/// Exit code of numerical failures.
+pub const EXIT_NUMERICAL: u8 = 1;
+
+/// Fully Eulerian fluid-structure interaction: finite element benchmark runs.
+///
+/// Every run writes DIR/record.json (all parameters and one entry per mesh), VTU files for
+/// ParaView and PNG convergence plots into the output directory, and prints a summary.
+#[derive(Debug, Parser)]
+#[command(
+    name = "eulerfsi",
+    version,
+    arg_required_else_help = true,
+    after_help = "Examples:\n  \
+        eulerfsi dfg --refinements 1 --cycles 4\n  \
+        eulerfsi --output runs/q2 dfg --element q2 --cycles 3\n  \
+        eulerfsi --config dfg.toml dfg --cycles 2\n\n\
+        Run `eulerfsi <BENCHMARK> --help` for the options of a benchmark."
+)]
+pub struct Cli {
+    /// Options shared by all benchmarks.
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    /// The benchmark to run.
+    #[command(subcommand)]
+    pub benchmark: Benchmark,
+}
+
+/// Options shared by all benchmarks. Field names are the long flags and the config-file keys.
+#[derive(Clone, Debug, Default, clap::Args, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+#[command(next_help_heading = "Global options")]
+pub struct GlobalArgs {
+    /// Output directory for record.json, VTU and PNG files; created with its parents if
+    /// missing. [default: output/<BENCHMARK>]
+    #[arg(long, global = true, value_name = "DIR")]
+    pub output: Option<PathBuf>,
+    /// Number of worker threads for assembly and solvers (at least 1). Results do not depend
+    /// on it. [default: number of cores]
+    #[arg(long, global = true, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Print nothing but errors: no progress, no summary (the results are in
+    /// DIR/record.json).
+    #[arg(long, global = true)]
+    pub quiet: bool,
+    /// Read options from a TOML (.toml) or JSON (.json) file. Keys are the long option names
+    /// without the leading dashes (`rho-f = 1.0`, `element = "q2"`, `no-vtu = true`); options
+    /// given on the command line override the file; unknown keys are an error.
+    #[arg(long, global = true, value_name = "FILE")]
+    #[serde(skip)]
+    pub config: Option<PathBuf>,
+}
+
+/// The benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum Benchmark {
+    /// DFG 2D-1: stationary flow around a cylinder at Re = 20 (Schäfer & Turek 1996), on a
+    /// sequence of uniformly refined meshes; drag, lift and pressure difference against the
+    /// reference values.
+    Dfg(dfg::DfgArgs),
+}
+
+/// What every benchmark's options provide: a name, validation, and the run itself.
+///
+/// The implementing type is also the schema of the config file: it is serialized to a JSON
+/// map (kebab-case keys equal to the long flags), overlaid with the file and deserialized back.
+pub trait BenchmarkCommand: Clone + Serialize + DeserializeOwned {
+    /// Subcommand name, also the `benchmark` of the record and the default output folder.
+    const NAME: &'static str;
+    /// Checks every parameter, without touching the file system or starting a computation.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first bad option.
+    fn validate(&self) -> eulerfsi::Result<()>;
+    /// Runs the benchmark.
+    ///
+    /// # Errors
+    /// Output, Newton and linear solver errors.
+    fn run(&self, ctx: &RunContext) -> Result<(), CliError>;
+}
+
+/// What a benchmark run needs besides its own options.
+#[derive(Debug)]
+pub struct RunContext {
+    /// Output directory (resolved default).
+    pub output: PathBuf,
+    /// No progress, no summary.
+    pub quiet: bool,
+    /// The global options as used (output, threads), for the record's parameters.
+    pub global_parameters: Map<String, Value>,
+}
+
+impl RunContext {
+    /// The record's parameter map: the global options as used followed by the benchmark's.
+    pub fn parameters<T: Serialize>(&self, args: &T) -> Map<String, Value> {
+        let mut map = self.global_parameters.clone();
+        if let Ok(Value::Object(m)) = serde_json::to_value(args) {
+            map.extend(m);
+        }
+        map
+    }
+}
+
+/// How a run ends when it does not succeed.
+#[derive(Debug)]
+pub enum CliError {
+    /// A usage error, `--help` or `--version`: clap formats and prints it and chooses the
+    /// exit code (0 for help and version, 2 for usage errors).
+    Usage(clap::Error),
+    /// A failure reported by the library, with an optional note for the user (e.g. which
+    /// files were kept).
+    Run {
+        /// What went wrong.
+        error: Error,
+        /// Printed as `note: ...` after the error.
+        note: Option<String>,
+    },
+}
+
+impl From<Error> for CliError {
+    fn from(error: Error) -> Self {
+        CliError::Run { error, note: None }
+    }
+}
+
+impl CliError {
+    /// `1` for numerical failures, `2` for everything the user can fix by changing the input,
+    /// clap's code for usage errors.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Usage(e) => u8::try_from(e.exit_code()).unwrap_or(EXIT_USAGE),
+            CliError::Run { error, .. } => match error {
+                Error::NewtonFailed { .. } | Error::LinearSolver { .. } => EXIT_NUMERICAL,
+                _ => EXIT_USAGE,
+            },
+        }
+    }
+
+    /// Prints the error to stderr (`error: ...`, then `note: ...`); clap prints its own.
+    pub fn print(&self) {
+        match self {
+            CliError::Usage(e) => {
+                let _ = e.print();
+            }
+            CliError::Run { error, note } => {
+                let mut err = std::io::stderr().lock();
+                let _ = match error {
+                    // The residual history on its own line, to a readable precision.
+                    Error::NewtonFailed {
+                        iterations,
+                        reason,
+                        history,
+                    } => {
+                        let h: Vec<String> = history.iter().map(|r| format!("{r:.3e}")).collect();
+                        writeln!(
+                            err,
+                            "error: Newton did not converge after {iterations} iteration(s): \
+                             {reason}\n  residual history: {}",
+                            h.join(" -> ")
+                        )
+                    }
+                    _ => writeln!(err, "error: {error}"),
+                };
+                if let Some(note) = note {
+                    let _ = writeln!(err, "note: {note}");
+                }
+            }
+        }
+    }
+}
+
+impl Benchmark {
+    /// Merges the config file into the options, validates and runs.
+    fn execute(
+        &self,
+        global: GlobalArgs,
+        matches: &ArgMatches,
+        file: Option<(PathBuf, Map<String, Value>)>,
+    ) -> Result<(), CliError> {
+        let sub = matches.subcommand().map(|(_, m)| m);
+        match self {
+            Benchmark::Dfg(args) => execute(args, global, matches, sub, file),
+        }
+    }
+}
+
+/// The part of a run shared by all benchmarks: config merge, validation, thread pool, run.
+fn execute<T: BenchmarkCommand>(
+    args: &T,
+    global: GlobalArgs,
+    matches: &ArgMatches,
+    sub: Option<&ArgMatches>,
+    file: Option<(PathBuf, Map<String, Value>)>,
+) -> Result<(), CliError> {
+    let all: Vec<&ArgMatches> = std::iter::once(matches).chain(sub).collect();
+    let (mut global, args) = match file {
+        None => (global, args.clone()),
+        Some((path, mut map)) => {
+            let global = config::overlay(&global, &all, &mut map, &path)?;
+            let args: T = config::overlay(args, &all, &mut map, &path)?;
+            config::reject_unknown(
+                &map,
+                &path,
+                &[config::keys(&global)?, config::keys(&args)?].concat(),
+            )?;
+            (global, args)
+        }
+    };
+    global.config = None;
+    if global.threads == Some(0) {
+        return Err(Error::InvalidParameter {
+            name: "threads".into(),
+            reason: "must be at least 1".into(),
+        }
+        .into());
+    }
+    args.validate()?;
+    if let Some(n) = global.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| Error::InvalidParameter {
+                name: "threads".into(),
+                reason: format!("cannot start {n} threads: {e}"),
+            })?;
+    }
+    global.threads = Some(rayon::current_num_threads());
+    let output = global
+        .output
+        .clone()
+        .unwrap_or_else(|| Path::new("output").join(T::NAME));
+    global.output = Some(output.clone());
+    let mut global_parameters = match serde_json::to_value(&global).map_err(internal)? {
+        Value::Object(m) => m,
+        _ => Map::new(),
+    };
+    global_parameters.remove("quiet");
+    let ctx = RunContext {
+        output,
+        quiet: global.quiet,
+        global_parameters,
+    };
+    args.run(&ctx)
+}
+
+fn internal(e: serde_json::Error) -> Error {
+    Error::Config(format!("internal: cannot convert the options: {e}"))
+}
+
+/// Parses `args` (the first one is the program name) and runs.
+///
+/// # Errors
+/// Every failure, with its exit code; clap's usage errors and `--help` are printed here.
+pub fn run<I, A>(args: I) -> Result<(), CliError>
+where
+    I: IntoIterator<Item = A>,
+    A: Into<OsString> + Clone,
+{
+    let matches = Cli::command()
+        .try_get_matches_from(args)
+        .map_err(CliError::Usage)?;
+    let cli = Cli::from_arg_matches(&matches).map_err(CliError::Usage)?;
+    let file = match &cli.global.config {
+        Some(path) => Some((path.clone(), config::load(path)?)),
+        None => None,
+    };
+    cli.benchmark.execute(cli.global, &matches, file)
+}
+
+/// The program: runs with the process arguments, prints errors, returns the exit code.
+pub fn main() -> ExitCode {
+    match run(std::env::args_os()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            e.print();
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

@@ -1,0 +1,15 @@
+//! Measurement helpers for benchmarks: peak memory and timing.
+
+/// Peak resident memory of this process in MiB (`VmHWM` from `/proc/self/status`), or `None`
+/// where that file does not exist.
+pub fn peak_memory_mib() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+/// Resets the peak-memory counter (Linux `clear_refs` 5); returns whether it worked.
+pub fn reset_peak_memory() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}

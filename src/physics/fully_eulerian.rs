@@ -1,0 +1,570 @@
+//! The monolithic Fully Eulerian fluid-structure system (seed Problem 6.7), stationary.
+//!
+//! # Unknowns and residual
+//! Fields `U = (v_x, v_y, p, u_x, u_y)` = 0..5 ([`VX`], [`VY`], [`P`], [`UX`], [`UY`]), equal
+//! order on the patch elements, local dof `field * 9 + node`. With the solid indicator
+//! $\chi_s(x) = [x - \mathbf u_h(x) \in \hat{\mathcal S}]$ (Def. 6.6), $\mathcal F = \{\chi_s = 0\}$,
+//! $\mathcal S = \{\chi_s = 1\}$, $J = \det(I - \nabla\mathbf u)$:
+//!
+//! $$\begin{aligned}
+//! R(U)(\Phi) ={}& (\rho_f\, v\cdot\nabla v, \phi)_{\mathcal F} + (\sigma_f, \nabla\phi)_{\mathcal F}
+//!   - (\rho_f\nu_f \nabla v^T n, \phi)_{\Gamma_{out}}
+//!   + (\operatorname{div} v, \xi)_{\mathcal F} + s_{\mathcal F}(p, \xi)
+//!   + \alpha_u (\nabla \mathbf u, \nabla\psi)_{\mathcal F} \\
+//! &+ (J\hat\rho_s\, v\cdot\nabla v, \phi)_{\mathcal S} + (\sigma_s, \nabla\phi)_{\mathcal S}
+//!   + (J\hat\rho_s g\, e_y, \phi)_{\mathcal S}
+//!   + \alpha_p (\nabla p, \nabla\xi)_{\mathcal S}
+//!   + s_d\, (v\cdot\nabla\mathbf u - v, \psi)_{\mathcal S},
+//! \end{aligned}$$
+//!
+//! $\sigma_f = \rho_f\nu_f(\nabla v + \nabla v^T) - pI$, $\sigma_s$ the Eulerian St. Venant–Kirchhoff
+//! stress of Lemma 6.1 ([`SvkEulerian`]), gravity $f = -g e_y$ on the solid only (csm-1, (6.13)).
+//! $s_{\mathcal F}$ is the LPS pressure stabilization of [`super::navier_stokes`] with the patch
+//! stiffness integrated over the fluid part of the patch only. The do-nothing correction is the
+//! one of the Navier–Stokes kernel (outflow faces are fluid).
+//!
+//! # Jacobian
+//! The exact derivative of the element residual *with the domain affiliation frozen*: the
+//! shape derivatives of Theorem 6.11 are neglected (Remark 6.12, DESIGN §2.4). The derivatives of
+//! $J$ and $\sigma_s$ are those of Lemma 6.9 ([`jacobian_det_derivative`],
+//! [`SvkEulerian::stress_and_tangent`]); the LPS coefficient's dependence on $v$ is included.
+//! For testing, [`FullyEulerian::local_system_with_affiliation`] takes the deformation that
+//! decides $\chi_s$ separately from the iterate, so finite differences of the residual can be
+//! taken with the affiliation frozen.
+//!
+//! # Quadrature
+//! Patches are classified by [`PatchSampler::classify`]; fluid and solid patches use the
+//! standard `2 × 2` Gauss rule per cell, cut patches [`cut_quadrature`] of depth
+//! [`FsiParams::cut_depth`] (each cell split into `2^k × 2^k` sub-squares), $\chi_s$ evaluated at
+//! every quadrature point.
+//!
+//! # Scaling and the extension parameters (choices, with reasons)
+//! * The momentum equation is kept in physical units (N/m per unit test function): it is one
+//!   equation across the interface, so it can only be scaled as a whole, and its solid part
+//!   (`μ_s = 5e5`) dominates anyway.
+//! * The deformation equation $(v\cdot\nabla u - v,\psi)_{\mathcal S}$ is the only equation that
+//!   determines $v$ in the solid; its Jacobian block is a mass matrix of size `h²`, while the
+//!   momentum block that determines $u$ is `μ_s`. It is multiplied by
+//!   $s_d$ = [`FsiParams::deformation_scale`] (default $\mu_s / L_{ref}^2$ with the bar
+//!   thickness $L_{ref} = 0.02$, see `problems::csm`), which brings the two blocks within one to two orders
+//!   of magnitude of each other on the meshes used (`h` = 2e-3 … 1e-2), so pivots of the LU and
+//!   the residual norm of Newton's line search see both equations. A row scaling of one
+//!   equation does not change the solution of a fully solid or fully fluid patch; on cut
+//!   patches it sets the weight of the deformation equation against the harmonic extension.
+//! * $\alpha_u$ (harmonic extension of `u` into the fluid) and $\alpha_p$ (pressure extension
+//!   into the solid) only have to make the extended fields unique and smooth. On cut patches
+//!   their rows share test functions with the physical equations of the other phase
+//!   ($\alpha_u(\nabla u,\nabla\psi)_{\mathcal F}$ with $s_d(v\cdot\nabla u - v,\psi)_{\mathcal S}$ and
+//!   $\alpha_p(\nabla p,\nabla\xi)_{\mathcal S}$ with $(\operatorname{div} v,\xi)_{\mathcal F}$), where
+//!   they perturb `v` and `p`; small values keep that consistency error small. Defaults in
+//!   `problems::csm`: $\alpha_u = 10^{-2}\,s_d h_{ref}^2$-like small numbers, documented there.
+
+use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
+use crate::fe::values::FaceValues;
+use crate::fe::{FeQ, FeValues, N_NODES};
+use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
+use crate::ips::ReferenceSolid;
+use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
+use crate::physics::solid_law::{jacobian_det, jacobian_det_derivative, SvkEulerian};
+use nalgebra::Matrix2;
+use std::sync::Arc;
+
+/// Field index of `v_x`.
+pub const VX: usize = 0;
+/// Field index of `v_y`.
+pub const VY: usize = 1;
+/// Field index of the pressure.
+pub const P: usize = 2;
+/// Field index of `u_x`.
+pub const UX: usize = 3;
+/// Field index of `u_y`.
+pub const UY: usize = 4;
+/// Number of fields.
+pub const N_FIELDS: usize = 5;
+
+/// Material, load, extension and quadrature parameters of the Fully Eulerian system.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FsiParams {
+    /// Fluid density `ρ_f` (kg/m³).
+    pub rho_f: f64,
+    /// Fluid kinematic viscosity `ν_f` (m²/s).
+    pub nu_f: f64,
+    /// LPS pressure stabilization constant `α_0` of the fluid.
+    pub alpha0: f64,
+    /// Boundary ids with the do-nothing outflow condition.
+    pub outflow_ids: Vec<u8>,
+    /// Reference solid density `ρ̂_s` (kg/m³).
+    pub rho_s: f64,
+    /// Shear modulus `μ_s` (Pa).
+    pub mu_s: f64,
+    /// First Lamé parameter `λ_s` (Pa).
+    pub lambda_s: f64,
+    /// Gravity `g_s` (m/s²) acting in `-y` on the solid only.
+    pub gravity: f64,
+    /// Harmonic extension weight `α_u` of the deformation in the fluid (Pa-like units of the
+    /// momentum equation are not needed: the fluid `u` rows stand alone).
+    pub alpha_u: f64,
+    /// Pressure extension weight `α_p` in the solid.
+    pub alpha_p: f64,
+    /// Row scale `s_d` of the deformation equation in the solid.
+    pub deformation_scale: f64,
+    /// Depth `k` of the cut-patch rule (each cell split into `2^k × 2^k` sub-squares).
+    pub cut_depth: u32,
+}
+
+/// The Fully Eulerian patch kernel.
+#[derive(Clone)]
+pub struct FullyEulerian {
+    /// The element (Q1 is the core element of the Fully Eulerian discretization).
+    pub fe: FeQ,
+    /// Parameters.
+    pub params: FsiParams,
+    /// The reference solid `Ŝ`.
+    pub solid: Arc<dyn ReferenceSolid>,
+}
+
+/// Per-thread scratch of [`FullyEulerian`].
+pub struct FsiScratch {
+    standard: FeValues,
+    cut: FeValues,
+    face: FaceValues,
+    sampler: PatchSampler,
+    stiffness: [[f64; N_NODES]; N_NODES],
+}
+
+/// Values of the five fields and their gradients at one point.
+#[derive(Default)]
+struct PointState {
+    v: [f64; 2],
+    gv: [[f64; 2]; 2], // gv[a][b] = ∂_b v_a
+    p: f64,
+    gp: [f64; 2],
+    u: [f64; 2],
+    gu: [[f64; 2]; 2], // gu[a][b] = ∂_b u_a
+}
+
+impl FullyEulerian {
+    /// The kernel for `params` and the reference solid `solid`.
+    pub fn new(fe: FeQ, params: FsiParams, solid: Arc<dyn ReferenceSolid>) -> Self {
+        Self { fe, params, solid }
+    }
+
+    /// The solid law.
+    pub fn law(&self) -> SvkEulerian {
+        SvkEulerian::new(self.params.mu_s, self.params.lambda_s)
+    }
+
+    /// Classifies a patch by the deformation part of its local coefficients.
+    pub fn classify(&self, s: &FsiScratch, ctx: &PatchContext) -> PatchAffiliation {
+        let c = ctx.solution.expect("the Fully Eulerian kernel needs the iterate");
+        s.sampler
+            .classify(self.solid.as_ref(), ctx.nodes, &c[UX * 9..UY * 9 + 9])
+    }
+
+    /// [`PatchKernel::local_system`] with the domain affiliation decided by the deformation
+    /// `affiliation_u = [u_x (9), u_y (9)]` instead of the iterate's (`None`: the iterate's).
+    /// With a fixed `affiliation_u` the matrix is the exact derivative of the vector.
+    pub fn local_system_with_affiliation(
+        &self,
+        ctx: &PatchContext,
+        s: &mut FsiScratch,
+        out: &mut LocalSystem,
+        affiliation_u: Option<&[f64]>,
+    ) {
+        let c = ctx
+            .solution
+            .expect("the Fully Eulerian kernel needs the iterate");
+        let ua = affiliation_u.unwrap_or(&c[UX * 9..UY * 9 + 9]);
+        let kind = s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua);
+        let prm = &self.params;
+        let (rho_f, mu_f) = (prm.rho_f, prm.rho_f * prm.nu_f);
+        let (rho_s, grav) = (prm.rho_s, prm.gravity);
+        let (alpha_u, alpha_p, sd) = (prm.alpha_u, prm.alpha_p, prm.deformation_scale);
+        let law = self.law();
+        let n = out.n;
+        let jac = out.want_matrix;
+        s.stiffness = [[0.0; N_NODES]; N_NODES];
+        let fv = if kind == PatchAffiliation::Cut {
+            &mut s.cut
+        } else {
+            &mut s.standard
+        };
+        fv.reinit(ctx.nodes);
+        let fv = &*fv;
+        let coef = |f: usize| &c[f * 9..f * 9 + 9];
+        let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
+        for q in 0..fv.n_points() {
+            let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
+            let sup = fv.support(q);
+            let mut st = PointState::default();
+            let mut ua_q = [0.0; 2];
+            for &k in sup {
+                for (a, cv) in [cvx, cvy].into_iter().enumerate() {
+                    st.v[a] += cv[k] * phi[k];
+                    st.gv[a][0] += cv[k] * g[k][0];
+                    st.gv[a][1] += cv[k] * g[k][1];
+                }
+                for (a, cu) in [cux, cuy].into_iter().enumerate() {
+                    st.u[a] += cu[k] * phi[k];
+                    st.gu[a][0] += cu[k] * g[k][0];
+                    st.gu[a][1] += cu[k] * g[k][1];
+                }
+                st.p += cp[k] * phi[k];
+                st.gp[0] += cp[k] * g[k][0];
+                st.gp[1] += cp[k] * g[k][1];
+                ua_q[0] += ua[k] * phi[k];
+                ua_q[1] += ua[9 + k] * phi[k];
+            }
+            let is_solid = match kind {
+                PatchAffiliation::Fluid => false,
+                PatchAffiliation::Solid => true,
+                PatchAffiliation::Cut => self.solid.contains(initial_point(fv.point(q), ua_q)),
+            };
+            let conv = [
+                st.v[0] * st.gv[0][0] + st.v[1] * st.gv[0][1],
+                st.v[0] * st.gv[1][0] + st.v[1] * st.gv[1][1],
+            ];
+            if !is_solid {
+                // Fluid: Navier–Stokes and the harmonic extension of u.
+                let div = st.gv[0][0] + st.gv[1][1];
+                for &i in sup {
+                    for a in 0..2 {
+                        let visc: f64 = (0..2)
+                            .map(|b| (st.gv[a][b] + st.gv[b][a]) * g[i][b])
+                            .sum();
+                        out.vector[a * 9 + i] +=
+                            w * (rho_f * conv[a] * phi[i] + mu_f * visc - st.p * g[i][a]);
+                        let lap = st.gu[a][0] * g[i][0] + st.gu[a][1] * g[i][1];
+                        out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
+                    }
+                    out.vector[P * 9 + i] += w * div * phi[i];
+                    for &j in sup {
+                        s.stiffness[i][j] += w * (g[i][0] * g[j][0] + g[i][1] * g[j][1]);
+                    }
+                }
+                if !jac {
+                    continue;
+                }
+                for &i in sup {
+                    for &j in sup {
+                        let v_grad_j = st.v[0] * g[j][0] + st.v[1] * g[j][1];
+                        let gij = g[i][0] * g[j][0] + g[i][1] * g[j][1];
+                        for a in 0..2 {
+                            let row = (a * 9 + i) * n;
+                            for cc in 0..2 {
+                                let mut val = rho_f * phi[j] * st.gv[a][cc] * phi[i]
+                                    + mu_f * g[j][a] * g[i][cc];
+                                if a == cc {
+                                    val += rho_f * v_grad_j * phi[i] + mu_f * gij;
+                                }
+                                out.matrix[row + cc * 9 + j] += w * val;
+                            }
+                            out.matrix[row + P * 9 + j] -= w * phi[j] * g[i][a];
+                            out.matrix[(P * 9 + i) * n + a * 9 + j] += w * g[j][a] * phi[i];
+                            out.matrix[((UX + a) * 9 + i) * n + (UX + a) * 9 + j] +=
+                                w * alpha_u * gij;
+                        }
+                    }
+                }
+            } else {
+                // Solid: Eulerian St. Venant–Kirchhoff, gravity, pressure extension and the
+                // deformation equation.
+                let gu = Matrix2::new(st.gu[0][0], st.gu[0][1], st.gu[1][0], st.gu[1][1]);
+                let j_det = jacobian_det(&gu);
+                if !(j_det > 0.0) {
+                    // An inverted solid: make the residual visibly invalid so that the line
+                    // search rejects the step.
+                    out.vector[0] = f64::NAN;
+                }
+                let (sigma, tangent) = if jac {
+                    law.stress_and_tangent(&gu)
+                } else {
+                    (law.stress(&gu), [[Matrix2::zeros(); 2]; 2])
+                };
+                let rho = j_det * rho_s;
+                // Per unit J: inertia and gravity load of component a.
+                let load = [rho_s * conv[0], rho_s * (conv[1] + grav)];
+                for &i in sup {
+                    for a in 0..2 {
+                        let stress: f64 = (0..2).map(|b| sigma[(a, b)] * g[i][b]).sum();
+                        out.vector[a * 9 + i] += w * (j_det * load[a] * phi[i] + stress);
+                        let def = st.v[0] * st.gu[a][0] + st.v[1] * st.gu[a][1] - st.v[a];
+                        out.vector[(UX + a) * 9 + i] += w * sd * def * phi[i];
+                    }
+                    let lap_p = st.gp[0] * g[i][0] + st.gp[1] * g[i][1];
+                    out.vector[P * 9 + i] += w * alpha_p * lap_p;
+                }
+                if !jac {
+                    continue;
+                }
+                let dj = jacobian_det_derivative(&gu);
+                for &j in sup {
+                    let v_grad_j = st.v[0] * g[j][0] + st.v[1] * g[j][1];
+                    // d J / d u_c^j and d σ / d u_c^j.
+                    let dj_c = [
+                        dj[(0, 0)] * g[j][0] + dj[(0, 1)] * g[j][1],
+                        dj[(1, 0)] * g[j][0] + dj[(1, 1)] * g[j][1],
+                    ];
+                    let ds_c = [
+                        tangent[0][0] * g[j][0] + tangent[0][1] * g[j][1],
+                        tangent[1][0] * g[j][0] + tangent[1][1] * g[j][1],
+                    ];
+                    for &i in sup {
+                        let gij = g[i][0] * g[j][0] + g[i][1] * g[j][1];
+                        for a in 0..2 {
+                            let row = (a * 9 + i) * n;
+                            for cc in 0..2 {
+                                let mut val = rho * phi[j] * st.gv[a][cc] * phi[i];
+                                if a == cc {
+                                    val += rho * v_grad_j * phi[i];
+                                }
+                                out.matrix[row + cc * 9 + j] += w * val;
+                                let ds: f64 = (0..2).map(|b| ds_c[cc][(a, b)] * g[i][b]).sum();
+                                out.matrix[row + (UX + cc) * 9 + j] +=
+                                    w * (dj_c[cc] * load[a] * phi[i] + ds);
+                            }
+                            let row_d = ((UX + a) * 9 + i) * n;
+                            for cc in 0..2 {
+                                let mut val = phi[j] * st.gu[a][cc];
+                                if a == cc {
+                                    val -= phi[j];
+                                }
+                                out.matrix[row_d + cc * 9 + j] += w * sd * val * phi[i];
+                            }
+                            out.matrix[row_d + (UX + a) * 9 + j] += w * sd * v_grad_j * phi[i];
+                        }
+                        out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
+                    }
+                }
+            }
+        }
+        // LPS of the pressure on the fluid part of the patch.
+        if kind != PatchAffiliation::Solid {
+            let h = patch_diameter(ctx.nodes);
+            let (alpha, dalpha) = lps_coefficient(prm.alpha0, rho_f, prm.nu_f, h, cvx, cvy);
+            let sm = fluctuation_stiffness(&s.stiffness);
+            for i in 0..N_NODES {
+                let sp: f64 = (0..N_NODES).map(|j| sm[i][j] * cp[j]).sum();
+                out.vector[P * 9 + i] += alpha * sp;
+                if jac {
+                    let row = (P * 9 + i) * n;
+                    for j in 0..N_NODES {
+                        out.matrix[row + P * 9 + j] += alpha * sm[i][j];
+                        for cc in 0..2 {
+                            out.matrix[row + cc * 9 + j] += dalpha[cc][j] * sp;
+                        }
+                    }
+                }
+            }
+        }
+        // Do-nothing correction on outflow faces: -(ρν ∇vᵀ n, φ) (fluid).
+        for f in 0..4 {
+            if !prm.outflow_ids.contains(&ctx.face_ids[f]) {
+                continue;
+            }
+            s.face.reinit(ctx.nodes, f);
+            let fc = &s.face;
+            for q in 0..fc.n_points() {
+                let (phi, g, w, nrm) = (fc.values(q), fc.grads(q), fc.jxw(q), fc.normal(q));
+                let mut gv = [[0.0; 2]; 2];
+                for k in 0..N_NODES {
+                    for (a, cv) in [cvx, cvy].into_iter().enumerate() {
+                        gv[a][0] += cv[k] * g[k][0];
+                        gv[a][1] += cv[k] * g[k][1];
+                    }
+                }
+                for i in 0..N_NODES {
+                    if phi[i] == 0.0 {
+                        continue;
+                    }
+                    for a in 0..2 {
+                        let t: f64 = (0..2).map(|b| gv[b][a] * nrm[b]).sum();
+                        out.vector[a * 9 + i] -= w * mu_f * t * phi[i];
+                        if jac {
+                            for j in 0..N_NODES {
+                                for cc in 0..2 {
+                                    out.matrix[(a * 9 + i) * n + cc * 9 + j] -=
+                                        w * mu_f * g[j][a] * nrm[cc] * phi[i];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl PatchKernel for FullyEulerian {
+    type Scratch = FsiScratch;
+
+    fn scratch(&self) -> FsiScratch {
+        FsiScratch {
+            standard: FeValues::standard(self.fe),
+            cut: FeValues::new(self.fe, cut_quadrature(self.params.cut_depth)),
+            face: FaceValues::new(self.fe, self.fe.degree() + 1),
+            sampler: PatchSampler::new(self.fe, self.params.cut_depth.max(2)),
+            stiffness: [[0.0; N_NODES]; N_NODES],
+        }
+    }
+
+    fn local_system(&self, ctx: &PatchContext, s: &mut FsiScratch, out: &mut LocalSystem) {
+        self.local_system_with_affiliation(ctx, s, out, None);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ips::reference_solid::{turek_hron_bar, Rectangle};
+    use crate::physics::navier_stokes::tests::check_jacobian;
+
+    /// The kernel with the affiliation frozen at a given deformation.
+    struct Frozen<'a> {
+        kernel: &'a FullyEulerian,
+        u: Vec<f64>,
+    }
+
+    impl PatchKernel for Frozen<'_> {
+        type Scratch = FsiScratch;
+        fn scratch(&self) -> FsiScratch {
+            self.kernel.scratch()
+        }
+        fn local_system(&self, ctx: &PatchContext, s: &mut FsiScratch, out: &mut LocalSystem) {
+            self.kernel
+                .local_system_with_affiliation(ctx, s, out, Some(&self.u));
+        }
+    }
+
+    fn params() -> FsiParams {
+        FsiParams {
+            rho_f: 1.3,
+            nu_f: 0.01,
+            alpha0: 0.5,
+            outflow_ids: vec![1],
+            rho_s: 2.0,
+            mu_s: 5.0,
+            lambda_s: 20.0,
+            gravity: 2.0,
+            alpha_u: 0.3,
+            alpha_p: 0.2,
+            deformation_scale: 7.0,
+            cut_depth: 2,
+        }
+    }
+
+    /// A skewed patch of size ~0.1 with lower left corner `(x0, y0)`. (On patches of the bar's
+    /// size, 0.01, the central differences of `check_jacobian` (step 1e-6) carry a truncation
+    /// error of 2e-7 from the strongly nonlinear stress; it falls as the step squared, 2e-9
+    /// at step 1e-7, so the Jacobian is right. A larger patch keeps the shared checker.)
+    fn patch(x0: f64, y0: f64) -> [[f64; 2]; 9] {
+        let f = |s: f64, t: f64| {
+            [
+                x0 + 0.1 * s + 0.02 * t + 0.01 * s * t,
+                y0 + 0.004 * s + 0.09 * t - 0.006 * s * s,
+            ]
+        };
+        let mut n = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                n[a + 3 * b] = f(a as f64 / 2.0, b as f64 / 2.0);
+            }
+        }
+        n
+    }
+
+    /// Pseudo-random coefficients: moderate velocities and pressures, deformation gradients of
+    /// size ~0.1 (so that J > 0).
+    fn coefficients(nodes: &[[f64; 2]; 9]) -> Vec<f64> {
+        let mut c: Vec<f64> = (0..45)
+            .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4)
+            .collect();
+        for k in 0..9 {
+            c[UX * 9 + k] = 1e-3 * c[UX * 9 + k] + 0.05 * nodes[k][1];
+            c[UY * 9 + k] = 1e-3 * c[UY * 9 + k] - 0.08 * nodes[k][0];
+        }
+        c
+    }
+
+    fn check(kernel: &FullyEulerian, nodes: &[[f64; 2]; 9], ids: [u8; 4], expect: PatchAffiliation) {
+        let c = coefficients(nodes);
+        let frozen = Frozen {
+            kernel,
+            u: c[UX * 9..].to_vec(),
+        };
+        let s = kernel.scratch();
+        let ctx = PatchContext {
+            patch: 0,
+            nodes,
+            solution: Some(&c),
+            face_ids: ids,
+        };
+        assert_eq!(kernel.classify(&s, &ctx), expect);
+        let err = check_jacobian(&frozen, N_FIELDS, nodes, ids, &c);
+        assert!(err < 1e-7, "{expect:?}: relative Jacobian error {err:e}");
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_fluid_solid_cut() {
+        // A slab Ŝ = (0, 2) × (0.5, 1) and u ≈ (0.05 y, -0.08 x): at x ≈ 0.45 the initial points
+        // are shifted by ≈ (-0.03, +0.036).
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        let kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+        // Fluid, with an outflow face.
+        check(&kernel, &patch(0.4, 0.2), [255, 1, 255, 255], PatchAffiliation::Fluid);
+        // Solid: initial points y ∈ (0.5 + 0.036 - 0.03, 0.6 + 0.036).
+        check(&kernel, &patch(0.4, 0.5), [255; 4], PatchAffiliation::Solid);
+        // Cut by the lower edge of the slab.
+        check(&kernel, &patch(0.4, 0.42), [255; 4], PatchAffiliation::Cut);
+    }
+
+    #[test]
+    fn bar_at_rest_under_no_load_has_zero_residual() {
+        let mut p = params();
+        p.gravity = 0.0;
+        let kernel = FullyEulerian::new(FeQ::Q1, p, Arc::new(turek_hron_bar()));
+        let mut nodes = patch(0.0, 0.0);
+        for x in nodes.iter_mut() {
+            *x = [0.4 + 0.1 * x[0], 0.195 + 0.1 * x[1]];
+        }
+        let c = vec![0.0; 45];
+        let mut s = kernel.scratch();
+        let mut out = LocalSystem::new(N_FIELDS);
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [255; 4],
+        };
+        kernel.local_system(&ctx, &mut s, &mut out);
+        assert!(out.vector.iter().all(|v| v.abs() < 1e-14));
+    }
+
+    #[test]
+    fn gravity_load_equals_solid_weight() {
+        // u = 0, patch fully inside the bar: Σ_i R_{v_y, i} = ρ̂_s g |patch|.
+        let kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(turek_hron_bar()));
+        let mut nodes = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                nodes[a + 3 * b] = [0.4 + 0.004 * a as f64, 0.194 + 0.004 * b as f64];
+            }
+        }
+        let c = vec![0.0; 45];
+        let mut s = kernel.scratch();
+        let mut out = LocalSystem::new(N_FIELDS);
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [255; 4],
+        };
+        kernel.local_system(&ctx, &mut s, &mut out);
+        let total: f64 = out.vector[9..18].iter().sum();
+        let expect = 2.0 * 2.0 * 0.008 * 0.008;
+        assert!((total - expect).abs() < 1e-14, "{total} vs {expect}");
+    }
+}

@@ -1,0 +1,579 @@
+//! The csm-1 benchmark of Turek & Hron in the Fully Eulerian formulation (seed §6.6.1,
+//! Table 6.1; BENCHMARKS §2.1): the elastic bar attached to the cylinder bends under gravity
+//! `g_s` acting on the solid only, the fluid is at rest, and the stationary state is sought.
+//!
+//! # Setting
+//! Channel `[0, 2.5] × [0, 0.41]` minus the cylinder of radius 0.05 around (0.2, 0.2); reference
+//! solid `Ŝ` = [`turek_hron_bar`]. Unknowns `(v, p, u)` of [`FullyEulerian`] (Q1 everywhere).
+//! Boundary conditions: `v = 0` on the inflow, the walls and the cylinder, do-nothing at the
+//! outflow; `u = 0` on the whole boundary (Problem 6.7 takes `u ∈ H¹₀(Ω)`), which clamps the bar
+//! to the cylinder and keeps the channel walls fluid (`x - u(x) = x ∉ Ŝ` there), so at `g = 8`
+//! the bar can come down to the bottom wall but not through it.
+//!
+//! # Algorithm ([`solve`])
+//! 1. The base mesh ([`CsmParams::n_global`] uniform refinements) is refined, level by level,
+//!    in every cell that is solid, cut, or within [`CsmParams::band`] target-cell diameters of
+//!    the interface, until those cells reach [`CsmParams::target_level`] ([`adapt_to_interface`]).
+//!    The solid interior is refined as well: the bar is only 0.02 thick and bends, and Q1
+//!    needs several cells across it.
+//! 2. Gravity continuation: `g` is raised in [`CsmParams::gravity_steps`] equal steps (halved on
+//!    a Newton failure); each step is a damped Newton solve with the affiliation frozen in
+//!    the Jacobian, from the previous state.
+//! 3. After every step the mesh is rebuilt from the base mesh around the *current* interface
+//!    (so the region the bar has left is coarse again), the solution is transferred, and the
+//!    step is re-solved; at the final gravity this is repeated until the rebuilt mesh equals
+//!    the mesh of the last solve ("mesh and solution agree") or [`CsmParams::max_cycles`].
+//! 4. The tip value: `x_A` with `x_A - u(x_A) = A` by Newton's method with `F = I - ∇u`
+//!    ([`tip_deformation`]); reported `u(x_A)`.
+//!
+//! # Parameter choices (see also `physics::fully_eulerian`)
+//! * `deformation_scale s_d = μ_s / 0.02²` (bar thickness): puts the deformation equation's
+//!   mass-matrix block (`s_d h²/9`) within two orders of the solid stiffness block (`μ_s`).
+//! * `α_u = 1`: the harmonic extension rows stand alone in the fluid, so its size does not
+//!   change `u` there; on cut patches it is `~1e-2…1e-3` of the deformation-equation block, so
+//!   its perturbation of `v` (the velocity must vanish in the stationary state) stays small —
+//!   [`CsmResult::max_velocity`] reports it.
+//! * `α_p = 1e-6`: of the size of the fluid's LPS coefficient `α_0 h²/(ρ_f ν_f)` on the finest
+//!   meshes, so the pressure extension neither dominates nor vanishes against the fluid rows.
+
+use crate::assembly::{norms, Assembler};
+use crate::error::{Error, Result};
+use crate::fe::{transfer, AffineConstraints, DofHandler, FeQ, N_NODES};
+use crate::ips::reference_solid::turek_hron_bar;
+use crate::ips::ReferenceSolid;
+use crate::mesh::{coarse, CoarseMesh, QuadMesh};
+use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, UX, UY, VX, VY};
+use crate::solver::direct::DirectSolver;
+use crate::solver::newton::{self, AssembledSystem, NewtonSettings};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Channel length.
+pub const LENGTH: f64 = 2.5;
+/// Channel height.
+pub const HEIGHT: f64 = 0.41;
+/// Cylinder centre.
+pub const CENTER: [f64; 2] = [0.2, 0.2];
+/// Cylinder radius.
+pub const RADIUS: f64 = 0.05;
+/// The tip of the bar in the reference configuration.
+pub const TIP: [f64; 2] = [0.6, 0.2];
+
+/// Boundary ids of the coarse mesh.
+pub mod ids {
+    /// Inflow, x = 0.
+    pub const INFLOW: u8 = 0;
+    /// Outflow, x = L.
+    pub const OUTFLOW: u8 = 1;
+    /// Bottom wall.
+    pub const BOTTOM: u8 = 2;
+    /// Top wall.
+    pub const TOP: u8 = 3;
+    /// The cylinder.
+    pub const CYLINDER: u8 = 4;
+}
+
+/// Reference values `(g, u_x(A), u_y(A))` (BENCHMARKS §2.1): Turek–Hron 2006 for g = 2, Wick
+/// for g = 4, the seed's finest Eulerian mesh for g = 8 (the bar touches the bottom).
+pub const REFERENCE: [(f64, f64, f64); 3] = [
+    (2.0, -7.187e-3, -66.10e-3),
+    (4.0, -25.33e-3, -122.3e-3),
+    (8.0, -66.857e-3, -192.35e-3),
+];
+
+/// The reference `(u_x(A), u_y(A))` for gravity `g`, if tabulated.
+pub fn reference(g: f64) -> Option<(f64, f64)> {
+    REFERENCE
+        .iter()
+        .find(|r| (r.0 - g).abs() < 1e-12)
+        .map(|r| (r.1, r.2))
+}
+
+/// Parameters of a csm-1 run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CsmParams {
+    /// Gravity `g_s` on the solid (m/s²).
+    pub gravity: f64,
+    /// Material, extension and quadrature parameters of the Fully Eulerian system (its
+    /// `gravity` is overwritten by the continuation).
+    pub fsi: FsiParams,
+    /// Uniform refinements of the coarse mesh (>= 1).
+    pub n_global: u8,
+    /// Level of the cells in and around the solid (coarse cells near the bar are 0.1 wide,
+    /// so level `L` cells have diameter `0.1·√2 / 2^L`).
+    pub target_level: u8,
+    /// Width of the refined band around the interface, in target-level cell diameters.
+    pub band: f64,
+    /// Number of equal gravity steps.
+    pub gravity_steps: usize,
+    /// Maximum number of rebuild-and-resolve cycles at the final gravity.
+    pub max_cycles: usize,
+    /// Newton settings.
+    pub newton: NewtonSettings,
+}
+
+impl Default for CsmParams {
+    fn default() -> Self {
+        let mu_s = 0.5e6;
+        Self {
+            gravity: 2.0,
+            fsi: FsiParams {
+                rho_f: 1e3,
+                nu_f: 1e-3,
+                alpha0: 0.5,
+                outflow_ids: vec![ids::OUTFLOW],
+                rho_s: 1e3,
+                mu_s,
+                lambda_s: 2e6,
+                gravity: 2.0,
+                alpha_u: 1.0,
+                alpha_p: 1e-6,
+                deformation_scale: mu_s / (0.02 * 0.02),
+                cut_depth: 3,
+            },
+            n_global: 1,
+            target_level: 4,
+            band: 2.0,
+            gravity_steps: 2,
+            max_cycles: 6,
+            newton: NewtonSettings {
+                abs_tol: 1e-10,
+                rel_tol: 1e-9,
+                max_iterations: 25,
+                max_backtracks: 10,
+                verbose: false,
+            },
+        }
+    }
+}
+
+impl CsmParams {
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, reason: String| {
+            Err(Error::InvalidParameter {
+                name: name.into(),
+                reason,
+            })
+        };
+        let f = &self.fsi;
+        for (name, v) in [
+            ("rho-f", f.rho_f),
+            ("nu-f", f.nu_f),
+            ("rho-s", f.rho_s),
+            ("mu-s", f.mu_s),
+            ("alpha-u", f.alpha_u),
+            ("alpha-p", f.alpha_p),
+            ("deformation-scale", f.deformation_scale),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, format!("must be finite and positive, got {v}"));
+            }
+        }
+        if !(self.gravity.is_finite() && self.gravity >= 0.0) {
+            return bad("gravity", format!("must be finite and >= 0, got {}", self.gravity));
+        }
+        if !(f.lambda_s.is_finite() && f.lambda_s > -f.mu_s) {
+            return bad("lambda-s", "must be > -mu_s".into());
+        }
+        if self.n_global < 1 || self.target_level < self.n_global || self.target_level > 12 {
+            return bad(
+                "levels",
+                format!(
+                    "need 1 <= n_global <= target_level <= 12, got {} and {}",
+                    self.n_global, self.target_level
+                ),
+            );
+        }
+        if f.cut_depth > 6 {
+            return bad("cut-depth", format!("must be <= 6, got {}", f.cut_depth));
+        }
+        if self.gravity_steps == 0 {
+            return bad("gravity-steps", "must be >= 1".into());
+        }
+        if !(self.band.is_finite() && self.band >= 0.0) {
+            return bad("band", "must be finite and >= 0".into());
+        }
+        Ok(())
+    }
+}
+
+/// The coarse mesh of the Turek–Hron channel.
+pub fn coarse_mesh() -> Arc<CoarseMesh> {
+    Arc::new(
+        coarse::channel_with_hole(LENGTH, HEIGHT, CENTER, RADIUS)
+            .expect("the Turek–Hron channel is valid"),
+    )
+}
+
+/// Constraints: hanging nodes; `v = 0` on inflow, walls and cylinder; `u = 0` on the whole
+/// boundary.
+pub fn constraints(dofs: &DofHandler) -> AffineConstraints {
+    use ids::*;
+    let mut c = AffineConstraints::hanging_nodes(dofs);
+    for f in [VX, VY] {
+        c.add_dirichlet(dofs, &[INFLOW, BOTTOM, TOP, CYLINDER], f, |_| 0.0);
+    }
+    for f in [UX, UY] {
+        c.add_dirichlet(dofs, &[INFLOW, OUTFLOW, BOTTOM, TOP, CYLINDER], f, |_| 0.0);
+    }
+    c.close();
+    c
+}
+
+/// Flags the cells of `mesh` below `target_level` that are solid, cut, or within `band`
+/// target-level cell diameters of the interface of the deformation in `x` (a nodal vector on
+/// `dofs`, fields as in [`FullyEulerian`]).
+///
+/// Each cell is sampled at its 3 × 3 vertex, edge-midpoint and centre points; with the Lipschitz
+/// bound 2 of `x ↦ x - u(x)` (see `ips::affiliation`) a cell whose samples are all fluid and
+/// farther than `band·h_target + diam/2` from `∂Ŝ` cannot meet the band.
+pub fn interface_flags(
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    solid: &dyn ReferenceSolid,
+    target_level: u8,
+    band: f64,
+) -> Vec<bool> {
+    let nf = dofs.n_fields();
+    let fe = dofs.fe();
+    let cells = mesh.cells();
+    (0..cells.len())
+        .map(|i| {
+            let level = cells[i].level;
+            if level >= target_level {
+                return false;
+            }
+            let p = i / 4;
+            let (kx, ky) = ((i % 4) & 1, (i % 4) >> 1);
+            let nodes = dofs.patch_points(p);
+            let gn = dofs.patch_nodes(p);
+            let diam = mesh.cell_diameter(i);
+            let h_target = diam / f64::from(1u32 << (target_level - level));
+            let reach = band * h_target + 0.5 * diam;
+            let mut min_dist = f64::INFINITY;
+            for b in 0..3 {
+                for a in 0..3 {
+                    let r = [
+                        (kx as f64 + a as f64 / 2.0) / 2.0,
+                        (ky as f64 + b as f64 / 2.0) / 2.0,
+                    ];
+                    let (phi, _) = fe.shape(r);
+                    let mut pt = [0.0; 2];
+                    let mut u = [0.0; 2];
+                    for k in 0..N_NODES {
+                        pt[0] += phi[k] * nodes[k][0];
+                        pt[1] += phi[k] * nodes[k][1];
+                        u[0] += phi[k] * x[gn[k] * nf + UX];
+                        u[1] += phi[k] * x[gn[k] * nf + UY];
+                    }
+                    let d = solid.signed_distance([pt[0] - u[0], pt[1] - u[1]]);
+                    if d < 0.0 {
+                        return true;
+                    }
+                    min_dist = min_dist.min(d);
+                }
+            }
+            min_dist < reach
+        })
+        .collect()
+}
+
+/// Builds, from `base`, the mesh refined to `target_level` around the interface of the
+/// deformation `x_old` on (`old_mesh`, `old_dofs`) (see [`interface_flags`]); the deformation is
+/// transferred to every intermediate mesh to decide its flags.
+///
+/// # Errors
+/// If refinement fails (maximum level).
+pub fn adapt_to_interface(
+    base: &QuadMesh,
+    old_mesh: &QuadMesh,
+    old_dofs: &DofHandler,
+    x_old: &[f64],
+    solid: &dyn ReferenceSolid,
+    target_level: u8,
+    band: f64,
+) -> Result<QuadMesh> {
+    let mut mesh = base.clone();
+    loop {
+        let dofs = DofHandler::new(&mesh, old_dofs.fe(), old_dofs.n_fields());
+        let mut x = transfer::interpolate(old_mesh, old_dofs, x_old, &mesh, &dofs);
+        let mut hanging = AffineConstraints::hanging_nodes(&dofs);
+        hanging.close();
+        hanging.distribute(&mut x);
+        let flags = interface_flags(&mesh, &dofs, &x, solid, target_level, band);
+        if !flags.iter().any(|&f| f) {
+            return Ok(mesh);
+        }
+        mesh = mesh.refine(&flags)?.0;
+    }
+}
+
+/// Finds `x_A` with `x_A - u(x_A) = a` by Newton's method (`F = I - ∇u`) and returns
+/// `(x_A, u(x_A))`.
+///
+/// # Errors
+/// If an iterate leaves the mesh or the iteration does not converge in 50 steps.
+pub fn tip_deformation(dofs: &DofHandler, x: &[f64], a: [f64; 2]) -> Result<([f64; 2], [f64; 2])> {
+    let fail = |reason: String| Error::InvalidParameter {
+        name: "tip point".into(),
+        reason,
+    };
+    let mut pt = a;
+    for _ in 0..50 {
+        let loc = norms::locate_point(dofs, pt)
+            .ok_or_else(|| fail(format!("{pt:?} is outside the mesh")))?;
+        let (ux, gx) = norms::evaluate(dofs, x, UX, &loc);
+        let (uy, gy) = norms::evaluate(dofs, x, UY, &loc);
+        let r = [pt[0] - ux - a[0], pt[1] - uy - a[1]];
+        if r[0].abs() + r[1].abs() < 1e-13 {
+            return Ok((pt, [ux, uy]));
+        }
+        let f = [[1.0 - gx[0], -gx[1]], [-gy[0], 1.0 - gy[1]]];
+        let det = f[0][0] * f[1][1] - f[0][1] * f[1][0];
+        if !(det.abs() > 1e-12) {
+            return Err(fail(format!("singular I - ∇u at {pt:?}")));
+        }
+        pt[0] -= (f[1][1] * r[0] - f[0][1] * r[1]) / det;
+        pt[1] -= (-f[1][0] * r[0] + f[0][0] * r[1]) / det;
+    }
+    Err(fail("no convergence in 50 iterations".into()))
+}
+
+/// One Newton solve of the continuation or adaptation.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct SolveRecord {
+    /// Gravity of this solve.
+    pub gravity: f64,
+    /// Unknowns.
+    pub n_dofs: usize,
+    /// Active cells.
+    pub n_cells: usize,
+    /// Newton iterations.
+    pub newton_iterations: usize,
+    /// Initial and final residual norms.
+    pub residuals: (f64, f64),
+    /// Whether Newton converged.
+    pub converged: bool,
+    /// Tip deformation after the solve (NaN if not converged).
+    pub u_tip: [f64; 2],
+    /// Seconds.
+    pub seconds: f64,
+}
+
+/// Results of a csm-1 run.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct CsmResult {
+    /// Gravity.
+    pub gravity: f64,
+    /// Target level of the cells around the solid.
+    pub target_level: u8,
+    /// Depth of the cut-patch quadrature.
+    pub cut_depth: u32,
+    /// Smallest cell diameter.
+    pub h_min: f64,
+    /// Unknowns of the final mesh.
+    pub n_dofs: usize,
+    /// Active cells of the final mesh.
+    pub n_cells: usize,
+    /// `u_x(A)`.
+    pub ux_a: f64,
+    /// `u_y(A)`.
+    pub uy_a: f64,
+    /// Current tip position `x_A`.
+    pub x_a: [f64; 2],
+    /// Lowest `y` of the solid's nodes (distance of the bar from the bottom wall).
+    pub lowest_solid_y: f64,
+    /// Largest nodal |v| (the stationary state has v = 0; this measures the perturbation by
+    /// the extension terms on cut patches).
+    pub max_velocity: f64,
+    /// Whether the final mesh equals the mesh rebuilt around the final interface.
+    pub mesh_converged: bool,
+    /// Every Newton solve in order.
+    pub solves: Vec<SolveRecord>,
+    /// Total seconds.
+    pub t_total: f64,
+}
+
+/// The state after a run.
+pub struct CsmSolution {
+    /// The final mesh.
+    pub mesh: QuadMesh,
+    /// Its dofs.
+    pub dofs: DofHandler,
+    /// Nodal solution `(v, p, u)`.
+    pub x: Vec<f64>,
+}
+
+/// Solves with Newton on `mesh` at gravity `g` from `x` (nodal vector on a fresh dof handler
+/// of `mesh`; replaced by the solution on success).
+fn newton_on_mesh(
+    dofs: &DofHandler,
+    kernel_params: &FsiParams,
+    g: f64,
+    x: &mut Vec<f64>,
+    settings: &NewtonSettings,
+) -> Result<newton::NewtonReport> {
+    let cons = constraints(dofs);
+    cons.distribute(x);
+    let assembler = Assembler::new(dofs);
+    let mut fp = kernel_params.clone();
+    fp.gravity = g;
+    let kernel = FullyEulerian::new(FeQ::Q1, fp, Arc::new(turek_hron_bar()));
+    let system = AssembledSystem::new(&assembler, &kernel, &cons);
+    let mut solver = DirectSolver::new();
+    newton::solve(&system, x, &mut solver, settings)
+}
+
+fn record(
+    g: f64,
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    rep: &Result<newton::NewtonReport>,
+    t: Instant,
+) -> SolveRecord {
+    let (iters, res, ok) = match rep {
+        Ok(r) => (
+            r.iterations(),
+            (r.history()[0], r.final_residual),
+            true,
+        ),
+        Err(Error::NewtonFailed {
+            iterations,
+            history,
+            ..
+        }) => (
+            *iterations,
+            (
+                history.first().copied().unwrap_or(f64::NAN),
+                history.last().copied().unwrap_or(f64::NAN),
+            ),
+            false,
+        ),
+        Err(_) => (0, (f64::NAN, f64::NAN), false),
+    };
+    let u_tip = if ok {
+        tip_deformation(dofs, x, TIP)
+            .map(|r| r.1)
+            .unwrap_or([f64::NAN; 2])
+    } else {
+        [f64::NAN; 2]
+    };
+    SolveRecord {
+        gravity: g,
+        n_dofs: dofs.n_dofs(),
+        n_cells: mesh.n_active_cells(),
+        newton_iterations: iters,
+        residuals: res,
+        converged: ok,
+        u_tip,
+        seconds: t.elapsed().as_secs_f64(),
+    }
+}
+
+/// Runs csm-1 (see the module docs for the algorithm).
+///
+/// # Errors
+/// Invalid parameters; Newton failure at the smallest continuation step; the tip not found.
+pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
+    params.validate()?;
+    let t0 = Instant::now();
+    let solid = turek_hron_bar();
+    let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
+    let verbose = params.newton.verbose;
+    // Step 1: the mesh around the reference bar.
+    let base_dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
+    let zero = vec![0.0; base_dofs.n_dofs()];
+    let (tl, band) = (params.target_level, params.band);
+    let mut mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, &solid, tl, band)?;
+    let mut dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+    let mut x = vec![0.0; dofs.n_dofs()];
+    let mut solves = Vec::new();
+    // Step 2 and 3: gravity continuation with the mesh following the interface.
+    let g_end = params.gravity;
+    let mut g_done = 0.0;
+    let mut dg = g_end / params.gravity_steps as f64;
+    let mut mesh_converged = false;
+    while g_done < g_end * (1.0 - 1e-12) || g_end == 0.0 {
+        let g = (g_done + dg).min(g_end);
+        let last = (g - g_end).abs() <= 1e-12 * g_end.max(1.0);
+        let mut trial = x.clone();
+        let t = Instant::now();
+        let rep = newton_on_mesh(&dofs, &params.fsi, g, &mut trial, &params.newton);
+        solves.push(record(g, &mesh, &dofs, &trial, &rep, t));
+        if verbose {
+            eprintln!("csm: {:?}", solves.last().unwrap());
+        }
+        if let Err(e) = rep {
+            dg *= 0.5;
+            if dg < g_end / (16.0 * params.gravity_steps as f64) {
+                return Err(e);
+            }
+            continue;
+        }
+        x = trial;
+        g_done = g;
+        // Rebuild the mesh around the new interface and re-solve, once per step, until the
+        // mesh agrees at the end.
+        let n_cycles = if last { params.max_cycles } else { 1 };
+        for _ in 0..n_cycles {
+            let new_mesh = adapt_to_interface(&base, &mesh, &dofs, &x, &solid, tl, band)?;
+            if new_mesh.cells() == mesh.cells() {
+                mesh_converged = true;
+                break;
+            }
+            let new_dofs = DofHandler::new(&new_mesh, FeQ::Q1, N_FIELDS);
+            let mut xn = transfer::interpolate(&mesh, &dofs, &x, &new_mesh, &new_dofs);
+            let t = Instant::now();
+            let rep = newton_on_mesh(&new_dofs, &params.fsi, g, &mut xn, &params.newton);
+            solves.push(record(g, &new_mesh, &new_dofs, &xn, &rep, t));
+            if verbose {
+                eprintln!("csm: {:?}", solves.last().unwrap());
+            }
+            rep?;
+            mesh = new_mesh;
+            dofs = new_dofs;
+            x = xn;
+            mesh_converged = false;
+        }
+        if g_end == 0.0 {
+            break;
+        }
+    }
+    // Step 4: functionals.
+    let (x_a, u_a) = tip_deformation(&dofs, &x, TIP)?;
+    let nf = dofs.n_fields();
+    let mut max_velocity = 0.0f64;
+    let mut lowest_solid_y = f64::INFINITY;
+    for n in 0..dofs.n_nodes() {
+        let v = [x[n * nf + VX], x[n * nf + VY]];
+        max_velocity = max_velocity.max(v[0].hypot(v[1]));
+        let pt = dofs.node_point(n);
+        let u = [x[n * nf + UX], x[n * nf + UY]];
+        if solid.contains([pt[0] - u[0], pt[1] - u[1]]) {
+            lowest_solid_y = lowest_solid_y.min(pt[1]);
+        }
+    }
+    let result = CsmResult {
+        gravity: g_end,
+        target_level: tl,
+        cut_depth: params.fsi.cut_depth,
+        h_min: mesh.h_min(),
+        n_dofs: dofs.n_dofs(),
+        n_cells: mesh.n_active_cells(),
+        ux_a: u_a[0],
+        uy_a: u_a[1],
+        x_a,
+        lowest_solid_y,
+        max_velocity,
+        mesh_converged,
+        solves,
+        t_total: t0.elapsed().as_secs_f64(),
+    };
+    Ok((result, CsmSolution { mesh, dofs, x }))
+}
