@@ -13,7 +13,7 @@ fn main() {
     let sd: f64 = a.get(2).and_then(|s| s.parse().ok()).unwrap_or(1.25e9);
     let mut p = CsmParams::default();
     p.fsi.deformation_scale = sd;
-    p.fsi.gravity = 0.0625;
+    p.fsi.gravity = a.get(3).and_then(|s| s.parse().ok()).unwrap_or(0.0625);
     let base = QuadMesh::new(csm::coarse_mesh(), 1).unwrap();
     let bd = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
     let z = vec![0.0; bd.n_dofs()];

@@ -126,6 +126,11 @@ pub struct DfgArgs {
     /// Do not write a VTU file of each solution.
     #[arg(long)]
     pub no_vtu: bool,
+    /// Extra refinement around the cylinder (m, comma-separated): after the global
+    /// refinements, cells whose centre lies within each distance of the cylinder centre are
+    /// refined once more, e.g. `0.2,0.1`. Empty for uniform meshes.
+    #[arg(long, value_delimiter = ',', value_name = "R1,R2,...")]
+    pub cylinder_radii: Vec<f64>,
 }
 
 impl DfgArgs {
@@ -150,6 +155,7 @@ impl DfgArgs {
             cycles: self.cycles,
             max_dofs: self.max_dofs,
             write_vtu: !self.no_vtu,
+            cylinder_radii: self.cylinder_radii.clone(),
         }
     }
 
@@ -197,6 +203,9 @@ impl BenchmarkCommand for DfgArgs {
         }
         if self.cycles == 0 {
             return Err(invalid("cycles", "must be at least 1, got 0".into()));
+        }
+        if let Some(r) = self.cylinder_radii.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
+            return Err(invalid("cylinder-radii", format!("every radius must be finite and positive, got {r}")));
         }
         if self.max_dofs > MAX_DOFS_DIRECT_LU {
             return Err(invalid(

@@ -426,7 +426,157 @@ fn newton_on_mesh(
     let kernel = FullyEulerian::new(FeQ::Q1, fp, Arc::new(turek_hron_bar()));
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
     let mut solver = DirectSolver::new();
-    newton::solve(&system, x, &mut solver, settings)
+    newton_natural(&system, x, &mut solver, settings)
+}
+
+/// Per-field scaled Euclidean norm `sqrt(Σ_f (|d_f| / s_f)^2)`, fields interleaved.
+fn scaled_norm(d: &[f64], scale: &[f64; N_FIELDS]) -> f64 {
+    let mut s = [0.0; N_FIELDS];
+    for (i, v) in d.iter().enumerate() {
+        s[i % N_FIELDS] += v * v;
+    }
+    (0..N_FIELDS)
+        .map(|f| s[f] / (scale[f] * scale[f]))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Damped Newton's method with Deuflhard's *natural monotonicity test* (affine covariant):
+/// a step `x + λ Δx` is accepted when the simplified correction `Δx̄ = -A(x)^{-1} R(x + λΔx)`
+/// (same factors) satisfies `‖Δx̄‖ ≤ (1 - λ/4) ‖Δx‖`; otherwise `λ` is halved.
+///
+/// Why not [`newton::solve`] (line search on `‖R‖`): with the affiliation frozen in the
+/// Jacobian, a step that moves the interface leaves a large *high-frequency* residual at the
+/// interface nodes (`∫_{δS} σ_s:∇φ_i`, of size `σ_s · δ` per node, with `∇φ_i ~ 1/h`), which
+/// is rejected by a residual-norm line search although the full step is excellent: measured
+/// at `g = 0.0625` on level 3, `‖R‖` goes `5.2e-2 → 6.1 → 5.5e-2 → 8.1e-7 → 7.7e-12` with full
+/// steps, while the residual line search stalls at step lengths 1e-2. The update norm sees
+/// the correction `A^{-1}R`, which for such residuals is tiny.
+///
+/// Norms: per-field scaled Euclidean norm, `s_f = max(‖x_f‖_∞, ‖Δx_f‖_∞, 1e-12)` fixed per
+/// iteration. Convergence: `‖R‖ ≤ max(abs_tol, rel_tol ‖R_0‖)`, or a full step whose scaled
+/// correction is below `1e-10` (the affiliation of single quadrature points can keep the
+/// residual from dropping to rounding level).
+///
+/// # Errors
+/// [`Error::NewtonFailed`] when the iteration limit is hit, `λ` falls below `2^{-max_backtracks}`,
+/// or the residual is not finite; linear solver errors.
+pub fn newton_natural(
+    system: &dyn newton::NonlinearSystem,
+    x: &mut [f64],
+    solver: &mut dyn crate::solver::direct::LinearSolver,
+    settings: &NewtonSettings,
+) -> Result<newton::NewtonReport> {
+    let n = x.len();
+    let mut a = system.new_matrix();
+    let mut r = vec![0.0; n];
+    let mut trial = vec![0.0; n];
+    let mut r_trial = vec![0.0; n];
+    let mut report = newton::NewtonReport::default();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    system.residual(x, &mut r)?;
+    let mut res = norm(&r);
+    let res0 = res;
+    let fail = |report: &newton::NewtonReport, res: f64, reason: String| {
+        let mut history = report.history();
+        history.pop();
+        history.push(res);
+        Error::NewtonFailed {
+            iterations: report.steps.len(),
+            reason,
+            history,
+        }
+    };
+    let lambda_min = 0.5f64.powi(settings.max_backtracks as i32);
+    let mut lambda = 1.0f64;
+    loop {
+        if !res.is_finite() {
+            return Err(fail(&report, res, "residual is not finite".into()));
+        }
+        if res <= settings.abs_tol.max(settings.rel_tol * res0) {
+            report.final_residual = res;
+            return Ok(report);
+        }
+        if report.steps.len() >= settings.max_iterations {
+            return Err(fail(
+                &report,
+                res,
+                format!("no convergence within {} iterations", settings.max_iterations),
+            ));
+        }
+        let t0 = Instant::now();
+        system.jacobian(x, &mut a, &mut r)?;
+        let t_assembly = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        solver.factorize(&a)?;
+        let t_factorization = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
+        solver.solve_in_place(&mut dx)?;
+        system.update_constraints().distribute(&mut dx);
+        let mut t_solve = t2.elapsed().as_secs_f64();
+        let mut scale = [1e-12f64; N_FIELDS];
+        for i in 0..n {
+            let f = i % N_FIELDS;
+            scale[f] = scale[f].max(x[i].abs()).max(dx[i].abs());
+        }
+        let dx_norm = scaled_norm(&dx, &scale);
+        // Start from the last accepted damping, doubled (a predictor in the spirit of NLEQ).
+        lambda = (2.0 * lambda).min(1.0);
+        let accepted = loop {
+            for i in 0..n {
+                trial[i] = x[i] + lambda * dx[i];
+            }
+            let ok = system.residual(&trial, &mut r_trial).is_ok();
+            let rt = if ok { norm(&r_trial) } else { f64::INFINITY };
+            if rt.is_finite() {
+                let t3 = Instant::now();
+                let mut dbar: Vec<f64> = r_trial.iter().map(|v| -v).collect();
+                solver.solve_in_place(&mut dbar)?;
+                system.update_constraints().distribute(&mut dbar);
+                t_solve += t3.elapsed().as_secs_f64();
+                let theta = scaled_norm(&dbar, &scale) / dx_norm.max(1e-300);
+                if theta <= 1.0 - 0.25 * lambda || dx_norm < 1e-10 {
+                    break Some(rt);
+                }
+            }
+            lambda *= 0.5;
+            if lambda < lambda_min {
+                break None;
+            }
+        };
+        let Some(rt) = accepted else {
+            return Err(fail(
+                &report,
+                res,
+                "natural monotonicity test failed at the smallest damping".into(),
+            ));
+        };
+        if settings.verbose {
+            eprintln!(
+                "  newton {:2}: |R| = {:.3e} -> {:.3e} (step {:.3}, |dx|_s = {:.2e})",
+                report.steps.len(),
+                res,
+                rt,
+                lambda,
+                dx_norm
+            );
+        }
+        report.steps.push(newton::NewtonStep {
+            residual: res,
+            step_length: lambda,
+            t_assembly,
+            t_factorization,
+            t_solve,
+        });
+        x.copy_from_slice(&trial);
+        std::mem::swap(&mut r, &mut r_trial);
+        res = rt;
+        if lambda == 1.0 && dx_norm < 1e-10 {
+            report.final_residual = res;
+            return Ok(report);
+        }
+    }
 }
 
 fn record(

@@ -353,11 +353,23 @@ pub struct DfgStudy {
     pub max_dofs: usize,
     /// Write a VTU file of every solution.
     pub write_vtu: bool,
+    /// Extra refinement around the cylinder: after the global refinements, the cells whose
+    /// centre lies within each of these distances of the cylinder centre are refined once more
+    /// (in order). Empty for uniform meshes.
+    #[serde(default)]
+    pub cylinder_radii: Vec<f64>,
 }
 
 impl Default for DfgStudy {
     fn default() -> Self {
-        Self { params: DfgParams::default(), first_refinements: 1, cycles: 4, max_dofs: 2_000_000, write_vtu: true }
+        Self {
+            params: DfgParams::default(),
+            first_refinements: 1,
+            cycles: 4,
+            max_dofs: 2_000_000,
+            write_vtu: true,
+            cylinder_radii: Vec::new(),
+        }
     }
 }
 
@@ -365,6 +377,26 @@ impl Default for DfgStudy {
 /// fields on about `92 · 4^r` cells), used to refuse too large problems before they start.
 pub fn estimated_dofs(refinements: u8) -> usize {
     3 * (92usize << (2 * refinements as usize)) + 3 * (100usize << refinements)
+}
+
+/// The DFG mesh refined `level` times globally, then once more within each of `radii` around
+/// the cylinder centre (cells selected by their centre).
+///
+/// # Errors
+/// Invalid levels.
+pub fn graded_mesh(level: u8, radii: &[f64]) -> Result<QuadMesh> {
+    let mut mesh = QuadMesh::new(coarse_mesh(), level)?;
+    for &r in radii {
+        let flags: Vec<bool> = (0..mesh.n_active_cells())
+            .map(|i| {
+                let v = mesh.cell_vertices(i);
+                let c = [(v[0][0] + v[3][0]) / 2.0, (v[0][1] + v[3][1]) / 2.0];
+                (c[0] - CENTER[0]).hypot(c[1] - CENTER[1]) < r
+            })
+            .collect();
+        mesh = mesh.refine(&flags)?.0;
+    }
+    Ok(mesh)
 }
 
 /// The record entry of one solved mesh.
@@ -430,7 +462,10 @@ pub fn run_study(
         if estimated_dofs(level) > study.max_dofs {
             break;
         }
-        let mesh = QuadMesh::new(coarse_mesh(), level)?;
+        let mesh = graded_mesh(level, &study.cylinder_radii)?;
+        if cycle > 0 && mesh.n_active_cells() * 3 > study.max_dofs {
+            break;
+        }
         let (result, sol) = match &previous {
             None => solve(&mesh, &study.params, None)?,
             Some((old_mesh, old)) => {
@@ -453,35 +488,48 @@ pub fn run_study(
     Ok(results)
 }
 
-/// Writes `drag_convergence.png` into `dir`: relative errors of the residual and boundary drag
-/// (and of the lift) against the number of unknowns, log-log, with reference slopes.
+/// Writes `path`: relative errors of the residual and boundary drag, the lift and Δp against
+/// the number of unknowns for each labelled study, log-log, with reference slopes.
 ///
 /// # Errors
 /// Output errors.
-pub fn write_plots(results: &[DfgResult], element: FeQ, dir: &std::path::Path) -> Result<()> {
+pub fn write_convergence_plot(studies: &[(&str, &[DfgResult])], path: &std::path::Path) -> Result<()> {
     use crate::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
     let rel = |v: f64, r: f64| ((v - r) / r).abs();
-    let series = |label: &str, f: &dyn Fn(&DfgResult) -> f64| Series {
-        label: label.to_string(),
-        points: results.iter().map(|r| (r.n_dofs as f64, f(r))).collect(),
-        style: SeriesStyle::LinePoints,
-    };
-    let e = element_name(element).to_uppercase();
+    let mut series = Vec::new();
+    for (label, results) in studies {
+        let mk = |what: &str, style: SeriesStyle, f: &dyn Fn(&DfgResult) -> f64| Series {
+            label: format!("{what}, {label}"),
+            points: results.iter().map(|r| (r.n_dofs as f64, f(r))).collect(),
+            style,
+        };
+        series.push(mk("drag residual", SeriesStyle::LinePoints, &|r| rel(r.drag, reference::DRAG)));
+        series.push(mk("drag boundary", SeriesStyle::Dashed, &|r| rel(r.drag_boundary, reference::DRAG)));
+        if studies.len() == 1 {
+            series.push(mk("lift residual", SeriesStyle::LinePoints, &|r| rel(r.lift, reference::LIFT)));
+            series.push(mk("dp", SeriesStyle::LinePoints, &|r| rel(r.dp, reference::DP)));
+        }
+    }
     let plot = LinePlot {
-        title: format!("DFG 2D-1, {e}: relative errors against unknowns"),
+        title: "DFG 2D-1: relative drag error against unknowns".into(),
         x_label: "unknowns".into(),
         y_label: "relative error".into(),
         log_x: true,
         log_y: true,
-        series: vec![
-            series(&format!("drag, residual ({e})"), &|r| rel(r.drag, reference::DRAG)),
-            series(&format!("drag, boundary ({e})"), &|r| rel(r.drag_boundary, reference::DRAG)),
-            series(&format!("lift, residual ({e})"), &|r| rel(r.lift, reference::LIFT)),
-            series(&format!("dp ({e})"), &|r| rel(r.dp, reference::DP)),
-        ],
+        series,
         // In 2D, N ~ h^-2: O(h) is slope -1/2 and O(h^2) slope -1 against unknowns.
-        reference_slopes: vec![(-0.5, "O(h)".into()), (-1.0, "O(h^2)".into())],
+        reference_slopes: vec![(-0.5, "O(h)".into()), (-1.0, "O(h^2)".into()), (-2.0, "O(h^4)".into())],
         ..Default::default()
     };
-    write_line_plot(&dir.join(format!("dfg_convergence_{}.png", element_name(element))), &plot, (900, 650))
+    write_line_plot(path, &plot, (1000, 720))
+}
+
+/// Writes `dfg_convergence_<element>.png` into `dir` for one study (see
+/// [`write_convergence_plot`]).
+///
+/// # Errors
+/// Output errors.
+pub fn write_plots(results: &[DfgResult], element: FeQ, dir: &std::path::Path) -> Result<()> {
+    let label = element_name(element).to_uppercase();
+    write_convergence_plot(&[(&label, results)], &dir.join(format!("dfg_convergence_{}.png", element_name(element))))
 }
