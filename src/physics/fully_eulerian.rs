@@ -121,6 +121,10 @@ pub struct FullyEulerian {
     pub params: FsiParams,
     /// The reference solid `Ŝ`.
     pub solid: Arc<dyn ReferenceSolid>,
+    /// If set, the domain affiliation is decided by these per-patch deformations
+    /// `[u_x (9), u_y (9)]` (indexed by patch) instead of the iterate's: the *frozen-domain*
+    /// problem of the geometric fixed-point iteration in `problems::csm`.
+    pub frozen_affiliation: Option<Arc<Vec<[f64; 18]>>>,
 }
 
 /// Per-thread scratch of [`FullyEulerian`].
@@ -146,7 +150,29 @@ struct PointState {
 impl FullyEulerian {
     /// The kernel for `params` and the reference solid `solid`.
     pub fn new(fe: FeQ, params: FsiParams, solid: Arc<dyn ReferenceSolid>) -> Self {
-        Self { fe, params, solid }
+        Self {
+            fe,
+            params,
+            solid,
+            frozen_affiliation: None,
+        }
+    }
+
+    /// Per-patch local deformations `[u_x (9), u_y (9)]` of the nodal vector `x` (fields as
+    /// in this kernel) on `dofs`, for [`Self::frozen_affiliation`].
+    pub fn local_deformations(dofs: &crate::fe::DofHandler, x: &[f64]) -> Vec<[f64; 18]> {
+        let nf = dofs.n_fields();
+        (0..dofs.n_patches())
+            .map(|p| {
+                let nodes = dofs.patch_nodes(p);
+                let mut u = [0.0; 18];
+                for k in 0..N_NODES {
+                    u[k] = x[nodes[k] * nf + UX];
+                    u[9 + k] = x[nodes[k] * nf + UY];
+                }
+                u
+            })
+            .collect()
     }
 
     /// The solid law.
@@ -162,7 +188,8 @@ impl FullyEulerian {
     }
 
     /// [`PatchKernel::local_system`] with the domain affiliation decided by the deformation
-    /// `affiliation_u = [u_x (9), u_y (9)]` instead of the iterate's (`None`: the iterate's).
+    /// `affiliation_u = [u_x (9), u_y (9)]` instead of the iterate's (`None`: the frozen
+    /// affiliation if set, else the iterate's).
     /// With a fixed `affiliation_u` the matrix is the exact derivative of the vector.
     pub fn local_system_with_affiliation(
         &self,
@@ -174,7 +201,11 @@ impl FullyEulerian {
         let c = ctx
             .solution
             .expect("the Fully Eulerian kernel needs the iterate");
-        let ua = affiliation_u.unwrap_or(&c[UX * 9..UY * 9 + 9]);
+        let frozen = self
+            .frozen_affiliation
+            .as_ref()
+            .map(|f| &f[ctx.patch][..]);
+        let ua = affiliation_u.or(frozen).unwrap_or(&c[UX * 9..UY * 9 + 9]);
         let kind = s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua);
         let prm = &self.params;
         let (rho_f, mu_f) = (prm.rho_f, prm.rho_f * prm.nu_f);

@@ -17,7 +17,8 @@
 
 use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
-use crate::fe::{FeQ, FeValues, N_NODES};
+use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
+use crate::physics::poisson::TestValues;
 
 /// Field indices.
 pub const VX: usize = 0;
@@ -258,6 +259,130 @@ impl PatchKernel for NavierStokes {
     }
 }
 
+/// Scratch of [`NavierStokes::residual_tested_into`].
+pub struct NsTestScratch {
+    fv: FeValues,
+    tv: TestValues,
+    face: FaceValues,
+    face_test: FaceValues,
+    stiffness: [[f64; N_NODES]; N_NODES],
+}
+
+impl NavierStokes {
+    /// Scratch for testing with `test_fe` on `n_gauss × n_gauss` Gauss points per cell (and
+    /// `n_gauss` points per cell edge on outflow faces).
+    pub fn tested_scratch(&self, test_fe: FeQ, n_gauss: usize) -> NsTestScratch {
+        let fv = FeValues::new(self.fe, Quadrature::gauss_subdivided(n_gauss, 1));
+        let tv = TestValues::new(test_fe, &fv);
+        NsTestScratch {
+            fv,
+            tv,
+            face: FaceValues::new(self.fe, n_gauss),
+            face_test: FaceValues::new(test_fe, n_gauss),
+            stiffness: [[0.0; N_NODES]; N_NODES],
+        }
+    }
+
+    /// The residual of the trial function with local coefficients `ctx.solution`, tested with
+    /// the 27 basis functions of the *test* element of `scratch` (local dof `field * 9 + node`),
+    /// on the trial element's geometry ([`TestValues`]). With `with_lps` the pressure
+    /// stabilization `Σ_P α_P (∇(p - i_{2h}p), ∇(ξ - i_{2h}ξ))_P` is included (the fluctuation
+    /// of a test function is taken with the same corner interpolation `i_{2h}`).
+    ///
+    /// With the trial element as test element, `with_lps` and the standard rule
+    /// (`n_gauss = degree + 1`) this is exactly the vector of [`PatchKernel::local_system`].
+    /// The DWR estimator uses it with Q2 test functions against a Q1 solution.
+    ///
+    /// # Panics
+    /// If `ctx.solution` is `None` or `out` is shorter than 27.
+    pub fn residual_tested_into(
+        &self,
+        ctx: &PatchContext,
+        with_lps: bool,
+        s: &mut NsTestScratch,
+        out: &mut [f64],
+    ) {
+        let c = ctx
+            .solution
+            .expect("Navier–Stokes needs the current iterate");
+        let (rho, nu) = (self.params.rho, self.params.nu);
+        let mu = rho * nu;
+        out[..27].iter_mut().for_each(|v| *v = 0.0);
+        s.fv.reinit(ctx.nodes);
+        s.tv.reinit(&s.fv);
+        s.stiffness = [[0.0; N_NODES]; N_NODES];
+        let fv = &s.fv;
+        let cv = [&c[0..9], &c[9..18]];
+        let cp = &c[18..27];
+        for q in 0..fv.n_points() {
+            let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
+            let (psi, tg) = (s.tv.values(q), s.tv.grads(q));
+            let mut v = [0.0; 2];
+            let mut gv = [[0.0; 2]; 2];
+            let mut p = 0.0;
+            for &k in fv.support(q) {
+                for a in 0..2 {
+                    v[a] += cv[a][k] * phi[k];
+                    gv[a][0] += cv[a][k] * g[k][0];
+                    gv[a][1] += cv[a][k] * g[k][1];
+                }
+                p += cp[k] * phi[k];
+            }
+            let div = gv[0][0] + gv[1][1];
+            let conv = [
+                v[0] * gv[0][0] + v[1] * gv[0][1],
+                v[0] * gv[1][0] + v[1] * gv[1][1],
+            ];
+            for i in 0..N_NODES {
+                for a in 0..2 {
+                    let visc: f64 = (0..2).map(|b| (gv[a][b] + gv[b][a]) * tg[i][b]).sum();
+                    out[a * 9 + i] += w * (rho * conv[a] * psi[i] + mu * visc - p * tg[i][a]);
+                }
+                out[18 + i] += w * div * psi[i];
+                if with_lps {
+                    for &j in fv.support(q) {
+                        s.stiffness[i][j] += w * (tg[i][0] * g[j][0] + tg[i][1] * g[j][1]);
+                    }
+                }
+            }
+        }
+        if with_lps {
+            let h = patch_diameter(ctx.nodes);
+            let (alpha, _) = lps_coefficient(self.params.alpha0, rho, nu, h, cv[0], cv[1]);
+            let sm = fluctuation_stiffness(&s.stiffness);
+            for i in 0..N_NODES {
+                let sp: f64 = (0..N_NODES).map(|j| sm[i][j] * cp[j]).sum();
+                out[18 + i] += alpha * sp;
+            }
+        }
+        for f in 0..4 {
+            if !self.params.outflow_ids.contains(&ctx.face_ids[f]) {
+                continue;
+            }
+            s.face.reinit(ctx.nodes, f);
+            s.face_test.reinit(ctx.nodes, f);
+            let fc = &s.face;
+            for q in 0..fc.n_points() {
+                let (g, w, nrm) = (fc.grads(q), fc.jxw(q), fc.normal(q));
+                let psi = s.face_test.values(q);
+                let mut gv = [[0.0; 2]; 2];
+                for k in 0..N_NODES {
+                    for a in 0..2 {
+                        gv[a][0] += cv[a][k] * g[k][0];
+                        gv[a][1] += cv[a][k] * g[k][1];
+                    }
+                }
+                for i in 0..N_NODES {
+                    for a in 0..2 {
+                        let t: f64 = (0..2).map(|b| gv[b][a] * nrm[b]).sum();
+                        out[a * 9 + i] -= w * mu * t * psi[i];
+                    }
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -366,6 +491,55 @@ pub(crate) mod tests {
         for row in &s {
             let v: f64 = row.iter().zip(&p).map(|(a, b)| a * b).sum();
             assert!(v.abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn tested_residual_matches_kernel_and_partition_of_unity() {
+        let nodes = test_patch();
+        let kernel = NavierStokes {
+            fe: FeQ::Q1,
+            params: FluidParams {
+                rho: 1.3,
+                nu: 0.01,
+                alpha0: 0.5,
+                outflow_ids: vec![1],
+            },
+        };
+        let c: Vec<f64> = (0..27)
+            .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4)
+            .collect();
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [255, 1, 255, 255],
+        };
+        let mut out = LocalSystem::new(3);
+        out.want_matrix = false;
+        let mut sc = kernel.scratch();
+        kernel.local_system(&ctx, &mut sc, &mut out);
+        let mut s = kernel.tested_scratch(FeQ::Q1, 2);
+        let mut r = vec![0.0; 27];
+        kernel.residual_tested_into(&ctx, true, &mut s, &mut r);
+        for i in 0..27 {
+            assert!(
+                (r[i] - out.vector[i]).abs() < 1e-13,
+                "{i}: {} {}",
+                r[i],
+                out.vector[i]
+            );
+        }
+        // Testing with the constant (sum of all basis functions) is element independent.
+        let mut s2 = kernel.tested_scratch(FeQ::Q2, 3);
+        let mut s1 = kernel.tested_scratch(FeQ::Q1, 3);
+        let mut r2 = vec![0.0; 27];
+        kernel.residual_tested_into(&ctx, false, &mut s2, &mut r2);
+        kernel.residual_tested_into(&ctx, false, &mut s1, &mut r);
+        for f in 0..3 {
+            let a: f64 = r[f * 9..f * 9 + 9].iter().sum();
+            let b: f64 = r2[f * 9..f * 9 + 9].iter().sum();
+            assert!((a - b).abs() < 1e-12, "field {f}: {a} {b}");
         }
     }
 }

@@ -462,6 +462,7 @@ pub fn run_study(
         if estimated_dofs(level) > study.max_dofs {
             break;
         }
+        crate::perf::reset_peak_memory();
         let mesh = graded_mesh(level, &study.cylinder_radii)?;
         if cycle > 0 && mesh.n_active_cells() * 3 > study.max_dofs {
             break;
@@ -475,7 +476,11 @@ pub fn run_study(
             }
         };
         if let Some(w) = writer.as_deref_mut() {
-            w.push_cycle(cycle_record(cycle, &result))?;
+            let mut rec = cycle_record(cycle, &result);
+            if let Some(m) = crate::perf::peak_memory_mib() {
+                rec.values.insert("peak_memory_mib".into(), m);
+            }
+            w.push_cycle(rec)?;
             if study.write_vtu {
                 let path = w.dir().join(format!("dfg_{cycle:02}.vtu"));
                 crate::output::fields::write_solution(&path, &mesh, &sol.dofs, &sol.x, &[("p", P)], &[("velocity", [VX, VY])], &[])?;
