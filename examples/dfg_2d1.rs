@@ -122,7 +122,7 @@ fn results_page(dir: &Path, cases: &[Case]) -> eulerfsi::Result<String> {
                 t("factorization"),
                 t("solve"),
                 t("total"),
-                v("peak_memory_mib")
+                c.peak_memory_mib.unwrap_or(f64::NAN)
             );
         }
         let n = rec.cycles.len();

@@ -17,6 +17,7 @@
 //! problem → mesh → dofs/constraints → assembly → Newton/LU → functionals → estimator →
 //! marking → refined mesh → transfer. No module reaches up this chain.
 
+pub mod adapt;
 pub mod assembly;
 pub mod error;
 pub mod fe;

@@ -79,7 +79,13 @@ impl GoalFunctional for ResidualFunctional {
         self.label.clone()
     }
     fn value(&self, ctx: &GoalContext) -> f64 {
-        -self.scale * ctx.raw_residual.iter().zip(&self.psi).map(|(r, p)| r * p).sum::<f64>()
+        -self.scale
+            * ctx
+                .raw_residual
+                .iter()
+                .zip(&self.psi)
+                .map(|(r, p)| r * p)
+                .sum::<f64>()
     }
     fn derivative(&self, ctx: &GoalContext) -> DualData {
         DualData {
@@ -131,7 +137,11 @@ impl<W: Fn([f64; 2]) -> f64 + Sync> GoalFunctional for DomainIntegral<W> {
         self.label.clone()
     }
     fn value(&self, ctx: &GoalContext) -> f64 {
-        self.weights_vector(ctx.dofs).iter().zip(ctx.x).map(|(a, b)| a * b).sum()
+        self.weights_vector(ctx.dofs)
+            .iter()
+            .zip(ctx.x)
+            .map(|(a, b)| a * b)
+            .sum()
     }
     fn derivative(&self, ctx: &GoalContext) -> DualData {
         DualData {
@@ -204,7 +214,10 @@ impl GoalFunctional for PointValue {
         self.label.clone()
     }
     fn value(&self, ctx: &GoalContext) -> f64 {
-        self.located(ctx.dofs).iter().map(|&(d, w)| w * ctx.x[d]).sum()
+        self.located(ctx.dofs)
+            .iter()
+            .map(|&(d, w)| w * ctx.x[d])
+            .sum()
     }
     fn derivative(&self, ctx: &GoalContext) -> DualData {
         let mut rhs = vec![0.0; ctx.dofs.n_dofs()];
@@ -214,4 +227,3 @@ impl GoalFunctional for PointValue {
         DualData { rhs, lifting: None }
     }
 }
-

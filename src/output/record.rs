@@ -111,6 +111,10 @@ pub struct CycleRecord {
     /// `drag_boundary`, `lift_boundary`, `dp`, `ux_a`, `uy_a`, `estimate`, `effectivity`.
     #[serde(default, with = "nullable_f64_map")]
     pub values: BTreeMap<String, f64>,
+    /// Peak resident memory of this cycle in MiB, where measured (machine-dependent, so kept
+    /// apart from the computed `values`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub peak_memory_mib: Option<f64>,
 }
 
 impl RunRecord {

@@ -745,6 +745,16 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
         let g = (g_done + dg).min(g_end);
         let last = (g - g_end).abs() <= 1e-12 * g_end.max(1.0);
         let mut trial = x.clone();
+        // Predictor: the deformation scaled with the load, so that the first frozen domain is
+        // already close to the new one (the geometric iteration then only corrects).
+        if g_done > 0.0 {
+            let nf = dofs.n_fields();
+            for n in 0..dofs.n_nodes() {
+                for f in [UX, UY] {
+                    trial[n * nf + f] *= g / g_done;
+                }
+            }
+        }
         let t = Instant::now();
         let rep = solve_fixed_point(&dofs, &params.fsi, g, &mut trial, &params.newton, params.fp_tol, params.max_fp);
         solves.push(record(g, &mesh, &dofs, &trial, &rep, t));
@@ -753,13 +763,14 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
         }
         if let Err(e) = rep {
             dg *= 0.5;
-            if dg < g_end / (16.0 * params.gravity_steps as f64) {
+            if dg < g_end / (64.0 * params.gravity_steps as f64) {
                 return Err(e);
             }
             continue;
         }
         x = trial;
         g_done = g;
+        dg *= 1.5;
         // Rebuild the mesh around the new interface and re-solve, once per step, until the
         // mesh agrees at the end.
         let n_cycles = if last { params.max_cycles } else { 1 };

@@ -477,9 +477,7 @@ pub fn run_study(
         };
         if let Some(w) = writer.as_deref_mut() {
             let mut rec = cycle_record(cycle, &result);
-            if let Some(m) = crate::perf::peak_memory_mib() {
-                rec.values.insert("peak_memory_mib".into(), m);
-            }
+            rec.peak_memory_mib = crate::perf::peak_memory_mib();
             w.push_cycle(rec)?;
             if study.write_vtu {
                 let path = w.dir().join(format!("dfg_{cycle:02}.vtu"));

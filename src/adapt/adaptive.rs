@@ -1,0 +1,375 @@
+//! The adaptive loop: solve → estimate → mark → refine → transfer, one record per cycle.
+//!
+//! # The loop (DFG 2D-1, [`run_dfg_adaptive`])
+//! 1. Number the dofs of the current mesh, interpolate the previous solution onto it
+//!    ([`crate::fe::transfer::interpolate`]) as Newton's start (rest on the first mesh).
+//! 2. Newton's method; keep the LU of its last step.
+//! 3. Functionals: residual and boundary drag/lift, `Δp`; the goal `J_h`.
+//! 4. The dual problem with the transposed LU ([`super::estimator::solve_dual`]), the DWR
+//!    estimate `η` and its patch indicators ([`super::estimator::estimate`]); the effectivity
+//!    `η / (J_ref - J_h)`.
+//! 5. Marking by the chosen [`Indicator`] and [`Marking`], refinement of whole patches with 2:1
+//!    balance ([`QuadMesh::refine`]).
+//!
+//! The DWR estimate is computed in every cycle whatever drives the refinement, so uniform and
+//! baseline runs report `η` and its effectivity too.
+
+use super::estimator::{self, DwrEstimate};
+use super::goal::{GoalContext, GoalFunctional, ResidualFunctional};
+use super::marking::{cell_flags, Marking};
+use crate::assembly::Assembler;
+use crate::error::{Error, Result};
+use crate::fe::{AffineConstraints, DofHandler, FeQ};
+use crate::mesh::QuadMesh;
+use crate::output::record::{keys, CycleRecord, RecordWriter};
+use crate::physics::navier_stokes::{FluidParams, NavierStokes, VX, VY};
+use crate::physics::poisson::Poisson;
+use crate::problems::dfg::{self, DfgParams, DfgResult};
+use crate::solver::direct::{DirectSolver, LinearSolver};
+use crate::solver::newton::{self, AssembledSystem};
+use std::time::Instant;
+
+/// What drives the refinement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Indicator {
+    /// Refine every cell.
+    Uniform,
+    /// The DWR patch indicators of the goal.
+    Dwr,
+    /// The goal-independent hierarchical gradient indicator of the velocity
+    /// ([`estimator::gradient_indicator`]).
+    Gradient,
+}
+
+/// The goal of a DFG run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DfgGoal {
+    /// Drag coefficient (residual form).
+    Drag,
+    /// Lift coefficient (residual form).
+    Lift,
+}
+
+/// Settings of an adaptive DFG run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct AdaptiveSettings {
+    /// Global refinements of the coarse mesh before the first cycle (at least 1).
+    pub first_refinements: u8,
+    /// Maximum number of cycles (solved meshes).
+    pub cycles: usize,
+    /// Stop before solving on a mesh with more unknowns than this.
+    pub max_dofs: usize,
+    /// The refinement indicator.
+    pub indicator: Indicator,
+    /// The marking strategy (ignored for [`Indicator::Uniform`]).
+    pub marking: Marking,
+    /// The goal functional.
+    pub goal: DfgGoal,
+}
+
+impl Default for AdaptiveSettings {
+    fn default() -> Self {
+        Self {
+            first_refinements: 1,
+            cycles: 10,
+            max_dofs: 200_000,
+            indicator: Indicator::Dwr,
+            marking: Marking::ErrorBalancing { order: 2.0 },
+            goal: DfgGoal::Drag,
+        }
+    }
+}
+
+/// Results of one adaptive cycle.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct AdaptiveCycle {
+    /// Cycle number.
+    pub cycle: usize,
+    /// The DFG functionals and Newton report.
+    pub result: DfgResult,
+    /// The goal value `J_h`.
+    pub goal_value: f64,
+    /// The reference value `J_ref`.
+    pub goal_reference: f64,
+    /// The DWR estimate `η ≈ J_ref - J_h`.
+    pub estimate: f64,
+    /// `Σ_P |η_P|`.
+    pub estimate_abs: f64,
+    /// `η / (J_ref - J_h)`.
+    pub effectivity: f64,
+    /// Seconds for the dual solve.
+    pub t_dual: f64,
+    /// Seconds for the estimator.
+    pub t_estimate: f64,
+    /// Seconds for marking and refinement (of the step after this cycle).
+    pub t_refine: f64,
+}
+
+impl AdaptiveCycle {
+    /// `|J_ref - J_h| / |J_ref|`.
+    pub fn relative_error(&self) -> f64 {
+        ((self.goal_reference - self.goal_value) / self.goal_reference).abs()
+    }
+
+    /// The record entry (keys of [`keys`] plus `goal`, `goal_error`, `estimate_abs`).
+    pub fn record(&self) -> CycleRecord {
+        let mut rec = dfg::cycle_record(self.cycle, &self.result);
+        rec.values.insert(keys::ESTIMATE.into(), self.estimate);
+        rec.values
+            .insert(keys::EFFECTIVITY.into(), self.effectivity);
+        rec.values.insert("goal".into(), self.goal_value);
+        rec.values
+            .insert("goal_error".into(), self.goal_reference - self.goal_value);
+        rec.values.insert("estimate_abs".into(), self.estimate_abs);
+        rec.times.insert("dual".into(), self.t_dual);
+        rec.times.insert("estimate".into(), self.t_estimate);
+        rec.times.insert("refine".into(), self.t_refine);
+        rec
+    }
+}
+
+/// What the observer of [`run_dfg_adaptive`] sees after each cycle (before refinement).
+pub struct CycleState<'a> {
+    /// The cycle's results.
+    pub cycle: &'a AdaptiveCycle,
+    /// The mesh.
+    pub mesh: &'a QuadMesh,
+    /// Its dofs.
+    pub dofs: &'a DofHandler,
+    /// The primal solution.
+    pub x: &'a [f64],
+    /// The dual solution.
+    pub z: &'a [f64],
+    /// The DWR estimate with its patch indicators.
+    pub estimate: &'a DwrEstimate,
+    /// The indicators used for marking (one per patch).
+    pub marking_indicators: &'a [f64],
+}
+
+/// Runs the adaptive DFG 2D-1 loop (module docs) with Q1 elements. Pushes one
+/// [`CycleRecord`] per cycle to `writer` and calls `observer` after each cycle.
+///
+/// # Errors
+/// Invalid parameters (Q2 elements, `first_refinements` 0), Newton or linear solver failures,
+/// output errors.
+pub fn run_dfg_adaptive(
+    params: &DfgParams,
+    settings: &AdaptiveSettings,
+    mut writer: Option<&mut RecordWriter>,
+    observer: &mut dyn FnMut(&CycleState),
+) -> Result<Vec<AdaptiveCycle>> {
+    params.validate()?;
+    if params.element != FeQ::Q1 {
+        return Err(Error::InvalidParameter {
+            name: "element".into(),
+            reason: "the DWR weights by patch-wise Q2 interpolation need Q1 elements".into(),
+        });
+    }
+    let mut mesh = QuadMesh::new(dfg::coarse_mesh(), settings.first_refinements)?;
+    let (component, reference) = match settings.goal {
+        DfgGoal::Drag => (VX, dfg::reference::DRAG),
+        DfgGoal::Lift => (VY, dfg::reference::LIFT),
+    };
+    let mut previous: Option<(QuadMesh, DofHandler, Vec<f64>)> = None;
+    let mut out = Vec::new();
+    for cycle in 0..settings.cycles {
+        let t0 = Instant::now();
+        // Step 1: dofs, transfer of the previous solution.
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, 3);
+        if dofs.n_dofs() > settings.max_dofs && cycle > 0 {
+            break;
+        }
+        let mut x = match &previous {
+            None => vec![0.0; dofs.n_dofs()],
+            Some((om, od, ox)) => crate::fe::transfer::interpolate(om, od, ox, &mesh, &dofs),
+        };
+        let cons = dfg::constraints(&dofs, params.inflow);
+        cons.distribute(&mut x);
+        let assembler = Assembler::new(&dofs);
+        let t_setup = t0.elapsed().as_secs_f64();
+        let kernel = NavierStokes {
+            fe: FeQ::Q1,
+            params: FluidParams {
+                rho: params.rho,
+                nu: params.nu,
+                alpha0: params.alpha0,
+                outflow_ids: vec![dfg::ids::OUTFLOW],
+            },
+        };
+        // Step 2: Newton.
+        let system = AssembledSystem::new(&assembler, &kernel, &cons);
+        let mut solver = DirectSolver::new();
+        let report = newton::solve(&system, &mut x, &mut solver, &params.newton)?;
+        drop(system);
+        // Step 3: functionals.
+        let (drag_boundary, lift_boundary) = dfg::boundary_forces(&dofs, &x, params);
+        let (drag, lift) = dfg::residual_forces(&dofs, &assembler, &kernel, &x, params);
+        let dp = dfg::pressure_difference(&dofs, &x)?;
+        let mut none = AffineConstraints::new(dofs.n_dofs());
+        none.close();
+        let mut raw = vec![0.0; dofs.n_dofs()];
+        assembler.assemble_vector(&kernel, &none, Some(&x), &mut raw, false);
+        let goal = ResidualFunctional {
+            label: format!("{:?}", settings.goal).to_lowercase(),
+            psi: dfg::cylinder_test_function(&dofs, component),
+            scale: dfg::coefficient_scale(params),
+        };
+        let ctx = GoalContext {
+            dofs: &dofs,
+            x: &x,
+            raw_residual: &raw,
+        };
+        let j_h = goal.value(&ctx);
+        // Step 4: dual and estimate.
+        let t1 = Instant::now();
+        let z = estimator::solve_dual(
+            &assembler,
+            &kernel,
+            &cons,
+            &x,
+            &solver,
+            &goal.derivative(&ctx),
+        )?;
+        let t_dual = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let est = estimator::estimate(&assembler, &kernel, &x, &z);
+        let t_estimate = t2.elapsed().as_secs_f64();
+        let result = DfgResult {
+            n_dofs: dofs.n_dofs(),
+            n_cells: mesh.n_active_cells(),
+            h_min: mesh.h_min(),
+            drag,
+            lift,
+            drag_boundary,
+            lift_boundary,
+            dp,
+            newton: report,
+            t_setup,
+            t_total: t0.elapsed().as_secs_f64(),
+        };
+        let mut rec = AdaptiveCycle {
+            cycle,
+            result,
+            goal_value: j_h,
+            goal_reference: reference,
+            estimate: est.total,
+            estimate_abs: est.total_abs(),
+            effectivity: est.total / (reference - j_h),
+            t_dual,
+            t_estimate,
+            t_refine: 0.0,
+        };
+        // Step 5: marking indicators.
+        let marking_indicators = match settings.indicator {
+            Indicator::Uniform => vec![1.0; dofs.n_patches()],
+            Indicator::Dwr => est.patch.clone(),
+            Indicator::Gradient => estimator::gradient_indicator(&dofs, &x, &[VX, VY]),
+        };
+        observer(&CycleState {
+            cycle: &rec,
+            mesh: &mesh,
+            dofs: &dofs,
+            x: &x,
+            z: &z,
+            estimate: &est,
+            marking_indicators: &marking_indicators,
+        });
+        let last = cycle + 1 == settings.cycles;
+        if !last {
+            let t3 = Instant::now();
+            let flags = match settings.indicator {
+                Indicator::Uniform => vec![true; mesh.n_active_cells()],
+                _ => cell_flags(&settings.marking.mark(&marking_indicators)),
+            };
+            let (new_mesh, _) = mesh.refine(&flags)?;
+            rec.t_refine = t3.elapsed().as_secs_f64();
+            previous = Some((std::mem::replace(&mut mesh, new_mesh), dofs.clone(), x));
+        }
+        if let Some(w) = writer.as_deref_mut() {
+            w.push_cycle(rec.record())?;
+        }
+        out.push(rec);
+        if last {
+            break;
+        }
+    }
+    Ok(out)
+}
+
+/// One cycle of the Poisson verification ([`poisson_dwr_cycle`]).
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct PoissonCycle {
+    /// Unknowns.
+    pub n_dofs: usize,
+    /// Active cells.
+    pub n_cells: usize,
+    /// Hanging nodes.
+    pub n_hanging: usize,
+    /// `J(u_h)`.
+    pub goal_value: f64,
+    /// `J(u) - J(u_h)` (from the given reference value).
+    pub error: f64,
+    /// `η`.
+    pub estimate: f64,
+    /// `η / (J(u) - J(u_h))`.
+    pub effectivity: f64,
+}
+
+/// Solves `-Δu = f`, `u = g` on the boundary, with Q1 on `mesh`, estimates the error of
+/// `goal` by DWR and returns the cycle data and the patch indicators.
+///
+/// # Errors
+/// Linear solver errors.
+pub fn poisson_dwr_cycle(
+    mesh: &QuadMesh,
+    f: impl Fn([f64; 2]) -> f64 + Sync,
+    g: impl Fn([f64; 2]) -> f64,
+    goal: &dyn GoalFunctional,
+    reference: f64,
+) -> Result<(PoissonCycle, DwrEstimate)> {
+    let dofs = DofHandler::new(mesh, FeQ::Q1, 1);
+    let mut cons = AffineConstraints::hanging_nodes(&dofs);
+    let ids: Vec<u8> = (0..=254).collect();
+    cons.add_dirichlet(&dofs, &ids, 0, g);
+    cons.close();
+    let assembler = Assembler::new(&dofs);
+    let kernel = Poisson { fe: FeQ::Q1, f };
+    let mut a = assembler.new_matrix();
+    let mut x = vec![0.0; dofs.n_dofs()];
+    assembler.assemble_system(&kernel, &cons, None, &mut a, &mut x, true);
+    let mut solver = DirectSolver::new();
+    solver.factorize(&a)?;
+    solver.solve_in_place(&mut x)?;
+    cons.distribute(&mut x);
+    let ctx = GoalContext {
+        dofs: &dofs,
+        x: &x,
+        raw_residual: &[],
+    };
+    let j_h = goal.value(&ctx);
+    // The Poisson kernel ignores the solution for its matrix, so the "Newton matrix" is `a`.
+    let z = estimator::solve_dual(
+        &assembler,
+        &kernel,
+        &cons,
+        &x,
+        &solver,
+        &goal.derivative(&ctx),
+    )?;
+    let est = estimator::estimate(&assembler, &kernel, &x, &z);
+    let error = reference - j_h;
+    Ok((
+        PoissonCycle {
+            n_dofs: dofs.n_dofs(),
+            n_cells: mesh.n_active_cells(),
+            n_hanging: dofs.hanging_nodes().len(),
+            goal_value: j_h,
+            error,
+            estimate: est.total,
+            effectivity: est.total / error,
+        },
+        est,
+    ))
+}
