@@ -167,16 +167,21 @@ pub fn mollifier(x0: [f64; 2], eps: f64) -> impl Fn([f64; 2]) -> f64 + Sync + Cl
 /// `∫ ω_ε u` for a smooth function `u` by polar Gauss quadrature (reference values of the
 /// smoothed point value).
 pub fn mollified_value(u: impl Fn([f64; 2]) -> f64, x0: [f64; 2], eps: f64) -> f64 {
-    let (r, wr) = crate::fe::quadrature::gauss_1d(12);
-    let n_theta = 96;
+    use std::f64::consts::PI;
+    let (r, wr) = crate::fe::quadrature::gauss_1d(6);
+    let (n_sub, n_theta) = (4, 128);
     let omega = mollifier(x0, eps);
     let mut s = 0.0;
-    for (ri, wi) in r.iter().zip(&wr) {
-        let rr = ri * eps;
-        for k in 0..n_theta {
-            let th = 2.0 * std::f64::consts::PI * k as f64 / n_theta as f64;
-            let x = [x0[0] + rr * th.cos(), x0[1] + rr * th.sin()];
-            s += omega(x) * u(x) * rr * wi * eps * 2.0 * std::f64::consts::PI / n_theta as f64;
+    for sub in 0..n_sub {
+        for (ri, wi) in r.iter().zip(&wr) {
+            // Gauss points on [0, 1] mapped to the radial sub-interval.
+            let t = (sub as f64 + ri) / n_sub as f64;
+            let (rr, w) = (t * eps, wi * eps / n_sub as f64);
+            for k in 0..n_theta {
+                let th = 2.0 * PI * k as f64 / n_theta as f64;
+                let x = [x0[0] + rr * th.cos(), x0[1] + rr * th.sin()];
+                s += omega(x) * u(x) * rr * w * 2.0 * PI / n_theta as f64;
+            }
         }
     }
     s

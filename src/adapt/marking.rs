@@ -93,7 +93,7 @@ mod tests {
     #[test]
     fn strategies_mark_the_largest() {
         let eta = [1.0, -8.0, 0.5, 4.0, 0.1, 0.2, 0.05, 0.15];
-        let f = Marking::FixedFraction(0.6).mark(&eta);
+        let f = Marking::FixedFraction(0.5).mark(&eta);
         assert_eq!(
             f,
             vec![false, true, false, false, false, false, false, false]

@@ -204,8 +204,15 @@ impl BenchmarkCommand for DfgArgs {
         if self.cycles == 0 {
             return Err(invalid("cycles", "must be at least 1, got 0".into()));
         }
-        if let Some(r) = self.cylinder_radii.iter().find(|r| !(r.is_finite() && **r > 0.0)) {
-            return Err(invalid("cylinder-radii", format!("every radius must be finite and positive, got {r}")));
+        if let Some(r) = self
+            .cylinder_radii
+            .iter()
+            .find(|r| !(r.is_finite() && **r > 0.0))
+        {
+            return Err(invalid(
+                "cylinder-radii",
+                format!("every radius must be finite and positive, got {r}"),
+            ));
         }
         if self.max_dofs > MAX_DOFS_DIRECT_LU {
             return Err(invalid(

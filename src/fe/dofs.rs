@@ -46,80 +46,108 @@ impl DofHandler {
         // Root coordinates of each node in order of numbering; positions are mapped afterwards
         // in parallel.
         let mut node_roots: Vec<(u32, u64, u64)> = Vec::with_capacity(mesh.n_active_cells() + 64);
-        let mut patch_nodes = Vec::with_capacity(n_patches);
-        for p in 0..n_patches {
-            let parent = mesh.patch(p);
-            let mut nodes = [0; N_NODES];
-            for b in 0..3u64 {
-                for a in 0..3u64 {
-                    let (x, y) = parent.sub_point(a, b, 1);
-                    let key = mesh.point_key(parent.root, x, y);
-                    let next = node_roots.len();
-                    let id = *node_index.entry(key).or_insert(next);
-                    if id == next {
-                        node_roots.push((parent.root, x, y));
+        // Point keys of all patch nodes, computed in parallel; the numbering pass below is
+        // then one hash lookup per node.
+        use rayon::prelude::*;
+        let keys: Vec<[(PointKey, u64, u64); N_NODES]> = (0..n_patches)
+            .into_par_iter()
+            .map(|p| {
+                let parent = mesh.patch(p);
+                let mut k = [(0u128, 0u64, 0u64); N_NODES];
+                for b in 0..3u64 {
+                    for a in 0..3u64 {
+                        let (x, y) = parent.sub_point(a, b, 1);
+                        k[(a + 3 * b) as usize] = (mesh.point_key(parent.root, x, y), x, y);
                     }
-                    nodes[(a + 3 * b) as usize] = id;
                 }
+                k
+            })
+            .collect();
+        let mut patch_nodes = Vec::with_capacity(n_patches);
+        for (p, pk) in keys.iter().enumerate() {
+            let root = mesh.cells()[4 * p].root;
+            let mut nodes = [0; N_NODES];
+            for (ln, &(key, x, y)) in pk.iter().enumerate() {
+                let next = node_roots.len();
+                let id = *node_index.entry(key).or_insert(next);
+                if id == next {
+                    node_roots.push((root, x, y));
+                }
+                nodes[ln] = id;
             }
             patch_nodes.push(nodes);
         }
+        drop(keys);
         let mut node_points: Vec<[f64; 2]> = {
-            use rayon::prelude::*;
-            node_roots.par_iter().map(|&(r, x, y)| mesh.point_coords(r, x, y)).collect()
+            node_roots
+                .par_iter()
+                .map(|&(r, x, y)| mesh.point_coords(r, x, y))
+                .collect()
         };
         let n_nodes = node_points.len();
         // Hanging nodes: midpoints of cell edges on the patch boundary that are nodes.
         let mut hanging = Vec::new();
         let mut is_hanging = vec![false; n_nodes];
-        let mut boundary_nodes = Vec::new();
-        let mut patch_face_ids = Vec::with_capacity(n_patches);
-        for p in 0..n_patches {
-            let parent = mesh.patch(p);
-            patch_face_ids.push([0, 1, 2, 3].map(|f| mesh.face_boundary_id(&parent, f)));
-            for f in 0..4 {
-                let id = mesh.face_boundary_id(&parent, f);
-                if id != INTERIOR {
-                    for ln in FACE_NODES[f] {
-                        boundary_nodes.push((patch_nodes[p][ln], id));
+        // Boundary faces and hanging-node candidates per patch, in parallel; merged in patch
+        // order so the result does not depend on the thread count.
+        type PatchInfo = ([u8; 4], Vec<(usize, u8)>, Vec<HangingNode>);
+        let infos: Vec<PatchInfo> = (0..n_patches)
+            .into_par_iter()
+            .map(|p| {
+                let parent = mesh.patch(p);
+                let ids = [0, 1, 2, 3].map(|f| mesh.face_boundary_id(&parent, f));
+                let mut bnd = Vec::new();
+                for f in 0..4 {
+                    if ids[f] != INTERIOR {
+                        bnd.extend(FACE_NODES[f].iter().map(|&ln| (patch_nodes[p][ln], ids[f])));
                     }
                 }
-            }
-            for k in 0..4 {
-                let cell = parent.child(k);
-                let (kx, ky) = (k & 1, k >> 1);
-                // Faces of child k on the patch boundary.
-                let faces = [if kx == 0 { 0 } else { 1 }, if ky == 0 { 2 } else { 3 }];
-                for f in faces {
-                    if mesh.face_boundary_id(&cell, f) != INTERIOR {
-                        continue;
-                    }
-                    let Some(h) = face_midpoint_node(mesh, &cell, f, &node_index) else {
-                        continue;
-                    };
-                    if is_hanging[h] {
-                        continue;
-                    }
-                    is_hanging[h] = true;
-                    // Position along the patch face: first or second half.
-                    let first_half = if f < 2 { ky == 0 } else { kx == 0 };
-                    let w = fe.hanging_weights(first_half);
-                    let masters: Vec<(usize, f64)> = match fe {
-                        FeQ::Q1 => {
-                            let cn = CHILD_NODES[k];
-                            let fv = crate::mesh::coarse::FACE_VERTICES[f];
-                            vec![
-                                (patch_nodes[p][cn[fv[0]]], w[0]),
-                                (patch_nodes[p][cn[fv[1]]], w[1]),
-                            ]
+                let mut hang = Vec::new();
+                for k in 0..4 {
+                    let cell = parent.child(k);
+                    let (kx, ky) = (k & 1, k >> 1);
+                    // Faces of child k on the patch boundary.
+                    let faces = [if kx == 0 { 0 } else { 1 }, if ky == 0 { 2 } else { 3 }];
+                    for f in faces {
+                        if ids[f] != INTERIOR {
+                            continue;
                         }
-                        FeQ::Q2 => FACE_NODES[f]
-                            .iter()
-                            .zip(w)
-                            .map(|(&ln, &w)| (patch_nodes[p][ln], w))
-                            .collect(),
-                    };
-                    hanging.push(HangingNode { node: h, masters });
+                        let Some(h) = face_midpoint_node(mesh, &cell, f, &node_index) else {
+                            continue;
+                        };
+                        // Position along the patch face: first or second half.
+                        let first_half = if f < 2 { ky == 0 } else { kx == 0 };
+                        let w = fe.hanging_weights(first_half);
+                        let masters: Vec<(usize, f64)> = match fe {
+                            FeQ::Q1 => {
+                                let cn = CHILD_NODES[k];
+                                let fv = crate::mesh::coarse::FACE_VERTICES[f];
+                                vec![
+                                    (patch_nodes[p][cn[fv[0]]], w[0]),
+                                    (patch_nodes[p][cn[fv[1]]], w[1]),
+                                ]
+                            }
+                            FeQ::Q2 => FACE_NODES[f]
+                                .iter()
+                                .zip(w)
+                                .map(|(&ln, &w)| (patch_nodes[p][ln], w))
+                                .collect(),
+                        };
+                        hang.push(HangingNode { node: h, masters });
+                    }
+                }
+                (ids, bnd, hang)
+            })
+            .collect();
+        let mut boundary_nodes = Vec::new();
+        let mut patch_face_ids = Vec::with_capacity(n_patches);
+        for (ids, bnd, hang) in infos {
+            patch_face_ids.push(ids);
+            boundary_nodes.extend(bnd);
+            for h in hang {
+                if !is_hanging[h.node] {
+                    is_hanging[h.node] = true;
+                    hanging.push(h);
                 }
             }
         }
@@ -294,7 +322,7 @@ impl DofHandler {
             }
             col_idx.extend_from_slice(&cols);
         }
-        SparsityPattern::new(n_nodes * nf, n_nodes * nf, row_ptr, col_idx)
+        SparsityPattern::new_trusted(n_nodes * nf, n_nodes * nf, row_ptr, col_idx)
     }
 
     /// For each node: index into `hanging` or `usize::MAX`.

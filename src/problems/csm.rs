@@ -625,6 +625,11 @@ pub fn newton_natural(
             let f = i % N_FIELDS;
             scale[f] = scale[f].max(x[i].abs()).max(dx[i].abs());
         }
+        // Only the deformation enters the monotonicity test: it carries the geometry, while
+        // v and p are slaved to it (and v vanishes at the solution).
+        for f in [VX, VY, crate::physics::fully_eulerian::P] {
+            scale[f] = f64::INFINITY;
+        }
         let dx_norm = scaled_norm(&dx, &scale);
         lambda = (2.0 * lambda).min(1.0);
         let accepted = loop {

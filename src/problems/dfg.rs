@@ -177,7 +177,11 @@ pub fn constraints(dofs: &DofHandler, mean: f64) -> AffineConstraints {
 ///
 /// # Errors
 /// Invalid parameters, Newton or linear solver failure.
-pub fn solve(mesh: &QuadMesh, params: &DfgParams, initial: Option<&dyn Fn([f64; 2]) -> [f64; 3]>) -> Result<(DfgResult, DfgSolution)> {
+pub fn solve(
+    mesh: &QuadMesh,
+    params: &DfgParams,
+    initial: Option<&dyn Fn([f64; 2]) -> [f64; 3]>,
+) -> Result<(DfgResult, DfgSolution)> {
     params.validate()?;
     let dofs = DofHandler::new(mesh, params.element, 3);
     let mut x = vec![0.0; dofs.n_dofs()];
@@ -197,7 +201,12 @@ pub fn solve(mesh: &QuadMesh, params: &DfgParams, initial: Option<&dyn Fn([f64; 
 ///
 /// # Errors
 /// Invalid parameters, Newton or linear solver failure.
-pub fn solve_from(mesh: &QuadMesh, params: &DfgParams, dofs: DofHandler, mut x: Vec<f64>) -> Result<(DfgResult, DfgSolution)> {
+pub fn solve_from(
+    mesh: &QuadMesh,
+    params: &DfgParams,
+    dofs: DofHandler,
+    mut x: Vec<f64>,
+) -> Result<(DfgResult, DfgSolution)> {
     params.validate()?;
     let t0 = Instant::now();
     let cons = constraints(&dofs, params.inflow);
@@ -205,7 +214,12 @@ pub fn solve_from(mesh: &QuadMesh, params: &DfgParams, dofs: DofHandler, mut x: 
     let t_setup = t0.elapsed().as_secs_f64();
     let kernel = NavierStokes {
         fe: params.element,
-        params: FluidParams { rho: params.rho, nu: params.nu, alpha0: params.alpha0, outflow_ids: vec![ids::OUTFLOW] },
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            outflow_ids: vec![ids::OUTFLOW],
+        },
     };
     cons.distribute(&mut x);
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
@@ -216,7 +230,12 @@ pub fn solve_from(mesh: &QuadMesh, params: &DfgParams, dofs: DofHandler, mut x: 
     let dp = pressure_difference(&dofs, &x)?;
     drop(system);
     drop(assembler);
-    let solution = DfgSolution { dofs, constraints: cons, kernel, x };
+    let solution = DfgSolution {
+        dofs,
+        constraints: cons,
+        kernel,
+        x,
+    };
     let result = DfgResult {
         n_dofs: solution.dofs.n_dofs(),
         n_cells: mesh.n_active_cells(),
@@ -420,7 +439,13 @@ pub fn cycle_record(cycle: usize, r: &DfgResult) -> crate::output::record::Cycle
     ] {
         rec.values.insert(k.to_string(), v);
     }
-    for (k, v) in [("setup", r.t_setup), ("assembly", ta), ("factorization", tf), ("solve", ts), ("total", r.t_total)] {
+    for (k, v) in [
+        ("setup", r.t_setup),
+        ("assembly", ta),
+        ("factorization", tf),
+        ("solve", ts),
+        ("total", r.t_total),
+    ] {
         rec.times.insert(k.to_string(), v);
     }
     rec
@@ -442,7 +467,10 @@ pub fn run_study(
     if study.first_refinements == 0 || study.first_refinements > 12 {
         return Err(Error::InvalidParameter {
             name: "refinements".into(),
-            reason: format!("need 1 <= refinements <= 12, got {}", study.first_refinements),
+            reason: format!(
+                "need 1 <= refinements <= 12, got {}",
+                study.first_refinements
+            ),
         });
     }
     if estimated_dofs(study.first_refinements) > study.max_dofs {
@@ -471,7 +499,8 @@ pub fn run_study(
             None => solve(&mesh, &study.params, None)?,
             Some((old_mesh, old)) => {
                 let new_dofs = DofHandler::new(&mesh, study.params.element, 3);
-                let x0 = crate::fe::transfer::interpolate(old_mesh, &old.dofs, &old.x, &mesh, &new_dofs);
+                let x0 =
+                    crate::fe::transfer::interpolate(old_mesh, &old.dofs, &old.x, &mesh, &new_dofs);
                 solve_from(&mesh, &study.params, new_dofs, x0)?
             }
         };
@@ -481,7 +510,15 @@ pub fn run_study(
             w.push_cycle(rec)?;
             if study.write_vtu {
                 let path = w.dir().join(format!("dfg_{cycle:02}.vtu"));
-                crate::output::fields::write_solution(&path, &mesh, &sol.dofs, &sol.x, &[("p", P)], &[("velocity", [VX, VY])], &[])?;
+                crate::output::fields::write_solution(
+                    &path,
+                    &mesh,
+                    &sol.dofs,
+                    &sol.x,
+                    &[("p", P)],
+                    &[("velocity", [VX, VY])],
+                    &[],
+                )?;
             }
         }
         observer(&result);
@@ -496,7 +533,10 @@ pub fn run_study(
 ///
 /// # Errors
 /// Output errors.
-pub fn write_convergence_plot(studies: &[(&str, &[DfgResult])], path: &std::path::Path) -> Result<()> {
+pub fn write_convergence_plot(
+    studies: &[(&str, &[DfgResult])],
+    path: &std::path::Path,
+) -> Result<()> {
     use crate::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
     let rel = |v: f64, r: f64| ((v - r) / r).abs();
     let mut series = Vec::new();
@@ -506,11 +546,19 @@ pub fn write_convergence_plot(studies: &[(&str, &[DfgResult])], path: &std::path
             points: results.iter().map(|r| (r.n_dofs as f64, f(r))).collect(),
             style,
         };
-        series.push(mk("drag residual", SeriesStyle::LinePoints, &|r| rel(r.drag, reference::DRAG)));
-        series.push(mk("drag boundary", SeriesStyle::Dashed, &|r| rel(r.drag_boundary, reference::DRAG)));
+        series.push(mk("drag residual", SeriesStyle::LinePoints, &|r| {
+            rel(r.drag, reference::DRAG)
+        }));
+        series.push(mk("drag boundary", SeriesStyle::Dashed, &|r| {
+            rel(r.drag_boundary, reference::DRAG)
+        }));
         if studies.len() == 1 {
-            series.push(mk("lift residual", SeriesStyle::LinePoints, &|r| rel(r.lift, reference::LIFT)));
-            series.push(mk("dp", SeriesStyle::LinePoints, &|r| rel(r.dp, reference::DP)));
+            series.push(mk("lift residual", SeriesStyle::LinePoints, &|r| {
+                rel(r.lift, reference::LIFT)
+            }));
+            series.push(mk("dp", SeriesStyle::LinePoints, &|r| {
+                rel(r.dp, reference::DP)
+            }));
         }
     }
     let plot = LinePlot {
@@ -521,7 +569,11 @@ pub fn write_convergence_plot(studies: &[(&str, &[DfgResult])], path: &std::path
         log_y: true,
         series,
         // In 2D, N ~ h^-2: O(h) is slope -1/2 and O(h^2) slope -1 against unknowns.
-        reference_slopes: vec![(-0.5, "O(h)".into()), (-1.0, "O(h^2)".into()), (-2.0, "O(h^4)".into())],
+        reference_slopes: vec![
+            (-0.5, "O(h)".into()),
+            (-1.0, "O(h^2)".into()),
+            (-2.0, "O(h^4)".into()),
+        ],
         ..Default::default()
     };
     write_line_plot(path, &plot, (1000, 720))
@@ -534,5 +586,8 @@ pub fn write_convergence_plot(studies: &[(&str, &[DfgResult])], path: &std::path
 /// Output errors.
 pub fn write_plots(results: &[DfgResult], element: FeQ, dir: &std::path::Path) -> Result<()> {
     let label = element_name(element).to_uppercase();
-    write_convergence_plot(&[(&label, results)], &dir.join(format!("dfg_convergence_{}.png", element_name(element))))
+    write_convergence_plot(
+        &[(&label, results)],
+        &dir.join(format!("dfg_convergence_{}.png", element_name(element))),
+    )
 }

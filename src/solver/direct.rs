@@ -50,6 +50,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par};
 
 use crate::error::{Error, Result};
+use crate::solver::ordering::{self, NestedDissectionParams, NodeGraph};
 use crate::solver::sparse::{SparseMatrix, SparsityPattern};
 
 /// Name reported in [`Error::LinearSolver`] and by [`LinearSolver::name`].
@@ -102,40 +103,63 @@ pub enum Ordering {
     #[default]
     Colamd,
     /// AMD on the pattern of `A + Aᵀ`, always with faer's supernodal LU. Less true fill on
-    /// (nearly) symmetric patterns, but faer's supernodal storage follows the `AᵀA` bound,
-    /// which is much larger for this ordering: slower and far more memory (experimental).
+    /// (nearly) symmetric patterns, but faer's supernodes follow the `AᵀA` structure, which is
+    /// much larger for this ordering: slower and far more memory (experimental).
     Amd,
+    /// Nested dissection of the compressed node graph of `A + Aᵀ`
+    /// ([`ordering::nested_dissection`]), always with faer's supernodal LU, whose supernode
+    /// partition is taken from the Cholesky structure of `A + Aᵀ` under that ordering (see the
+    /// [module documentation](self)). Use [`Ordering::nested_dissection`] for the defaults.
+    NestedDissection {
+        /// Subgraphs with at most this many nodes are not dissected further.
+        leaf_size: usize,
+        /// Number of BFS levels per separator (1: separators of `A`; 2: also of `AᵀA`).
+        separator_width: usize,
+    },
 }
 
-/// Symbolic analysis for [`Ordering::Amd`]: faer's high-level `SymbolicLu` cannot take a
-/// user ordering, so the supernodal pieces are driven directly.
+impl Ordering {
+    /// [`Ordering::NestedDissection`] with the default parameters
+    /// ([`NestedDissectionParams::default`]).
+    pub fn nested_dissection() -> Self {
+        let d = NestedDissectionParams::default();
+        Self::NestedDissection {
+            leaf_size: d.leaf_size,
+            separator_width: d.separator_width,
+        }
+    }
+}
+
+/// Symbolic analysis for the orderings computed outside faer ([`Ordering::Amd`],
+/// [`Ordering::NestedDissection`]): faer's high-level `SymbolicLu` cannot take a user
+/// ordering, so the supernodal pieces are driven directly.
 #[derive(Debug)]
-struct AmdSymbolic {
+struct PermutedSymbolic {
     col_perm_fwd: Vec<usize>,
     col_perm_inv: Vec<usize>,
     supernodal: SymbolicSupernodalLu<usize>,
     /// CSC structure of the transpose of the factorized matrix (that is, `A` itself in CSC),
-    /// needed by the supernodal numeric factorization, and for each of its entries the
-    /// position of the value in the CSR value array of `A`.
+    /// needed by the supernodal numeric factorization; empty if the pattern is structurally
+    /// symmetric (then it is the CSR structure of `A`, used in place).
     t_col_ptr: Vec<usize>,
     t_row_idx: Vec<usize>,
+    /// For each entry of that structure, the position of its value in the CSR value array.
     t_src: Vec<usize>,
 }
 
-/// Numeric factors for [`Ordering::Amd`].
+/// Numeric factors for the orderings of [`PermutedSymbolic`].
 #[derive(Debug, Default)]
-struct AmdNumeric {
+struct PermutedNumeric {
     lu: SupernodalLu<usize, f64>,
     row_perm_fwd: Vec<usize>,
     row_perm_inv: Vec<usize>,
-    t_val: Vec<f64>,
 }
 
 /// Symbolic analysis of `Aᵀ`, by ordering.
 #[derive(Debug)]
 enum Symbolic {
     Faer(SymbolicLu<usize>),
-    Amd(AmdSymbolic),
+    Permuted(PermutedSymbolic),
 }
 
 /// Sparse LU solver (faer) that keeps the symbolic analysis of the sparsity pattern and reuses
@@ -154,8 +178,8 @@ pub struct DirectSolver {
     symbolic: Option<Symbolic>,
     /// Numeric factors of `Aᵀ` ([`Ordering::Colamd`]); valid only when `factorized` is true.
     numeric: NumericLu<usize, f64>,
-    /// Numeric factors of `Aᵀ` ([`Ordering::Amd`]); valid only when `factorized` is true.
-    numeric_amd: AmdNumeric,
+    /// Numeric factors of `Aᵀ` (orderings other than COLAMD); valid only when `factorized` is true.
+    numeric_amd: PermutedNumeric,
     /// Whether `numeric` holds a successful factorization matching `symbolic`.
     factorized: bool,
     n_factorizations: usize,
@@ -179,7 +203,7 @@ impl DirectSolver {
             ordering: Ordering::Colamd,
             symbolic: None,
             numeric: NumericLu::new(),
-            numeric_amd: AmdNumeric::default(),
+            numeric_amd: PermutedNumeric::default(),
             factorized: false,
             n_factorizations: 0,
             n_symbolic_factorizations: 0,
@@ -278,15 +302,15 @@ impl DirectSolver {
         // faer 0.24 does not shrink the internal arrays of a reused `NumericLu` when the
         // dimension changes (its solve then panics on a col_ptr length check), so start over.
         self.numeric = NumericLu::new();
-        self.numeric_amd = AmdNumeric::default();
+        self.numeric_amd = PermutedNumeric::default();
         let t = Instant::now();
         let symbolic = match self.ordering {
             Ordering::Colamd => Symbolic::Faer(
                 factorize_symbolic_lu(Self::transpose_view(pattern), Default::default())
                     .map_err(|e| lu_error(format!("symbolic factorization failed: {e:?}")))?,
             ),
-            Ordering::Amd => Symbolic::Amd(
-                amd_symbolic(pattern)
+            ordering => Symbolic::Permuted(
+                permuted_symbolic(pattern, ordering)
                     .map_err(|e| lu_error(format!("symbolic factorization failed: {e:?}")))?,
             ),
         };
@@ -315,7 +339,7 @@ impl DirectSolver {
         }
         let req = match symbolic {
             Symbolic::Faer(s) => s.solve_in_place_scratch::<f64>(1, self.par),
-            Symbolic::Amd(_) => faer::sparse::linalg::lu::supernodal::solve_in_place_scratch::<
+            Symbolic::Permuted(_) => faer::sparse::linalg::lu::supernodal::solve_in_place_scratch::<
                 usize,
                 f64,
             >(n, 1, self.par),
@@ -333,7 +357,7 @@ impl DirectSolver {
                     lu.solve_in_place_with_conj(Conj::No, rhs, self.par, stack);
                 }
             }
-            Symbolic::Amd(s) => {
+            Symbolic::Permuted(s) => {
                 let num = &self.numeric_amd;
                 let row_perm = PermRef::new_checked(&num.row_perm_fwd, &num.row_perm_inv, n);
                 let col_perm = PermRef::new_checked(&s.col_perm_fwd, &s.col_perm_inv, n);
@@ -393,16 +417,19 @@ impl DirectSolver {
                     )
                     .map_err(failed)?;
             }
-            Symbolic::Amd(s) => {
+            Symbolic::Permuted(s) => {
                 let n = a.n_rows();
                 let num = &mut self.numeric_amd;
-                num.t_val.clear();
-                num.t_val.extend(s.t_src.iter().map(|&k| a.values()[k]));
+                // Values of `A` in CSC order; only needed during the factorization.
+                let t_val: Vec<f64> = s.t_src.iter().map(|&k| a.values()[k]).collect();
                 num.row_perm_fwd.resize(n, 0);
                 num.row_perm_inv.resize(n, 0);
-                let t_sym =
-                    SymbolicSparseColMatRef::new_checked(n, n, &s.t_col_ptr, None, &s.t_row_idx);
-                let t_mat = SparseColMatRef::new(t_sym, &num.t_val);
+                let t_sym = if s.t_col_ptr.is_empty() {
+                    Self::transpose_view(a.pattern())
+                } else {
+                    SymbolicSparseColMatRef::new_checked(n, n, &s.t_col_ptr, None, &s.t_row_idx)
+                };
+                let t_mat = SparseColMatRef::new(t_sym, &t_val);
                 let col_perm = PermRef::new_checked(&s.col_perm_fwd, &s.col_perm_inv, n);
                 let req = factorize_supernodal_numeric_lu_scratch::<usize, f64>(
                     &s.supernodal,
@@ -441,9 +468,13 @@ impl DirectSolver {
     }
 }
 
-/// Symbolic analysis of `Aᵀ` (the CSC view of the CSR pattern of `A`) with an AMD ordering of
-/// `A + Aᵀ`, mirroring what faer's `factorize_symbolic_lu` does after its COLAMD step.
-fn amd_symbolic(p: &SparsityPattern) -> std::result::Result<AmdSymbolic, String> {
+/// Symbolic analysis of `Aᵀ` (the CSC view of the CSR pattern of `A`) with a column ordering
+/// computed here ([`Ordering::Amd`] or [`Ordering::NestedDissection`]), mirroring what faer's
+/// `factorize_symbolic_lu` does after its COLAMD step.
+fn permuted_symbolic(
+    p: &SparsityPattern,
+    ordering: Ordering,
+) -> std::result::Result<PermutedSymbolic, String> {
     let n = p.n_rows();
     let nnz = p.n_nonzeros();
     let m = DirectSolver::transpose_view(p);
@@ -467,56 +498,59 @@ fn amd_symbolic(p: &SparsityPattern) -> std::result::Result<AmdSymbolic, String>
             next[r] += 1;
         }
     }
-    let t = SymbolicSparseColMatRef::new_checked(n, n, &t_col_ptr, None, &t_row_idx);
+    drop(next);
 
-    let req = StackReq::any_of(&[
-        amd::order_scratch::<usize>(n, nnz),
-        qr::col_etree_scratch::<usize>(n, n),
-        qr::postorder_scratch::<usize>(n),
-        qr::column_counts_aat_scratch::<usize>(n, n),
-        factorize_supernodal_symbolic_lu_scratch::<usize>(n, n),
-    ]);
-    let mut mem = MemBuffer::try_new(req).map_err(|_| "out of memory".to_string())?;
-    let stack = MemStack::new(&mut mem);
-
-    let mut col_perm_fwd = vec![0usize; n];
-    let mut col_perm_inv = vec![0usize; n];
-    amd::order(
-        &mut col_perm_fwd,
-        &mut col_perm_inv,
-        m,
-        amd::Control::default(),
-        stack,
-    )
-    .map_err(|e| format!("AMD ordering: {e:?}"))?;
+    let (col_perm_fwd, col_perm_inv, graph) = match ordering {
+        Ordering::Amd => {
+            let mut mem = MemBuffer::try_new(amd::order_scratch::<usize>(n, nnz))
+                .map_err(|_| "out of memory".to_string())?;
+            let mut fwd = vec![0usize; n];
+            let mut inv = vec![0usize; n];
+            amd::order(
+                &mut fwd,
+                &mut inv,
+                m,
+                amd::Control::default(),
+                MemStack::new(&mut mem),
+            )
+            .map_err(|e| format!("AMD ordering: {e:?}"))?;
+            (fwd, inv, None)
+        }
+        Ordering::NestedDissection {
+            leaf_size,
+            separator_width,
+        } => {
+            let params = NestedDissectionParams {
+                leaf_size,
+                separator_width,
+            };
+            let (graph, perm) = ordering::nested_dissection(n, p.row_ptr(), p.col_idx(), params);
+            (perm.fwd, perm.inv, Some(graph))
+        }
+        Ordering::Colamd => return Err("internal: COLAMD is faer's own pipeline".into()),
+    };
     let col_perm = PermRef::new_checked(&col_perm_fwd, &col_perm_inv, n);
-
-    let mut etree = vec![0usize; n];
-    let etree = qr::col_etree(m, Some(col_perm), &mut etree, stack);
-    let mut post = vec![0usize; n];
-    qr::postorder(&mut post, etree, stack);
-    let mut col_counts = vec![0usize; n];
-    let mut min_col = vec![0usize; n];
-    qr::column_counts_ata(
-        &mut col_counts,
-        &mut min_col,
-        t,
-        Some(col_perm),
-        etree,
-        &post,
-        stack,
-    );
-    let supernodal = factorize_supernodal_symbolic_lu(
-        m,
-        Some(col_perm),
-        &min_col,
-        etree,
-        &col_counts,
-        stack,
-        Default::default(),
-    )
-    .map_err(|e| format!("supernodal structure: {e:?}"))?;
-    Ok(AmdSymbolic {
+    let use_ata = std::env::var("EULERFSI_ND_SUPERNODES").is_ok_and(|v| v == "ata");
+    let supernodal = match graph {
+        Some(graph) if !use_ata => {
+            // Supernodes from the Cholesky structure of `A + Aᵀ` (see the module docs): the
+            // structure of `XᵀX` for the node-pair incidence `X` is that of `A + Aᵀ`.
+            let x = NodePairIncidence::new(&graph);
+            drop(graph);
+            let (xv, xtv) = (x.view(), x.transpose_view());
+            ata_supernodes(xv, xtv, col_perm)?
+        }
+        _ => {
+            let t = SymbolicSparseColMatRef::new_checked(n, n, &t_col_ptr, None, &t_row_idx);
+            ata_supernodes(m, t, col_perm)?
+        }
+    };
+    if t_col_ptr == p.row_ptr() && t_row_idx == p.col_idx() {
+        // Structurally symmetric: `A` in CSC has the CSR structure of `A`; keep only the map.
+        t_col_ptr = Vec::new();
+        t_row_idx = Vec::new();
+    }
+    Ok(PermutedSymbolic {
         col_perm_fwd,
         col_perm_inv,
         supernodal,
@@ -524,6 +558,128 @@ fn amd_symbolic(p: &SparsityPattern) -> std::result::Result<AmdSymbolic, String>
         t_row_idx,
         t_src,
     })
+}
+
+/// faer's supernodal LU structure for the column ordering `col_perm`, from the column
+/// elimination tree and column counts of `x` (the etree and Cholesky column counts of `xᵀx`);
+/// `xt` is the transpose of `x`.
+fn ata_supernodes(
+    x: SymbolicSparseColMatRef<'_, usize>,
+    xt: SymbolicSparseColMatRef<'_, usize>,
+    col_perm: PermRef<'_, usize>,
+) -> std::result::Result<SymbolicSupernodalLu<usize>, String> {
+    let (m, n) = (x.nrows(), x.ncols());
+    let req = StackReq::any_of(&[
+        qr::col_etree_scratch::<usize>(m, n),
+        qr::postorder_scratch::<usize>(n),
+        qr::column_counts_aat_scratch::<usize>(xt.nrows(), xt.ncols()),
+        factorize_supernodal_symbolic_lu_scratch::<usize>(m, n),
+    ]);
+    let mut mem = MemBuffer::try_new(req).map_err(|_| "out of memory".to_string())?;
+    let stack = MemStack::new(&mut mem);
+    let mut etree = vec![0usize; n];
+    let etree = qr::col_etree(x, Some(col_perm), &mut etree, stack);
+    let mut post = vec![0usize; n];
+    qr::postorder(&mut post, etree, stack);
+    let mut col_counts = vec![0usize; n];
+    let mut min_col = vec![0usize; m];
+    qr::column_counts_ata(
+        &mut col_counts,
+        &mut min_col,
+        xt,
+        Some(col_perm),
+        etree,
+        &post,
+        stack,
+    );
+    factorize_supernodal_symbolic_lu(
+        x,
+        Some(col_perm),
+        &min_col,
+        etree,
+        &col_counts,
+        stack,
+        Default::default(),
+    )
+    .map_err(|e| format!("supernodal structure: {e:?}"))
+}
+
+/// The node-pair incidence matrix `X` of a compressed node graph: one row per edge `{v, u}`
+/// holding all rows (dofs) of both nodes, and one row per isolated node holding its own, so
+/// that the pattern of `XᵀX` is the node-blocked pattern of `A + Aᵀ`. Stored as CSC of `X`
+/// (columns = dofs) and of `Xᵀ`.
+struct NodePairIncidence {
+    n_rows: usize,
+    n_cols: usize,
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    t_col_ptr: Vec<usize>,
+    t_row_idx: Vec<usize>,
+}
+
+impl NodePairIncidence {
+    fn new(g: &NodeGraph) -> Self {
+        let n_cols = *g.node_ptr.last().unwrap_or(&0);
+        let dofs = |v: usize| g.node_ptr[v]..g.node_ptr[v + 1];
+        let mut t_col_ptr = vec![0usize];
+        let mut t_row_idx = Vec::new();
+        for v in 0..g.n_nodes() {
+            let nbrs = &g.adj[g.xadj[v]..g.xadj[v + 1]];
+            if nbrs.is_empty() {
+                t_row_idx.extend(dofs(v));
+                t_col_ptr.push(t_row_idx.len());
+            }
+            for &u in nbrs.iter().filter(|&&u| u as usize > v) {
+                t_row_idx.extend(dofs(v));
+                t_row_idx.extend(dofs(u as usize));
+                t_col_ptr.push(t_row_idx.len());
+            }
+        }
+        let n_rows = t_col_ptr.len() - 1;
+        let mut col_ptr = vec![0usize; n_cols + 1];
+        for &c in &t_row_idx {
+            col_ptr[c + 1] += 1;
+        }
+        for j in 0..n_cols {
+            col_ptr[j + 1] += col_ptr[j];
+        }
+        let mut next = col_ptr[..n_cols].to_vec();
+        let mut row_idx = vec![0usize; t_row_idx.len()];
+        for e in 0..n_rows {
+            for &c in &t_row_idx[t_col_ptr[e]..t_col_ptr[e + 1]] {
+                row_idx[next[c]] = e;
+                next[c] += 1;
+            }
+        }
+        Self {
+            n_rows,
+            n_cols,
+            col_ptr,
+            row_idx,
+            t_col_ptr,
+            t_row_idx,
+        }
+    }
+
+    fn view(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(
+            self.n_rows,
+            self.n_cols,
+            &self.col_ptr,
+            None,
+            &self.row_idx,
+        )
+    }
+
+    fn transpose_view(&self) -> SymbolicSparseColMatRef<'_, usize> {
+        SymbolicSparseColMatRef::new_checked(
+            self.n_cols,
+            self.n_rows,
+            &self.t_col_ptr,
+            None,
+            &self.t_row_idx,
+        )
+    }
 }
 
 impl LinearSolver for DirectSolver {
@@ -765,6 +921,7 @@ mod tests {
     fn check_solves(a: &SparseMatrix) {
         check_solves_with(a, Ordering::Colamd);
         check_solves_with(a, Ordering::Amd);
+        check_solves_with(a, Ordering::nested_dissection());
     }
 
     fn check_solves_with(a: &SparseMatrix, ordering: Ordering) {
@@ -846,7 +1003,7 @@ mod tests {
                 let (fw, iv) = f.col_perm().arrays();
                 (fw.to_vec(), iv.to_vec())
             }
-            Symbolic::Amd(m) => (m.col_perm_fwd.clone(), m.col_perm_inv.clone()),
+            Symbolic::Permuted(m) => (m.col_perm_fwd.clone(), m.col_perm_inv.clone()),
         };
         let col_perm = PermRef::new_checked(&fwd, &inv, n);
         let at = SparseColMatRef::new(DirectSolver::transpose_view(a.pattern()), a.values());

@@ -2,4 +2,5 @@
 
 pub mod direct;
 pub mod newton;
+pub mod ordering;
 pub mod sparse;

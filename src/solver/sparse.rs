@@ -50,6 +50,27 @@ impl SparsityPattern {
         }
     }
 
+    /// Builds a pattern from CSR arrays that the caller guarantees to satisfy the invariants
+    /// (checked in debug builds only); for the pattern builder of the dof handler.
+    pub(crate) fn new_trusted(
+        n_rows: usize,
+        n_cols: usize,
+        row_ptr: Vec<usize>,
+        col_idx: Vec<usize>,
+    ) -> Self {
+        if cfg!(debug_assertions) {
+            return Self::new(n_rows, n_cols, row_ptr, col_idx);
+        }
+        assert_eq!(row_ptr.len(), n_rows + 1);
+        assert_eq!(*row_ptr.last().unwrap(), col_idx.len());
+        Self {
+            n_rows,
+            n_cols,
+            row_ptr,
+            col_idx,
+        }
+    }
+
     /// Builds a pattern from per-row column lists (each sorted and unique).
     pub fn from_rows(n_cols: usize, rows: &[Vec<usize>]) -> Self {
         let mut row_ptr = Vec::with_capacity(rows.len() + 1);
