@@ -35,7 +35,7 @@ fn poisson_smoothed_point_value_effectivity() {
     let mut mesh = QuadMesh::new(cm, 2).unwrap();
     let mut effs = Vec::new();
     let mut hanging = 0;
-    for cycle in 0..9 {
+    for cycle in 0..(if std::env::var("DWR_UNIFORM").is_ok() { 6 } else { 9 }) {
         let (c, est) = poisson_dwr_cycle(&mesh, rhs, |_| 0.0, &goal, reference).unwrap();
         println!(
             "cycle {cycle}: dofs {:6} hanging {:4} J_h {:.10} error {:+.3e} eta {:+.3e} eff {:.3}",
@@ -43,7 +43,7 @@ fn poisson_smoothed_point_value_effectivity() {
         );
         effs.push(c.effectivity);
         hanging = hanging.max(c.n_hanging);
-        let flags = Marking::FixedFraction(0.5).mark(&est.patch);
+        let flags = if std::env::var("DWR_UNIFORM").is_ok() { vec![true; est.patch.len()] } else { Marking::FixedFraction(0.5).mark(&est.patch) };
         mesh = mesh.refine(&cell_flags(&flags)).unwrap().0;
     }
     assert!(hanging > 0, "the adapted meshes should have hanging nodes");

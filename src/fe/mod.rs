@@ -4,6 +4,7 @@
 pub mod constraints;
 pub mod dofs;
 pub mod element;
+pub mod locate;
 pub mod quadrature;
 pub mod transfer;
 pub mod values;

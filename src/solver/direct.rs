@@ -431,10 +431,19 @@ impl DirectSolver {
                 };
                 let t_mat = SparseColMatRef::new(t_sym, &t_val);
                 let col_perm = PermRef::new_checked(&s.col_perm_fwd, &s.col_perm_inv, n);
-                let req = factorize_supernodal_numeric_lu_scratch::<usize, f64>(
-                    &s.supernodal,
-                    Default::default(),
-                );
+                // faer sizes this workspace by the row count of the matrix the symbolic
+                // structure was computed from, which for nested dissection is the node-pair
+                // incidence, not `A`; the bound for an `n x n` matrix is added.
+                let req = StackReq::any_of(&[
+                    factorize_supernodal_numeric_lu_scratch::<usize, f64>(
+                        &s.supernodal,
+                        Default::default(),
+                    ),
+                    StackReq::all_of(&[
+                        StackReq::new::<usize>(n).array(7),
+                        StackReq::new::<usize>(n + 1),
+                    ]),
+                ]);
                 let mut mem = MemBuffer::try_new(req).map_err(oom)?;
                 factorize_supernodal_numeric_lu(
                     &mut num.row_perm_fwd,
