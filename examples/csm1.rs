@@ -43,7 +43,7 @@ struct Row {
 }
 
 /// Runs one configuration.
-pub fn run(g: f64, level: u8, cut_depth: u32, steps: usize, verbose: bool) -> Row {
+fn run(g: f64, level: u8, cut_depth: u32, steps: usize, verbose: bool) -> Row {
     let mut p = CsmParams {
         gravity: g,
         target_level: level,

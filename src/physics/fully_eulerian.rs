@@ -182,7 +182,9 @@ impl FullyEulerian {
 
     /// Classifies a patch by the deformation part of its local coefficients.
     pub fn classify(&self, s: &FsiScratch, ctx: &PatchContext) -> PatchAffiliation {
-        let c = ctx.solution.expect("the Fully Eulerian kernel needs the iterate");
+        let c = ctx
+            .solution
+            .expect("the Fully Eulerian kernel needs the iterate");
         s.sampler
             .classify(self.solid.as_ref(), ctx.nodes, &c[UX * 9..UY * 9 + 9])
     }
@@ -201,10 +203,7 @@ impl FullyEulerian {
         let c = ctx
             .solution
             .expect("the Fully Eulerian kernel needs the iterate");
-        let frozen = self
-            .frozen_affiliation
-            .as_ref()
-            .map(|f| &f[ctx.patch][..]);
+        let frozen = self.frozen_affiliation.as_ref().map(|f| &f[ctx.patch][..]);
         let ua = affiliation_u.or(frozen).unwrap_or(&c[UX * 9..UY * 9 + 9]);
         let kind = s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua);
         let prm = &self.params;
@@ -260,9 +259,7 @@ impl FullyEulerian {
                 let div = st.gv[0][0] + st.gv[1][1];
                 for &i in sup {
                     for a in 0..2 {
-                        let visc: f64 = (0..2)
-                            .map(|b| (st.gv[a][b] + st.gv[b][a]) * g[i][b])
-                            .sum();
+                        let visc: f64 = (0..2).map(|b| (st.gv[a][b] + st.gv[b][a]) * g[i][b]).sum();
                         out.vector[a * 9 + i] +=
                             w * (rho_f * conv[a] * phi[i] + mu_f * visc - st.p * g[i][a]);
                         let lap = st.gu[a][0] * g[i][0] + st.gu[a][1] * g[i][1];
@@ -517,7 +514,12 @@ mod tests {
         c
     }
 
-    fn check(kernel: &FullyEulerian, nodes: &[[f64; 2]; 9], ids: [u8; 4], expect: PatchAffiliation) {
+    fn check(
+        kernel: &FullyEulerian,
+        nodes: &[[f64; 2]; 9],
+        ids: [u8; 4],
+        expect: PatchAffiliation,
+    ) {
         let c = coefficients(nodes);
         let frozen = Frozen {
             kernel,
@@ -545,7 +547,12 @@ mod tests {
         };
         let kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
         // Fluid, with an outflow face.
-        check(&kernel, &patch(0.4, 0.2), [255, 1, 255, 255], PatchAffiliation::Fluid);
+        check(
+            &kernel,
+            &patch(0.4, 0.2),
+            [255, 1, 255, 255],
+            PatchAffiliation::Fluid,
+        );
         // Solid: initial points y ∈ (0.5 + 0.036 - 0.03, 0.6 + 0.036).
         check(&kernel, &patch(0.4, 0.5), [255; 4], PatchAffiliation::Solid);
         // Cut by the lower edge of the slab.

@@ -180,7 +180,10 @@ impl CsmParams {
             }
         }
         if !(self.gravity.is_finite() && self.gravity >= 0.0) {
-            return bad("gravity", format!("must be finite and >= 0, got {}", self.gravity));
+            return bad(
+                "gravity",
+                format!("must be finite and >= 0, got {}", self.gravity),
+            );
         }
         if !(f.lambda_s.is_finite() && f.lambda_s > -f.mu_s) {
             return bad("lambda-s", "must be > -mu_s".into());
@@ -761,7 +764,15 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
             }
         }
         let t = Instant::now();
-        let rep = solve_fixed_point(&dofs, &params.fsi, g, &mut trial, &params.newton, params.fp_tol, params.max_fp);
+        let rep = solve_fixed_point(
+            &dofs,
+            &params.fsi,
+            g,
+            &mut trial,
+            &params.newton,
+            params.fp_tol,
+            params.max_fp,
+        );
         solves.push(record(g, &mesh, &dofs, &trial, &rep, t));
         if verbose {
             eprintln!("csm: {:?}", solves.last().unwrap());
@@ -788,7 +799,15 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
             let new_dofs = DofHandler::new(&new_mesh, FeQ::Q1, N_FIELDS);
             let mut xn = transfer::interpolate(&mesh, &dofs, &x, &new_mesh, &new_dofs);
             let t = Instant::now();
-            let rep = solve_fixed_point(&new_dofs, &params.fsi, g, &mut xn, &params.newton, params.fp_tol, params.max_fp);
+            let rep = solve_fixed_point(
+                &new_dofs,
+                &params.fsi,
+                g,
+                &mut xn,
+                &params.newton,
+                params.fp_tol,
+                params.max_fp,
+            );
             solves.push(record(g, &new_mesh, &new_dofs, &xn, &rep, t));
             if verbose {
                 eprintln!("csm: {:?}", solves.last().unwrap());
