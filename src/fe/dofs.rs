@@ -258,70 +258,102 @@ impl DofHandler {
     /// The sparsity pattern of the system matrix: every field of every effective node of a
     /// patch couples with every field of every other.
     pub fn sparsity_pattern(&self) -> SparsityPattern {
+        use rayon::prelude::*;
         let n_nodes = self.n_nodes();
+        let n_patches = self.n_patches();
         let masters = self.master_lookup();
-        // Effective node lists per patch.
-        let mut eff: Vec<Vec<usize>> = Vec::with_capacity(self.n_patches());
-        let mut buf = Vec::with_capacity(32);
-        for p in 0..self.n_patches() {
-            self.effective_nodes_with(p, &masters, &mut buf);
-            eff.push(buf.clone());
+        // Effective node lists per patch, flat (CSR over patches).
+        let lists: Vec<Vec<usize>> = (0..n_patches)
+            .into_par_iter()
+            .map_init(
+                || Vec::with_capacity(32),
+                |buf, p| {
+                    self.effective_nodes_with(p, &masters, buf);
+                    buf.clone()
+                },
+            )
+            .collect();
+        let mut eff_ptr = Vec::with_capacity(n_patches + 1);
+        eff_ptr.push(0usize);
+        for l in &lists {
+            eff_ptr.push(eff_ptr.last().unwrap() + l.len());
         }
-        // Node -> patches incidence (CSR).
+        let eff: Vec<usize> = lists.concat();
+        drop(lists);
+        // Node -> patches incidence (CSR, counting sort).
         let mut count = vec![0usize; n_nodes + 1];
-        for e in &eff {
-            for &n in e {
-                count[n + 1] += 1;
-            }
+        for &n in &eff {
+            count[n + 1] += 1;
         }
         for i in 0..n_nodes {
             count[i + 1] += count[i];
         }
         let mut fill = count.clone();
         let mut incid = vec![0usize; count[n_nodes]];
-        for (p, e) in eff.iter().enumerate() {
-            for &n in e {
+        for p in 0..n_patches {
+            for &n in &eff[eff_ptr[p]..eff_ptr[p + 1]] {
                 incid[fill[n]] = p;
                 fill[n] += 1;
             }
         }
+        drop(fill);
         let nf = self.n_fields;
-        // Rows in parallel, by chunks of nodes; chunks are concatenated in order.
-        use rayon::prelude::*;
-        let chunk = 2048;
-        let parts: Vec<(Vec<usize>, Vec<usize>)> = (0..n_nodes.div_ceil(chunk))
+        let neighbours = |n: usize, nbrs: &mut Vec<usize>| {
+            nbrs.clear();
+            nbrs.push(n);
+            for &p in &incid[count[n]..count[n + 1]] {
+                nbrs.extend_from_slice(&eff[eff_ptr[p]..eff_ptr[p + 1]]);
+            }
+            nbrs.sort_unstable();
+            nbrs.dedup();
+        };
+        // Pass 1: row lengths (in parallel); pass 2: columns written in place, node chunks
+        // owning disjoint slices of the column array.
+        let node_len: Vec<usize> = (0..n_nodes)
             .into_par_iter()
-            .map(|ck| {
-                let mut lens = Vec::with_capacity(chunk * nf);
-                let mut cols = Vec::with_capacity(chunk * nf * 9 * nf);
-                let mut nbrs = Vec::with_capacity(64);
-                for n in ck * chunk..((ck + 1) * chunk).min(n_nodes) {
-                    nbrs.clear();
-                    nbrs.push(n);
-                    for &p in &incid[count[n]..count[n + 1]] {
-                        nbrs.extend_from_slice(&eff[p]);
-                    }
-                    nbrs.sort_unstable();
-                    nbrs.dedup();
-                    for _field in 0..nf {
-                        for &m in &nbrs {
-                            cols.extend((0..nf).map(|g| m * nf + g));
-                        }
-                        lens.push(nbrs.len() * nf);
-                    }
-                }
-                (lens, cols)
-            })
+            .map_init(
+                || Vec::with_capacity(64),
+                |nbrs, n| {
+                    neighbours(n, nbrs);
+                    nbrs.len()
+                },
+            )
             .collect();
         let mut row_ptr = Vec::with_capacity(n_nodes * nf + 1);
-        row_ptr.push(0);
-        let mut col_idx = Vec::with_capacity(parts.iter().map(|p| p.1.len()).sum());
-        for (lens, cols) in parts {
-            for l in lens {
-                row_ptr.push(row_ptr.last().unwrap() + l);
+        row_ptr.push(0usize);
+        for &l in &node_len {
+            for _ in 0..nf {
+                row_ptr.push(row_ptr.last().unwrap() + l * nf);
             }
-            col_idx.extend_from_slice(&cols);
         }
+        let mut col_idx = vec![0usize; *row_ptr.last().unwrap()];
+        let chunk = 4096;
+        let mut slices: Vec<(usize, &mut [usize])> = Vec::with_capacity(n_nodes.div_ceil(chunk));
+        let mut rest: &mut [usize] = &mut col_idx;
+        for start in (0..n_nodes).step_by(chunk) {
+            let end = (start + chunk).min(n_nodes);
+            let len = row_ptr[end * nf] - row_ptr[start * nf];
+            let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
+            slices.push((start, head));
+            rest = tail;
+        }
+        slices.into_par_iter().for_each_init(
+            || Vec::with_capacity(64),
+            |nbrs, (start, out)| {
+                let mut k = 0;
+                for n in start..(start + chunk).min(n_nodes) {
+                    neighbours(n, nbrs);
+                    for _field in 0..nf {
+                        for &m in nbrs.iter() {
+                            for g in 0..nf {
+                                out[k] = m * nf + g;
+                                k += 1;
+                            }
+                        }
+                    }
+                }
+            },
+        );
         SparsityPattern::new_trusted(n_nodes * nf, n_nodes * nf, row_ptr, col_idx)
     }
 
