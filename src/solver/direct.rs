@@ -31,6 +31,19 @@
 //!   bound of the column elimination tree (the Cholesky factor of `AᵀA`), which COLAMD
 //!   minimizes and AMD does not; with AMD that bound is far larger, so time and memory are
 //!   several times worse (see `tests::ordering_benchmark`). Keep the default.
+//! * [`Ordering::NestedDissection`] orders the compressed node graph of `A + Aᵀ` by nested
+//!   dissection ([`ordering`]) and drives faer's supernodal LU directly. faer's numeric
+//!   supernodal LU computes the row and column structure of every supernode *dynamically*
+//!   (from `A`, the pivots and the descendants' blocks); of the symbolic analysis it uses only
+//!   the partition of the columns into supernodes. faer derives that partition from the
+//!   Cholesky structure of `XᵀX` for the matrix `X` it is given; passing `A` gives `AᵀA`,
+//!   whose supernodes under an `A + Aᵀ` ordering are far too wide (the AMD problem above:
+//!   7x the memory of COLAMD on the DFG level-4 Jacobian with nested dissection). Here `X` is
+//!   instead the node-pair incidence matrix of the node graph, whose `XᵀX` has the pattern of
+//!   `A + Aᵀ`, so the supernodes follow the fill of an LU without off-structure pivoting
+//!   (the separators). Any contiguous partition gives a correct factorization; pivoting
+//!   beyond that structure only adds fill. A symmetric permutation (rows too) would not
+//!   change anything: the row order is chosen by partial pivoting inside each supernode.
 //! * Parallelism defaults to [`Par::Seq`] (faster than rayon on small core counts); see
 //!   [`DirectSolver::with_parallelism`].
 
@@ -339,10 +352,11 @@ impl DirectSolver {
         }
         let req = match symbolic {
             Symbolic::Faer(s) => s.solve_in_place_scratch::<f64>(1, self.par),
-            Symbolic::Permuted(_) => faer::sparse::linalg::lu::supernodal::solve_in_place_scratch::<
-                usize,
-                f64,
-            >(n, 1, self.par),
+            Symbolic::Permuted(_) => {
+                faer::sparse::linalg::lu::supernodal::solve_in_place_scratch::<usize, f64>(
+                    n, 1, self.par,
+                )
+            }
         };
         let mut mem = MemBuffer::try_new(req)
             .map_err(|_| lu_error("out of memory allocating solve workspace"))?;
@@ -539,9 +553,8 @@ fn permuted_symbolic(
         Ordering::Colamd => return Err("internal: COLAMD is faer's own pipeline".into()),
     };
     let col_perm = PermRef::new_checked(&col_perm_fwd, &col_perm_inv, n);
-    let use_ata = std::env::var("EULERFSI_ND_SUPERNODES").is_ok_and(|v| v == "ata");
     let supernodal = match graph {
-        Some(graph) if !use_ata => {
+        Some(graph) => {
             // Supernodes from the Cholesky structure of `A + Aᵀ` (see the module docs): the
             // structure of `XᵀX` for the node-pair incidence `X` is that of `A + Aᵀ`.
             let x = NodePairIncidence::new(&graph);
@@ -549,7 +562,7 @@ fn permuted_symbolic(
             let (xv, xtv) = (x.view(), x.transpose_view());
             ata_supernodes(xv, xtv, col_perm)?
         }
-        _ => {
+        None => {
             let t = SymbolicSparseColMatRef::new_checked(n, n, &t_col_ptr, None, &t_row_idx);
             ata_supernodes(m, t, col_perm)?
         }
@@ -1053,7 +1066,11 @@ mod tests {
             t.elapsed().as_secs_f64()
         );
         let b = rhs(a.n_rows());
-        for ordering in [Ordering::Colamd, Ordering::Amd] {
+        for ordering in [
+            Ordering::Colamd,
+            Ordering::Amd,
+            Ordering::nested_dissection(),
+        ] {
             let mut s = DirectSolver::new().with_ordering(ordering);
             s.factorize(&a).unwrap();
             let first = s.last_numeric_seconds();
@@ -1078,6 +1095,52 @@ mod tests {
                 supernode_count(&s),
             );
         }
+    }
+
+    #[test]
+    fn nested_dissection_solution_equals_colamd_solution() {
+        for a in [
+            block_grid(40, 3),
+            convection_diffusion(40, 3.0, 0.0),
+            saddle_point(60),
+        ] {
+            let b = rhs(a.n_rows());
+            let mut x = [b.clone(), b.clone(), b.clone()];
+            let orderings = [
+                Ordering::Colamd,
+                Ordering::nested_dissection(),
+                Ordering::NestedDissection {
+                    leaf_size: 4,
+                    separator_width: 2,
+                },
+            ];
+            for (o, xo) in orderings.iter().zip(&mut x) {
+                let mut s = DirectSolver::new().with_ordering(*o);
+                s.factorize(&a).unwrap();
+                assert_eq!(s.ordering(), *o);
+                s.solve_in_place(xo).unwrap();
+                assert!(rel_residual(&a, xo, &b, false) < 1e-12);
+            }
+            for xo in &x[1..] {
+                let d: Vec<f64> = xo.iter().zip(&x[0]).map(|(p, q)| p - q).collect();
+                assert!(
+                    norm(&d) <= 1e-12 * norm(&x[0]),
+                    "{}",
+                    norm(&d) / norm(&x[0])
+                );
+            }
+            // Deterministic: a second solver gives bitwise the same solution.
+            let mut s = DirectSolver::new().with_ordering(Ordering::nested_dissection());
+            s.factorize(&a).unwrap();
+            let mut y = b.clone();
+            s.solve_in_place(&mut y).unwrap();
+            assert_eq!(y, x[1]);
+        }
+    }
+
+    #[test]
+    fn refactorization_reuses_symbolic_and_matches_fresh_solver_nd() {
+        refactorization_with(Ordering::nested_dissection());
     }
 
     #[test]

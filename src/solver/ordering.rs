@@ -399,7 +399,11 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
         let pick = |f: &dyn Fn(u32) -> bool| -> Vec<u32> {
             (0..n as u32).filter(|&v| f(level[v as usize])).collect()
         };
-        (pick(&|l| l < s), pick(&|l| l >= e), pick(&|l| l >= s && l < e))
+        (
+            pick(&|l| l < s),
+            pick(&|l| l >= e),
+            pick(&|l| l >= s && l < e),
+        )
     };
     let ga = g.induced(&first, &mut local);
     let gb = g.induced(&second, &mut local);

@@ -1,0 +1,324 @@
+//! Direct-solver orderings on the DFG 2D-1 Newton Jacobian.
+//!
+//! The problem: the Q1/Q1 (LPS-stabilized) Navier–Stokes Jacobian of the DFG 2D-1 benchmark
+//! (Schäfer & Turek 1996), 3 fields per node, assembled at the Stokes-like initial state (fluid
+//! at rest with the parabolic inflow distributed), right-hand side the Newton residual. For one
+//! fill-reducing ordering of [`DirectSolver`] it measures the symbolic analysis, the numeric LU,
+//! a solve, and the peak resident memory of the process, and checks the residual
+//! `‖Ax − b‖/‖b‖`. Each run stores its solution; a run with another ordering on the same level
+//! reports the relative difference to the stored COLAMD solution.
+//!
+//! Run one ordering per process (clean memory peaks):
+//!
+//! ```text
+//! cargo run --release --example solver_benchmark -- --ordering colamd --level 5
+//! cargo run --release --example solver_benchmark -- --ordering nd --level 5
+//! ```
+//!
+//! or all orderings of one level, each in its own child process, with a summary table:
+//!
+//! ```text
+//! cargo run --release --example solver_benchmark -- --all --level 5
+//! ```
+//!
+//! Level 5 has 285,504 unknowns, level 6 1,136,256 (needs ~20 GB with COLAMD). Results
+//! (JSON lines and solutions) go to `output/solver_benchmark/`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use eulerfsi::assembly::Assembler;
+use eulerfsi::fe::dofs::DofHandler;
+use eulerfsi::fe::FeQ;
+use eulerfsi::mesh::QuadMesh;
+use eulerfsi::perf::{peak_memory_mib, reset_peak_memory};
+use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
+use eulerfsi::problems::dfg::{self, DfgParams};
+use eulerfsi::solver::direct::{DirectSolver, LinearSolver, Ordering};
+use eulerfsi::solver::ordering::{nested_dissection, NestedDissectionParams};
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct Config {
+    /// Global refinement level of the DFG coarse mesh.
+    pub level: u8,
+    /// Ordering name: `colamd`, `amd`, `nd` (nested dissection, width 1) or `nd2` (width 2).
+    pub ordering: String,
+    /// Leaf size of nested dissection (nodes).
+    pub leaf_size: usize,
+    /// Directory for solutions and records.
+    pub out_dir: PathBuf,
+}
+
+/// One measurement.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Record {
+    pub level: u8,
+    pub ordering: String,
+    pub n_dofs: usize,
+    pub nnz: usize,
+    pub assembly_seconds: f64,
+    pub symbolic_seconds: f64,
+    pub numeric_seconds: f64,
+    pub refactor_seconds: f64,
+    pub solve_seconds: f64,
+    /// Resident memory before the factorization (mesh, dofs, matrix), MiB.
+    pub base_mib: f64,
+    /// Peak resident memory of the process, MiB.
+    pub peak_mib: f64,
+    /// `‖Ax − b‖ / ‖b‖`.
+    pub residual: f64,
+    /// `‖x − x_colamd‖ / ‖x_colamd‖` if a COLAMD solution of this level was stored.
+    pub diff_to_colamd: Option<f64>,
+    /// Entries of the Cholesky factor of `A + Aᵀ` under the nested-dissection ordering (the
+    /// fill of an LU without off-structure pivoting is about twice this), ND runs only.
+    pub cholesky_nnz_nd: Option<usize>,
+}
+
+fn ordering_of(name: &str, leaf_size: usize) -> Option<Ordering> {
+    match name {
+        "colamd" => Some(Ordering::Colamd),
+        "amd" => Some(Ordering::Amd),
+        "nd" | "nd2" => Some(Ordering::NestedDissection {
+            leaf_size,
+            separator_width: if name == "nd2" { 2 } else { 1 },
+        }),
+        _ => None,
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn solution_path(dir: &Path, level: u8, ordering: &str) -> PathBuf {
+    dir.join(format!("x_level{level}_{ordering}.bin"))
+}
+
+/// Runs one ordering on one level.
+///
+/// # Panics
+/// On an unknown ordering name, mesh or solver failure (this is a benchmark).
+pub fn run(config: &Config) -> Record {
+    let ordering = ordering_of(&config.ordering, config.leaf_size).expect("unknown ordering");
+    let params = DfgParams::default();
+
+    // Step 1: mesh, dofs, constraints, the Stokes-like initial state.
+    let t = Instant::now();
+    let mesh = QuadMesh::new(dfg::coarse_mesh(), config.level).expect("mesh");
+    let dofs = DofHandler::new(&mesh, FeQ::Q1, 3);
+    let constraints = dfg::constraints(&dofs, params.inflow);
+    let mut x0 = vec![0.0; dofs.n_dofs()];
+    constraints.distribute(&mut x0);
+
+    // Step 2: the Newton Jacobian and residual at x0.
+    let kernel = NavierStokes {
+        fe: FeQ::Q1,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            outflow_ids: vec![dfg::ids::OUTFLOW],
+        },
+    };
+    let assembler = Assembler::new(&dofs);
+    let mut a = assembler.new_matrix();
+    let mut b = vec![0.0; dofs.n_dofs()];
+    assembler.assemble_system(
+        &kernel,
+        &constraints.homogenized(),
+        Some(&x0),
+        &mut a,
+        &mut b,
+        false,
+    );
+    let assembly_seconds = t.elapsed().as_secs_f64();
+    drop(x0);
+
+    // Step 3: factorize (twice: analysis + first numeric, then a refactorization) and solve.
+    reset_peak_memory();
+    let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
+    let mut solver = DirectSolver::new().with_ordering(ordering);
+    solver.factorize(&a).expect("factorization");
+    let (symbolic_seconds, numeric_seconds) = (
+        solver.last_symbolic_seconds(),
+        solver.last_numeric_seconds(),
+    );
+    solver.factorize(&a).expect("refactorization");
+    let refactor_seconds = solver.last_numeric_seconds();
+    let mut x = b.clone();
+    let ts = Instant::now();
+    solver.solve_in_place(&mut x).expect("solve");
+    let solve_seconds = ts.elapsed().as_secs_f64();
+    let peak_mib = peak_memory_mib().unwrap_or(f64::NAN);
+    drop(solver);
+    let cholesky_nnz_nd = match ordering {
+        Ordering::NestedDissection {
+            leaf_size,
+            separator_width,
+        } => {
+            use faer::sparse::linalg::cholesky::{factorize_symbolic_cholesky, SymmetricOrdering};
+            let p = a.pattern();
+            let params = NestedDissectionParams {
+                leaf_size,
+                separator_width,
+            };
+            let (_, perm) = nested_dissection(p.n_rows(), p.row_ptr(), p.col_idx(), params);
+            let view = faer::sparse::SymbolicSparseColMatRef::new_checked(
+                p.n_rows(),
+                p.n_rows(),
+                p.row_ptr(),
+                None,
+                p.col_idx(),
+            );
+            let perm = faer::perm::PermRef::new_checked(&perm.fwd, &perm.inv, p.n_rows());
+            factorize_symbolic_cholesky(
+                view,
+                faer::Side::Upper,
+                SymmetricOrdering::Custom(perm),
+                Default::default(),
+            )
+            .ok()
+            .map(|s| s.len_val())
+        }
+        _ => None,
+    };
+
+    // Step 4: residual, comparison with the stored COLAMD solution.
+    let mut ax = vec![0.0; b.len()];
+    a.matvec_into(&x, &mut ax);
+    let res: Vec<f64> = ax.iter().zip(&b).map(|(p, q)| p - q).collect();
+    let residual = norm(&res) / norm(&b);
+    std::fs::create_dir_all(&config.out_dir).expect("output directory");
+    let bytes: Vec<u8> = x.iter().flat_map(|v| v.to_le_bytes()).collect();
+    std::fs::write(
+        solution_path(&config.out_dir, config.level, &config.ordering),
+        bytes,
+    )
+    .expect("write solution");
+    let diff_to_colamd = std::fs::read(solution_path(&config.out_dir, config.level, "colamd"))
+        .ok()
+        .filter(|r| r.len() == 8 * x.len())
+        .map(|r| {
+            let xr: Vec<f64> = r
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+                .collect();
+            let d: Vec<f64> = x.iter().zip(&xr).map(|(p, q)| p - q).collect();
+            norm(&d) / norm(&xr)
+        });
+    Record {
+        level: config.level,
+        ordering: config.ordering.clone(),
+        n_dofs: dofs.n_dofs(),
+        nnz: a.pattern().n_nonzeros(),
+        assembly_seconds,
+        symbolic_seconds,
+        numeric_seconds,
+        refactor_seconds,
+        solve_seconds,
+        base_mib,
+        peak_mib,
+        residual,
+        diff_to_colamd,
+        cholesky_nnz_nd,
+    }
+}
+
+fn print_header() {
+    println!(
+        "| level | unknowns | ordering | symbolic (s) | numeric (s) | refactor (s) | solve (s) \
+         | base (MiB) | peak (MiB) | ‖Ax−b‖/‖b‖ | ‖x−x_colamd‖/‖x_colamd‖ |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+}
+
+fn print_row(r: &Record) {
+    println!(
+        "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.0} | {:.0} | {:.1e} | {} |",
+        r.level,
+        r.n_dofs,
+        r.ordering,
+        r.symbolic_seconds,
+        r.numeric_seconds,
+        r.refactor_seconds,
+        r.solve_seconds,
+        r.base_mib,
+        r.peak_mib,
+        r.residual,
+        r.diff_to_colamd
+            .map_or("—".to_string(), |d| format!("{d:.1e}")),
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let config = Config {
+        level: value("--level").and_then(|v| v.parse().ok()).unwrap_or(5),
+        ordering: value("--ordering").unwrap_or_else(|| "nd".into()),
+        leaf_size: value("--leaf-size")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(64),
+        out_dir: value("--out")
+            .map(PathBuf::from)
+            .unwrap_or_else(|| PathBuf::from("output/solver_benchmark")),
+    };
+    if args.iter().any(|a| a == "--all") {
+        // COLAMD first: the others compare with its stored solution.
+        let exe = std::env::current_exe().expect("current executable");
+        let orderings = value("--orderings").unwrap_or_else(|| "colamd,nd".into());
+        let mut records = Vec::new();
+        for o in orderings.split(',') {
+            let out = std::process::Command::new(&exe)
+                .args(["--ordering", o, "--level", &config.level.to_string()])
+                .args(["--leaf-size", &config.leaf_size.to_string()])
+                .args(["--out", config.out_dir.to_str().expect("utf-8 path")])
+                .output()
+                .expect("child run");
+            let text = String::from_utf8_lossy(&out.stdout);
+            eprint!("{}", String::from_utf8_lossy(&out.stderr));
+            match text.lines().find(|l| l.starts_with('{')) {
+                Some(line) => records.push(line.to_string()),
+                None => eprintln!("{o}: run failed ({})", out.status),
+            }
+        }
+        print_header();
+        for line in records {
+            let v: serde_json::Value = serde_json::from_str(&line).expect("record");
+            let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+            print_row(&Record {
+                level: v["level"].as_u64().unwrap_or(0) as u8,
+                ordering: v["ordering"].as_str().unwrap_or("?").into(),
+                n_dofs: v["n_dofs"].as_u64().unwrap_or(0) as usize,
+                nnz: v["nnz"].as_u64().unwrap_or(0) as usize,
+                assembly_seconds: f("assembly_seconds"),
+                symbolic_seconds: f("symbolic_seconds"),
+                numeric_seconds: f("numeric_seconds"),
+                refactor_seconds: f("refactor_seconds"),
+                solve_seconds: f("solve_seconds"),
+                base_mib: f("base_mib"),
+                peak_mib: f("peak_mib"),
+                residual: f("residual"),
+                diff_to_colamd: v["diff_to_colamd"].as_f64(),
+                cholesky_nnz_nd: v["cholesky_nnz_nd"].as_u64().map(|c| c as usize),
+            });
+        }
+        return;
+    }
+    let record = run(&config);
+    let line = serde_json::to_string(&record).expect("json");
+    println!("{line}");
+    std::fs::create_dir_all(&config.out_dir).expect("output directory");
+    let log = config.out_dir.join("records.jsonl");
+    let mut old = std::fs::read_to_string(&log).unwrap_or_default();
+    old.push_str(&line);
+    old.push('\n');
+    std::fs::write(&log, old).expect("write records");
+    print_header();
+    print_row(&record);
+}
