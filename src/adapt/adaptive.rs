@@ -234,7 +234,7 @@ pub fn run_dfg_adaptive(
         )?;
         let t_dual = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
-        let est = estimator::estimate(&assembler, &kernel, &x, &z);
+        let est = estimator::estimate(&mesh, &assembler, &kernel, &x, &z);
         let t_estimate = t2.elapsed().as_secs_f64();
         let result = DfgResult {
             n_dofs: dofs.n_dofs(),
@@ -265,7 +265,7 @@ pub fn run_dfg_adaptive(
         let marking_indicators = match settings.indicator {
             Indicator::Uniform => vec![1.0; dofs.n_patches()],
             Indicator::Dwr => est.patch.clone(),
-            Indicator::Gradient => estimator::gradient_indicator(&dofs, &x, &[VX, VY]),
+            Indicator::Gradient => estimator::gradient_indicator(&mesh, &dofs, &x, &[VX, VY]),
         };
         observer(&CycleState {
             cycle: &rec,
@@ -358,7 +358,7 @@ pub fn poisson_dwr_cycle(
         &solver,
         &goal.derivative(&ctx),
     )?;
-    let est = estimator::estimate(&assembler, &kernel, &x, &z);
+    let est = estimator::estimate(mesh, &assembler, &kernel, &x, &z);
     let error = reference - j_h;
     Ok((
         PoissonCycle {

@@ -3,33 +3,36 @@
 //!
 //! # Weights
 //! For a Q1 dual `z_h` the patch-wise biquadratic interpolation `I^{(2)}_{2h} z_h` is the Q2
-//! function on the patch with the *same nine nodal values*. The weight
-//! `w = I^{(2)}_{2h} z_h - z_h` therefore vanishes at all nodes, and on patch `P`
-//! \[ η_P = -R(U_h)(w)|_P = -\sum_{n} z_n \big( r^{Q2}_{P,n} - r^{Q1}_{P,n} \big), \]
-//! with `r^{E}_{P,n}` the patch residual of the Q1 solution tested with the `E` basis function
-//! of local dof `n` ([`WeightedResidual::residual_difference`]). The sign convention
-//! (`η ≈ J(U) - J(U_h)`) is derived in [`crate::adapt::goal`]. The Q1-tested part is the
-//! *discrete* residual (standard rule, with the LPS stabilization: exactly what Newton solved),
-//! the Q2-tested part the *continuous* form (3×3 Gauss points per cell, no stabilization), so
-//! `η = -R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the stabilization and
-//! quadrature consistency errors.
+//! function on the patch with the same nine nodal values `z̃_n` (below: `z̃_n = z_n` except at
+//! hanging nodes). With `r^{E}_{P,n}` the patch residual of the Q1 solution tested with the `E`
+//! basis function of local dof `n` ([`WeightedResidual::residual_tested`]),
+//! \[ η_P = -R(U_h)(I^{(2)}_{2h} z_h - z_h)|_P = -\sum_{n} \big( z̃_n r^{Q2}_{P,n} - z_n r^{Q1}_{P,n} \big). \]
+//! The sign convention (`η ≈ J(U) - J(U_h)`) is derived in [`crate::adapt::goal`]. The
+//! Q1-tested part is the *discrete* residual (standard rule, with the LPS stabilization: exactly
+//! what Newton solved), the Q2-tested part the *continuous* form (3×3 Gauss points per cell, no
+//! stabilization), so `η = -R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the
+//! stabilization and quadrature consistency errors. Since `R_h(U_h)(z_h - g) = 0`,
+//! `J_h + η = -R(U_h)(I^{(2)}_{2h} z_h)` for the residual drag.
 //!
-//! # Localization and hanging nodes
-//! `η_P` is the patch's own contribution (no jump terms are formed: the weak form is evaluated
-//! patch by patch, which is what makes the patch sums a localization of the global `η`).
-//! Per cell we report a quarter of `η_P` (cells are refined in whole patches anyway).
-//! At a hanging node the dual `z_h` has its constrained value (the mean of the coarse edge's
-//! ends), and `I^{(2)}_{2h}` is applied patch-locally to the nine values: on the fine side of a
-//! hanging edge the three edge values are collinear, so `w = 0` there, while on the coarse side
-//! the patch edge is twice as long and `w ≠ 0`. The patch-wise `w` is thus discontinuous across
-//! edges with hanging nodes (a non-conforming weight); the global sum `Σ_P η_P` is still the
-//! patch-wise evaluation of `R(U_h)(w)`, and the missing jump terms are of higher order (the
-//! Poisson effectivity test runs on meshes full of hanging nodes).
+//! # Hanging nodes (measured, not a detail)
+//! Taking the nine nodal values of `z_h` as they are (hanging node = mean of the coarse
+//! *cell* edge's ends) gives a patch-wise Q2 function that is *discontinuous* across edges with
+//! hanging nodes: on the fine side the three edge values are collinear, so the interpolant is
+//! linear there, on the coarse side it is quadratic over the twice longer patch edge. The
+//! patch-wise weak form then misses `Σ_E ∫_E ∂_n u_h [w]`, with `[w] = O(h²)` — the *same* order
+//! as the goal error. Measured on the Poisson smoothed point value (tests/dwr.rs): uniform
+//! meshes gave effectivity 1.000, adapted ones 2 to 10. The fix used here: the Q2 interpolant
+//! is made conforming by giving each hanging node the Q2 hanging-node value (quadratic
+//! interpolation along the coarse patch edge, 3/8, 3/4, −1/8), [`q2_interpolant_values`]. Then
+//! `I^{(2)}_{2h} z_h` is a continuous piecewise-Q2 function on the patch mesh and the weight
+//! `w` is nonzero at hanging nodes. Per cell we report a quarter of `η_P` (cells are refined
+//! in whole patches anyway).
 
 use super::goal::DualData;
 use crate::assembly::{Assembler, LocalSystem, PatchContext, PatchKernel};
 use crate::error::Result;
 use crate::fe::{AffineConstraints, DofHandler, FeQ, FeValues, Quadrature, N_NODES};
+use crate::mesh::QuadMesh;
 use crate::physics::navier_stokes::{NavierStokes, NsTestScratch};
 use crate::physics::poisson::{Poisson, PoissonTestScratch, TestValues};
 use crate::solver::direct::LinearSolver;
@@ -43,16 +46,23 @@ pub trait WeightedResidual: Sync {
     type WeightScratch: Send;
     /// A fresh scratch.
     fn weight_scratch(&self) -> Self::WeightScratch;
-    /// `out[k] = R(U_h)(ψ^{Q2}_k) - R_h(U_h)(φ^{Q1}_k)` for every local dof `k` of the patch in
-    /// `ctx` (`ctx.solution` the Q1 solution's local coefficients).
-    fn residual_difference(&self, ctx: &PatchContext, s: &mut Self::WeightScratch, out: &mut [f64]);
+    /// The residual of the Q1 solution (`ctx.solution`) tested with the nine (per field)
+    /// basis functions of `test`: for [`FeQ::Q1`] the *discrete* residual `R_h(U_h)(φ_k)`
+    /// (exactly what the solver made zero), for [`FeQ::Q2`] the *continuous* form
+    /// `R(U_h)(ψ_k)` ([`N_GAUSS_Q2`] points, no stabilization).
+    fn residual_tested(
+        &self,
+        ctx: &PatchContext,
+        test: FeQ,
+        s: &mut Self::WeightScratch,
+        out: &mut [f64],
+    );
 }
 
 /// Scratch of the Navier–Stokes estimator kernel.
 pub struct NsWeightScratch {
     q1: NsTestScratch,
     q2: NsTestScratch,
-    buf: Vec<f64>,
 }
 
 impl WeightedResidual for NavierStokes {
@@ -66,14 +76,18 @@ impl WeightedResidual for NavierStokes {
         NsWeightScratch {
             q1: self.tested_scratch(FeQ::Q1, self.fe.degree() + 1),
             q2: self.tested_scratch(FeQ::Q2, N_GAUSS_Q2),
-            buf: vec![0.0; 27],
         }
     }
-    fn residual_difference(&self, ctx: &PatchContext, s: &mut NsWeightScratch, out: &mut [f64]) {
-        self.residual_tested_into(ctx, false, &mut s.q2, out);
-        self.residual_tested_into(ctx, true, &mut s.q1, &mut s.buf);
-        for (o, b) in out.iter_mut().zip(&s.buf) {
-            *o -= b;
+    fn residual_tested(
+        &self,
+        ctx: &PatchContext,
+        test: FeQ,
+        s: &mut NsWeightScratch,
+        out: &mut [f64],
+    ) {
+        match test {
+            FeQ::Q1 => self.residual_tested_into(ctx, true, &mut s.q1, out),
+            FeQ::Q2 => self.residual_tested_into(ctx, false, &mut s.q2, out),
         }
     }
 }
@@ -82,7 +96,6 @@ impl WeightedResidual for NavierStokes {
 pub struct PoissonWeightScratch {
     q1: PoissonTestScratch,
     q2: PoissonTestScratch,
-    buf: [f64; N_NODES],
 }
 
 impl<F: Fn([f64; 2]) -> f64 + Sync> WeightedResidual for Poisson<F> {
@@ -91,34 +104,54 @@ impl<F: Fn([f64; 2]) -> f64 + Sync> WeightedResidual for Poisson<F> {
         PoissonWeightScratch {
             q1: self.tested_scratch(FeQ::Q1, 2),
             q2: self.tested_scratch(FeQ::Q2, N_GAUSS_Q2),
-            buf: [0.0; N_NODES],
         }
     }
-    fn residual_difference(
+    fn residual_tested(
         &self,
         ctx: &PatchContext,
+        test: FeQ,
         s: &mut PoissonWeightScratch,
         out: &mut [f64],
     ) {
-        self.residual_tested_into(ctx, &mut s.q2, out);
-        self.residual_tested_into(ctx, &mut s.q1, &mut s.buf);
-        for (o, b) in out.iter_mut().zip(&s.buf) {
-            *o -= b;
+        match test {
+            FeQ::Q1 => self.residual_tested_into(ctx, &mut s.q1, out),
+            FeQ::Q2 => self.residual_tested_into(ctx, &mut s.q2, out),
         }
     }
 }
 
-/// Runs a [`WeightedResidual`] through the assembler (its vector is the residual difference).
-struct DifferenceKernel<'a, E>(&'a E);
+/// Runs a [`WeightedResidual`] with one test element through the assembler.
+struct TestedKernel<'a, E>(&'a E, FeQ);
 
-impl<E: WeightedResidual> PatchKernel for DifferenceKernel<'_, E> {
+impl<E: WeightedResidual> PatchKernel for TestedKernel<'_, E> {
     type Scratch = E::WeightScratch;
     fn scratch(&self) -> Self::Scratch {
         self.0.weight_scratch()
     }
     fn local_system(&self, ctx: &PatchContext, s: &mut Self::Scratch, out: &mut LocalSystem) {
-        self.0.residual_difference(ctx, s, &mut out.vector);
+        self.0.residual_tested(ctx, self.1, s, &mut out.vector);
     }
+}
+
+/// The nodal values of the conforming patch-wise Q2 interpolant `I^{(2)}_{2h} z_h` of a Q1
+/// function `z` on `mesh`: `z` itself except at hanging nodes, which get the Q2 hanging-node
+/// value (1D quadratic interpolation along the coarse patch edge) instead of the Q1 one (mean of
+/// the coarse cell edge's ends). See the module docs for why.
+pub fn q2_interpolant_values(mesh: &QuadMesh, dofs: &DofHandler, z: &[f64]) -> Vec<f64> {
+    let mut zt = z.to_vec();
+    if dofs.hanging_nodes().is_empty() {
+        return zt;
+    }
+    let dofs2 = DofHandler::new(mesh, FeQ::Q2, dofs.n_fields());
+    debug_assert_eq!(
+        dofs2.n_nodes(),
+        dofs.n_nodes(),
+        "node numbering must not depend on the element"
+    );
+    let mut c = AffineConstraints::hanging_nodes(&dofs2);
+    c.close();
+    c.distribute(&mut zt);
+    zt
 }
 
 /// A localized error estimate.
@@ -198,8 +231,11 @@ pub fn solve_dual<K: PatchKernel>(
     Ok(rhs)
 }
 
-/// The localized estimate `η_P = -Σ_k z_k (R(U_h)(ψ^{Q2}_k) - R_h(U_h)(φ^{Q1}_k))` (module docs).
+/// The localized estimate
+/// `η_P = -Σ_k (z̃_k R(U_h)(ψ^{Q2}_k) - z_k R_h(U_h)(φ^{Q1}_k))` with `z̃` =
+/// [`q2_interpolant_values`] of `z` (module docs).
 pub fn estimate<E: WeightedResidual>(
+    mesh: &QuadMesh,
     assembler: &Assembler,
     kernel: &E,
     x: &[f64],
@@ -207,12 +243,18 @@ pub fn estimate<E: WeightedResidual>(
 ) -> DwrEstimate {
     let dofs = assembler.dofs();
     let nf = dofs.n_fields();
-    let patch = assembler.map_patches(&DifferenceKernel(kernel), Some(x), false, |p, loc| {
-        let nodes = dofs.patch_nodes(p);
-        -(0..loc.n)
-            .map(|k| z[nodes[k % N_NODES] * nf + k / N_NODES] * loc.vector[k])
-            .sum::<f64>()
-    });
+    let zt = q2_interpolant_values(mesh, dofs, z);
+    let tested = |test: FeQ, w: &[f64]| -> Vec<f64> {
+        assembler.map_patches(&TestedKernel(kernel, test), Some(x), false, |p, loc| {
+            let nodes = dofs.patch_nodes(p);
+            (0..loc.n)
+                .map(|k| w[nodes[k % N_NODES] * nf + k / N_NODES] * loc.vector[k])
+                .sum::<f64>()
+        })
+    };
+    let r2 = tested(FeQ::Q2, &zt);
+    let r1 = tested(FeQ::Q1, z);
+    let patch: Vec<f64> = r2.iter().zip(&r1).map(|(a, b)| -(a - b)).collect();
     let total = patch.iter().sum();
     DwrEstimate { patch, total }
 }
@@ -220,9 +262,15 @@ pub fn estimate<E: WeightedResidual>(
 /// A goal-independent baseline indicator: the hierarchical (energy-norm) indicator
 /// `η_P = ‖∇(I^{(2)}_{2h} u_h - u_h)‖_{L²(P)}` summed in quadrature over `fields`
 /// (a recovered-gradient type indicator of `‖∇(u - u_h)‖_P`).
-pub fn gradient_indicator(dofs: &DofHandler, x: &[f64], fields: &[usize]) -> Vec<f64> {
+pub fn gradient_indicator(
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    fields: &[usize],
+) -> Vec<f64> {
     use rayon::prelude::*;
     let nf = dofs.n_fields();
+    let xt = q2_interpolant_values(mesh, dofs, x);
     (0..dofs.n_patches())
         .into_par_iter()
         .map_init(
@@ -241,9 +289,9 @@ pub fn gradient_indicator(dofs: &DofHandler, x: &[f64], fields: &[usize]) -> Vec
                     for &f in fields {
                         let mut d = [0.0; 2];
                         for k in 0..N_NODES {
-                            let c = x[nodes[k] * nf + f];
-                            d[0] += c * (g2[k][0] - g1[k][0]);
-                            d[1] += c * (g2[k][1] - g1[k][1]);
+                            let (c, ct) = (x[nodes[k] * nf + f], xt[nodes[k] * nf + f]);
+                            d[0] += ct * g2[k][0] - c * g1[k][0];
+                            d[1] += ct * g2[k][1] - c * g1[k][1];
                         }
                         s += (d[0] * d[0] + d[1] * d[1]) * fv.jxw(q);
                     }

@@ -542,4 +542,61 @@ pub(crate) mod tests {
             assert!((a - b).abs() < 1e-12, "field {f}: {a} {b}");
         }
     }
+
+    #[test]
+    fn q2_tested_residual_matches_q2_kernel_on_bilinear_fields() {
+        // On a parallelogram patch a patch-bilinear field is both Q1 and Q2 with the same
+        // nodal values, so Q1-trial/Q2-test equals the Q2 kernel (whose LPS vanishes on it).
+        let mut nodes = [[0.0; 2]; 9];
+        for n in 0..9 {
+            let (s, t) = ((n % 3) as f64 / 2.0, (n / 3) as f64 / 2.0);
+            nodes[n] = [0.1 * s + 0.03 * t, 0.01 * s + 0.08 * t];
+        }
+        // Bilinear in the patch reference coordinates (not in x: x·y has s² terms).
+        let f = |x: [f64; 2], k: usize| match k {
+            0 => 1.0 + 3.0 * x[0] - 2.0 * x[1] + 40.0 * x[0] * x[1],
+            1 => -0.5 + x[0] + 4.0 * x[1] - 30.0 * x[0] * x[1],
+            _ => 2.0 - x[0] + 5.0 * x[1] + 20.0 * x[0] * x[1],
+        };
+        let c: Vec<f64> = (0..27)
+            .map(|k| f([(k % 3) as f64 / 2.0, ((k % 9) / 3) as f64 / 2.0], k / 9))
+            .collect();
+        let params = FluidParams {
+            rho: 1.3,
+            nu: 0.01,
+            alpha0: 0.5,
+            outflow_ids: vec![1],
+        };
+        let q2 = NavierStokes {
+            fe: FeQ::Q2,
+            params: params.clone(),
+        };
+        let q1 = NavierStokes {
+            fe: FeQ::Q1,
+            params,
+        };
+        for ids in [[255, 1, 255, 255], [255; 4]] {
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&c),
+                face_ids: ids,
+            };
+            let mut out = LocalSystem::new(3);
+            out.want_matrix = false;
+            let mut sc = q2.scratch();
+            q2.local_system(&ctx, &mut sc, &mut out);
+            let mut s = q1.tested_scratch(FeQ::Q2, 3);
+            let mut r = vec![0.0; 27];
+            q1.residual_tested_into(&ctx, false, &mut s, &mut r);
+            for i in 0..27 {
+                assert!(
+                    (r[i] - out.vector[i]).abs() < 1e-12,
+                    "{i}: {} {}",
+                    r[i],
+                    out.vector[i]
+                );
+            }
+        }
+    }
 }

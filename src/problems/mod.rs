@@ -3,3 +3,4 @@
 pub mod csm;
 pub mod dfg;
 pub mod poisson;
+pub mod fsi1;
