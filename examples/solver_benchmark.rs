@@ -118,6 +118,7 @@ pub fn run(config: &Config) -> Record {
             rho: params.rho,
             nu: params.nu,
             alpha0: params.alpha0,
+            delta0: params.delta0,
             outflow_ids: vec![dfg::ids::OUTFLOW],
         },
     };

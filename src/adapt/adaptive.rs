@@ -195,6 +195,7 @@ pub fn run_dfg_adaptive(
                 rho: params.rho,
                 nu: params.nu,
                 alpha0: params.alpha0,
+                delta0: params.delta0,
                 outflow_ids: vec![dfg::ids::OUTFLOW],
             },
         };

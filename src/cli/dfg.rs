@@ -96,6 +96,9 @@ pub struct DfgArgs {
     /// α_P = α_0 h_P² / (ν + |v| h_P) on each patch P.
     #[arg(long, value_name = "A", default_value_t = DfgParams::default().alpha0, allow_hyphen_values = true)]
     pub alpha0: f64,
+    /// LPS convection stabilization constant δ_0 (dimensionless; 0 = off, enough at Re = 20).
+    #[arg(long, value_name = "D", default_value_t = DfgParams::default().delta0, allow_hyphen_values = true)]
+    pub delta0: f64,
     /// Newton stops when the Euclidean norm of the discrete residual is at most this
     /// (absolute, > 0) ...
     #[arg(
@@ -143,6 +146,7 @@ impl DfgArgs {
                 inflow: self.inflow,
                 element: self.element.into(),
                 alpha0: self.alpha0,
+                delta0: self.delta0,
                 newton: NewtonSettings {
                     abs_tol: self.newton_tol,
                     rel_tol: self.newton_rel_tol,

@@ -10,7 +10,8 @@
 //!
 //! The LPS term (DESIGN §2.2) uses the patch-wise bilinear interpolation `i_{2h}` onto the
 //! patch's four corners and `α_P = α_0 h_P² / (ρ(ν + |\bar v|_P h_P))`, `\bar v` the mean nodal
-//! velocity of the patch. It acts on the pressure only.
+//! velocity of the patch. A second, switchable LPS term stabilizes the convection
+//! (`δ_0 > 0`, see [`FluidParams::delta0`]; off by default, Re = 20 needs none).
 //!
 //! The element Jacobian is the exact derivative of the element residual, including the
 //! dependence of `α_P` on the velocity; a unit test compares it with finite differences.
@@ -36,6 +37,8 @@ pub struct FluidParams {
     pub nu: f64,
     /// LPS pressure stabilization constant `α_0` (dimensionless).
     pub alpha0: f64,
+    /// LPS convection stabilization constant `δ_0` (dimensionless); 0 switches it off.
+    pub delta0: f64,
     /// Boundary ids with the do-nothing outflow condition.
     pub outflow_ids: Vec<u8>,
 }
@@ -126,6 +129,66 @@ pub fn lps_coefficient(
         d[c] = [dmean / 9.0; N_NODES];
     }
     (alpha, d)
+}
+
+/// Local projection stabilization of the convection (switched on by `δ_0 > 0`):
+/// \[ s_c(v)(φ) = \sum_P ρ δ_P (b·∇(v - i_{2h}v), b·∇(φ - i_{2h}φ))_P, \quad
+///   δ_P = δ_0 h_P^2/(ν + |b| h_P), \]
+/// with `b` the mean nodal velocity of the patch. Adds residual and exact Jacobian (including
+/// the dependence of `δ_P` and `b` on the velocity).
+fn convection_lps(
+    fv: &FeValues,
+    cv: [&[f64]; 2],
+    delta0: f64,
+    rho: f64,
+    nu: f64,
+    h: f64,
+    out: &mut LocalSystem,
+) {
+    let n = out.n;
+    let b = [
+        cv[0].iter().sum::<f64>() / 9.0,
+        cv[1].iter().sum::<f64>() / 9.0,
+    ];
+    let (delta, ddelta) = lps_coefficient(delta0, 1.0, nu, h, cv[0], cv[1]);
+    let mut c = [[0.0; N_NODES]; N_NODES];
+    let mut dc = [[[0.0; N_NODES]; N_NODES]; 2];
+    for q in 0..fv.n_points() {
+        let (g, w) = (fv.grads(q), fv.jxw(q));
+        let sup = fv.support(q);
+        for &i in sup {
+            let bi = b[0] * g[i][0] + b[1] * g[i][1];
+            for &j in sup {
+                let bj = b[0] * g[j][0] + b[1] * g[j][1];
+                c[i][j] += w * bi * bj;
+                for k in 0..2 {
+                    dc[k][i][j] += w * (g[i][k] * bj + bi * g[j][k]);
+                }
+            }
+        }
+    }
+    let sc = fluctuation_stiffness(&c);
+    let sdc = [fluctuation_stiffness(&dc[0]), fluctuation_stiffness(&dc[1])];
+    for a in 0..2 {
+        for i in 0..N_NODES {
+            let sv: f64 = (0..N_NODES).map(|j| sc[i][j] * cv[a][j]).sum();
+            out.vector[a * 9 + i] += rho * delta * sv;
+            if !out.want_matrix {
+                continue;
+            }
+            let row = (a * 9 + i) * n;
+            let sdv = [
+                (0..N_NODES).map(|j| sdc[0][i][j] * cv[a][j]).sum::<f64>(),
+                (0..N_NODES).map(|j| sdc[1][i][j] * cv[a][j]).sum::<f64>(),
+            ];
+            for j in 0..N_NODES {
+                out.matrix[row + a * 9 + j] += rho * delta * sc[i][j];
+                for k in 0..2 {
+                    out.matrix[row + k * 9 + j] += rho * (ddelta[k][j] * sv + delta * sdv[k] / 9.0);
+                }
+            }
+        }
+    }
 }
 
 impl PatchKernel for NavierStokes {
@@ -220,6 +283,9 @@ impl PatchKernel for NavierStokes {
                     }
                 }
             }
+        }
+        if self.params.delta0 > 0.0 {
+            convection_lps(&s.fv, cv, self.params.delta0, rho, nu, h, out);
         }
         // Do-nothing correction on outflow faces: -(ρν ∇vᵀ n, φ).
         for f in 0..4 {
@@ -461,6 +527,7 @@ pub(crate) mod tests {
                     rho: 1.3,
                     nu: 0.01,
                     alpha0: 0.5,
+                    delta0: 0.3,
                     outflow_ids: vec![1],
                 },
             };
@@ -503,6 +570,7 @@ pub(crate) mod tests {
                 rho: 1.3,
                 nu: 0.01,
                 alpha0: 0.5,
+                delta0: 0.0,
                 outflow_ids: vec![1],
             },
         };
@@ -565,6 +633,7 @@ pub(crate) mod tests {
             rho: 1.3,
             nu: 0.01,
             alpha0: 0.5,
+            delta0: 0.0,
             outflow_ids: vec![1],
         };
         let q2 = NavierStokes {

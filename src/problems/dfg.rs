@@ -59,8 +59,11 @@ pub struct DfgParams {
     pub inflow: f64,
     /// The element.
     pub element: FeQ,
-    /// LPS constant α_0.
+    /// LPS pressure stabilization constant α_0.
     pub alpha0: f64,
+    /// LPS convection stabilization constant δ_0 (0: off; Re = 20 needs none).
+    #[serde(default)]
+    pub delta0: f64,
     /// Newton settings.
     pub newton: NewtonSettings,
 }
@@ -73,6 +76,7 @@ impl Default for DfgParams {
             inflow: 0.2,
             element: FeQ::Q1,
             alpha0: 0.5,
+            delta0: 0.0,
             newton: NewtonSettings::default(),
         }
     }
@@ -87,6 +91,12 @@ impl DfgParams {
         positive("rho-f", self.rho)?;
         positive("viscosity", self.nu)?;
         positive("inflow", self.inflow)?;
+        if !(self.delta0.is_finite() && self.delta0 >= 0.0) {
+            return Err(Error::InvalidParameter {
+                name: "delta0".into(),
+                reason: "must be finite and >= 0".into(),
+            });
+        }
         if !(self.alpha0.is_finite() && self.alpha0 >= 0.0) {
             return Err(Error::InvalidParameter {
                 name: "alpha0".into(),
@@ -218,6 +228,7 @@ pub fn solve_from(
             rho: params.rho,
             nu: params.nu,
             alpha0: params.alpha0,
+            delta0: params.delta0,
             outflow_ids: vec![ids::OUTFLOW],
         },
     };

@@ -69,7 +69,15 @@ impl Default for Fsi1Params {
     fn default() -> Self {
         let mut fsi = csm::CsmParams::default().fsi;
         fsi.gravity = 0.0;
-        Self { fsi, inflow: 0.2, element: FeQ::Q1, newton: NewtonSettings { max_iterations: 25, ..Default::default() } }
+        Self {
+            fsi,
+            inflow: 0.2,
+            element: FeQ::Q1,
+            newton: NewtonSettings {
+                max_iterations: 25,
+                ..Default::default()
+            },
+        }
     }
 }
 
@@ -129,7 +137,9 @@ pub fn constraints(dofs: &DofHandler, mean: f64) -> AffineConstraints {
     for f in [VX, VY] {
         c.add_dirichlet(dofs, &[ids::BOTTOM, ids::TOP, ids::CYLINDER], f, |_| 0.0);
     }
-    c.add_dirichlet(dofs, &[ids::INFLOW], VX, |x| super::dfg::inflow_profile(mean, x[1]));
+    c.add_dirichlet(dofs, &[ids::INFLOW], VX, |x| {
+        super::dfg::inflow_profile(mean, x[1])
+    });
     c.add_dirichlet(dofs, &[ids::INFLOW], VY, |_| 0.0);
     for f in [UX, UY] {
         c.add_dirichlet(dofs, &[ids::CYLINDER], f, |_| 0.0);
@@ -151,14 +161,26 @@ pub fn mesh(n_global: u8, interface_level: u8, band: f64) -> Result<QuadMesh> {
     }
     let dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
     let x = vec![0.0; dofs.n_dofs()];
-    csm::adapt_to_interface(&base, &base, &dofs, &x, &turek_hron_bar(), interface_level, band)
+    csm::adapt_to_interface(
+        &base,
+        &base,
+        &dofs,
+        &x,
+        &turek_hron_bar(),
+        interface_level,
+        band,
+    )
 }
 
 /// Solves fsi-1 on `mesh` starting from `x0` (or from rest with the inflow data).
 ///
 /// # Errors
 /// Invalid parameters, Newton or linear solver failure.
-pub fn solve(mesh: &QuadMesh, params: &Fsi1Params, x0: Option<Vec<f64>>) -> Result<(Fsi1Result, DofHandler, Vec<f64>)> {
+pub fn solve(
+    mesh: &QuadMesh,
+    params: &Fsi1Params,
+    x0: Option<Vec<f64>>,
+) -> Result<(Fsi1Result, DofHandler, Vec<f64>)> {
     params.validate()?;
     let t0 = Instant::now();
     let dofs = DofHandler::new(mesh, params.element, N_FIELDS);
@@ -207,12 +229,22 @@ pub fn cylinder_test_function(dofs: &DofHandler, component: usize) -> Vec<f64> {
 }
 
 /// Drag and lift as residuals `F = -R(U_h)(Ψ_h)` (N/m).
-pub fn residual_forces(dofs: &DofHandler, assembler: &Assembler, kernel: &FullyEulerian, x: &[f64]) -> (f64, f64) {
+pub fn residual_forces(
+    dofs: &DofHandler,
+    assembler: &Assembler,
+    kernel: &FullyEulerian,
+    x: &[f64],
+) -> (f64, f64) {
     let mut none = AffineConstraints::new(dofs.n_dofs());
     none.close();
     let mut r = vec![0.0; dofs.n_dofs()];
     assembler.assemble_vector(kernel, &none, Some(x), &mut r, false);
-    let f = |k: usize| -r.iter().zip(&cylinder_test_function(dofs, k)).map(|(a, b)| a * b).sum::<f64>();
+    let f = |k: usize| {
+        -r.iter()
+            .zip(&cylinder_test_function(dofs, k))
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+    };
     (f(VX), f(VY))
 }
 
@@ -223,7 +255,10 @@ pub fn residual_forces(dofs: &DofHandler, assembler: &Assembler, kernel: &FullyE
 pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64) {
     let nf = dofs.n_fields();
     let mu = p.rho_f * p.nu_f;
-    let svk = SvkEulerian { mu: p.mu_s, lambda: p.lambda_s };
+    let svk = SvkEulerian {
+        mu: p.mu_s,
+        lambda: p.lambda_s,
+    };
     let rect = TUREK_HRON_BAR_RECTANGLE;
     let mut fv = FaceValues::new(dofs.fe(), dofs.fe().degree() + 2);
     let mut force = [0.0; 2];
@@ -256,7 +291,10 @@ pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64
                 }
                 let xq = fv.point(q);
                 let x0 = [xq[0] - u[0], xq[1] - u[1]];
-                let solid = x0[0] > rect.min[0] && x0[0] < rect.max[0] && x0[1] > rect.min[1] && x0[1] < rect.max[1];
+                let solid = x0[0] > rect.min[0]
+                    && x0[0] < rect.max[0]
+                    && x0[1] > rect.min[1]
+                    && x0[1] < rect.max[1];
                 let sigma: [[f64; 2]; 2] = if solid {
                     let s = svk.stress(&Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]));
                     [[s[(0, 0)], s[(0, 1)]], [s[(1, 0)], s[(1, 1)]]]
