@@ -115,15 +115,46 @@ fn max_dofs_above_what_a_direct_solver_can_hold() {
 }
 
 #[test]
-fn adaptive_strategies_not_available_yet() {
-    for s in ["dwr", "interface"] {
-        assert_fails(
-            &run(&tiny_dfg(&["--adaptive", s])),
-            2,
-            &["adaptive", "not available yet for dfg"],
-        );
-    }
+fn adaptive_strategies_checked() {
+    assert_fails(
+        &run(&tiny_dfg(&["--adaptive", "interface"])),
+        2,
+        &["adaptive", "not available yet for dfg"],
+    );
+    assert_fails(
+        &run(&tiny_dfg(&["--adaptive", "dwr", "--element", "q2"])),
+        2,
+        &["adaptive", "q1"],
+    );
     assert_fails(&run(&tiny_dfg(&["--adaptive", "magic"])), 2, &["adaptive"]);
+}
+
+#[test]
+fn dwr_run_records_estimate_and_effectivity() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("dwr");
+    let o = run(&[
+        "dfg",
+        "--refinements",
+        "1",
+        "--cycles",
+        "2",
+        "--adaptive",
+        "dwr",
+        "--no-vtu",
+        "--output",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(0), "stderr: {}", stderr(&o));
+    let rec = read_record(&out);
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 2);
+    for c in cycles {
+        for k in ["drag", "estimate", "effectivity"] {
+            assert!(c["values"][k].is_number(), "missing {k}: {c}");
+        }
+    }
+    assert!(cycles[1]["n_dofs"].as_u64() > cycles[0]["n_dofs"].as_u64());
 }
 
 #[test]

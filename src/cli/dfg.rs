@@ -50,10 +50,10 @@ impl From<Element> for FeQ {
 pub enum Adaptive {
     /// Refine every cell once.
     Uniform,
-    /// Goal-oriented (dual weighted residual) refinement for the drag; not available yet
-    /// for dfg.
+    /// Goal-oriented (dual weighted residual) refinement for the residual drag (Q1 only):
+    /// error-balancing marking, each cycle's record carries `estimate` and `effectivity`.
     Dwr,
-    /// Refine the cells cut by the fluid-solid interface; not available yet for dfg.
+    /// Refine the cells cut by the fluid-solid interface; not applicable to dfg (no solid).
     Interface,
 }
 
@@ -259,6 +259,11 @@ impl BenchmarkCommand for DfgArgs {
         }
         match self.adaptive {
             Adaptive::Uniform => Ok(()),
+            Adaptive::Dwr if self.element == Element::Q1 => Ok(()),
+            Adaptive::Dwr => Err(invalid(
+                "adaptive",
+                "`dwr` needs `--element q1` (the weights interpolate the Q1 dual into Q2 on patches)".into(),
+            )),
             other => Err(invalid(
                 "adaptive",
                 format!(
@@ -273,6 +278,9 @@ impl BenchmarkCommand for DfgArgs {
     }
 
     fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
+        if self.adaptive == Adaptive::Dwr {
+            return self.run_dwr(ctx);
+        }
         let started = std::time::Instant::now();
         let study = self.study();
         let element: FeQ = self.element.into();
@@ -515,5 +523,60 @@ mod tests {
         let a = parse(&["dfg", "--cycles", "10", "--max-dofs", "100000"]);
         a.validate().unwrap();
         assert_eq!(a.planned_levels(), vec![1, 2, 3, 4]);
+    }
+}
+
+impl DfgArgs {
+    /// `--adaptive dwr`: the goal-oriented adaptive loop of [`eulerfsi::adapt`].
+    fn run_dwr(&self, ctx: &RunContext) -> Result<(), CliError> {
+        use eulerfsi::adapt::adaptive::{run_dfg_adaptive, AdaptiveSettings, CycleState};
+        let started = std::time::Instant::now();
+        let study = self.study();
+        let settings = AdaptiveSettings {
+            first_refinements: self.refinements,
+            cycles: self.cycles,
+            max_dofs: self.max_dofs,
+            ..Default::default()
+        };
+        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        let progress = Progress::new(ctx.quiet, self.cycles);
+        progress.working_on("cycle 0: solve, dual, estimate".into());
+        let mut done: Vec<(DfgResult, f64, f64)> = Vec::new();
+        let outcome = run_dfg_adaptive(
+            &study.params,
+            &settings,
+            Some(&mut writer),
+            &mut |st: &CycleState| {
+                let c = st.cycle;
+                progress.cycle_done(format!(
+                    "{} (estimate {:.3e}, effectivity {:.3})",
+                    cycle_line(c.cycle, self.cycles, &c.result),
+                    c.estimate,
+                    c.effectivity
+                ));
+                done.push((c.result.clone(), c.estimate, c.effectivity));
+                progress.working_on(format!("cycle {}: solve, dual, estimate", c.cycle + 1));
+            },
+        );
+        progress.finish();
+        let results: Vec<DfgResult> = done.iter().map(|d| d.0.clone()).collect();
+        if !results.is_empty() {
+            dfg::write_plots(&results, FeQ::Q1, &ctx.output)?;
+        }
+        if !ctx.quiet && !results.is_empty() {
+            print!("{}", self.summary(&results, ctx));
+            println!("\n    cycle  unknowns  DWR estimate  effectivity");
+            for (k, (r, eta, eff)) in done.iter().enumerate() {
+                println!("{k:9} {:9} {eta:13.4e} {eff:12.3}", r.n_dofs);
+            }
+            println!("total {}", seconds(started.elapsed().as_secs_f64()));
+        }
+        outcome.map(|_| ()).map_err(|error| CliError::Run {
+            error,
+            note: Some(format!(
+                "{} holds the cycles finished before",
+                ctx.output.join(RECORD_FILE).display()
+            )),
+        })
     }
 }
