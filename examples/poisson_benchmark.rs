@@ -16,7 +16,10 @@ use std::sync::Arc;
 use std::time::Instant;
 
 fn run(nx: usize, ny: usize, level: u8, threads: usize) -> eulerfsi::Result<()> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let t = Instant::now();
         let cm = Arc::new(coarse::rectangle([0.0, 0.0], [nx as f64, ny as f64], nx, ny)?);
@@ -69,7 +72,11 @@ fn main() -> eulerfsi::Result<()> {
     let small = std::env::args().any(|a| a == "--small");
     println!("| unknowns | cells | threads | mesh (s) | dofs+constraints (s) | pattern+colouring (s) | assembly (s) | symbolic LU (s) | numeric LU (s) | solve (s) | peak memory (MiB) |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
-    let sizes: &[(usize, usize, u8)] = if small { &[(3, 2, 5)] } else { &[(3, 2, 7), (4, 4, 8)] };
+    let sizes: &[(usize, usize, u8)] = if small {
+        &[(3, 2, 5)]
+    } else {
+        &[(3, 2, 7), (4, 4, 8)]
+    };
     for &(nx, ny, level) in sizes {
         for threads in [1, 2] {
             run(nx, ny, level, threads)?;

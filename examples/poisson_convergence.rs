@@ -15,7 +15,9 @@ use eulerfsi::problems::poisson::{fitted_rate, solve};
 use std::sync::Arc;
 
 fn main() -> eulerfsi::Result<()> {
-    let dir = std::env::args().nth(1).unwrap_or_else(|| "output/poisson_convergence".into());
+    let dir = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "output/poisson_convergence".into());
     std::fs::create_dir_all(&dir).map_err(|e| eulerfsi::Error::io(&dir, e))?;
     // Step 1: the three mesh families.
     let square = Arc::new(coarse::rectangle([0.0, 0.0], [1.0, 1.0], 2, 2)?);
@@ -25,7 +27,9 @@ fn main() -> eulerfsi::Result<()> {
     for _ in 0..3 {
         let flags: Vec<bool> = (0..random.n_active_cells())
             .map(|_| {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (state >> 11) as f64 / (1u64 << 53) as f64 > 0.7
             })
             .collect();
@@ -43,7 +47,10 @@ fn main() -> eulerfsi::Result<()> {
         for fe in [FeQ::Q1, FeQ::Q2] {
             let n = if fe == FeQ::Q1 { 5 } else { 4 };
             println!("\n{name}, {fe:?}");
-            println!("{:>9} {:>8} {:>11} {:>6} {:>11} {:>6}", "dofs", "hanging", "L2", "rate", "H1", "rate");
+            println!(
+                "{:>9} {:>8} {:>11} {:>6} {:>11} {:>6}",
+                "dofs", "hanging", "L2", "rate", "H1", "rate"
+            );
             let mut mesh = base.clone();
             let mut rows: Vec<(usize, f64, f64)> = Vec::new();
             for k in 0..n {
@@ -57,7 +64,15 @@ fn main() -> eulerfsi::Result<()> {
                     None => (None, None),
                 };
                 let fmt = |r: Option<f64>| r.map_or("   -  ".to_string(), |r| format!("{r:6.3}"));
-                println!("{:9} {:8} {:11.3e} {} {:11.3e} {}", run.n_dofs, run.n_hanging, run.l2, fmt(rl2), run.h1, fmt(rh1));
+                println!(
+                    "{:9} {:8} {:11.3e} {} {:11.3e} {}",
+                    run.n_dofs,
+                    run.n_hanging,
+                    run.l2,
+                    fmt(rl2),
+                    run.h1,
+                    fmt(rh1)
+                );
                 rows.push((run.n_dofs, run.l2, run.h1));
                 json.push(serde_json::json!({
                     "family": name, "element": format!("{fe:?}"), "refinement": k,
@@ -69,11 +84,18 @@ fn main() -> eulerfsi::Result<()> {
             let fit = |e: &dyn Fn(&(usize, f64, f64)) -> f64| {
                 fitted_rate(&(n - 3..n).map(|k| (h[k], e(&rows[k]))).collect::<Vec<_>>())
             };
-            println!("fitted rates (last three meshes): L2 {:.3}, H1 {:.3}", fit(&|r| r.1), fit(&|r| r.2));
+            println!(
+                "fitted rates (last three meshes): L2 {:.3}, H1 {:.3}",
+                fit(&|r| r.1),
+                fit(&|r| r.2)
+            );
             for (label, idx) in [("L2", 1), ("H1", 2)] {
                 series.push(Series {
                     label: format!("{name}, {fe:?}, {label}"),
-                    points: rows.iter().map(|r| (r.0 as f64, if idx == 1 { r.1 } else { r.2 })).collect(),
+                    points: rows
+                        .iter()
+                        .map(|r| (r.0 as f64, if idx == 1 { r.1 } else { r.2 }))
+                        .collect(),
                     style: SeriesStyle::LinePoints,
                 });
             }
@@ -81,8 +103,11 @@ fn main() -> eulerfsi::Result<()> {
     }
     // Step 3: output.
     let path = std::path::Path::new(&dir);
-    std::fs::write(path.join("poisson_convergence.json"), serde_json::to_string_pretty(&json).unwrap())
-        .map_err(|e| eulerfsi::Error::io(path, e))?;
+    std::fs::write(
+        path.join("poisson_convergence.json"),
+        serde_json::to_string_pretty(&json).unwrap(),
+    )
+    .map_err(|e| eulerfsi::Error::io(path, e))?;
     write_line_plot(
         &path.join("poisson_convergence.png"),
         &LinePlot {
@@ -92,7 +117,11 @@ fn main() -> eulerfsi::Result<()> {
             log_x: true,
             log_y: true,
             series,
-            reference_slopes: vec![(-0.5, "O(h)".into()), (-1.0, "O(h^2)".into()), (-1.5, "O(h^3)".into())],
+            reference_slopes: vec![
+                (-0.5, "O(h)".into()),
+                (-1.0, "O(h^2)".into()),
+                (-1.5, "O(h^3)".into()),
+            ],
             ..Default::default()
         },
         (1000, 750),

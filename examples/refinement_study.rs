@@ -261,7 +261,8 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
     for (name, _) in records.iter().filter(|(n, _)| n != "uniform") {
         writeln!(s, "### Final mesh, {name}\n\n![channel](refinement_study/mesh_{name}_channel.png)\n![zoom](refinement_study/mesh_{name}_zoom.png)\n![eta](refinement_study/mesh_{name}_eta_zoom.png)\n").unwrap();
     }
-    std::fs::write(path, s).map_err(|e| eulerfsi::Error::Output(format!("{}: {e}", path.display())))?;
+    std::fs::write(path, s)
+        .map_err(|e| eulerfsi::Error::Output(format!("{}: {e}", path.display())))?;
     Ok(())
 }
 

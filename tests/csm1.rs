@@ -1,12 +1,13 @@
 //! csm-1 system checks on small meshes (release build: `cargo test --release --test csm1`).
 //!
-//! What the issue asked for (g = 2 within 10 % of u_y(A) = -66.10e-3 on a coarse mesh) is not
-//! reached yet: the continuation stalls just below g = 2 (see docs/results/csm1.md). These tests
-//! pin what works: at a moderate load the stationary state is found, the bar bends down and to
-//! the left, the fluid stays at rest, and the interface-adapted refinement moves the tip value
-//! toward the g = 2 reference scaled linearly to the load (an approximation: csm-1 is
-//! mildly nonlinear in g; the comparison is only used for the direction of convergence and a
-//! loose bound).
+//! g = 2 is reached by the pseudo-time path (`csm::solve_pseudo_time`), but the issue's
+//! "within 10 % on a coarse mesh" is not: level 3 is 19.8 % below the reference, and level 4
+//! did not reach its stationary limit (extension folding near the tip, see
+//! docs/results/csm1.md). So the g = 0.5 test of the
+//! gravity continuation stays for the direction of convergence under refinement (the
+//! interface-adapted refinement moves the tip value toward the g = 2 reference scaled linearly
+//! to the load — an approximation, csm-1 is mildly nonlinear in g), and the g = 2 test pins
+//! the stationary limit of the pseudo-time path on level 3.
 use eulerfsi::problems::csm::{self, CsmParams};
 
 fn run(g: f64, level: u8) -> csm::CsmResult {
@@ -49,4 +50,47 @@ fn moderate_load_converges_and_refinement_approaches_reference() {
         e_fine < 0.15,
         "level 4 within 15 % of the load-scaled reference"
     );
+}
+
+/// Issue 6: g = 2 is reached by implicit pseudo-time stepping (backward Euler, domain frozen
+/// at the old step, mesh following the interface) on the coarse level-3 mesh, and the
+/// stationary limit is found. Measured: u(A) = (-4.56, -53.05)e-3, 19.8 % below the reference
+/// in u_y (Q1 on a bar about 3 cells thick; see docs/results/csm1.md). 17 s alone, 79 s with
+/// two other runs on the 2 cores.
+#[test]
+fn g2_pseudo_time_reaches_stationary_limit() {
+    let p = CsmParams {
+        gravity: 2.0,
+        target_level: 3,
+        ..Default::default()
+    };
+    let t = std::time::Instant::now();
+    let (r, _) = csm::solve_pseudo_time(&p, &mut |_| {}).expect("pseudo-time csm-1");
+    let (ux_ref, uy_ref) = csm::reference(2.0).unwrap();
+    eprintln!(
+        "g = 2, level 3: u(A) = ({:.4e}, {:.4e}), {} steps, stationary {}, max|v| = {:.2e}, {:.1} s",
+        r.ux_a,
+        r.uy_a,
+        r.steps.len(),
+        r.stationary,
+        r.max_velocity,
+        t.elapsed().as_secs_f64()
+    );
+    assert!(r.stationary, "stationary limit reached");
+    assert!(r.uy_a < 0.0 && r.ux_a < 0.0, "bends down and left");
+    let err_y = (r.uy_a - uy_ref).abs() / uy_ref.abs();
+    assert!(
+        err_y < 0.25,
+        "level 3 within 25 % of the reference, got {err_y}"
+    );
+    assert!(
+        r.ux_a / ux_ref > 0.4 && r.ux_a / ux_ref < 1.1,
+        "u_x {}",
+        r.ux_a
+    );
+    // The last steps: the tip settled to 1e-3.
+    let n = r.steps.len();
+    let last = &r.steps[n - 1].monitor;
+    let before = &r.steps[n - 2].monitor;
+    assert!((last[1] - before[1]).abs() <= 1e-3 * last[1].abs());
 }

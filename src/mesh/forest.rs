@@ -153,14 +153,18 @@ impl QuadMesh {
         let n = 1u64 << (2 * n_global as u32);
         let cells: Vec<CellId> = (0..coarse.n_cells() as u32)
             .flat_map(|r| {
-                (0..n).map(move |i| CellId { root: r, level: n_global, ix: compact(i) as u32, iy: compact(i >> 1) as u32 })
+                (0..n).map(move |i| CellId {
+                    root: r,
+                    level: n_global,
+                    ix: compact(i) as u32,
+                    iy: compact(i >> 1) as u32,
+                })
             })
             .collect();
         let mesh = Self { coarse, cells };
         debug_assert!(mesh.cells.windows(2).all(|w| w[0].morton() < w[1].morton()));
         Ok(mesh)
     }
-
 
     /// The coarse mesh.
     pub fn coarse(&self) -> &Arc<CoarseMesh> {

@@ -38,13 +38,32 @@ pub fn write_solution(
     let bid: Vec<f64> = mesh
         .cells()
         .iter()
-        .map(|c| (0..4).map(|f| mesh.face_boundary_id(c, f)).min().unwrap_or(INTERIOR) as f64)
+        .map(|c| {
+            (0..4)
+                .map(|f| mesh.face_boundary_id(c, f))
+                .min()
+                .unwrap_or(INTERIOR) as f64
+        })
         .collect();
-    let scalar_data: Vec<(String, Vec<f64>)> =
-        scalars.iter().map(|(n, f)| (n.to_string(), (0..dofs.n_nodes()).map(|k| x[k * nf + f]).collect())).collect();
+    let scalar_data: Vec<(String, Vec<f64>)> = scalars
+        .iter()
+        .map(|(n, f)| {
+            (
+                n.to_string(),
+                (0..dofs.n_nodes()).map(|k| x[k * nf + f]).collect(),
+            )
+        })
+        .collect();
     let vector_data: Vec<(String, Vec<[f64; 2]>)> = vectors
         .iter()
-        .map(|(n, [a, b])| (n.to_string(), (0..dofs.n_nodes()).map(|k| [x[k * nf + a], x[k * nf + b]]).collect()))
+        .map(|(n, [a, b])| {
+            (
+                n.to_string(),
+                (0..dofs.n_nodes())
+                    .map(|k| [x[k * nf + a], x[k * nf + b]])
+                    .collect(),
+            )
+        })
         .collect();
     let mut point_data: Vec<(&str, DataArray)> = Vec::new();
     for (n, v) in &scalar_data {
@@ -53,10 +72,21 @@ pub fn write_solution(
     for (n, v) in &vector_data {
         point_data.push((n.as_str(), DataArray::Vector2(v)));
     }
-    let mut cell_data: Vec<(&str, DataArray)> =
-        vec![("level", DataArray::Scalar(&level)), ("patch", DataArray::Scalar(&patch)), ("boundary_id", DataArray::Scalar(&bid))];
+    let mut cell_data: Vec<(&str, DataArray)> = vec![
+        ("level", DataArray::Scalar(&level)),
+        ("patch", DataArray::Scalar(&patch)),
+        ("boundary_id", DataArray::Scalar(&bid)),
+    ];
     for (n, v) in extra_cell_data {
         cell_data.push((n, DataArray::Scalar(v)));
     }
-    write_vtu(path, &VtuMesh { points: dofs.node_points(), cells: &cells }, &point_data, &cell_data)
+    write_vtu(
+        path,
+        &VtuMesh {
+            points: dofs.node_points(),
+            cells: &cells,
+        },
+        &point_data,
+        &cell_data,
+    )
 }

@@ -1,4 +1,5 @@
-//! The monolithic Fully Eulerian fluid-structure system (seed Problem 6.7), stationary.
+//! The monolithic Fully Eulerian fluid-structure system (seed Problem 6.7), stationary or one
+//! backward-Euler step of it ([`TimeTerms`]).
 //!
 //! # Unknowns and residual
 //! Fields `U = (v_x, v_y, p, u_x, u_y)` = 0..5 ([`VX`], [`VY`], [`P`], [`UX`], [`UY`]), equal
@@ -16,6 +17,11 @@
 //!   + \alpha_p (\nabla p, \nabla\xi)_{\mathcal S}
 //!   + s_d\, (v\cdot\nabla\mathbf u - v, \psi)_{\mathcal S},
 //! \end{aligned}$$
+//!
+//! With [`FullyEulerian::time`] set, one backward-Euler step (seed §6.3) adds
+//! $(\rho_f (v - \hat v^{n-1})/k, \phi)_{\mathcal F} + (J\hat\rho_s (v - \hat v^{n-1})/k, \phi)_{\mathcal S} +
+//! s_d ((\mathbf u - \hat{\mathbf u}^{n-1})/k, \psi)_{\mathcal S}$ (old values: the old nodal
+//! solution, see [`TimeTerms`]); its Jacobian is exact as well.
 //!
 //! $\sigma_f = \rho_f\nu_f(\nabla v + \nabla v^T) - pI$, $\sigma_s$ the Eulerian St. Venant–Kirchhoff
 //! stress of Lemma 6.1 ([`SvkEulerian`]), gravity $f = -g e_y$ on the solid only (csm-1, (6.13)).
@@ -125,6 +131,26 @@ pub struct FullyEulerian {
     /// `[u_x (9), u_y (9)]` (indexed by patch) instead of the iterate's: the *frozen-domain*
     /// problem of the geometric fixed-point iteration in `problems::csm`.
     pub frozen_affiliation: Option<Arc<Vec<[f64; 18]>>>,
+    /// If set, the backward-Euler time derivative terms of one step (see [`TimeTerms`]).
+    pub time: Option<TimeTerms>,
+}
+
+/// The backward-Euler time derivative of one step `t_{n-1} → t_n = t_{n-1} + k` (seed §6.3):
+/// momentum `(ρ (v - v̂^{n-1})/k, φ)` with `ρ = ρ_f` in `F`, `J ρ̂_s` in `S`, and the
+/// deformation equation `s_d ((u - û^{n-1})/k, ψ)_S` added to `s_d (v·∇u - v, ψ)_S`.
+///
+/// The old values `v̂^{n-1}, û^{n-1}` are the old nodal solution interpolated at the quadrature
+/// point (`old[patch]`, local coefficients `field * 9 + node` as in [`PatchContext::solution`]):
+/// no transfer along the IPS map `T_n^{-1}`. That is first order in time away from the interface
+/// and exact in the stationary limit (the time terms vanish there), which is all the pseudo-time
+/// path of csm-1 needs; points changing phase between steps difference values of different
+/// phases (DESIGN §2.9), which matters for transient accuracy only.
+#[derive(Clone)]
+pub struct TimeTerms {
+    /// Step size `k` (s).
+    pub k: f64,
+    /// Per-patch local coefficients of the old solution `U^{n-1}` (45 per patch).
+    pub old: Arc<Vec<[f64; 45]>>,
 }
 
 /// Per-thread scratch of [`FullyEulerian`].
@@ -155,7 +181,26 @@ impl FullyEulerian {
             params,
             solid,
             frozen_affiliation: None,
+            time: None,
         }
+    }
+
+    /// Per-patch local coefficients `field * 9 + node` of the nodal vector `x` on `dofs`
+    /// (all five fields), for [`TimeTerms::old`].
+    pub fn local_coefficients(dofs: &crate::fe::DofHandler, x: &[f64]) -> Vec<[f64; 45]> {
+        let nf = dofs.n_fields();
+        (0..dofs.n_patches())
+            .map(|p| {
+                let nodes = dofs.patch_nodes(p);
+                let mut c = [0.0; 45];
+                for f in 0..N_FIELDS {
+                    for k in 0..N_NODES {
+                        c[f * 9 + k] = x[nodes[k] * nf + f];
+                    }
+                }
+                c
+            })
+            .collect()
     }
 
     /// Per-patch local deformations `[u_x (9), u_y (9)]` of the nodal vector `x` (fields as
@@ -223,12 +268,24 @@ impl FullyEulerian {
         let fv = &*fv;
         let coef = |f: usize| &c[f * 9..f * 9 + 9];
         let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
+        // Backward Euler: 1/k and the old coefficients (zero 1/k: stationary).
+        let (inv_k, old) = match &self.time {
+            Some(t) => (1.0 / t.k, &t.old[ctx.patch][..]),
+            None => (0.0, c),
+        };
         for q in 0..fv.n_points() {
             let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
             let sup = fv.support(q);
             let mut st = PointState::default();
             let mut ua_q = [0.0; 2];
+            // (v - v_old)/k and (u - u_old)/k at the point.
+            let mut dtv = [0.0; 2];
+            let mut dtu = [0.0; 2];
             for &k in sup {
+                for a in 0..2 {
+                    dtv[a] += (c[a * 9 + k] - old[a * 9 + k]) * phi[k];
+                    dtu[a] += (c[(UX + a) * 9 + k] - old[(UX + a) * 9 + k]) * phi[k];
+                }
                 for (a, cv) in [cvx, cvy].into_iter().enumerate() {
                     st.v[a] += cv[k] * phi[k];
                     st.gv[a][0] += cv[k] * g[k][0];
@@ -245,10 +302,31 @@ impl FullyEulerian {
                 ua_q[0] += ua[k] * phi[k];
                 ua_q[1] += ua[9 + k] * phi[k];
             }
+            for a in 0..2 {
+                dtv[a] *= inv_k;
+                dtu[a] *= inv_k;
+            }
+            // A point whose initial point lies in Ŝ but where the map x ↦ x - u(x) folds
+            // (det(I - ∇u) ≤ 0 for the deformation deciding the affiliation) is an artefact
+            // of the harmonic extension (it is not injective in the fluid), not solid: it is
+            // treated as fluid. Measured on level 4 (g = 2, t = 5.2 s): such points gave a
+            // non-finite residual at the start of a step, for every step size.
+            let folded = || {
+                let mut gua = [[0.0; 2]; 2];
+                for &k in sup {
+                    for b in 0..2 {
+                        gua[0][b] += ua[k] * g[k][b];
+                        gua[1][b] += ua[9 + k] * g[k][b];
+                    }
+                }
+                (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0] <= 0.0
+            };
             let is_solid = match kind {
                 PatchAffiliation::Fluid => false,
-                PatchAffiliation::Solid => true,
-                PatchAffiliation::Cut => self.solid.contains(initial_point(fv.point(q), ua_q)),
+                PatchAffiliation::Solid => !folded(),
+                PatchAffiliation::Cut => {
+                    self.solid.contains(initial_point(fv.point(q), ua_q)) && !folded()
+                }
             };
             let conv = [
                 st.v[0] * st.gv[0][0] + st.v[1] * st.gv[0][1],
@@ -260,8 +338,8 @@ impl FullyEulerian {
                 for &i in sup {
                     for a in 0..2 {
                         let visc: f64 = (0..2).map(|b| (st.gv[a][b] + st.gv[b][a]) * g[i][b]).sum();
-                        out.vector[a * 9 + i] +=
-                            w * (rho_f * conv[a] * phi[i] + mu_f * visc - st.p * g[i][a]);
+                        out.vector[a * 9 + i] += w
+                            * (rho_f * (dtv[a] + conv[a]) * phi[i] + mu_f * visc - st.p * g[i][a]);
                         let lap = st.gu[a][0] * g[i][0] + st.gu[a][1] * g[i][1];
                         out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
                     }
@@ -283,7 +361,8 @@ impl FullyEulerian {
                                 let mut val = rho_f * phi[j] * st.gv[a][cc] * phi[i]
                                     + mu_f * g[j][a] * g[i][cc];
                                 if a == cc {
-                                    val += rho_f * v_grad_j * phi[i] + mu_f * gij;
+                                    val +=
+                                        rho_f * (v_grad_j + inv_k * phi[j]) * phi[i] + mu_f * gij;
                                 }
                                 out.matrix[row + cc * 9 + j] += w * val;
                             }
@@ -311,12 +390,15 @@ impl FullyEulerian {
                 };
                 let rho = j_det * rho_s;
                 // Per unit J: inertia and gravity load of component a.
-                let load = [rho_s * conv[0], rho_s * (conv[1] + grav)];
+                let load = [
+                    rho_s * (dtv[0] + conv[0]),
+                    rho_s * (dtv[1] + conv[1] + grav),
+                ];
                 for &i in sup {
                     for a in 0..2 {
                         let stress: f64 = (0..2).map(|b| sigma[(a, b)] * g[i][b]).sum();
                         out.vector[a * 9 + i] += w * (j_det * load[a] * phi[i] + stress);
-                        let def = st.v[0] * st.gu[a][0] + st.v[1] * st.gu[a][1] - st.v[a];
+                        let def = dtu[a] + st.v[0] * st.gu[a][0] + st.v[1] * st.gu[a][1] - st.v[a];
                         out.vector[(UX + a) * 9 + i] += w * sd * def * phi[i];
                     }
                     let lap_p = st.gp[0] * g[i][0] + st.gp[1] * g[i][1];
@@ -344,7 +426,7 @@ impl FullyEulerian {
                             for cc in 0..2 {
                                 let mut val = rho * phi[j] * st.gv[a][cc] * phi[i];
                                 if a == cc {
-                                    val += rho * v_grad_j * phi[i];
+                                    val += rho * (v_grad_j + inv_k * phi[j]) * phi[i];
                                 }
                                 out.matrix[row + cc * 9 + j] += w * val;
                                 let ds: f64 = (0..2).map(|b| ds_c[cc][(a, b)] * g[i][b]).sum();
@@ -359,7 +441,8 @@ impl FullyEulerian {
                                 }
                                 out.matrix[row_d + cc * 9 + j] += w * sd * val * phi[i];
                             }
-                            out.matrix[row_d + (UX + a) * 9 + j] += w * sd * v_grad_j * phi[i];
+                            out.matrix[row_d + (UX + a) * 9 + j] +=
+                                w * sd * (v_grad_j + inv_k * phi[j]) * phi[i];
                         }
                         out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
                     }
@@ -557,6 +640,63 @@ mod tests {
         check(&kernel, &patch(0.4, 0.5), [255; 4], PatchAffiliation::Solid);
         // Cut by the lower edge of the slab.
         check(&kernel, &patch(0.4, 0.42), [255; 4], PatchAffiliation::Cut);
+    }
+
+    #[test]
+    fn jacobian_with_time_terms_matches_finite_differences() {
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        for (x0, y0, ids, expect) in [
+            (0.4, 0.2, [255, 1, 255, 255], PatchAffiliation::Fluid),
+            (0.4, 0.5, [255; 4], PatchAffiliation::Solid),
+            (0.4, 0.42, [255; 4], PatchAffiliation::Cut),
+        ] {
+            let nodes = patch(x0, y0);
+            // Old state: a different pseudo-random state of the same kind.
+            let mut old = [0.0; 45];
+            let c = coefficients(&nodes);
+            for (k, o) in old.iter_mut().enumerate() {
+                *o = c[k] * 0.7 + 0.01 * ((k * 31) % 7) as f64;
+            }
+            let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+            kernel.time = Some(TimeTerms {
+                k: 0.37,
+                old: Arc::new(vec![old]),
+            });
+            check(&kernel, &nodes, ids, expect);
+        }
+    }
+
+    #[test]
+    fn time_terms_vanish_at_a_steady_state() {
+        // With U^{n-1} = U the time terms add nothing.
+        let kernel0 = FullyEulerian::new(FeQ::Q1, params(), Arc::new(turek_hron_bar()));
+        let nodes = patch(0.35, 0.15);
+        let c = coefficients(&nodes);
+        let mut kernel = kernel0.clone();
+        let mut old = [0.0; 45];
+        old.copy_from_slice(&c);
+        kernel.time = Some(TimeTerms {
+            k: 0.1,
+            old: Arc::new(vec![old]),
+        });
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [255; 4],
+        };
+        let (mut s0, mut s1) = (kernel0.scratch(), kernel.scratch());
+        let (mut o0, mut o1) = (LocalSystem::new(N_FIELDS), LocalSystem::new(N_FIELDS));
+        o0.want_matrix = false;
+        o1.want_matrix = false;
+        kernel0.local_system(&ctx, &mut s0, &mut o0);
+        kernel.local_system(&ctx, &mut s1, &mut o1);
+        for (a, b) in o0.vector.iter().zip(&o1.vector) {
+            assert!((a - b).abs() <= 1e-12 * a.abs().max(1.0));
+        }
     }
 
     #[test]

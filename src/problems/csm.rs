@@ -10,7 +10,18 @@
 //! to the cylinder and keeps the channel walls fluid (`x - u(x) = x ∉ Ŝ` there), so at `g = 8`
 //! the bar can come down to the bottom wall but not through it.
 //!
-//! # Algorithm ([`solve`])
+//! # Pseudo-time path ([`solve_pseudo_time`], the one that reaches g = 2, 4, 8)
+//! The stationary limit of backward-Euler time stepping of the full Problem 6.7 with the time
+//! terms of [`crate::physics::fully_eulerian::TimeTerms`], driven by
+//! [`crate::solver::time::run`]: gravity ramped over [`PseudoTime::ramp_time`], each step one
+//! frozen-domain Newton solve ([`newton_natural`]) with the affiliation taken from the old step
+//! (explicit interface), the step size limited so that the solid moves by at most about one cell
+//! per step ([`PseudoTime::max_move_cells`]) and grown on easy steps up to `k_max`, the mesh
+//! rebuilt around the interface after every step, until the solid's motion per second, the tip
+//! value and the mesh have settled. See [`solve_pseudo_time`] for why this works where the
+//! continuation below stalled.
+//!
+//! # Gravity continuation ([`solve`], the older path; stalls below g = 2)
 //! 1. The base mesh ([`CsmParams::n_global`] uniform refinements) is refined, level by level,
 //!    in every cell that is solid, cut, or within [`CsmParams::band`] target-cell diameters of
 //!    the interface, until those cells reach [`CsmParams::target_level`] ([`adapt_to_interface`]).
@@ -43,7 +54,7 @@ use crate::ips::reference_solid::turek_hron_bar;
 use crate::ips::ReferenceSolid;
 use crate::mesh::{coarse, CoarseMesh, QuadMesh};
 use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, UX, UY, VX, VY};
-use crate::solver::direct::DirectSolver;
+use crate::solver::direct::{DirectSolver, Ordering};
 use crate::solver::newton::{self, AssembledSystem, NewtonSettings};
 use std::sync::Arc;
 use std::time::Instant;
@@ -114,6 +125,70 @@ pub struct CsmParams {
     pub max_fp: usize,
     /// Newton settings of the frozen-domain solves.
     pub newton: NewtonSettings,
+    /// Settings of the pseudo-time path ([`solve_pseudo_time`]).
+    pub pseudo_time: PseudoTime,
+}
+
+/// Settings of the pseudo-time path to the stationary limit ([`solve_pseudo_time`]).
+///
+/// Choices, with reasons: the bar's first bending period is about 1 s, so a load ramped
+/// faster than that overshoots dynamically by up to 2× (measured, level 4, g = 2, T_ramp = 1:
+/// u_y(A) = −79e-3 at t = 2.4 s against about −60e-3 static, and the run failed there with an
+/// inverted point; at g = 8 the bar hits the wall). `ramp_time = 1` is enough on level 3 for
+/// g = 2, 4; use 5 s on finer meshes and 10 s for g = 8. Backward Euler with `k` up to 2 s
+/// damps what remains within a few steps.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PseudoTime {
+    /// Gravity ramp `g(t) = g · min(1, t / ramp_time)` (0: applied at once).
+    pub ramp_time: f64,
+    /// Rebuild the mesh around the interface after every this many steps.
+    pub remesh_every: usize,
+    /// Geometric iterations per step: 1 freezes the domain at `U^{n-1}` (explicit interface),
+    /// more re-freeze it at the new iterate and re-solve (implicit, fixed point).
+    pub geometry_iterations: usize,
+    /// Newton stops at `‖R‖ ≤ max(newton.abs_tol, load_rel_tol · ‖R_load‖)`, `R_load` the
+    /// residual of the resting bar under the full gravity.
+    pub load_rel_tol: f64,
+    /// Largest motion of the deformation per step, in smallest cell diameters: the domain of
+    /// a step is frozen at the old state (explicit interface), so the interface may not run
+    /// ahead of it by more than about a cell. A step moving more than twice this is rejected;
+    /// the next step is sized to move about this much.
+    pub max_move_cells: f64,
+    /// Step size control and stationary test.
+    pub settings: crate::solver::time::TimeSettings,
+}
+
+impl Default for PseudoTime {
+    fn default() -> Self {
+        Self {
+            ramp_time: 1.0,
+            remesh_every: 1,
+            geometry_iterations: 1,
+            load_rel_tol: 1e-8,
+            max_move_cells: 1.0,
+            settings: crate::solver::time::TimeSettings {
+                k0: 0.05,
+                k_min: 1e-3,
+                k_max: 2.0,
+                grow: 1.5,
+                shrink: 0.5,
+                easy_iterations: 5,
+                t_end: 200.0,
+                max_steps: 300,
+                // m/s, max over the solid's nodes: the flip-flop of single quadrature points
+                // at the interface keeps solid nodes next to it moving by ~1e-4 m per step
+                // (level 3, g = 4: rate 2.8e-4 m/s at t = 200 s with the tip settled to 1e-5).
+                stationary_tol: 1e-3,
+                // The explicit interface leaves a limit cycle of single quadrature points
+                // flipping phase: measured tip amplitude ~1e-4 relative (level 3, g = 2).
+                // g = 4, level 3: the tip keeps alternating by 3e-3 relative (flip-flop);
+                // the amplitude is reported ([`CsmResult::tip_oscillation`]).
+                monitor_tol: 5e-3,
+                monitor_floor: 1e-4,
+                settled_steps: 3,
+            },
+        }
+    }
 }
 
 impl Default for CsmParams {
@@ -149,6 +224,7 @@ impl Default for CsmParams {
                 max_backtracks: 10,
                 verbose: false,
             },
+            pseudo_time: PseudoTime::default(),
         }
     }
 }
@@ -328,11 +404,28 @@ pub fn adapt_to_interface(
 /// # Errors
 /// If an iterate leaves the mesh or the iteration does not converge in 50 steps.
 pub fn tip_deformation(dofs: &DofHandler, x: &[f64], a: [f64; 2]) -> Result<([f64; 2], [f64; 2])> {
+    tip_deformation_from(dofs, x, a, a)
+}
+
+/// [`tip_deformation`] with Newton's method started at `start` (e.g. the tip position of the
+/// previous time step). Why: in the fluid, `x ↦ x - u(x)` is the harmonic extension and need
+/// not be injective, so `x - u(x) = a` can have spurious solutions there; started at the
+/// reference point `a` far from the bent bar's tip, Newton found one on level 4 at g = 2
+/// (`u(A) = (+36, +1)e-3`) while the bar itself had hardly moved.
+///
+/// # Errors
+/// As [`tip_deformation`].
+pub fn tip_deformation_from(
+    dofs: &DofHandler,
+    x: &[f64],
+    a: [f64; 2],
+    start: [f64; 2],
+) -> Result<([f64; 2], [f64; 2])> {
     let fail = |reason: String| Error::InvalidParameter {
         name: "tip point".into(),
         reason,
     };
-    let mut pt = a;
+    let mut pt = start;
     for _ in 0..50 {
         let loc = norms::locate_point(dofs, pt)
             .ok_or_else(|| fail(format!("{pt:?} is outside the mesh")))?;
@@ -404,10 +497,22 @@ pub struct CsmResult {
     /// Largest nodal |v| (the stationary state has v = 0; this measures the perturbation by
     /// the extension terms on cut patches).
     pub max_velocity: f64,
+    /// Largest nodal |v| over the solid's nodes (`x - u(x) ∈ Ŝ`).
+    pub max_solid_velocity: f64,
+    /// Largest nodal |p| over the fluid's nodes (the fluid at rest has p = 0: do-nothing
+    /// outflow and no load on the fluid).
+    pub max_fluid_pressure: f64,
     /// Whether the final mesh equals the mesh rebuilt around the final interface.
     pub mesh_converged: bool,
-    /// Every Newton solve in order.
+    /// Every Newton solve in order (continuation path).
     pub solves: Vec<SolveRecord>,
+    /// Every time step (pseudo-time path).
+    pub steps: Vec<crate::solver::time::StepRecord>,
+    /// Whether the pseudo-time path met its stationary test.
+    pub stationary: bool,
+    /// `max - min` of `(u_x(A), u_y(A))` over the last 6 time steps: the amplitude of the
+    /// limit cycle left by quadrature points flipping phase (0 if fewer steps).
+    pub tip_oscillation: [f64; 2],
     /// Total seconds.
     pub t_total: f64,
 }
@@ -536,18 +641,6 @@ pub fn solve_fixed_point(
     })
 }
 
-/// Per-field scaled Euclidean norm `sqrt(Σ_f (|d_f| / s_f)^2)`, fields interleaved.
-fn scaled_norm(d: &[f64], scale: &[f64; N_FIELDS]) -> f64 {
-    let mut s = [0.0; N_FIELDS];
-    for (i, v) in d.iter().enumerate() {
-        s[i % N_FIELDS] += v * v;
-    }
-    (0..N_FIELDS)
-        .map(|f| s[f] / (scale[f] * scale[f]))
-        .sum::<f64>()
-        .sqrt()
-}
-
 /// Damped Newton's method with Deuflhard's *natural monotonicity test* (affine covariant):
 /// a step `x + λ Δx` is accepted when the simplified correction `Δx̄ = -A(x)^{-1} R(x + λΔx)`
 /// (same factors) satisfies `‖Δx̄‖ ≤ (1 - λ/4) ‖Δx‖`; otherwise `λ` is halved.
@@ -560,8 +653,9 @@ fn scaled_norm(d: &[f64], scale: &[f64; N_FIELDS]) -> f64 {
 /// residual line search accepts only steps of 1e-2 and stalls. The correction `A^{-1}R` of that
 /// residual is small, which is what the natural monotonicity test measures.
 ///
-/// Norm: per-field scaled Euclidean norm, `s_f = max(‖x_f‖_∞, ‖Δx_f‖_∞, 1e-12)` fixed per
-/// iteration. Convergence: `‖R‖ ≤ max(abs_tol, rel_tol ‖R_0‖)`.
+/// Norm: per-field scaled Euclidean norm over `u_x, u_y`, `s_f = max(‖x_f‖_∞, ‖Δx_f‖_∞,
+/// 1e-12)` fixed per iteration. Convergence: `‖R‖ ≤ max(abs_tol, rel_tol ‖R_0‖)`. The
+/// implementation is [`newton::solve_natural`] with [`DEFORMATION_MASK`].
 ///
 /// # Errors
 /// [`Error::NewtonFailed`] when the iteration limit is hit, `λ` falls below
@@ -572,120 +666,13 @@ pub fn newton_natural(
     solver: &mut dyn crate::solver::direct::LinearSolver,
     settings: &NewtonSettings,
 ) -> Result<newton::NewtonReport> {
-    let n = x.len();
-    let mut a = system.new_matrix();
-    let mut r = vec![0.0; n];
-    let mut trial = vec![0.0; n];
-    let mut r_trial = vec![0.0; n];
-    let mut report = newton::NewtonReport::default();
-    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    system.residual(x, &mut r)?;
-    let mut res = norm(&r);
-    let res0 = res;
-    let fail = |report: &newton::NewtonReport, res: f64, reason: String| {
-        let mut history = report.history();
-        history.pop();
-        history.push(res);
-        Error::NewtonFailed {
-            iterations: report.steps.len(),
-            reason,
-            history,
-        }
-    };
-    let lambda_min = 0.5f64.powi(settings.max_backtracks as i32);
-    let mut lambda = 1.0f64;
-    loop {
-        if !res.is_finite() {
-            return Err(fail(&report, res, "residual is not finite".into()));
-        }
-        if res <= settings.abs_tol.max(settings.rel_tol * res0) {
-            report.final_residual = res;
-            return Ok(report);
-        }
-        if report.steps.len() >= settings.max_iterations {
-            return Err(fail(
-                &report,
-                res,
-                format!(
-                    "no convergence within {} iterations",
-                    settings.max_iterations
-                ),
-            ));
-        }
-        let t0 = Instant::now();
-        system.jacobian(x, &mut a, &mut r)?;
-        let t_assembly = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        solver.factorize(&a)?;
-        let t_factorization = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
-        solver.solve_in_place(&mut dx)?;
-        system.update_constraints().distribute(&mut dx);
-        let mut t_solve = t2.elapsed().as_secs_f64();
-        let mut scale = [1e-12f64; N_FIELDS];
-        for i in 0..n {
-            let f = i % N_FIELDS;
-            scale[f] = scale[f].max(x[i].abs()).max(dx[i].abs());
-        }
-        // Only the deformation enters the monotonicity test: it carries the geometry, while
-        // v and p are slaved to it (and v vanishes at the solution).
-        for f in [VX, VY, crate::physics::fully_eulerian::P] {
-            scale[f] = f64::INFINITY;
-        }
-        let dx_norm = scaled_norm(&dx, &scale);
-        lambda = (2.0 * lambda).min(1.0);
-        let accepted = loop {
-            for i in 0..n {
-                trial[i] = x[i] + lambda * dx[i];
-            }
-            let ok = system.residual(&trial, &mut r_trial).is_ok();
-            let rt = if ok { norm(&r_trial) } else { f64::INFINITY };
-            if rt.is_finite() {
-                let t3 = Instant::now();
-                let mut dbar: Vec<f64> = r_trial.iter().map(|v| -v).collect();
-                solver.solve_in_place(&mut dbar)?;
-                system.update_constraints().distribute(&mut dbar);
-                t_solve += t3.elapsed().as_secs_f64();
-                let theta = scaled_norm(&dbar, &scale) / dx_norm.max(1e-300);
-                if theta <= 1.0 - 0.25 * lambda {
-                    break Some(rt);
-                }
-            }
-            lambda *= 0.5;
-            if lambda < lambda_min {
-                break None;
-            }
-        };
-        let Some(rt) = accepted else {
-            return Err(fail(
-                &report,
-                res,
-                "natural monotonicity test failed at the smallest damping".into(),
-            ));
-        };
-        if settings.verbose {
-            eprintln!(
-                "  newton {:2}: |R| = {:.3e} -> {:.3e} (step {:.3}, |dx|_s = {:.2e})",
-                report.steps.len(),
-                res,
-                rt,
-                lambda,
-                dx_norm
-            );
-        }
-        report.steps.push(newton::NewtonStep {
-            residual: res,
-            step_length: lambda,
-            t_assembly,
-            t_factorization,
-            t_solve,
-        });
-        x.copy_from_slice(&trial);
-        std::mem::swap(&mut r, &mut r_trial);
-        res = rt;
-    }
+    // Only the deformation enters the monotonicity test: it carries the geometry, while v and
+    // p are slaved to it (and v vanishes at the solution).
+    newton::solve_natural(system, x, solver, settings, &DEFORMATION_MASK)
 }
+
+/// The fields of the natural monotonicity test: `u_x, u_y` only.
+pub const DEFORMATION_MASK: [bool; N_FIELDS] = [false, false, false, true, true];
 
 fn record(
     g: f64,
@@ -823,10 +810,29 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
         }
     }
     // Step 4: functionals.
-    let (x_a, u_a) = tip_deformation(&dofs, &x, TIP)?;
+    let mut result = functionals(params, &mesh, &dofs, &x, TIP)?;
+    result.mesh_converged = mesh_converged;
+    result.solves = solves;
+    result.t_total = t0.elapsed().as_secs_f64();
+    Ok((result, CsmSolution { mesh, dofs, x }))
+}
+
+/// The tip deformation and the checks of the final state (fields of [`CsmResult`] other than
+/// the histories and the timing).
+fn functionals(
+    params: &CsmParams,
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    tip_start: [f64; 2],
+) -> Result<CsmResult> {
+    let solid = turek_hron_bar();
+    let (x_a, u_a) = tip_deformation_from(dofs, x, TIP, tip_start)?;
     let nf = dofs.n_fields();
     let mut max_velocity = 0.0f64;
     let mut lowest_solid_y = f64::INFINITY;
+    let mut max_solid_velocity = 0.0f64;
+    let mut max_fluid_pressure = 0.0f64;
     for n in 0..dofs.n_nodes() {
         let v = [x[n * nf + VX], x[n * nf + VY]];
         max_velocity = max_velocity.max(v[0].hypot(v[1]));
@@ -834,11 +840,17 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
         let u = [x[n * nf + UX], x[n * nf + UY]];
         if solid.contains([pt[0] - u[0], pt[1] - u[1]]) {
             lowest_solid_y = lowest_solid_y.min(pt[1]);
+            max_solid_velocity = max_solid_velocity.max(v[0].hypot(v[1]));
+        } else {
+            max_fluid_pressure =
+                max_fluid_pressure.max(x[n * nf + crate::physics::fully_eulerian::P].abs());
         }
     }
-    let result = CsmResult {
-        gravity: g_end,
-        target_level: tl,
+    Ok(CsmResult {
+        max_solid_velocity,
+        max_fluid_pressure,
+        gravity: params.gravity,
+        target_level: params.target_level,
         cut_depth: params.fsi.cut_depth,
         h_min: mesh.h_min(),
         n_dofs: dofs.n_dofs(),
@@ -848,9 +860,294 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
         x_a,
         lowest_solid_y,
         max_velocity,
-        mesh_converged,
-        solves,
-        t_total: t0.elapsed().as_secs_f64(),
+        ..Default::default()
+    })
+}
+
+/// The pseudo-time problem of csm-1 for [`crate::solver::time::run`].
+struct CsmTime<'p> {
+    params: &'p CsmParams,
+    base: QuadMesh,
+    mesh: QuadMesh,
+    dofs: DofHandler,
+    cons: AffineConstraints,
+    solid: Arc<dyn ReferenceSolid>,
+    newton_tol: f64,
+    /// Smallest cell diameter of the current mesh.
+    h_min: f64,
+    /// Tip position of the last monitor evaluation (start of the next tip search).
+    tip: std::cell::Cell<[f64; 2]>,
+    /// Whether the last remeshing check left the mesh unchanged.
+    mesh_converged: bool,
+}
+
+impl CsmTime<'_> {
+    fn gravity(&self, t: f64) -> f64 {
+        let p = &self.params.pseudo_time;
+        if p.ramp_time > 0.0 {
+            self.params.gravity * (t / p.ramp_time).min(1.0)
+        } else {
+            self.params.gravity
+        }
+    }
+}
+
+impl crate::solver::time::TimeProblem for CsmTime<'_> {
+    fn solve_step(
+        &mut self,
+        t: f64,
+        k: f64,
+        x_old: &[f64],
+        x: &mut Vec<f64>,
+    ) -> Result<crate::solver::time::StepSolve> {
+        let mut fsi = self.params.fsi.clone();
+        fsi.gravity = self.gravity(t + k);
+        let assembler = Assembler::new(&self.dofs);
+        let mut kernel = FullyEulerian::new(FeQ::Q1, fsi, self.solid.clone());
+        kernel.time = Some(crate::physics::fully_eulerian::TimeTerms {
+            k,
+            old: Arc::new(FullyEulerian::local_coefficients(&self.dofs, x_old)),
+        });
+        let mut settings = self.params.newton.clone();
+        settings.abs_tol = settings.abs_tol.max(self.newton_tol);
+        let mut solver = match std::env::var("CSM_ORDERING").as_deref() {
+            Ok("nd") => DirectSolver::new().with_ordering(Ordering::nested_dissection()),
+            Ok("amd") => DirectSolver::new().with_ordering(Ordering::Amd),
+            _ => DirectSolver::new(),
+        };
+        let mut its = 0;
+        let mut res = f64::NAN;
+        let nf = self.dofs.n_fields();
+        let mut frozen_at = x_old.to_vec();
+        for it in 0..self.params.pseudo_time.geometry_iterations.max(1) {
+            kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(
+                &self.dofs, &frozen_at,
+            )));
+            let system = AssembledSystem::new(&assembler, &kernel, &self.cons);
+            let rep = newton_natural(&system, x, &mut solver, &settings)?;
+            its += rep.iterations();
+            res = rep.final_residual;
+            let change = max_deformation_change(&self.dofs, &frozen_at, x);
+            if self.params.newton.verbose {
+                let (ta, tf, ts) = rep.times();
+                eprintln!(
+                    "  step t={:.4} k={k:.4} geometry {it}: {} Newton, max|u - u_frozen| = {change:.3e}, \
+                     assembly {ta:.2} s, LU {tf:.2} s, solves {ts:.2} s, symbolic {:.2} s",
+                    t + k,
+                    rep.iterations(),
+                    solver.last_symbolic_seconds()
+                );
+            }
+            let scale = (0..self.dofs.n_nodes())
+                .map(|n| x[n * nf + UX].abs().max(x[n * nf + UY].abs()))
+                .fold(1e-3f64, f64::max);
+            if change <= self.params.fp_tol * scale {
+                break;
+            }
+            frozen_at.copy_from_slice(x);
+        }
+        let moved = solid_motion(&self.dofs, self.solid.as_ref(), x_old, x);
+        let limit = 2.0 * self.params.pseudo_time.max_move_cells * self.h_min;
+        if moved > limit {
+            return Err(Error::NewtonFailed {
+                iterations: its,
+                reason: format!("the step moves u by {moved:.3e} > {limit:.3e}"),
+                history: vec![res],
+            });
+        }
+        Ok(crate::solver::time::StepSolve {
+            newton_iterations: its,
+            final_residual: res,
+        })
+    }
+
+    fn max_next_step(&self, k: f64, x_old: &[f64], x: &[f64]) -> f64 {
+        let moved = solid_motion(&self.dofs, self.solid.as_ref(), x_old, x);
+        let target = self.params.pseudo_time.max_move_cells * self.h_min;
+        if moved > 0.0 {
+            k * target / moved
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn change(&self, x_old: &[f64], x: &[f64]) -> f64 {
+        solid_motion(&self.dofs, self.solid.as_ref(), x_old, x)
+    }
+
+    fn monitor(&self, x: &[f64]) -> Vec<f64> {
+        match tip_deformation_from(&self.dofs, x, TIP, self.tip.get()) {
+            Ok((xa, u)) => {
+                self.tip.set(xa);
+                u.to_vec()
+            }
+            Err(_) => vec![f64::NAN; 2],
+        }
+    }
+
+    fn after_step(&mut self, n: usize, _t: f64, x: &mut Vec<f64>) -> Result<bool> {
+        if !n.is_multiple_of(self.params.pseudo_time.remesh_every.max(1)) {
+            return Ok(false);
+        }
+        let p = self.params;
+        let new_mesh = adapt_to_interface(
+            &self.base,
+            &self.mesh,
+            &self.dofs,
+            x,
+            self.solid.as_ref(),
+            p.target_level,
+            p.band,
+        )?;
+        if new_mesh.cells() == self.mesh.cells() {
+            self.mesh_converged = true;
+            return Ok(false);
+        }
+        let new_dofs = DofHandler::new(&new_mesh, FeQ::Q1, N_FIELDS);
+        let mut xn = transfer::interpolate(&self.mesh, &self.dofs, x, &new_mesh, &new_dofs);
+        let cons = constraints(&new_dofs);
+        cons.distribute(&mut xn);
+        self.h_min = new_mesh.h_min();
+        self.mesh = new_mesh;
+        self.dofs = new_dofs;
+        self.cons = cons;
+        *x = xn;
+        self.mesh_converged = false;
+        Ok(true)
+    }
+
+    fn data_changing(&self, t: f64) -> bool {
+        t < self.params.pseudo_time.ramp_time * (1.0 - 1e-12)
+    }
+
+    fn n_dofs(&self) -> usize {
+        self.dofs.n_dofs()
+    }
+}
+
+/// `max max(|Δu_x|, |Δu_y|)` over the nodes that are solid in both nodal vectors on `dofs`
+/// (`x - u(x) ∈ Ŝ`): the motion of the solid. Nodes of the extension next to the interface
+/// are left out: on patches with a small solid part their `u` is fixed by the stress of that
+/// small part against the weak harmonic extension (`α_u`), and jumps by up to half a cell when
+/// a quadrature point changes phase (measured on level 4 at g = 2: 2.2e-3 in a step of
+/// 4.5e-3 s while the tip moved by 7e-5), which says nothing about the motion of the bar.
+fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f64]) -> f64 {
+    let nf = dofs.n_fields();
+    (0..dofs.n_nodes())
+        .filter(|&n| {
+            let x = dofs.node_point(n);
+            [a, b]
+                .iter()
+                .all(|v| solid.contains([x[0] - v[n * nf + UX], x[1] - v[n * nf + UY]]))
+        })
+        .map(|n| {
+            (a[n * nf + UX] - b[n * nf + UX])
+                .abs()
+                .max((a[n * nf + UY] - b[n * nf + UY]).abs())
+        })
+        .fold(0.0f64, f64::max)
+}
+
+/// `max_nodes max(|Δu_x|, |Δu_y|)` between two nodal vectors on `dofs`.
+fn max_deformation_change(dofs: &DofHandler, a: &[f64], b: &[f64]) -> f64 {
+    let nf = dofs.n_fields();
+    (0..dofs.n_nodes())
+        .map(|n| {
+            (a[n * nf + UX] - b[n * nf + UX])
+                .abs()
+                .max((a[n * nf + UY] - b[n * nf + UY]).abs())
+        })
+        .fold(0.0f64, f64::max)
+}
+
+/// Runs csm-1 to the stationary limit by implicit pseudo-time stepping (backward Euler):
+///
+/// 1. the mesh around the reference bar as in [`solve`];
+/// 2. time steps of the Fully Eulerian system with the time terms
+///    ([`crate::physics::fully_eulerian::TimeTerms`], old values: the old nodal solution),
+///    gravity ramped `g(t) = g·min(1, t/T_ramp)`, each step solved by [`newton_natural`] with
+///    the domain affiliation frozen at `U^{n-1}` (explicit interface; more
+///    [`PseudoTime::geometry_iterations`] make it implicit), the step size adapted by
+///    [`crate::solver::time::run`];
+/// 3. every [`PseudoTime::remesh_every`] steps the mesh is rebuilt around the current
+///    interface ([`adapt_to_interface`]) and the state transferred;
+/// 4. stop at the stationary limit (rate `max|Δu|/k`, tip value settled, mesh unchanged),
+///    then `u(A)`.
+///
+/// Why it works where the continuation stalled: the inertia terms `ρ/k` keep every step's
+/// Newton iteration near its start (the interface moves by `k v` per step, and the bar's
+/// motion is damped by backward Euler), and the domain is frozen at a state the step starts
+/// from, so the stiff solid rows never see a domain several cells away from the iterate.
+/// At the stationary limit the time terms vanish and the frozen domain equals the domain of
+/// the solution, so the limit solves the stationary Problem 6.7.
+///
+/// `on_step` sees every step as it is computed (for logs that survive an interrupted run).
+///
+/// # Errors
+/// Invalid parameters; a step failing at `k_min`; the tip not found.
+pub fn solve_pseudo_time(
+    params: &CsmParams,
+    on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
+) -> Result<(CsmResult, CsmSolution)> {
+    params.validate()?;
+    let t0 = Instant::now();
+    let solid: Arc<dyn ReferenceSolid> = Arc::new(turek_hron_bar());
+    let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
+    let base_dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
+    let zero = vec![0.0; base_dofs.n_dofs()];
+    let (tl, band) = (params.target_level, params.band);
+    let mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, solid.as_ref(), tl, band)?;
+    let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+    let cons = constraints(&dofs);
+    let mut x = vec![0.0; dofs.n_dofs()];
+    // The load scale of the Newton tolerance: the residual of the resting bar at full gravity.
+    let newton_tol = {
+        let assembler = Assembler::new(&dofs);
+        let mut fsi = params.fsi.clone();
+        fsi.gravity = params.gravity;
+        let kernel = FullyEulerian::new(FeQ::Q1, fsi, solid.clone());
+        let system = AssembledSystem::new(&assembler, &kernel, &cons);
+        let mut r = vec![0.0; x.len()];
+        newton::NonlinearSystem::residual(&system, &x, &mut r)?;
+        params.pseudo_time.load_rel_tol * r.iter().map(|v| v * v).sum::<f64>().sqrt()
     };
-    Ok((result, CsmSolution { mesh, dofs, x }))
+    let h_min = mesh.h_min();
+    let mut problem = CsmTime {
+        params,
+        base,
+        mesh,
+        dofs,
+        cons,
+        solid,
+        newton_tol,
+        h_min,
+        tip: std::cell::Cell::new(TIP),
+        mesh_converged: false,
+    };
+    let report =
+        crate::solver::time::run(&mut problem, &mut x, &params.pseudo_time.settings, on_step)?;
+    let tip = problem.tip.get();
+    let mut result = functionals(params, &problem.mesh, &problem.dofs, &x, tip)?;
+    result.mesh_converged = problem.mesh_converged;
+    result.stationary = report.stationary;
+    let n = report.steps.len();
+    if n >= 6 {
+        for c in 0..2 {
+            let vals = report.steps[n - 6..].iter().map(|s| s.monitor[c]);
+            let (lo, hi) = vals.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+            result.tip_oscillation[c] = hi - lo;
+        }
+    }
+    result.steps = report.steps;
+    result.t_total = t0.elapsed().as_secs_f64();
+    Ok((
+        result,
+        CsmSolution {
+            mesh: problem.mesh,
+            dofs: problem.dofs,
+            x,
+        },
+    ))
 }

@@ -2,5 +2,5 @@
 
 pub mod csm;
 pub mod dfg;
-pub mod poisson;
 pub mod fsi1;
+pub mod poisson;

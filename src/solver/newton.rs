@@ -251,3 +251,150 @@ impl<K: crate::assembly::PatchKernel> NonlinearSystem for AssembledSystem<'_, K>
         self.assembler.new_matrix()
     }
 }
+
+/// Per-field scaled Euclidean norm `sqrt(Σ_{f in mask} (|d_f| / s_f)^2)`, fields interleaved.
+fn masked_scaled_norm(d: &[f64], scale: &[f64], mask: &[bool]) -> f64 {
+    let nf = mask.len();
+    let mut s = vec![0.0; nf];
+    for (i, v) in d.iter().enumerate() {
+        s[i % nf] += v * v;
+    }
+    (0..nf)
+        .filter(|&f| mask[f])
+        .map(|f| s[f] / (scale[f] * scale[f]))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Damped Newton's method with Deuflhard's *natural monotonicity test* (affine covariant):
+/// a step `x + λ Δx` is accepted when the simplified correction `Δx̄ = -A(x)^{-1} R(x + λΔx)`
+/// (same factors) satisfies `‖Δx̄‖ ≤ (1 - λ/4) ‖Δx‖`; otherwise `λ` is halved. The damping
+/// of the next iteration starts at `min(1, 2λ)`.
+///
+/// The norm is the per-field scaled Euclidean norm over the fields with `field_mask[f]`
+/// (dofs interleaved, `field_mask.len()` fields), `s_f = max(‖x_f‖_∞, ‖Δx_f‖_∞, 1e-12)` fixed
+/// per iteration. Convergence: `‖R‖ ≤ max(abs_tol, rel_tol ‖R_0‖)`.
+///
+/// Where it beats [`solve`]: when a good Newton step leaves a residual that is large in the
+/// Euclidean norm but has a small correction `A^{-1}R` (stiff, badly scaled rows, e.g. the
+/// geometric nonlinearity of a thin elastic bar), see `problems::csm`.
+///
+/// # Errors
+/// [`Error::NewtonFailed`] when the iteration limit is hit, `λ` falls below
+/// `2^{-max_backtracks}`, or the residual is not finite; linear solver errors.
+pub fn solve_natural(
+    system: &dyn NonlinearSystem,
+    x: &mut [f64],
+    solver: &mut dyn LinearSolver,
+    settings: &NewtonSettings,
+    field_mask: &[bool],
+) -> Result<NewtonReport> {
+    let n = x.len();
+    let nf = field_mask.len().max(1);
+    let mut a = system.new_matrix();
+    let mut r = vec![0.0; n];
+    let mut trial = vec![0.0; n];
+    let mut r_trial = vec![0.0; n];
+    let mut report = NewtonReport::default();
+    system.residual(x, &mut r)?;
+    let mut res = norm(&r);
+    let res0 = res;
+    let fail = |report: &NewtonReport, res: f64, reason: String| {
+        let mut history = report.history();
+        history.pop();
+        history.push(res);
+        Error::NewtonFailed {
+            iterations: report.steps.len(),
+            reason,
+            history,
+        }
+    };
+    let lambda_min = 0.5f64.powi(settings.max_backtracks as i32);
+    let mut lambda = 1.0f64;
+    loop {
+        if !res.is_finite() {
+            return Err(fail(&report, res, "residual is not finite".into()));
+        }
+        if res <= settings.abs_tol.max(settings.rel_tol * res0) {
+            report.final_residual = res;
+            return Ok(report);
+        }
+        if report.steps.len() >= settings.max_iterations {
+            return Err(fail(
+                &report,
+                res,
+                format!(
+                    "no convergence within {} iterations",
+                    settings.max_iterations
+                ),
+            ));
+        }
+        let t0 = Instant::now();
+        system.jacobian(x, &mut a, &mut r)?;
+        let t_assembly = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        solver.factorize(&a)?;
+        let t_factorization = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
+        solver.solve_in_place(&mut dx)?;
+        system.update_constraints().distribute(&mut dx);
+        let mut t_solve = t2.elapsed().as_secs_f64();
+        let mut scale = vec![1e-12f64; nf];
+        for i in 0..n {
+            let f = i % nf;
+            scale[f] = scale[f].max(x[i].abs()).max(dx[i].abs());
+        }
+        let dx_norm = masked_scaled_norm(&dx, &scale, field_mask);
+        lambda = (2.0 * lambda).min(1.0);
+        let accepted = loop {
+            for i in 0..n {
+                trial[i] = x[i] + lambda * dx[i];
+            }
+            let ok = system.residual(&trial, &mut r_trial).is_ok();
+            let rt = if ok { norm(&r_trial) } else { f64::INFINITY };
+            if rt.is_finite() {
+                let t3 = Instant::now();
+                let mut dbar: Vec<f64> = r_trial.iter().map(|v| -v).collect();
+                solver.solve_in_place(&mut dbar)?;
+                system.update_constraints().distribute(&mut dbar);
+                t_solve += t3.elapsed().as_secs_f64();
+                let theta = masked_scaled_norm(&dbar, &scale, field_mask) / dx_norm.max(1e-300);
+                if theta <= 1.0 - 0.25 * lambda {
+                    break Some(rt);
+                }
+            }
+            lambda *= 0.5;
+            if lambda < lambda_min {
+                break None;
+            }
+        };
+        let Some(rt) = accepted else {
+            return Err(fail(
+                &report,
+                res,
+                "natural monotonicity test failed at the smallest damping".into(),
+            ));
+        };
+        if settings.verbose {
+            eprintln!(
+                "  newton {:2}: |R| = {:.3e} -> {:.3e} (step {:.3}, |dx|_s = {:.2e})",
+                report.steps.len(),
+                res,
+                rt,
+                lambda,
+                dx_norm
+            );
+        }
+        report.steps.push(NewtonStep {
+            residual: res,
+            step_length: lambda,
+            t_assembly,
+            t_factorization,
+            t_solve,
+        });
+        x.copy_from_slice(&trial);
+        std::mem::swap(&mut r, &mut r_trial);
+        res = rt;
+    }
+}
