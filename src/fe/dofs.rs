@@ -11,6 +11,7 @@
 use super::element::{FeQ, CHILD_NODES, FACE_NODES, N_NODES};
 use crate::mesh::{forest::CellId, PointKey, QuadMesh, INTERIOR};
 use crate::solver::sparse::SparsityPattern;
+use rustc_hash::FxHashMap;
 
 /// A node whose value is fixed by its neighbours along a coarser edge.
 #[derive(Clone, Debug, PartialEq)]
@@ -28,8 +29,7 @@ pub struct DofHandler {
     n_fields: usize,
     patch_nodes: Vec<[usize; N_NODES]>,
     node_points: Vec<[f64; 2]>,
-    /// Sorted by key: the node at each mesh point.
-    node_index: Vec<(PointKey, usize)>,
+    node_index: FxHashMap<PointKey, usize>,
     hanging: Vec<HangingNode>,
     is_hanging: Vec<bool>,
     boundary_nodes: Vec<(usize, u8)>,
@@ -41,7 +41,13 @@ impl DofHandler {
     pub fn new(mesh: &QuadMesh, fe: FeQ, n_fields: usize) -> Self {
         assert!(n_fields >= 1);
         let n_patches = mesh.n_patches();
-        // Point keys of all patch nodes, computed in parallel.
+        let mut node_index: FxHashMap<PointKey, usize> =
+            FxHashMap::with_capacity_and_hasher(mesh.n_active_cells() + 64, Default::default());
+        // Root coordinates of each node in order of numbering; positions are mapped afterwards
+        // in parallel.
+        let mut node_roots: Vec<(u32, u64, u64)> = Vec::with_capacity(mesh.n_active_cells() + 64);
+        // Point keys of all patch nodes, computed in parallel; the numbering pass below is
+        // then one hash lookup per node.
         use rayon::prelude::*;
         let keys: Vec<[(PointKey, u64, u64); N_NODES]> = (0..n_patches)
             .into_par_iter()
@@ -57,56 +63,20 @@ impl DofHandler {
                 k
             })
             .collect();
-        // Numbering by sorting instead of a serial hash: sort (key, slot) pairs, so each
-        // key's group starts with its first appearance; order the groups by first appearance
-        // and number them in that order (nodes numbered in order of first appearance in the
-        // Morton-ordered patches, as documented).
-        let mut flat: Vec<(PointKey, u32)> = (0..n_patches * N_NODES)
-            .into_par_iter()
-            .map(|i| (keys[i / N_NODES][i % N_NODES].0, i as u32))
-            .collect();
-        flat.par_sort_unstable();
-        let mut groups: Vec<(u32, u32)> = Vec::with_capacity(flat.len() / 2 + 16); // (first slot, group start)
-        for i in 0..flat.len() {
-            if i == 0 || flat[i].0 != flat[i - 1].0 {
-                groups.push((flat[i].1, i as u32));
+        let mut patch_nodes = Vec::with_capacity(n_patches);
+        for (p, pk) in keys.iter().enumerate() {
+            let root = mesh.cells()[4 * p].root;
+            let mut nodes = [0; N_NODES];
+            for (ln, &(key, x, y)) in pk.iter().enumerate() {
+                let next = node_roots.len();
+                let id = *node_index.entry(key).or_insert(next);
+                if id == next {
+                    node_roots.push((root, x, y));
+                }
+                nodes[ln] = id;
             }
+            patch_nodes.push(nodes);
         }
-        let mut by_first = groups.clone();
-        by_first.par_sort_unstable();
-        let n_nodes_total = by_first.len();
-        let mut slot_node = vec![0usize; flat.len()];
-        let mut node_roots: Vec<(u32, u64, u64)> = Vec::with_capacity(n_nodes_total);
-        // Node id of each group, indexed by the group's position in key order.
-        let mut group_id = vec![0usize; groups.len()];
-        let group_pos: Vec<usize> = {
-            // Position of each group (by its start) in `groups`, found by binary search.
-            by_first
-                .iter()
-                .map(|&(_, start)| groups.binary_search_by_key(&start, |g| g.1).expect("group"))
-                .collect()
-        };
-        for (id, (&(first, _), &gp)) in by_first.iter().zip(&group_pos).enumerate() {
-            group_id[gp] = id;
-            let (p, ln) = (first as usize / N_NODES, first as usize % N_NODES);
-            let (_, x, y) = keys[p][ln];
-            node_roots.push((mesh.cells()[4 * p].root, x, y));
-        }
-        for (g, &(_, start)) in groups.iter().enumerate() {
-            let end = groups.get(g + 1).map_or(flat.len(), |n| n.1 as usize);
-            for e in &flat[start as usize..end] {
-                slot_node[e.1 as usize] = group_id[g];
-            }
-        }
-        let node_index: Vec<(PointKey, usize)> = groups
-            .iter()
-            .enumerate()
-            .map(|(g, &(_, start))| (flat[start as usize].0, group_id[g]))
-            .collect();
-        drop(flat);
-        let patch_nodes: Vec<[usize; N_NODES]> = (0..n_patches)
-            .map(|p| std::array::from_fn(|ln| slot_node[p * N_NODES + ln]))
-            .collect();
         drop(keys);
         let mut node_points: Vec<[f64; 2]> = {
             node_roots
@@ -267,10 +237,7 @@ impl DofHandler {
 
     /// The node at a mesh point, if any.
     pub fn node_at(&self, key: PointKey) -> Option<usize> {
-        self.node_index
-            .binary_search_by_key(&key, |e| e.0)
-            .ok()
-            .map(|i| self.node_index[i].1)
+        self.node_index.get(&key).copied()
     }
 
     /// Hanging nodes with their masters.
@@ -419,7 +386,7 @@ fn face_midpoint_node(
     mesh: &QuadMesh,
     cell: &CellId,
     f: usize,
-    index: &[(PointKey, usize)],
+    index: &FxHashMap<PointKey, usize>,
 ) -> Option<usize> {
     let (a, b) = match f {
         0 => (0, 1),
@@ -428,9 +395,5 @@ fn face_midpoint_node(
         _ => (1, 2),
     };
     let (x, y) = cell.sub_point(a, b, 1);
-    let key = mesh.point_key(cell.root, x, y);
-    index
-        .binary_search_by_key(&key, |e| e.0)
-        .ok()
-        .map(|i| index[i].1)
+    index.get(&mesh.point_key(cell.root, x, y)).copied()
 }
