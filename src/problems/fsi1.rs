@@ -214,18 +214,12 @@ pub fn solve(
     Ok((result, dofs, x))
 }
 
-/// `Ψ_h`: `e_k` at the velocity nodes on the cylinder, hanging values from the constraints.
+/// `Ψ_h`: `e_k` at the velocity nodes on the cylinder, hanging values from the constraints
+/// (the DFG construction: both channels give the cylinder boundary id 4, and the velocity
+/// fields are 0 and 1 in both systems).
 pub fn cylinder_test_function(dofs: &DofHandler, component: usize) -> Vec<f64> {
-    let mut psi = vec![0.0; dofs.n_dofs()];
-    for &(n, id) in dofs.boundary_nodes() {
-        if id == ids::CYLINDER {
-            psi[dofs.dof(n, component)] = 1.0;
-        }
-    }
-    let mut h = AffineConstraints::hanging_nodes(dofs);
-    h.close();
-    h.distribute(&mut psi);
-    psi
+    debug_assert_eq!(ids::CYLINDER, super::dfg::ids::CYLINDER);
+    super::dfg::cylinder_test_function(dofs, component)
 }
 
 /// Drag and lift as residuals `F = -R(U_h)(Ψ_h)` (N/m).
