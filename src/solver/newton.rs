@@ -100,6 +100,29 @@ impl NewtonReport {
     }
 }
 
+/// One Newton direction: assembles the Jacobian and residual at `x`, refactorizes and solves
+/// `J dx = -R`, distributes the homogeneous constraints. Returns `dx` and the seconds spent in
+/// assembly, factorization and solve.
+fn newton_direction(
+    system: &dyn NonlinearSystem,
+    x: &[f64],
+    a: &mut SparseMatrix,
+    r: &mut [f64],
+    solver: &mut dyn LinearSolver,
+) -> Result<(Vec<f64>, f64, f64, f64)> {
+    let t0 = Instant::now();
+    system.jacobian(x, a, r)?;
+    let t_assembly = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    solver.factorize(a)?;
+    let t_factorization = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
+    solver.solve_in_place(&mut dx)?;
+    system.update_constraints().distribute(&mut dx);
+    Ok((dx, t_assembly, t_factorization, t2.elapsed().as_secs_f64()))
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -153,17 +176,8 @@ pub fn solve(
                 ),
             ));
         }
-        let t0 = Instant::now();
-        system.jacobian(x, &mut a, &mut r)?;
-        let t_assembly = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        solver.factorize(&a)?;
-        let t_factorization = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
-        solver.solve_in_place(&mut dx)?;
-        system.update_constraints().distribute(&mut dx);
-        let t_solve = t2.elapsed().as_secs_f64();
+        let (dx, t_assembly, t_factorization, t_solve) =
+            newton_direction(system, x, &mut a, &mut r, solver)?;
         // Backtracking.
         let mut lambda = 1.0;
         let mut accepted = None;
@@ -329,17 +343,8 @@ pub fn solve_natural(
                 ),
             ));
         }
-        let t0 = Instant::now();
-        system.jacobian(x, &mut a, &mut r)?;
-        let t_assembly = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        solver.factorize(&a)?;
-        let t_factorization = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
-        solver.solve_in_place(&mut dx)?;
-        system.update_constraints().distribute(&mut dx);
-        let mut t_solve = t2.elapsed().as_secs_f64();
+        let (dx, t_assembly, t_factorization, mut t_solve) =
+            newton_direction(system, x, &mut a, &mut r, solver)?;
         let mut scale = vec![1e-12f64; nf];
         for i in 0..n {
             let f = i % nf;
