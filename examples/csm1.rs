@@ -62,6 +62,9 @@ struct Args {
     /// Harmonic extension weight α_u (default of `CsmParams`).
     #[arg(long)]
     alpha_u: Option<f64>,
+    /// Element: q1 (cells) or q2 (patches).
+    #[arg(long, default_value = "q1")]
+    element: String,
     /// Width of the refined band around the interface (target cell diameters).
     #[arg(long, default_value_t = 2.0)]
     band: f64,
@@ -86,6 +89,10 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
         ..Default::default()
     };
     p.fsi.cut_depth = args.cut_depth;
+    p.element = match args.element.as_str() {
+        "q2" => eulerfsi::fe::FeQ::Q2,
+        _ => eulerfsi::fe::FeQ::Q1,
+    };
     if let Some(nu) = args.nu_f {
         p.fsi.nu_f = nu;
     }

@@ -139,18 +139,30 @@ pub struct FullyEulerian {
 /// momentum `(ρ (v - v̂^{n-1})/k, φ)` with `ρ = ρ_f` in `F`, `J ρ̂_s` in `S`, and the
 /// deformation equation `s_d ((u - û^{n-1})/k, ψ)_S` added to `s_d (v·∇u - v, ψ)_S`.
 ///
-/// The old values `v̂^{n-1}, û^{n-1}` are the old nodal solution interpolated at the quadrature
-/// point (`old[patch]`, local coefficients `field * 9 + node` as in [`PatchContext::solution`]):
-/// no transfer along the IPS map `T_n^{-1}`. That is first order in time away from the interface
-/// and exact in the stationary limit (the time terms vanish there), which is all the pseudo-time
-/// path of csm-1 needs; points changing phase between steps difference values of different
-/// phases (DESIGN §2.9), which matters for transient accuracy only.
+/// The old values `v̂^{n-1}, û^{n-1}` are nodal coefficients interpolated at the quadrature
+/// point (`old[patch]`, local coefficients `field * 9 + node` as in [`PatchContext::solution`]).
+///
+/// * Without [`Self::frame_velocity`] they are the old nodal solution itself (no transfer):
+///   first order in time away from the interface and exact in the stationary limit (the time
+///   terms vanish there), which is all the pseudo-time path of csm-1 needs; points changing
+///   phase between steps difference values of different phases (DESIGN §2.9).
+/// * With it, they are the old solution *transferred along the IPS map*
+///   `T_n^{-1}(x) = x - u^n(x) + u^{n-1}(x)` (seed §6.3): `Û^{n-1}(x) = U^{n-1}(T_n^{-1}(x))`,
+///   so that a node never differences values of different phases. The difference quotient
+///   `(f^n(x) - f^{n-1}(x - k w))/k` then approximates `∂_t f + w·∇f` with the *frame velocity*
+///   `w = (u^n - u^{n-1})/k`, so every convective term is taken relative to it:
+///   `ρ (v - w)·∇v` in the momentum equation and `(v - w)·∇u - v` in the deformation equation.
+///   `w` is data of the step (its dependence on `u^n` is left out of the Jacobian, as the
+///   transfer's is; DESIGN §2.9).
 #[derive(Clone)]
 pub struct TimeTerms {
     /// Step size `k` (s).
     pub k: f64,
-    /// Per-patch local coefficients of the old solution `U^{n-1}` (45 per patch).
+    /// Per-patch local coefficients of the old solution `U^{n-1}` (45 per patch), transferred
+    /// along `T_n^{-1}` if [`Self::frame_velocity`] is set.
     pub old: Arc<Vec<[f64; 45]>>,
+    /// Per-patch nodal frame velocity `[w_x (9), w_y (9)]` of the transfer (see above).
+    pub frame_velocity: Option<Arc<Vec<[f64; 18]>>>,
 }
 
 /// Per-thread scratch of [`FullyEulerian`].
@@ -273,6 +285,11 @@ impl FullyEulerian {
             Some(t) => (1.0 / t.k, &t.old[ctx.patch][..]),
             None => (0.0, c),
         };
+        let frame = self
+            .time
+            .as_ref()
+            .and_then(|t| t.frame_velocity.as_ref())
+            .map(|w| &w[ctx.patch]);
         for q in 0..fv.n_points() {
             let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
             let sup = fv.support(q);
@@ -306,6 +323,14 @@ impl FullyEulerian {
                 dtv[a] *= inv_k;
                 dtu[a] *= inv_k;
             }
+            // The convecting velocity `v - w` (w: frame velocity of the IPS transfer).
+            let mut cv = st.v;
+            if let Some(w) = frame {
+                for &k in sup {
+                    cv[0] -= w[k] * phi[k];
+                    cv[1] -= w[9 + k] * phi[k];
+                }
+            }
             // A point whose initial point lies in Ŝ but where the map x ↦ x - u(x) folds
             // (det(I - ∇u) ≤ 0 for the deformation deciding the affiliation) is an artefact
             // of the harmonic extension (it is not injective in the fluid), not solid: it is
@@ -329,8 +354,8 @@ impl FullyEulerian {
                 }
             };
             let conv = [
-                st.v[0] * st.gv[0][0] + st.v[1] * st.gv[0][1],
-                st.v[0] * st.gv[1][0] + st.v[1] * st.gv[1][1],
+                cv[0] * st.gv[0][0] + cv[1] * st.gv[0][1],
+                cv[0] * st.gv[1][0] + cv[1] * st.gv[1][1],
             ];
             if !is_solid {
                 // Fluid: Navier–Stokes and the harmonic extension of u.
@@ -353,7 +378,7 @@ impl FullyEulerian {
                 }
                 for &i in sup {
                     for &j in sup {
-                        let v_grad_j = st.v[0] * g[j][0] + st.v[1] * g[j][1];
+                        let v_grad_j = cv[0] * g[j][0] + cv[1] * g[j][1];
                         let gij = g[i][0] * g[j][0] + g[i][1] * g[j][1];
                         for a in 0..2 {
                             let row = (a * 9 + i) * n;
@@ -398,7 +423,7 @@ impl FullyEulerian {
                     for a in 0..2 {
                         let stress: f64 = (0..2).map(|b| sigma[(a, b)] * g[i][b]).sum();
                         out.vector[a * 9 + i] += w * (j_det * load[a] * phi[i] + stress);
-                        let def = dtu[a] + st.v[0] * st.gu[a][0] + st.v[1] * st.gu[a][1] - st.v[a];
+                        let def = dtu[a] + cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a];
                         out.vector[(UX + a) * 9 + i] += w * sd * def * phi[i];
                     }
                     let lap_p = st.gp[0] * g[i][0] + st.gp[1] * g[i][1];
@@ -409,7 +434,7 @@ impl FullyEulerian {
                 }
                 let dj = jacobian_det_derivative(&gu);
                 for &j in sup {
-                    let v_grad_j = st.v[0] * g[j][0] + st.v[1] * g[j][1];
+                    let v_grad_j = cv[0] * g[j][0] + cv[1] * g[j][1];
                     // d J / d u_c^j and d σ / d u_c^j.
                     let dj_c = [
                         dj[(0, 0)] * g[j][0] + dj[(0, 1)] * g[j][1],
@@ -660,12 +685,20 @@ mod tests {
             for (k, o) in old.iter_mut().enumerate() {
                 *o = c[k] * 0.7 + 0.01 * ((k * 31) % 7) as f64;
             }
-            let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
-            kernel.time = Some(TimeTerms {
-                k: 0.37,
-                old: Arc::new(vec![old]),
-            });
-            check(&kernel, &nodes, ids, expect);
+            // With and without a frame velocity of the IPS transfer.
+            let mut w = [0.0; 18];
+            for (k, wk) in w.iter_mut().enumerate() {
+                *wk = 0.1 * ((k * 13) % 5) as f64 - 0.2;
+            }
+            for frame in [None, Some(w)] {
+                let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+                kernel.time = Some(TimeTerms {
+                    k: 0.37,
+                    old: Arc::new(vec![old]),
+                    frame_velocity: frame.map(|w| Arc::new(vec![w])),
+                });
+                check(&kernel, &nodes, ids, expect);
+            }
         }
     }
 
@@ -681,6 +714,7 @@ mod tests {
         kernel.time = Some(TimeTerms {
             k: 0.1,
             old: Arc::new(vec![old]),
+            frame_velocity: None,
         });
         let ctx = PatchContext {
             patch: 0,

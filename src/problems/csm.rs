@@ -108,6 +108,9 @@ pub struct CsmParams {
     /// Material, extension and quadrature parameters of the Fully Eulerian system (its
     /// `gravity` is overwritten by the continuation).
     pub fsi: FsiParams,
+    /// The element of every field: Q1 on cells (the seed's) or Q2 on patches (same nodes).
+    #[serde(default = "default_element")]
+    pub element: FeQ,
     /// Uniform refinements of the coarse mesh (>= 1).
     pub n_global: u8,
     /// Level of the cells in and around the solid (coarse cells near the bar are 0.1 wide,
@@ -210,6 +213,7 @@ impl Default for CsmParams {
                 deformation_scale: mu_s / (0.02 * 0.02),
                 cut_depth: 3,
             },
+            element: FeQ::Q1,
             n_global: 1,
             target_level: 4,
             band: 2.0,
@@ -284,6 +288,10 @@ impl CsmParams {
         }
         Ok(())
     }
+}
+
+fn default_element() -> FeQ {
+    FeQ::Q1
 }
 
 /// The coarse mesh of the Turek–Hron channel.
@@ -586,7 +594,7 @@ pub fn solve_fixed_point(
     let mut settings = settings.clone();
     let mut first_residual = None;
     for _ in 0..max_fp {
-        let mut kernel = FullyEulerian::new(FeQ::Q1, fp.clone(), solid.clone());
+        let mut kernel = FullyEulerian::new(dofs.fe(), fp.clone(), solid.clone());
         kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
         let system = AssembledSystem::new(&assembler, &kernel, &cons);
         let old = x.clone();
@@ -623,7 +631,7 @@ pub fn solve_fixed_point(
                         .fold(f64::INFINITY, |m, &c| m.min(c));
         let scale = u_max(x).max(1e-3);
         if change <= fp_tol * scale || (stagnated && change <= 1e-3 * scale) {
-            let kernel = FullyEulerian::new(FeQ::Q1, fp.clone(), solid.clone());
+            let kernel = FullyEulerian::new(dofs.fe(), fp.clone(), solid.clone());
             let system = AssembledSystem::new(&assembler, &kernel, &cons);
             let mut r = vec![0.0; x.len()];
             newton::NonlinearSystem::residual(&system, x, &mut r)?;
@@ -724,11 +732,11 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
     let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
     let verbose = params.newton.verbose;
     // Step 1: the mesh around the reference bar.
-    let base_dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
+    let base_dofs = DofHandler::new(&base, params.element, N_FIELDS);
     let zero = vec![0.0; base_dofs.n_dofs()];
     let (tl, band) = (params.target_level, params.band);
     let mut mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, &solid, tl, band)?;
-    let mut dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+    let mut dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
     let mut x = vec![0.0; dofs.n_dofs()];
     let mut solves = Vec::new();
     // Step 2 and 3: gravity continuation with the mesh following the interface.
@@ -783,7 +791,7 @@ pub fn solve(params: &CsmParams) -> Result<(CsmResult, CsmSolution)> {
                 mesh_converged = true;
                 break;
             }
-            let new_dofs = DofHandler::new(&new_mesh, FeQ::Q1, N_FIELDS);
+            let new_dofs = DofHandler::new(&new_mesh, params.element, N_FIELDS);
             let mut xn = transfer::interpolate(&mesh, &dofs, &x, &new_mesh, &new_dofs);
             let t = Instant::now();
             let rep = solve_fixed_point(
@@ -903,10 +911,11 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
         let mut fsi = self.params.fsi.clone();
         fsi.gravity = self.gravity(t + k);
         let assembler = Assembler::new(&self.dofs);
-        let mut kernel = FullyEulerian::new(FeQ::Q1, fsi, self.solid.clone());
+        let mut kernel = FullyEulerian::new(self.dofs.fe(), fsi, self.solid.clone());
         kernel.time = Some(crate::physics::fully_eulerian::TimeTerms {
             k,
             old: Arc::new(FullyEulerian::local_coefficients(&self.dofs, x_old)),
+            frame_velocity: None,
         });
         let mut settings = self.params.newton.clone();
         settings.abs_tol = settings.abs_tol.max(self.newton_tol);
@@ -1003,7 +1012,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
             self.mesh_converged = true;
             return Ok(false);
         }
-        let new_dofs = DofHandler::new(&new_mesh, FeQ::Q1, N_FIELDS);
+        let new_dofs = DofHandler::new(&new_mesh, self.params.element, N_FIELDS);
         let mut xn = transfer::interpolate(&self.mesh, &self.dofs, x, &new_mesh, &new_dofs);
         let cons = constraints(&new_dofs);
         cons.distribute(&mut xn);
@@ -1093,11 +1102,11 @@ pub fn solve_pseudo_time(
     let t0 = Instant::now();
     let solid: Arc<dyn ReferenceSolid> = Arc::new(turek_hron_bar());
     let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
-    let base_dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
+    let base_dofs = DofHandler::new(&base, params.element, N_FIELDS);
     let zero = vec![0.0; base_dofs.n_dofs()];
     let (tl, band) = (params.target_level, params.band);
     let mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, solid.as_ref(), tl, band)?;
-    let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+    let dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
     let cons = constraints(&dofs);
     let mut x = vec![0.0; dofs.n_dofs()];
     // The load scale of the Newton tolerance: the residual of the resting bar at full gravity.
@@ -1105,7 +1114,7 @@ pub fn solve_pseudo_time(
         let assembler = Assembler::new(&dofs);
         let mut fsi = params.fsi.clone();
         fsi.gravity = params.gravity;
-        let kernel = FullyEulerian::new(FeQ::Q1, fsi, solid.clone());
+        let kernel = FullyEulerian::new(dofs.fe(), fsi, solid.clone());
         let system = AssembledSystem::new(&assembler, &kernel, &cons);
         let mut r = vec![0.0; x.len()];
         newton::NonlinearSystem::residual(&system, &x, &mut r)?;
