@@ -2,6 +2,7 @@
 //! run records that are the only source of the tables and plots in `docs/` ([`record`]).
 
 pub mod fields;
+pub mod pictures;
 pub mod plot;
 pub mod record;
 pub mod vtu;

@@ -61,8 +61,22 @@ pub struct Fsi1Params {
     pub inflow: f64,
     /// The element.
     pub element: FeQ,
-    /// Newton settings.
+    /// Newton settings of the frozen-domain solves.
     pub newton: NewtonSettings,
+    /// Relative change of `u` below which the domain affiliation has settled.
+    #[serde(default = "default_geometry_tol")]
+    pub geometry_tol: f64,
+    /// Largest number of geometry (re-freeze and re-solve) iterations.
+    #[serde(default = "default_max_geometry_iterations")]
+    pub max_geometry_iterations: usize,
+}
+
+fn default_geometry_tol() -> f64 {
+    1e-6
+}
+
+fn default_max_geometry_iterations() -> usize {
+    30
 }
 
 impl Default for Fsi1Params {
@@ -77,6 +91,8 @@ impl Default for Fsi1Params {
                 max_iterations: 25,
                 ..Default::default()
             },
+            geometry_tol: default_geometry_tol(),
+            max_geometry_iterations: default_max_geometry_iterations(),
         }
     }
 }
@@ -124,8 +140,12 @@ pub struct Fsi1Result {
     pub ux_a: f64,
     /// `u_y(A)` (m).
     pub uy_a: f64,
-    /// Newton's report.
+    /// Newton's report of the last frozen-domain solve (phase times of that solve).
     pub newton: NewtonReport,
+    /// Newton iterations over all geometry iterations.
+    pub newton_iterations: usize,
+    /// Per geometry iteration: Newton iterations and the largest change of `u` (m).
+    pub geometry: Vec<(usize, f64)>,
     /// Total seconds.
     pub t_total: f64,
 }
@@ -190,13 +210,20 @@ pub fn solve(
     let kernel = FullyEulerian::new(params.element, params.fsi.clone(), solid);
     let mut x = x0.unwrap_or_else(|| vec![0.0; dofs.n_dofs()]);
     cons.distribute(&mut x);
-    let system = AssembledSystem::new(&assembler, &kernel, &cons);
     let mut solver = DirectSolver::new();
-    let report = newton::solve(&system, &mut x, &mut solver, &params.newton)?;
+    let (report, geometry) = solve_geometric_fixed_point(
+        &dofs,
+        &assembler,
+        &kernel,
+        &cons,
+        &mut x,
+        &mut solver,
+        params,
+    )?;
+    let newton_iterations = geometry.iter().map(|g| g.0).sum();
     let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x);
     let (drag_boundary, lift_boundary) = boundary_forces(&dofs, &x, &params.fsi);
     let (_, u_a) = csm::tip_deformation(&dofs, &x, TIP)?;
-    drop(system);
     drop(assembler);
     let result = Fsi1Result {
         n_dofs: dofs.n_dofs(),
@@ -209,9 +236,95 @@ pub fn solve(
         ux_a: u_a[0],
         uy_a: u_a[1],
         newton: report,
+        newton_iterations,
+        geometry,
         t_total: t0.elapsed().as_secs_f64(),
     };
     Ok((result, dofs, x))
+}
+
+/// The stationary solve as a fixed point over the domain affiliation: Newton's method on the
+/// problem with `χ_s` frozen at the current iterate (a smooth problem, quadratic convergence),
+/// then `χ_s` re-frozen at the result, until the deformation changes by at most
+/// [`Fsi1Params::geometry_tol`] times its size (or, when single quadrature points keep flipping
+/// phase — a limit cycle of the discontinuous `χ_s` — the change has stagnated below 1e-3 of
+/// it), at most [`Fsi1Params::max_geometry_iterations`] times.
+///
+/// Why: Newton on the full problem (affiliation taken from each iterate) stalls when started
+/// close to the solution, e.g. from the previous mesh's solution: measured on 2 → 3
+/// refinements, `‖R‖ = 9.8, 0.17, 0.043, 0.042, 0.042` (quadrature points flip at every step,
+/// so the residual has a floor the line search cannot pass).
+///
+/// Returns the last frozen solve's report and `(Newton iterations, max |Δu|)` per geometry
+/// iteration.
+///
+/// # Errors
+/// A failed frozen solve; no convergence of the fixed point.
+fn solve_geometric_fixed_point(
+    dofs: &DofHandler,
+    assembler: &Assembler,
+    kernel: &FullyEulerian,
+    cons: &AffineConstraints,
+    x: &mut Vec<f64>,
+    solver: &mut DirectSolver,
+    params: &Fsi1Params,
+) -> Result<(NewtonReport, Vec<(usize, f64)>)> {
+    let nf = dofs.n_fields();
+    let u_max = |x: &[f64]| {
+        (0..dofs.n_nodes())
+            .map(|n| x[n * nf + UX].abs().max(x[n * nf + UY].abs()))
+            .fold(0.0f64, f64::max)
+    };
+    let mut settings = params.newton.clone();
+    let mut first_residual = None;
+    let mut history: Vec<(usize, f64)> = Vec::new();
+    for _ in 0..params.max_geometry_iterations {
+        let mut frozen = kernel.clone();
+        frozen.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
+        let system = AssembledSystem::new(assembler, &frozen, cons);
+        let old = x.clone();
+        let rep = newton::solve(&system, x, solver, &settings)?;
+        // Later frozen solves start close to their solution: judge them against the first
+        // residual (the load), not against their own small initial residual.
+        let r0 = *first_residual.get_or_insert(rep.history()[0]);
+        settings.abs_tol = settings.abs_tol.max(settings.rel_tol * r0);
+        let change = (0..dofs.n_nodes())
+            .map(|n| {
+                (x[n * nf + UX] - old[n * nf + UX])
+                    .abs()
+                    .max((x[n * nf + UY] - old[n * nf + UY]).abs())
+            })
+            .fold(0.0f64, f64::max);
+        history.push((rep.iterations(), change));
+        if params.newton.verbose {
+            eprintln!(
+                "  geometry iteration {}: {} Newton steps, max|du| = {change:.3e}",
+                history.len(),
+                rep.iterations()
+            );
+        }
+        let n = history.len();
+        let stagnated = n > 4
+            && change
+                >= 0.999
+                    * history[n - 5..n - 1]
+                        .iter()
+                        .fold(f64::INFINITY, |m, c| m.min(c.1));
+        let scale = u_max(x).max(1e-6);
+        if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) {
+            return Ok((rep, history));
+        }
+    }
+    Err(Error::NewtonFailed {
+        iterations: history.iter().map(|h| h.0).sum(),
+        reason: format!(
+            "the domain affiliation did not settle in {} geometry iterations \
+             (max |du| per iteration: {:?})",
+            params.max_geometry_iterations,
+            history.iter().map(|h| h.1).collect::<Vec<_>>()
+        ),
+        history: history.iter().map(|h| h.1).collect(),
+    })
 }
 
 /// `Ψ_h`: `e_k` at the velocity nodes on the cylinder, hanging values from the constraints
@@ -309,4 +422,344 @@ pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64
         }
     }
     (force[0], force[1])
+}
+
+/// How the meshes of an fsi-1 study are built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fsi1Refinement {
+    /// Cycle `c`: `first_refinements + c` uniform refinements (the seed's Table 6.2).
+    Uniform,
+    /// Cycle `c`: `first_refinements` uniform refinements, then the cells in, on or within
+    /// `band` target-cell diameters of the obstacle (cylinder ∪ bar) refined to level
+    /// `first_refinements + 1 + c` ([`obstacle_mesh`]).
+    Interface,
+}
+
+/// A sequence of fsi-1 meshes.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Fsi1Study {
+    /// Physical and numerical parameters.
+    pub params: Fsi1Params,
+    /// How the meshes are built.
+    pub refinement: Fsi1Refinement,
+    /// Uniform refinements of the coarse mesh on the first mesh (at least 1).
+    pub first_refinements: u8,
+    /// Number of meshes.
+    pub cycles: usize,
+    /// Stop before a mesh with more unknowns than this.
+    pub max_dofs: usize,
+    /// Width of the refined band around the obstacle (target-cell diameters).
+    pub band: f64,
+    /// Write a VTU file of every solution.
+    pub write_vtu: bool,
+}
+
+impl Default for Fsi1Study {
+    fn default() -> Self {
+        Self {
+            params: Fsi1Params::default(),
+            refinement: Fsi1Refinement::Uniform,
+            first_refinements: 2,
+            cycles: 4,
+            max_dofs: 1_000_000,
+            band: 2.0,
+            write_vtu: true,
+        }
+    }
+}
+
+/// Rough number of unknowns of the Turek–Hron mesh after `refinements` uniform refinements
+/// (five fields on about `150 · 4^r` nodes; measured 2410, 8980, 34,600 for r = 1, 2, 3).
+pub fn estimated_dofs(refinements: u8) -> usize {
+    5 * (135usize << (2 * refinements as usize))
+}
+
+/// The Turek–Hron mesh with `n_global` uniform refinements, refined to `level` in and within
+/// `band` level-`level` cell diameters of the obstacle: the bar (in its reference position) and
+/// the cylinder (so the drag's boundary layer is resolved as well as the interface).
+///
+/// # Errors
+/// Invalid levels.
+pub fn obstacle_mesh(n_global: u8, level: u8, band: f64) -> Result<QuadMesh> {
+    use crate::ips::reference_solid::{Disk, Union};
+    let base = QuadMesh::new(csm::coarse_mesh(), n_global)?;
+    if level <= n_global {
+        return Ok(base);
+    }
+    let dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
+    let x = vec![0.0; dofs.n_dofs()];
+    let obstacle = Union(
+        Box::new(turek_hron_bar()),
+        Box::new(Disk {
+            center: csm::CENTER,
+            radius: csm::RADIUS,
+        }),
+    );
+    csm::adapt_to_interface(&base, &base, &dofs, &x, &obstacle, level, band)
+}
+
+/// The record entry of one solved mesh.
+pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::CycleRecord {
+    use crate::output::record::{keys, CycleRecord};
+    let (ta, tf, ts) = r.newton.times();
+    let mut rec = CycleRecord {
+        cycle,
+        n_dofs: r.n_dofs,
+        n_cells: r.n_cells,
+        h_min: r.h_min,
+        newton_iterations: r.newton_iterations,
+        ..Default::default()
+    };
+    for (k, v) in [
+        (keys::DRAG, r.drag),
+        (keys::LIFT, r.lift),
+        (keys::DRAG_BOUNDARY, r.drag_boundary),
+        (keys::LIFT_BOUNDARY, r.lift_boundary),
+        ("geometry_iterations", r.geometry.len() as f64),
+        (keys::UX_A, r.ux_a),
+        (keys::UY_A, r.uy_a),
+    ] {
+        rec.values.insert(k.to_string(), v);
+    }
+    for (k, v) in [
+        ("assembly", ta),
+        ("factorization", tf),
+        ("solve", ts),
+        ("total", r.t_total),
+    ] {
+        rec.times.insert(k.to_string(), v);
+    }
+    rec
+}
+
+/// The last mesh of a study with its solution (for pictures).
+pub struct Fsi1Solution {
+    /// The mesh.
+    pub mesh: QuadMesh,
+    /// Its dofs.
+    pub dofs: DofHandler,
+    /// The solution.
+    pub x: Vec<f64>,
+}
+
+/// Runs the study: solves on each mesh (Newton started from the previous solution
+/// interpolated), pushes one cycle per mesh to `writer` (which rewrites `record.json` after every
+/// cycle), writes `fsi1_NN.vtu` if asked, and calls `observer` after each cycle.
+///
+/// # Errors
+/// Invalid parameters, Newton or solver failures, output errors.
+pub fn run_study(
+    study: &Fsi1Study,
+    mut writer: Option<&mut crate::output::record::RecordWriter>,
+    observer: &mut dyn FnMut(&Fsi1Result),
+) -> Result<(Vec<Fsi1Result>, Option<Fsi1Solution>)> {
+    study.params.validate()?;
+    if study.first_refinements == 0 || study.first_refinements > 10 {
+        return Err(Error::InvalidParameter {
+            name: "refinements".into(),
+            reason: format!(
+                "need 1 <= refinements <= 10, got {}",
+                study.first_refinements
+            ),
+        });
+    }
+    if !(study.band.is_finite() && study.band >= 0.0) {
+        return Err(Error::InvalidParameter {
+            name: "band".into(),
+            reason: format!("must be finite and >= 0, got {}", study.band),
+        });
+    }
+    if estimated_dofs(study.first_refinements) > study.max_dofs {
+        return Err(Error::InvalidParameter {
+            name: "max-dofs".into(),
+            reason: format!(
+                "the first mesh has about {} unknowns, more than --max-dofs {}",
+                estimated_dofs(study.first_refinements),
+                study.max_dofs
+            ),
+        });
+    }
+    let mut results = Vec::new();
+    let mut previous: Option<Fsi1Solution> = None;
+    for cycle in 0..study.cycles {
+        let c = cycle as u8;
+        let mesh = match study.refinement {
+            Fsi1Refinement::Uniform => {
+                if estimated_dofs(study.first_refinements + c) > study.max_dofs {
+                    break;
+                }
+                QuadMesh::new(csm::coarse_mesh(), study.first_refinements + c)?
+            }
+            Fsi1Refinement::Interface => obstacle_mesh(
+                study.first_refinements,
+                study.first_refinements + 1 + c,
+                study.band,
+            )?,
+        };
+        if cycle > 0 && mesh.n_active_cells() * N_FIELDS > study.max_dofs {
+            break;
+        }
+        crate::perf::reset_peak_memory();
+        let x0 = previous.as_ref().map(|old| {
+            let new_dofs = DofHandler::new(&mesh, study.params.element, N_FIELDS);
+            crate::fe::transfer::interpolate(&old.mesh, &old.dofs, &old.x, &mesh, &new_dofs)
+        });
+        let (result, dofs, x) = solve(&mesh, &study.params, x0)?;
+        if let Some(w) = writer.as_deref_mut() {
+            let mut rec = cycle_record(cycle, &result);
+            rec.peak_memory_mib = crate::perf::peak_memory_mib();
+            w.push_cycle(rec)?;
+            if study.write_vtu {
+                let path = w.dir().join(format!("fsi1_{cycle:02}.vtu"));
+                let aff: Vec<f64> =
+                    crate::output::pictures::cell_affiliation(&dofs, &x, &turek_hron_bar(), UX)
+                        .into_iter()
+                        .map(|a| match a {
+                            Some(true) => 1.0,
+                            Some(false) => 0.0,
+                            None => 0.5,
+                        })
+                        .collect();
+                crate::output::fields::write_solution(
+                    &path,
+                    &mesh,
+                    &dofs,
+                    &x,
+                    &[("p", P)],
+                    &[("velocity", [VX, VY]), ("deformation", [UX, UY])],
+                    &[("solid", &aff)],
+                )?;
+            }
+        }
+        observer(&result);
+        results.push(result);
+        previous = Some(Fsi1Solution { mesh, dofs, x });
+    }
+    Ok((results, previous))
+}
+
+/// Writes `path`: the relative drag error (residual and boundary form) against the unknowns
+/// for each labelled study, with the seed's uniform Q1 values (Table 6.2) for comparison —
+/// the Fig. 6.3 analogue.
+///
+/// # Errors
+/// Output errors.
+pub fn write_convergence_plot(
+    studies: &[(&str, &[Fsi1Result])],
+    path: &std::path::Path,
+) -> Result<()> {
+    use crate::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
+    let rel = |v: f64| ((v - reference::DRAG) / reference::DRAG).abs();
+    let mut series = Vec::new();
+    for (label, results) in studies {
+        series.push(Series {
+            label: format!("residual drag, {label}"),
+            points: results
+                .iter()
+                .map(|r| (r.n_dofs as f64, rel(r.drag)))
+                .collect(),
+            style: SeriesStyle::LinePoints,
+        });
+        series.push(Series {
+            label: format!("boundary drag, {label}"),
+            points: results
+                .iter()
+                .map(|r| (r.n_dofs as f64, rel(r.drag_boundary)))
+                .collect(),
+            style: SeriesStyle::Dashed,
+        });
+    }
+    let seed = reference::SEED_TABLE;
+    series.push(Series {
+        label: "residual drag, seed Table 6.2".into(),
+        points: seed.iter().map(|s| (s.1 as f64, rel(s.3))).collect(),
+        style: SeriesStyle::Points,
+    });
+    series.push(Series {
+        label: "boundary drag, seed Table 6.2".into(),
+        points: seed.iter().map(|s| (s.1 as f64, rel(s.2))).collect(),
+        style: SeriesStyle::Points,
+    });
+    let plot = LinePlot {
+        title: "fsi-1: relative drag error against unknowns (Fully Eulerian, Q1)".into(),
+        x_label: "unknowns".into(),
+        y_label: "relative drag error".into(),
+        log_x: true,
+        log_y: true,
+        series,
+        // In 2D, N ~ h^-2: O(h) is slope -1/2 and O(h^2) slope -1 against unknowns.
+        reference_slopes: vec![(-0.5, "O(h)".into()), (-1.0, "O(h^2)".into())],
+        ..Default::default()
+    };
+    write_line_plot(path, &plot, (1000, 720))
+}
+
+/// Writes the pictures of a solution into `dir`: `{tag}_velocity.png` (|v| per cell around
+/// cylinder and bar, interface in red), `{tag}_mesh.png` (the mesh around the bar, solid /
+/// fluid / cut cells coloured) and `{tag}_tip.png` (zoom on the tip).
+///
+/// # Errors
+/// Output errors.
+pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &Fsi1Solution) -> Result<()> {
+    use crate::ips::reference_solid::turek_hron_bar_boundary;
+    use crate::output::pictures::{write_affiliation_picture, AffiliationPicture};
+    let (dofs, x) = (&sol.dofs, &sol.x);
+    let nf = dofs.n_fields();
+    let speed: Vec<f64> = crate::output::fields::cell_quads(dofs)
+        .iter()
+        .map(|c| {
+            c.iter()
+                .map(|&n| x[n * nf + VX].hypot(x[n * nf + VY]))
+                .sum::<f64>()
+                / 4.0
+        })
+        .collect();
+    let bar = turek_hron_bar();
+    let boundary = turek_hron_bar_boundary(400);
+    let n = dofs.n_dofs();
+    for (suffix, window, values, edges, what) in [
+        (
+            "velocity",
+            ([0.1, 0.0], [0.9, 0.41]),
+            Some(&speed[..]),
+            false,
+            "|v| (m/s)",
+        ),
+        (
+            "mesh",
+            ([0.12, 0.1], [0.68, 0.3]),
+            None,
+            true,
+            "solid / fluid / cut cells",
+        ),
+        (
+            "tip",
+            ([0.56, 0.175], [0.63, 0.225]),
+            None,
+            true,
+            "solid / fluid / cut cells at the tip",
+        ),
+    ] {
+        let pic = AffiliationPicture {
+            solid: &bar,
+            ux: UX,
+            reference_boundary: &boundary,
+            window: Some(window),
+            title: format!(
+                "fsi-1, {n} unknowns: {what}; interface x - u(x) on the bar edge in red"
+            ),
+            cell_values: values,
+            draw_edges: edges,
+        };
+        write_affiliation_picture(
+            &dir.join(format!("{tag}_{suffix}.png")),
+            &sol.mesh,
+            dofs,
+            x,
+            &pic,
+            1600,
+        )?;
+    }
+    Ok(())
 }

@@ -1,0 +1,246 @@
+//! # fsi-1: stationary Fully Eulerian FSI, drag as boundary integral and as residual
+//!
+//! The seed's Table 6.2 / Fig. 6.3 analogue (BENCHMARKS §2.2): the Turek–Hron fsi-1 problem
+//! (`Ū = 0.2`, elastic bar behind the cylinder) solved monolithically in the Fully Eulerian
+//! formulation with equal-order Q1 on meshes whose lines are *not* aligned with the bar's long
+//! edges (`y = 0.19, 0.21`; grid lines lie at `y = 0.2 ± k·0.1/2^l`).
+//!
+//! 1. `uniform`: uniform refinements `2 … 5` (the seed's four meshes have 53k … 2.5M unknowns).
+//! 2. `interface`: two uniform refinements, then the obstacle (cylinder ∪ bar) and a band of
+//!    two cells around it refined to increasing levels.
+//!
+//! Run: `cargo run --release --example fsi1` (about 30 minutes on 2 cores; the largest uniform
+//! mesh has ~550k unknowns) or `-- --quick` (three small meshes per study, a minute).
+//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--max-dofs N`, `--out DIR`.
+//! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
+//! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
+//! quick: `output/fsi1_quick`).
+
+use eulerfsi::output::record::{RecordWriter, RunRecord};
+use eulerfsi::problems::fsi1::{
+    self, reference, Fsi1Refinement, Fsi1Result, Fsi1Solution, Fsi1Study,
+};
+use eulerfsi::problems::poisson::fitted_rate;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+struct Options {
+    quick: bool,
+    uniform_cycles: usize,
+    interface_cycles: usize,
+    max_dofs: usize,
+    out: PathBuf,
+}
+
+fn parse() -> Result<Options, String> {
+    let mut o = Options {
+        quick: false,
+        uniform_cycles: 4,
+        interface_cycles: 5,
+        max_dofs: 600_000,
+        out: PathBuf::from("docs/results/fsi1"),
+    };
+    let mut out_given = false;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut value = |name: &str| args.next().ok_or_else(|| format!("{name} needs a value"));
+        match a.as_str() {
+            "--quick" => o.quick = true,
+            "--uniform-cycles" => {
+                o.uniform_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
+            }
+            "--interface-cycles" => {
+                o.interface_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
+            }
+            "--max-dofs" => o.max_dofs = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
+            "--out" => {
+                o.out = PathBuf::from(value(&a)?);
+                out_given = true;
+            }
+            other => return Err(format!("unknown option `{other}`")),
+        }
+    }
+    if o.quick {
+        o.uniform_cycles = o.uniform_cycles.min(3);
+        o.interface_cycles = o.interface_cycles.min(3);
+        o.max_dofs = o.max_dofs.min(60_000);
+        if !out_given {
+            o.out = PathBuf::from("output/fsi1_quick");
+        }
+    }
+    Ok(o)
+}
+
+fn main() {
+    let o = match parse() {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    if let Err(e) = run(&o) {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run(o: &Options) -> eulerfsi::Result<()> {
+    let mut all: Vec<(&str, Vec<Fsi1Result>)> = Vec::new();
+    for (name, refinement, cycles) in [
+        ("uniform", Fsi1Refinement::Uniform, o.uniform_cycles),
+        ("interface", Fsi1Refinement::Interface, o.interface_cycles),
+    ] {
+        let study = Fsi1Study {
+            refinement,
+            cycles,
+            max_dofs: o.max_dofs,
+            first_refinements: if o.quick { 1 } else { 2 },
+            ..Default::default()
+        };
+        let mut params = serde_json::Map::new();
+        params.insert("study".into(), serde_json::to_value(&study).unwrap());
+        let dir = o.out.join(name);
+        let mut writer = RecordWriter::create(&dir, "fsi1", params)?;
+        println!("== fsi-1, {name} meshes ==");
+        println!(
+            "{:>9} {:>8} {:>11} {:>11} {:>9} {:>11} {:>11} {:>3} {:>7}",
+            "unknowns", "h_min", "drag res", "drag bnd", "lift", "u_x(A)", "u_y(A)", "it", "time"
+        );
+        let (results, last) = fsi1::run_study(&study, Some(&mut writer), &mut |r| {
+            println!(
+                "{:>9} {:>8.5} {:>11.5} {:>11.5} {:>9.5} {:>11.4e} {:>11.4e} {:>3} {:>7.1}",
+                r.n_dofs,
+                r.h_min,
+                r.drag,
+                r.drag_boundary,
+                r.lift,
+                r.ux_a,
+                r.uy_a,
+                r.newton_iterations,
+                r.t_total
+            )
+        })?;
+        if let Some(sol) = last {
+            write_pictures(&o.out, name, &sol)?;
+        }
+        all.push((name, results));
+    }
+    let studies: Vec<(&str, &[Fsi1Result])> = all.iter().map(|(n, r)| (*n, r.as_slice())).collect();
+    let plot = o.out.join("fsi1_convergence.png");
+    fsi1::write_convergence_plot(&studies, &plot)?;
+    println!("wrote {}", plot.display());
+    let doc = o.out.parent().unwrap_or(Path::new(".")).join(if o.quick {
+        "fsi1_quick.md"
+    } else {
+        "fsi1.md"
+    });
+    let records: Vec<(String, RunRecord)> = all
+        .iter()
+        .map(|(n, _)| {
+            RunRecord::read(&o.out.join(n).join("record.json")).map(|r| (n.to_string(), r))
+        })
+        .collect::<eulerfsi::Result<_>>()?;
+    std::fs::write(&doc, report(&records, &o.out))
+        .map_err(|e| eulerfsi::Error::Output(format!("{}: {e}", doc.display())))?;
+    println!("wrote {}", doc.display());
+    Ok(())
+}
+
+fn write_pictures(dir: &Path, name: &str, sol: &Fsi1Solution) -> eulerfsi::Result<()> {
+    fsi1::write_pictures(dir, name, sol)
+}
+
+/// The Markdown report, generated from the JSON records only.
+fn report(records: &[(String, RunRecord)], out: &Path) -> String {
+    let mut s = String::new();
+    let rel = |v: f64, r: f64| 100.0 * (v - r) / r;
+    let _ = writeln!(
+        s,
+        "# fsi-1 (seed Table 6.2, Fig. 6.3): Fully Eulerian, Q1, non-aligned meshes\n\n\
+         Generated by `cargo run --release --example fsi1` from the records in `{}`.\n\
+         Reference (BENCHMARKS §2.2): drag {} N/m, lift {} N/m, u_x(A) {:e} m, u_y(A) {:e} m.\n\
+         Errors in % of the reference. The bar's long edges y = 0.19, 0.21 are not mesh lines on\n\
+         any mesh (lines at y = 0.2 ± k·0.1/2^l); its tip x = 0.6 is.\n",
+        out.display(),
+        reference::DRAG,
+        reference::LIFT,
+        reference::UX_A,
+        reference::UY_A
+    );
+    for (name, rec) in records {
+        let _ = writeln!(s, "## {name} meshes\n");
+        let _ = writeln!(
+            s,
+            "| unknowns | cells | h_min | drag (res.) | err % | drag (bnd.) | err % | lift (res.) | err % | lift (bnd.) | u_x(A) | u_y(A) | err % | Newton | time [s] | peak MiB |\n\
+             |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        );
+        for c in &rec.cycles {
+            let v = |k: &str| c.values.get(k).copied().unwrap_or(f64::NAN);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {:.5} | {:.5} | {:+.3} | {:.5} | {:+.3} | {:.5} | {:+.1} | {:.5} | {:.4e} | {:.4e} | {:+.1} | {} | {:.1} | {} |",
+                c.n_dofs,
+                c.n_cells,
+                c.h_min,
+                v("drag"),
+                rel(v("drag"), reference::DRAG),
+                v("drag_boundary"),
+                rel(v("drag_boundary"), reference::DRAG),
+                v("lift"),
+                rel(v("lift"), reference::LIFT),
+                v("lift_boundary"),
+                v("ux_a"),
+                v("uy_a"),
+                rel(v("uy_a"), reference::UY_A),
+                c.newton_iterations,
+                c.times.get("total").copied().unwrap_or(f64::NAN),
+                c.peak_memory_mib
+                    .map_or_else(|| "–".to_string(), |m| format!("{m:.0}")),
+            );
+        }
+        if rec.cycles.len() >= 3 {
+            let last3 = &rec.cycles[rec.cycles.len() - 3..];
+            let fit = |k: &str| {
+                let pts: Vec<(f64, f64)> = last3
+                    .iter()
+                    .map(|c| {
+                        let v = c.values.get(k).copied().unwrap_or(f64::NAN);
+                        (
+                            c.n_dofs as f64,
+                            ((v - reference::DRAG) / reference::DRAG).abs(),
+                        )
+                    })
+                    .collect();
+                // N ~ h^-2: order in h = -2 × slope against N.
+                -2.0 * fitted_rate(&pts)
+            };
+            let _ = writeln!(
+                s,
+                "\nFitted order in h (N ~ h⁻², last three meshes): residual drag **{:.2}**, \
+                 boundary drag **{:.2}**.\n",
+                fit("drag"),
+                fit("drag_boundary")
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\n![velocity]({0}/{1}_velocity.png)\n![mesh]({0}/{1}_mesh.png)\n![tip]({0}/{1}_tip.png)\n",
+            out.file_name().and_then(|f| f.to_str()).unwrap_or("."),
+            name
+        );
+    }
+    let _ = writeln!(
+        s,
+        "## Seed, Table 6.2 (uniform Q1)\n\n| mesh size | unknowns | drag (bnd.) | drag (res.) |\n|---|---|---|---|"
+    );
+    for (h, n, b, r) in reference::SEED_TABLE {
+        let _ = writeln!(s, "| {h} | {n} | {b} | {r} |");
+    }
+    let _ = writeln!(
+        s,
+        "\n![drag convergence]({}/fsi1_convergence.png)",
+        out.file_name().and_then(|f| f.to_str()).unwrap_or(".")
+    );
+    s
+}
