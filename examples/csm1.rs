@@ -124,12 +124,18 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
         csm::solve_pseudo_time(&p, &mut on_step)
     };
     match res {
-        Ok((r, _)) => Row {
-            gravity: g,
-            level,
-            result: Some(r),
-            error: None,
-        },
+        Ok((r, sol)) => {
+            let tag = format!("csm1_g{g}_l{level}");
+            if let Err(e) = csm::write_pictures(std::path::Path::new(&args.out), &tag, &sol) {
+                eprintln!("cannot write the pictures of {tag}: {e}");
+            }
+            Row {
+                gravity: g,
+                level,
+                result: Some(r),
+                error: None,
+            }
+        }
         Err(e) => Row {
             gravity: g,
             level,

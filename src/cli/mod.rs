@@ -22,7 +22,9 @@
 //! `error: <message>` on stderr.
 
 pub mod config;
+pub mod csm1;
 pub mod dfg;
+pub mod fsi1;
 pub mod progress;
 pub mod summary;
 
@@ -99,6 +101,14 @@ pub enum Benchmark {
     /// sequence of uniformly refined meshes; drag, lift and pressure difference against the
     /// reference values.
     Dfg(dfg::DfgArgs),
+    /// csm-1 (Turek & Hron): the elastic bar bends under gravity with the fluid at rest;
+    /// stationary tip deformation u(A) for one or more gravities (seed Table 6.1), the mesh
+    /// following the interface.
+    Csm1(csm1::Csm1Args),
+    /// fsi-1 (Turek & Hron): stationary flow around the cylinder with the elastic bar,
+    /// monolithic Fully Eulerian; drag and lift as residual and boundary integral, u(A), on a
+    /// sequence of uniform or obstacle-refined meshes (seed Table 6.2, Fig. 6.3).
+    Fsi1(fsi1::Fsi1Args),
 }
 
 /// What every benchmark's options provide: a name, validation, and the run itself.
@@ -221,6 +231,8 @@ impl Benchmark {
         let sub = matches.subcommand().map(|(_, m)| m);
         match self {
             Benchmark::Dfg(args) => execute(args, global, matches, sub, file),
+            Benchmark::Csm1(args) => execute(args, global, matches, sub, file),
+            Benchmark::Fsi1(args) => execute(args, global, matches, sub, file),
         }
     }
 }

@@ -1160,3 +1160,68 @@ pub fn solve_pseudo_time(
         },
     ))
 }
+
+/// Writes the pictures and the VTU file of a csm-1 solution into `dir`: `{tag}_bar.png` (the
+/// mesh around the bar, solid / fluid / cut cells coloured, the deformed bar boundary in red),
+/// `{tag}_tip.png` (zoom on the tip `x_A`) and `{tag}.vtu` (all fields and the affiliation).
+///
+/// # Errors
+/// Output errors.
+pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &CsmSolution) -> Result<()> {
+    use crate::ips::reference_solid::turek_hron_bar_boundary;
+    use crate::output::pictures::{
+        cell_affiliation, write_affiliation_picture, AffiliationPicture,
+    };
+    let bar = turek_hron_bar();
+    let boundary = turek_hron_bar_boundary(400);
+    let (dofs, x) = (&sol.dofs, &sol.x);
+    let tip = tip_deformation(dofs, x, TIP).map(|r| r.0).unwrap_or(TIP);
+    let n = dofs.n_dofs();
+    for (suffix, window) in [
+        ("bar", ([0.12, 0.0], [0.68, 0.3])),
+        (
+            "tip",
+            (
+                [tip[0] - 0.04, tip[1] - 0.03],
+                [tip[0] + 0.04, tip[1] + 0.03],
+            ),
+        ),
+    ] {
+        let pic = AffiliationPicture {
+            solid: &bar,
+            ux: UX,
+            reference_boundary: &boundary,
+            window: Some(window),
+            title: format!(
+                "csm-1 {tag}, {n} unknowns: solid / fluid / cut cells, deformed bar boundary in red"
+            ),
+            cell_values: None,
+            draw_edges: true,
+        };
+        write_affiliation_picture(
+            &dir.join(format!("{tag}_{suffix}.png")),
+            &sol.mesh,
+            dofs,
+            x,
+            &pic,
+            1600,
+        )?;
+    }
+    let aff: Vec<f64> = cell_affiliation(dofs, x, &bar, UX)
+        .into_iter()
+        .map(|a| match a {
+            Some(true) => 1.0,
+            Some(false) => 0.0,
+            None => 0.5,
+        })
+        .collect();
+    crate::output::fields::write_solution(
+        &dir.join(format!("{tag}.vtu")),
+        &sol.mesh,
+        dofs,
+        x,
+        &[("p", crate::physics::fully_eulerian::P)],
+        &[("velocity", [VX, VY]), ("deformation", [UX, UY])],
+        &[("solid", &aff)],
+    )
+}

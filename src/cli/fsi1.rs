@@ -1,0 +1,420 @@
+//! `eulerfsi fsi1`: the stationary Turek–Hron fsi-1 benchmark in the Fully Eulerian
+//! formulation (seed §6.6.2, Table 6.2), on a sequence of uniform or obstacle-refined meshes,
+//! through [`eulerfsi::problems::fsi1::run_study`].
+//!
+//! Output in the directory of `--output`: `record.json` (every option used and one cycle per
+//! mesh with `drag`, `lift`, `drag_boundary`, `lift_boundary`, `ux_a`, `uy_a`; rewritten after
+//! each mesh), `fsi1_NN.vtu` per mesh (unless `--no-vtu`), `fsi1_convergence.png` (drag error
+//! against unknowns with the seed's values) and pictures of the last solution.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use eulerfsi::error::Error;
+use eulerfsi::output::record::{RecordWriter, RECORD_FILE};
+use eulerfsi::problems::fsi1::{
+    self, reference, Fsi1Params, Fsi1Refinement, Fsi1Result, Fsi1Study,
+};
+use eulerfsi::solver::newton::NewtonSettings;
+
+use super::dfg::{Adaptive, Element, MAX_DOFS_DIRECT_LU};
+use super::progress::Progress;
+use super::summary::{seconds, with_error, Table};
+use super::{BenchmarkCommand, CliError, RunContext};
+
+/// Options of `eulerfsi fsi1`. The field names are the long flags and the config-file keys.
+#[derive(Clone, Debug, PartialEq, clap::Args, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+#[command(
+    after_help = "Reference values (Turek & Hron 2006; BENCHMARKS §2.2), for the \
+    default parameters:\n  drag = 14.2940 N/m, lift = 0.7638 N/m, u_x(A) = 2.27e-5 m, \
+    u_y(A) = 8.209e-4 m"
+)]
+pub struct Fsi1Args {
+    /// Fluid density ρ_f in kg/m³ (finite, > 0).
+    #[arg(long, value_name = "KG/M3", default_value_t = defaults().fsi.rho_f, allow_hyphen_values = true)]
+    pub rho_f: f64,
+    /// Kinematic fluid viscosity ν_f in m²/s (finite, > 0).
+    #[arg(long, value_name = "M2/S", default_value_t = defaults().fsi.nu_f, allow_hyphen_values = true)]
+    pub viscosity: f64,
+    /// Reference solid density ρ̂_s in kg/m³ (finite, > 0).
+    #[arg(long, value_name = "KG/M3", default_value_t = defaults().fsi.rho_s, allow_hyphen_values = true)]
+    pub rho_s: f64,
+    /// Shear modulus μ_s of the St. Venant–Kirchhoff solid in Pa (finite, > 0).
+    #[arg(long, value_name = "PA", default_value_t = defaults().fsi.mu_s, allow_hyphen_values = true)]
+    pub mu_s: f64,
+    /// First Lamé parameter λ_s in Pa (finite, > -μ_s).
+    #[arg(long, value_name = "PA", default_value_t = defaults().fsi.lambda_s, allow_hyphen_values = true)]
+    pub lambda_s: f64,
+    /// Gravity on the solid in m/s², acting in -y (fsi-1 has none).
+    #[arg(
+        long,
+        value_name = "M/S2",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub gravity: f64,
+    /// Mean inflow velocity Ū in m/s (finite, > 0); the parabolic profile peaks at 1.5 Ū.
+    #[arg(long, value_name = "M/S", default_value_t = defaults().inflow, allow_hyphen_values = true)]
+    pub inflow: f64,
+    /// Finite element for all five fields.
+    #[arg(long, value_enum, default_value_t = Element::Q1)]
+    pub element: Element,
+    /// Uniform refinements of the coarse mesh for the first mesh (1 to 10).
+    #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().first_refinements, allow_hyphen_values = true)]
+    pub refinements: u8,
+    /// Number of meshes (>= 1); the study stops before a mesh larger than --max-dofs.
+    #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().cycles, allow_hyphen_values = true)]
+    pub cycles: usize,
+    /// Largest number of unknowns of a mesh (at most 3000000).
+    #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().max_dofs, allow_hyphen_values = true)]
+    pub max_dofs: usize,
+    /// Mesh sequence: `uniform` (one more uniform refinement per cycle) or `interface`
+    /// (--refinements uniform refinements, then the cylinder, the bar and a band around them
+    /// refined to one more level per cycle).
+    #[arg(long, value_enum, value_name = "STRATEGY", default_value_t = Adaptive::Uniform)]
+    pub adaptive: Adaptive,
+    /// Width of the refined band around cylinder and bar for `--adaptive interface`, in cell
+    /// diameters of the finest level (>= 0).
+    #[arg(long, value_name = "CELLS", default_value_t = Fsi1Study::default().band, allow_hyphen_values = true)]
+    pub band: f64,
+    /// Depth k of the cut-cell quadrature: cells cut by the interface are split into
+    /// 2^k × 2^k sub-squares with Gauss points on each (0 to 6).
+    #[arg(long, value_name = "K", default_value_t = defaults().fsi.cut_depth, allow_hyphen_values = true)]
+    pub cut_depth: u32,
+    /// Weight α_u of the harmonic extension of the deformation into the fluid (> 0).
+    #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_u, allow_hyphen_values = true)]
+    pub alpha_u: f64,
+    /// Weight α_p of the pressure extension into the solid (> 0).
+    #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_p, allow_hyphen_values = true)]
+    pub alpha_p: f64,
+    /// Row scale s_d of the deformation equation in the solid, in Pa/m² (> 0; default
+    /// μ_s / 0.02², see `physics::fully_eulerian`).
+    #[arg(long, value_name = "S", default_value_t = defaults().fsi.deformation_scale, allow_hyphen_values = true)]
+    pub deformation_scale: f64,
+    /// LPS pressure stabilization constant α_0 of the fluid (>= 0).
+    #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha0, allow_hyphen_values = true)]
+    pub alpha0: f64,
+    /// Newton (frozen domain) stops at this absolute residual norm (> 0) ...
+    #[arg(
+        long,
+        value_name = "TOL",
+        default_value = "1e-10",
+        allow_hyphen_values = true
+    )]
+    pub newton_tol: f64,
+    /// ... or at this times the first residual (>= 0).
+    #[arg(
+        long,
+        value_name = "TOL",
+        default_value = "1e-12",
+        allow_hyphen_values = true
+    )]
+    pub newton_rel_tol: f64,
+    /// Maximum Newton iterations per frozen-domain solve (>= 1).
+    #[arg(long, value_name = "N", default_value_t = defaults().newton.max_iterations, allow_hyphen_values = true)]
+    pub newton_max_iter: usize,
+    /// Maximum step halvings of Newton's line search.
+    #[arg(long, value_name = "N", default_value_t = defaults().newton.max_backtracks, allow_hyphen_values = true)]
+    pub newton_max_backtracks: usize,
+    /// The domain affiliation has settled when the deformation changes by at most this
+    /// times its size between two frozen-domain solves (> 0).
+    #[arg(long, value_name = "TOL", default_value_t = defaults().geometry_tol, allow_hyphen_values = true)]
+    pub geometry_tol: f64,
+    /// Maximum number of frozen-domain solves per mesh (>= 1).
+    #[arg(long, value_name = "N", default_value_t = defaults().max_geometry_iterations, allow_hyphen_values = true)]
+    pub max_geometry_iter: usize,
+    /// Do not write a VTU file of each solution.
+    #[arg(long)]
+    pub no_vtu: bool,
+}
+
+fn defaults() -> Fsi1Params {
+    Fsi1Params::default()
+}
+
+fn invalid(name: &str, reason: String) -> Error {
+    Error::InvalidParameter {
+        name: name.into(),
+        reason,
+    }
+}
+
+impl Fsi1Args {
+    /// The library's study for these options.
+    pub fn study(&self) -> Fsi1Study {
+        let mut params = defaults();
+        let f = &mut params.fsi;
+        f.rho_f = self.rho_f;
+        f.nu_f = self.viscosity;
+        f.rho_s = self.rho_s;
+        f.mu_s = self.mu_s;
+        f.lambda_s = self.lambda_s;
+        f.gravity = self.gravity;
+        f.alpha_u = self.alpha_u;
+        f.alpha_p = self.alpha_p;
+        f.deformation_scale = self.deformation_scale;
+        f.alpha0 = self.alpha0;
+        f.cut_depth = self.cut_depth;
+        params.inflow = self.inflow;
+        params.element = self.element.into();
+        params.newton = NewtonSettings {
+            abs_tol: self.newton_tol,
+            rel_tol: self.newton_rel_tol,
+            max_iterations: self.newton_max_iter,
+            max_backtracks: self.newton_max_backtracks,
+            verbose: false,
+        };
+        params.geometry_tol = self.geometry_tol;
+        params.max_geometry_iterations = self.max_geometry_iter;
+        Fsi1Study {
+            params,
+            refinement: match self.adaptive {
+                Adaptive::Interface => Fsi1Refinement::Interface,
+                _ => Fsi1Refinement::Uniform,
+            },
+            first_refinements: self.refinements,
+            cycles: self.cycles,
+            max_dofs: self.max_dofs,
+            band: self.band,
+            write_vtu: !self.no_vtu,
+        }
+    }
+
+    /// Whether the parameters are the benchmark's, so that the reference values apply.
+    pub fn is_benchmark_setting(&self) -> bool {
+        let d = defaults();
+        let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-300);
+        same(self.rho_f, d.fsi.rho_f)
+            && same(self.viscosity, d.fsi.nu_f)
+            && same(self.rho_s, d.fsi.rho_s)
+            && same(self.mu_s, d.fsi.mu_s)
+            && same(self.lambda_s, d.fsi.lambda_s)
+            && same(self.inflow, d.inflow)
+            && self.gravity == 0.0
+    }
+}
+
+impl BenchmarkCommand for Fsi1Args {
+    const NAME: &'static str = "fsi1";
+
+    fn validate(&self) -> eulerfsi::Result<()> {
+        let study = self.study();
+        study.params.validate()?;
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    name,
+                    format!("must be finite and positive, got {v}"),
+                ))
+            }
+        };
+        positive("alpha-u", self.alpha_u)?;
+        positive("alpha-p", self.alpha_p)?;
+        positive("deformation-scale", self.deformation_scale)?;
+        positive("newton-tol", self.newton_tol)?;
+        positive("geometry-tol", self.geometry_tol)?;
+        if !(self.gravity.is_finite() && self.gravity >= 0.0) {
+            return Err(invalid(
+                "gravity",
+                format!("must be finite and >= 0, got {}", self.gravity),
+            ));
+        }
+        if !(self.alpha0.is_finite() && self.alpha0 >= 0.0) {
+            return Err(invalid(
+                "alpha0",
+                format!("must be finite and >= 0, got {}", self.alpha0),
+            ));
+        }
+        if !(self.newton_rel_tol.is_finite() && self.newton_rel_tol >= 0.0) {
+            return Err(invalid(
+                "newton-rel-tol",
+                format!("must be finite and >= 0, got {}", self.newton_rel_tol),
+            ));
+        }
+        if self.refinements == 0 || self.refinements > 10 {
+            return Err(invalid(
+                "refinements",
+                format!("must be between 1 and 10, got {}", self.refinements),
+            ));
+        }
+        if self.cycles == 0 {
+            return Err(invalid("cycles", "must be at least 1, got 0".into()));
+        }
+        if self.cut_depth > 6 {
+            return Err(invalid(
+                "cut-depth",
+                format!("must be at most 6, got {}", self.cut_depth),
+            ));
+        }
+        if self.newton_max_iter == 0 {
+            return Err(invalid(
+                "newton-max-iter",
+                "must be at least 1, got 0".into(),
+            ));
+        }
+        if self.max_geometry_iter == 0 {
+            return Err(invalid(
+                "max-geometry-iter",
+                "must be at least 1, got 0".into(),
+            ));
+        }
+        if !(self.band.is_finite() && self.band >= 0.0) {
+            return Err(invalid(
+                "band",
+                format!("must be finite and >= 0, got {}", self.band),
+            ));
+        }
+        if self.max_dofs > MAX_DOFS_DIRECT_LU {
+            return Err(invalid(
+                "max-dofs",
+                format!(
+                    "{} is more than a direct LU factorization can hold in 24 GB; at most \
+                     {MAX_DOFS_DIRECT_LU}",
+                    self.max_dofs
+                ),
+            ));
+        }
+        let first = fsi1::estimated_dofs(self.refinements);
+        if first > self.max_dofs {
+            return Err(invalid(
+                "max-dofs",
+                format!(
+                    "the first mesh (--refinements {}) has about {first} unknowns, more than \
+                     --max-dofs {}",
+                    self.refinements, self.max_dofs
+                ),
+            ));
+        }
+        match self.adaptive {
+            Adaptive::Uniform | Adaptive::Interface => Ok(()),
+            Adaptive::Dwr => Err(invalid(
+                "adaptive",
+                "`dwr` is not available for fsi1 yet (the estimator is implemented for the \
+                 Navier–Stokes kernel only); use `uniform` or `interface`"
+                    .into(),
+            )),
+        }
+    }
+
+    fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
+        let started = std::time::Instant::now();
+        let study = self.study();
+        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        let progress = Progress::new(ctx.quiet, self.cycles);
+        progress.working_on("cycle 0".into());
+        let mut done: Vec<Fsi1Result> = Vec::new();
+        let cycles = self.cycles;
+        let outcome = fsi1::run_study(&study, Some(&mut writer), &mut |r: &Fsi1Result| {
+            let c = done.len();
+            progress.cycle_done(format!(
+                "fsi1 [{}/{cycles}] cycle {c}: {} unknowns, {} Newton iterations in {} \
+                 frozen-domain solves, drag = {:.5}, lift = {:.5}, u_y(A) = {:.4e}, {}",
+                c + 1,
+                r.n_dofs,
+                r.newton_iterations,
+                r.geometry.len(),
+                r.drag,
+                r.lift,
+                r.uy_a,
+                seconds(r.t_total)
+            ));
+            done.push(r.clone());
+            if c + 1 < cycles {
+                progress.working_on(format!("cycle {}", c + 1));
+            }
+        });
+        progress.finish();
+        if !done.is_empty() {
+            fsi1::write_convergence_plot(
+                &[(Self::NAME, &done)],
+                &ctx.output.join("fsi1_convergence.png"),
+            )?;
+        }
+        match outcome {
+            Ok((results, last)) => {
+                if let Some(sol) = last {
+                    fsi1::write_pictures(&ctx.output, "fsi1_last", &sol)?;
+                }
+                if !ctx.quiet {
+                    print!("{}", self.summary(&results, &ctx.output));
+                    println!("total {}", seconds(started.elapsed().as_secs_f64()));
+                }
+                Ok(())
+            }
+            Err(error) => {
+                if !ctx.quiet && !done.is_empty() {
+                    print!("{}", self.summary(&done, &ctx.output));
+                }
+                let note = format!(
+                    "stopped in cycle {}; {} holds the parameters and the cycle(s) finished \
+                     before",
+                    done.len(),
+                    ctx.output.join(RECORD_FILE).display()
+                );
+                Err(CliError::Run {
+                    error,
+                    note: Some(note),
+                })
+            }
+        }
+    }
+}
+
+impl Fsi1Args {
+    fn summary(&self, results: &[Fsi1Result], dir: &Path) -> String {
+        let refs = self.is_benchmark_setting();
+        let r = |v: f64| refs.then_some(v);
+        let mut out = format!(
+            "\nfsi-1 (Fully Eulerian, {}), Ū = {} m/s, ρ_f = {}, ν_f = {}, μ_s = {}, λ_s = {}\n\n",
+            eulerfsi::problems::dfg::element_name(self.element.into()).to_uppercase(),
+            self.inflow,
+            self.rho_f,
+            self.viscosity,
+            self.mu_s,
+            self.lambda_s
+        );
+        let mut table = Table::new(&[
+            "cycle",
+            "unknowns",
+            "h_min",
+            "Newton",
+            "drag residual",
+            "drag boundary",
+            "lift residual",
+            "u_y(A) [m]",
+            "time",
+        ]);
+        for (c, res) in results.iter().enumerate() {
+            table.row(vec![
+                c.to_string(),
+                res.n_dofs.to_string(),
+                format!("{:.5}", res.h_min),
+                res.newton_iterations.to_string(),
+                with_error(res.drag, r(reference::DRAG)),
+                with_error(res.drag_boundary, r(reference::DRAG)),
+                with_error(res.lift, r(reference::LIFT)),
+                with_error(res.uy_a, r(reference::UY_A)),
+                seconds(res.t_total),
+            ]);
+        }
+        out.push_str(&table.render());
+        out.push_str(if refs {
+            "(relative errors against the reference in parentheses)\n"
+        } else {
+            "(not the benchmark's parameters: no comparison with the reference)\n"
+        });
+        out.push_str(&format!(
+            "\nfiles in {}:\n  {RECORD_FILE}  every parameter and every cycle (JSON)\n  \
+             fsi1_NN.vtu  velocity, pressure, deformation, affiliation per mesh (ParaView){}\n  \
+             fsi1_convergence.png  drag error against unknowns, with the seed's values\n  \
+             fsi1_last_velocity.png, fsi1_last_mesh.png, fsi1_last_tip.png  the last solution\n",
+            dir.display(),
+            if self.no_vtu { " [off]" } else { "" }
+        ));
+        out
+    }
+}

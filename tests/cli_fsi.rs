@@ -1,0 +1,160 @@
+//! `eulerfsi fsi1` and `eulerfsi csm1` as their users meet them: help, validation errors (exit
+//! code 2, the option named, no panic) and a small fsi1 run whose record carries the contract's
+//! keys. The fsi1 run uses the coarsest Turek–Hron mesh (2410 unknowns, about a second).
+
+use std::path::Path;
+use std::process::Output;
+
+use assert_cmd::Command;
+use serde_json::Value;
+
+fn run_in(cwd: &Path, args: &[&str]) -> Output {
+    Command::cargo_bin("eulerfsi")
+        .unwrap()
+        .current_dir(cwd)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn run(args: &[&str]) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    run_in(dir.path(), args)
+}
+
+fn assert_fails(o: &Output, code: i32, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(code), "stderr: {err}");
+    assert!(err.contains("error:"), "stderr: {err}");
+    for n in needles {
+        assert!(err.contains(n), "`{n}` not in stderr: {err}");
+    }
+    assert!(!err.contains("panicked"), "stderr: {err}");
+}
+
+#[test]
+fn help_explains_the_fsi_options_with_units() {
+    for (sub, flags) in [
+        (
+            "fsi1",
+            &[
+                "--rho-f",
+                "--viscosity",
+                "--rho-s",
+                "--mu-s",
+                "--lambda-s",
+                "--inflow",
+                "--element",
+                "--refinements",
+                "--adaptive",
+                "--cycles",
+                "--max-dofs",
+                "--cut-depth",
+                "--alpha-u",
+                "--geometry-tol",
+                "KG/M3",
+                "PA",
+                "14.2940",
+            ][..],
+        ),
+        (
+            "csm1",
+            &[
+                "--gravity",
+                "--rho-s",
+                "--mu-s",
+                "--lambda-s",
+                "--element",
+                "--level",
+                "--ramp-time",
+                "--dt",
+                "--t-end",
+                "--max-move",
+                "m/s²",
+                "-66.10",
+            ][..],
+        ),
+    ] {
+        let o = run(&[sub, "--help"]);
+        assert!(o.status.success());
+        let text = String::from_utf8_lossy(&o.stdout);
+        for f in flags {
+            assert!(text.contains(f), "`{f}` not in `{sub} --help`:\n{text}");
+        }
+    }
+}
+
+#[test]
+fn bad_fsi_and_csm_input_is_named() {
+    assert_fails(&run(&["fsi1", "--mu-s", "-1"]), 2, &["mu-s"]);
+    assert_fails(&run(&["fsi1", "--inflow", "nan"]), 2, &["inflow"]);
+    assert_fails(&run(&["fsi1", "--adaptive", "dwr"]), 2, &["adaptive"]);
+    assert_fails(&run(&["fsi1", "--refinements", "0"]), 2, &["refinements"]);
+    assert_fails(&run(&["fsi1", "--cut-depth", "9"]), 2, &["cut-depth"]);
+    assert_fails(
+        &run(&["fsi1", "--refinements", "6", "--max-dofs", "1000"]),
+        2,
+        &["max-dofs"],
+    );
+    assert_fails(&run(&["csm1", "--gravity", "-2"]), 2, &["gravity"]);
+    assert_fails(&run(&["csm1", "--level", "20"]), 2, &["levels"]);
+    assert_fails(&run(&["csm1", "--dt", "0"]), 2, &["dt"]);
+    assert_fails(
+        &run(&["csm1", "--dt", "0.5", "--dt-max", "0.1"]),
+        2,
+        &["dt-max"],
+    );
+    assert_fails(&run(&["csm1", "--lambda-s", "-1e7"]), 2, &["lambda-s"]);
+}
+
+#[test]
+fn tiny_fsi1_run_writes_the_record_and_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = run_in(
+        dir.path(),
+        &[
+            "--output",
+            out.to_str().unwrap(),
+            "fsi1",
+            "--refinements",
+            "1",
+            "--cycles",
+            "1",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rec: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    assert_eq!(rec["benchmark"], "fsi1");
+    assert_eq!(rec["parameters"]["mu-s"].as_f64(), Some(5e5));
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 1);
+    let c = &cycles[0];
+    assert_eq!(c["n_dofs"].as_u64(), Some(2410));
+    for key in [
+        "drag",
+        "lift",
+        "drag_boundary",
+        "lift_boundary",
+        "ux_a",
+        "uy_a",
+    ] {
+        let v = c["values"][key].as_f64();
+        assert!(v.is_some_and(f64::is_finite), "{key}: {v:?}");
+    }
+    // The coarsest mesh is far from the reference but the drag has the right size and sign.
+    let drag = c["values"]["drag"].as_f64().unwrap();
+    assert!(drag > 10.0 && drag < 40.0, "drag {drag}");
+    for f in [
+        "fsi1_00.vtu",
+        "fsi1_convergence.png",
+        "fsi1_last_velocity.png",
+        "fsi1_last_mesh.png",
+        "fsi1_last_tip.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("drag residual") && text.contains("record.json"));
+}
