@@ -67,10 +67,11 @@
 
 use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
-use crate::fe::{FeQ, FeValues, N_NODES};
+use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
 use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
 use crate::ips::ReferenceSolid;
 use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
+use crate::physics::poisson::TestValues;
 use crate::physics::solid_law::{jacobian_det, jacobian_det_derivative, SvkEulerian};
 use nalgebra::Matrix2;
 use std::sync::Arc;
@@ -165,6 +166,19 @@ pub struct TimeTerms {
     pub frame_velocity: Option<Arc<Vec<[f64; 18]>>>,
 }
 
+/// All nine local nodes (support of a Q2 test function table).
+const ALL_NODES: [usize; N_NODES] = [0, 1, 2, 3, 4, 5, 6, 7, 8];
+
+/// Scratch of [`FullyEulerian::residual_tested_q2_into`]: Q1 trial tables on the estimator's
+/// rules with the Q2 test tables at the same points.
+pub struct FsiTestScratch {
+    standard: FeValues,
+    cut: FeValues,
+    t_standard: TestValues,
+    t_cut: TestValues,
+    face_test: FaceValues,
+}
+
 /// Per-thread scratch of [`FullyEulerian`].
 pub struct FsiScratch {
     standard: FeValues,
@@ -257,6 +271,54 @@ impl FullyEulerian {
         out: &mut LocalSystem,
         affiliation_u: Option<&[f64]>,
     ) {
+        self.evaluate(ctx, s, out, affiliation_u, None);
+    }
+
+    /// Scratch for [`Self::residual_tested_q2_into`].
+    pub fn tested_scratch(&self) -> FsiTestScratch {
+        let standard = FeValues::new(self.fe, Quadrature::gauss_subdivided(3, 1));
+        let cut = FeValues::new(self.fe, cut_quadrature(self.params.cut_depth));
+        FsiTestScratch {
+            t_standard: TestValues::new(FeQ::Q2, &standard),
+            t_cut: TestValues::new(FeQ::Q2, &cut),
+            standard,
+            cut,
+            face_test: FaceValues::new(FeQ::Q2, self.fe.degree() + 1),
+        }
+    }
+
+    /// The residual of the (Q1) iterate `ctx.solution` tested with the 45 patch-wise
+    /// biquadratic basis functions (local dof `field * 9 + node`) on the trial element's
+    /// geometry ([`TestValues`]): the *continuous* form of the DWR estimator (no LPS, `3 × 3`
+    /// Gauss points per cell on uncut patches, the cut rule on cut patches), affiliation as in
+    /// [`PatchKernel::local_system`]. `s` provides the sampler and face values, `t` the test
+    /// tables.
+    ///
+    /// # Panics
+    /// If `ctx.solution` is `None` or `out` is shorter than 45.
+    pub fn residual_tested_q2_into(
+        &self,
+        ctx: &PatchContext,
+        s: &mut FsiScratch,
+        t: &mut FsiTestScratch,
+        out: &mut [f64],
+    ) {
+        let mut loc = LocalSystem::new(N_FIELDS);
+        loc.want_matrix = false;
+        self.evaluate(ctx, s, &mut loc, None, Some(t));
+        out[..loc.vector.len()].copy_from_slice(&loc.vector);
+    }
+
+    /// The element residual (and Jacobian if `out.want_matrix`), tested with the trial
+    /// functions, or, with `tested`, the residual tested with Q2 (no matrix, no LPS).
+    fn evaluate(
+        &self,
+        ctx: &PatchContext,
+        s: &mut FsiScratch,
+        out: &mut LocalSystem,
+        affiliation_u: Option<&[f64]>,
+        mut tested: Option<&mut FsiTestScratch>,
+    ) {
         let c = ctx
             .solution
             .expect("the Fully Eulerian kernel needs the iterate");
@@ -269,15 +331,27 @@ impl FullyEulerian {
         let (alpha_u, alpha_p, sd) = (prm.alpha_u, prm.alpha_p, prm.deformation_scale);
         let law = self.law();
         let n = out.n;
-        let jac = out.want_matrix;
+        let jac = out.want_matrix && tested.is_none();
         s.stiffness = [[0.0; N_NODES]; N_NODES];
-        let fv = if kind == PatchAffiliation::Cut {
-            &mut s.cut
-        } else {
-            &mut s.standard
+        // Trial values, and the test tables (the trial functions themselves if not `tested`).
+        let cut = kind == PatchAffiliation::Cut;
+        let (fv, tv): (&FeValues, Option<&TestValues>) = match tested.as_deref_mut() {
+            None => {
+                let fv = if cut { &mut s.cut } else { &mut s.standard };
+                fv.reinit(ctx.nodes);
+                (&*fv, None)
+            }
+            Some(t) => {
+                let (fv, tv) = if cut {
+                    (&mut t.cut, &mut t.t_cut)
+                } else {
+                    (&mut t.standard, &mut t.t_standard)
+                };
+                fv.reinit(ctx.nodes);
+                tv.reinit(fv);
+                (&*fv, Some(&*tv))
+            }
         };
-        fv.reinit(ctx.nodes);
-        let fv = &*fv;
         let coef = |f: usize| &c[f * 9..f * 9 + 9];
         let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
         // Backward Euler: 1/k and the old coefficients (zero 1/k: stationary).
@@ -293,6 +367,11 @@ impl FullyEulerian {
         for q in 0..fv.n_points() {
             let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
             let sup = fv.support(q);
+            // Test functions of the residual: the trial ones, or the Q2 ones (all nine).
+            let (tphi, tg, tsup): (&[f64; N_NODES], &[[f64; 2]; N_NODES], &[usize]) = match tv {
+                None => (phi, g, sup),
+                Some(t) => (t.values(q), t.grads(q), &ALL_NODES),
+            };
             let mut st = PointState::default();
             let mut ua_q = [0.0; 2];
             // (v - v_old)/k and (u - u_old)/k at the point.
@@ -360,15 +439,19 @@ impl FullyEulerian {
             if !is_solid {
                 // Fluid: Navier–Stokes and the harmonic extension of u.
                 let div = st.gv[0][0] + st.gv[1][1];
-                for &i in sup {
+                for &i in tsup {
                     for a in 0..2 {
-                        let visc: f64 = (0..2).map(|b| (st.gv[a][b] + st.gv[b][a]) * g[i][b]).sum();
+                        let visc: f64 =
+                            (0..2).map(|b| (st.gv[a][b] + st.gv[b][a]) * tg[i][b]).sum();
                         out.vector[a * 9 + i] += w
-                            * (rho_f * (dtv[a] + conv[a]) * phi[i] + mu_f * visc - st.p * g[i][a]);
-                        let lap = st.gu[a][0] * g[i][0] + st.gu[a][1] * g[i][1];
+                            * (rho_f * (dtv[a] + conv[a]) * tphi[i] + mu_f * visc
+                                - st.p * tg[i][a]);
+                        let lap = st.gu[a][0] * tg[i][0] + st.gu[a][1] * tg[i][1];
                         out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
                     }
-                    out.vector[P * 9 + i] += w * div * phi[i];
+                    out.vector[P * 9 + i] += w * div * tphi[i];
+                }
+                for &i in sup {
                     for &j in sup {
                         s.stiffness[i][j] += w * (g[i][0] * g[j][0] + g[i][1] * g[j][1]);
                     }
@@ -419,14 +502,14 @@ impl FullyEulerian {
                     rho_s * (dtv[0] + conv[0]),
                     rho_s * (dtv[1] + conv[1] + grav),
                 ];
-                for &i in sup {
+                for &i in tsup {
                     for a in 0..2 {
-                        let stress: f64 = (0..2).map(|b| sigma[(a, b)] * g[i][b]).sum();
-                        out.vector[a * 9 + i] += w * (j_det * load[a] * phi[i] + stress);
+                        let stress: f64 = (0..2).map(|b| sigma[(a, b)] * tg[i][b]).sum();
+                        out.vector[a * 9 + i] += w * (j_det * load[a] * tphi[i] + stress);
                         let def = dtu[a] + cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a];
-                        out.vector[(UX + a) * 9 + i] += w * sd * def * phi[i];
+                        out.vector[(UX + a) * 9 + i] += w * sd * def * tphi[i];
                     }
-                    let lap_p = st.gp[0] * g[i][0] + st.gp[1] * g[i][1];
+                    let lap_p = st.gp[0] * tg[i][0] + st.gp[1] * tg[i][1];
                     out.vector[P * 9 + i] += w * alpha_p * lap_p;
                 }
                 if !jac {
@@ -474,8 +557,8 @@ impl FullyEulerian {
                 }
             }
         }
-        // LPS of the pressure on the fluid part of the patch.
-        if kind != PatchAffiliation::Solid {
+        // LPS of the pressure on the fluid part of the patch (discrete form only).
+        if kind != PatchAffiliation::Solid && tested.is_none() {
             let h = patch_diameter(ctx.nodes);
             let (alpha, dalpha) = lps_coefficient(prm.alpha0, rho_f, prm.nu_f, h, cvx, cvy);
             let sm = fluctuation_stiffness(&s.stiffness);
@@ -500,8 +583,14 @@ impl FullyEulerian {
             }
             s.face.reinit(ctx.nodes, f);
             let fc = &s.face;
+            // The Q2 test functions on the face (same 1D Gauss points, straight faces).
+            let ft = tested.as_deref_mut().map(|t| {
+                t.face_test.reinit(ctx.nodes, f);
+                &t.face_test
+            });
             for q in 0..fc.n_points() {
-                let (phi, g, w, nrm) = (fc.values(q), fc.grads(q), fc.jxw(q), fc.normal(q));
+                let (g, w, nrm) = (fc.grads(q), fc.jxw(q), fc.normal(q));
+                let phi = ft.map_or(fc.values(q), |t| t.values(q));
                 let mut gv = [[0.0; 2]; 2];
                 for k in 0..N_NODES {
                     for (a, cv) in [cvx, cvy].into_iter().enumerate() {
@@ -698,6 +787,71 @@ mod tests {
                     frame_velocity: frame.map(|w| Arc::new(vec![w])),
                 });
                 check(&kernel, &nodes, ids, expect);
+            }
+        }
+    }
+
+    #[test]
+    fn q2_tested_residual_agrees_with_the_discrete_one_on_patch_bilinear_tests() {
+        // A function bilinear on the whole patch is both a Q1 (cells) and a Q2 (patch)
+        // function with the same nine nodal values, and its LPS fluctuation vanishes: testing
+        // with it must give the same number either way wherever the two rules integrate
+        // exactly — fluid patches on a parallelogram (polynomial integrands of degree <= 3
+        // per direction, exact for 2 and 3 Gauss points) and cut patches (the same cut rule).
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        let kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+        let parallelogram = |x0: f64, y0: f64| {
+            let mut n = [[0.0; 2]; 9];
+            for b in 0..3 {
+                for a in 0..3 {
+                    let (s, t) = (a as f64 / 2.0, b as f64 / 2.0);
+                    n[a + 3 * b] = [x0 + 0.1 * s + 0.03 * t, y0 + 0.01 * s + 0.09 * t];
+                }
+            }
+            n
+        };
+        let bilinear: Vec<f64> = (0..9)
+            .map(|k| {
+                let (s, t) = ((k % 3) as f64 / 2.0, (k / 3) as f64 / 2.0);
+                0.3 - 0.7 * s + 1.1 * t + 0.9 * s * t
+            })
+            .collect();
+        for (nodes, ids, expect) in [
+            (
+                parallelogram(0.4, 0.2),
+                [255, 1, 255, 255],
+                PatchAffiliation::Fluid,
+            ),
+            (parallelogram(0.4, 0.42), [255; 4], PatchAffiliation::Cut),
+        ] {
+            let c = coefficients(&nodes);
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&c),
+                face_ids: ids,
+            };
+            let mut s = kernel.scratch();
+            assert_eq!(kernel.classify(&s, &ctx), expect);
+            let mut t = kernel.tested_scratch();
+            let mut out = LocalSystem::new(N_FIELDS);
+            out.want_matrix = false;
+            kernel.local_system(&ctx, &mut s, &mut out);
+            let mut r2 = vec![0.0; 45];
+            kernel.residual_tested_q2_into(&ctx, &mut s, &mut t, &mut r2);
+            for f in 0..N_FIELDS {
+                let a: f64 = (0..9).map(|k| bilinear[k] * out.vector[f * 9 + k]).sum();
+                let b: f64 = (0..9).map(|k| bilinear[k] * r2[f * 9 + k]).sum();
+                let scale = (0..9)
+                    .map(|k| out.vector[f * 9 + k].abs())
+                    .fold(1e-14, f64::max);
+                assert!(
+                    (a - b).abs() <= 1e-11 * scale,
+                    "{expect:?}, field {f}: Q1-tested {a:e}, Q2-tested {b:e}"
+                );
             }
         }
     }
