@@ -8,10 +8,13 @@
 //! 1. `uniform`: uniform refinements `2 … 5` (the seed's four meshes have 53k … 2.5M unknowns).
 //! 2. `interface`: two uniform refinements, then the obstacle (cylinder ∪ bar) and a band of
 //!    two cells around it refined to increasing levels.
+//! 3. `dwr`: from the first `interface` mesh, the DWR estimator of the residual drag
+//!    (error-balancing marking) together with the cells the interface cuts.
 //!
 //! Run: `cargo run --release --example fsi1` (about 30 minutes on 2 cores; the largest uniform
 //! mesh has ~550k unknowns) or `-- --quick` (three small meshes per study, a minute).
-//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--max-dofs N`, `--out DIR`.
+//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N` (0 skips a study),
+//! `--max-dofs N`, `--out DIR`.
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -28,6 +31,7 @@ struct Options {
     quick: bool,
     uniform_cycles: usize,
     interface_cycles: usize,
+    dwr_cycles: usize,
     max_dofs: usize,
     out: PathBuf,
 }
@@ -37,7 +41,8 @@ fn parse() -> Result<Options, String> {
         quick: false,
         uniform_cycles: 4,
         interface_cycles: 5,
-        max_dofs: 600_000,
+        dwr_cycles: 8,
+        max_dofs: 400_000,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -52,6 +57,7 @@ fn parse() -> Result<Options, String> {
             "--interface-cycles" => {
                 o.interface_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
+            "--dwr-cycles" => o.dwr_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--max-dofs" => o.max_dofs = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--out" => {
                 o.out = PathBuf::from(value(&a)?);
@@ -63,6 +69,7 @@ fn parse() -> Result<Options, String> {
     if o.quick {
         o.uniform_cycles = o.uniform_cycles.min(3);
         o.interface_cycles = o.interface_cycles.min(3);
+        o.dwr_cycles = o.dwr_cycles.min(3);
         o.max_dofs = o.max_dofs.min(60_000);
         if !out_given {
             o.out = PathBuf::from("output/fsi1_quick");
@@ -87,15 +94,31 @@ fn main() {
 
 fn run(o: &Options) -> eulerfsi::Result<()> {
     let mut all: Vec<(&str, Vec<Fsi1Result>)> = Vec::new();
-    for (name, refinement, cycles) in [
-        ("uniform", Fsi1Refinement::Uniform, o.uniform_cycles),
-        ("interface", Fsi1Refinement::Interface, o.interface_cycles),
+    // Uniform: from the coarsest mesh (the 550k-unknown fifth mesh needs more than the
+    // 24 GB of this machine with the default LU ordering: measured, killed at 23.7 GB).
+    for (name, refinement, cycles, first) in [
+        ("uniform", Fsi1Refinement::Uniform, o.uniform_cycles, 1),
+        (
+            "interface",
+            Fsi1Refinement::Interface,
+            o.interface_cycles,
+            if o.quick { 1 } else { 2 },
+        ),
+        (
+            "dwr",
+            Fsi1Refinement::Dwr,
+            o.dwr_cycles,
+            if o.quick { 1 } else { 2 },
+        ),
     ] {
+        if cycles == 0 {
+            continue;
+        }
         let study = Fsi1Study {
             refinement,
             cycles,
             max_dofs: o.max_dofs,
-            first_refinements: if o.quick { 1 } else { 2 },
+            first_refinements: first,
             ..Default::default()
         };
         let mut params = serde_json::Map::new();
@@ -109,7 +132,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         );
         let (results, last) = fsi1::run_study(&study, Some(&mut writer), &mut |r| {
             println!(
-                "{:>9} {:>8.5} {:>11.5} {:>11.5} {:>9.5} {:>11.4e} {:>11.4e} {:>3} {:>7.1}",
+                "{:>9} {:>8.5} {:>11.5} {:>11.5} {:>9.5} {:>11.4e} {:>11.4e} {:>3} {:>7.1} {}",
                 r.n_dofs,
                 r.h_min,
                 r.drag,
@@ -118,7 +141,11 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
                 r.ux_a,
                 r.uy_a,
                 r.newton_iterations,
-                r.t_total
+                r.t_total,
+                r.estimate.map_or(String::new(), |e| format!(
+                    "eta {e:.4e} eff {:.3}",
+                    e / (reference::DRAG - r.drag)
+                ))
             )
         })?;
         if let Some(sol) = last {

@@ -33,6 +33,7 @@ use crate::assembly::{Assembler, LocalSystem, PatchContext, PatchKernel};
 use crate::error::Result;
 use crate::fe::{AffineConstraints, DofHandler, FeQ, FeValues, Quadrature, N_NODES};
 use crate::mesh::QuadMesh;
+use crate::physics::fully_eulerian::{FsiScratch, FsiTestScratch, FullyEulerian};
 use crate::physics::navier_stokes::{NavierStokes, NsTestScratch};
 use crate::physics::poisson::{Poisson, PoissonTestScratch, TestValues};
 use crate::solver::direct::LinearSolver;
@@ -88,6 +89,52 @@ impl WeightedResidual for NavierStokes {
         match test {
             FeQ::Q1 => self.residual_tested_into(ctx, true, &mut s.q1, out),
             FeQ::Q2 => self.residual_tested_into(ctx, false, &mut s.q2, out),
+        }
+    }
+}
+
+/// Scratch of the Fully Eulerian estimator kernel.
+pub struct FsiWeightScratch {
+    s: FsiScratch,
+    t: FsiTestScratch,
+    local: LocalSystem,
+}
+
+impl WeightedResidual for FullyEulerian {
+    type WeightScratch = FsiWeightScratch;
+    fn weight_scratch(&self) -> FsiWeightScratch {
+        debug_assert_eq!(
+            self.fe,
+            FeQ::Q1,
+            "DWR weights by Q2 interpolation need a Q1 solution"
+        );
+        let n = crate::physics::fully_eulerian::N_FIELDS * N_NODES;
+        let local = LocalSystem {
+            n,
+            matrix: Vec::new(),
+            vector: vec![0.0; n],
+            want_matrix: false,
+        };
+        FsiWeightScratch {
+            s: self.scratch(),
+            t: self.tested_scratch(),
+            local,
+        }
+    }
+    fn residual_tested(
+        &self,
+        ctx: &PatchContext,
+        test: FeQ,
+        s: &mut FsiWeightScratch,
+        out: &mut [f64],
+    ) {
+        match test {
+            FeQ::Q1 => {
+                s.local.vector.iter_mut().for_each(|v| *v = 0.0);
+                self.local_system(ctx, &mut s.s, &mut s.local);
+                out[..s.local.vector.len()].copy_from_slice(&s.local.vector);
+            }
+            FeQ::Q2 => self.residual_tested_q2_into(ctx, &mut s.s, &mut s.t, out),
         }
     }
 }

@@ -96,6 +96,26 @@ pub fn deformed_points(
         .collect()
 }
 
+/// `line` with every segment split into pieces of length at most `step`.
+pub fn densify(line: &[[f64; 2]], step: f64) -> Vec<[f64; 2]> {
+    let mut out = Vec::with_capacity(line.len());
+    for seg in line.windows(2) {
+        let len = (seg[1][0] - seg[0][0]).hypot(seg[1][1] - seg[0][1]);
+        let n = ((len / step).ceil() as usize).clamp(1, 100_000);
+        for k in 0..n {
+            let t = k as f64 / n as f64;
+            out.push([
+                seg[0][0] + t * (seg[1][0] - seg[0][0]),
+                seg[0][1] + t * (seg[1][1] - seg[0][1]),
+            ]);
+        }
+    }
+    if let Some(&last) = line.last() {
+        out.push(last);
+    }
+    out
+}
+
 /// What [`write_affiliation_picture`] draws.
 pub struct AffiliationPicture<'a> {
     /// The reference solid.
@@ -137,10 +157,12 @@ pub fn write_affiliation_picture(
             None => CUT,
         })
         .collect();
+    // Straight reference edges bend: sample them at half the smallest cell size.
+    let step = 0.5 * mesh.h_min();
     let overlay = pic
         .reference_boundary
         .iter()
-        .map(|line| deformed_points(mesh, dofs, x, pic.ux, line))
+        .map(|line| deformed_points(mesh, dofs, x, pic.ux, &densify(line, step)))
         .collect();
     let mp = MeshPicture {
         points: dofs.node_points(),

@@ -17,6 +17,7 @@
 //! the benchmark.
 
 use super::csm::{self, ids, TIP};
+use crate::adapt::estimator::DwrEstimate;
 use crate::assembly::Assembler;
 use crate::error::{Error, Result};
 use crate::fe::values::FaceValues;
@@ -146,6 +147,10 @@ pub struct Fsi1Result {
     pub newton_iterations: usize,
     /// Per geometry iteration: Newton iterations and the largest change of `u` (m).
     pub geometry: Vec<(usize, f64)>,
+    /// DWR estimate `η ≈ J - J_h` of the residual drag (N/m), if computed.
+    pub estimate: Option<f64>,
+    /// Seconds for the dual solve and the estimate.
+    pub t_estimate: f64,
     /// Total seconds.
     pub t_total: f64,
 }
@@ -238,6 +243,8 @@ pub fn solve(
         newton: report,
         newton_iterations,
         geometry,
+        estimate: None,
+        t_estimate: 0.0,
         t_total: t0.elapsed().as_secs_f64(),
     };
     Ok((result, dofs, x))
@@ -434,6 +441,11 @@ pub enum Fsi1Refinement {
     /// `band` target-cell diameters of the obstacle (cylinder ∪ bar) refined to level
     /// `first_refinements + 1 + c` ([`obstacle_mesh`]).
     Interface,
+    /// Cycle 0: the `Interface` mesh of level `first_refinements + 1`; then the patches marked
+    /// by the DWR estimator of the residual drag ([`drag_estimate`], error-balancing marking)
+    /// together with every cell the interface cuts (the interface indicator: the O(h)
+    /// geometric error of the cut cells is not seen by the estimator's patch weights).
+    Dwr,
 }
 
 /// A sequence of fsi-1 meshes.
@@ -522,6 +534,14 @@ pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::Cycl
     ] {
         rec.values.insert(k.to_string(), v);
     }
+    if let Some(eta) = r.estimate {
+        rec.values.insert(keys::ESTIMATE.to_string(), eta);
+        rec.values.insert(
+            keys::EFFECTIVITY.to_string(),
+            eta / (reference::DRAG - r.drag),
+        );
+        rec.times.insert("estimate".to_string(), r.t_estimate);
+    }
     for (k, v) in [
         ("assembly", ta),
         ("factorization", tf),
@@ -582,20 +602,35 @@ pub fn run_study(
     }
     let mut results = Vec::new();
     let mut previous: Option<Fsi1Solution> = None;
+    let mut last_estimate: Option<DwrEstimate> = None;
     for cycle in 0..study.cycles {
         let c = cycle as u8;
-        let mesh = match study.refinement {
-            Fsi1Refinement::Uniform => {
-                if estimated_dofs(study.first_refinements + c) > study.max_dofs {
-                    break;
-                }
-                QuadMesh::new(csm::coarse_mesh(), study.first_refinements + c)?
+        let mesh = match (study.refinement, &previous) {
+            (Fsi1Refinement::Dwr, Some(old)) => {
+                let est = last_estimate
+                    .take()
+                    .expect("the DWR cycle computed its estimate");
+                let flags = dwr_flags(old, &est);
+                old.mesh.refine(&flags)?.0
             }
-            Fsi1Refinement::Interface => obstacle_mesh(
-                study.first_refinements,
-                study.first_refinements + 1 + c,
-                study.band,
-            )?,
+            _ => match study.refinement {
+                Fsi1Refinement::Uniform => {
+                    if estimated_dofs(study.first_refinements + c) > study.max_dofs {
+                        break;
+                    }
+                    QuadMesh::new(csm::coarse_mesh(), study.first_refinements + c)?
+                }
+                Fsi1Refinement::Interface => obstacle_mesh(
+                    study.first_refinements,
+                    study.first_refinements + 1 + c,
+                    study.band,
+                )?,
+                Fsi1Refinement::Dwr => obstacle_mesh(
+                    study.first_refinements,
+                    study.first_refinements + 1,
+                    study.band,
+                )?,
+            },
         };
         if cycle > 0 && mesh.n_active_cells() * N_FIELDS > study.max_dofs {
             break;
@@ -605,7 +640,14 @@ pub fn run_study(
             let new_dofs = DofHandler::new(&mesh, study.params.element, N_FIELDS);
             crate::fe::transfer::interpolate(&old.mesh, &old.dofs, &old.x, &mesh, &new_dofs)
         });
-        let (result, dofs, x) = solve(&mesh, &study.params, x0)?;
+        let (mut result, dofs, x) = solve(&mesh, &study.params, x0)?;
+        if study.refinement == Fsi1Refinement::Dwr {
+            let t = Instant::now();
+            let est = drag_estimate(&mesh, &dofs, &x, &study.params)?;
+            result.estimate = Some(est.total);
+            result.t_estimate = t.elapsed().as_secs_f64();
+            last_estimate = Some(est);
+        }
         if let Some(w) = writer.as_deref_mut() {
             let mut rec = cycle_record(cycle, &result);
             rec.peak_memory_mib = crate::perf::peak_memory_mib();
@@ -762,4 +804,56 @@ pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &Fsi1Solution) -> R
         )?;
     }
     Ok(())
+}
+
+/// The DWR estimate of the residual drag `J_h = -R(U_h)(Ψ_h)` (seed §6.6.2; DESIGN §2.8):
+/// the dual `A'(U_h)ᵀ z = 0` with `z = Ψ` on the cylinder, solved with the transposed LU of the
+/// Jacobian at `x` (affiliation of `x` frozen), weights by patch-wise Q2 interpolation, the
+/// estimate localized per patch ([`crate::adapt::estimator`]). `η ≈ J - J_h`.
+///
+/// # Errors
+/// Linear solver errors.
+pub fn drag_estimate(
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    params: &Fsi1Params,
+) -> Result<DwrEstimate> {
+    use crate::adapt::estimator;
+    use crate::adapt::goal::DualData;
+    use crate::solver::direct::LinearSolver;
+    use crate::solver::newton::NonlinearSystem;
+    if dofs.fe() != FeQ::Q1 {
+        return Err(Error::InvalidParameter {
+            name: "element".into(),
+            reason: "the DWR weights by patch-wise Q2 interpolation need Q1 elements".into(),
+        });
+    }
+    let cons = constraints(dofs, params.inflow);
+    let assembler = Assembler::new(dofs);
+    let kernel = FullyEulerian::new(FeQ::Q1, params.fsi.clone(), Arc::new(turek_hron_bar()));
+    let system = AssembledSystem::new(&assembler, &kernel, &cons);
+    let mut a = assembler.new_matrix();
+    let mut r = vec![0.0; dofs.n_dofs()];
+    system.jacobian(x, &mut a, &mut r)?;
+    let mut solver = DirectSolver::new();
+    solver.factorize(&a)?;
+    let data = DualData {
+        rhs: vec![0.0; dofs.n_dofs()],
+        lifting: Some(cylinder_test_function(dofs, VX)),
+    };
+    let z = estimator::solve_dual(&assembler, &kernel, &cons, x, &solver, &data)?;
+    Ok(estimator::estimate(mesh, &assembler, &kernel, x, &z))
+}
+
+/// Cell flags of a DWR cycle: the patches the error-balancing strategy marks from the drag
+/// indicators, and every cell the interface of `old` cuts.
+fn dwr_flags(old: &Fsi1Solution, est: &DwrEstimate) -> Vec<bool> {
+    use crate::adapt::marking::{cell_flags, Marking};
+    let mut flags = cell_flags(&Marking::ErrorBalancing { order: 2.0 }.mark(&est.patch));
+    let cut = crate::output::pictures::cell_affiliation(&old.dofs, &old.x, &turek_hron_bar(), UX);
+    for (f, a) in flags.iter_mut().zip(cut) {
+        *f |= a.is_none();
+    }
+    flags
 }
