@@ -88,7 +88,12 @@ fn help_explains_the_fsi_options_with_units() {
 fn bad_fsi_and_csm_input_is_named() {
     assert_fails(&run(&["fsi1", "--mu-s", "-1"]), 2, &["mu-s"]);
     assert_fails(&run(&["fsi1", "--inflow", "nan"]), 2, &["inflow"]);
-    assert_fails(&run(&["fsi1", "--adaptive", "dwr"]), 2, &["adaptive"]);
+    assert_fails(
+        &run(&["fsi1", "--adaptive", "dwr", "--element", "q2"]),
+        2,
+        &["adaptive"],
+    );
+    assert_fails(&run(&["fsi1", "--max-dofs", "500000"]), 2, &["max-dofs"]);
     assert_fails(&run(&["fsi1", "--refinements", "0"]), 2, &["refinements"]);
     assert_fails(&run(&["fsi1", "--cut-depth", "9"]), 2, &["cut-depth"]);
     assert_fails(
@@ -157,4 +162,43 @@ fn tiny_fsi1_run_writes_the_record_and_pictures() {
     }
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("drag residual") && text.contains("record.json"));
+}
+
+#[test]
+fn fsi1_dwr_cycles_record_estimate_and_effectivity() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("dwr");
+    let o = run_in(
+        dir.path(),
+        &[
+            "--output",
+            out.to_str().unwrap(),
+            "fsi1",
+            "--refinements",
+            "1",
+            "--cycles",
+            "2",
+            "--adaptive",
+            "dwr",
+            "--no-vtu",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rec: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 2);
+    let n: Vec<u64> = cycles
+        .iter()
+        .map(|c| c["n_dofs"].as_u64().unwrap())
+        .collect();
+    assert!(n[1] > n[0], "the DWR step refined nothing: {n:?}");
+    for c in cycles {
+        let eta = c["values"]["estimate"].as_f64().unwrap();
+        let drag = c["values"]["drag"].as_f64().unwrap();
+        let eff = c["values"]["effectivity"].as_f64().unwrap();
+        // The coarse-mesh drag is too large; the estimate must say so (η ≈ J - J_h < 0).
+        assert!(drag > 14.294 && eta < 0.0, "drag {drag}, estimate {eta}");
+        assert!((eff - eta / (14.294 - drag)).abs() < 1e-3 * eff.abs());
+    }
 }

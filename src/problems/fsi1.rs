@@ -473,8 +473,8 @@ impl Default for Fsi1Study {
             params: Fsi1Params::default(),
             refinement: Fsi1Refinement::Uniform,
             first_refinements: 2,
-            cycles: 4,
-            max_dofs: 1_000_000,
+            cycles: 3,
+            max_dofs: 200_000,
             band: 2.0,
             write_vtu: true,
         }
