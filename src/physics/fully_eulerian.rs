@@ -117,6 +117,18 @@ pub struct FsiParams {
     pub deformation_scale: f64,
     /// Depth `k` of the cut-patch rule (each cell split into `2^k × 2^k` sub-squares).
     pub cut_depth: u32,
+    /// A point whose initial point lies in `Ŝ` counts as solid only if
+    /// `J = det(I - ∇u) ∈ [solid_det_min, 1/solid_det_min]` for the deformation deciding the
+    /// affiliation (see [`FullyEulerian`], "Quadrature"); 0 keeps only the fold test `J > 0`.
+    #[serde(default = "default_solid_det_min")]
+    pub solid_det_min: f64,
+}
+
+/// Default of [`FsiParams::solid_det_min`]: a volume change by a factor 5 either way. The
+/// benchmarks' solids stay within a few per cent of `J = 1` (csm-1, fsi-1) or compress by
+/// tens of per cent at contact (the ball).
+pub fn default_solid_det_min() -> f64 {
+    0.2
 }
 
 /// The Fully Eulerian patch kernel.
@@ -177,6 +189,7 @@ pub struct FsiTestScratch {
     t_standard: TestValues,
     t_cut: TestValues,
     face_test: FaceValues,
+    local: LocalSystem,
 }
 
 /// Per-thread scratch of [`FullyEulerian`].
@@ -284,6 +297,12 @@ impl FullyEulerian {
             standard,
             cut,
             face_test: FaceValues::new(FeQ::Q2, self.fe.degree() + 1),
+            local: LocalSystem {
+                n: N_FIELDS * N_NODES,
+                matrix: Vec::new(),
+                vector: vec![0.0; N_FIELDS * N_NODES],
+                want_matrix: false,
+            },
         }
     }
 
@@ -303,10 +322,20 @@ impl FullyEulerian {
         t: &mut FsiTestScratch,
         out: &mut [f64],
     ) {
-        let mut loc = LocalSystem::new(N_FIELDS);
-        loc.want_matrix = false;
+        // The vector-only local system lives in `t`; move it out while `t` is lent.
+        let mut loc = std::mem::replace(
+            &mut t.local,
+            LocalSystem {
+                n: 0,
+                matrix: Vec::new(),
+                vector: Vec::new(),
+                want_matrix: false,
+            },
+        );
+        loc.vector.iter_mut().for_each(|v| *v = 0.0);
         self.evaluate(ctx, s, &mut loc, None, Some(t));
         out[..loc.vector.len()].copy_from_slice(&loc.vector);
+        t.local = loc;
     }
 
     /// The element residual (and Jacobian if `out.want_matrix`), tested with the trial
@@ -414,7 +443,11 @@ impl FullyEulerian {
             // (det(I - ∇u) ≤ 0 for the deformation deciding the affiliation) is an artefact
             // of the harmonic extension (it is not injective in the fluid), not solid: it is
             // treated as fluid. Measured on level 4 (g = 2, t = 5.2 s): such points gave a
-            // non-finite residual at the start of a step, for every step size.
+            // non-finite residual at the start of a step, for every step size. Likewise a
+            // point about to fold (J = det(I - ∇u) → 0⁺, a volume change by 1/J): the Eulerian
+            // stress grows like J^{-3} there. Measured (Q2, level 4, g = 4, t = 8.0 s): a step
+            // starting at ‖R‖ = 1.3e10 after remeshing, which no step size could reduce. Points
+            // with J outside [solid_det_min, 1/solid_det_min] are fluid.
             let folded = || {
                 let mut gua = [[0.0; 2]; 2];
                 for &k in sup {
@@ -423,7 +456,8 @@ impl FullyEulerian {
                         gua[1][b] += ua[9 + k] * g[k][b];
                     }
                 }
-                (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0] <= 0.0
+                let det = (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0];
+                !(det >= prm.solid_det_min && det * prm.solid_det_min <= 1.0)
             };
             let is_solid = match kind {
                 PatchAffiliation::Fluid => false,
@@ -675,6 +709,7 @@ mod tests {
             alpha_p: 0.2,
             deformation_scale: 7.0,
             cut_depth: 2,
+            solid_det_min: default_solid_det_min(),
         }
     }
 

@@ -212,6 +212,7 @@ impl Default for CsmParams {
                 alpha_p: 1e-6,
                 deformation_scale: mu_s / (0.02 * 0.02),
                 cut_depth: 3,
+                solid_det_min: crate::physics::fully_eulerian::default_solid_det_min(),
             },
             element: FeQ::Q1,
             n_global: 1,
