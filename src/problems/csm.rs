@@ -1041,7 +1041,12 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
 /// small part against the weak harmonic extension (`α_u`), and jumps by up to half a cell when
 /// a quadrature point changes phase (measured on level 4 at g = 2: 2.2e-3 in a step of
 /// 4.5e-3 s while the tip moved by 7e-5), which says nothing about the motion of the bar.
-fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn solid_motion(
+    dofs: &DofHandler,
+    solid: &dyn ReferenceSolid,
+    a: &[f64],
+    b: &[f64],
+) -> f64 {
     let nf = dofs.n_fields();
     (0..dofs.n_nodes())
         .filter(|&n| {

@@ -252,7 +252,8 @@ pub fn solve(
 
 /// The stationary solve as a fixed point over the domain affiliation: Newton's method on the
 /// problem with `χ_s` frozen at the current iterate (a smooth problem, quadratic convergence),
-/// then `χ_s` re-frozen at the result, until the deformation changes by at most
+/// then `χ_s` re-frozen at the result, until the deformation of the solid's nodes changes by
+/// at most
 /// [`Fsi1Params::geometry_tol`] times its size (or, when single quadrature points keep flipping
 /// phase — a limit cycle of the discontinuous `χ_s` — the change has stagnated below 1e-3 of
 /// it), at most [`Fsi1Params::max_geometry_iterations`] times.
@@ -285,6 +286,7 @@ fn solve_geometric_fixed_point(
     let mut settings = params.newton.clone();
     let mut first_residual = None;
     let mut history: Vec<(usize, f64)> = Vec::new();
+    let mut two_back: Option<Vec<f64>> = None;
     for _ in 0..params.max_geometry_iterations {
         let mut frozen = kernel.clone();
         frozen.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
@@ -295,13 +297,9 @@ fn solve_geometric_fixed_point(
         // residual (the load), not against their own small initial residual.
         let r0 = *first_residual.get_or_insert(rep.history()[0]);
         settings.abs_tol = settings.abs_tol.max(settings.rel_tol * r0);
-        let change = (0..dofs.n_nodes())
-            .map(|n| {
-                (x[n * nf + UX] - old[n * nf + UX])
-                    .abs()
-                    .max((x[n * nf + UY] - old[n * nf + UY]).abs())
-            })
-            .fold(0.0f64, f64::max);
+        // The motion of the solid's nodes: extension nodes on patches with a small solid part
+        // jump when a quadrature point flips phase (see `csm::solid_motion`).
+        let change = csm::solid_motion(dofs, kernel.solid.as_ref(), &old, x);
         history.push((rep.iterations(), change));
         if params.newton.verbose {
             eprintln!(
@@ -318,9 +316,18 @@ fn solve_geometric_fixed_point(
                         .iter()
                         .fold(f64::INFINITY, |m, c| m.min(c.1));
         let scale = u_max(x).max(1e-6);
-        if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) {
+        // A period-2 limit cycle of the discontinuous χ_s: the frozen solve returns to the
+        // state of two iterations before (measured on the level-5 obstacle mesh: a node of
+        // the extension alternating by 1.09e-3 m, the rest unchanged to 1e-14). Either state
+        // is a solution of its own frozen problem; the second is kept.
+        let cycled = two_back
+            .as_ref()
+            .is_some_and(|b: &Vec<f64>| max_abs_difference(b, x) <= 1e-9 * scale);
+        if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) || cycled
+        {
             return Ok((rep, history));
         }
+        two_back = Some(old);
     }
     Err(Error::NewtonFailed {
         iterations: history.iter().map(|h| h.0).sum(),
@@ -472,7 +479,7 @@ impl Default for Fsi1Study {
         Self {
             params: Fsi1Params::default(),
             refinement: Fsi1Refinement::Uniform,
-            first_refinements: 2,
+            first_refinements: 1,
             cycles: 3,
             max_dofs: 200_000,
             band: 2.0,
@@ -856,4 +863,12 @@ fn dwr_flags(old: &Fsi1Solution, est: &DwrEstimate) -> Vec<bool> {
         *f |= a.is_none();
     }
     flags
+}
+
+/// `max_i |a_i - b_i|`.
+fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0f64, f64::max)
 }
