@@ -66,6 +66,23 @@ pub fn cell_affiliation(
         .collect()
 }
 
+/// [`cell_affiliation`] as numbers for VTU cell data: 1 solid, 0 fluid, 0.5 cut.
+pub fn affiliation_values(
+    dofs: &DofHandler,
+    x: &[f64],
+    solid: &dyn ReferenceSolid,
+    ux: usize,
+) -> Vec<f64> {
+    cell_affiliation(dofs, x, solid, ux)
+        .into_iter()
+        .map(|a| match a {
+            Some(true) => 1.0,
+            Some(false) => 0.0,
+            None => 0.5,
+        })
+        .collect()
+}
+
 /// The current position of reference points `X`: `x` with `x - u(x) = X`, by the fixed point
 /// `x ← X + u(x)` (a contraction where `|∇u| < 1`); points that leave the mesh are dropped.
 pub fn deformed_points(

@@ -1176,7 +1176,7 @@ pub fn solve_pseudo_time(
 pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &CsmSolution) -> Result<()> {
     use crate::ips::reference_solid::turek_hron_bar_boundary;
     use crate::output::pictures::{
-        cell_affiliation, write_affiliation_picture, AffiliationPicture,
+        affiliation_values, write_affiliation_picture, AffiliationPicture,
     };
     let bar = turek_hron_bar();
     let boundary = turek_hron_bar_boundary(400);
@@ -1213,14 +1213,7 @@ pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &CsmSolution) -> Re
             1600,
         )?;
     }
-    let aff: Vec<f64> = cell_affiliation(dofs, x, &bar, UX)
-        .into_iter()
-        .map(|a| match a {
-            Some(true) => 1.0,
-            Some(false) => 0.0,
-            None => 0.5,
-        })
-        .collect();
+    let aff = affiliation_values(dofs, x, &bar, UX);
     crate::output::fields::write_solution(
         &dir.join(format!("{tag}.vtu")),
         &sol.mesh,

@@ -661,15 +661,8 @@ pub fn run_study(
             w.push_cycle(rec)?;
             if study.write_vtu {
                 let path = w.dir().join(format!("fsi1_{cycle:02}.vtu"));
-                let aff: Vec<f64> =
-                    crate::output::pictures::cell_affiliation(&dofs, &x, &turek_hron_bar(), UX)
-                        .into_iter()
-                        .map(|a| match a {
-                            Some(true) => 1.0,
-                            Some(false) => 0.0,
-                            None => 0.5,
-                        })
-                        .collect();
+                let aff =
+                    crate::output::pictures::affiliation_values(&dofs, &x, &turek_hron_bar(), UX);
                 crate::output::fields::write_solution(
                     &path,
                     &mesh,
@@ -795,9 +788,7 @@ pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &Fsi1Solution) -> R
             ux: UX,
             reference_boundary: &boundary,
             window: Some(window),
-            title: format!(
-                "fsi-1, {n} unknowns: {what}; interface x - u(x) on the bar edge in red"
-            ),
+            title: format!("fsi-1, {n} unknowns: {what}; deformed bar boundary in red"),
             cell_values: values,
             draw_edges: edges,
         };
