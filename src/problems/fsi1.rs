@@ -147,6 +147,9 @@ pub struct Fsi1Result {
     pub newton_iterations: usize,
     /// Per geometry iteration: Newton iterations and the largest change of `u` (m).
     pub geometry: Vec<(usize, f64)>,
+    /// Seconds in assembly, LU factorization and triangular solves, summed over every Newton
+    /// iteration of every geometry iteration.
+    pub t_phases: [f64; 3],
     /// DWR estimate `η ≈ J - J_h` of the residual drag (N/m), if computed.
     pub estimate: Option<f64>,
     /// Seconds for the dual solve and the estimate.
@@ -216,7 +219,7 @@ pub fn solve(
     let mut x = x0.unwrap_or_else(|| vec![0.0; dofs.n_dofs()]);
     cons.distribute(&mut x);
     let mut solver = DirectSolver::new();
-    let (report, geometry) = solve_geometric_fixed_point(
+    let (report, geometry, geometry_times) = solve_geometric_fixed_point(
         &dofs,
         &assembler,
         &kernel,
@@ -226,6 +229,7 @@ pub fn solve(
         params,
     )?;
     let newton_iterations = geometry.iter().map(|g| g.0).sum();
+    let t_phases = geometry_phase_times(&geometry_times);
     let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x);
     let (drag_boundary, lift_boundary) = boundary_forces(&dofs, &x, &params.fsi);
     let (_, u_a) = csm::tip_deformation(&dofs, &x, TIP)?;
@@ -243,6 +247,7 @@ pub fn solve(
         newton: report,
         newton_iterations,
         geometry,
+        t_phases,
         estimate: None,
         t_estimate: 0.0,
         t_total: t0.elapsed().as_secs_f64(),
@@ -276,7 +281,7 @@ fn solve_geometric_fixed_point(
     x: &mut Vec<f64>,
     solver: &mut DirectSolver,
     params: &Fsi1Params,
-) -> Result<(NewtonReport, Vec<(usize, f64)>)> {
+) -> Result<(NewtonReport, Vec<(usize, f64)>, Vec<[f64; 3]>)> {
     let nf = dofs.n_fields();
     let u_max = |x: &[f64]| {
         (0..dofs.n_nodes())
@@ -286,6 +291,7 @@ fn solve_geometric_fixed_point(
     let mut settings = params.newton.clone();
     let mut first_residual = None;
     let mut history: Vec<(usize, f64)> = Vec::new();
+    let mut times: Vec<[f64; 3]> = Vec::new();
     let mut two_back: Option<Vec<f64>> = None;
     for _ in 0..params.max_geometry_iterations {
         let mut frozen = kernel.clone();
@@ -293,6 +299,8 @@ fn solve_geometric_fixed_point(
         let system = AssembledSystem::new(assembler, &frozen, cons);
         let old = x.clone();
         let rep = newton::solve(&system, x, solver, &settings)?;
+        let (ta, tf, ts) = rep.times();
+        times.push([ta, tf, ts]);
         // Later frozen solves start close to their solution: judge them against the first
         // residual (the load), not against their own small initial residual.
         let r0 = *first_residual.get_or_insert(rep.history()[0]);
@@ -325,7 +333,7 @@ fn solve_geometric_fixed_point(
             .is_some_and(|b: &Vec<f64>| max_abs_difference(b, x) <= 1e-9 * scale);
         if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) || cycled
         {
-            return Ok((rep, history));
+            return Ok((rep, history, times));
         }
         two_back = Some(old);
     }
@@ -521,7 +529,7 @@ pub fn obstacle_mesh(n_global: u8, level: u8, band: f64) -> Result<QuadMesh> {
 /// The record entry of one solved mesh.
 pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::CycleRecord {
     use crate::output::record::{keys, CycleRecord};
-    let (ta, tf, ts) = r.newton.times();
+    let [ta, tf, ts] = r.t_phases;
     let mut rec = CycleRecord {
         cycle,
         n_dofs: r.n_dofs,
@@ -862,4 +870,11 @@ fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
         .zip(b)
         .map(|(p, q)| (p - q).abs())
         .fold(0.0f64, f64::max)
+}
+
+/// Column sums of the per-iteration phase times.
+fn geometry_phase_times(times: &[[f64; 3]]) -> [f64; 3] {
+    times
+        .iter()
+        .fold([0.0; 3], |a, t| [a[0] + t[0], a[1] + t[1], a[2] + t[2]])
 }
