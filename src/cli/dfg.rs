@@ -484,6 +484,7 @@ mod tests {
             .unwrap();
         match super::super::Cli::from_arg_matches(&m).unwrap().benchmark {
             super::super::Benchmark::Dfg(a) => a,
+            _ => unreachable!("parsed as dfg"),
         }
     }
 

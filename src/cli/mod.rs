@@ -21,6 +21,7 @@
 //! errors); `1` numerical failures (Newton, linear solver). Errors are printed as
 //! `error: <message>` on stderr.
 
+pub mod ball;
 pub mod config;
 pub mod csm1;
 pub mod dfg;
@@ -109,6 +110,9 @@ pub enum Benchmark {
     /// monolithic Fully Eulerian; drag and lift as residual and boundary integral, u(A), on a
     /// sequence of uniform or obstacle-refined meshes (seed Table 6.2, Fig. 6.3).
     Fsi1(fsi1::Fsi1Args),
+    /// The falling elastic ball that touches the bottom and bounces (seed §6.6.3): time
+    /// series of mass, volume, mean velocity, wall stress and gap.
+    Ball(ball::BallArgs),
 }
 
 /// What every benchmark's options provide: a name, validation, and the run itself.
@@ -233,6 +237,7 @@ impl Benchmark {
             Benchmark::Dfg(args) => execute(args, global, matches, sub, file),
             Benchmark::Csm1(args) => execute(args, global, matches, sub, file),
             Benchmark::Fsi1(args) => execute(args, global, matches, sub, file),
+            Benchmark::Ball(args) => execute(args, global, matches, sub, file),
         }
     }
 }

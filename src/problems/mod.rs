@@ -1,5 +1,6 @@
 //! Benchmarks: geometry, parameters and reference values, and their drivers.
 
+pub mod ball;
 pub mod csm;
 pub mod dfg;
 pub mod fsi1;

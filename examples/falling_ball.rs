@@ -1,0 +1,491 @@
+//! # The falling elastic ball that touches the bottom and bounces (seed §6.6.3)
+//!
+//! An elastic disk (radius 0.4, `ρ̂_s = 1e3`, `μ_s = 1e4`, `λ_s = 4e4`) falls under gravity
+//! `γ_s` (solid only) through a viscous fluid (`ρ_f = 1e3`, `ν_f = 1e-2`) in `(-1, 1)²` with a
+//! no-slip bottom and open top and sides, touches the bottom, is compressed and bounces off
+//! (BENCHMARKS §3; seed Tables 6.3, 6.4, Figs. 6.4–6.7). Fully Eulerian, Q1, backward Euler with
+//! the old solution transferred along the IPS map inside Newton's loop
+//! ([`eulerfsi::problems::ball`]).
+//!
+//! Run (every combination of `--levels` and `--dts`, one after the other):
+//! ```text
+//! cargo build --release --example falling_ball
+//! target/release/examples/falling_ball --levels 5 --dts 0.01            # ~10-30 min
+//! target/release/examples/falling_ball --levels 5,6 --dts 0.01,0.005 --resume
+//! target/release/examples/falling_ball --report-only                    # tables and plots
+//! ```
+//! Each run writes into `--out` (default `docs/results/falling_ball`) a folder `h{L}_k{dt}`
+//! (prefixed by `--tag`): `params.json`, `series.jsonl` (one row per step, written as computed),
+//! `checkpoint.{json,bin}` (`--resume` continues from there), `result.json`, the snapshots
+//! `snapshot_t*.png` at the seed's times and `ball.pvd` + `ball_*.vtu` (every `--vtu-every`
+//! steps). The report step reads *only* these files and writes the plots and
+//! `docs/results/falling_ball.md` (with `notes.md` of the output folder included verbatim).
+//!
+//! Step 1: parameters of each run. Step 2: time stepping with snapshots and VTU output.
+//! Step 3: plots of the time series. Step 4: the tables against the seed's.
+
+use clap::Parser;
+use eulerfsi::output::record::{read_series, SERIES_FILE};
+use eulerfsi::output::vtu::write_pvd;
+use eulerfsi::problems::ball::{
+    self, BallParams, BallResult, PlotRun, StepRow, SEED_BOUNCE_VELOCITY, SEED_FALL_VELOCITY,
+    SEED_MASS_ERROR,
+};
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The seed's snapshot times (Fig. 6.4).
+const SNAPSHOT_TIMES: [f64; 6] = [0.0, 0.71, 0.96, 1.035, 1.125, 1.38];
+
+#[derive(Parser, Debug)]
+struct Args {
+    /// Mesh levels `L` (h = 2^-L), comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "5")]
+    levels: Vec<u8>,
+    /// Time steps, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.01")]
+    dts: Vec<f64>,
+    /// Gravity γ_s of the solid [default: the calibrated `ball::GAMMA_S`].
+    #[arg(long)]
+    gravity: Option<f64>,
+    /// Final time.
+    #[arg(long, default_value_t = 2.0)]
+    t_end: f64,
+    /// Stop a run once the first contact (minimum of J_v) has been passed by 0.05 s
+    /// (calibration runs).
+    #[arg(long)]
+    stop_after_contact: bool,
+    /// Prefix of the run folders (e.g. `cal_g3.0_`).
+    #[arg(long, default_value = "")]
+    tag: String,
+    /// Output folder of the runs.
+    #[arg(long, default_value = "docs/results/falling_ball")]
+    out: PathBuf,
+    /// The report.
+    #[arg(long, default_value = "docs/results/falling_ball.md")]
+    doc: PathBuf,
+    /// Continue runs from their checkpoints.
+    #[arg(long)]
+    resume: bool,
+    /// Write a VTU file every this many steps (0: none).
+    #[arg(long, default_value_t = 10)]
+    vtu_every: usize,
+    /// Only regenerate plots and the report from the files in `--out`.
+    #[arg(long)]
+    report_only: bool,
+    /// Natural data for u on the bottom too (only v = 0 there; the default).
+    #[arg(long)]
+    free_u_bottom: bool,
+    /// u = 0 on the bottom (the first choice; see `problems::ball`).
+    #[arg(long)]
+    fix_u_bottom: bool,
+    /// Print every Newton iteration.
+    #[arg(long)]
+    verbose: bool,
+}
+
+fn main() {
+    if let Err(e) = run(Args::parse()) {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: Args) -> eulerfsi::Result<()> {
+    std::fs::create_dir_all(&args.out).map_err(|e| eulerfsi::Error::io(&args.out, e))?;
+    if !args.report_only {
+        for &level in &args.levels {
+            for &dt in &args.dts {
+                // Step 1: the parameters of this run.
+                let mut p = BallParams::default();
+                p.refinements = level;
+                p.dt = dt;
+                p.t_end = args.t_end;
+                if let Some(g) = args.gravity {
+                    p.fsi.gravity = g;
+                }
+                p.newton.verbose = args.verbose;
+                p.fix_u_bottom = args.fix_u_bottom && !args.free_u_bottom;
+                let dir = args.out.join(format!("{}h{level}_k{dt}", args.tag));
+                run_one(&p, &dir, &args)?;
+            }
+        }
+    }
+    report(&args)
+}
+
+/// Step 2: one run with its snapshots and VTU series.
+fn run_one(p: &BallParams, dir: &Path, args: &Args) -> eulerfsi::Result<()> {
+    std::fs::create_dir_all(dir).map_err(|e| eulerfsi::Error::io(dir, e))?;
+    write_json(&dir.join("params.json"), p)?;
+    let mut pvd: Vec<(f64, String)> = if args.resume {
+        std::fs::read_to_string(dir.join("pvd.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok())
+            .unwrap_or_default()
+    } else {
+        Vec::new()
+    };
+    let mut jv_min = (f64::INFINITY, 0.0);
+    let label = dir
+        .file_name()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let mut observe = |v: &ball::StepView| -> eulerfsi::Result<bool> {
+        let (st, row) = (v.state, v.row);
+        eprintln!(
+            "{label}: step {:4} t = {:.3} J_v = {:+.4} gap = {:.4} vol = {:.5} mass err {:+.3e} Newton {} ({} sub) {:.1} s",
+            row.step, row.t, row.jv, row.gap, row.volume, row.mass_error / ball::exact_mass(p),
+            row.newton_iterations, row.substeps, row.seconds
+        );
+        for ts in SNAPSHOT_TIMES {
+            if (row.t - ts).abs() < 0.5 * p.dt + 1e-12 {
+                let name = format!("snapshot_t{ts:.3}.png");
+                ball::write_snapshot(&dir.join(&name), st, &format!("t = {:.3}", row.t), None)?;
+                if ts > 0.9 && ts < 1.2 {
+                    let zoom = ([-0.6, -1.0], [0.6, -0.55]);
+                    let name = format!("snapshot_t{ts:.3}_zoom.png");
+                    ball::write_snapshot(
+                        &dir.join(&name),
+                        st,
+                        &format!("t = {:.3}, near the bottom", row.t),
+                        Some(zoom),
+                    )?;
+                }
+            }
+        }
+        if args.vtu_every > 0 && row.step.is_multiple_of(args.vtu_every) {
+            let name = format!("ball_{:05}.vtu", row.step);
+            ball::write_state_vtu(&dir.join(&name), st)?;
+            pvd.retain(|(t, _)| *t < row.t - 1e-12);
+            pvd.push((row.t, name));
+            write_pvd(&dir.join("ball.pvd"), &pvd)?;
+            write_json(&dir.join("pvd.json"), &pvd)?;
+        }
+        if row.jv < jv_min.0 {
+            jv_min = (row.jv, row.t);
+        }
+        let passed = row.t > jv_min.1 + 0.05 && row.jv > jv_min.0 + 0.05 && jv_min.1 > 0.3;
+        Ok(!(args.stop_after_contact && passed))
+    };
+    let (result, _) = ball::run(p, Some(dir), args.resume, &mut observe)?;
+    write_json(&dir.join("result.json"), &result)?;
+    if let Some(e) = &result.error {
+        eprintln!("run {} stopped: {e}", dir.display());
+    }
+    Ok(())
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, v: &T) -> eulerfsi::Result<()> {
+    let s = serde_json::to_string_pretty(v)
+        .map_err(|e| eulerfsi::Error::Output(format!("{}: {e}", path.display())))?;
+    std::fs::write(path, s).map_err(|e| eulerfsi::Error::io(path, e))
+}
+
+/// A finished or interrupted run as read back from its folder.
+struct Loaded {
+    name: String,
+    params: BallParams,
+    rows: Vec<StepRow>,
+    result: BallResult,
+    stopped: Option<String>,
+}
+
+fn load_runs(out: &Path) -> eulerfsi::Result<Vec<Loaded>> {
+    let mut runs = Vec::new();
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(out)
+        .map_err(|e| eulerfsi::Error::io(out, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("params.json").exists() && p.join(SERIES_FILE).exists())
+        .collect();
+    dirs.sort();
+    for dir in dirs {
+        let params: BallParams = std::fs::read_to_string(dir.join("params.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok())
+            .ok_or_else(|| {
+                eulerfsi::Error::Config(format!("{}: bad params.json", dir.display()))
+            })?;
+        let rows: Vec<StepRow> = read_series(&dir.join(SERIES_FILE))?
+            .into_iter()
+            .filter_map(|v| serde_json::from_value(v).ok())
+            .collect();
+        if rows.len() < 2 {
+            continue;
+        }
+        let saved: Option<BallResult> = std::fs::read_to_string(dir.join("result.json"))
+            .ok()
+            .and_then(|s| serde_json::from_str(&s).ok());
+        let mut result = BallResult::from_rows(&params, &rows);
+        let stopped = match &saved {
+            Some(s) => {
+                result.seconds = s.seconds;
+                result.finished = s.finished;
+                s.error.clone()
+            }
+            None => Some("interrupted (no result.json): the rows written so far".into()),
+        };
+        result.finished = result.t >= params.t_end - 1e-9;
+        runs.push(Loaded {
+            name: dir.file_name().unwrap().to_string_lossy().to_string(),
+            params,
+            rows,
+            result,
+            stopped,
+        });
+    }
+    Ok(runs)
+}
+
+fn seed_index(p: &BallParams) -> Option<(usize, usize)> {
+    let i = match p.refinements {
+        5 => 0,
+        6 => 1,
+        7 => 2,
+        _ => return None,
+    };
+    let j = [0.01, 0.005, 0.0025]
+        .iter()
+        .position(|&k| (k - p.dt).abs() < 1e-12)?;
+    Some((i, j))
+}
+
+fn pct(a: f64, b: f64) -> String {
+    format!("{:+.1} %", 100.0 * (a - b) / b.abs())
+}
+
+/// Steps 3 and 4: plots and the report, from the files only.
+fn report(args: &Args) -> eulerfsi::Result<()> {
+    let runs = load_runs(&args.out)?;
+    let table_runs: Vec<&Loaded> = runs.iter().filter(|r| !r.name.starts_with("cal")).collect();
+    // Step 3: plots of the time series (all non-calibration runs in one figure each).
+    let plot_runs: Vec<PlotRun> = table_runs
+        .iter()
+        .map(|r| PlotRun {
+            label: format!("h = 2^-{}, k = {}", r.params.refinements, r.params.dt),
+            rows: &r.rows,
+            result: &r.result,
+        })
+        .collect();
+    let plots = if plot_runs.is_empty() {
+        Vec::new()
+    } else {
+        ball::write_plots(&args.out, &plot_runs)?
+    };
+    // Step 4: the tables.
+    let mut md = String::new();
+    let rel = |p: &Path| {
+        p.strip_prefix(args.doc.parent().unwrap_or(Path::new("")))
+            .unwrap_or(p)
+            .display()
+            .to_string()
+    };
+    let _ = writeln!(
+        md,
+        "# Falling elastic ball with contact (seed §6.6.3, BENCHMARKS §3)\n\n\
+         Generated by `cargo run --release --example falling_ball -- --report-only` from the \
+         files in `{}` (one folder per run: `params.json`, `series.jsonl`, `result.json`). \
+         Every number below is measured; the seed's values are quoted for comparison.\n",
+        args.out.display()
+    );
+    let notes = args.out.join("notes.md");
+    if let Ok(n) = std::fs::read_to_string(&notes) {
+        md.push_str(&n);
+        md.push('\n');
+    }
+    let _ = writeln!(md, "## Runs\n");
+    let _ = writeln!(
+        md,
+        "| run | h | k | γ_s | u on bottom | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for r in &runs {
+        let res = &r.result;
+        let _ = writeln!(
+            md,
+            "| {} | 2^-{} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} |",
+            r.name,
+            r.params.refinements,
+            r.params.dt,
+            r.params.fsi.gravity,
+            if r.params.fix_u_bottom {
+                "u = 0"
+            } else {
+                "natural"
+            },
+            res.n_dofs,
+            r.rows.len() - 1,
+            res.t,
+            res.seconds_per_step,
+            res.mean_newton,
+            res.max_newton,
+            res.n_split_steps,
+            if res.finished {
+                "finished".to_string()
+            } else {
+                r.stopped
+                    .clone()
+                    .unwrap_or_else(|| "stopped".into())
+                    .chars()
+                    .take(160)
+                    .collect()
+            }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n## Table 6.3 analogue: mass conservation\n\n\
+         `‖J_mass − ρ̂_s π r²‖_{{L²(0,t)}}` (trapezoidal rule over the steps), absolute (kg·s^½/m) and \
+         relative to `ρ̂_s π r² = {:.3}`, on the interval actually computed; the seed's value \
+         (its size suggests it is relative).\n\n\
+         | run | t | absolute | relative | max relative | seed (Table 6.3) |\n|---|---|---|---|---|---|",
+        ball::exact_mass(&BallParams::default())
+    );
+    for r in &table_runs {
+        let res = &r.result;
+        let seed = seed_index(&r.params)
+            .map(|(i, j)| format!("{:.2e}", SEED_MASS_ERROR[i][j]))
+            .unwrap_or_default();
+        let _ = writeln!(
+            md,
+            "| {} | {:.3} | {:.3e} | {:.3e} | {:.3e} | {seed} |",
+            r.name, res.t, res.mass_error_l2, res.mass_error_l2_rel, res.mass_error_max_rel
+        );
+    }
+    // The same on the interval all runs with natural data for u and k = 0.01 reached.
+    let group: Vec<&&Loaded> = table_runs
+        .iter()
+        .filter(|r| !r.params.fix_u_bottom && (r.params.dt - 0.01).abs() < 1e-12)
+        .collect();
+    if group.len() >= 2 {
+        let t_common = group
+            .iter()
+            .map(|r| r.result.t)
+            .fold(f64::INFINITY, f64::min);
+        let _ = writeln!(
+            md,
+            "\nOn the common interval `[0, {t_common:.2}]` of the runs with natural data for `u` and \
+             k = 0.01 (the rate between neighbouring meshes: `log2(e_coarse / e_fine)`):\n\n\
+             | run | h | relative L² mass error on [0, {t_common:.2}] | rate |\n|---|---|---|---|"
+        );
+        let mut prev: Option<f64> = None;
+        let mut sorted = group.clone();
+        sorted.sort_by_key(|r| r.params.refinements);
+        for r in sorted {
+            let rows: Vec<StepRow> = r
+                .rows
+                .iter()
+                .filter(|row| row.t <= t_common + 1e-9)
+                .cloned()
+                .collect();
+            let e = BallResult::from_rows(&r.params, &rows).mass_error_l2_rel;
+            let rate = prev
+                .map(|p| format!("{:.2}", (p / e).log2()))
+                .unwrap_or_default();
+            let _ = writeln!(
+                md,
+                "| {} | 2^-{} | {e:.3e} | {rate} |",
+                r.name, r.params.refinements
+            );
+            prev = Some(e);
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\n## Table 6.4 analogue: fall and bounce-off velocity\n\n\
+         `J_v = ∫_S v_y` at its first minimum (contact C, seed `t_C ≈ {}`) and its maximum after \
+         the bounce (B, seed `t_B ≈ {}`); time and value at the vertex of the parabola through the \
+         extreme step and its neighbours (the sampled value in parentheses), the mean velocity \
+         `J_v/J_vol` at the sample, and the deviation from the seed's value on the same h and k.\n\n\
+         | run | t_C | J_v(C) | mean v_y(C) | seed | dev. | t_B | J_v(B) | seed | dev. |\n|---|---|---|---|---|---|---|---|---|---|",
+        ball::T_CONTACT_SEED,
+        ball::T_BOUNCE_SEED
+    );
+    for r in &runs {
+        let res = &r.result;
+        let seed = seed_index(&r.params);
+        let (c_cell, c_seed, c_dev) = match res.contact {
+            Some(c) => {
+                let s = seed.map(|(i, j)| SEED_FALL_VELOCITY[i][j]);
+                (
+                    format!(
+                        "{:.4} | {:.4} ({:.4}) | {:.4}",
+                        c.t, c.jv, c.jv_sample, c.vy_mean
+                    ),
+                    s.map(|v| format!("{v:.4}")).unwrap_or_default(),
+                    s.map(|v| pct(c.jv, v)).unwrap_or_default(),
+                )
+            }
+            None => ("not reached | | ".into(), String::new(), String::new()),
+        };
+        let (b_cell, b_seed, b_dev) = match res.bounce {
+            Some(b) => {
+                let s = seed.map(|(i, j)| SEED_BOUNCE_VELOCITY[i][j]);
+                (
+                    format!("{:.4} | {:.4} ({:.4})", b.t, b.jv, b.jv_sample),
+                    s.map(|v| format!("{v:.3}")).unwrap_or_default(),
+                    s.map(|v| pct(b.jv, v)).unwrap_or_default(),
+                )
+            }
+            None => ("not reached | ".into(), String::new(), String::new()),
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {c_cell} | {c_seed} | {c_dev} | {b_cell} | {b_seed} | {b_dev} |",
+            r.name
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\n## Contact\n\n| run | smallest gap (t) | smallest volume / π r² (t) | mass error at the end (relative) |\n|---|---|---|---|"
+    );
+    for r in &runs {
+        let res = &r.result;
+        let last = r.rows.last().expect("two rows");
+        let _ = writeln!(
+            md,
+            "| {} | {:.4} ({:.3}) | {:.5} ({:.3}) | {:+.3e} |",
+            r.name,
+            res.min_gap.0,
+            res.min_gap.1,
+            res.min_volume_rel.0,
+            res.min_volume_rel.1,
+            last.mass_error / ball::exact_mass(&r.params)
+        );
+    }
+    if !plots.is_empty() {
+        let _ = writeln!(md, "\n## Time series (Figs. 6.6, 6.7 analogues)\n");
+        for name in &plots {
+            let _ = writeln!(md, "![{name}]({})\n", rel(&args.out.join(name)));
+        }
+    }
+    let snap = table_runs
+        .iter()
+        .filter(|r| args.out.join(&r.name).join("snapshot_t0.000.png").exists())
+        .max_by(|a, b| a.result.t.total_cmp(&b.result.t));
+    if let Some(first) = snap {
+        let dir = args.out.join(&first.name);
+        let _ = writeln!(
+            md,
+            "\n## Snapshots ({}; fluid blue, cut red, solid orange, red line: the discrete interface)\n",
+            first.name
+        );
+        for ts in SNAPSHOT_TIMES {
+            for suffix in ["", "_zoom"] {
+                let p = dir.join(format!("snapshot_t{ts:.3}{suffix}.png"));
+                if p.exists() {
+                    let _ = writeln!(md, "![t = {ts}{suffix}]({})\n", rel(&p));
+                }
+            }
+        }
+        if dir.join("ball.pvd").exists() {
+            let _ = writeln!(
+                md,
+                "ParaView time series: `{}` (fields v, u, p; cell data `phase`).\n",
+                rel(&dir.join("ball.pvd"))
+            );
+        }
+    }
+    std::fs::write(&args.doc, md).map_err(|e| eulerfsi::Error::io(&args.doc, e))?;
+    eprintln!("wrote {}", args.doc.display());
+    Ok(())
+}

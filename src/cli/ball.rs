@@ -1,0 +1,367 @@
+//! `eulerfsi ball`: the falling elastic ball with contact (seed §6.6.3, BENCHMARKS §3),
+//! through [`eulerfsi::problems::ball::run`].
+//!
+//! Output in the directory of `--output`: `record.json` (every option used; one cycle with the
+//! summary at the end), `series.jsonl` (one row of functionals per time step, written as it is
+//! computed), `checkpoint.{json,bin}` every `--checkpoint-every` steps (`--resume` continues
+//! from there), `ball.pvd` with `ball_NNNNN.vtu` every `--vtu-every` steps, and the PNG time
+//! series `falling_ball_*.png`.
+
+use std::collections::BTreeMap;
+
+use clap::ValueEnum;
+use serde::{Deserialize, Serialize};
+
+use eulerfsi::error::Error;
+use eulerfsi::output::record::{CycleRecord, RecordWriter, RECORD_FILE, SERIES_FILE};
+use eulerfsi::output::vtu::write_pvd;
+use eulerfsi::problems::ball::{self, BallParams, BallResult, MeshMode, PlotRun};
+
+use super::progress::Progress;
+use super::summary::{seconds, Table};
+use super::{BenchmarkCommand, CliError, RunContext};
+
+/// How the mesh follows the ball.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Adaptive {
+    /// Uniform mesh, h = 2^-refinements (the seed's tables).
+    Uniform,
+    /// Level --refinements in the ball and a band around its interface, level
+    /// --base-refinements elsewhere, rebuilt every --remesh-every steps.
+    Interface,
+}
+
+/// Options of `eulerfsi ball`. The field names are the long flags and the config-file keys.
+#[derive(Clone, Debug, PartialEq, clap::Args, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+#[command(
+    after_help = "Seed reference (Table 6.4, h = 2^-5, k = 0.01): first contact at \
+    t_C ≈ 0.952 with J_v = -0.4977, bounce-off maximum J_v = 0.320 at t_B ≈ 1.105."
+)]
+pub struct BallArgs {
+    /// Fluid density ρ_f in kg/m³ (finite, > 0).
+    #[arg(long, value_name = "KG/M3", default_value_t = BallParams::default().fsi.rho_f, allow_hyphen_values = true)]
+    pub rho_f: f64,
+    /// Kinematic viscosity ν_f of the fluid in m²/s (finite, > 0).
+    #[arg(long, value_name = "M2/S", default_value_t = BallParams::default().fsi.nu_f, allow_hyphen_values = true)]
+    pub viscosity: f64,
+    /// Reference density ρ̂_s of the ball in kg/m³ (finite, > 0).
+    #[arg(long, value_name = "KG/M3", default_value_t = BallParams::default().fsi.rho_s, allow_hyphen_values = true)]
+    pub rho_s: f64,
+    /// Shear modulus μ_s of the ball in Pa (finite, > 0).
+    #[arg(long, value_name = "PA", default_value_t = BallParams::default().fsi.mu_s, allow_hyphen_values = true)]
+    pub mu_s: f64,
+    /// First Lamé parameter λ_s of the ball in Pa (finite, > -μ_s).
+    #[arg(long, value_name = "PA", default_value_t = BallParams::default().fsi.lambda_s, allow_hyphen_values = true)]
+    pub lambda_s: f64,
+    /// Gravity γ_s acting on the ball only, in m/s² (>= 0); the default is the value
+    /// calibrated to the seed's contact time (see docs/results/falling_ball.md).
+    #[arg(long, value_name = "M/S2", default_value_t = ball::GAMMA_S, allow_hyphen_values = true)]
+    pub gravity: f64,
+    /// Time step k in s (> 0).
+    #[arg(long, value_name = "S", default_value_t = BallParams::default().dt, allow_hyphen_values = true)]
+    pub dt: f64,
+    /// Final time in s (>= dt).
+    #[arg(long, value_name = "S", default_value_t = BallParams::default().t_end, allow_hyphen_values = true)]
+    pub t_end: f64,
+    /// Level L of the finest cells, h = 2^-L on (-1, 1)² (1 to 9).
+    #[arg(long, value_name = "L", default_value_t = BallParams::default().refinements, allow_hyphen_values = true)]
+    pub refinements: u8,
+    /// Mesh: uniform, or following the interface.
+    #[arg(long, value_enum, value_name = "MODE", default_value_t = Adaptive::Uniform)]
+    pub adaptive: Adaptive,
+    /// Level of the cells away from the ball (--adaptive interface; 1 to --refinements).
+    #[arg(long, value_name = "L", default_value_t = BallParams::default().base_refinements, allow_hyphen_values = true)]
+    pub base_refinements: u8,
+    /// Width of the refined band around the interface in fine-cell diameters (>= 0).
+    #[arg(long, value_name = "CELLS", default_value_t = BallParams::default().band, allow_hyphen_values = true)]
+    pub band: f64,
+    /// Rebuild the mesh every this many steps (--adaptive interface; >= 1).
+    #[arg(long, value_name = "N", default_value_t = BallParams::default().remesh_every, allow_hyphen_values = true)]
+    pub remesh_every: usize,
+    /// Depth of the cut-patch quadrature (each cell split into 2^d × 2^d squares; <= 6).
+    #[arg(long, value_name = "D", default_value_t = BallParams::default().fsi.cut_depth, allow_hyphen_values = true)]
+    pub cut_depth: u32,
+    /// Weight α_u of the harmonic extension of the deformation into the fluid (> 0).
+    #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha_u, allow_hyphen_values = true)]
+    pub alpha_u: f64,
+    /// Weight α_p of the pressure extension into the solid (> 0).
+    #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha_p, allow_hyphen_values = true)]
+    pub alpha_p: f64,
+    /// Row scale s_d of the deformation equation (> 0) [default: μ_s / 0.4²].
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub deformation_scale: Option<f64>,
+    /// Newton stops at ‖R‖ <= this times the residual of the resting ball under gravity (> 0).
+    #[arg(long, value_name = "TOL", default_value_t = BallParams::default().load_rel_tol, allow_hyphen_values = true)]
+    pub newton_tol: f64,
+    /// Maximum Newton iterations per geometric iteration (>= 1).
+    #[arg(long, value_name = "N", default_value_t = BallParams::default().newton.max_iterations, allow_hyphen_values = true)]
+    pub newton_max_iter: usize,
+    /// Geometric iterations per step (Newton on the frozen domain, re-frozen; >= 1).
+    #[arg(long, value_name = "N", default_value_t = BallParams::default().geometry_iterations, allow_hyphen_values = true)]
+    pub geometry_iterations: usize,
+    /// A failed step is repeated as two half steps, at most this many times nested (<= 10).
+    #[arg(long, value_name = "N", default_value_t = BallParams::default().max_halvings, allow_hyphen_values = true)]
+    pub max_halvings: u32,
+    /// Write a checkpoint every this many steps (0: never).
+    #[arg(long, value_name = "N", default_value_t = BallParams::default().checkpoint_every, allow_hyphen_values = true)]
+    pub checkpoint_every: usize,
+    /// Impose u = 0 on the bottom (default: natural data for the extension everywhere; see
+    /// `problems::ball` for why).
+    #[arg(long)]
+    pub fix_u_bottom: bool,
+    /// Continue from the checkpoint in the output directory (same options required).
+    #[arg(long)]
+    pub resume: bool,
+    /// Write a VTU file every this many steps (0: none).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 10,
+        allow_hyphen_values = true
+    )]
+    pub vtu_every: usize,
+}
+
+impl BallArgs {
+    /// The library's parameters for these options.
+    pub fn params(&self) -> BallParams {
+        let mut p = BallParams::default();
+        let f = &mut p.fsi;
+        f.rho_f = self.rho_f;
+        f.nu_f = self.viscosity;
+        f.rho_s = self.rho_s;
+        f.mu_s = self.mu_s;
+        f.lambda_s = self.lambda_s;
+        f.gravity = self.gravity;
+        f.cut_depth = self.cut_depth;
+        f.alpha_u = self.alpha_u;
+        f.alpha_p = self.alpha_p;
+        f.deformation_scale = self
+            .deformation_scale
+            .unwrap_or(self.mu_s / (ball::RADIUS * ball::RADIUS));
+        p.dt = self.dt;
+        p.t_end = self.t_end;
+        p.refinements = self.refinements;
+        p.mesh = match self.adaptive {
+            Adaptive::Uniform => MeshMode::Uniform,
+            Adaptive::Interface => MeshMode::Interface,
+        };
+        p.base_refinements = self.base_refinements;
+        p.band = self.band;
+        p.remesh_every = self.remesh_every;
+        p.load_rel_tol = self.newton_tol;
+        p.newton.max_iterations = self.newton_max_iter;
+        p.geometry_iterations = self.geometry_iterations;
+        p.max_halvings = self.max_halvings;
+        p.checkpoint_every = self.checkpoint_every;
+        p.fix_u_bottom = self.fix_u_bottom;
+        p
+    }
+}
+
+impl BenchmarkCommand for BallArgs {
+    const NAME: &'static str = "ball";
+
+    fn validate(&self) -> eulerfsi::Result<()> {
+        self.params().validate()
+    }
+
+    fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
+        let started = std::time::Instant::now();
+        let params = self.params();
+        // Fails before any computation if the directory cannot be created or written.
+        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        let n_steps = (params.t_end / params.dt).round() as usize;
+        let progress = Progress::new(ctx.quiet, n_steps.div_ceil(10));
+        let dir = ctx.output.clone();
+        let mut pvd: Vec<(f64, String)> = Vec::new();
+        let vtu_every = self.vtu_every;
+        let mut observe = |v: &ball::StepView| -> eulerfsi::Result<bool> {
+            let row = v.row;
+            if vtu_every > 0 && row.step.is_multiple_of(vtu_every) {
+                let name = format!("ball_{:05}.vtu", row.step);
+                ball::write_state_vtu(&dir.join(&name), v.state)?;
+                pvd.retain(|(t, _)| *t < row.t - 1e-12);
+                pvd.push((row.t, name));
+                write_pvd(&dir.join("ball.pvd"), &pvd)?;
+            }
+            if row.step > 0 && row.step.is_multiple_of(10) {
+                progress.cycle_done(format!(
+                    "ball step {:5}/{n_steps}: t = {:.3}, J_v = {:+.4}, gap = {:.4}, volume = {:.5}, \
+                     mass error {:+.2e}, {} Newton, {}",
+                    row.step,
+                    row.t,
+                    row.jv,
+                    row.gap,
+                    row.volume,
+                    row.mass_error / ball::exact_mass(&params),
+                    row.newton_iterations,
+                    seconds(row.seconds)
+                ));
+            }
+            progress.working_on(format!("t = {:.3}", row.t));
+            Ok(true)
+        };
+        let outcome = ball::run(&params, Some(&ctx.output), self.resume, &mut observe);
+        progress.finish();
+        let (result, rows) = outcome?;
+        if rows.len() >= 2 {
+            ball::write_plots(
+                &ctx.output,
+                &[PlotRun {
+                    label: format!("h = 2^-{}, k = {}", params.refinements, params.dt),
+                    rows: &rows,
+                    result: &result,
+                }],
+            )?;
+        }
+        writer.push_cycle(cycle_record(&result))?;
+        if !ctx.quiet {
+            print!("{}", summary(&result, ctx));
+            println!("total {}", seconds(started.elapsed().as_secs_f64()));
+        }
+        match &result.error {
+            None => Ok(()),
+            Some(e) => Err(CliError::Run {
+                error: Error::NewtonFailed {
+                    iterations: 0,
+                    reason: e.clone(),
+                    history: Vec::new(),
+                },
+                note: Some(format!(
+                    "{} holds the {} steps computed before; rerun with --resume to continue from \
+                     the last checkpoint",
+                    ctx.output.join(SERIES_FILE).display(),
+                    rows.len().saturating_sub(1)
+                )),
+            }),
+        }
+    }
+}
+
+/// The summary as the record's one cycle.
+fn cycle_record(r: &BallResult) -> CycleRecord {
+    let mut values = BTreeMap::new();
+    values.insert("t".into(), r.t);
+    values.insert("mass_error_l2".into(), r.mass_error_l2);
+    values.insert("mass_error_l2_rel".into(), r.mass_error_l2_rel);
+    values.insert("min_gap".into(), r.min_gap.0);
+    values.insert("min_volume_rel".into(), r.min_volume_rel.0);
+    if let Some(c) = r.contact {
+        values.insert("t_contact".into(), c.t);
+        values.insert("jv_contact".into(), c.jv);
+    }
+    if let Some(b) = r.bounce {
+        values.insert("t_bounce".into(), b.t);
+        values.insert("jv_bounce".into(), b.jv);
+    }
+    let mut times = BTreeMap::new();
+    times.insert("total".into(), r.seconds);
+    times.insert("per_step".into(), r.seconds_per_step);
+    CycleRecord {
+        cycle: 0,
+        n_dofs: r.n_dofs,
+        newton_iterations: (r.mean_newton * (r.t / r.dt.max(1e-300))).round() as usize,
+        times,
+        values,
+        ..Default::default()
+    }
+}
+
+/// The closing summary.
+fn summary(r: &BallResult, ctx: &RunContext) -> String {
+    let mut out = format!(
+        "\nfalling ball, h = 2^-{}, k = {}, γ_s = {}: t = {:.3} reached, {} unknowns\n\n",
+        r.refinements, r.dt, r.gravity, r.t, r.n_dofs
+    );
+    let mut t = Table::new(&["quantity", "value", "seed (h = 2^-5, k = 0.01)"]);
+    let opt = |e: Option<ball::Extremum>, f: fn(&ball::Extremum) -> f64| {
+        e.map(|e| format!("{:.4}", f(&e)))
+            .unwrap_or_else(|| "not reached".into())
+    };
+    t.row(vec![
+        "t_C".into(),
+        opt(r.contact, |e| e.t),
+        format!("{}", ball::T_CONTACT_SEED),
+    ]);
+    t.row(vec![
+        "J_v at contact".into(),
+        opt(r.contact, |e| e.jv),
+        format!("{}", ball::SEED_FALL_VELOCITY[0][0]),
+    ]);
+    t.row(vec![
+        "t_B".into(),
+        opt(r.bounce, |e| e.t),
+        format!("{}", ball::T_BOUNCE_SEED),
+    ]);
+    t.row(vec![
+        "J_v after bounce".into(),
+        opt(r.bounce, |e| e.jv),
+        format!("{}", ball::SEED_BOUNCE_VELOCITY[0][0]),
+    ]);
+    t.row(vec![
+        "mass error L2 (rel.)".into(),
+        format!("{:.3e}", r.mass_error_l2_rel),
+        format!("{:.2e}", ball::SEED_MASS_ERROR[0][0]),
+    ]);
+    t.row(vec![
+        "smallest gap".into(),
+        format!("{:.4} (t = {:.3})", r.min_gap.0, r.min_gap.1),
+        String::new(),
+    ]);
+    t.row(vec![
+        "Newton per step (max)".into(),
+        format!("{:.1} ({})", r.mean_newton, r.max_newton),
+        String::new(),
+    ]);
+    out.push_str(&t.render());
+    out.push_str(&format!(
+        "\nfiles in {}:\n  {RECORD_FILE}  options and summary\n  {SERIES_FILE}  functionals per step\n  \
+         ball.pvd      ParaView time series\n  falling_ball_*.png  time series plots\n",
+        ctx.output.display()
+    ));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_library_defaults() {
+        let a = BallArgs {
+            rho_f: 1e3,
+            viscosity: 1e-2,
+            rho_s: 1e3,
+            mu_s: 1e4,
+            lambda_s: 4e4,
+            gravity: ball::GAMMA_S,
+            dt: 0.01,
+            t_end: 2.0,
+            refinements: 5,
+            adaptive: Adaptive::Uniform,
+            base_refinements: 3,
+            band: 3.0,
+            remesh_every: 1,
+            cut_depth: 3,
+            alpha_u: 1.0,
+            alpha_p: 1e-4,
+            deformation_scale: None,
+            newton_tol: BallParams::default().load_rel_tol,
+            newton_max_iter: BallParams::default().newton.max_iterations,
+            geometry_iterations: BallParams::default().geometry_iterations,
+            max_halvings: BallParams::default().max_halvings,
+            checkpoint_every: BallParams::default().checkpoint_every,
+            fix_u_bottom: false,
+            resume: false,
+            vtu_every: 10,
+        };
+        assert_eq!(a.params(), BallParams::default());
+        a.validate().unwrap();
+        let mut b = a.clone();
+        b.dt = 0.0;
+        assert!(b.validate().unwrap_err().to_string().contains("dt"));
+    }
+}

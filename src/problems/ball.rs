@@ -1,0 +1,1864 @@
+//! The falling elastic ball with contact (seed §6.6.3, Tables 6.3–6.4; BENCHMARKS §3): an
+//! elastic disk of radius 0.4, at rest at the centre of the container `Ω = (-1, 1)²` filled with
+//! fluid at rest, falls under gravity acting on the solid only, touches the bottom, is
+//! compressed and bounces off; on `[0, 2]` it hits the bottom twice.
+//!
+//! # Setting
+//! Coarse mesh: four unit squares ([`coarse::rectangle`], boundary ids 0 = left, 1 = right,
+//! 2 = bottom, 3 = top); `h = 2^{-L}` after `L` uniform refinements. Reference solid `Ŝ` =
+//! [`falling_ball`]. Unknowns `(v, p, u)` of [`FullyEulerian`] (Q1 on every cell).
+//! * `v = 0` on the bottom (no-slip), do-nothing `ρν ∂_n v − p n = 0` on top and sides.
+//! * `u`: natural (homogeneous Neumann) data of the harmonic extension on the whole boundary
+//!   ([`BallParams::fix_u_bottom`] `= false`, the default), the hanging-node constraints only.
+//!   The first choice was `u = 0` on the bottom (the wall does not move, so `x ↦ x − u(x)` is
+//!   the identity there and the bottom nodes stay fluid). Measured (h = 2^-4, k = 0.01,
+//!   γ_s = 4.5): it forces the extension to compress the whole reference layer
+//!   `y ∈ (−1, −0.4)` into the film below the ball (`∂_y u_y ≈ −2` at a gap of 0.2), the cut
+//!   patches mix that gradient into the solid, the ball loses 3 % of its volume while still
+//!   0.2 above the wall, and Newton fails at t = 0.79 (gap 0.18); with natural data the same
+//!   run reaches the wall (gap 0.03 at t = 1.0). Natural data let a bottom node become solid
+//!   only when the ball itself reaches it (`x − u(x) ∈ Ŝ`), where `v = 0` holds it — the
+//!   seed's "solid and boundary never touch" is then the mesh's resolution of the film.
+//!
+//! # Time stepping (seed §6.3, DESIGN §2.9)
+//! Backward Euler with step `k`: in step `n` the unknown is `U^n`, the old solution enters
+//! *transferred along the IPS map* `T_n^{-1}(x) = x − u^n(x) + u^{n−1}(x)`:
+//! `Û^{n−1}(x_i) = U^{n−1}(x_i − u^n_i + u^{n−1}_i)` at every node `x_i` (point location and
+//! evaluation on the mesh of the step, [`PointLocator`]; points leaving `Ω` through the open
+//! boundaries are clamped to `Ω̄`), with all convection relative to the frame velocity
+//! `w_i = (u^n_i − u^{n−1}_i)/k` ([`TimeTerms`]). The transfer is recomputed from the *current
+//! iterate* `u^n` at every residual evaluation of Newton's method ([`StepSystem`]), so the
+//! converged state solves the implicit scheme; its derivative is left out of the Jacobian
+//! (the affiliation is frozen there as well). The neglected derivative nearly cancels:
+//! `∂/∂u [ (v − v^{n−1}∘T^{-1})/k + (v − w)·∇v ] = (∇v^{n−1} − ∇v)·δu/k = O(k)`.
+//! Newton: Deuflhard's natural monotonicity test ([`newton::solve_natural`]) in the scaled norm
+//! of `v` and `u`, stopping at `‖R‖ ≤ load_rel_tol · ‖R_load‖` (`R_load`: the residual of the
+//! resting ball under gravity). A step whose Newton iteration fails is repeated as two half
+//! steps (up to [`BallParams::max_halvings`] times); then the run stops with the error, its
+//! iteration count and residual history.
+//!
+//! # Mesh
+//! [`MeshMode::Uniform`] (`h = 2^{-L}`, the seed's tables) or [`MeshMode::Interface`]: every
+//! [`BallParams::remesh_every`] steps the mesh is rebuilt from the uniform base mesh of level
+//! [`BallParams::base_refinements`], refined to level [`BallParams::refinements`] in the solid,
+//! the cut cells and a band of [`BallParams::band`] fine-cell diameters around the interface
+//! ([`csm::adapt_to_interface`]; the region the ball has left is coarse again), with the state
+//! interpolated to the new mesh ([`transfer::interpolate`]).
+//!
+//! # Functionals (BENCHMARKS §3), after every step
+//! `J_mass = ∫_S J ρ̂_s`, `J_vol = ∫_S 1`, `J_v = ∫_S v_y` and `J_v / J_vol`, the wall stress
+//! `∫_{Γ_bot} σ_f n·n`, `(∫_S σ_s:σ_s)^{1/2}` and the gap between ball and bottom (the lowest
+//! zero of the nodal level set `d(x_i − u_i)` of `∂Ŝ` along the cell edges, linearly
+//! interpolated). The solid integrals use the kernel's quadrature and phase test (cut patches
+//! subdivided [`FsiParams::cut_depth`] times, folded points fluid).
+//!
+//! # Extension parameters (choices, with reasons; compare `problems::csm`)
+//! * `deformation_scale s_d = μ_s / L²` with `L = 0.4` the ball radius: with the time term the
+//!   deformation equation's block is `s_d h²/(9k)` (`6.8e2` at `h = 2^{-5}`, `k = 0.01`) against
+//!   the solid stiffness `μ_s = 1e4`, and its coupling to `v`, `s_d h²/9 ≈ 6.8`, is of the size of
+//!   the momentum mass block `ρ h²/(9k) ≈ 11`: all blocks within 1–2 orders of each other.
+//! * `α_u = 1`: the extension rows stand alone in the fluid (their size does not change `u`);
+//!   on cut patches they are `1e-3…2.5e-2` of the deformation rows for `h = 2^{-5} … 2^{-7}`.
+//! * `α_p = 1e-4`: of the size of the fluid's LPS coefficient `α_0 h_P²/(ρ_f ν_f)` (`4e-4` at
+//!   `h = 2^{-5}`, `2.4e-5` at `2^{-7}`), so the pressure extension neither dominates nor vanishes.
+//! * `cut_depth = 3`: cut patches integrated on `h/8` sub-squares.
+//!
+//! # γ_s
+//! The seed does not state the gravity of the solid. [`GAMMA_S`] was meant to be fixed once by
+//! matching the first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01`; no run reached
+//! the contact, so it is a provisional estimate from the free-fall phase (see its docs).
+
+use crate::assembly::Assembler;
+use crate::error::{Error, Result};
+use crate::fe::locate::PointLocator;
+use crate::fe::values::FaceValues;
+use crate::fe::{transfer, AffineConstraints, DofHandler, FeQ, FeValues, N_NODES};
+use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
+use crate::ips::reference_solid::falling_ball;
+use crate::ips::ReferenceSolid;
+use crate::mesh::{coarse, QuadMesh};
+use crate::physics::fully_eulerian::{
+    FsiParams, FullyEulerian, TimeTerms, N_FIELDS, P, UX, UY, VX, VY,
+};
+use crate::physics::solid_law::{jacobian_det, SvkEulerian};
+use crate::problems::csm;
+use crate::solver::direct::DirectSolver;
+use crate::solver::newton::{NewtonSettings, NonlinearSystem};
+use crate::solver::sparse::SparseMatrix;
+use nalgebra::Matrix2;
+use rayon::prelude::*;
+use std::io::{Read, Write};
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Radius of the ball.
+pub const RADIUS: f64 = 0.4;
+/// The first-contact time of the seed (Table 6.4, `t_C`).
+pub const T_CONTACT_SEED: f64 = 0.952;
+/// The time of the largest bounce-off velocity in the seed (`t_B`).
+pub const T_BOUNCE_SEED: f64 = 1.105;
+
+/// Gravity `γ_s` of the solid (m/s²). **Provisional, not calibrated**: the intended
+/// calibration (the first minimum of `J_v` at `t_C = 0.952` on `h = 2^{-5}`, `k = 0.01`) was not
+/// reached, because no run got to the contact (see `docs/results/falling_ball.md`). The value
+/// comes from the free-fall phase of the run with `γ_s = 2` on `h = 2^{-5}`: there
+/// `dv/dt ≈ 0.42 γ_s − 0.85 v` (added mass and a fitted linear drag, mean velocity `v`), and this
+/// law reaches the seed's fall of `0.6 − h ≈ 0.57` at `t = 0.952` for `γ_s ≈ 3.9` (with
+/// `J_v ≈ −0.53` there, near the seed's −0.4977); rounded up to 4.5 for the drag growing faster
+/// than linearly. Measured with it on `h = 2^{-5}`: `J_v` levels off at −0.46 from `t ≈ 0.6`.
+pub const GAMMA_S: f64 = 4.5;
+
+/// Boundary ids of the container.
+pub mod ids {
+    /// `x = -1` (do-nothing).
+    pub const LEFT: u8 = 0;
+    /// `x = 1` (do-nothing).
+    pub const RIGHT: u8 = 1;
+    /// `y = -1`, the no-slip bottom.
+    pub const BOTTOM: u8 = 2;
+    /// `y = 1` (do-nothing).
+    pub const TOP: u8 = 3;
+}
+
+/// Seed Table 6.3: `‖J_mass − ρ̂_s π r²‖_{L²(0,2)}` for `h = 2^{-5,-6,-7}` (rows) and
+/// `k = 0.01, 0.005, 0.0025` (columns).
+pub const SEED_MASS_ERROR: [[f64; 3]; 3] = [
+    [2.68e-3, 2.66e-3, 2.69e-3],
+    [7.82e-4, 6.95e-4, 6.72e-4],
+    [2.63e-4, 1.92e-4, 1.68e-4],
+];
+/// Seed Table 6.4, left: maximum (negative) `J_v` in free fall.
+pub const SEED_FALL_VELOCITY: [[f64; 3]; 3] = [
+    [-0.4977, -0.4990, -0.5006],
+    [-0.5248, -0.5286, -0.5298],
+    [-0.5402, -0.5311, -0.5315],
+];
+/// Seed Table 6.4, right: maximum `J_v` after the first bounce-off.
+pub const SEED_BOUNCE_VELOCITY: [[f64; 3]; 3] = [
+    [0.320, 0.348, 0.365],
+    [0.318, 0.369, 0.396],
+    [0.357, 0.388, 0.404],
+];
+
+/// How the mesh is chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MeshMode {
+    /// Uniform, `h = 2^{-refinements}` everywhere (the seed's tables).
+    Uniform,
+    /// Level `refinements` around the interface and in the solid, `base_refinements`
+    /// elsewhere, rebuilt every `remesh_every` steps.
+    Interface,
+}
+
+/// Parameters of a falling-ball run.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct BallParams {
+    /// Materials, gravity `γ_s` (`fsi.gravity`), extension and quadrature parameters.
+    pub fsi: FsiParams,
+    /// Level of the finest cells: `h = 2^{-refinements}` (1..=9).
+    pub refinements: u8,
+    /// Mesh mode.
+    pub mesh: MeshMode,
+    /// Level of the coarse cells away from the ball ([`MeshMode::Interface`] only).
+    pub base_refinements: u8,
+    /// Width of the refined band in fine-cell diameters ([`MeshMode::Interface`] only).
+    pub band: f64,
+    /// Rebuild the mesh every this many steps ([`MeshMode::Interface`] only, >= 1).
+    pub remesh_every: usize,
+    /// Time step `k` (s).
+    pub dt: f64,
+    /// Final time (s).
+    pub t_end: f64,
+    /// A failed step is repeated as two half steps, at most this many times nested.
+    pub max_halvings: u32,
+    /// Newton settings (`abs_tol` is raised to `load_rel_tol · ‖R_load‖`).
+    pub newton: NewtonSettings,
+    /// Newton stops at `‖R‖ ≤ load_rel_tol · ‖R_load‖`.
+    pub load_rel_tol: f64,
+    /// Write a checkpoint every this many steps (0: never).
+    pub checkpoint_every: usize,
+    /// Geometric iterations per step: Newton is run with the domain affiliation frozen at the
+    /// previous geometric iterate (first: the predictor), at most this many times (>= 1).
+    pub geometry_iterations: usize,
+    /// `u = 0` on the bottom (`true`) or natural data there as on the other sides (`false`, the
+    /// default: only `v = 0` at the wall); see the module docs for the measurements.
+    #[serde(default = "yes")]
+    pub fix_u_bottom: bool,
+    /// The geometric iteration stops when `max |Δu| ≤ geometry_tol · h` over the solid nodes.
+    pub geometry_tol: f64,
+}
+
+impl Default for BallParams {
+    fn default() -> Self {
+        let mut fsi = csm::CsmParams::default().fsi;
+        let mu_s = 1e4;
+        fsi.rho_f = 1e3;
+        fsi.nu_f = 1e-2;
+        fsi.alpha0 = 0.5;
+        fsi.outflow_ids = vec![ids::LEFT, ids::RIGHT, ids::TOP];
+        fsi.rho_s = 1e3;
+        fsi.mu_s = mu_s;
+        fsi.lambda_s = 4e4;
+        fsi.gravity = GAMMA_S;
+        fsi.alpha_u = 1.0;
+        fsi.alpha_p = 1e-4;
+        fsi.deformation_scale = mu_s / (RADIUS * RADIUS);
+        fsi.cut_depth = 3;
+        Self {
+            fsi,
+            refinements: 5,
+            mesh: MeshMode::Uniform,
+            base_refinements: 3,
+            band: 3.0,
+            remesh_every: 1,
+            dt: 0.01,
+            t_end: 2.0,
+            max_halvings: 3,
+            newton: NewtonSettings {
+                abs_tol: 0.0,
+                rel_tol: 1e-12,
+                max_iterations: 30,
+                max_backtracks: 8,
+                verbose: false,
+            },
+            load_rel_tol: 1e-4,
+            checkpoint_every: 10,
+            geometry_iterations: 4,
+            geometry_tol: 1e-2,
+            fix_u_bottom: false,
+        }
+    }
+}
+
+impl BallParams {
+    /// Checks every parameter.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] naming the first bad one and why.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name: &str, reason: String| {
+            Err(Error::InvalidParameter {
+                name: name.into(),
+                reason,
+            })
+        };
+        let f = &self.fsi;
+        for (name, v) in [
+            ("rho-f", f.rho_f),
+            ("viscosity", f.nu_f),
+            ("rho-s", f.rho_s),
+            ("mu-s", f.mu_s),
+            ("alpha-u", f.alpha_u),
+            ("alpha-p", f.alpha_p),
+            ("deformation-scale", f.deformation_scale),
+            ("dt", self.dt),
+            ("t-end", self.t_end),
+            ("load-rel-tol", self.load_rel_tol),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, format!("must be finite and positive, got {v}"));
+            }
+        }
+        if !(f.alpha0.is_finite() && f.alpha0 >= 0.0) {
+            return bad(
+                "alpha0",
+                format!("must be finite and >= 0, got {}", f.alpha0),
+            );
+        }
+        if !(f.gravity.is_finite() && f.gravity >= 0.0) {
+            return bad(
+                "gravity",
+                format!("must be finite and >= 0, got {}", f.gravity),
+            );
+        }
+        if !(f.lambda_s.is_finite() && f.lambda_s > -f.mu_s) {
+            return bad(
+                "lambda-s",
+                format!(
+                    "must be finite and > -mu_s = {}, got {}",
+                    -f.mu_s, f.lambda_s
+                ),
+            );
+        }
+        if !(1..=9).contains(&self.refinements) {
+            return bad(
+                "refinements",
+                format!("must be in 1..=9 (h = 2^-L), got {}", self.refinements),
+            );
+        }
+        if self.mesh == MeshMode::Interface {
+            if self.base_refinements < 1 || self.base_refinements > self.refinements {
+                return bad(
+                    "base-refinements",
+                    format!(
+                        "need 1 <= base-refinements <= refinements = {}, got {}",
+                        self.refinements, self.base_refinements
+                    ),
+                );
+            }
+            if self.remesh_every == 0 {
+                return bad("remesh-every", "must be >= 1".into());
+            }
+            if !(self.band.is_finite() && self.band >= 0.0) {
+                return bad(
+                    "band",
+                    format!("must be finite and >= 0, got {}", self.band),
+                );
+            }
+        }
+        if self.dt > self.t_end {
+            return bad(
+                "dt",
+                format!("must not exceed t-end = {}, got {}", self.t_end, self.dt),
+            );
+        }
+        if f.cut_depth > 6 {
+            return bad("cut-depth", format!("must be <= 6, got {}", f.cut_depth));
+        }
+        if self.max_halvings > 10 {
+            return bad(
+                "max-halvings",
+                format!("must be <= 10, got {}", self.max_halvings),
+            );
+        }
+        if self.geometry_iterations == 0 {
+            return bad("geometry-iterations", "must be >= 1".into());
+        }
+        if !(self.geometry_tol.is_finite() && self.geometry_tol > 0.0) {
+            return bad(
+                "geometry-tol",
+                format!("must be finite and positive, got {}", self.geometry_tol),
+            );
+        }
+        if self.newton.max_iterations == 0 {
+            return bad("newton-max-iterations", "must be >= 1".into());
+        }
+        let allowed = [ids::LEFT, ids::RIGHT, ids::TOP];
+        if f.outflow_ids.iter().any(|i| !allowed.contains(i)) {
+            return bad(
+                "outflow-ids",
+                format!(
+                    "must be a subset of the open boundaries {allowed:?}, got {:?}",
+                    f.outflow_ids
+                ),
+            );
+        }
+        Ok(())
+    }
+
+    /// The finest mesh size `h = 2^{-refinements}`.
+    pub fn h(&self) -> f64 {
+        0.5f64.powi(i32::from(self.refinements))
+    }
+}
+
+/// The functionals after one step (one row of `series.jsonl`).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StepRow {
+    /// Step number (0: the initial state).
+    pub step: usize,
+    /// Time.
+    pub t: f64,
+    /// Step size.
+    pub k: f64,
+    /// `∫_S J ρ̂_s`.
+    pub mass: f64,
+    /// `mass − ρ̂_s π r²`.
+    pub mass_error: f64,
+    /// `∫_S 1`.
+    pub volume: f64,
+    /// `J_v = ∫_S v_y`.
+    pub jv: f64,
+    /// `J_v / J_vol`, the mean vertical velocity of the solid.
+    pub vy_mean: f64,
+    /// `∫_{Γ_bot} σ_f n·n`.
+    pub wall_stress: f64,
+    /// `(∫_S σ_s:σ_s)^{1/2}`.
+    pub solid_stress: f64,
+    /// Distance between the lowest point of the ball and the bottom.
+    pub gap: f64,
+    /// Newton iterations of the step (summed over sub-steps).
+    pub newton_iterations: usize,
+    /// Sub-steps the step was split into (1: none).
+    pub substeps: usize,
+    /// Final residual norm.
+    pub residual: f64,
+    /// Unknowns.
+    pub n_dofs: usize,
+    /// Active cells.
+    pub n_cells: usize,
+    /// Seconds for the step (solve, functionals, remeshing).
+    pub seconds: f64,
+}
+
+/// A turning point of `J_v`, refined by the parabola through the extreme sample and its
+/// neighbours.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Extremum {
+    /// Time of the extreme sample.
+    pub t_sample: f64,
+    /// `J_v` there.
+    pub jv_sample: f64,
+    /// Time of the parabola's vertex.
+    pub t: f64,
+    /// `J_v` at the vertex.
+    pub jv: f64,
+    /// Mean vertical velocity `J_v/J_vol` at the extreme sample.
+    pub vy_mean: f64,
+}
+
+/// Summary of a run.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct BallResult {
+    /// The parameters.
+    pub refinements: u8,
+    /// Step size.
+    pub dt: f64,
+    /// Gravity used.
+    pub gravity: f64,
+    /// Final time reached.
+    pub t: f64,
+    /// Whether `t_end` was reached.
+    pub finished: bool,
+    /// The error that stopped the run, if any.
+    pub error: Option<String>,
+    /// Unknowns of the last mesh.
+    pub n_dofs: usize,
+    /// `‖J_mass − ρ̂_s π r²‖_{L²(0,t)}` (trapezoidal rule over the steps).
+    pub mass_error_l2: f64,
+    /// ... divided by `ρ̂_s π r²`.
+    pub mass_error_l2_rel: f64,
+    /// `max |J_mass − ρ̂_s π r²| / (ρ̂_s π r²)`.
+    pub mass_error_max_rel: f64,
+    /// First contact: the first minimum of `J_v`.
+    pub contact: Option<Extremum>,
+    /// Largest `J_v` after the first contact, before the ball falls again.
+    pub bounce: Option<Extremum>,
+    /// Smallest gap and its time.
+    pub min_gap: (f64, f64),
+    /// Smallest volume relative to `π r²` and its time.
+    pub min_volume_rel: (f64, f64),
+    /// Mean Newton iterations per step.
+    pub mean_newton: f64,
+    /// Largest Newton iterations of a step.
+    pub max_newton: usize,
+    /// Steps that needed sub-steps.
+    pub n_split_steps: usize,
+    /// Wall seconds of the run (this process).
+    pub seconds: f64,
+    /// Mean seconds per step.
+    pub seconds_per_step: f64,
+}
+
+impl BallResult {
+    /// Evaluates the summary of the rows (the first one the initial state).
+    pub fn from_rows(params: &BallParams, rows: &[StepRow]) -> Self {
+        let exact = exact_mass(params);
+        let mut l2 = 0.0;
+        for w in rows.windows(2) {
+            let dt = w[1].t - w[0].t;
+            l2 += 0.5 * dt * (w[0].mass_error.powi(2) + w[1].mass_error.powi(2));
+        }
+        let l2 = l2.sqrt();
+        let steps = &rows[rows.len().min(1)..];
+        let (contact, bounce) = turning_points(rows);
+        let min_gap = rows
+            .iter()
+            .map(|r| (r.gap, r.t))
+            .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        let vol0 = std::f64::consts::PI * RADIUS * RADIUS;
+        let min_volume_rel = rows
+            .iter()
+            .map(|r| (r.volume / vol0, r.t))
+            .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        let n = steps.len().max(1) as f64;
+        BallResult {
+            refinements: params.refinements,
+            dt: params.dt,
+            gravity: params.fsi.gravity,
+            t: rows.last().map_or(0.0, |r| r.t),
+            n_dofs: rows.last().map_or(0, |r| r.n_dofs),
+            mass_error_l2: l2,
+            mass_error_l2_rel: l2 / exact,
+            mass_error_max_rel: rows
+                .iter()
+                .map(|r| r.mass_error.abs() / exact)
+                .fold(0.0, f64::max),
+            contact,
+            bounce,
+            min_gap,
+            min_volume_rel,
+            mean_newton: steps
+                .iter()
+                .map(|r| r.newton_iterations as f64)
+                .sum::<f64>()
+                / n,
+            max_newton: steps.iter().map(|r| r.newton_iterations).max().unwrap_or(0),
+            n_split_steps: steps.iter().filter(|r| r.substeps > 1).count(),
+            seconds_per_step: steps.iter().map(|r| r.seconds).sum::<f64>() / n,
+            ..Default::default()
+        }
+    }
+}
+
+/// The exact solid mass `ρ̂_s π r²`.
+pub fn exact_mass(params: &BallParams) -> f64 {
+    params.fsi.rho_s * std::f64::consts::PI * RADIUS * RADIUS
+}
+
+/// The first minimum of `J_v` (contact) and the following maximum (bounce-off): the minimum
+/// over the rows before `J_v` first turns positive, the maximum over the rows after it up to
+/// where `J_v` turns negative again.
+pub fn turning_points(rows: &[StepRow]) -> (Option<Extremum>, Option<Extremum>) {
+    let n = rows.len();
+    let first_up = rows
+        .iter()
+        .position(|r| r.jv > 0.0 && r.t > 0.0)
+        .unwrap_or(n);
+    let ic = (1..first_up.min(n)).min_by(|&a, &b| rows[a].jv.total_cmp(&rows[b].jv));
+    let Some(ic) = ic else {
+        return (None, None);
+    };
+    // The minimum must be a turning point, not the last row.
+    let contact = (ic + 1 < n).then(|| refine_extremum(rows, ic));
+    if first_up >= n {
+        return (contact, None);
+    }
+    let down = (first_up..n).find(|&i| rows[i].jv < 0.0).unwrap_or(n);
+    let ib = (first_up..down).max_by(|&a, &b| rows[a].jv.total_cmp(&rows[b].jv));
+    let bounce = ib.filter(|&i| i + 1 < n).map(|i| refine_extremum(rows, i));
+    (contact, bounce)
+}
+
+fn refine_extremum(rows: &[StepRow], i: usize) -> Extremum {
+    let mut e = Extremum {
+        t_sample: rows[i].t,
+        jv_sample: rows[i].jv,
+        t: rows[i].t,
+        jv: rows[i].jv,
+        vy_mean: rows[i].vy_mean,
+    };
+    if i >= 1 && i + 1 < rows.len() {
+        let (t0, t1, t2) = (rows[i - 1].t, rows[i].t, rows[i + 1].t);
+        let (y0, y1, y2) = (rows[i - 1].jv, rows[i].jv, rows[i + 1].jv);
+        // Parabola through the three points (Newton form).
+        let d01 = (y1 - y0) / (t1 - t0);
+        let d12 = (y2 - y1) / (t2 - t1);
+        let a = (d12 - d01) / (t2 - t0);
+        if a.abs() > 1e-300 {
+            let tv = 0.5 * (t0 + t1) - d01 / (2.0 * a);
+            if tv >= t0 && tv <= t2 {
+                e.t = tv;
+                e.jv = y0 + d01 * (tv - t0) + a * (tv - t0) * (tv - t1);
+            }
+        }
+    }
+    e
+}
+
+/// The coarse mesh: four unit squares on `(-1, 1)²`.
+pub fn coarse_mesh() -> Arc<coarse::CoarseMesh> {
+    Arc::new(coarse::rectangle([-1.0, -1.0], [1.0, 1.0], 2, 2).expect("the container is valid"))
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Constraints: hanging nodes; `v = 0` and (if `fix_u`) `u = 0` on the bottom (see the module
+/// docs).
+pub fn constraints(dofs: &DofHandler, fix_u: bool) -> AffineConstraints {
+    let mut c = AffineConstraints::hanging_nodes(dofs);
+    let fields: &[usize] = if fix_u { &[VX, VY, UX, UY] } else { &[VX, VY] };
+    for &f in fields {
+        c.add_dirichlet(dofs, &[ids::BOTTOM], f, |_| 0.0);
+    }
+    c.close();
+    c
+}
+
+/// The nodal old solution transferred along `T_n^{-1}` and the frame velocity, as per-patch
+/// coefficient arrays for [`TimeTerms`].
+///
+/// `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}_i)` (evaluated on the mesh of `x_old`, the point clamped
+/// to `Ω̄`), `w_i = (u^n_i − u^{n−1}_i)/k`.
+pub fn transferred_old(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+    k: f64,
+) -> TimeTerms {
+    let nf = dofs.n_fields();
+    let n_nodes = dofs.n_nodes();
+    let nodal: Vec<[f64; N_FIELDS]> = (0..n_nodes)
+        .into_par_iter()
+        .map(|i| {
+            let p = dofs.node_point(i);
+            let y = [
+                (p[0] - x[i * nf + UX] + x_old[i * nf + UX]).clamp(-1.0, 1.0),
+                (p[1] - x[i * nf + UY] + x_old[i * nf + UY]).clamp(-1.0, 1.0),
+            ];
+            let mut out = [0.0; N_FIELDS];
+            match locator.locate(y) {
+                Some(loc) => locator.evaluate_into(x_old, &loc, &mut out),
+                None => out.copy_from_slice(&x_old[i * nf..i * nf + N_FIELDS]),
+            }
+            out
+        })
+        .collect();
+    let mut flat = vec![0.0; n_nodes * nf];
+    for (i, v) in nodal.iter().enumerate() {
+        flat[i * nf..i * nf + N_FIELDS].copy_from_slice(v);
+    }
+    let old = FullyEulerian::local_coefficients(dofs, &flat);
+    let frame: Vec<[f64; 18]> = (0..dofs.n_patches())
+        .map(|p| {
+            let nodes = dofs.patch_nodes(p);
+            let mut w = [0.0; 18];
+            for kk in 0..N_NODES {
+                let n = nodes[kk];
+                w[kk] = (x[n * nf + UX] - x_old[n * nf + UX]) / k;
+                w[9 + kk] = (x[n * nf + UY] - x_old[n * nf + UY]) / k;
+            }
+            w
+        })
+        .collect();
+    TimeTerms {
+        k,
+        old: Arc::new(old),
+        frame_velocity: Some(Arc::new(frame)),
+    }
+}
+
+/// One backward-Euler step as a nonlinear system: the residual at `x` is the kernel's with the
+/// old solution transferred along the IPS map of `x` itself (recomputed at every evaluation),
+/// the Jacobian the kernel's with that transfer (and the affiliation) frozen.
+pub struct StepSystem<'a> {
+    /// Assembler of the mesh of the step.
+    pub assembler: &'a Assembler<'a>,
+    /// Point location on the mesh of the step (the old solution lives there).
+    pub locator: &'a PointLocator<'a>,
+    /// The kernel without time terms (its parameters and solid).
+    pub kernel: &'a FullyEulerian,
+    /// `U^{n−1}`.
+    pub x_old: &'a [f64],
+    /// Step size.
+    pub k: f64,
+    /// Homogeneous constraints of the updates.
+    pub constraints: AffineConstraints,
+    /// If set, the transfer is this one (computed from the geometric iterate) instead of the
+    /// Newton iterate's: the system is then smooth with an exact Jacobian.
+    pub fixed_transfer: Option<TimeTerms>,
+}
+
+impl StepSystem<'_> {
+    fn kernel_at(&self, x: &[f64]) -> FullyEulerian {
+        let mut kernel = self.kernel.clone();
+        if let Some(t) = &self.fixed_transfer {
+            kernel.time = Some(t.clone());
+            return kernel;
+        }
+        kernel.time = Some(transferred_old(
+            self.assembler.dofs(),
+            self.locator,
+            self.x_old,
+            x,
+            self.k,
+        ));
+        kernel
+    }
+}
+
+impl NonlinearSystem for StepSystem<'_> {
+    fn residual(&self, x: &[f64], r: &mut [f64]) -> Result<()> {
+        let kernel = self.kernel_at(x);
+        self.assembler
+            .assemble_vector(&kernel, &self.constraints, Some(x), r, false);
+        Ok(())
+    }
+    fn jacobian(&self, x: &[f64], a: &mut SparseMatrix, r: &mut [f64]) -> Result<()> {
+        let kernel = self.kernel_at(x);
+        self.assembler
+            .assemble_system(&kernel, &self.constraints, Some(x), a, r, false);
+        Ok(())
+    }
+    fn update_constraints(&self) -> &AffineConstraints {
+        &self.constraints
+    }
+    fn new_matrix(&self) -> SparseMatrix {
+        self.assembler.new_matrix()
+    }
+}
+
+/// [`DirectSolver`] on the equilibrated matrix `R A C` (`R`, `C` diagonal: every row, then
+/// every column scaled to largest entry 1), `x = C (RAC)^{-1} R b`.
+///
+/// Why: the monolithic matrix mixes rows of very different size (solid stiffness `μ_s`
+/// against the deformation equation `s_d h²/k`, the fluid extension `α_u`, the pressure rows
+/// `h` and `α_p`); the LU's partial pivoting then pivots off the diagonal and fills in.
+pub struct ScaledSolver {
+    inner: DirectSolver,
+    row: Vec<f64>,
+    col: Vec<f64>,
+    scaled: Option<SparseMatrix>,
+}
+
+impl ScaledSolver {
+    /// Wraps `inner`.
+    pub fn new(inner: DirectSolver) -> Self {
+        Self {
+            inner,
+            row: Vec::new(),
+            col: Vec::new(),
+            scaled: None,
+        }
+    }
+}
+
+impl crate::solver::direct::LinearSolver for ScaledSolver {
+    fn factorize(&mut self, a: &SparseMatrix) -> Result<()> {
+        let pat = a.pattern().clone();
+        let n = a.n_rows();
+        let (rp, ci) = (pat.row_ptr(), pat.col_idx());
+        let vals = a.values();
+        self.row = (0..n)
+            .map(|i| {
+                let m = vals[rp[i]..rp[i + 1]]
+                    .iter()
+                    .fold(0.0f64, |m, v| m.max(v.abs()));
+                if m > 0.0 {
+                    1.0 / m
+                } else {
+                    1.0
+                }
+            })
+            .collect();
+        let mut cmax = vec![0.0f64; n];
+        for i in 0..n {
+            for k in rp[i]..rp[i + 1] {
+                cmax[ci[k]] = cmax[ci[k]].max((vals[k] * self.row[i]).abs());
+            }
+        }
+        self.col = cmax
+            .iter()
+            .map(|&m| if m > 0.0 { 1.0 / m } else { 1.0 })
+            .collect();
+        let b = self
+            .scaled
+            .get_or_insert_with(|| SparseMatrix::zeros(pat.clone()));
+        if !Arc::ptr_eq(b.pattern(), &pat) {
+            *b = SparseMatrix::zeros(pat.clone());
+        }
+        let bv = b.values_mut();
+        for i in 0..n {
+            for k in rp[i]..rp[i + 1] {
+                bv[k] = vals[k] * self.row[i] * self.col[ci[k]];
+            }
+        }
+        self.inner.factorize(b)
+    }
+    fn solve_in_place(&self, b: &mut [f64]) -> Result<()> {
+        for (v, r) in b.iter_mut().zip(&self.row) {
+            *v *= r;
+        }
+        self.inner.solve_in_place(b)?;
+        for (v, c) in b.iter_mut().zip(&self.col) {
+            *v *= c;
+        }
+        Ok(())
+    }
+    fn solve_transpose_in_place(&self, b: &mut [f64]) -> Result<()> {
+        for (v, c) in b.iter_mut().zip(&self.col) {
+            *v *= c;
+        }
+        self.inner.solve_transpose_in_place(b)?;
+        for (v, r) in b.iter_mut().zip(&self.row) {
+            *v *= r;
+        }
+        Ok(())
+    }
+    fn name(&self) -> &str {
+        "equilibrated direct LU (faer)"
+    }
+}
+
+static NEXT_GENERATION: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// A factorized Jacobian with what it belongs to (step size, mesh).
+pub struct Factorization {
+    solver: ScaledSolver,
+    k: f64,
+    generation: usize,
+}
+
+fn l2(v: &[f64]) -> f64 {
+    v.iter().map(|a| a * a).sum::<f64>().sqrt()
+}
+
+/// Newton's method with the Jacobian kept as long as it contracts well (a chord / Shamanskii
+/// iteration across iterations *and* time steps): the factorization in `lu` is reused while
+/// each iteration reduces `‖R‖` by at least 30 %; otherwise it is recomputed at the current
+/// iterate. A step that does not reduce `‖R‖` is first retried with a fresh Jacobian, then
+/// halved (`max_backtracks` times). Stops at `‖R‖ ≤ max(tol, settings.abs_tol, rel_tol ‖R_0‖)`.
+///
+/// Why: the LU factorization costs 10–20 residual evaluations here (the monolithic matrix of
+/// 5 fields fills in), while the Jacobian changes little over a step (the interface moves by
+/// a fraction of a cell).
+///
+/// Returns `(iterations, final residual)`.
+///
+/// # Errors
+/// [`Error::NewtonFailed`] with the residual history (iteration limit, no decrease at the
+/// smallest damping, non-finite residual); linear solver errors.
+fn chord_newton(
+    sys: &StepSystem,
+    x: &mut [f64],
+    lu: &mut Option<Factorization>,
+    key: (f64, usize),
+    settings: &NewtonSettings,
+    tol: f64,
+) -> Result<(usize, f64)> {
+    use crate::solver::direct::LinearSolver;
+    let n = x.len();
+    let mut r = vec![0.0; n];
+    let mut r_trial = vec![0.0; n];
+    let mut trial = vec![0.0; n];
+    sys.residual(x, &mut r)?;
+    let mut res = l2(&r);
+    let tol = tol.max(settings.abs_tol).max(settings.rel_tol * res);
+    let mut history = vec![res];
+    if settings.verbose {
+        let dofs = sys.assembler.dofs();
+        let nf = dofs.n_fields();
+        let mut norms = [0.0f64; N_FIELDS];
+        let (mut imax, mut vmax) = (0, 0.0f64);
+        for (i, v) in r.iter().enumerate() {
+            norms[i % nf] += v * v;
+            if v.abs() > vmax {
+                (imax, vmax) = (i, v.abs());
+            }
+        }
+        let node = imax / nf;
+        eprintln!(
+            "  residual per field (v_x v_y p u_x u_y): {}, max {vmax:.2e} field {} at {:?}, u there {:?}",
+            norms.map(f64::sqrt).iter().map(|v| format!("{v:.2e}")).collect::<Vec<_>>().join(" "),
+            imax % nf,
+            dofs.node_point(node),
+            [x[node * nf + UX], x[node * nf + UY]]
+        );
+    }
+    let mut fresh = false;
+    let mut n_lu = 0usize;
+    let fail = |history: &[f64], its: usize, reason: String| Error::NewtonFailed {
+        iterations: its,
+        reason,
+        history: history.to_vec(),
+    };
+    let mut its = 0usize;
+    let mut matrix: Option<SparseMatrix> = None;
+    loop {
+        if !res.is_finite() {
+            return Err(fail(&history, its, "residual is not finite".into()));
+        }
+        if res <= tol {
+            if settings.verbose {
+                eprintln!("  Newton: {its} iterations, {n_lu} LU, |R| {:.2e}", res);
+            }
+            return Ok((its, res));
+        }
+        if its >= settings.max_iterations {
+            return Err(fail(
+                &history,
+                its,
+                format!(
+                    "no convergence within {} iterations (tolerance {tol:.3e})",
+                    settings.max_iterations
+                ),
+            ));
+        }
+        if lu.is_none() {
+            let a = matrix.get_or_insert_with(|| sys.new_matrix());
+            sys.jacobian(x, a, &mut r)?;
+            let mut solver = ScaledSolver::new(DirectSolver::new());
+            solver.factorize(a)?;
+            *lu = Some(Factorization {
+                solver,
+                k: key.0,
+                generation: key.1,
+            });
+            fresh = true;
+            n_lu += 1;
+        }
+        let f = lu.as_ref().expect("factorized above");
+        let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
+        f.solver.solve_in_place(&mut dx)?;
+        sys.update_constraints().distribute(&mut dx);
+        let mut lambda = 1.0f64;
+        let mut accepted = None;
+        for _ in 0..=settings.max_backtracks {
+            for i in 0..n {
+                trial[i] = x[i] + lambda * dx[i];
+            }
+            sys.residual(&trial, &mut r_trial)?;
+            let rt = l2(&r_trial);
+            if rt.is_finite() && rt < res {
+                accepted = Some(rt);
+                break;
+            }
+            if !fresh {
+                break;
+            }
+            lambda *= 0.5;
+        }
+        its += 1;
+        match accepted {
+            Some(rt) => {
+                if settings.verbose {
+                    eprintln!(
+                        "  newton {its:2}: |R| {res:.3e} -> {rt:.3e} (step {lambda}, {} Jacobian)",
+                        if fresh { "fresh" } else { "old" }
+                    );
+                }
+                x.copy_from_slice(&trial);
+                std::mem::swap(&mut r, &mut r_trial);
+                if rt > 0.7 * res {
+                    *lu = None;
+                }
+                fresh = false;
+                res = rt;
+                history.push(res);
+            }
+            None if !fresh => {
+                // The old Jacobian does not give a decrease: refactorize here and retry.
+                *lu = None;
+            }
+            None => {
+                return Err(fail(
+                    &history,
+                    its,
+                    format!(
+                        "no decrease of the residual with a fresh Jacobian down to damping {lambda:.1e}"
+                    ),
+                ));
+            }
+        }
+    }
+}
+
+/// The fields of the natural monotonicity test: `v` and `u`.
+pub const STEP_MASK: [bool; N_FIELDS] = [true, true, false, true, true];
+
+/// The state of a run: mesh, dofs, constraints, the current and the previous solution.
+pub struct BallState {
+    /// The mesh.
+    pub mesh: QuadMesh,
+    /// The dof handler.
+    pub dofs: DofHandler,
+    /// Constraints of the iterate.
+    pub cons: AffineConstraints,
+    /// `U^n` (constraints distributed).
+    pub x: Vec<f64>,
+    /// `U^{n−1}` on the same mesh, for the predictor (`None` after a remesh).
+    pub x_prev: Option<Vec<f64>>,
+    /// Step number.
+    pub step: usize,
+    /// Time.
+    pub t: f64,
+    /// Counter of the mesh (a new mesh gets a new number; factorizations belong to one).
+    pub generation: usize,
+}
+
+/// What the observer of a run sees after every step (and once for the initial state).
+pub struct StepView<'a> {
+    /// The state.
+    pub state: &'a BallState,
+    /// The functionals.
+    pub row: &'a StepRow,
+}
+
+/// The ball problem on the current mesh: kernel, base mesh, Newton tolerance.
+struct Ball<'p> {
+    params: &'p BallParams,
+    solid: Arc<dyn ReferenceSolid>,
+    base: QuadMesh,
+    fine: QuadMesh,
+    newton_tol: f64,
+    /// The last factorized Jacobian, reused across Newton iterations and steps.
+    lu: std::cell::RefCell<Option<Factorization>>,
+}
+
+impl<'p> Ball<'p> {
+    fn new(params: &'p BallParams) -> Result<Self> {
+        let solid: Arc<dyn ReferenceSolid> = Arc::new(falling_ball());
+        let fine = QuadMesh::new(coarse_mesh(), params.refinements)?;
+        let base = match params.mesh {
+            MeshMode::Uniform => fine.clone(),
+            MeshMode::Interface => QuadMesh::new(fine.coarse().clone(), params.base_refinements)?,
+        };
+        Ok(Self {
+            params,
+            solid,
+            base,
+            fine,
+            newton_tol: 0.0,
+            lu: std::cell::RefCell::new(None),
+        })
+    }
+
+    fn kernel(&self) -> FullyEulerian {
+        FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone())
+    }
+
+    /// The mesh for the state `x` on (`mesh`, `dofs`).
+    fn mesh_for(&self, mesh: &QuadMesh, dofs: &DofHandler, x: &[f64]) -> Result<QuadMesh> {
+        match self.params.mesh {
+            MeshMode::Uniform => Ok(self.fine.clone()),
+            MeshMode::Interface => csm::adapt_to_interface(
+                &self.base,
+                mesh,
+                dofs,
+                x,
+                self.solid.as_ref(),
+                self.params.refinements,
+                self.params.band,
+            ),
+        }
+    }
+
+    fn state_on(
+        &self,
+        mesh: QuadMesh,
+        from: Option<(&QuadMesh, &DofHandler, &[f64])>,
+    ) -> BallState {
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let cons = constraints(&dofs, self.params.fix_u_bottom);
+        let mut x = match from {
+            Some((m, d, x)) => transfer::interpolate(m, d, x, &mesh, &dofs),
+            None => vec![0.0; dofs.n_dofs()],
+        };
+        cons.distribute(&mut x);
+        BallState {
+            mesh,
+            dofs,
+            cons,
+            x,
+            x_prev: None,
+            step: 0,
+            t: 0.0,
+            generation: NEXT_GENERATION.fetch_add(1, std::sync::atomic::Ordering::Relaxed),
+        }
+    }
+
+    /// The initial state: the mesh around the reference ball, everything at rest.
+    fn initial_state(&self) -> Result<BallState> {
+        let dofs = DofHandler::new(&self.base, FeQ::Q1, N_FIELDS);
+        let zero = vec![0.0; dofs.n_dofs()];
+        let mesh = self.mesh_for(&self.base, &dofs, &zero)?;
+        Ok(self.state_on(mesh, None))
+    }
+
+    /// `‖R_load‖`: the residual of the resting ball under gravity (step `dt`).
+    fn load_residual(&self, st: &BallState) -> Result<f64> {
+        let assembler = Assembler::new(&st.dofs);
+        let locator = PointLocator::new(&st.mesh, &st.dofs);
+        let kernel = self.kernel();
+        let sys = StepSystem {
+            assembler: &assembler,
+            locator: &locator,
+            kernel: &kernel,
+            x_old: &st.x,
+            k: self.params.dt,
+            constraints: st.cons.homogenized(),
+            fixed_transfer: None,
+        };
+        let mut r = vec![0.0; st.x.len()];
+        sys.residual(&st.x, &mut r)?;
+        Ok(r.iter().map(|v| v * v).sum::<f64>().sqrt())
+    }
+
+    /// One step `t → t + k` from `x_old` with predictor `guess`; on failure two half steps,
+    /// up to `depth` times nested. Returns `(U^n, Newton iterations, sub-steps, residual)`.
+    fn step(
+        &self,
+        st: &BallState,
+        x_old: &[f64],
+        guess: Vec<f64>,
+        k: f64,
+        depth: u32,
+    ) -> Result<(Vec<f64>, usize, usize, f64)> {
+        let assembler = Assembler::new(&st.dofs);
+        let locator = PointLocator::new(&st.mesh, &st.dofs);
+        let mut x = guess;
+        st.cons.distribute(&mut x);
+        let mut lu = self.lu.borrow_mut();
+        if lu
+            .as_ref()
+            .is_some_and(|f| f.k != k || f.generation != st.generation)
+        {
+            *lu = None;
+        }
+        let h = self.params.h();
+        let mut its = 0;
+        let mut attempt = Err(Error::NewtonFailed {
+            iterations: 0,
+            reason: "no geometric iteration".into(),
+            history: Vec::new(),
+        });
+        // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
+        // residual), then re-freeze, until the deformation no longer moves.
+        for g in 0..self.params.geometry_iterations {
+            let mut kernel = self.kernel();
+            kernel.frozen_affiliation =
+                Some(Arc::new(FullyEulerian::local_deformations(&st.dofs, &x)));
+            let sys = StepSystem {
+                assembler: &assembler,
+                locator: &locator,
+                kernel: &kernel,
+                x_old,
+                k,
+                constraints: st.cons.homogenized(),
+                fixed_transfer: (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
+                    .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
+            };
+            let before = x.clone();
+            match chord_newton(
+                &sys,
+                &mut x,
+                &mut lu,
+                (k, st.generation),
+                &self.params.newton,
+                self.newton_tol,
+            ) {
+                Ok((i, res)) => {
+                    its += i;
+                    let change = solid_motion(&st.dofs, self.solid.as_ref(), &before, &x);
+                    if self.params.newton.verbose {
+                        eprintln!("  geometry {g}: {i} Newton, max|Δu| = {:.3e} h", change / h);
+                    }
+                    attempt = Ok((x.clone(), its, res));
+                    // The new affiliation differs from the frozen one: count it in the LU key
+                    // (the Jacobian changes with the frozen domain).
+                    if change <= self.params.geometry_tol * h {
+                        break;
+                    }
+                }
+                Err(e) => {
+                    attempt = Err(e);
+                    break;
+                }
+            }
+        }
+        drop(lu);
+        match attempt {
+            Ok((x, its, res)) => Ok((x, its, 1, res)),
+            Err(e) if depth > 0 => {
+                if self.params.newton.verbose {
+                    eprintln!("  step k = {k:.3e} failed ({e}); two half steps");
+                }
+                let half = 0.5 * k;
+                let (x1, i1, s1, _) = self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
+                let mut guess = x1.clone();
+                for (g, o) in guess.iter_mut().zip(x_old) {
+                    *g += *g - o;
+                }
+                let (x2, i2, s2, r2) = self.step(st, &x1, guess, half, depth - 1)?;
+                Ok((x2, i1 + i2, s1 + s2, r2))
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// `max max(|Δu_x|, |Δu_y|)` over the nodes that are solid (`x_i − u_i ∈ Ŝ`) in both nodal
+/// vectors: the motion of the solid between two geometric iterates. Extension nodes next to the
+/// interface are left out: on patches with a small solid part their `u` jumps when a
+/// quadrature point changes phase (as in `problems::csm`), which says nothing about the ball.
+fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f64]) -> f64 {
+    let nf = dofs.n_fields();
+    (0..dofs.n_nodes())
+        .filter(|&n| {
+            let p = dofs.node_point(n);
+            [a, b]
+                .iter()
+                .all(|v| solid.contains(initial_point(p, [v[n * nf + UX], v[n * nf + UY]])))
+        })
+        .map(|n| {
+            (a[n * nf + UX] - b[n * nf + UX])
+                .abs()
+                .max((a[n * nf + UY] - b[n * nf + UY]).abs())
+        })
+        .fold(0.0f64, f64::max)
+}
+
+/// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs).
+pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow {
+    let solid = falling_ball();
+    let fsi = &params.fsi;
+    let law = SvkEulerian::new(fsi.mu_s, fsi.lambda_s);
+    let nf = dofs.n_fields();
+    let depth = fsi.cut_depth;
+    // Per patch: mass, volume, ∫v_y, ∫σ:σ, wall stress.
+    let per_patch: Vec<[f64; 5]> = (0..dofs.n_patches())
+        .into_par_iter()
+        .map_init(
+            || {
+                (
+                    FeValues::standard(FeQ::Q1),
+                    FeValues::new(FeQ::Q1, cut_quadrature(depth)),
+                    PatchSampler::new(FeQ::Q1, depth.max(2)),
+                    FaceValues::new(FeQ::Q1, 2),
+                )
+            },
+            |(std_fv, cut_fv, sampler, face), p| {
+                let nodes = dofs.patch_points(p);
+                let gn = dofs.patch_nodes(p);
+                let c = |f: usize, k: usize| x[gn[k] * nf + f];
+                let mut u18 = [0.0; 18];
+                for k in 0..N_NODES {
+                    u18[k] = c(UX, k);
+                    u18[9 + k] = c(UY, k);
+                }
+                let mut out = [0.0; 5];
+                if dofs.patch_face_ids(p)[2] == ids::BOTTOM {
+                    face.reinit(&nodes, 2);
+                    for q in 0..face.n_points() {
+                        let (phi, g, w, nrm) =
+                            (face.values(q), face.grads(q), face.jxw(q), face.normal(q));
+                        let mut gv = [[0.0; 2]; 2];
+                        let mut pr = 0.0;
+                        for k in 0..N_NODES {
+                            for a in 0..2 {
+                                for b in 0..2 {
+                                    gv[a][b] += c(VX + a, k) * g[k][b];
+                                }
+                            }
+                            pr += c(P, k) * phi[k];
+                        }
+                        let mu_f = fsi.rho_f * fsi.nu_f;
+                        let mut snn = 0.0;
+                        for a in 0..2 {
+                            for b in 0..2 {
+                                let s =
+                                    mu_f * (gv[a][b] + gv[b][a]) - if a == b { pr } else { 0.0 };
+                                snn += nrm[a] * s * nrm[b];
+                            }
+                        }
+                        out[4] += w * snn;
+                    }
+                }
+                let kind = sampler.classify(&solid, &nodes, &u18);
+                if kind == PatchAffiliation::Fluid {
+                    return out;
+                }
+                let fv = if kind == PatchAffiliation::Cut {
+                    cut_fv
+                } else {
+                    std_fv
+                };
+                fv.reinit(&nodes);
+                for q in 0..fv.n_points() {
+                    let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
+                    let mut u = [0.0; 2];
+                    let mut gu = [[0.0; 2]; 2];
+                    let mut vy = 0.0;
+                    for &k in fv.support(q) {
+                        for a in 0..2 {
+                            let ca = c(UX + a, k);
+                            u[a] += ca * phi[k];
+                            gu[a][0] += ca * g[k][0];
+                            gu[a][1] += ca * g[k][1];
+                        }
+                        vy += c(VY, k) * phi[k];
+                    }
+                    let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
+                    let j = jacobian_det(&gm);
+                    if !(j > 0.0) || !solid.contains(initial_point(fv.point(q), u)) {
+                        continue;
+                    }
+                    let sigma = law.stress(&gm);
+                    out[0] += w * j * fsi.rho_s;
+                    out[1] += w;
+                    out[2] += w * vy;
+                    out[3] += w * sigma.component_mul(&sigma).sum();
+                }
+                out
+            },
+        )
+        .collect();
+    let mut s = [0.0; 5];
+    for v in &per_patch {
+        for i in 0..5 {
+            s[i] += v[i];
+        }
+    }
+    StepRow {
+        mass: s[0],
+        mass_error: s[0] - exact_mass(params),
+        volume: s[1],
+        jv: s[2],
+        vy_mean: if s[1] > 0.0 { s[2] / s[1] } else { f64::NAN },
+        solid_stress: s[3].sqrt(),
+        wall_stress: s[4],
+        gap: gap(dofs, x, &solid),
+        n_dofs: dofs.n_dofs(),
+        ..Default::default()
+    }
+}
+
+/// Distance between the ball and the bottom: the lowest zero of the nodal level set
+/// `d(x_i − u_i)` along the edges of the cells, linearly interpolated (0 if a node on the
+/// bottom is solid).
+pub fn gap(dofs: &DofHandler, x: &[f64], solid: &dyn ReferenceSolid) -> f64 {
+    let nf = dofs.n_fields();
+    let phi: Vec<f64> = (0..dofs.n_nodes())
+        .map(|i| {
+            let p = dofs.node_point(i);
+            solid.signed_distance(initial_point(p, [x[i * nf + UX], x[i * nf + UY]]))
+        })
+        .collect();
+    let mut lowest = f64::INFINITY;
+    for cell in crate::output::fields::cell_quads(dofs) {
+        for (a, b) in [(0, 1), (2, 3), (0, 2), (1, 3)] {
+            let (i, j) = (cell[a], cell[b]);
+            let (pi, pj) = (dofs.node_point(i), dofs.node_point(j));
+            if phi[i] < 0.0 {
+                lowest = lowest.min(pi[1]);
+            }
+            if phi[i] * phi[j] < 0.0 {
+                let s = phi[i] / (phi[i] - phi[j]);
+                lowest = lowest.min(pi[1] + s * (pj[1] - pi[1]));
+            }
+        }
+    }
+    (lowest + 1.0).max(0.0)
+}
+
+/// Checkpoint file names in the output directory.
+pub const CHECKPOINT_JSON: &str = "checkpoint.json";
+/// Binary part: `U^n` and `U^{n−1}` (little-endian `f64`) on the uniform finest mesh.
+pub const CHECKPOINT_BIN: &str = "checkpoint.bin";
+
+/// The metadata of a checkpoint.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    /// Step number.
+    pub step: usize,
+    /// Time.
+    pub t: f64,
+    /// Unknowns of each stored vector (uniform mesh of level `refinements`).
+    pub n_dofs: usize,
+    /// Whether `U^{n−1}` is stored too.
+    pub has_prev: bool,
+    /// The parameters of the run (a resume must use the same).
+    pub params: BallParams,
+}
+
+fn write_checkpoint(dir: &Path, params: &BallParams, ball: &Ball, st: &BallState) -> Result<()> {
+    let fine_dofs = DofHandler::new(&ball.fine, FeQ::Q1, N_FIELDS);
+    let to_fine = |v: &[f64]| transfer::interpolate(&st.mesh, &st.dofs, v, &ball.fine, &fine_dofs);
+    let x = to_fine(&st.x);
+    let prev = st.x_prev.as_deref().map(to_fine);
+    let meta = Checkpoint {
+        step: st.step,
+        t: st.t,
+        n_dofs: fine_dofs.n_dofs(),
+        has_prev: prev.is_some(),
+        params: params.clone(),
+    };
+    let mut bytes = Vec::with_capacity(16 * x.len());
+    for v in x.iter().chain(prev.iter().flatten()) {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    let tmp = dir.join(format!("{CHECKPOINT_BIN}.tmp"));
+    std::fs::File::create(&tmp)
+        .and_then(|mut f| f.write_all(&bytes))
+        .map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, dir.join(CHECKPOINT_BIN)).map_err(|e| Error::io(dir, e))?;
+    let json = serde_json::to_string_pretty(&meta)
+        .map_err(|e| Error::Output(format!("checkpoint: {e}")))?;
+    let tmp = dir.join(format!("{CHECKPOINT_JSON}.tmp"));
+    std::fs::write(&tmp, json).map_err(|e| Error::io(&tmp, e))?;
+    std::fs::rename(&tmp, dir.join(CHECKPOINT_JSON)).map_err(|e| Error::io(dir, e))?;
+    Ok(())
+}
+
+fn read_checkpoint(dir: &Path, params: &BallParams, ball: &Ball) -> Result<Option<BallState>> {
+    let path = dir.join(CHECKPOINT_JSON);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let meta: Checkpoint = serde_json::from_str(&text)
+        .map_err(|e| Error::Config(format!("{}: {e}", path.display())))?;
+    // The final time and the solver tolerances may change between a run and its
+    // continuation; the physics, the mesh and the step may not.
+    let normalized = |p: &BallParams| {
+        let mut q = p.clone();
+        q.t_end = 0.0;
+        q.newton = NewtonSettings::default();
+        q.load_rel_tol = 0.0;
+        q.geometry_iterations = 0;
+        q.geometry_tol = 0.0;
+        q.max_halvings = 0;
+        q.checkpoint_every = 0;
+        q
+    };
+    if normalized(&meta.params) != normalized(params) {
+        return Err(Error::Config(format!(
+            "{}: the checkpoint was written with other parameters; remove it or use them",
+            path.display()
+        )));
+    }
+    let bin = dir.join(CHECKPOINT_BIN);
+    let mut bytes = Vec::new();
+    std::fs::File::open(&bin)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(|e| Error::io(&bin, e))?;
+    let n = meta.n_dofs;
+    let want = n * 8 * if meta.has_prev { 2 } else { 1 };
+    if bytes.len() != want {
+        return Err(Error::Config(format!(
+            "{}: {} bytes, expected {want}",
+            bin.display(),
+            bytes.len()
+        )));
+    }
+    let vals: Vec<f64> = bytes
+        .chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+        .collect();
+    let fine_dofs = DofHandler::new(&ball.fine, FeQ::Q1, N_FIELDS);
+    let x_fine = &vals[..n];
+    let mesh = ball.mesh_for(&ball.fine, &fine_dofs, x_fine)?;
+    let mut st = ball.state_on(mesh, Some((&ball.fine, &fine_dofs, x_fine)));
+    if meta.has_prev {
+        let mut p = transfer::interpolate(&ball.fine, &fine_dofs, &vals[n..], &st.mesh, &st.dofs);
+        st.cons.distribute(&mut p);
+        st.x_prev = Some(p);
+    }
+    st.step = meta.step;
+    st.t = meta.t;
+    Ok(Some(st))
+}
+
+/// Runs the falling ball.
+///
+/// With `out = Some(dir)`, every row goes to `dir/series.jsonl` as it is computed and a
+/// checkpoint (`checkpoint.json` + `checkpoint.bin`) is written every
+/// [`BallParams::checkpoint_every`] steps; with `resume`, the run continues from the checkpoint
+/// in `dir` if there is one (rows after it are dropped from the series). `observe` sees the
+/// initial state and every step; returning `false` stops the run after that step (e.g. once
+/// the contact has been seen).
+///
+/// A failing step does not lose the run: the rows so far are in the result, whose `error` says
+/// what failed (Newton's iteration count and residual history).
+///
+/// # Errors
+/// Invalid parameters, unreadable checkpoints, output errors, and errors of `observe`.
+pub fn run(
+    params: &BallParams,
+    out: Option<&Path>,
+    resume: bool,
+    observe: &mut dyn FnMut(&StepView) -> Result<bool>,
+) -> Result<(BallResult, Vec<StepRow>)> {
+    use crate::output::record::{read_series, SeriesWriter, SERIES_FILE};
+    params.validate()?;
+    let t0 = Instant::now();
+    let mut ball = Ball::new(params)?;
+    let (mut st, mut rows, mut series) = match (out, resume) {
+        (Some(dir), true) => match read_checkpoint(dir, params, &ball)? {
+            Some(st) => {
+                let old = read_series(&dir.join(SERIES_FILE))?;
+                let rows: Vec<StepRow> = old
+                    .into_iter()
+                    .filter_map(|v| serde_json::from_value::<StepRow>(v).ok())
+                    .filter(|r| r.step <= st.step)
+                    .collect();
+                let mut w = SeriesWriter::create(dir)?;
+                for r in &rows {
+                    w.write_row(r)?;
+                }
+                (st, rows, Some(w))
+            }
+            None => (
+                ball.initial_state()?,
+                Vec::new(),
+                Some(SeriesWriter::create(dir)?),
+            ),
+        },
+        (Some(dir), false) => (
+            ball.initial_state()?,
+            Vec::new(),
+            Some(SeriesWriter::create(dir)?),
+        ),
+        (None, _) => (ball.initial_state()?, Vec::new(), None),
+    };
+    let r_load = {
+        let st0 = ball.initial_state()?;
+        ball.load_residual(&st0)?
+    };
+    ball.newton_tol = params.load_rel_tol * r_load;
+    let mut n_stop = false;
+    if rows.is_empty() {
+        let mut row = functionals(params, &st.dofs, &st.x);
+        row.n_cells = st.mesh.n_active_cells();
+        row.substeps = 1;
+        if let Some(w) = series.as_mut() {
+            w.write_row(&row)?;
+        }
+        if !observe(&StepView {
+            state: &st,
+            row: &row,
+        })? {
+            n_stop = true;
+        }
+        rows.push(row);
+    }
+    let mut error = None;
+    let n_total = (params.t_end / params.dt).round() as usize;
+    while st.step < n_total && !n_stop {
+        let ts = Instant::now();
+        let k = params.dt;
+        let guess = match &st.x_prev {
+            Some(p) if std::env::var("BALL_PREDICTOR").as_deref() == Ok("linear") => {
+                st.x.iter().zip(p).map(|(a, b)| 2.0 * a - b).collect()
+            }
+            Some(_) => st.x.clone(),
+            None => st.x.clone(),
+        };
+        let solved = ball.step(&st, &st.x, guess, k, params.max_halvings);
+        let (x_new, its, subs, res) = match solved {
+            Ok(s) => s,
+            Err(e) => {
+                error = Some(format!(
+                    "step {} (t = {:.4} → {:.4}) failed: {e}",
+                    st.step + 1,
+                    st.t,
+                    st.t + k
+                ));
+                break;
+            }
+        };
+        st.x_prev = Some(std::mem::replace(&mut st.x, x_new));
+        st.step += 1;
+        st.t = st.step as f64 * k;
+        let mut row = functionals(params, &st.dofs, &st.x);
+        row.step = st.step;
+        row.t = st.t;
+        row.k = k;
+        row.newton_iterations = its;
+        row.substeps = subs;
+        row.residual = res;
+        row.n_cells = st.mesh.n_active_cells();
+        if params.mesh == MeshMode::Interface && st.step.is_multiple_of(params.remesh_every) {
+            let new_mesh = ball.mesh_for(&st.mesh, &st.dofs, &st.x)?;
+            if new_mesh.cells() != st.mesh.cells() {
+                let mut ns = ball.state_on(new_mesh, Some((&st.mesh, &st.dofs, &st.x)));
+                ns.step = st.step;
+                ns.t = st.t;
+                st = ns;
+            }
+        }
+        row.seconds = ts.elapsed().as_secs_f64();
+        if params.newton.verbose {
+            eprintln!(
+                "ball: step {} t = {:.3} Newton {its} (sub {subs}) |R| = {res:.2e} mass err {:.3e} J_v = {:.4} gap = {:.4} vol = {:.5} {:.2} s",
+                st.step, st.t, row.mass_error, row.jv, row.gap, row.volume, row.seconds
+            );
+        }
+        if let Some(w) = series.as_mut() {
+            w.write_row(&row)?;
+        }
+        let go_on = observe(&StepView {
+            state: &st,
+            row: &row,
+        })?;
+        rows.push(row);
+        if let Some(dir) = out {
+            let every = params.checkpoint_every;
+            if every > 0 && (st.step.is_multiple_of(every) || st.step == n_total) {
+                write_checkpoint(dir, params, &ball, &st)?;
+            }
+        }
+        if !go_on {
+            break;
+        }
+    }
+    let mut result = BallResult::from_rows(params, &rows);
+    result.finished = error.is_none() && st.step >= n_total;
+    result.error = error;
+    result.n_dofs = st.dofs.n_dofs();
+    result.seconds = t0.elapsed().as_secs_f64();
+    Ok((result, rows))
+}
+
+/// Phase of every active cell (order of [`crate::output::fields::cell_quads`]): 0 fluid,
+/// 1 cut, 2 solid, from the phase test at the cell's 3 × 3 corner, edge-midpoint and centre
+/// points.
+pub fn cell_phases(dofs: &DofHandler, x: &[f64]) -> Vec<u8> {
+    let solid = falling_ball();
+    let nf = dofs.n_fields();
+    let fe = dofs.fe();
+    let mut out = Vec::with_capacity(4 * dofs.n_patches());
+    for p in 0..dofs.n_patches() {
+        let nodes = dofs.patch_points(p);
+        let gn = dofs.patch_nodes(p);
+        for child in 0..4 {
+            let (kx, ky) = ((child & 1) as f64, (child >> 1) as f64);
+            let mut n_in = 0;
+            for b in 0..3 {
+                for a in 0..3 {
+                    let r = [(kx + a as f64 / 2.0) / 2.0, (ky + b as f64 / 2.0) / 2.0];
+                    let (phi, _) = fe.shape(r);
+                    let (mut pt, mut u) = ([0.0; 2], [0.0; 2]);
+                    for k in 0..N_NODES {
+                        for d in 0..2 {
+                            pt[d] += phi[k] * nodes[k][d];
+                            u[d] += phi[k] * x[gn[k] * nf + UX + d];
+                        }
+                    }
+                    if solid.contains(initial_point(pt, u)) {
+                        n_in += 1;
+                    }
+                }
+            }
+            out.push(match n_in {
+                0 => 0,
+                9 => 2,
+                _ => 1,
+            });
+        }
+    }
+    out
+}
+
+/// The discrete interface: per cell the segment between the zeros of the nodal level set
+/// `d(x_i − u_i)` on its edges (for plots).
+pub fn interface_segments(dofs: &DofHandler, x: &[f64]) -> Vec<Vec<[f64; 2]>> {
+    let solid = falling_ball();
+    let nf = dofs.n_fields();
+    let phi: Vec<f64> = (0..dofs.n_nodes())
+        .map(|i| {
+            let p = dofs.node_point(i);
+            solid.signed_distance(initial_point(p, [x[i * nf + UX], x[i * nf + UY]]))
+        })
+        .collect();
+    let mut segs = Vec::new();
+    for cell in crate::output::fields::cell_quads(dofs) {
+        let mut pts = Vec::new();
+        for (a, b) in [(0, 1), (1, 3), (3, 2), (2, 0)] {
+            let (i, j) = (cell[a], cell[b]);
+            if (phi[i] < 0.0) != (phi[j] < 0.0) {
+                let s = phi[i] / (phi[i] - phi[j]);
+                let (pi, pj) = (dofs.node_point(i), dofs.node_point(j));
+                pts.push([pi[0] + s * (pj[0] - pi[0]), pi[1] + s * (pj[1] - pi[1])]);
+            }
+        }
+        if pts.len() >= 2 {
+            if pts.len() == 4 {
+                segs.push(vec![pts[2], pts[3]]);
+            }
+            segs.push(vec![pts[0], pts[1]]);
+        }
+    }
+    segs
+}
+
+/// Writes a PNG of the mesh with fluid (blue), cut (red) and solid (orange) cells and the
+/// discrete interface; `window` zooms.
+///
+/// # Errors
+/// Output errors.
+pub fn write_snapshot(
+    path: &Path,
+    state: &BallState,
+    title: &str,
+    window: Option<([f64; 2], [f64; 2])>,
+) -> Result<()> {
+    use crate::output::plot::{write_mesh_picture, MeshPicture};
+    let cells = crate::output::fields::cell_quads(&state.dofs);
+    let colors: Vec<[u8; 3]> = cell_phases(&state.dofs, &state.x)
+        .iter()
+        .map(|&c| match c {
+            0 => [200, 220, 245],
+            1 => [235, 110, 90],
+            _ => [250, 190, 90],
+        })
+        .collect();
+    write_mesh_picture(
+        path,
+        &MeshPicture {
+            points: state.dofs.node_points(),
+            cells: &cells,
+            cell_colors: Some(&colors),
+            cell_values: None,
+            draw_edges: true,
+            window,
+            title: title.into(),
+            overlay_polylines: interface_segments(&state.dofs, &state.x),
+        },
+        900,
+    )
+}
+
+/// Writes the state as VTU: `v`, `u` (vectors), `p`, and per cell the phase (0 fluid, 1 cut,
+/// 2 solid).
+///
+/// # Errors
+/// Output errors.
+pub fn write_state_vtu(path: &Path, state: &BallState) -> Result<()> {
+    let phase: Vec<f64> = cell_phases(&state.dofs, &state.x)
+        .iter()
+        .map(|&c| f64::from(c))
+        .collect();
+    crate::output::fields::write_solution(
+        path,
+        &state.mesh,
+        &state.dofs,
+        &state.x,
+        &[("p", P)],
+        &[("v", [VX, VY]), ("u", [UX, UY])],
+        &[("phase", &phase)],
+    )
+}
+
+/// One run for [`write_plots`]: a legend label, its rows and its summary.
+pub struct PlotRun<'a> {
+    /// Legend entry.
+    pub label: String,
+    /// The time series.
+    pub rows: &'a [StepRow],
+    /// The summary (contact and bounce are marked).
+    pub result: &'a BallResult,
+}
+
+/// Writes the time-series plots (the Fig. 6.6/6.7 analogues) into `dir`:
+/// `falling_ball_{jv,vy_mean,volume,mass,gap,wall_stress,solid_stress}.png`, with the contact
+/// (C) and bounce (B) of the first run marked. Returns the file names.
+///
+/// # Errors
+/// Output errors.
+pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
+    use crate::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
+    type Get = fn(&StepRow) -> f64;
+    let specs: [(&str, &str, &str, Get); 7] = [
+        ("jv", "J_v = ∫_S v_y dx", "J_v (m³/s)", |r| r.jv),
+        (
+            "vy_mean",
+            "mean vertical velocity J_v / J_vol",
+            "v_y (m/s)",
+            |r| r.vy_mean,
+        ),
+        (
+            "volume",
+            "relative volume J_vol / (π r²)",
+            "J_vol / π r²",
+            |r| r.volume / (std::f64::consts::PI * RADIUS * RADIUS),
+        ),
+        (
+            "mass",
+            "relative mass error (J_mass − ρ̂ π r²) / ρ̂ π r²",
+            "relative error",
+            |r| r.mass_error / (r.mass - r.mass_error),
+        ),
+        ("gap", "gap between ball and bottom", "gap (m)", |r| r.gap),
+        (
+            "wall_stress",
+            "wall stress ∫_bottom σ_f n·n",
+            "N/m",
+            |r| r.wall_stress,
+        ),
+        (
+            "solid_stress",
+            "solid stress (∫_S σ_s:σ_s)^½",
+            "Pa·m",
+            |r| r.solid_stress,
+        ),
+    ];
+    let mut names = Vec::new();
+    for (key, title, ylabel, get) in specs {
+        let mut plot = LinePlot {
+            title: title.into(),
+            x_label: "t (s)".into(),
+            y_label: ylabel.into(),
+            ..Default::default()
+        };
+        for run in runs {
+            plot.series.push(Series {
+                label: run.label.clone(),
+                points: run.rows.iter().map(|r| (r.t, get(r))).collect(),
+                style: SeriesStyle::Line,
+            });
+        }
+        if let Some(first) = runs.first() {
+            if let Some(c) = first.result.contact {
+                plot.vlines.push((c.t, format!("C {:.3}", c.t)));
+            }
+            if let Some(b) = first.result.bounce {
+                plot.vlines.push((b.t, format!("B {:.3}", b.t)));
+            }
+        }
+        let name = format!("falling_ball_{key}.png");
+        write_line_plot(&dir.join(&name), &plot, (900, 560))?;
+        names.push(name);
+    }
+    Ok(names)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid_and_bad_values_are_named() {
+        let p = BallParams::default();
+        p.validate().unwrap();
+        let mut q = p.clone();
+        q.dt = -1.0;
+        let e = q.validate().unwrap_err().to_string();
+        assert!(e.contains("dt"), "{e}");
+        let mut q = p.clone();
+        q.refinements = 0;
+        assert!(q
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("refinements"));
+    }
+
+    #[test]
+    fn resting_ball_has_exact_volume_up_to_quadrature() {
+        let mut p = BallParams::default();
+        p.refinements = 4;
+        let ball = Ball::new(&p).unwrap();
+        let st = ball.initial_state().unwrap();
+        let row = functionals(&p, &st.dofs, &st.x);
+        let vol = std::f64::consts::PI * RADIUS * RADIUS;
+        assert!((row.volume - vol).abs() < 2e-3 * vol, "{}", row.volume);
+        assert!((row.gap - 0.6).abs() < 1e-12, "{}", row.gap);
+        assert_eq!(row.jv, 0.0);
+    }
+
+    #[test]
+    fn turning_points_of_a_bounce() {
+        let rows: Vec<StepRow> = (0..40)
+            .map(|i| {
+                let t = i as f64 * 0.1;
+                StepRow {
+                    t,
+                    jv: (t - 1.0).powi(2) - 1.0 + if t > 2.0 { 2.0 * (t - 2.0) } else { 0.0 },
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let (c, _) = turning_points(&rows);
+        let c = c.unwrap();
+        assert!(
+            (c.t - 1.0).abs() < 1e-9 && (c.jv + 1.0).abs() < 1e-9,
+            "{c:?}"
+        );
+    }
+}

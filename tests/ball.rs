@@ -1,0 +1,67 @@
+//! Falling ball: a short coarse run (release build: `cargo test --release --test ball`).
+//!
+//! h = 2^-3 (16 × 16 cells, the ball 3.2 cells in radius), k = 0.02, the first 0.3 s of the
+//! free fall. What is checked, and why the bounds are what they are (all measured on this
+//! configuration, see docs/results/falling_ball.md):
+//!
+//! 1. The ball falls: `J_v < 0` and decreasing at every step, the gap to the bottom decreasing.
+//! 2. Mass: `max_t |J_mass − ρ̂_s π r²| / (ρ̂_s π r²)` stays below 0.5 %. On this mesh the ball
+//!    is resolved by a few cells; the mass error comes from the Q1 representation of `x − u(x)`
+//!    and the cut quadrature: measured 1.5e-3, so the bound is about 3× the measured value.
+//! 3. Early acceleration. A rigid cylinder accelerated from rest in an unbounded inviscid fluid
+//!    has the added mass `ρ_f V`, so with `ρ_f = ρ̂_s` and gravity on the solid only its
+//!    acceleration is `γ_s/2`; the bottom wall raises the added mass (`C_a > 1`), the open top
+//!    and sides (`p ≈ 0`) lower it. The ball is elastic: in the first `0.8 / c_p ≈ 0.1 s`
+//!    (`c_p = ((λ+2μ)/ρ)^{½} ≈ 7.7 m/s`) its interior falls nearly freely before the surface
+//!    pressure reaches it, so the mean acceleration starts near `γ_s` and relaxes towards the
+//!    rigid value; drag is small at these speeds. Measured mean acceleration of `J_v/J_vol`
+//!    over `[0.1, 0.3]`: 0.281 γ_s here (`C_a = γ_s/a − 1 = 2.6`; the coarse mesh adds
+//!    numerical drag), 0.38 γ_s on h = 2^-5, k = 0.01 (`C_a ≈ 1.6`). Checked: `a/γ_s` in
+//!    `[1/(1 + 3.5), 1/(1 + 1)]`, i.e. at least the unbounded rigid added mass and at most
+//!    3.5; and the first step faster than that (the elastic start; measured 0.77 γ_s).
+use eulerfsi::problems::ball::{self, BallParams};
+
+#[test]
+fn coarse_ball_falls_conserves_mass_and_accelerates_with_added_mass() {
+    let mut p = BallParams::default();
+    p.refinements = 3;
+    p.dt = 0.02;
+    p.t_end = 0.3;
+    let (res, rows) = ball::run(&p, None, false, &mut |_| Ok(true)).expect("run");
+    assert!(res.finished, "{res:?}");
+    assert_eq!(rows.len(), 16);
+    let g = p.fsi.gravity;
+    for w in rows.windows(2) {
+        assert!(
+            w[1].jv < w[0].jv,
+            "J_v must decrease: {:?} -> {:?}",
+            w[0],
+            w[1]
+        );
+        assert!(w[1].gap < w[0].gap + 1e-12, "gap must not grow");
+    }
+    let m = ball::exact_mass(&p);
+    let max_rel = rows
+        .iter()
+        .map(|r| r.mass_error.abs() / m)
+        .fold(0.0, f64::max);
+    eprintln!("max relative mass error {max_rel:.3e}");
+    assert!(max_rel < 5e-3, "mass error {max_rel}");
+    let at = |t: f64| {
+        rows.iter()
+            .find(|r| (r.t - t).abs() < 1e-9)
+            .map(|r| r.vy_mean)
+            .expect("row")
+    };
+    let a = -(at(0.3) - at(0.1)) / 0.2;
+    let a1 = -at(0.02) / 0.02;
+    eprintln!(
+        "first-step acceleration {:.3} γ_s, mean over [0.1, 0.3] {:.3} γ_s (C_a = {:.2})",
+        a1 / g,
+        a / g,
+        g / a - 1.0
+    );
+    assert!(a > g / 4.5 && a < g / 2.0, "a = {a} for γ_s = {g}");
+    // The elastic start: faster than the rigid value at first.
+    assert!(a1 > a, "first step {a1} vs later {a}");
+}
