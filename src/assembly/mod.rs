@@ -103,7 +103,17 @@ struct ThreadState<S> {
 impl<'a> Assembler<'a> {
     /// Builds the sparsity pattern and the colouring for `dofs`.
     pub fn new(dofs: &'a DofHandler) -> Self {
-        let pattern = Arc::new(dofs.sparsity_pattern());
+        Self::with_pattern(dofs, Arc::new(dofs.sparsity_pattern()))
+    }
+
+    /// Builds the colouring for `dofs` on a given `pattern`, which must be
+    /// [`DofHandler::sparsity_pattern`] (or contain it).
+    pub fn with_pattern(dofs: &'a DofHandler, pattern: Arc<SparsityPattern>) -> Self {
+        assert_eq!(
+            pattern.n_rows(),
+            dofs.n_dofs(),
+            "pattern of another dof handler"
+        );
         let colors = color_patches(dofs);
         Self {
             dofs,
@@ -405,23 +415,73 @@ unsafe fn scatter(
 }
 
 /// Greedy colouring of the patches: no two patches of one colour share an effective node.
+/// Each patch takes the smallest colour not used by an earlier patch sharing an effective node.
 fn color_patches(dofs: &DofHandler) -> Vec<Vec<usize>> {
-    let lookup = dofs.master_lookup();
-    let mut mask = vec![0u128; dofs.n_nodes()];
+    // Masks of colours used at each node; narrow masks first (less memory to touch), the
+    // same colouring with wide ones if more colours are needed.
+    greedy_colors::<u32>(dofs)
+        .unwrap_or_else(|| greedy_colors::<u128>(dofs).expect("more than 128 colours needed"))
+}
+
+/// Bit masks for [`greedy_colors`].
+trait ColorMask: Copy + Default + std::ops::BitOr<Output = Self> + std::ops::BitOrAssign {
+    const BITS: u32;
+    fn lowest_free(self) -> u32;
+    fn bit(c: u32) -> Self;
+}
+
+impl ColorMask for u32 {
+    const BITS: u32 = 32;
+    fn lowest_free(self) -> u32 {
+        (!self).trailing_zeros()
+    }
+    fn bit(c: u32) -> Self {
+        1 << c
+    }
+}
+
+impl ColorMask for u128 {
+    const BITS: u32 = 128;
+    fn lowest_free(self) -> u32 {
+        (!self).trailing_zeros()
+    }
+    fn bit(c: u32) -> Self {
+        1 << c
+    }
+}
+
+/// The greedy colouring with at most `M::BITS` colours, or `None` if more are needed.
+fn greedy_colors<M: ColorMask>(dofs: &DofHandler) -> Option<Vec<Vec<usize>>> {
+    let hanging = !dofs.hanging_nodes().is_empty();
+    let lookup = if hanging {
+        dofs.master_lookup()
+    } else {
+        Vec::new()
+    };
+    let mut mask = vec![M::default(); dofs.n_nodes()];
     let mut colors: Vec<Vec<usize>> = Vec::new();
-    let mut eff = Vec::with_capacity(32);
+    let mut buf = Vec::with_capacity(32);
     for p in 0..dofs.n_patches() {
-        dofs.effective_nodes_with(p, &lookup, &mut eff);
-        let used = eff.iter().fold(0u128, |m, &n| m | mask[n]);
-        let c = (!used).trailing_zeros() as usize;
-        assert!(c < 128, "more than 128 colours needed");
-        for &n in &eff {
-            mask[n] |= 1u128 << c;
+        let nodes = dofs.patch_nodes(p);
+        let eff: &[usize] = if hanging && nodes.iter().any(|&n| dofs.is_hanging(n)) {
+            dofs.effective_nodes_with(p, &lookup, &mut buf);
+            &buf
+        } else {
+            nodes
+        };
+        let used = eff.iter().fold(M::default(), |m, &n| m | mask[n]);
+        let c = used.lowest_free();
+        if c >= M::BITS {
+            return None;
         }
+        for &n in eff {
+            mask[n] |= M::bit(c);
+        }
+        let c = c as usize;
         if c == colors.len() {
             colors.push(Vec::new());
         }
         colors[c].push(p);
     }
-    colors
+    Some(colors)
 }

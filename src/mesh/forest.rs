@@ -27,8 +27,10 @@ use std::sync::Arc;
 /// Deepest level a cell may have (integer coordinates use `MAX_LEVEL + 2` bits per root side,
 /// so that quarter points of the finest edges are representable).
 pub const MAX_LEVEL: u8 = 26;
-const SHIFT: u32 = MAX_LEVEL as u32 + 2;
-const SIDE: u64 = 1 << SHIFT;
+/// Bits of the integer root coordinates (`MAX_LEVEL + 2`).
+pub const SHIFT: u32 = MAX_LEVEL as u32 + 2;
+/// Side of a root square in integer root coordinates (`2^SHIFT`).
+pub const SIDE: u64 = 1 << SHIFT;
 
 /// An active cell: root, level and position in the root's reference square.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -118,6 +120,61 @@ fn interleave(x: u64, y: u64) -> u64 {
 /// the coarse vertex or to the coarse edge with a canonical parameter, so neighbouring roots agree.
 pub type PointKey = u128;
 
+/// Morton (z-order) code of the position `(ix, iy)`: the bits of `ix` at the even and those of
+/// `iy` at the odd positions (`ix, iy < 2^32`).
+#[inline]
+pub fn morton_code(ix: u64, iy: u64) -> u64 {
+    interleave(ix, iy)
+}
+
+/// Adds `d` (-1, 0 or 1) to the coordinate whose bits are `mask` in the Morton code `c`.
+#[inline]
+fn morton_step(c: u64, d: i32, mask: u64) -> u64 {
+    match d {
+        0 => c,
+        1 => ((c | !mask).wrapping_add(1) & mask) | (c & !mask),
+        _ => ((c & mask).wrapping_sub(1) & mask) | (c & !mask),
+    }
+}
+
+/// The key of the point with integer root coordinates `(x, y)` in root `r` of the coarse mesh
+/// `cm` (what [`QuadMesh::point_key`] returns).
+pub fn point_key_in(cm: &CoarseMesh, r: u32, x: u64, y: u64) -> PointKey {
+    let corner = |x: u64, y: u64| -> Option<usize> {
+        match (x, y) {
+            (0, 0) => Some(0),
+            (SIDE, 0) => Some(1),
+            (0, SIDE) => Some(2),
+            (SIDE, SIDE) => Some(3),
+            _ => None,
+        }
+    };
+    if let Some(k) = corner(x, y) {
+        return cm.cell(r as usize)[k] as u128;
+    }
+    let face_t = if x == 0 {
+        Some((0, y))
+    } else if x == SIDE {
+        Some((1, y))
+    } else if y == 0 {
+        Some((2, x))
+    } else if y == SIDE {
+        Some((3, x))
+    } else {
+        None
+    };
+    if let Some((f, t)) = face_t {
+        let e = cm.cell_edge(r as usize, f) as u128;
+        let t = if cm.face_is_forward(r as usize, f) {
+            t
+        } else {
+            SIDE - t
+        };
+        return (1u128 << 126) | (e << 64) | t as u128;
+    }
+    (2u128 << 126) | ((r as u128) << 64) | ((x as u128) << 32) | y as u128
+}
+
 /// The active cells of a refined coarse mesh with patch structure and 2:1 balance.
 #[derive(Clone, Debug)]
 pub struct QuadMesh {
@@ -150,15 +207,18 @@ impl QuadMesh {
         }
         // Cells of each root directly in Morton order: the i-th cell of a root has the
         // de-interleaved bits of i as its position.
+        use rayon::prelude::*;
         let n = 1u64 << (2 * n_global as u32);
-        let cells: Vec<CellId> = (0..coarse.n_cells() as u32)
-            .flat_map(|r| {
-                (0..n).map(move |i| CellId {
-                    root: r,
+        let cells: Vec<CellId> = (0..coarse.n_cells() as u64 * n)
+            .into_par_iter()
+            .map(|k| {
+                let i = k % n;
+                CellId {
+                    root: (k / n) as u32,
                     level: n_global,
                     ix: compact(i) as u32,
                     iy: compact(i >> 1) as u32,
-                })
+                }
             })
             .collect();
         let mesh = Self { coarse, cells };
@@ -191,44 +251,90 @@ impl QuadMesh {
         self.cells[4 * p].parent()
     }
 
-    /// The key of the point with integer root coordinates `(x, y)` in root `r`.
-    pub fn point_key(&self, r: u32, x: u64, y: u64) -> PointKey {
-        let cm = &self.coarse;
-        let corner = |x: u64, y: u64| -> Option<usize> {
-            match (x, y) {
-                (0, 0) => Some(0),
-                (SIDE, 0) => Some(1),
-                (0, SIDE) => Some(2),
-                (SIDE, SIDE) => Some(3),
-                _ => None,
-            }
-        };
-        if let Some(k) = corner(x, y) {
-            return cm.cell(r as usize)[k] as u128;
-        }
-        let face_t = if x == 0 {
-            Some((0, y))
-        } else if x == SIDE {
-            Some((1, y))
-        } else if y == 0 {
-            Some((2, x))
-        } else if y == SIDE {
-            Some((3, x))
-        } else {
-            None
-        };
-        if let Some((f, t)) = face_t {
-            let e = cm.cell_edge(r as usize, f) as u128;
-            let t = if cm.face_is_forward(r as usize, f) {
-                t
-            } else {
-                SIDE - t
-            };
-            return (1u128 << 126) | (e << 64) | t as u128;
-        }
-        (2u128 << 126) | ((r as u128) << 64) | ((x as u128) << 32) | y as u128
+    /// Start of each root's cells in [`Self::cells`] (one entry per root, plus the number of
+    /// cells at the end), for [`Self::find_cell`].
+    pub fn root_offsets(&self) -> Vec<usize> {
+        (0..=self.coarse.n_cells())
+            .map(|r| self.cells.partition_point(|c| (c.root as usize) < r))
+            .collect()
     }
 
+    /// Index of the active cell of root `r` that contains the point `(x + ½, y + ½)`
+    /// (integer root coordinates, `x, y < SIDE`). `offsets` is [`Self::root_offsets`];
+    /// `hint` is the index of a cell of root `r` near the point: if the cells between them all
+    /// have the hint's level, the answer is found by index arithmetic, otherwise by binary
+    /// search over the root's cells.
+    #[inline]
+    pub fn find_cell(&self, offsets: &[usize], r: u32, x: u64, y: u64, hint: usize) -> usize {
+        debug_assert!(x < SIDE && y < SIDE);
+        let (lo, hi) = (offsets[r as usize], offsets[r as usize + 1]);
+        let m = interleave(x >> 2, y >> 2);
+        let contains = |c: &CellId| {
+            let s = 2 * (MAX_LEVEL - c.level) as u32;
+            interleave(c.ix as u64, c.iy as u64) == m >> s
+        };
+        let h = &self.cells[hint];
+        let s = 2 * (MAX_LEVEL - h.level) as u32;
+        let guess = hint as i64 + ((m >> s) as i64 - interleave(h.ix as u64, h.iy as u64) as i64);
+        if guess >= lo as i64 && guess < hi as i64 && contains(&self.cells[guess as usize]) {
+            return guess as usize;
+        }
+        let k = lo + self.cells[lo..hi].partition_point(|c| c.morton().1 <= m) - 1;
+        debug_assert!(contains(&self.cells[k]));
+        k
+    }
+
+    /// The parent cells of all patches ([`Self::patch`] for every patch).
+    pub fn patch_parents(&self) -> Vec<CellId> {
+        use rayon::prelude::*;
+        (0..self.n_patches())
+            .into_par_iter()
+            .map(|p| self.patch(p))
+            .collect()
+    }
+
+    /// The patch whose parent is the neighbour of the parent of patch `p` at offset `(dx, dy)`
+    /// (each -1, 0 or 1) in the same root, if that neighbour is the parent of a patch (its
+    /// children are active). `parents` is [`Self::patch_parents`], `code` the
+    /// [`morton_code`]`(ix, iy)` of patch `p`'s parent. `None` also where the neighbour patch
+    /// exists but the cells between the two patches are not all of the patches' level (the
+    /// index arithmetic used here does not find it then): this is a fast path for callers
+    /// that fall back to [`Self::find_cell`].
+    #[inline]
+    pub fn neighbor_patch(
+        &self,
+        offsets: &[usize],
+        parents: &[CellId],
+        p: usize,
+        code: u64,
+        dx: i32,
+        dy: i32,
+    ) -> Option<usize> {
+        const XM: u64 = 0x5555_5555_5555_5555;
+        let parent = &parents[p];
+        let n = 1i64 << parent.level;
+        let (nx, ny) = (parent.ix as i64 + dx as i64, parent.iy as i64 + dy as i64);
+        if nx < 0 || ny < 0 || nx >= n || ny >= n {
+            return None;
+        }
+        let c = morton_step(morton_step(code, dx, XM), dy, !XM);
+        let q = p as i64 + (c as i64 - code as i64);
+        let r = parent.root as usize;
+        if q < (offsets[r] / 4) as i64 || q >= (offsets[r + 1] / 4) as i64 {
+            return None;
+        }
+        let other = &parents[q as usize];
+        (other.level == parent.level
+            && other.ix == nx as u32
+            && other.iy == ny as u32
+            && other.root == parent.root)
+            .then_some(q as usize)
+    }
+
+    /// The key of the point with integer root coordinates `(x, y)` in root `r`.
+    pub fn point_key(&self, r: u32, x: u64, y: u64) -> PointKey {
+        point_key_in(&self.coarse, r, x, y)
+    }
     /// Physical coordinates of the point with integer root coordinates `(x, y)` in root `r`.
     pub fn point_coords(&self, r: u32, x: u64, y: u64) -> [f64; 2] {
         let s = SIDE as f64;
@@ -340,28 +446,80 @@ impl QuadMesh {
 
     /// Cells that violate 2:1 balance (a neighbour across an edge is two or more levels finer),
     /// widened to whole sibling groups.
+    ///
+    /// A cell edge has a much finer neighbour if a vertex lies at one of its quarter points.
+    /// Only edges on the patch boundary can (siblings have the same level), and not those where
+    /// the neighbour is a patch of the same level. Inside a root the cell across the edge at
+    /// the quarter point is found by [`Self::find_cell`]; vertices on root edges, which other
+    /// roots see, by their point keys.
     fn unbalanced_cells(&self) -> Vec<bool> {
-        let keys = self.vertex_keys();
-        let mut flags = vec![false; self.cells.len()];
-        for p in 0..self.n_patches() {
-            let bad = self.cells[4 * p..4 * p + 4].iter().any(|c| {
-                // Quarter points of each edge: a vertex there means a much finer neighbour.
-                const QUARTERS: [[(u64, u64); 2]; 4] = [
-                    [(0, 1), (0, 3)],
-                    [(4, 1), (4, 3)],
-                    [(1, 0), (3, 0)],
-                    [(1, 4), (3, 4)],
-                ];
-                QUARTERS.iter().flatten().any(|&(a, b)| {
-                    let (x, y) = c.sub_point(a, b, 2);
-                    keys.contains(&self.point_key(c.root, x, y))
+        use rayon::prelude::*;
+        let offsets = self.root_offsets();
+        let on_root_edge = |x: u64, y: u64| x == 0 || y == 0 || x == SIDE || y == SIDE;
+        let edge_keys: FxHashSet<PointKey> = {
+            let keys: Vec<PointKey> = self
+                .cells
+                .par_iter()
+                .flat_map_iter(|c| {
+                    let last = (1u32 << c.level) - 1;
+                    let touches = c.ix == 0 || c.iy == 0 || c.ix == last || c.iy == last;
+                    [(0, 0), (1, 0), (0, 1), (1, 1)]
+                        .into_iter()
+                        .filter(move |_| touches)
+                        .filter_map(move |(a, b)| {
+                            let (x, y) = c.sub_point(a, b, 0);
+                            on_root_edge(x, y).then(|| self.point_key(c.root, x, y))
+                        })
                 })
-            });
-            if bad {
-                flags[4 * p..4 * p + 4].iter_mut().for_each(|f| *f = true);
-            }
-        }
-        flags
+                .collect();
+            keys.into_iter().collect()
+        };
+        // Quarter points of each face of a cell, `(a, b) / 4`.
+        const QUARTERS: [[(u64, u64); 2]; 4] = [
+            [(0, 1), (0, 3)],
+            [(4, 1), (4, 3)],
+            [(1, 0), (3, 0)],
+            [(1, 4), (3, 4)],
+        ];
+        // Children on each face of the patch.
+        const FACE_CHILDREN: [[usize; 2]; 4] = [[0, 2], [1, 3], [0, 1], [2, 3]];
+        const OFFSETS: [(i32, i32); 4] = [(-1, 0), (1, 0), (0, -1), (0, 1)];
+        let parents = self.patch_parents();
+        let bad: Vec<bool> = (0..self.n_patches())
+            .into_par_iter()
+            .map(|p| {
+                let parent = &parents[p];
+                let code = morton_code(parent.ix as u64, parent.iy as u64);
+                (0..4).any(|f| {
+                    let (dx, dy) = OFFSETS[f];
+                    if self
+                        .neighbor_patch(&offsets, &parents, p, code, dx, dy)
+                        .is_some()
+                    {
+                        return false;
+                    }
+                    FACE_CHILDREN[f].iter().any(|&k| {
+                        let c = &self.cells[4 * p + k];
+                        QUARTERS[f].iter().any(|&(a, b)| {
+                            let (x, y) = c.sub_point(a, b, 2);
+                            if on_root_edge(x, y) {
+                                return edge_keys.contains(&self.point_key(c.root, x, y));
+                            }
+                            // The unit square across the face next to the quarter point.
+                            let (sx, sy) = match f {
+                                0 => (x - 1, y),
+                                2 => (x, y - 1),
+                                _ => (x, y),
+                            };
+                            let n =
+                                &self.cells[self.find_cell(&offsets, c.root, sx, sy, 4 * p + k)];
+                            (x | y) & ((1u64 << (SHIFT - n.level as u32)) - 1) == 0
+                        })
+                    })
+                })
+            })
+            .collect();
+        bad.iter().flat_map(|&b| [b; 4]).collect()
     }
 
     /// Checks the invariants: sorted, patch structure, 2:1 balance. Used by tests.
