@@ -274,12 +274,16 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
                 fit("drag_boundary")
             );
         }
-        let _ = writeln!(
-            s,
-            "\n![velocity]({0}/{1}_velocity.png)\n![mesh]({0}/{1}_mesh.png)\n![tip]({0}/{1}_tip.png)\n",
-            out.file_name().and_then(|f| f.to_str()).unwrap_or("."),
-            name
-        );
+        if out.join(format!("{name}_velocity.png")).is_file() {
+            let _ = writeln!(
+                s,
+                "\n![velocity]({0}/{1}_velocity.png)\n![mesh]({0}/{1}_mesh.png)\n![tip]({0}/{1}_tip.png)\n",
+                out.file_name().and_then(|f| f.to_str()).unwrap_or("."),
+                name
+            );
+        } else {
+            let _ = writeln!(s, "\n(No pictures: the study did not finish.)\n");
+        }
     }
     let _ = writeln!(
         s,

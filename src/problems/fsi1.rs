@@ -292,7 +292,7 @@ fn solve_geometric_fixed_point(
     let mut first_residual = None;
     let mut history: Vec<(usize, f64)> = Vec::new();
     let mut times: Vec<[f64; 3]> = Vec::new();
-    let mut two_back: Option<Vec<f64>> = None;
+    let mut earlier: std::collections::VecDeque<Vec<f64>> = std::collections::VecDeque::new();
     for _ in 0..params.max_geometry_iterations {
         let mut frozen = kernel.clone();
         frozen.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
@@ -324,18 +324,24 @@ fn solve_geometric_fixed_point(
                         .iter()
                         .fold(f64::INFINITY, |m, c| m.min(c.1));
         let scale = u_max(x).max(1e-6);
-        // A period-2 limit cycle of the discontinuous χ_s: the frozen solve returns to the
-        // state of two iterations before (measured on the level-5 obstacle mesh: a node of
+        // A limit cycle of the discontinuous χ_s: the frozen solve returns to the state of
+        // two to four iterations before (measured on the level-5 obstacle mesh: a node of
         // the extension alternating by 1.09e-3 m, the rest unchanged to 1e-14). Either state
         // is a solution of its own frozen problem; the second is kept.
-        let cycled = two_back
-            .as_ref()
-            .is_some_and(|b: &Vec<f64>| max_abs_difference(b, x) <= 1e-9 * scale);
+        let cycled = earlier
+            .iter()
+            .any(|b: &Vec<f64>| max_abs_difference(b, x) <= 1e-9 * scale);
         if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) || cycled
         {
             return Ok((rep, history, times));
         }
-        two_back = Some(old);
+        // Keep the states of the last three iterations before this one: cycles of period
+        // 2 to 4 (measured on the fourth DWR mesh of fsi-1: period 4, max |du| 1.26e-3,
+        // 1.14e-3, 0.53e-3, 0.66e-3 repeating to 1e-14).
+        earlier.push_back(old);
+        if earlier.len() > 3 {
+            earlier.pop_front();
+        }
     }
     Err(Error::NewtonFailed {
         iterations: history.iter().map(|h| h.0).sum(),
