@@ -21,7 +21,7 @@ use eulerfsi::problems::csm::{self, CsmParams, CsmResult};
 use super::dfg::Element;
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
-use super::{BenchmarkCommand, CliError, RunContext};
+use super::{invalid, non_negative, positive, BenchmarkCommand, CliError, RunContext};
 
 /// How the mesh is adapted (csm-1 always follows the interface).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -157,13 +157,6 @@ fn defaults() -> CsmParams {
     CsmParams::default()
 }
 
-fn invalid(name: &str, reason: String) -> Error {
-    Error::InvalidParameter {
-        name: name.into(),
-        reason,
-    }
-}
-
 impl Csm1Args {
     /// The library's parameters for gravity `g`.
     pub fn params(&self, g: f64) -> CsmParams {
@@ -219,16 +212,6 @@ impl BenchmarkCommand for Csm1Args {
         for &g in &self.gravity {
             self.params(g).validate()?;
         }
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(invalid(
-                    name,
-                    format!("must be finite and positive, got {v}"),
-                ))
-            }
-        };
         positive("dt", self.dt)?;
         positive("dt-min", self.dt_min)?;
         positive("t-end", self.t_end)?;
@@ -247,18 +230,8 @@ impl BenchmarkCommand for Csm1Args {
                 format!("must be <= --dt {}, got {}", self.dt, self.dt_min),
             ));
         }
-        if !(self.ramp_time.is_finite() && self.ramp_time >= 0.0) {
-            return Err(invalid(
-                "ramp-time",
-                format!("must be finite and >= 0, got {}", self.ramp_time),
-            ));
-        }
-        if !(self.newton_rel_tol.is_finite() && self.newton_rel_tol >= 0.0) {
-            return Err(invalid(
-                "newton-rel-tol",
-                format!("must be finite and >= 0, got {}", self.newton_rel_tol),
-            ));
-        }
+        non_negative("ramp-time", self.ramp_time)?;
+        non_negative("newton-rel-tol", self.newton_rel_tol)?;
         if self.max_steps == 0 || self.remesh_every == 0 || self.newton_max_iter == 0 {
             return Err(invalid(
                 "max-steps / remesh-every / newton-max-iter",

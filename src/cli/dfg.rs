@@ -10,7 +10,6 @@ use std::path::Path;
 use clap::ValueEnum;
 use serde::{Deserialize, Serialize};
 
-use eulerfsi::error::Error;
 use eulerfsi::fe::FeQ;
 use eulerfsi::output::record::{RecordWriter, RECORD_FILE};
 use eulerfsi::problems::dfg::{self, reference, DfgParams, DfgResult, DfgStudy};
@@ -18,7 +17,7 @@ use eulerfsi::solver::newton::NewtonSettings;
 
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
-use super::{BenchmarkCommand, CliError, RunContext};
+use super::{invalid, BenchmarkCommand, CliError, RunContext};
 
 /// Largest `--max-dofs` accepted: a sparse direct LU of this 2D problem needs on the order of
 /// 8 KB per unknown (factors and workspace), so about 3e6 unknowns fill 24 GB.
@@ -183,13 +182,6 @@ impl DfgArgs {
 
 /// Finest refinement level the library accepts.
 const MAX_LEVEL: usize = 12;
-
-fn invalid(name: &str, reason: String) -> Error {
-    Error::InvalidParameter {
-        name: name.into(),
-        reason,
-    }
-}
 
 impl BenchmarkCommand for DfgArgs {
     const NAME: &'static str = "dfg";

@@ -11,7 +11,6 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use eulerfsi::error::Error;
 use eulerfsi::output::record::{RecordWriter, RECORD_FILE};
 use eulerfsi::problems::fsi1::{
     self, reference, Fsi1Params, Fsi1Refinement, Fsi1Result, Fsi1Study,
@@ -25,7 +24,7 @@ use super::dfg::{Adaptive, Element};
 pub const MAX_DOFS_FSI: usize = 400_000;
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
-use super::{BenchmarkCommand, CliError, RunContext};
+use super::{invalid, non_negative, positive, BenchmarkCommand, CliError, RunContext};
 
 /// Options of `eulerfsi fsi1`. The field names are the long flags and the config-file keys.
 #[derive(Clone, Debug, PartialEq, clap::Args, Serialize, Deserialize)]
@@ -141,13 +140,6 @@ fn defaults() -> Fsi1Params {
     Fsi1Params::default()
 }
 
-fn invalid(name: &str, reason: String) -> Error {
-    Error::InvalidParameter {
-        name: name.into(),
-        reason,
-    }
-}
-
 impl Fsi1Args {
     /// The library's study for these options.
     pub fn study(&self) -> Fsi1Study {
@@ -210,39 +202,14 @@ impl BenchmarkCommand for Fsi1Args {
     fn validate(&self) -> eulerfsi::Result<()> {
         let study = self.study();
         study.params.validate()?;
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(invalid(
-                    name,
-                    format!("must be finite and positive, got {v}"),
-                ))
-            }
-        };
         positive("alpha-u", self.alpha_u)?;
         positive("alpha-p", self.alpha_p)?;
         positive("deformation-scale", self.deformation_scale)?;
         positive("newton-tol", self.newton_tol)?;
         positive("geometry-tol", self.geometry_tol)?;
-        if !(self.gravity.is_finite() && self.gravity >= 0.0) {
-            return Err(invalid(
-                "gravity",
-                format!("must be finite and >= 0, got {}", self.gravity),
-            ));
-        }
-        if !(self.alpha0.is_finite() && self.alpha0 >= 0.0) {
-            return Err(invalid(
-                "alpha0",
-                format!("must be finite and >= 0, got {}", self.alpha0),
-            ));
-        }
-        if !(self.newton_rel_tol.is_finite() && self.newton_rel_tol >= 0.0) {
-            return Err(invalid(
-                "newton-rel-tol",
-                format!("must be finite and >= 0, got {}", self.newton_rel_tol),
-            ));
-        }
+        non_negative("gravity", self.gravity)?;
+        non_negative("alpha0", self.alpha0)?;
+        non_negative("newton-rel-tol", self.newton_rel_tol)?;
         if self.refinements == 0 || self.refinements > 10 {
             return Err(invalid(
                 "refinements",
@@ -270,12 +237,7 @@ impl BenchmarkCommand for Fsi1Args {
                 "must be at least 1, got 0".into(),
             ));
         }
-        if !(self.band.is_finite() && self.band >= 0.0) {
-            return Err(invalid(
-                "band",
-                format!("must be finite and >= 0, got {}", self.band),
-            ));
-        }
+        non_negative("band", self.band)?;
         if self.max_dofs > MAX_DOFS_FSI {
             return Err(invalid(
                 "max-dofs",

@@ -301,6 +301,35 @@ fn execute<T: BenchmarkCommand>(
     args.run(&ctx)
 }
 
+/// The error naming option `name` (without dashes) and what is wrong with its value.
+pub(crate) fn invalid(name: &str, reason: String) -> Error {
+    Error::InvalidParameter {
+        name: name.into(),
+        reason,
+    }
+}
+
+/// `v` must be finite and positive.
+pub(crate) fn positive(name: &str, v: f64) -> eulerfsi::Result<()> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            name,
+            format!("must be finite and positive, got {v}"),
+        ))
+    }
+}
+
+/// `v` must be finite and non-negative.
+pub(crate) fn non_negative(name: &str, v: f64) -> eulerfsi::Result<()> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(name, format!("must be finite and >= 0, got {v}")))
+    }
+}
+
 fn internal(e: serde_json::Error) -> Error {
     Error::Config(format!("internal: cannot convert the options: {e}"))
 }
