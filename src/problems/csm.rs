@@ -333,6 +333,24 @@ pub fn interface_flags(
     target_level: u8,
     band: f64,
 ) -> Vec<bool> {
+    interface_band_flags(mesh, dofs, x, solid, target_level, band, target_level)
+}
+
+/// [`interface_flags`] with the solid's interior graded: cells within `band` target-cell
+/// diameters of the interface (on either side) are flagged up to `target_level`, cells deeper
+/// inside the solid only up to `interior_level` (`interior_level >= target_level` gives
+/// [`interface_flags`]). Why: the error of the cut cells is geometric and needs small cells at
+/// the interface only (`docs/results/fsi1_analysis.md`), while the interior of a long bar at the
+/// interface level would dominate the unknowns.
+pub fn interface_band_flags(
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    solid: &dyn ReferenceSolid,
+    target_level: u8,
+    band: f64,
+    interior_level: u8,
+) -> Vec<bool> {
     let nf = dofs.n_fields();
     let fe = dofs.fe();
     let cells = mesh.cells();
@@ -350,6 +368,7 @@ pub fn interface_flags(
             let h_target = diam / f64::from(1u32 << (target_level - level));
             let reach = band * h_target + 0.5 * diam;
             let mut min_dist = f64::INFINITY;
+            let (mut inside, mut outside) = (false, false);
             for b in 0..3 {
                 for a in 0..3 {
                     let r = [
@@ -366,13 +385,16 @@ pub fn interface_flags(
                         u[1] += phi[k] * x[gn[k] * nf + UY];
                     }
                     let d = solid.signed_distance([pt[0] - u[0], pt[1] - u[1]]);
-                    if d < 0.0 {
+                    if d < 0.0 && level < interior_level {
                         return true;
                     }
-                    min_dist = min_dist.min(d);
+                    inside |= d < 0.0;
+                    outside |= d >= 0.0;
+                    min_dist = min_dist.min(d.abs());
                 }
             }
-            min_dist < reach
+            // A cell with samples on both sides is cut.
+            min_dist < reach || (inside && outside)
         })
         .collect()
 }
@@ -392,6 +414,34 @@ pub fn adapt_to_interface(
     target_level: u8,
     band: f64,
 ) -> Result<QuadMesh> {
+    adapt_to_interface_band(
+        base,
+        old_mesh,
+        old_dofs,
+        x_old,
+        solid,
+        target_level,
+        band,
+        target_level,
+    )
+}
+
+/// [`adapt_to_interface`] with the solid's interior refined only to `interior_level`
+/// ([`interface_band_flags`]).
+///
+/// # Errors
+/// If refinement fails (maximum level).
+#[allow(clippy::too_many_arguments)]
+pub fn adapt_to_interface_band(
+    base: &QuadMesh,
+    old_mesh: &QuadMesh,
+    old_dofs: &DofHandler,
+    x_old: &[f64],
+    solid: &dyn ReferenceSolid,
+    target_level: u8,
+    band: f64,
+    interior_level: u8,
+) -> Result<QuadMesh> {
     let mut mesh = base.clone();
     loop {
         let dofs = DofHandler::new(&mesh, old_dofs.fe(), old_dofs.n_fields());
@@ -399,7 +449,8 @@ pub fn adapt_to_interface(
         let mut hanging = AffineConstraints::hanging_nodes(&dofs);
         hanging.close();
         hanging.distribute(&mut x);
-        let flags = interface_flags(&mesh, &dofs, &x, solid, target_level, band);
+        let flags =
+            interface_band_flags(&mesh, &dofs, &x, solid, target_level, band, interior_level);
         if !flags.iter().any(|&f| f) {
             return Ok(mesh);
         }
@@ -934,7 +985,25 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
                 &self.dofs, &frozen_at,
             )));
             let system = AssembledSystem::new(&assembler, &kernel, &self.cons);
-            let rep = newton_natural(&system, x, &mut solver, &settings)?;
+            let start = x.clone();
+            let rep = match newton_natural(&system, x, &mut solver, &settings) {
+                Ok(rep) => rep,
+                Err(Error::NewtonFailed {
+                    iterations,
+                    reason,
+                    history,
+                }) => {
+                    let worst = largest_residuals(&system, &self.dofs, self.solid.as_ref(), &start);
+                    return Err(Error::NewtonFailed {
+                        iterations,
+                        reason: format!(
+                            "{reason}; largest entries of the initial residual: {worst}"
+                        ),
+                        history,
+                    });
+                }
+                Err(e) => return Err(e),
+            };
             its += rep.iterations();
             res = rep.final_residual;
             let change = max_deformation_change(&self.dofs, &frozen_at, x);
@@ -1033,6 +1102,46 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
     fn n_dofs(&self) -> usize {
         self.dofs.n_dofs()
     }
+}
+
+/// The five largest entries of the residual of `system` at `x`, each with its field, node
+/// position and phase (`s` solid, `f` fluid by the node's own `x - u(x)`): where a failing
+/// Newton solve starts badly (e.g. the step after a remeshing).
+fn largest_residuals(
+    system: &AssembledSystem<'_, FullyEulerian>,
+    dofs: &DofHandler,
+    solid: &dyn ReferenceSolid,
+    x: &[f64],
+) -> String {
+    const NAMES: [&str; 5] = ["v_x", "v_y", "p", "u_x", "u_y"];
+    let mut r = vec![0.0; x.len()];
+    if newton::NonlinearSystem::residual(system, x, &mut r).is_err() {
+        return "(residual not computable)".into();
+    }
+    let nf = dofs.n_fields();
+    let mut idx: Vec<usize> = (0..r.len()).collect();
+    idx.sort_by(|&a, &b| r[b].abs().total_cmp(&r[a].abs()));
+    idx.iter()
+        .take(5)
+        .map(|&i| {
+            let n = i / nf;
+            let pt = dofs.node_point(n);
+            let u = [x[n * nf + UX], x[n * nf + UY]];
+            let phase = if solid.contains([pt[0] - u[0], pt[1] - u[1]]) {
+                's'
+            } else {
+                'f'
+            };
+            format!(
+                "{:.3e} ({} at ({:.5}, {:.5}), {phase})",
+                r[i],
+                NAMES.get(i % nf).copied().unwrap_or("?"),
+                pt[0],
+                pt[1]
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 /// `max max(|Δu_x|, |Δu_y|)` over the nodes that are solid in both nodal vectors on `dofs`
