@@ -10,11 +10,16 @@
 //!    two cells around it refined to increasing levels.
 //! 3. `dwr`: from the first `interface` mesh, the DWR estimator of the residual drag
 //!    (error-balancing marking) together with the cells the interface cuts.
+//! 4. `band`: as `interface`, but only a band of `--band-width` cells (default 3) around the
+//!    obstacle's boundary is refined to the target level, its interior to `--interior-level`
+//!    (default 5), and each mesh follows the previous solution's deformed interface: cut cells
+//!    down to level 8 within the unknowns the machine can factorize.
 //!
 //! Run: `cargo run --release --example fsi1` (about 30 minutes on 2 cores; the largest uniform
 //! mesh has ~550k unknowns) or `-- --quick` (three small meshes per study, a minute).
 //! `--report-only` rebuilds the plot and the report from the stored records.
-//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N` (0 skips a study),
+//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`
+//! (0 skips a study), `--band-width W`, `--interior-level L`,
 //! `--max-dofs N`, `--out DIR`.
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
@@ -34,6 +39,9 @@ struct Options {
     uniform_cycles: usize,
     interface_cycles: usize,
     dwr_cycles: usize,
+    band_cycles: usize,
+    band_width: f64,
+    interior_level: u8,
     max_dofs: usize,
     out: PathBuf,
 }
@@ -45,6 +53,9 @@ fn parse() -> Result<Options, String> {
         uniform_cycles: 4,
         interface_cycles: 5,
         dwr_cycles: 8,
+        band_cycles: 6,
+        band_width: 3.0,
+        interior_level: 5,
         max_dofs: 400_000,
         out: PathBuf::from("docs/results/fsi1"),
     };
@@ -62,6 +73,13 @@ fn parse() -> Result<Options, String> {
                 o.interface_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
             "--dwr-cycles" => o.dwr_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
+            "--band-cycles" => {
+                o.band_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
+            }
+            "--band-width" => o.band_width = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
+            "--interior-level" => {
+                o.interior_level = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
+            }
             "--max-dofs" => o.max_dofs = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--out" => {
                 o.out = PathBuf::from(value(&a)?);
@@ -74,6 +92,7 @@ fn parse() -> Result<Options, String> {
         o.uniform_cycles = o.uniform_cycles.min(3);
         o.interface_cycles = o.interface_cycles.min(3);
         o.dwr_cycles = o.dwr_cycles.min(3);
+        o.band_cycles = o.band_cycles.min(3);
         o.max_dofs = o.max_dofs.min(60_000);
         if !out_given {
             o.out = PathBuf::from("output/fsi1_quick");
@@ -100,26 +119,33 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
     let mut all: Vec<(&str, Vec<Fsi1Result>)> = Vec::new();
     // Uniform: from the coarsest mesh (the 550k-unknown fifth mesh needs more than the
     // 24 GB of this machine with the default LU ordering: measured, killed at 23.7 GB).
-    for (name, refinement, cycles, first) in [
-        ("uniform", Fsi1Refinement::Uniform, o.uniform_cycles, 1),
+    let first = if o.quick { 1 } else { 2 };
+    for (name, refinement, cycles, first, interior) in [
+        (
+            "uniform",
+            Fsi1Refinement::Uniform,
+            o.uniform_cycles,
+            1,
+            None,
+        ),
         (
             "interface",
             Fsi1Refinement::Interface,
             o.interface_cycles,
-            if o.quick { 1 } else { 2 },
+            first,
+            None,
         ),
+        ("dwr", Fsi1Refinement::Dwr, o.dwr_cycles, first, None),
         (
-            "dwr",
-            Fsi1Refinement::Dwr,
-            o.dwr_cycles,
-            if o.quick { 1 } else { 2 },
+            "band",
+            Fsi1Refinement::Interface,
+            o.band_cycles,
+            first,
+            Some(o.interior_level),
         ),
     ] {
-        if cycles == 0 {
-            continue;
-        }
-        if o.report_only {
-            // Rebuild plot and report from the stored records.
+        if cycles == 0 || o.report_only {
+            // Rebuild plot and report of this study from its stored record (if any).
             let path = o.out.join(name).join("record.json");
             if let Ok(rec) = RunRecord::read(&path) {
                 let results = rec
@@ -127,6 +153,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
                     .iter()
                     .map(|c| Fsi1Result {
                         n_dofs: c.n_dofs,
+                        h_min: c.h_min,
                         drag: c.values.get("drag").copied().unwrap_or(f64::NAN),
                         drag_boundary: c.values.get("drag_boundary").copied().unwrap_or(f64::NAN),
                         ..Default::default()
@@ -141,6 +168,12 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             cycles,
             max_dofs: o.max_dofs,
             first_refinements: first,
+            interior_level: interior,
+            band: if interior.is_some() {
+                o.band_width
+            } else {
+                2.0
+            },
             ..Default::default()
         };
         let mut params = serde_json::Map::new();
@@ -257,18 +290,14 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
                     .iter()
                     .map(|c| {
                         let v = c.values.get(k).copied().unwrap_or(f64::NAN);
-                        (
-                            c.n_dofs as f64,
-                            ((v - reference::DRAG) / reference::DRAG).abs(),
-                        )
+                        (c.h_min, ((v - reference::DRAG) / reference::DRAG).abs())
                     })
                     .collect();
-                // N ~ h^-2: order in h = -2 × slope against N.
-                -2.0 * fitted_rate(&pts)
+                fitted_rate(&pts)
             };
             let _ = writeln!(
                 s,
-                "\nFitted order in h (N ~ h⁻², last three meshes): residual drag **{:.2}**, \
+                "\nFitted order in h_min (last three meshes): residual drag **{:.2}**, \
                  boundary drag **{:.2}**.\n",
                 fit("drag"),
                 fit("drag_boundary")

@@ -178,6 +178,7 @@ impl Fsi1Args {
             cycles: self.cycles,
             max_dofs: self.max_dofs,
             band: self.band,
+            interior_level: None,
             write_vtu: !self.no_vtu,
         }
     }

@@ -484,6 +484,12 @@ pub struct Fsi1Study {
     pub max_dofs: usize,
     /// Width of the refined band around the obstacle (target-cell diameters).
     pub band: f64,
+    /// `Interface` meshes: the level of the obstacle's interior farther than `band` cells from
+    /// its boundary (`None`: the interface level, the whole obstacle refined). With a level
+    /// set, the meshes after the first follow the previous mesh's deformed interface
+    /// ([`csm::adapt_to_interface_band`]).
+    #[serde(default)]
+    pub interior_level: Option<u8>,
     /// Write a VTU file of every solution.
     pub write_vtu: bool,
 }
@@ -497,6 +503,7 @@ impl Default for Fsi1Study {
             cycles: 3,
             max_dofs: 200_000,
             band: 2.0,
+            interior_level: None,
             write_vtu: true,
         }
     }
@@ -530,6 +537,65 @@ pub fn obstacle_mesh(n_global: u8, level: u8, band: f64) -> Result<QuadMesh> {
         }),
     );
     csm::adapt_to_interface(&base, &base, &dofs, &x, &obstacle, level, band)
+}
+
+/// The obstacle (cylinder ∪ bar) as a reference solid.
+fn obstacle() -> crate::ips::reference_solid::Union {
+    use crate::ips::reference_solid::{Disk, Union};
+    Union(
+        Box::new(turek_hron_bar()),
+        Box::new(Disk {
+            center: csm::CENTER,
+            radius: csm::RADIUS,
+        }),
+    )
+}
+
+/// The Turek–Hron mesh with `n_global` uniform refinements, refined to `level` within `band`
+/// level-`level` cell diameters of the obstacle's boundary and to `interior_level` inside it
+/// ([`csm::interface_band_flags`]); the interface is that of the deformation of `previous`
+/// (the bar's reference position if `None`), so the fine band follows the deflected tip.
+///
+/// # Errors
+/// Invalid levels.
+pub fn obstacle_band_mesh(
+    n_global: u8,
+    level: u8,
+    band: f64,
+    interior_level: u8,
+    previous: Option<&Fsi1Solution>,
+) -> Result<QuadMesh> {
+    let base = QuadMesh::new(csm::coarse_mesh(), n_global)?;
+    if level <= n_global {
+        return Ok(base);
+    }
+    let solid = obstacle();
+    match previous {
+        Some(old) => csm::adapt_to_interface_band(
+            &base,
+            &old.mesh,
+            &old.dofs,
+            &old.x,
+            &solid,
+            level,
+            band,
+            interior_level,
+        ),
+        None => {
+            let dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
+            let x = vec![0.0; dofs.n_dofs()];
+            csm::adapt_to_interface_band(
+                &base,
+                &base,
+                &dofs,
+                &x,
+                &solid,
+                level,
+                band,
+                interior_level,
+            )
+        }
+    }
 }
 
 /// The record entry of one solved mesh.
@@ -641,11 +707,20 @@ pub fn run_study(
                     }
                     QuadMesh::new(csm::coarse_mesh(), study.first_refinements + c)?
                 }
-                Fsi1Refinement::Interface => obstacle_mesh(
-                    study.first_refinements,
-                    study.first_refinements + 1 + c,
-                    study.band,
-                )?,
+                Fsi1Refinement::Interface => match study.interior_level {
+                    None => obstacle_mesh(
+                        study.first_refinements,
+                        study.first_refinements + 1 + c,
+                        study.band,
+                    )?,
+                    Some(interior) => obstacle_band_mesh(
+                        study.first_refinements,
+                        study.first_refinements + 1 + c,
+                        study.band,
+                        interior,
+                        previous.as_ref(),
+                    )?,
+                },
                 Fsi1Refinement::Dwr => obstacle_mesh(
                     study.first_refinements,
                     study.first_refinements + 1,
