@@ -56,6 +56,9 @@ struct Args {
     /// Largest solid motion per time step in smallest cell diameters.
     #[arg(long, default_value_t = 1.0)]
     max_move: f64,
+    /// Reject (and retry smaller) a step whose Newton solve needs more iterations than this.
+    #[arg(long, default_value_t = 15)]
+    max_step_iterations: usize,
     /// Fluid viscosity ν_f (diagnostics; default of `CsmParams`).
     #[arg(long)]
     nu_f: Option<f64>,
@@ -107,6 +110,7 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
     pt.geometry_iterations = args.geometry_iterations;
     pt.remesh_every = args.remesh_every;
     pt.max_move_cells = args.max_move;
+    pt.settings.max_accepted_iterations = args.max_step_iterations;
     let log_path = format!("{}/csm1_g{g}_l{level}_steps.jsonl", args.out);
     let mut log = std::fs::File::create(&log_path).ok();
     let mut on_step = |s: &eulerfsi::solver::time::StepRecord| {
@@ -140,7 +144,7 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
             gravity: g,
             level,
             result: None,
-            error: Some(e.to_string().chars().take(300).collect()),
+            error: Some(e.to_string().chars().take(3000).collect()),
         },
     }
 }

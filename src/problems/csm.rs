@@ -176,6 +176,8 @@ impl Default for PseudoTime {
                 grow: 1.5,
                 shrink: 0.5,
                 easy_iterations: 5,
+                // Steps of the g = 2, level 4 run need at most 12 (measured).
+                max_accepted_iterations: 15,
                 t_end: 200.0,
                 max_steps: 300,
                 // m/s, max over the solid's nodes: the flip-flop of single quadrature points

@@ -84,6 +84,12 @@ pub struct TimeSettings {
     pub shrink: f64,
     /// A step with at most this many Newton iterations is easy.
     pub easy_iterations: usize,
+    /// A step whose Newton solve needed more iterations than this is rejected and retried with
+    /// a smaller step, like a failed one. Why: a solve that converges only after many damped
+    /// iterations may have found another solution of the step's nonlinear system (measured,
+    /// csm-1 g = 4: a 22-iteration step moved the bar's tip *up* by 2.3 mm during the load
+    /// ramp, and the next step could not be solved at any step size).
+    pub max_accepted_iterations: usize,
     /// Final time (the run stops there even if not stationary).
     pub t_end: f64,
     /// Maximum number of accepted steps.
@@ -107,6 +113,7 @@ impl Default for TimeSettings {
             grow: 1.5,
             shrink: 0.5,
             easy_iterations: 5,
+            max_accepted_iterations: usize::MAX,
             t_end: 100.0,
             max_steps: 400,
             stationary_tol: 1e-4,
@@ -182,7 +189,21 @@ pub fn run(
         let k_step = k.min(settings.t_end - t);
         let m_old = problem.monitor(x);
         let mut xn = x.clone();
-        let solved = match problem.solve_step(t, k_step, x, &mut xn) {
+        let attempt = problem.solve_step(t, k_step, x, &mut xn).and_then(|s| {
+            if s.newton_iterations > settings.max_accepted_iterations {
+                Err(Error::NewtonFailed {
+                    iterations: s.newton_iterations,
+                    reason: format!(
+                        "converged, but after more than {} iterations (step rejected)",
+                        settings.max_accepted_iterations
+                    ),
+                    history: vec![s.final_residual],
+                })
+            } else {
+                Ok(s)
+            }
+        });
+        let solved = match attempt {
             Ok(s) => s,
             Err(e) => {
                 report.rejected += 1;
@@ -263,6 +284,8 @@ mod tests {
         c: f64,
         f: f64,
         fail_above: f64,
+        /// Steps larger than this report 20 Newton iterations (else 1).
+        slow_above: f64,
     }
 
     impl TimeProblem for Oscillator {
@@ -286,7 +309,7 @@ mod tests {
             x[0] = old[0] + k * y;
             x[1] = y;
             Ok(StepSolve {
-                newton_iterations: 1,
+                newton_iterations: if k > self.slow_above { 20 } else { 1 },
                 final_residual: 0.0,
             })
         }
@@ -314,6 +337,7 @@ mod tests {
             c: 0.0,
             f: 3.0,
             fail_above: 0.3,
+            slow_above: f64::INFINITY,
         };
         let mut x = vec![0.0, 0.0];
         let s = TimeSettings {
@@ -329,5 +353,41 @@ mod tests {
         let exact = 3.0 / (p.omega * p.omega);
         assert!((x[0] - exact).abs() < 1e-7 * exact, "{} vs {exact}", x[0]);
         assert!(rep.steps.iter().all(|s| s.k <= 0.3));
+    }
+
+    #[test]
+    fn steps_needing_too_many_newton_iterations_are_retried_smaller() {
+        let run_with = |max_accepted_iterations: usize| {
+            let mut p = Oscillator {
+                omega: 2.0 * std::f64::consts::PI,
+                c: 1.0,
+                f: 3.0,
+                fail_above: f64::INFINITY,
+                slow_above: 0.2,
+            };
+            let mut x = vec![0.0, 0.0];
+            let s = TimeSettings {
+                k0: 0.05,
+                k_max: 2.0,
+                easy_iterations: 5,
+                max_accepted_iterations,
+                stationary_tol: 1e-8,
+                monitor_tol: 1e-8,
+                ..Default::default()
+            };
+            run(&mut p, &mut x, &s, &mut |_| {}).unwrap()
+        };
+        let free = run_with(usize::MAX);
+        assert!(
+            free.steps.iter().any(|s| s.k > 0.2),
+            "without the limit large steps are taken"
+        );
+        let limited = run_with(10);
+        assert!(limited.stationary);
+        assert!(limited.rejected > 0);
+        assert!(limited
+            .steps
+            .iter()
+            .all(|s| s.k <= 0.2 && s.newton_iterations <= 10));
     }
 }
