@@ -194,7 +194,7 @@ pub fn run(
                 Err(Error::NewtonFailed {
                     iterations: s.newton_iterations,
                     reason: format!(
-                        "converged, but after more than {} iterations (step rejected)",
+                        "needed more than the {} iterations a step may take (step rejected)",
                         settings.max_accepted_iterations
                     ),
                     history: vec![s.final_residual],
