@@ -102,7 +102,7 @@ fn bad_fsi_and_csm_input_is_named() {
         &["max-dofs"],
     );
     assert_fails(&run(&["csm1", "--gravity", "-2"]), 2, &["gravity"]);
-    assert_fails(&run(&["csm1", "--level", "20"]), 2, &["levels"]);
+    assert_fails(&run(&["csm1", "--level", "20"]), 2, &["level"]);
     assert_fails(&run(&["csm1", "--dt", "0"]), 2, &["dt"]);
     assert_fails(
         &run(&["csm1", "--dt", "0.5", "--dt-max", "0.1"]),

@@ -19,7 +19,10 @@ use eulerfsi::problems::ball::{self, BallParams, BallResult, MeshMode, PlotRun};
 
 use super::progress::Progress;
 use super::summary::{seconds, Table};
-use super::{BenchmarkCommand, CliError, RunContext};
+use super::{
+    at_least, check_memory, invalid, num, positive, BenchmarkCommand, CliError, RunContext,
+    LU_BYTES_PER_DOF_FSI, MIN_DT,
+};
 
 /// How the mesh follows the ball.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -59,13 +62,14 @@ pub struct BallArgs {
     /// calibrated to the seed's contact time (see docs/results/falling_ball.md).
     #[arg(long, value_name = "M/S2", default_value_t = ball::GAMMA_S, allow_hyphen_values = true)]
     pub gravity: f64,
-    /// Time step k in s (> 0).
+    /// Time step k in s (at least 1e-9; at most 1e6 steps up to --t-end).
     #[arg(long, value_name = "S", default_value_t = BallParams::default().dt, allow_hyphen_values = true)]
     pub dt: f64,
     /// Final time in s (>= dt).
     #[arg(long, value_name = "S", default_value_t = BallParams::default().t_end, allow_hyphen_values = true)]
     pub t_end: f64,
-    /// Level L of the finest cells, h = 2^-L on (-1, 1)² (1 to 9).
+    /// Level L of the finest cells, h = 2^-L on (-1, 1)² (1 to 9; the mesh must fit in this
+    /// machine's memory: 5 (2^(L+1) + 1)² unknowns uniform, at 60 KB each for the direct LU).
     #[arg(long, value_name = "L", default_value_t = BallParams::default().refinements, allow_hyphen_values = true)]
     pub refinements: u8,
     /// Mesh: uniform, or following the interface.
@@ -124,7 +128,28 @@ pub struct BallArgs {
     pub vtu_every: usize,
 }
 
+/// Largest number of time steps `--t-end / --dt` accepted.
+pub const MAX_STEPS: f64 = 1e6;
+
 impl BallArgs {
+    /// Rough number of unknowns (five fields on the nodes): `5 (2^(L+1) + 1)²` on the uniform
+    /// mesh of level L over (-1, 1)² (1445 for L = 3); with `--adaptive interface` the
+    /// base mesh plus the ball (area π r²) and the band around its perimeter at level L.
+    pub fn estimated_dofs(&self) -> f64 {
+        let nodes = |l: u8| (2f64.powi(i32::from(l) + 1) + 1.0).powi(2);
+        let uniform = 5.0 * nodes(self.refinements);
+        match self.adaptive {
+            Adaptive::Uniform => uniform,
+            Adaptive::Interface => {
+                let h = 0.5f64.powi(i32::from(self.refinements));
+                let r = ball::RADIUS;
+                let fine = std::f64::consts::PI * r * r / (h * h)
+                    + 2.0 * std::f64::consts::PI * r / h * (2.0 * self.band + 2.0);
+                (5.0 * (nodes(self.base_refinements) + fine)).min(uniform)
+            }
+        }
+    }
+
     /// The library's parameters for these options.
     pub fn params(&self) -> BallParams {
         let mut p = BallParams::default();
@@ -165,14 +190,49 @@ impl BenchmarkCommand for BallArgs {
     const NAME: &'static str = "ball";
 
     fn validate(&self) -> eulerfsi::Result<()> {
-        self.params().validate()
+        // The flag names first (the library calls them load-rel-tol, newton-max-iterations).
+        positive("newton-tol", self.newton_tol)?;
+        if self.newton_max_iter == 0 {
+            return Err(invalid(
+                "newton-max-iter",
+                "must be at least 1, got 0".into(),
+            ));
+        }
+        if let Some(s) = self.deformation_scale {
+            positive("deformation-scale", s)?;
+        }
+        let p = self.params();
+        p.validate()?;
+        let steps = p.t_end / p.dt;
+        if steps > MAX_STEPS {
+            return Err(invalid(
+                "dt",
+                format!(
+                    "--t-end {} / --dt {} is {steps:.3e} time steps, more than {MAX_STEPS:e}; \
+                     raise --dt or lower --t-end",
+                    num(p.t_end),
+                    num(p.dt)
+                ),
+            ));
+        }
+        at_least("dt", p.dt, MIN_DT)?;
+        check_memory(
+            "refinements",
+            &format!("the mesh of --refinements {}", self.refinements),
+            self.estimated_dofs(),
+            LU_BYTES_PER_DOF_FSI,
+            "lower --refinements or use --adaptive interface",
+        )
     }
 
     fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
         let started = std::time::Instant::now();
         let params = self.params();
         // Fails before any computation if the directory cannot be created or written.
-        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        // The record holds the deformation scale actually used.
+        let mut used = self.clone();
+        used.deformation_scale = Some(params.fsi.deformation_scale);
+        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(&used))?;
         let n_steps = (params.t_end / params.dt).round() as usize;
         let progress = Progress::new(ctx.quiet, n_steps.div_ceil(10));
         let dir = ctx.output.clone();
@@ -217,7 +277,13 @@ impl BenchmarkCommand for BallArgs {
                 }],
             )?;
         }
-        writer.push_cycle(cycle_record(&result))?;
+        let mut record = cycle_record(&result);
+        if let Some(last) = rows.last() {
+            record.n_cells = last.n_cells;
+        }
+        // The finest cells are squares of side 2^-L.
+        record.h_min = std::f64::consts::SQRT_2 * 0.5f64.powi(i32::from(params.refinements));
+        writer.push_cycle(record)?;
         if !ctx.quiet {
             print!("{}", summary(&result, ctx));
             println!("total {}", seconds(started.elapsed().as_secs_f64()));

@@ -21,7 +21,10 @@ use eulerfsi::problems::csm::{self, CsmParams, CsmResult};
 use super::dfg::Element;
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
-use super::{invalid, non_negative, positive, BenchmarkCommand, CliError, RunContext};
+use super::{
+    at_least, check_memory, invalid, non_negative, num, positive, BenchmarkCommand, CliError,
+    RunContext, LU_BYTES_PER_DOF_FSI, MIN_DT,
+};
 
 /// How the mesh is adapted (csm-1 always follows the interface).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -75,7 +78,8 @@ pub struct Csm1Args {
     #[arg(long, value_name = "N", default_value_t = defaults().n_global, allow_hyphen_values = true)]
     pub refinements: u8,
     /// Level of the cells in and around the bar (coarse cells there are 0.1 m wide, so level
-    /// L cells are 0.1/2^L wide; between --refinements and 12).
+    /// L cells are 0.1/2^L wide; between --refinements and 12, and the mesh must fit in this
+    /// machine's memory: about 500·2^L unknowns at 60 KB each for the direct LU).
     #[arg(
         long,
         value_name = "L",
@@ -110,13 +114,13 @@ pub struct Csm1Args {
         allow_hyphen_values = true
     )]
     pub ramp_time: f64,
-    /// First time step in s (> 0).
+    /// First time step in s (at least 1e-9).
     #[arg(long, value_name = "S", default_value_t = defaults().pseudo_time.settings.k0, allow_hyphen_values = true)]
     pub dt: f64,
     /// Largest time step in s (>= --dt).
     #[arg(long, value_name = "S", default_value_t = defaults().pseudo_time.settings.k_max, allow_hyphen_values = true)]
     pub dt_max: f64,
-    /// Smallest time step in s before the run gives up (> 0).
+    /// Smallest time step in s before the run gives up (1e-9 to --dt).
     #[arg(long, value_name = "S", default_value_t = defaults().pseudo_time.settings.k_min, allow_hyphen_values = true)]
     pub dt_min: f64,
     /// End of the pseudo-time path in s if the stationary test is not met before (> 0).
@@ -193,6 +197,16 @@ impl Csm1Args {
         p
     }
 
+    /// Rough number of unknowns of the interface-adapted mesh (five fields): the uniform
+    /// part, `5 · 135 · 4^refinements`, plus the cells in and around the bar, about
+    /// `500 · 2^level · (band + 1) / 3` (measured 6270 and 10,750 for levels 3 and 4, band 2).
+    /// Call after the levels are validated.
+    pub fn estimated_dofs(&self) -> f64 {
+        let base = 5.0 * 135.0 * 4f64.powi(i32::from(self.refinements));
+        let bar = 500.0 * 2f64.powi(i32::from(self.level)) * (self.band + 1.0) / 3.0;
+        base + bar
+    }
+
     fn is_benchmark_setting(&self) -> bool {
         let d = defaults();
         let same = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
@@ -209,7 +223,38 @@ impl BenchmarkCommand for Csm1Args {
         if self.gravity.is_empty() {
             return Err(invalid("gravity", "give at least one value".into()));
         }
+        // The flag names first (the library names ν_f `nu-f` and both levels `levels`).
+        positive("rho-f", self.rho_f)?;
+        positive("viscosity", self.viscosity)?;
+        positive("rho-s", self.rho_s)?;
+        positive("mu-s", self.mu_s)?;
+        if !(self.lambda_s.is_finite() && self.lambda_s > -self.mu_s) {
+            return Err(invalid(
+                "lambda-s",
+                format!(
+                    "must be finite and > -mu_s = {}, got {}",
+                    num(-self.mu_s),
+                    num(self.lambda_s)
+                ),
+            ));
+        }
+        if !(1..=12).contains(&self.refinements) {
+            return Err(invalid(
+                "refinements",
+                format!("must be between 1 and 12, got {}", self.refinements),
+            ));
+        }
+        if self.level < self.refinements || self.level > 12 {
+            return Err(invalid(
+                "level",
+                format!(
+                    "must be between --refinements {} and 12, got {}",
+                    self.refinements, self.level
+                ),
+            ));
+        }
         for &g in &self.gravity {
+            non_negative("gravity", g)?;
             self.params(g).validate()?;
         }
         positive("dt", self.dt)?;
@@ -221,15 +266,24 @@ impl BenchmarkCommand for Csm1Args {
         if !(self.dt_max.is_finite() && self.dt_max >= self.dt) {
             return Err(invalid(
                 "dt-max",
-                format!("must be >= --dt {}, got {}", self.dt, self.dt_max),
+                format!("must be >= --dt {}, got {}", num(self.dt), num(self.dt_max)),
             ));
         }
+        at_least("dt", self.dt, MIN_DT)?;
+        at_least("dt-min", self.dt_min, MIN_DT)?;
         if self.dt_min > self.dt {
             return Err(invalid(
                 "dt-min",
-                format!("must be <= --dt {}, got {}", self.dt, self.dt_min),
+                format!("must be <= --dt {}, got {}", num(self.dt), num(self.dt_min)),
             ));
         }
+        check_memory(
+            "level",
+            &format!("the mesh of --level {}", self.level),
+            self.estimated_dofs(),
+            LU_BYTES_PER_DOF_FSI,
+            "lower --level, --refinements or --band",
+        )?;
         non_negative("ramp-time", self.ramp_time)?;
         non_negative("newton-rel-tol", self.newton_rel_tol)?;
         if self.max_steps == 0 || self.remesh_every == 0 || self.newton_max_iter == 0 {
@@ -344,8 +398,8 @@ impl Csm1Args {
             "h_min",
             "steps",
             "stationary",
-            "u_x(A) [m]",
-            "u_y(A) [m]",
+            "u_x(A) [1e-3 m]",
+            "u_y(A) [1e-3 m]",
             "time",
         ]);
         for r in results {
@@ -356,13 +410,25 @@ impl Csm1Args {
                 format!("{:.5}", r.h_min),
                 r.steps.len().to_string(),
                 r.stationary.to_string(),
-                with_error(r.ux_a, refs.map(|x| x.0)),
-                with_error(r.uy_a, refs.map(|x| x.1)),
+                with_error(1e3 * r.ux_a, refs.map(|x| 1e3 * x.0)),
+                with_error(1e3 * r.uy_a, refs.map(|x| 1e3 * x.1)),
                 seconds(r.t_total),
             ]);
         }
         out.push_str(&table.render());
-        out.push_str("(relative errors against the reference values in parentheses)\n");
+        if !self.is_benchmark_setting() {
+            out.push_str(
+                "(not the benchmark's solid parameters: no comparison with the reference)\n",
+            );
+        } else if results.iter().any(|r| csm::reference(r.gravity).is_some()) {
+            out.push_str("(relative errors against the reference values in parentheses)\n");
+        }
+        if results.iter().any(|r| !r.stationary) {
+            out.push_str(
+                "(stationary = false: --max-steps or --t-end was reached before the stationary \
+                 test; the values are those of the last step)\n",
+            );
+        }
         out.push_str(&format!(
             "\nfiles in {}:\n  {RECORD_FILE}  every parameter and every gravity (JSON)\n  \
              csm1_g<G>_steps.jsonl  every time step\n  csm1_g<G>.vtu, csm1_g<G>_bar.png, \

@@ -17,7 +17,10 @@ use eulerfsi::solver::newton::NewtonSettings;
 
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
-use super::{invalid, BenchmarkCommand, CliError, RunContext};
+use super::{
+    check_memory, invalid, BenchmarkCommand, CliError, RunContext, LU_BYTES_PER_DOF_FLUID,
+    MAX_CYCLES,
+};
 
 /// Largest `--max-dofs` accepted: a sparse direct LU of this 2D problem needs on the order of
 /// 8 KB per unknown (factors and workspace), so about 3e6 unknowns fill 24 GB.
@@ -83,12 +86,13 @@ pub struct DfgArgs {
     /// further cycle refines once more.
     #[arg(long, value_name = "N", default_value_t = DfgStudy::default().first_refinements, allow_hyphen_values = true)]
     pub refinements: u8,
-    /// Number of meshes to solve on (>= 1); the study stops early before a mesh larger than
-    /// --max-dofs.
+    /// Number of meshes to solve on (1 to 100); the study stops early before a mesh larger
+    /// than --max-dofs.
     #[arg(long, value_name = "N", default_value_t = DfgStudy::default().cycles, allow_hyphen_values = true)]
     pub cycles: usize,
     /// Largest number of unknowns of a mesh; the first mesh must fit. At most 3000000 (what
-    /// a direct LU factorization can hold in 24 GB).
+    /// a direct LU factorization can hold in 24 GB); the largest mesh must also fit in this
+    /// machine's memory at about 8 KB per unknown.
     #[arg(long, value_name = "N", default_value_t = DfgStudy::default().max_dofs, allow_hyphen_values = true)]
     pub max_dofs: usize,
     /// Constant α_0 of the local projection stabilization (dimensionless, >= 0):
@@ -200,6 +204,12 @@ impl BenchmarkCommand for DfgArgs {
         if self.cycles == 0 {
             return Err(invalid("cycles", "must be at least 1, got 0".into()));
         }
+        if self.cycles > MAX_CYCLES {
+            return Err(invalid(
+                "cycles",
+                format!("must be at most {MAX_CYCLES}, got {}", self.cycles),
+            ));
+        }
         if let Some(r) = self
             .cylinder_radii
             .iter()
@@ -231,6 +241,21 @@ impl BenchmarkCommand for DfgArgs {
                 ),
             ));
         }
+        // The largest system: the last planned uniform mesh, or --max-dofs for dwr.
+        let largest = match self.adaptive {
+            Adaptive::Dwr => self.max_dofs,
+            _ => self
+                .planned_levels()
+                .last()
+                .map_or(first, |&l| dfg::estimated_dofs(l as u8)),
+        };
+        check_memory(
+            "max-dofs",
+            "the largest mesh of the study",
+            largest as f64,
+            LU_BYTES_PER_DOF_FLUID,
+            "lower --cycles or --max-dofs",
+        )?;
         if !(self.newton_tol.is_finite() && self.newton_tol > 0.0) {
             return Err(invalid(
                 "newton-tol",

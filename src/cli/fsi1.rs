@@ -24,7 +24,10 @@ use super::dfg::{Adaptive, Element};
 pub const MAX_DOFS_FSI: usize = 400_000;
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
-use super::{invalid, non_negative, positive, BenchmarkCommand, CliError, RunContext};
+use super::{
+    check_memory, invalid, non_negative, positive, BenchmarkCommand, CliError, RunContext,
+    LU_BYTES_PER_DOF_FSI, MAX_CYCLES,
+};
 
 /// Options of `eulerfsi fsi1`. The field names are the long flags and the config-file keys.
 #[derive(Clone, Debug, PartialEq, clap::Args, Serialize, Deserialize)]
@@ -67,11 +70,12 @@ pub struct Fsi1Args {
     /// Uniform refinements of the coarse mesh for the first mesh (1 to 10).
     #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().first_refinements, allow_hyphen_values = true)]
     pub refinements: u8,
-    /// Number of meshes (>= 1); the study stops before a mesh larger than --max-dofs.
+    /// Number of meshes (1 to 100); the study stops before a mesh larger than --max-dofs.
     #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().cycles, allow_hyphen_values = true)]
     pub cycles: usize,
     /// Largest number of unknowns of a mesh (at most 400000, what a direct LU of the
-    /// five-field system holds in 24 GB).
+    /// five-field system holds in 24 GB; the largest mesh must also fit in this machine's
+    /// memory at about 60 KB per unknown).
     #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().max_dofs, allow_hyphen_values = true)]
     pub max_dofs: usize,
     /// Mesh sequence: `uniform` (one more uniform refinement per cycle), `interface`
@@ -219,6 +223,12 @@ impl BenchmarkCommand for Fsi1Args {
         if self.cycles == 0 {
             return Err(invalid("cycles", "must be at least 1, got 0".into()));
         }
+        if self.cycles > MAX_CYCLES {
+            return Err(invalid(
+                "cycles",
+                format!("must be at most {MAX_CYCLES}, got {}", self.cycles),
+            ));
+        }
         if self.cut_depth > 6 {
             return Err(invalid(
                 "cut-depth",
@@ -259,6 +269,21 @@ impl BenchmarkCommand for Fsi1Args {
                 ),
             ));
         }
+        // The largest system: the study stops before a mesh above --max-dofs.
+        let largest = match self.adaptive {
+            Adaptive::Uniform => {
+                let last = (self.refinements as usize + self.cycles - 1).min(12) as u8;
+                fsi1::estimated_dofs(last).min(self.max_dofs)
+            }
+            _ => self.max_dofs,
+        };
+        check_memory(
+            "max-dofs",
+            "the largest mesh of the study",
+            largest as f64,
+            LU_BYTES_PER_DOF_FSI,
+            "lower --max-dofs or --cycles",
+        )?;
         match self.adaptive {
             Adaptive::Dwr if self.element != Element::Q1 => Err(invalid(
                 "adaptive",

@@ -201,6 +201,29 @@ impl CliError {
                 let mut err = std::io::stderr().lock();
                 let _ = match error {
                     // The residual history on its own line, to a readable precision.
+                    // A failed time step: the reason holds the failed Newton solve with its
+                    // own residual history.
+                    Error::NewtonFailed {
+                        iterations: 0,
+                        reason,
+                        history,
+                    } if history.is_empty() => writeln!(err, "error: {reason}"),
+                    Error::NewtonFailed {
+                        iterations: 0,
+                        reason,
+                        history,
+                    } => {
+                        let last = &history[history.len().saturating_sub(8)..];
+                        let h: Vec<String> = last.iter().map(|r| format!("{r:.3e}")).collect();
+                        writeln!(
+                            err,
+                            "error: {reason}\n  rate of change |dU|/k of the last {} accepted \
+                             step(s) of {}: {}",
+                            last.len(),
+                            history.len(),
+                            h.join(", ")
+                        )
+                    }
                     Error::NewtonFailed {
                         iterations,
                         reason,
@@ -265,12 +288,16 @@ fn execute<T: BenchmarkCommand>(
         }
     };
     global.config = None;
-    if global.threads == Some(0) {
-        return Err(Error::InvalidParameter {
-            name: "threads".into(),
-            reason: "must be at least 1".into(),
+    match global.threads {
+        Some(0) => return Err(invalid("threads", "must be at least 1".into()).into()),
+        Some(n) if n > MAX_THREADS => {
+            return Err(invalid(
+                "threads",
+                format!("at most {MAX_THREADS} worker threads, got {n}"),
+            )
+            .into())
         }
-        .into());
+        _ => {}
     }
     args.validate()?;
     if let Some(n) = global.threads {
@@ -309,6 +336,79 @@ pub(crate) fn invalid(name: &str, reason: String) -> Error {
     }
 }
 
+/// Largest `--threads` accepted (each worker thread reserves its own stack).
+pub const MAX_THREADS: usize = 1024;
+
+/// Bytes per unknown a sparse direct LU of a 2D three-field (velocity, pressure) system needs,
+/// factors and workspace: about 3e6 unknowns fill 24 GB.
+pub const LU_BYTES_PER_DOF_FLUID: f64 = 8.0e3;
+/// Bytes per unknown of the five-field FSI systems (velocity, pressure, deformation): the LU of
+/// 550k unknowns was killed at 23.7 GB on a 24 GB machine, 136k unknowns fit; 60 KB per unknown
+/// puts the limit at 400k on 24 GB.
+pub const LU_BYTES_PER_DOF_FSI: f64 = 6.0e4;
+
+/// Environment variable that overrides the machine's memory (in bytes) for the check of
+/// [`check_memory`] (for tests and for running on a share of a larger machine).
+pub const MEMORY_ENV: &str = "EULERFSI_MEMORY";
+
+/// The memory of the machine in bytes: `EULERFSI_MEMORY` if set, else `MemTotal` of
+/// `/proc/meminfo`; `None` if neither can be read (then no memory check is made).
+pub fn machine_memory() -> Option<f64> {
+    if let Some(v) = std::env::var(MEMORY_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+    {
+        return Some(v);
+    }
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses a run whose largest system (about `n_dofs` unknowns, `bytes_per_dof` for its direct
+/// LU) does not fit in the machine's memory. `option` names what the user can lower, `what`
+/// says which mesh is meant, `hint` what to do.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] naming `option`, the estimate and the memory.
+pub(crate) fn check_memory(
+    option: &str,
+    what: &str,
+    n_dofs: f64,
+    bytes_per_dof: f64,
+    hint: &str,
+) -> eulerfsi::Result<()> {
+    let Some(memory) = machine_memory() else {
+        return Ok(());
+    };
+    let need = n_dofs * bytes_per_dof;
+    if need <= memory {
+        return Ok(());
+    }
+    let gb = |b: f64| format!("{:.1} GB", b / 1e9);
+    Err(invalid(
+        option,
+        format!(
+            "{what} has about {n_dofs:.3e} unknowns; its direct LU needs about {}, more than \
+             the {} of this machine; {hint}",
+            gb(need),
+            gb(memory)
+        ),
+    ))
+}
+
+/// A number as a user would type it: plain for moderate sizes, in exponent form otherwise
+/// (`1e-300`, not three hundred zeros).
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// `v` must be finite and positive.
 pub(crate) fn positive(name: &str, v: f64) -> eulerfsi::Result<()> {
     if v.is_finite() && v > 0.0 {
@@ -316,7 +416,7 @@ pub(crate) fn positive(name: &str, v: f64) -> eulerfsi::Result<()> {
     } else {
         Err(invalid(
             name,
-            format!("must be finite and positive, got {v}"),
+            format!("must be finite and positive, got {}", num(v)),
         ))
     }
 }
@@ -326,9 +426,30 @@ pub(crate) fn non_negative(name: &str, v: f64) -> eulerfsi::Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(invalid(name, format!("must be finite and >= 0, got {v}")))
+        Err(invalid(
+            name,
+            format!("must be finite and >= 0, got {}", num(v)),
+        ))
     }
 }
+
+/// `v` must be at least `min` (a time step below which the time terms lose all precision).
+pub(crate) fn at_least(name: &str, v: f64, min: f64) -> eulerfsi::Result<()> {
+    if v >= min {
+        Ok(())
+    } else {
+        Err(invalid(
+            name,
+            format!("must be at least {} s, got {}", num(min), num(v)),
+        ))
+    }
+}
+
+/// Smallest time step accepted (s).
+pub const MIN_DT: f64 = 1e-9;
+
+/// Largest `--cycles` accepted.
+pub const MAX_CYCLES: usize = 100;
 
 fn internal(e: serde_json::Error) -> Error {
     Error::Config(format!("internal: cannot convert the options: {e}"))

@@ -369,7 +369,8 @@ pub struct StepRow {
     pub mass_error: f64,
     /// `∫_S 1`.
     pub volume: f64,
-    /// `J_v = ∫_S v_y`.
+    /// `J_v = ∫_S v_y` (key `vy_integral`; files written before read as `jv`).
+    #[serde(rename = "vy_integral", alias = "jv")]
     pub jv: f64,
     /// `J_v / J_vol`, the mean vertical velocity of the solid.
     pub vy_mean: f64,
