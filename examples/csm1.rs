@@ -11,9 +11,17 @@
 //!         following the interface (`problems::csm::solve_pseudo_time`; `--method continuation`
 //!         runs the older gravity continuation with the geometric fixed point instead).
 //! Step 3: evaluate `u(A)` at the current tip and print / write the table.
+//!
+//! `-- --report-only` solves nothing: it regenerates `docs/results/csm1.md` from the stored
+//! runs in `docs/results/csm1/*/` (`csm1.json` of this example, `record.json` of
+//! `eulerfsi csm1`, the step logs `*_steps.jsonl`); the analysis prose of the page is fixed
+//! text kept below, the numbers of its tables come from the files.
 use clap::Parser;
 use eulerfsi::problems::csm::{self, CsmParams, CsmResult};
+use serde_json::Value;
+use std::fmt::Write as _;
 use std::io::Write;
+use std::path::{Path, PathBuf};
 
 #[derive(Parser, Debug)]
 struct Args {
@@ -68,6 +76,15 @@ struct Args {
     /// Width of the refined band around the interface (target cell diameters).
     #[arg(long, default_value_t = 2.0)]
     band: f64,
+    /// Only regenerate the page `--doc` from the runs stored in `--results`.
+    #[arg(long)]
+    report_only: bool,
+    /// Folder of the stored runs (one subfolder per study).
+    #[arg(long, default_value = "docs/results/csm1")]
+    results: PathBuf,
+    /// The generated page.
+    #[arg(long, default_value = "docs/results/csm1.md")]
+    doc: PathBuf,
 }
 
 /// One row of the table; `error` is set when the run failed.
@@ -147,6 +164,22 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
 
 fn main() {
     let args = Args::parse();
+    if args.report_only {
+        match report(&args.results) {
+            Ok(page) => match std::fs::write(&args.doc, page) {
+                Ok(()) => eprintln!("wrote {}", args.doc.display()),
+                Err(e) => {
+                    eprintln!("error: cannot write {}: {e}", args.doc.display());
+                    std::process::exit(1);
+                }
+            },
+            Err(e) => {
+                eprintln!("error: {e}");
+                std::process::exit(1);
+            }
+        }
+        return;
+    }
     let _ = std::fs::create_dir_all(&args.out);
     let mut rows = Vec::new();
     let mut md = String::from(
@@ -194,4 +227,406 @@ fn write(dir: &str, name: &str, text: &str) {
         Ok(()) => eprintln!("wrote {path}"),
         Err(e) => eprintln!("cannot write {path}: {e}"),
     }
+}
+
+// Fixed prose of docs/results/csm1.md (analysis written by hand; the numbers in the tables
+// come from the records). Emitted verbatim by `report`.
+
+const INTRO_Q2: &str = r##"The same Fully Eulerian system, pseudo-time path and meshes as below, with the biquadratic
+patch element (`--element q2`; same nodes and unknowns as Q1, one Q2 element per patch of four
+cells). The Q1 error below is the bending bar's: Q1 with 3 cells across the 0.02 m thick bar
+locks (too stiff); Q2 does not.
+
+```
+cargo run --release --example csm1 -- --gravity 2,4 --levels 4 --element q2 --ramp 5 --out docs/results/csm1/q2_l4
+cargo run --release -- csm1 --gravity 2 --element q2 --level 4 --ramp-time 5     # the same through the CLI
+```"##;
+
+const Q2_NOT_RECORDED: &str = r##"| 0.5 | Q2 | 3 | 0.0084 | 6560 | −0.458 | −16.682 | (g = 2 values / 4: −1.80 / −16.53) | | +0.9 % | 108 | no (tip limit cycle 0.75e-3) | 123 |"##;
+
+const Q2_FINDINGS: &str = r##"* **g = 2 meets the issue's targets** (u_y within 1 %, u_x within 2 %) on the level-4 mesh
+  with 10,750 unknowns; the run is deterministic (repeated twice, identical to all digits
+  printed). Pictures: `docs/results/csm1/q2_l4/csm1_g2_l4_bar.png`, `..._tip.png`, ParaView:
+  `csm1_g2_l4.vtu` (fields, `solid` = 1 / 0.5 cut / 0 fluid per cell).
+* **g = 4 is not reached with Q2**: on level 4 the pseudo-time path stops during the load ramp
+  (T_ramp = 5 s) at t = 4.04 s, u(A) = (−14.5, −92.9)e-3: the step after a remeshing starts
+  at ‖R‖ = 6.7e3 and Newton (natural monotonicity) cannot reduce it at any step size down
+  to k_min = 1e-3, with and without the new near-fold guard (identical steps). With
+  T_ramp = 10 s and half the motion per step it failed at t = 8.0 s (before the guard) with
+  ‖R‖ = 1.3e10 at a step start — the near-fold blow-up the guard now removes (points with
+  det(I − ∇u) outside [0.2, 5] count as fluid, `FsiParams::solid_det_min`). Rerun with the
+  guard and the same settings: identical steps up to step 91, then the same step 92 at
+  t = 8.0 s fails, now from ‖R‖ = 5.4e5 instead of 1.3e10 — the blow-up is gone, the step
+  after the remeshing still cannot be solved at any step size. Not resolved in this session:
+  the state transferred to the rebuilt mesh is far from equilibrium near the tip and the
+  frozen-domain Newton does not recover from it; an implicit domain (shape derivatives) or
+  locally modified elements on the cut patches are the candidates.
+* Q2 on level 3 (patches 0.025 m, wider than the bar) is not robust: g = 2 failed at
+  t = 2.5 s (T_ramp = 1) and t = 6.6 s (T_ramp = 5) with ‖R‖ ≈ 1e10–1e11 at a step start."##;
+
+const METHOD: &str = r##"## Method (pseudo-time path, `problems::csm::solve_pseudo_time`)
+Backward-Euler time stepping of the full Problem 6.7 to its stationary limit:
+time terms `(ρ(v − v^{n−1})/k, φ)` (ρ = ρ_f in F, J ρ̂_s in S) and `s_d((u − u^{n−1})/k, ψ)_S`
+in `physics::fully_eulerian` (`TimeTerms`, old values = old nodal solution, exact Jacobian,
+FD-tested), driver `solver::time::run` (adaptive k, stationary test), gravity ramp
+`g(t) = g·min(1, t/T_ramp)`, domain affiliation of each step frozen at the old step (explicit
+interface), the solid's motion per step limited to `max_move_cells` smallest cells, mesh rebuilt
+around the interface after every step, Newton with the natural monotonicity test
+(`solver::newton::solve_natural`). Q1, cut depth 3, band 2 cells, α_u = 1, α_p = 1e-6,
+s_d = μ_s/0.02².
+
+Commands (release; outputs as stored here):
+```
+cargo run --release --example csm1 -- --gravity 2,4,8 --levels 3 --out docs/results/csm1/l3_ramp1
+cargo run --release --example csm1 -- --gravity 8 --levels 3 --ramp 10 --out docs/results/csm1/g8_l3_ramp10
+cargo run --release --example csm1 -- --gravity 2 --levels 4 --ramp 5 --max-move 0.5 --out docs/results/csm1/l4_g2_ramp5_failed
+cargo run --release --example csm1 -- --gravity 2 --levels 3 --nu-f 1e-5 --out docs/results/csm1/g2_l3_nu1e-5
+cargo test --release --test csm1        # 2 tests, 17 s alone (79 s with two other runs on the cores)
+cargo test --release --lib -- fully_eulerian solver::time   # FD Jacobians incl. time terms
+```
+Each writes `csm1.json` (full records incl. every time step), `csm1_table.md` and a per-run
+step log `csm1_g{g}_l{level}_steps.jsonl` written as the steps are computed.
+"##;
+
+const Q1_NOT_RECORDED: &str = r##"| 4 | 4 | 5 | 0.0041 | ~10,800 | – | – | | | ≥ 56 | no | | | | | | stopped at t = 3.0 s at the end of the session (same difficulty at step 56: 3 rejections) |"##;
+
+const Q1_NOTES: &str = r##"Reference (BENCHMARKS §2.1): g = 2: (−7.187, −66.10), g = 4 (Wick): (−25.33, −122.30),
+g = 8 (seed, finest Eulerian): (−66.857, −192.35). Columns: error as (|u| − |ref|)/|ref|, so −
+means too little deflection; "tip osc." = max − min of u(A) over the last 6 steps; velocities in
+m/s; |p| in Pa; "lowest solid node y" = lowest node with x − u(x) ∈ Ŝ (the bottom wall is y = 0).
+Level-3 runs: `docs/results/csm1/l3_ramp1`, g = 8 with T_ramp = 10 s:
+`docs/results/csm1/g8_l3_ramp10`, the failed level-4 run: `docs/results/csm1/l4_g2_ramp5_failed`,
+g = 2 with ν_f = 1e-5: `docs/results/csm1/g2_l3_nu1e-5` (−4.526, −52.822), 80 steps.
+Level-3 g = 4, 8 were computed before the fold guard of the kernel (points with
+det(I − ∇u) ≤ 0 treated as fluid) was added; g = 2 level 3 was recomputed with it (identical,
+−53.071 with the final settings in `tests/csm1.rs`).
+Runtimes are wall clock on 2 cores shared with two or three other runs.
+"##;
+
+const REACHED: &str = r##"## What is reached, what is not
+* **g = 2, 4, 8 are reached** (the gravity continuation of the previous version stalled
+  below g = 2): on level 3 all three runs end in the stationary limit (g = 4 meets the test
+  only on the tip, see below), on level 4 see the table. Solid velocity at the end 1e-5 m/s
+  (the stationary state has v = 0 in S).
+* **Accuracy targets are not reached.** Level 3 is 20 % (g = 2) and 17 % (g = 4) below the
+  reference in u_y(A), 33–37 % in u_x(A); g = 8 is 4.9 % below, but there the bar is stopped by
+  the wall, so this says little about the discretization. Between level 3 and 4 the error
+  falls by about 2.5–3× (g = 0.5 with the continuation: 18.0 % → 6.5 %), so with this Q1
+  discretization 1 % needs level 6 (about 20 cells across the bar, 50k–60k unknowns); level 5
+  already costs 3 s per LU here (20k unknowns, COLAMD; `Ordering::Amd` and nested dissection
+  were slower on this matrix), i.e. 10–20 minutes per run, which did not fit.
+* Cause of the large error (measured, not fixed): not the fluid. With ν_f = 1e-5 instead of
+  1e-3 the level-3 g = 2 limit is the same (−52.82e-3 vs −53.04e-3, 0.4 %), so the spurious fluid
+  currents at the end (max |v| = 3.8e-2 m/s, |p| ≤ 11.5 Pa in the fluid, all near the
+  interface) carry no load. What remains is the solid discretization on the unfitted mesh:
+  Q1 in bending with 3 cells across the bar at level 3 (shear locking is too stiff, the
+  error sign is right: under-deflection) plus the cut-patch coupling.
+* Level 4 (the main open problem; measured): the same failure at the same state with and
+  without the fold guard — after step 60 (g = 2, t = 5.2 s, u_y(A) = −61.6e-3, i.e. already
+  closer to the reference than level 3) the next step starts from ‖R‖ = 4.8e15 at every step
+  size: the explicit domain update puts nearly folded extension points (J ≈ 0⁺) inside
+  the solid, where σ_s explodes. The deeper cause is the small-cut problem below; the cure is
+  a stabilized extension on cut patches (ghost-penalty-like, or the locally modified
+  elements of DESIGN §2.6), or an implicit domain per step with the shape derivatives. Not
+  done in this session.
+* Robustness limits (measured): (1) Single quadrature points flipping phase between steps
+  leave a limit cycle (tip amplitude 1e-4 … 3e-3 relative, reported as `tip_oscillation`).
+  (2) Extension nodes on patches with a small solid part have their u fixed by the stress of
+  that small part against the weak extension (α_u = 1); they jump by up to half a cell when a
+  quadrature point flips. The motion limit therefore uses the solid's nodes only. A jump can
+  still leave an inverted "solid" point at the start of the next step (level 4, g = 2 with
+  T_ramp = 1: NaN residual at t = 2.49 s in the dynamic overshoot, u_y = −79e-3 vs ~−60e-3
+  static). Ramping the load slowly (T_ramp = 5 s for g = 2, 4; 10 s for g = 8: the bar's first
+  period is ~1 s, so a fast ramp overshoots by up to 2×, and at g = 8 it hits the wall hard —
+  level 3 with T_ramp = 1 failed at t = 3.2 s with ‖R‖ = 1e7) avoids it. α_u = 1e3 also
+  removed the Newton failures at level 4 but made the level-3 tip value jumpier; not adopted.
+* Old values in the time terms are the old nodal values, not the IPS transfer along
+  T_n^{-1}: irrelevant for the stationary limit (time terms vanish), needed for the falling
+  ball (not implemented; the kernel's `TimeTerms` takes per-patch old coefficients, so a
+  transferred old solution can be passed in without changing the kernel)."##;
+
+/// One stored run of one gravity, read back from its folder.
+struct Stored {
+    gravity: f64,
+    level: u64,
+    /// `CsmResult` as JSON (None: the run failed).
+    result: Option<Value>,
+    /// The step log: one JSON object per accepted step.
+    steps: Vec<Value>,
+    /// The residual norm at the start of the failed step (from the failure message).
+    start_residual: Option<f64>,
+}
+
+/// A study folder: its runs, from `csm1.json` (this example) or `record.json` (the CLI).
+fn load(dir: &Path) -> Result<Vec<Stored>, String> {
+    let read = |p: &Path| -> Result<Value, String> {
+        let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))
+    };
+    let steps = |name: String| -> Vec<Value> {
+        std::fs::read_to_string(dir.join(name))
+            .map(|t| {
+                t.lines()
+                    .filter_map(|l| serde_json::from_str(l).ok())
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let example = dir.join("csm1.json");
+    if example.is_file() {
+        let rows = read(&example)?;
+        let rows = rows
+            .as_array()
+            .ok_or(format!("{}: not a list", example.display()))?;
+        return Ok(rows
+            .iter()
+            .map(|r| {
+                let g = r["gravity"].as_f64().unwrap_or(f64::NAN);
+                let l = r["level"].as_u64().unwrap_or(0);
+                Stored {
+                    gravity: g,
+                    level: l,
+                    result: Some(r["result"].clone()).filter(|v| v.is_object()),
+                    steps: steps(format!("csm1_g{g}_l{l}_steps.jsonl")),
+                    start_residual: r["error"].as_str().and_then(|e| {
+                        let rest = e.split("residual history [").nth(1)?;
+                        rest.split([',', ']']).next()?.trim().parse().ok()
+                    }),
+                }
+            })
+            .collect());
+    }
+    // The CLI's record: one cycle per gravity with the contract's keys.
+    let rec = read(&dir.join("record.json"))?;
+    let level = rec["parameters"]["level"].as_u64().unwrap_or(0);
+    let cycles = rec["cycles"].as_array().cloned().unwrap_or_default();
+    Ok(cycles
+        .iter()
+        .map(|c| {
+            let v = &c["values"];
+            let g = v["gravity"].as_f64().unwrap_or(f64::NAN);
+            let result = serde_json::json!({
+                "h_min": c["h_min"], "n_dofs": c["n_dofs"], "ux_a": v["ux_a"], "uy_a": v["uy_a"],
+                "stationary": v["stationary"].as_f64() == Some(1.0),
+                "max_velocity": v["max_velocity"], "lowest_solid_y": v["lowest_solid_y"],
+                "t_total": c["times"]["total"],
+            });
+            Stored {
+                gravity: g,
+                level,
+                result: Some(result),
+                steps: steps(format!("csm1_g{g}_steps.jsonl")),
+                start_residual: None,
+            }
+        })
+        .collect())
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+/// `(|u| − |ref|) / |ref|` in %.
+fn dev(u: f64, r: f64) -> f64 {
+    100.0 * (u.abs() - r.abs()) / r.abs()
+}
+
+/// Where a failed run stopped: `(t, step, unknowns, u(A))` of the last accepted step; `t`
+/// with the residual at the start of the failed step if known.
+fn stopped_at(s: &Stored) -> (String, usize, String, [f64; 2]) {
+    let last = s.steps.last();
+    let t = last.map_or(f64::NAN, |l| f(&l["t"]));
+    let t = match s.start_residual {
+        Some(r) => format!("{t:.2} s, ‖R‖ = {r:.1e} at the step start"),
+        None => format!("{t:.2} s"),
+    };
+    let n = last
+        .and_then(|l| l["n_dofs"].as_u64())
+        .map_or("–".into(), |n| format!("~{n}"));
+    let m = last.map_or([f64::NAN; 2], |l| {
+        [f(&l["monitor"][0]), f(&l["monitor"][1])]
+    });
+    (t, s.steps.len(), n, m)
+}
+
+/// The page: fixed prose and tables from the stored runs in `dir`.
+fn report(dir: &Path) -> Result<String, String> {
+    let find = |name: &str| load(&dir.join(name));
+    let pick = |runs: &[Stored], g: f64| -> Option<usize> {
+        runs.iter().position(|r| (r.gravity - g).abs() < 1e-12)
+    };
+    let q2 = find("q2_l4")?;
+    let q2_ramp10 = find("q2_l4_g4_ramp10_failed")?;
+    let cli = find("cli_g2")?;
+    let l3 = find("l3_ramp1")?;
+    let g8 = find("g8_l3_ramp10")?;
+    let l4 = find("l4_g2_ramp5_failed")?;
+    let nu = find("g2_l3_nu1e-5")?;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# csm-1 (issue 6): status and measurements\n\n\
+         Generated by `cargo run --release --example csm1 -- --report-only` from the stored runs \
+         in `{}/*/` (`csm1.json` of the example, `record.json` of `eulerfsi csm1`, the step logs \
+         `*_steps.jsonl`): every number in the tables comes from those files, the text between \
+         them is fixed. Rows marked \"no record\" were measured in an earlier session whose \
+         files were not kept.\n",
+        dir.display()
+    );
+    let _ = writeln!(
+        s,
+        "## Q2 on patches (current; `{}/q2_l4/`)\n\n{INTRO_Q2}\n",
+        dir.display()
+    );
+    let _ = writeln!(
+        s,
+        "| g | element | level | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps | stationary | time [s] |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    let q2_row = |s: &mut String, run: &Stored, element: &str, note: &str| {
+        let (rx, ry) =
+            eulerfsi::problems::csm::reference(run.gravity).unwrap_or((f64::NAN, f64::NAN));
+        let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
+        let _ = match &run.result {
+            Some(r) => writeln!(
+                s,
+                "| {} | {element} | {} | {:.4} | {} | {:.3} | {:.3} | {refs} | {:.2} % | {:.2} % | {} | {} | {:.0}{note} |",
+                run.gravity,
+                run.level,
+                f(&r["h_min"]),
+                r["n_dofs"],
+                1e3 * f(&r["ux_a"]),
+                1e3 * f(&r["uy_a"]),
+                dev(f(&r["ux_a"]), rx).abs(),
+                dev(f(&r["uy_a"]), ry).abs(),
+                run.steps.len(),
+                if r["stationary"].as_bool() == Some(true) { "yes" } else { "no" },
+                f(&r["t_total"]),
+            ),
+            None => {
+                let (t, n, dofs, m) = stopped_at(run);
+                writeln!(
+                    s,
+                    "| {} | {element} | {} | – | {dofs} | ({:.3}) | ({:.3}) | {refs} | | | {n} | failed at t = {t} (step {}){note} | – |",
+                    run.gravity,
+                    run.level,
+                    1e3 * m[0],
+                    1e3 * m[1],
+                    n + 1
+                )
+            }
+        };
+    };
+    let get = |runs: &[Stored], g: f64, name: &str| -> Result<usize, String> {
+        pick(runs, g).ok_or(format!("{name}: no run with g = {g}"))
+    };
+    q2_row(&mut s, &q2[get(&q2, 2.0, "q2_l4")?], "Q2", "");
+    q2_row(&mut s, &cli[get(&cli, 2.0, "cli_g2")?], "Q2", " (CLI)");
+    q2_row(&mut s, &l3[get(&l3, 2.0, "l3_ramp1")?], "Q1", "");
+    q2_row(&mut s, &q2[get(&q2, 4.0, "q2_l4")?], "Q2", "");
+    q2_row(
+        &mut s,
+        &q2_ramp10[get(&q2_ramp10, 4.0, "q2_l4_g4_ramp10_failed")?],
+        "Q2",
+        ", T_ramp = 10 s",
+    );
+    let _ = writeln!(
+        s,
+        "{} (no record) |\n",
+        Q2_NOT_RECORDED.trim_end_matches(" |")
+    );
+    let _ = writeln!(
+        s,
+        "Errors as |(|u| − |ref|)/|ref||; for failed runs the unknowns and u(A) (in parentheses) of \
+         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`.\n"
+    );
+    if let Some(r) = cli.first().and_then(|c| c.result.as_ref()) {
+        let _ = writeln!(
+            s,
+            "* Through the CLI (`cargo run --release -- --output {}/cli_g2 csm1 --gravity 2\n  \
+             --element q2 --level 4 --ramp-time 5`, {:.0} s with three other runs on the cores): {} \
+             steps and u(A) = ({:.3}, {:.3})e-3; pictures with the deformed bar outline:\n  \
+             `{}/cli_g2/csm1_g2_bar.png`, `csm1_g2_tip.png`.",
+            dir.display(),
+            f(&r["t_total"]),
+            cli[0].steps.len(),
+            1e3 * f(&r["ux_a"]),
+            1e3 * f(&r["uy_a"]),
+            dir.display()
+        );
+    }
+    let _ = writeln!(s, "{Q2_FINDINGS}\n\n## Q1 (previous session)\n\n{METHOD}\n## Measured (Table 6.1 analogue; u in 1e-3)\n");
+    let _ = writeln!(
+        s,
+        "| g | level | T_ramp [s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | (abs u_x − abs ref)/abs ref | same, u_y | steps | stationary | tip osc. u_x / u_y | max abs v (all / solid) | max abs p fluid | lowest solid node y | time [s] |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    let q1_row = |s: &mut String, run: &Stored, ramp: f64, note: &str| {
+        let (rx, ry) =
+            eulerfsi::problems::csm::reference(run.gravity).unwrap_or((f64::NAN, f64::NAN));
+        let _ = match &run.result {
+            Some(r) => writeln!(
+                s,
+                "| {} | {} | {ramp} | {:.4} | {} | {:.3} | {:.3} | {:+.1} % | {:+.1} % | {} | {} | {:.3} / {:.3} | {:.1e} / {:.1e} | {:.1} | {:.4} | {:.0}{note} |",
+                run.gravity,
+                run.level,
+                f(&r["h_min"]),
+                r["n_dofs"],
+                1e3 * f(&r["ux_a"]),
+                1e3 * f(&r["uy_a"]),
+                dev(f(&r["ux_a"]), rx),
+                dev(f(&r["uy_a"]), ry),
+                run.steps.len(),
+                r["stationary"].as_bool() == Some(true),
+                1e3 * f(&r["tip_oscillation"][0]),
+                1e3 * f(&r["tip_oscillation"][1]),
+                f(&r["max_velocity"]),
+                f(&r["max_solid_velocity"]),
+                f(&r["max_fluid_pressure"]),
+                f(&r["lowest_solid_y"]),
+                f(&r["t_total"]),
+            ),
+            None => {
+                let (t, n, dofs, m) = stopped_at(run);
+                writeln!(
+                    s,
+                    "| {} | {} | {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | | | {n} | failed at t = {t} (step {}) | | | | | –{note} |",
+                    run.gravity,
+                    run.level,
+                    1e3 * m[0],
+                    1e3 * m[1],
+                    n + 1
+                )
+            }
+        };
+    };
+    for g in [2.0, 4.0, 8.0] {
+        q1_row(&mut s, &l3[get(&l3, g, "l3_ramp1")?], 1.0, "");
+    }
+    q1_row(&mut s, &g8[get(&g8, 8.0, "g8_l3_ramp10")?], 10.0, "");
+    q1_row(
+        &mut s,
+        &l4[get(&l4, 2.0, "l4_g2_ramp5_failed")?],
+        5.0,
+        " (max-move 0.5)",
+    );
+    q1_row(
+        &mut s,
+        &nu[get(&nu, 2.0, "g2_l3_nu1e-5")?],
+        1.0,
+        " (ν_f = 1e-5)",
+    );
+    let _ = writeln!(
+        s,
+        "{} (no record) |\n",
+        Q1_NOT_RECORDED.trim_end_matches(" |")
+    );
+    let _ = writeln!(
+        s,
+        "Failed runs: u(A) in parentheses and the unknowns of the last accepted step; the \
+         failure messages with the residual histories are in the `error` field of each folder's \
+         `csm1.json`. Sources: `l3_ramp1/`, `g8_l3_ramp10/`, `l4_g2_ramp5_failed/`, `g2_l3_nu1e-5/`.\n"
+    );
+    let _ = writeln!(s, "{Q1_NOTES}\n{REACHED}");
+    Ok(s)
 }
