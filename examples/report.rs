@@ -1,0 +1,412 @@
+//! # The results tables of the README and the index of `docs/`, from the stored records
+//!
+//! Solves nothing. Reads the records under `docs/results/` (the same files the benchmark
+//! pages are generated from) and prints the README's results section — one Markdown table per
+//! benchmark (dfg, csm1, fsi1, ball) with the reference values beside the computed ones — to
+//! stdout. `--index` also writes `docs/README.md`, the list of benchmark pages with the command
+//! that regenerates each from its records.
+//!
+//! ```text
+//! cargo run --release --example report                 # README tables on stdout
+//! cargo run --release --example report -- --index      # and docs/README.md
+//! ```
+//!
+//! The pages themselves: `examples/dfg_2d1 --report-only`, `examples/csm1 --report-only`,
+//! `examples/fsi1 --report-only`, `examples/falling_ball --report-only`.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use eulerfsi::output::record::{read_series, RunRecord, SERIES_FILE};
+use eulerfsi::problems::ball::{self, BallParams, BallResult, StepRow};
+use eulerfsi::problems::poisson::fitted_rate;
+use eulerfsi::problems::{csm, dfg, fsi1};
+use serde_json::Value;
+
+type Res<T> = Result<T, String>;
+
+fn main() {
+    let mut root = PathBuf::from("docs/results");
+    let mut index = false;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--index" => index = true,
+            "--results" => match args.next() {
+                Some(v) => root = PathBuf::from(v),
+                None => fail("--results needs a folder", 2),
+            },
+            other => fail(
+                &format!("unknown option `{other}` (known: --index, --results DIR)"),
+                2,
+            ),
+        }
+    }
+    let mut out = String::new();
+    for (name, section) in [
+        ("dfg", dfg_table(&root)),
+        ("csm1", csm1_table(&root)),
+        ("fsi1", fsi1_table(&root)),
+        ("ball", ball_table(&root)),
+    ] {
+        match section {
+            Ok(s) => out.push_str(&s),
+            Err(e) => fail(&format!("{name}: {e}"), 1),
+        }
+    }
+    print!("{out}");
+    if index {
+        let path = root.parent().unwrap_or(Path::new(".")).join("README.md");
+        if let Err(e) = std::fs::write(&path, index_page()) {
+            fail(&format!("cannot write {}: {e}", path.display()), 1);
+        }
+        eprintln!("wrote {}", path.display());
+    }
+}
+
+fn fail(message: &str, code: i32) -> ! {
+    eprintln!("error: {message}");
+    std::process::exit(code)
+}
+
+fn record(path: &Path) -> Res<RunRecord> {
+    RunRecord::read(path).map_err(|e| e.to_string())
+}
+
+fn json(path: &Path) -> Res<Value> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn val(c: &eulerfsi::output::record::CycleRecord, k: &str) -> f64 {
+    c.values.get(k).copied().unwrap_or(f64::NAN)
+}
+
+/// Relative error.
+fn rel(v: f64, r: f64) -> f64 {
+    ((v - r) / r).abs()
+}
+
+/// Signed deviation in %.
+fn pct(v: f64, r: f64) -> String {
+    format!("{:+.1} %", 100.0 * (v - r) / r.abs())
+}
+
+/// `1234567` as `1,234,567`.
+fn thousands(n: usize) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn dfg_table(root: &Path) -> Res<String> {
+    use dfg::reference::{DP, DRAG, LIFT};
+    let dir = root.join("dfg_2d1");
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### DFG 2D-1 (Re = 20), references c_D = {DRAG}, c_L = {LIFT}, Δp = {DP}\n\n\
+         | discretization | unknowns | c_D (residual) | rel. error | c_D (boundary) | rel. error | c_L | rel. error | Δp | abs. error |\n\
+         |---|---|---|---|---|---|---|---|---|---|"
+    );
+    let q1 = record(&dir.join("q1_uniform/record.json"))?;
+    let rows: Vec<(&str, RunRecord, usize)> = vec![
+        ("Q1 uniform", q1.clone(), 2),
+        (
+            "Q2 uniform",
+            record(&dir.join("q2_uniform/record.json"))?,
+            1,
+        ),
+        (
+            "Q2 graded towards the cylinder",
+            record(&dir.join("q2_graded/record.json"))?,
+            1,
+        ),
+    ];
+    for (label, rec, last) in &rows {
+        let n = rec.cycles.len();
+        for c in &rec.cycles[n.saturating_sub(*last)..] {
+            let _ = writeln!(
+                s,
+                "| {label} | {} | {:.8} | {:.1e} | {:.8} | {:.1e} | {:.8} | {:.1e} | {:.8} | {:.1e} |",
+                thousands(c.n_dofs),
+                val(c, "drag"),
+                rel(val(c, "drag"), DRAG),
+                val(c, "drag_boundary"),
+                rel(val(c, "drag_boundary"), DRAG),
+                val(c, "lift"),
+                rel(val(c, "lift"), LIFT),
+                val(c, "dp"),
+                (val(c, "dp") - DP).abs(),
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "| reference | | {DRAG:.8} | | {DRAG:.8} | | {LIFT:.8} | | {DP:.8} | |"
+    );
+    let n = q1.cycles.len();
+    if n >= 3 {
+        let fit = |k: &str| {
+            let pts: Vec<(f64, f64)> = (n - 3..n)
+                .map(|i| (0.5f64.powi(i as i32), (val(&q1.cycles[i], k) - DRAG).abs()))
+                .collect();
+            fitted_rate(&pts)
+        };
+        let _ = writeln!(
+            s,
+            "\nFitted orders in h (Q1, last three uniform meshes): residual drag **{:.2}**, \
+             boundary drag **{:.2}**. Records: `docs/results/dfg_2d1/*/record.json`; full \
+             tables [`docs/results/dfg_2d1.md`](docs/results/dfg_2d1.md).\n",
+            fit("drag"),
+            fit("drag_boundary")
+        );
+    }
+    Ok(s)
+}
+
+/// One csm-1 run read from a folder of the example (`csm1.json`) or the CLI (`record.json`):
+/// `(u_x, u_y, unknowns, steps, stationary)` or the failure time from the step log.
+enum CsmRun {
+    Done(f64, f64, u64),
+    Failed(f64),
+}
+
+fn csm1_run(dir: &Path, g: f64) -> Res<CsmRun> {
+    let rows = json(&dir.join("csm1.json"))?;
+    let row = rows
+        .as_array()
+        .and_then(|r| {
+            r.iter()
+                .find(|r| r["gravity"].as_f64().is_some_and(|x| (x - g).abs() < 1e-12))
+        })
+        .ok_or(format!("{}: no run with g = {g}", dir.display()))?;
+    let r = &row["result"];
+    if r.is_object() {
+        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+        return Ok(CsmRun::Done(
+            f("ux_a"),
+            f("uy_a"),
+            r["n_dofs"].as_u64().unwrap_or(0),
+        ));
+    }
+    let level = row["level"].as_u64().unwrap_or(0);
+    let log = dir.join(format!("csm1_g{g}_l{level}_steps.jsonl"));
+    let t = std::fs::read_to_string(&log)
+        .ok()
+        .and_then(|t| t.lines().last().map(str::to_string))
+        .and_then(|l| serde_json::from_str::<Value>(&l).ok())
+        .and_then(|v| v["t"].as_f64())
+        .unwrap_or(f64::NAN);
+    Ok(CsmRun::Failed(t))
+}
+
+fn csm1_table(root: &Path) -> Res<String> {
+    let dir = root.join("csm1");
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### csm-1 (seed Table 6.1): the bar under gravity, fluid at rest\n\n\
+         | g | element, level | unknowns | u_x(A) [1e-3 m] | u_y(A) [1e-3 m] | reference | error u_x / u_y |\n\
+         |---|---|---|---|---|---|---|"
+    );
+    let q2_ramp10 = match csm1_run(&dir.join("q2_l4_g4_ramp10_failed"), 4.0)? {
+        CsmRun::Failed(t) => format!(" ({t:.1} s with a 10 s ramp)"),
+        CsmRun::Done(..) => String::new(),
+    };
+    for (g, label, folder) in [
+        (2.0, "Q2, 4", "q2_l4"),
+        (2.0, "Q1, 3", "l3_ramp1"),
+        (4.0, "Q2, 4", "q2_l4"),
+    ] {
+        let (rx, ry) = csm::reference(g).ok_or(format!("no reference for g = {g}"))?;
+        let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
+        let _ = match csm1_run(&dir.join(folder), g)? {
+            CsmRun::Done(ux, uy, n) => writeln!(
+                s,
+                "| {g} | {label} | {} | {:.3} | {:.3} | {refs} | {:.2} % / {:.2} % |",
+                thousands(n as usize),
+                1e3 * ux,
+                1e3 * uy,
+                100.0 * rel(ux, rx),
+                100.0 * rel(uy, ry)
+            ),
+            CsmRun::Failed(t) => writeln!(
+                s,
+                "| {g} | {label} | – | failed during the load ramp at t = {t:.1} s{q2_ramp10} | | {refs} | |"
+            ),
+        };
+    }
+    let _ = writeln!(
+        s,
+        "\nRecords: `docs/results/csm1/*/csm1.json` (example) and `cli_g2/record.json` (CLI); \
+         details in [`docs/results/csm1.md`](docs/results/csm1.md).\n"
+    );
+    Ok(s)
+}
+
+fn fsi1_table(root: &Path) -> Res<String> {
+    use fsi1::reference::{DRAG, LIFT, SEED_TABLE, UY_A};
+    let dir = root.join("fsi1");
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### fsi-1 (seed Table 6.2, Fig. 6.3): stationary FSI, reference drag {DRAG:.4}, lift {LIFT} N/m\n\n\
+         | mesh (Q1, not aligned with the bar's long edges) | unknowns | drag residual | drag boundary | lift residual | u_y(A) [m] |\n\
+         |---|---|---|---|---|---|"
+    );
+    let uniform = record(&dir.join("uniform/record.json"))?;
+    let interface = record(&dir.join("interface/record.json"))?;
+    let dwr = record(&dir.join("dwr/record.json"))?;
+    let mut rows: Vec<(String, &eulerfsi::output::record::CycleRecord)> = Vec::new();
+    let first = first_refinements(&uniform).unwrap_or(1) as usize;
+    for (i, c) in uniform.cycles.iter().enumerate().skip(1) {
+        rows.push((format!("uniform, {} refinements", first + i), c));
+    }
+    if let Some(c) = interface.cycles.last() {
+        let first = first_refinements(&interface).unwrap_or(2) as usize;
+        rows.push((
+            format!(
+                "obstacle refined to level {}",
+                first + interface.cycles.len()
+            ),
+            c,
+        ));
+    }
+    if let Some(c) = dwr.cycles.last() {
+        rows.push((
+            format!("DWR + interface, cycle {}", dwr.cycles.len() - 1),
+            c,
+        ));
+    }
+    for (label, c) in rows {
+        let _ = writeln!(
+            s,
+            "| {label} | {} | {:.4} ({}) | {:.4} ({}) | {:.4} ({}) | {:.3e} ({}) |",
+            thousands(c.n_dofs),
+            val(c, "drag"),
+            pct(val(c, "drag"), DRAG),
+            val(c, "drag_boundary"),
+            pct(val(c, "drag_boundary"), DRAG),
+            val(c, "lift"),
+            pct(val(c, "lift"), LIFT),
+            val(c, "uy_a"),
+            pct(val(c, "uy_a"), UY_A),
+        );
+    }
+    let (_, n, bnd, res) = SEED_TABLE[SEED_TABLE.len() - 2];
+    let _ = writeln!(
+        s,
+        "| seed, uniform Q1 | {} | {res} | {bnd} | | |\n| reference | | {DRAG:.4} | {DRAG:.4} | {LIFT} | {UY_A:.3e} |",
+        thousands(n)
+    );
+    let _ = writeln!(
+        s,
+        "\nDeviations from the reference in parentheses. Records: \
+         `docs/results/fsi1/{{uniform,interface,dwr}}/record.json`; tables \
+         [`docs/results/fsi1.md`](docs/results/fsi1.md).\n"
+    );
+    Ok(s)
+}
+
+/// First uniform refinements of a study: `refinements` (CLI record) or
+/// `study.first_refinements` (example record).
+fn first_refinements(rec: &RunRecord) -> Option<u64> {
+    let p = &rec.parameters;
+    p.get("refinements")
+        .and_then(Value::as_u64)
+        .or_else(|| p.get("study")?.get("first_refinements")?.as_u64())
+}
+
+/// The seed's table index of a run (h = 2^-5, 2^-6, 2^-7; k = 0.01, 0.005, 0.0025).
+fn seed_index(p: &BallParams) -> Option<(usize, usize)> {
+    let i = (p.refinements as usize).checked_sub(5).filter(|&i| i < 3)?;
+    let j = [0.01, 0.005, 0.0025]
+        .iter()
+        .position(|&k| (k - p.dt).abs() < 1e-12)?;
+    Some((i, j))
+}
+
+fn ball_table(root: &Path) -> Res<String> {
+    let dir = root.join("falling_ball");
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "### Falling ball (seed §6.6.3, Tables 6.3, 6.4): first contact and mass conservation\n\n\
+         | run (natural data for u on the bottom) | h | k | unknowns | t reached | t_C (seed ≈ {}) | J_v(C) | seed J_v(C) | t_B (seed ≈ {}) | rel. L² mass error | seed |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|",
+        ball::T_CONTACT_SEED,
+        ball::T_BOUNCE_SEED
+    );
+    for name in ["freeu_h3_k0.01", "freeu_h4_k0.01", "freeu_h5_k0.01"] {
+        let run = dir.join(name);
+        let params: BallParams = serde_json::from_value(json(&run.join("params.json"))?)
+            .map_err(|e| format!("{name}/params.json: {e}"))?;
+        let rows: Vec<StepRow> = read_series(&run.join(SERIES_FILE))
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .filter_map(|v| serde_json::from_value(v).ok())
+            .collect();
+        if rows.len() < 2 {
+            return Err(format!("{name}: fewer than two rows in {SERIES_FILE}"));
+        }
+        let r = BallResult::from_rows(&params, &rows);
+        let seed = seed_index(&params);
+        let (tc, jc) = r
+            .contact
+            .map_or(("not reached".into(), String::new()), |c| {
+                (format!("{:.3}", c.t), format!("{:.4}", c.jv))
+            });
+        let tb = r
+            .bounce
+            .map_or("not reached".into(), |b| format!("{:.3}", b.t));
+        let _ = writeln!(
+            s,
+            "| {name} | 2^-{} | {} | {} | {:.3} | {tc} | {jc} | {} | {tb} | {:.2e} | {} |",
+            params.refinements,
+            params.dt,
+            thousands(r.n_dofs),
+            r.t,
+            seed.map_or(String::new(), |(i, j)| format!(
+                "{}",
+                ball::SEED_FALL_VELOCITY[i][j]
+            )),
+            r.mass_error_l2_rel,
+            seed.map_or(String::new(), |(i, j)| format!(
+                "{:.2e}",
+                ball::SEED_MASS_ERROR[i][j]
+            )),
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nThe mass error is over the interval computed (to `t reached`), the seed's over [0, 2]. \
+         Records: `docs/results/falling_ball/*/{{params.json,series.jsonl}}`; analysis and all \
+         runs in [`docs/results/falling_ball.md`](docs/results/falling_ball.md).\n"
+    );
+    Ok(s)
+}
+
+fn index_page() -> String {
+    "# Benchmark pages\n\n\
+     One page per benchmark, each generated from the JSON records stored beside it (nothing is \
+     recomputed; the analysis prose of a page is fixed text in its generator):\n\n\
+     | benchmark | page | records | regenerate |\n\
+     |---|---|---|---|\n\
+     | DFG 2D-1 | [results/dfg_2d1.md](results/dfg_2d1.md) | `results/dfg_2d1/*/record.json` | `cargo run --release --example dfg_2d1 -- --report-only` |\n\
+     | csm-1 | [results/csm1.md](results/csm1.md) | `results/csm1/*/{csm1.json,record.json,*_steps.jsonl}` | `cargo run --release --example csm1 -- --report-only` |\n\
+     | fsi-1 | [results/fsi1.md](results/fsi1.md) (analysis: [results/fsi1_analysis.md](results/fsi1_analysis.md)) | `results/fsi1/*/record.json` | `cargo run --release --example fsi1 -- --report-only` |\n\
+     | falling ball | [results/falling_ball.md](results/falling_ball.md) | `results/falling_ball/*/{params.json,series.jsonl,result.json}`, prose in `notes.md` | `cargo run --release --example falling_ball -- --report-only` |\n\n\
+     The results tables of the top-level README: `cargo run --release --example report` \
+     (this page: `-- --index`). Without `--report-only` each example reruns its study \
+     (minutes to hours; see the head of each example).\n\n\
+     Other pages: [results/refinement_study.md](results/refinement_study.md) (DWR and gradient \
+     refinement on DFG), [PERFORMANCE.md](PERFORMANCE.md) (setup, assembly, LU).\n"
+        .to_string()
+}
