@@ -87,13 +87,17 @@ pub struct BallArgs {
     /// Depth of the cut-patch quadrature (each cell split into 2^d × 2^d squares; <= 6).
     #[arg(long, value_name = "D", default_value_t = BallParams::default().fsi.cut_depth, allow_hyphen_values = true)]
     pub cut_depth: u32,
-    /// Weight α_u of the harmonic extension of the deformation into the fluid (> 0).
+    /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
+    /// > 0).
     #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha_u, allow_hyphen_values = true)]
     pub alpha_u: f64,
-    /// Weight α_p of the pressure extension into the solid (> 0).
+    /// Weight α_p of the pressure extension into the solid (dimensionless, > 0).
     #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha_p, allow_hyphen_values = true)]
     pub alpha_p: f64,
-    /// Row scale s_d of the deformation equation (> 0) [default: μ_s / 0.4²].
+    /// LPS pressure stabilization constant α_0 of the fluid (dimensionless, >= 0).
+    #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha0, allow_hyphen_values = true)]
+    pub alpha0: f64,
+    /// Row scale s_d of the deformation equation, in Pa/m² (> 0) [default: μ_s / 0.4²].
     #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub deformation_scale: Option<f64>,
     /// Newton stops at ‖R‖ <= this times the residual of the resting ball under gravity (> 0).
@@ -105,6 +109,10 @@ pub struct BallArgs {
     /// Geometric iterations per step (Newton on the frozen domain, re-frozen; >= 1).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().geometry_iterations, allow_hyphen_values = true)]
     pub geometry_iterations: usize,
+    /// The geometric iteration of a step stops when the deformation of the solid's nodes
+    /// changes by at most this times the cell size h (dimensionless, > 0).
+    #[arg(long, value_name = "TOL", default_value_t = BallParams::default().geometry_tol, allow_hyphen_values = true)]
+    pub geometry_tol: f64,
     /// A failed step is repeated as two half steps, at most this many times nested (<= 10).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().max_halvings, allow_hyphen_values = true)]
     pub max_halvings: u32,
@@ -163,6 +171,7 @@ impl BallArgs {
         f.cut_depth = self.cut_depth;
         f.alpha_u = self.alpha_u;
         f.alpha_p = self.alpha_p;
+        f.alpha0 = self.alpha0;
         f.deformation_scale = self
             .deformation_scale
             .unwrap_or(self.mu_s / (ball::RADIUS * ball::RADIUS));
@@ -179,6 +188,7 @@ impl BallArgs {
         p.load_rel_tol = self.newton_tol;
         p.newton.max_iterations = self.newton_max_iter;
         p.geometry_iterations = self.geometry_iterations;
+        p.geometry_tol = self.geometry_tol;
         p.max_halvings = self.max_halvings;
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
@@ -285,7 +295,7 @@ impl BenchmarkCommand for BallArgs {
         record.h_min = std::f64::consts::SQRT_2 * 0.5f64.powi(i32::from(params.refinements));
         writer.push_cycle(record)?;
         if !ctx.quiet {
-            print!("{}", summary(&result, ctx));
+            print!("{}", summary(&result, ctx, self.vtu_every > 0));
             println!("total {}", seconds(started.elapsed().as_secs_f64()));
         }
         match &result.error {
@@ -337,7 +347,7 @@ fn cycle_record(r: &BallResult) -> CycleRecord {
 }
 
 /// The closing summary.
-fn summary(r: &BallResult, ctx: &RunContext) -> String {
+fn summary(r: &BallResult, ctx: &RunContext, vtu: bool) -> String {
     let mut out = format!(
         "\nfalling ball, h = 2^-{}, k = {}, γ_s = {}: t = {:.3} reached, {} unknowns\n\n",
         r.refinements, r.dt, r.gravity, r.t, r.n_dofs
@@ -384,9 +394,15 @@ fn summary(r: &BallResult, ctx: &RunContext) -> String {
     ]);
     out.push_str(&t.render());
     out.push_str(&format!(
-        "\nfiles in {}:\n  {RECORD_FILE}  options and summary\n  {SERIES_FILE}  functionals per step\n  \
-         ball.pvd      ParaView time series\n  falling_ball_*.png  time series plots\n",
-        ctx.output.display()
+        "\nfiles in {}:\n  {RECORD_FILE}  options and summary\n  {SERIES_FILE}  functionals per step \
+         (t, mass, volume, vy_integral, vy_mean, wall_stress, solid_stress, gap)\n{}  \
+         falling_ball_*.png  time series plots\n",
+        ctx.output.display(),
+        if vtu {
+            "  ball.pvd + ball_NNNNN.vtu  ParaView time series\n"
+        } else {
+            ""
+        }
     ));
     out
 }
@@ -414,10 +430,12 @@ mod tests {
             cut_depth: 3,
             alpha_u: 1.0,
             alpha_p: 1e-4,
+            alpha0: BallParams::default().fsi.alpha0,
             deformation_scale: None,
             newton_tol: BallParams::default().load_rel_tol,
             newton_max_iter: BallParams::default().newton.max_iterations,
             geometry_iterations: BallParams::default().geometry_iterations,
+            geometry_tol: BallParams::default().geometry_tol,
             max_halvings: BallParams::default().max_halvings,
             checkpoint_every: BallParams::default().checkpoint_every,
             fix_u_bottom: false,

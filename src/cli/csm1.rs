@@ -96,13 +96,15 @@ pub struct Csm1Args {
     /// Depth k of the cut-cell quadrature (0 to 6): 2^k × 2^k sub-squares per cut cell.
     #[arg(long, value_name = "K", default_value_t = defaults().fsi.cut_depth, allow_hyphen_values = true)]
     pub cut_depth: u32,
-    /// Weight α_u of the harmonic extension of the deformation into the fluid (> 0).
+    /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
+    /// > 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_u, allow_hyphen_values = true)]
     pub alpha_u: f64,
-    /// Weight α_p of the pressure extension into the solid (> 0).
+    /// Weight α_p of the pressure extension into the solid (dimensionless, > 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_p, allow_hyphen_values = true)]
     pub alpha_p: f64,
-    /// Row scale s_d of the deformation equation in the solid (> 0; default μ_s / 0.02²).
+    /// Row scale s_d of the deformation equation in the solid, in Pa/m² (> 0; the default is
+    /// μ_s / 0.02² for the default μ_s).
     #[arg(long, value_name = "S", default_value_t = defaults().fsi.deformation_scale, allow_hyphen_values = true)]
     pub deformation_scale: f64,
     /// Gravity ramp g(t) = g·min(1, t/T) of the pseudo-time path, in s (>= 0; use 5 on
@@ -143,7 +145,7 @@ pub struct Csm1Args {
     /// Stationary when the solid's nodes move slower than this, in m/s (> 0).
     #[arg(long, value_name = "M/S", default_value_t = defaults().pseudo_time.settings.stationary_tol, allow_hyphen_values = true)]
     pub stationary_tol: f64,
-    /// Newton stops at this absolute residual norm (> 0) ...
+    /// Newton stops at this absolute (Euclidean) residual norm (> 0) ...
     #[arg(long, value_name = "TOL", default_value_t = defaults().newton.abs_tol, allow_hyphen_values = true)]
     pub newton_tol: f64,
     /// ... or at this times the first residual (>= 0).

@@ -93,17 +93,18 @@ pub struct Fsi1Args {
     /// 2^k × 2^k sub-squares with Gauss points on each (0 to 6).
     #[arg(long, value_name = "K", default_value_t = defaults().fsi.cut_depth, allow_hyphen_values = true)]
     pub cut_depth: u32,
-    /// Weight α_u of the harmonic extension of the deformation into the fluid (> 0).
+    /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
+    /// > 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_u, allow_hyphen_values = true)]
     pub alpha_u: f64,
-    /// Weight α_p of the pressure extension into the solid (> 0).
+    /// Weight α_p of the pressure extension into the solid (dimensionless, > 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_p, allow_hyphen_values = true)]
     pub alpha_p: f64,
     /// Row scale s_d of the deformation equation in the solid, in Pa/m² (> 0; default
     /// μ_s / 0.02², see `physics::fully_eulerian`).
     #[arg(long, value_name = "S", default_value_t = defaults().fsi.deformation_scale, allow_hyphen_values = true)]
     pub deformation_scale: f64,
-    /// LPS pressure stabilization constant α_0 of the fluid (>= 0).
+    /// LPS pressure stabilization constant α_0 of the fluid (dimensionless, >= 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha0, allow_hyphen_values = true)]
     pub alpha0: f64,
     /// Newton (frozen domain) stops at this absolute residual norm (> 0) ...

@@ -485,3 +485,153 @@ pub fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every option of every subcommand explains itself: a help text, and a default (shown by
+    /// clap, or named in the text) unless it is a switch or a list that may be empty; every
+    /// option of the public contract exists where it applies.
+    #[test]
+    fn every_option_has_help_and_a_default() {
+        let cmd = Cli::command();
+        for sub in cmd.get_subcommands() {
+            for arg in sub.get_arguments() {
+                let Some(long) = arg.get_long() else { continue };
+                if long == "help" {
+                    continue;
+                }
+                let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
+                assert!(help.len() > 10, "{} --{long}: no help text", sub.get_name());
+                let takes_value = arg.get_num_args().is_some_and(|n| n.takes_values());
+                let switch = !takes_value
+                    || matches!(
+                        arg.get_action(),
+                        clap::ArgAction::SetTrue | clap::ArgAction::SetFalse
+                    );
+                let has_default = !arg.get_default_values().is_empty()
+                    || help.contains("default")
+                    || long == "cylinder-radii";
+                assert!(
+                    switch || has_default,
+                    "{} --{long}: no default",
+                    sub.get_name()
+                );
+            }
+        }
+        let contract: [(&str, &[&str]); 4] = [
+            (
+                "dfg",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "inflow",
+                    "element",
+                    "refinements",
+                    "adaptive",
+                    "cycles",
+                    "max-dofs",
+                ],
+            ),
+            (
+                "csm1",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "rho-s",
+                    "mu-s",
+                    "lambda-s",
+                    "gravity",
+                    "element",
+                    "refinements",
+                    "adaptive",
+                    "dt",
+                    "t-end",
+                    "cut-depth",
+                    "newton-tol",
+                ],
+            ),
+            (
+                "fsi1",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "rho-s",
+                    "mu-s",
+                    "lambda-s",
+                    "gravity",
+                    "inflow",
+                    "element",
+                    "refinements",
+                    "adaptive",
+                    "cycles",
+                    "max-dofs",
+                    "cut-depth",
+                    "newton-tol",
+                ],
+            ),
+            (
+                "ball",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "rho-s",
+                    "mu-s",
+                    "lambda-s",
+                    "gravity",
+                    "refinements",
+                    "adaptive",
+                    "dt",
+                    "t-end",
+                    "cut-depth",
+                    "newton-tol",
+                ],
+            ),
+        ];
+        for (name, flags) in contract {
+            let sub = cmd.find_subcommand(name).unwrap();
+            for f in flags {
+                assert!(
+                    sub.get_arguments().any(|a| a.get_long() == Some(f)),
+                    "{name} has no --{f}"
+                );
+            }
+        }
+    }
+
+    /// The config file of every subcommand: each key is a long flag whose clap id is the key
+    /// with `_` for `-` (what [`config::is_on_command_line`] relies on).
+    #[test]
+    fn every_config_key_of_every_subcommand_is_a_long_flag() {
+        let cmd = Cli::command();
+        for name in ["dfg", "csm1", "fsi1", "ball"] {
+            let m = Cli::command()
+                .try_get_matches_from(["eulerfsi", name])
+                .unwrap();
+            let keys = match Cli::from_arg_matches(&m).unwrap().benchmark {
+                Benchmark::Dfg(a) => config::keys(&a),
+                Benchmark::Csm1(a) => config::keys(&a),
+                Benchmark::Fsi1(a) => config::keys(&a),
+                Benchmark::Ball(a) => config::keys(&a),
+            }
+            .unwrap();
+            let sub = cmd.find_subcommand(name).unwrap();
+            for k in keys {
+                let arg = sub
+                    .get_arguments()
+                    .find(|a| a.get_long() == Some(k.as_str()))
+                    .unwrap_or_else(|| panic!("{name}: key `{k}` is no flag"));
+                assert_eq!(arg.get_id().as_str(), k.replace('-', "_"));
+            }
+        }
+    }
+
+    #[test]
+    fn numbers_in_messages_are_short() {
+        assert_eq!(num(1e-300), "1e-300");
+        assert_eq!(num(0.05), "0.05");
+        assert_eq!(num(2e20), "2e20");
+        assert_eq!(num(f64::NAN), "NaN");
+    }
+}
