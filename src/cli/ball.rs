@@ -244,7 +244,7 @@ impl BenchmarkCommand for BallArgs {
         used.deformation_scale = Some(params.fsi.deformation_scale);
         let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(&used))?;
         let n_steps = (params.t_end / params.dt).round() as usize;
-        let progress = Progress::new(ctx.quiet, n_steps.div_ceil(10));
+        let progress = Progress::counting(ctx.quiet, n_steps, "steps");
         let dir = ctx.output.clone();
         let mut pvd: Vec<(f64, String)> = Vec::new();
         let vtu_every = self.vtu_every;
@@ -257,8 +257,11 @@ impl BenchmarkCommand for BallArgs {
                 pvd.push((row.t, name));
                 write_pvd(&dir.join("ball.pvd"), &pvd)?;
             }
+            if row.step > 0 {
+                progress.advance();
+            }
             if row.step > 0 && row.step.is_multiple_of(10) {
-                progress.cycle_done(format!(
+                progress.note(format!(
                     "ball step {:5}/{n_steps}: t = {:.3}, J_v = {:+.4}, gap = {:.4}, volume = {:.5}, \
                      mass error {:+.2e}, {} Newton, {}",
                     row.step,
@@ -271,7 +274,10 @@ impl BenchmarkCommand for BallArgs {
                     seconds(row.seconds)
                 ));
             }
-            progress.working_on(format!("t = {:.3}", row.t));
+            progress.working_on(format!(
+                "t = {:.3}, J_v = {:+.4}, gap = {:.4}, {} Newton",
+                row.t, row.jv, row.gap, row.newton_iterations
+            ));
             Ok(true)
         };
         let outcome = ball::run(&params, Some(&ctx.output), self.resume, &mut observe);
@@ -352,35 +358,42 @@ fn summary(r: &BallResult, ctx: &RunContext, vtu: bool) -> String {
         "\nfalling ball, h = 2^-{}, k = {}, γ_s = {}: t = {:.3} reached, {} unknowns\n\n",
         r.refinements, r.dt, r.gravity, r.t, r.n_dofs
     );
-    let mut t = Table::new(&["quantity", "value", "seed (h = 2^-5, k = 0.01)"]);
-    let opt = |e: Option<ball::Extremum>, f: fn(&ball::Extremum) -> f64| {
-        e.map(|e| format!("{:.4}", f(&e)))
+    let mut t = Table::new(&[
+        "quantity",
+        "value",
+        "seed (h = 2^-5, k = 0.01)",
+        "deviation",
+    ]);
+    let dev = |v: Option<f64>, seed: f64| {
+        v.map(|v| format!("{:+.1} %", 100.0 * (v - seed) / seed.abs()))
+            .unwrap_or_default()
+    };
+    let shown = |v: Option<f64>| {
+        v.map(|v| format!("{v:.4}"))
             .unwrap_or_else(|| "not reached".into())
     };
-    t.row(vec![
-        "t_C".into(),
-        opt(r.contact, |e| e.t),
-        format!("{}", ball::T_CONTACT_SEED),
-    ]);
-    t.row(vec![
-        "J_v at contact".into(),
-        opt(r.contact, |e| e.jv),
-        format!("{}", ball::SEED_FALL_VELOCITY[0][0]),
-    ]);
-    t.row(vec![
-        "t_B".into(),
-        opt(r.bounce, |e| e.t),
-        format!("{}", ball::T_BOUNCE_SEED),
-    ]);
-    t.row(vec![
-        "J_v after bounce".into(),
-        opt(r.bounce, |e| e.jv),
-        format!("{}", ball::SEED_BOUNCE_VELOCITY[0][0]),
-    ]);
+    let rows: [(&str, Option<f64>, f64); 4] = [
+        ("t_C", r.contact.map(|e| e.t), ball::T_CONTACT_SEED),
+        (
+            "J_v at contact",
+            r.contact.map(|e| e.jv),
+            ball::SEED_FALL_VELOCITY[0][0],
+        ),
+        ("t_B", r.bounce.map(|e| e.t), ball::T_BOUNCE_SEED),
+        (
+            "J_v after bounce",
+            r.bounce.map(|e| e.jv),
+            ball::SEED_BOUNCE_VELOCITY[0][0],
+        ),
+    ];
+    for (name, v, seed) in rows {
+        t.row(vec![name.into(), shown(v), format!("{seed}"), dev(v, seed)]);
+    }
     t.row(vec![
         "mass error L2 (rel.)".into(),
         format!("{:.3e}", r.mass_error_l2_rel),
         format!("{:.2e}", ball::SEED_MASS_ERROR[0][0]),
+        format!("(over [0, {:.2}])", r.t),
     ]);
     t.row(vec![
         "smallest gap".into(),

@@ -301,7 +301,7 @@ impl BenchmarkCommand for Csm1Args {
         let started = std::time::Instant::now();
         let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
         let n = self.gravity.len();
-        let progress = Progress::new(ctx.quiet, n);
+        let progress = Progress::counting(ctx.quiet, n, "gravities");
         let mut done: Vec<CsmResult> = Vec::new();
         for (c, &g) in self.gravity.iter().enumerate() {
             progress.working_on(format!("g = {g}: time steps"));

@@ -1,7 +1,8 @@
-//! Progress of a run over refinement cycles, on stderr.
+//! Progress of a run over refinement cycles (or time steps, or gravities), on stderr.
 //!
 //! * On a terminal: an [`indicatif`] bar over the cycles with a spinner and a message naming
-//!   the mesh being solved; each finished cycle is also printed as a line above the bar.
+//!   the mesh being solved (or the time step); each finished cycle is also printed as a line
+//!   above the bar.
 //! * Not a terminal (a pipe, a log file, CI): one plain line per finished cycle.
 //! * `--quiet`: nothing.
 
@@ -24,6 +25,12 @@ impl Progress {
     /// A reporter for `n_cycles` cycles: a bar if stderr is a terminal, plain lines otherwise,
     /// nothing if `quiet`.
     pub fn new(quiet: bool, n_cycles: usize) -> Self {
+        Self::counting(quiet, n_cycles, "cycles")
+    }
+
+    /// A reporter for `n` items named `unit` (`"cycles"`, `"steps"`, `"gravities"`).
+    pub fn counting(quiet: bool, n: usize, unit: &str) -> Self {
+        let n_cycles = n;
         if quiet {
             return Progress::Quiet;
         }
@@ -32,7 +39,9 @@ impl Progress {
         }
         let bar = ProgressBar::new(n_cycles as u64);
         let style = ProgressStyle::with_template(
-            "{spinner:.green} [{elapsed_precise}] {bar:30.cyan/blue} {pos}/{len} cycles  {msg}",
+            &format!(
+                "{{spinner:.green}} [{{elapsed_precise}}] {{bar:30.cyan/blue}} {{pos}}/{{len}} {unit}  {{msg}}"
+            ),
         )
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> ");
@@ -55,6 +64,23 @@ impl Progress {
                 bar.println(line);
                 bar.inc(1);
             }
+            Progress::Plain => eprintln!("{line}"),
+            Progress::Quiet => {}
+        }
+    }
+
+    /// Advances the bar by one item without printing a line (a time step between two
+    /// reported ones).
+    pub fn advance(&self) {
+        if let Progress::Bar(bar) = self {
+            bar.inc(1);
+        }
+    }
+
+    /// Prints a line (above the bar on a terminal) without advancing.
+    pub fn note(&self, line: String) {
+        match self {
+            Progress::Bar(bar) => bar.println(line),
             Progress::Plain => eprintln!("{line}"),
             Progress::Quiet => {}
         }
