@@ -202,3 +202,29 @@ fn fsi1_dwr_cycles_record_estimate_and_effectivity() {
         assert!((eff - eta / (14.294 - drag)).abs() < 1e-3 * eff.abs());
     }
 }
+
+#[test]
+fn fsi1_newton_failure_prints_history_and_keeps_the_record() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = run_in(
+        dir.path(),
+        &[
+            "--output",
+            out.to_str().unwrap(),
+            "fsi1",
+            "--refinements",
+            "1",
+            "--cycles",
+            "1",
+            "--newton-max-iter",
+            "1",
+        ],
+    );
+    assert_fails(&o, 1, &["Newton", "residual history", "record.json"]);
+    let rec: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    assert_eq!(rec["benchmark"], "fsi1");
+    assert_eq!(rec["parameters"]["newton-max-iter"], 1);
+    assert_eq!(rec["cycles"].as_array().unwrap().len(), 0);
+}
