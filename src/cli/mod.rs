@@ -58,8 +58,16 @@ pub const EXIT_NUMERICAL: u8 = 1;
     after_help = "Examples:\n  \
         eulerfsi dfg --refinements 1 --cycles 4\n  \
         eulerfsi --output runs/q2 dfg --element q2 --cycles 3\n  \
-        eulerfsi --config dfg.toml dfg --cycles 2\n\n\
-        Run `eulerfsi <BENCHMARK> --help` for the options of a benchmark."
+        eulerfsi --config dfg.toml dfg --cycles 2\n  \
+        eulerfsi csm1 --gravity 2 --element q2 --level 4\n  \
+        eulerfsi fsi1 --adaptive dwr --cycles 6 --refinements 2\n  \
+        eulerfsi --output runs/ball ball --refinements 4 --t-end 1.5\n\n\
+        Run `eulerfsi <BENCHMARK> --help` for the options of a benchmark.\n\n\
+        Exit codes: 0 success; 2 a usage, parameter, config or file error (reported before any \
+        computation); 1 a Newton or linear-solver failure (residual history printed, files \
+        written so far kept).\n\
+        A problem whose direct LU would not fit in the machine's memory (MemTotal) is refused \
+        before it starts; EULERFSI_MEMORY=<bytes> sets the memory to check against."
 )]
 pub struct Cli {
     /// Options shared by all benchmarks.
