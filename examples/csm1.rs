@@ -449,6 +449,20 @@ fn stopped_at(s: &Stored) -> (String, usize, String, [f64; 2]) {
     (t, s.steps.len(), n, m)
 }
 
+/// The last accepted step of a failed run: rejected step sizes, Newton iterations and the
+/// rate of change `|ΔU|/k`.
+fn last_step(s: &Stored) -> String {
+    match s.steps.last() {
+        Some(l) => format!(
+            "{} rejected step sizes, {} Newton iterations, rate of change {:.1e}",
+            l["rejected"].as_u64().unwrap_or(0),
+            l["newton_iterations"].as_u64().unwrap_or(0),
+            f(&l["rate"])
+        ),
+        None => "none".into(),
+    }
+}
+
 /// The page: fixed prose and tables from the stored runs in `dir`.
 fn report(dir: &Path) -> Result<String, String> {
     let find = |name: &str| load(&dir.join(name));
@@ -590,12 +604,13 @@ fn report(dir: &Path) -> Result<String, String> {
                 let (t, n, dofs, m) = stopped_at(run);
                 writeln!(
                     s,
-                    "| {} | {} | {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | | | {n} | failed at t = {t} (step {}) | | | | | –{note} |",
+                    "| {} | {} | {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | | | {n} | failed at t = {t} (step {}) | | | | | –{note}; last accepted step: {} |",
                     run.gravity,
                     run.level,
                     1e3 * m[0],
                     1e3 * m[1],
-                    n + 1
+                    n + 1,
+                    last_step(run)
                 )
             }
         };
