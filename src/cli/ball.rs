@@ -19,7 +19,10 @@ use eulerfsi::problems::ball::{self, BallParams, BallResult, MeshMode, PlotRun};
 
 use super::progress::Progress;
 use super::summary::{seconds, Table};
-use super::{BenchmarkCommand, CliError, RunContext};
+use super::{
+    at_least, check_memory, invalid, num, positive, BenchmarkCommand, CliError, RunContext,
+    LU_BYTES_PER_DOF_FSI, MIN_DT,
+};
 
 /// How the mesh follows the ball.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
@@ -59,13 +62,14 @@ pub struct BallArgs {
     /// calibrated to the seed's contact time (see docs/results/falling_ball.md).
     #[arg(long, value_name = "M/S2", default_value_t = ball::GAMMA_S, allow_hyphen_values = true)]
     pub gravity: f64,
-    /// Time step k in s (> 0).
+    /// Time step k in s (at least 1e-9; at most 1e6 steps up to --t-end).
     #[arg(long, value_name = "S", default_value_t = BallParams::default().dt, allow_hyphen_values = true)]
     pub dt: f64,
     /// Final time in s (>= dt).
     #[arg(long, value_name = "S", default_value_t = BallParams::default().t_end, allow_hyphen_values = true)]
     pub t_end: f64,
-    /// Level L of the finest cells, h = 2^-L on (-1, 1)² (1 to 9).
+    /// Level L of the finest cells, h = 2^-L on (-1, 1)² (1 to 9; the mesh must fit in this
+    /// machine's memory: 5 (2^(L+1) + 1)² unknowns uniform, at 60 KB each for the direct LU).
     #[arg(long, value_name = "L", default_value_t = BallParams::default().refinements, allow_hyphen_values = true)]
     pub refinements: u8,
     /// Mesh: uniform, or following the interface.
@@ -83,13 +87,17 @@ pub struct BallArgs {
     /// Depth of the cut-patch quadrature (each cell split into 2^d × 2^d squares; <= 6).
     #[arg(long, value_name = "D", default_value_t = BallParams::default().fsi.cut_depth, allow_hyphen_values = true)]
     pub cut_depth: u32,
-    /// Weight α_u of the harmonic extension of the deformation into the fluid (> 0).
+    /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
+    /// > 0).
     #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha_u, allow_hyphen_values = true)]
     pub alpha_u: f64,
-    /// Weight α_p of the pressure extension into the solid (> 0).
+    /// Weight α_p of the pressure extension into the solid (dimensionless, > 0).
     #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha_p, allow_hyphen_values = true)]
     pub alpha_p: f64,
-    /// Row scale s_d of the deformation equation (> 0) [default: μ_s / 0.4²].
+    /// LPS pressure stabilization constant α_0 of the fluid (dimensionless, >= 0).
+    #[arg(long, value_name = "A", default_value_t = BallParams::default().fsi.alpha0, allow_hyphen_values = true)]
+    pub alpha0: f64,
+    /// Row scale s_d of the deformation equation, in Pa/m² (> 0) [default: μ_s / 0.4²].
     #[arg(long, value_name = "S", allow_hyphen_values = true)]
     pub deformation_scale: Option<f64>,
     /// Newton stops at ‖R‖ <= this times the residual of the resting ball under gravity (> 0).
@@ -101,6 +109,10 @@ pub struct BallArgs {
     /// Geometric iterations per step (Newton on the frozen domain, re-frozen; >= 1).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().geometry_iterations, allow_hyphen_values = true)]
     pub geometry_iterations: usize,
+    /// The geometric iteration of a step stops when the deformation of the solid's nodes
+    /// changes by at most this times the cell size h (dimensionless, > 0).
+    #[arg(long, value_name = "TOL", default_value_t = BallParams::default().geometry_tol, allow_hyphen_values = true)]
+    pub geometry_tol: f64,
     /// A failed step is repeated as two half steps, at most this many times nested (<= 10).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().max_halvings, allow_hyphen_values = true)]
     pub max_halvings: u32,
@@ -124,7 +136,28 @@ pub struct BallArgs {
     pub vtu_every: usize,
 }
 
+/// Largest number of time steps `--t-end / --dt` accepted.
+pub const MAX_STEPS: f64 = 1e6;
+
 impl BallArgs {
+    /// Rough number of unknowns (five fields on the nodes): `5 (2^(L+1) + 1)²` on the uniform
+    /// mesh of level L over (-1, 1)² (1445 for L = 3); with `--adaptive interface` the
+    /// base mesh plus the ball (area π r²) and the band around its perimeter at level L.
+    pub fn estimated_dofs(&self) -> f64 {
+        let nodes = |l: u8| (2f64.powi(i32::from(l) + 1) + 1.0).powi(2);
+        let uniform = 5.0 * nodes(self.refinements);
+        match self.adaptive {
+            Adaptive::Uniform => uniform,
+            Adaptive::Interface => {
+                let h = 0.5f64.powi(i32::from(self.refinements));
+                let r = ball::RADIUS;
+                let fine = std::f64::consts::PI * r * r / (h * h)
+                    + 2.0 * std::f64::consts::PI * r / h * (2.0 * self.band + 2.0);
+                (5.0 * (nodes(self.base_refinements) + fine)).min(uniform)
+            }
+        }
+    }
+
     /// The library's parameters for these options.
     pub fn params(&self) -> BallParams {
         let mut p = BallParams::default();
@@ -138,6 +171,7 @@ impl BallArgs {
         f.cut_depth = self.cut_depth;
         f.alpha_u = self.alpha_u;
         f.alpha_p = self.alpha_p;
+        f.alpha0 = self.alpha0;
         f.deformation_scale = self
             .deformation_scale
             .unwrap_or(self.mu_s / (ball::RADIUS * ball::RADIUS));
@@ -154,6 +188,7 @@ impl BallArgs {
         p.load_rel_tol = self.newton_tol;
         p.newton.max_iterations = self.newton_max_iter;
         p.geometry_iterations = self.geometry_iterations;
+        p.geometry_tol = self.geometry_tol;
         p.max_halvings = self.max_halvings;
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
@@ -165,16 +200,51 @@ impl BenchmarkCommand for BallArgs {
     const NAME: &'static str = "ball";
 
     fn validate(&self) -> eulerfsi::Result<()> {
-        self.params().validate()
+        // The flag names first (the library calls them load-rel-tol, newton-max-iterations).
+        positive("newton-tol", self.newton_tol)?;
+        if self.newton_max_iter == 0 {
+            return Err(invalid(
+                "newton-max-iter",
+                "must be at least 1, got 0".into(),
+            ));
+        }
+        if let Some(s) = self.deformation_scale {
+            positive("deformation-scale", s)?;
+        }
+        let p = self.params();
+        p.validate()?;
+        let steps = p.t_end / p.dt;
+        if steps > MAX_STEPS {
+            return Err(invalid(
+                "dt",
+                format!(
+                    "--t-end {} / --dt {} is {steps:.3e} time steps, more than {MAX_STEPS:e}; \
+                     raise --dt or lower --t-end",
+                    num(p.t_end),
+                    num(p.dt)
+                ),
+            ));
+        }
+        at_least("dt", p.dt, MIN_DT)?;
+        check_memory(
+            "refinements",
+            &format!("the mesh of --refinements {}", self.refinements),
+            self.estimated_dofs(),
+            LU_BYTES_PER_DOF_FSI,
+            "lower --refinements or use --adaptive interface",
+        )
     }
 
     fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
         let started = std::time::Instant::now();
         let params = self.params();
         // Fails before any computation if the directory cannot be created or written.
-        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        // The record holds the deformation scale actually used.
+        let mut used = self.clone();
+        used.deformation_scale = Some(params.fsi.deformation_scale);
+        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(&used))?;
         let n_steps = (params.t_end / params.dt).round() as usize;
-        let progress = Progress::new(ctx.quiet, n_steps.div_ceil(10));
+        let progress = Progress::counting(ctx.quiet, n_steps, "steps");
         let dir = ctx.output.clone();
         let mut pvd: Vec<(f64, String)> = Vec::new();
         let vtu_every = self.vtu_every;
@@ -187,8 +257,11 @@ impl BenchmarkCommand for BallArgs {
                 pvd.push((row.t, name));
                 write_pvd(&dir.join("ball.pvd"), &pvd)?;
             }
+            if row.step > 0 {
+                progress.advance();
+            }
             if row.step > 0 && row.step.is_multiple_of(10) {
-                progress.cycle_done(format!(
+                progress.note(format!(
                     "ball step {:5}/{n_steps}: t = {:.3}, J_v = {:+.4}, gap = {:.4}, volume = {:.5}, \
                      mass error {:+.2e}, {} Newton, {}",
                     row.step,
@@ -201,7 +274,10 @@ impl BenchmarkCommand for BallArgs {
                     seconds(row.seconds)
                 ));
             }
-            progress.working_on(format!("t = {:.3}", row.t));
+            progress.working_on(format!(
+                "t = {:.3}, J_v = {:+.4}, gap = {:.4}, {} Newton",
+                row.t, row.jv, row.gap, row.newton_iterations
+            ));
             Ok(true)
         };
         let outcome = ball::run(&params, Some(&ctx.output), self.resume, &mut observe);
@@ -217,9 +293,15 @@ impl BenchmarkCommand for BallArgs {
                 }],
             )?;
         }
-        writer.push_cycle(cycle_record(&result))?;
+        let mut record = cycle_record(&result);
+        if let Some(last) = rows.last() {
+            record.n_cells = last.n_cells;
+        }
+        // The finest cells are squares of side 2^-L.
+        record.h_min = std::f64::consts::SQRT_2 * 0.5f64.powi(i32::from(params.refinements));
+        writer.push_cycle(record)?;
         if !ctx.quiet {
-            print!("{}", summary(&result, ctx));
+            print!("{}", summary(&result, ctx, self.vtu_every > 0));
             println!("total {}", seconds(started.elapsed().as_secs_f64()));
         }
         match &result.error {
@@ -271,40 +353,47 @@ fn cycle_record(r: &BallResult) -> CycleRecord {
 }
 
 /// The closing summary.
-fn summary(r: &BallResult, ctx: &RunContext) -> String {
+fn summary(r: &BallResult, ctx: &RunContext, vtu: bool) -> String {
     let mut out = format!(
         "\nfalling ball, h = 2^-{}, k = {}, γ_s = {}: t = {:.3} reached, {} unknowns\n\n",
         r.refinements, r.dt, r.gravity, r.t, r.n_dofs
     );
-    let mut t = Table::new(&["quantity", "value", "seed (h = 2^-5, k = 0.01)"]);
-    let opt = |e: Option<ball::Extremum>, f: fn(&ball::Extremum) -> f64| {
-        e.map(|e| format!("{:.4}", f(&e)))
+    let mut t = Table::new(&[
+        "quantity",
+        "value",
+        "seed (h = 2^-5, k = 0.01)",
+        "deviation",
+    ]);
+    let dev = |v: Option<f64>, seed: f64| {
+        v.map(|v| format!("{:+.1} %", 100.0 * (v - seed) / seed.abs()))
+            .unwrap_or_default()
+    };
+    let shown = |v: Option<f64>| {
+        v.map(|v| format!("{v:.4}"))
             .unwrap_or_else(|| "not reached".into())
     };
-    t.row(vec![
-        "t_C".into(),
-        opt(r.contact, |e| e.t),
-        format!("{}", ball::T_CONTACT_SEED),
-    ]);
-    t.row(vec![
-        "J_v at contact".into(),
-        opt(r.contact, |e| e.jv),
-        format!("{}", ball::SEED_FALL_VELOCITY[0][0]),
-    ]);
-    t.row(vec![
-        "t_B".into(),
-        opt(r.bounce, |e| e.t),
-        format!("{}", ball::T_BOUNCE_SEED),
-    ]);
-    t.row(vec![
-        "J_v after bounce".into(),
-        opt(r.bounce, |e| e.jv),
-        format!("{}", ball::SEED_BOUNCE_VELOCITY[0][0]),
-    ]);
+    let rows: [(&str, Option<f64>, f64); 4] = [
+        ("t_C", r.contact.map(|e| e.t), ball::T_CONTACT_SEED),
+        (
+            "J_v at contact",
+            r.contact.map(|e| e.jv),
+            ball::SEED_FALL_VELOCITY[0][0],
+        ),
+        ("t_B", r.bounce.map(|e| e.t), ball::T_BOUNCE_SEED),
+        (
+            "J_v after bounce",
+            r.bounce.map(|e| e.jv),
+            ball::SEED_BOUNCE_VELOCITY[0][0],
+        ),
+    ];
+    for (name, v, seed) in rows {
+        t.row(vec![name.into(), shown(v), format!("{seed}"), dev(v, seed)]);
+    }
     t.row(vec![
         "mass error L2 (rel.)".into(),
         format!("{:.3e}", r.mass_error_l2_rel),
         format!("{:.2e}", ball::SEED_MASS_ERROR[0][0]),
+        format!("(over [0, {:.2}])", r.t),
     ]);
     t.row(vec![
         "smallest gap".into(),
@@ -318,9 +407,15 @@ fn summary(r: &BallResult, ctx: &RunContext) -> String {
     ]);
     out.push_str(&t.render());
     out.push_str(&format!(
-        "\nfiles in {}:\n  {RECORD_FILE}  options and summary\n  {SERIES_FILE}  functionals per step\n  \
-         ball.pvd      ParaView time series\n  falling_ball_*.png  time series plots\n",
-        ctx.output.display()
+        "\nfiles in {}:\n  {RECORD_FILE}  options and summary\n  {SERIES_FILE}  functionals per step \
+         (t, mass, volume, vy_integral, vy_mean, wall_stress, solid_stress, gap)\n{}  \
+         falling_ball_*.png  time series plots\n",
+        ctx.output.display(),
+        if vtu {
+            "  ball.pvd + ball_NNNNN.vtu  ParaView time series\n"
+        } else {
+            ""
+        }
     ));
     out
 }
@@ -348,10 +443,12 @@ mod tests {
             cut_depth: 3,
             alpha_u: 1.0,
             alpha_p: 1e-4,
+            alpha0: BallParams::default().fsi.alpha0,
             deformation_scale: None,
             newton_tol: BallParams::default().load_rel_tol,
             newton_max_iter: BallParams::default().newton.max_iterations,
             geometry_iterations: BallParams::default().geometry_iterations,
+            geometry_tol: BallParams::default().geometry_tol,
             max_halvings: BallParams::default().max_halvings,
             checkpoint_every: BallParams::default().checkpoint_every,
             fix_u_bottom: false,

@@ -58,8 +58,16 @@ pub const EXIT_NUMERICAL: u8 = 1;
     after_help = "Examples:\n  \
         eulerfsi dfg --refinements 1 --cycles 4\n  \
         eulerfsi --output runs/q2 dfg --element q2 --cycles 3\n  \
-        eulerfsi --config dfg.toml dfg --cycles 2\n\n\
-        Run `eulerfsi <BENCHMARK> --help` for the options of a benchmark."
+        eulerfsi --config dfg.toml dfg --cycles 2\n  \
+        eulerfsi csm1 --gravity 2 --element q2 --level 4\n  \
+        eulerfsi fsi1 --adaptive dwr --cycles 6 --refinements 2\n  \
+        eulerfsi --output runs/ball ball --refinements 4 --t-end 1.5\n\n\
+        Run `eulerfsi <BENCHMARK> --help` for the options of a benchmark.\n\n\
+        Exit codes: 0 success; 2 a usage, parameter, config or file error (reported before any \
+        computation); 1 a Newton or linear-solver failure (residual history printed, files \
+        written so far kept).\n\
+        A problem whose direct LU would not fit in the machine's memory (MemTotal) is refused \
+        before it starts; EULERFSI_MEMORY=<bytes> sets the memory to check against."
 )]
 pub struct Cli {
     /// Options shared by all benchmarks.
@@ -201,6 +209,29 @@ impl CliError {
                 let mut err = std::io::stderr().lock();
                 let _ = match error {
                     // The residual history on its own line, to a readable precision.
+                    // A failed time step: the reason holds the failed Newton solve with its
+                    // own residual history.
+                    Error::NewtonFailed {
+                        iterations: 0,
+                        reason,
+                        history,
+                    } if history.is_empty() => writeln!(err, "error: {reason}"),
+                    Error::NewtonFailed {
+                        iterations: 0,
+                        reason,
+                        history,
+                    } => {
+                        let last = &history[history.len().saturating_sub(8)..];
+                        let h: Vec<String> = last.iter().map(|r| format!("{r:.3e}")).collect();
+                        writeln!(
+                            err,
+                            "error: {reason}\n  rate of change |dU|/k of the last {} accepted \
+                             step(s) of {}: {}",
+                            last.len(),
+                            history.len(),
+                            h.join(", ")
+                        )
+                    }
                     Error::NewtonFailed {
                         iterations,
                         reason,
@@ -265,12 +296,16 @@ fn execute<T: BenchmarkCommand>(
         }
     };
     global.config = None;
-    if global.threads == Some(0) {
-        return Err(Error::InvalidParameter {
-            name: "threads".into(),
-            reason: "must be at least 1".into(),
+    match global.threads {
+        Some(0) => return Err(invalid("threads", "must be at least 1".into()).into()),
+        Some(n) if n > MAX_THREADS => {
+            return Err(invalid(
+                "threads",
+                format!("at most {MAX_THREADS} worker threads, got {n}"),
+            )
+            .into())
         }
-        .into());
+        _ => {}
     }
     args.validate()?;
     if let Some(n) = global.threads {
@@ -309,6 +344,79 @@ pub(crate) fn invalid(name: &str, reason: String) -> Error {
     }
 }
 
+/// Largest `--threads` accepted (each worker thread reserves its own stack).
+pub const MAX_THREADS: usize = 1024;
+
+/// Bytes per unknown a sparse direct LU of a 2D three-field (velocity, pressure) system needs,
+/// factors and workspace: about 3e6 unknowns fill 24 GB.
+pub const LU_BYTES_PER_DOF_FLUID: f64 = 8.0e3;
+/// Bytes per unknown of the five-field FSI systems (velocity, pressure, deformation): the LU of
+/// 550k unknowns was killed at 23.7 GB on a 24 GB machine, 136k unknowns fit; 60 KB per unknown
+/// puts the limit at 400k on 24 GB.
+pub const LU_BYTES_PER_DOF_FSI: f64 = 6.0e4;
+
+/// Environment variable that overrides the machine's memory (in bytes) for the check of
+/// [`check_memory`] (for tests and for running on a share of a larger machine).
+pub const MEMORY_ENV: &str = "EULERFSI_MEMORY";
+
+/// The memory of the machine in bytes: `EULERFSI_MEMORY` if set, else `MemTotal` of
+/// `/proc/meminfo`; `None` if neither can be read (then no memory check is made).
+pub fn machine_memory() -> Option<f64> {
+    if let Some(v) = std::env::var(MEMORY_ENV)
+        .ok()
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+    {
+        return Some(v);
+    }
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024.0)
+}
+
+/// Refuses a run whose largest system (about `n_dofs` unknowns, `bytes_per_dof` for its direct
+/// LU) does not fit in the machine's memory. `option` names what the user can lower, `what`
+/// says which mesh is meant, `hint` what to do.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] naming `option`, the estimate and the memory.
+pub(crate) fn check_memory(
+    option: &str,
+    what: &str,
+    n_dofs: f64,
+    bytes_per_dof: f64,
+    hint: &str,
+) -> eulerfsi::Result<()> {
+    let Some(memory) = machine_memory() else {
+        return Ok(());
+    };
+    let need = n_dofs * bytes_per_dof;
+    if need <= memory {
+        return Ok(());
+    }
+    let gb = |b: f64| format!("{:.1} GB", b / 1e9);
+    Err(invalid(
+        option,
+        format!(
+            "{what} has about {n_dofs:.3e} unknowns; its direct LU needs about {}, more than \
+             the {} of this machine; {hint}",
+            gb(need),
+            gb(memory)
+        ),
+    ))
+}
+
+/// A number as a user would type it: plain for moderate sizes, in exponent form otherwise
+/// (`1e-300`, not three hundred zeros).
+pub(crate) fn num(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// `v` must be finite and positive.
 pub(crate) fn positive(name: &str, v: f64) -> eulerfsi::Result<()> {
     if v.is_finite() && v > 0.0 {
@@ -316,7 +424,7 @@ pub(crate) fn positive(name: &str, v: f64) -> eulerfsi::Result<()> {
     } else {
         Err(invalid(
             name,
-            format!("must be finite and positive, got {v}"),
+            format!("must be finite and positive, got {}", num(v)),
         ))
     }
 }
@@ -326,9 +434,30 @@ pub(crate) fn non_negative(name: &str, v: f64) -> eulerfsi::Result<()> {
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(invalid(name, format!("must be finite and >= 0, got {v}")))
+        Err(invalid(
+            name,
+            format!("must be finite and >= 0, got {}", num(v)),
+        ))
     }
 }
+
+/// `v` must be at least `min` (a time step below which the time terms lose all precision).
+pub(crate) fn at_least(name: &str, v: f64, min: f64) -> eulerfsi::Result<()> {
+    if v >= min {
+        Ok(())
+    } else {
+        Err(invalid(
+            name,
+            format!("must be at least {} s, got {}", num(min), num(v)),
+        ))
+    }
+}
+
+/// Smallest time step accepted (s).
+pub const MIN_DT: f64 = 1e-9;
+
+/// Largest `--cycles` accepted.
+pub const MAX_CYCLES: usize = 100;
 
 fn internal(e: serde_json::Error) -> Error {
     Error::Config(format!("internal: cannot convert the options: {e}"))
@@ -362,5 +491,155 @@ pub fn main() -> ExitCode {
             e.print();
             ExitCode::from(e.exit_code())
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every option of every subcommand explains itself: a help text, and a default (shown by
+    /// clap, or named in the text) unless it is a switch or a list that may be empty; every
+    /// option of the public contract exists where it applies.
+    #[test]
+    fn every_option_has_help_and_a_default() {
+        let cmd = Cli::command();
+        for sub in cmd.get_subcommands() {
+            for arg in sub.get_arguments() {
+                let Some(long) = arg.get_long() else { continue };
+                if long == "help" {
+                    continue;
+                }
+                let help = arg.get_help().map(|h| h.to_string()).unwrap_or_default();
+                assert!(help.len() > 10, "{} --{long}: no help text", sub.get_name());
+                let takes_value = arg.get_num_args().is_some_and(|n| n.takes_values());
+                let switch = !takes_value
+                    || matches!(
+                        arg.get_action(),
+                        clap::ArgAction::SetTrue | clap::ArgAction::SetFalse
+                    );
+                let has_default = !arg.get_default_values().is_empty()
+                    || help.contains("default")
+                    || long == "cylinder-radii";
+                assert!(
+                    switch || has_default,
+                    "{} --{long}: no default",
+                    sub.get_name()
+                );
+            }
+        }
+        let contract: [(&str, &[&str]); 4] = [
+            (
+                "dfg",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "inflow",
+                    "element",
+                    "refinements",
+                    "adaptive",
+                    "cycles",
+                    "max-dofs",
+                ],
+            ),
+            (
+                "csm1",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "rho-s",
+                    "mu-s",
+                    "lambda-s",
+                    "gravity",
+                    "element",
+                    "refinements",
+                    "adaptive",
+                    "dt",
+                    "t-end",
+                    "cut-depth",
+                    "newton-tol",
+                ],
+            ),
+            (
+                "fsi1",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "rho-s",
+                    "mu-s",
+                    "lambda-s",
+                    "gravity",
+                    "inflow",
+                    "element",
+                    "refinements",
+                    "adaptive",
+                    "cycles",
+                    "max-dofs",
+                    "cut-depth",
+                    "newton-tol",
+                ],
+            ),
+            (
+                "ball",
+                &[
+                    "rho-f",
+                    "viscosity",
+                    "rho-s",
+                    "mu-s",
+                    "lambda-s",
+                    "gravity",
+                    "refinements",
+                    "adaptive",
+                    "dt",
+                    "t-end",
+                    "cut-depth",
+                    "newton-tol",
+                ],
+            ),
+        ];
+        for (name, flags) in contract {
+            let sub = cmd.find_subcommand(name).unwrap();
+            for f in flags {
+                assert!(
+                    sub.get_arguments().any(|a| a.get_long() == Some(f)),
+                    "{name} has no --{f}"
+                );
+            }
+        }
+    }
+
+    /// The config file of every subcommand: each key is a long flag whose clap id is the key
+    /// with `_` for `-` (what [`config::is_on_command_line`] relies on).
+    #[test]
+    fn every_config_key_of_every_subcommand_is_a_long_flag() {
+        let cmd = Cli::command();
+        for name in ["dfg", "csm1", "fsi1", "ball"] {
+            let m = Cli::command()
+                .try_get_matches_from(["eulerfsi", name])
+                .unwrap();
+            let keys = match Cli::from_arg_matches(&m).unwrap().benchmark {
+                Benchmark::Dfg(a) => config::keys(&a),
+                Benchmark::Csm1(a) => config::keys(&a),
+                Benchmark::Fsi1(a) => config::keys(&a),
+                Benchmark::Ball(a) => config::keys(&a),
+            }
+            .unwrap();
+            let sub = cmd.find_subcommand(name).unwrap();
+            for k in keys {
+                let arg = sub
+                    .get_arguments()
+                    .find(|a| a.get_long() == Some(k.as_str()))
+                    .unwrap_or_else(|| panic!("{name}: key `{k}` is no flag"));
+                assert_eq!(arg.get_id().as_str(), k.replace('-', "_"));
+            }
+        }
+    }
+
+    #[test]
+    fn numbers_in_messages_are_short() {
+        assert_eq!(num(1e-300), "1e-300");
+        assert_eq!(num(0.05), "0.05");
+        assert_eq!(num(2e20), "2e20");
+        assert_eq!(num(f64::NAN), "NaN");
     }
 }
