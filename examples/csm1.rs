@@ -252,7 +252,21 @@ const Q2_FINDINGS: &str = r##"* **g = 2 meets the issue's targets** (u_y within 
   with 10,750 unknowns; the run is deterministic (repeated twice, identical to all digits
   printed). Pictures: `docs/results/csm1/q2_l4/csm1_g2_l4_bar.png`, `..._tip.png`, ParaView:
   `csm1_g2_l4.vtu` (fields, `solid` = 1 / 0.5 cut / 0 fluid per cell).
-* **g = 4 is not reached with Q2**: on level 4 the pseudo-time path stops during the load ramp
+* **g = 4 now reaches its stationary limit with Q2 on level 4, but not the accuracy targets**:
+  u(A) = (−24.06, −119.38)e-3, 5.0 % (u_x, target 3 %) and 2.4 % (u_y, target 1.5 %) from
+  the reference, 281 steps (T_ramp = 10 s, half a cell of motion per step), the tip in a
+  limit cycle of 0.85e-3 in u_y (single quadrature points flipping phase with the explicit
+  interface; the last steps alternate between −119.4e-3 and −120.0e-3):
+  `cargo run --release --example csm1 -- --gravity 4 --levels 4 --element q2 --ramp 10
+  --max-move 0.5 --out docs/results/csm1/q2_l4_g4_ramp10` (2,661 s on the shared cores).
+  What changed: a step whose Newton solve needs more than 15 iterations is rejected and
+  retried smaller (`TimeSettings::max_accepted_iterations`; the g = 2 steps need at most 12).
+  The failing run below had accepted a 22-iteration step at t = 8.0 s that moved the tip
+  *up* by 2.3 mm during the ramp — another solution of that step's system — and the next
+  step started from ‖R‖ = 5.4e5 (largest entries: v_y rows of fluid nodes beside the tip).
+  With the limit that step is retried at k/2 and k/4 and the run goes on. Level 5 (the next
+  halving of h, about 4× the unknowns) was not run in this session.
+* Before that fix, g = 4 was not reached with Q2: on level 4 the pseudo-time path stopped during the load ramp
   (T_ramp = 5 s) at t = 4.04 s, u(A) = (−14.5, −92.9)e-3: the step after a remeshing starts
   at ‖R‖ = 6.7e3 and Newton (natural monotonicity) cannot reduce it at any step size down
   to k_min = 1e-3, with and without the new near-fold guard (identical steps). With
@@ -475,6 +489,7 @@ fn report(dir: &Path) -> Result<String, String> {
     };
     let q2 = find("q2_l4")?;
     let q2_ramp10 = find("q2_l4_g4_ramp10_failed")?;
+    let q2_g4 = find("q2_l4_g4_ramp10")?;
     let cli = find("cli_g2")?;
     let l3 = find("l3_ramp1")?;
     let g8 = find("g8_l3_ramp10")?;
@@ -548,6 +563,12 @@ fn report(dir: &Path) -> Result<String, String> {
         "Q2",
         ", T_ramp = 10 s",
     );
+    q2_row(
+        &mut s,
+        &q2_g4[get(&q2_g4, 4.0, "q2_l4_g4_ramp10")?],
+        "Q2",
+        ", T_ramp = 10 s, steps of > 15 Newton iterations rejected",
+    );
     let _ = writeln!(
         s,
         "{} (no record) |\n",
@@ -556,7 +577,7 @@ fn report(dir: &Path) -> Result<String, String> {
     let _ = writeln!(
         s,
         "Errors as |(|u| − |ref|)/|ref||; for failed runs the unknowns and u(A) (in parentheses) of \
-         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`.\n"
+         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`, `q2_l4_g4_ramp10/`.\n"
     );
     if let Some(r) = cli.first().and_then(|c| c.result.as_ref()) {
         let _ = writeln!(
