@@ -224,6 +224,7 @@ fn csm1_table(root: &Path) -> Res<String> {
         (2.0, "Q2, 4", "q2_l4"),
         (2.0, "Q1, 3", "l3_ramp1"),
         (4.0, "Q2, 4", "q2_l4"),
+        (4.0, "Q2, 4, T_ramp 10 s", "q2_l4_g4_ramp10"),
     ] {
         let (rx, ry) = csm::reference(g).ok_or(format!("no reference for g = {g}"))?;
         let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
@@ -264,6 +265,7 @@ fn fsi1_table(root: &Path) -> Res<String> {
     let uniform = record(&dir.join("uniform/record.json"))?;
     let interface = record(&dir.join("interface/record.json"))?;
     let dwr = record(&dir.join("dwr/record.json"))?;
+    let band = record(&dir.join("band/record.json")).ok();
     let mut rows: Vec<(String, &eulerfsi::output::record::CycleRecord)> = Vec::new();
     let first = first_refinements(&uniform).unwrap_or(1) as usize;
     for (i, c) in uniform.cycles.iter().enumerate().skip(1) {
@@ -284,6 +286,17 @@ fn fsi1_table(root: &Path) -> Res<String> {
             format!("DWR + interface, cycle {}", dwr.cycles.len() - 1),
             c,
         ));
+    }
+    // The band study (only the obstacle's boundary at the target level): its last meshes.
+    if let Some(band) = &band {
+        let first = first_refinements(&band).unwrap_or(2) as usize;
+        let n = band.cycles.len();
+        for (i, c) in band.cycles.iter().enumerate().skip(n.saturating_sub(2)) {
+            rows.push((
+                format!("band of 3 cells at level {} around the obstacle", first + 1 + i),
+                c,
+            ));
+        }
     }
     for (label, c) in rows {
         let _ = writeln!(
@@ -309,7 +322,7 @@ fn fsi1_table(root: &Path) -> Res<String> {
     let _ = writeln!(
         s,
         "\nDeviations from the reference in parentheses. Records: \
-         `docs/results/fsi1/{{uniform,interface,dwr}}/record.json`; tables \
+         `docs/results/fsi1/{{uniform,interface,dwr,band}}/record.json`; tables \
          [`docs/results/fsi1.md`](docs/results/fsi1.md).\n"
     );
     Ok(s)
