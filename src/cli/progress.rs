@@ -5,16 +5,21 @@
 //!   above the bar.
 //! * Not a terminal (a pipe, a log file, CI): one plain line per finished cycle.
 //! * `--quiet`: nothing.
+//!
+//! On a terminal the message next to the bar also shows the current Newton iteration and its
+//! residual ([`eulerfsi::solver::newton::set_iteration_observer`]).
 
 use std::io::IsTerminal;
+use std::rc::Rc;
 use std::time::Duration;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
 /// Where progress goes.
 pub enum Progress {
-    /// An animated bar on a terminal.
-    Bar(ProgressBar),
+    /// An animated bar on a terminal, and the message of what is being computed (the Newton
+    /// observer appends the iteration to it).
+    Bar(ProgressBar, Rc<std::cell::RefCell<String>>),
     /// One line per finished cycle.
     Plain,
     /// Nothing.
@@ -47,20 +52,26 @@ impl Progress {
         .progress_chars("=> ");
         bar.set_style(style);
         bar.enable_steady_tick(Duration::from_millis(120));
-        Progress::Bar(bar)
+        let base: Rc<std::cell::RefCell<String>> = Rc::default();
+        let (b, m) = (bar.clone(), base.clone());
+        eulerfsi::solver::newton::set_iteration_observer(Some(Box::new(move |it, r| {
+            b.set_message(format!("{} · Newton {it}: ‖R‖ = {r:.2e}", m.borrow()));
+        })));
+        Progress::Bar(bar, base)
     }
 
     /// Says what is being computed now (shown next to the bar only).
     pub fn working_on(&self, message: String) {
-        if let Progress::Bar(bar) = self {
-            bar.set_message(message);
+        if let Progress::Bar(bar, base) = self {
+            bar.set_message(message.clone());
+            *base.borrow_mut() = message;
         }
     }
 
     /// Reports a finished cycle.
     pub fn cycle_done(&self, line: String) {
         match self {
-            Progress::Bar(bar) => {
+            Progress::Bar(bar, _) => {
                 bar.println(line);
                 bar.inc(1);
             }
@@ -72,7 +83,7 @@ impl Progress {
     /// Advances the bar by one item without printing a line (a time step between two
     /// reported ones).
     pub fn advance(&self) {
-        if let Progress::Bar(bar) = self {
+        if let Progress::Bar(bar, _) = self {
             bar.inc(1);
         }
     }
@@ -80,7 +91,7 @@ impl Progress {
     /// Prints a line (above the bar on a terminal) without advancing.
     pub fn note(&self, line: String) {
         match self {
-            Progress::Bar(bar) => bar.println(line),
+            Progress::Bar(bar, _) => bar.println(line),
             Progress::Plain => eprintln!("{line}"),
             Progress::Quiet => {}
         }
@@ -88,8 +99,9 @@ impl Progress {
 
     /// Removes the bar (before the summary or an error is printed).
     pub fn finish(&self) {
-        if let Progress::Bar(bar) = self {
+        if let Progress::Bar(bar, _) = self {
             bar.finish_and_clear();
+            eulerfsi::solver::newton::set_iteration_observer(None);
         }
     }
 }

@@ -10,7 +10,29 @@ use super::direct::LinearSolver;
 use super::sparse::SparseMatrix;
 use crate::error::{Error, Result};
 use crate::fe::AffineConstraints;
+use std::cell::RefCell;
 use std::time::Instant;
+
+thread_local! {
+    static OBSERVER: RefCell<Option<Box<dyn Fn(usize, f64)>>> = const { RefCell::new(None) };
+}
+
+/// Installs (or with `None` removes) an observer of the Newton iterations run on this thread:
+/// after every accepted iteration of [`solve`] and [`solve_natural`] it is called with the
+/// iteration number (from 1) and the new residual norm. For progress displays (the CLI's
+/// bars); it cannot change the iteration. Thread-local, so concurrent solves on other threads
+/// (e.g. tests) do not report to it.
+pub fn set_iteration_observer(observer: Option<Box<dyn Fn(usize, f64)>>) {
+    OBSERVER.with(|o| *o.borrow_mut() = observer);
+}
+
+fn notify(iteration: usize, residual: f64) {
+    OBSERVER.with(|o| {
+        if let Some(f) = o.borrow().as_ref() {
+            f(iteration, residual);
+        }
+    });
+}
 
 /// A nonlinear system `R(x) = 0` on a fixed dof set.
 pub trait NonlinearSystem {
@@ -209,6 +231,7 @@ pub fn solve(
                 lambda
             );
         }
+        notify(report.steps.len() + 1, rt);
         report.steps.push(NewtonStep {
             residual: res,
             step_length: lambda,
@@ -391,6 +414,7 @@ pub fn solve_natural(
                 dx_norm
             );
         }
+        notify(report.steps.len() + 1, rt);
         report.steps.push(NewtonStep {
             residual: res,
             step_length: lambda,
