@@ -1,7 +1,11 @@
-//! Linear algebra: sparse matrices, the direct solver, Newton's method, time stepping.
+//! Linear algebra: sparse matrices, the direct solver, GMRES with a multigrid preconditioner,
+//! Newton's method, time stepping.
 
 pub mod direct;
+pub mod gmres;
+pub mod multigrid;
 pub mod newton;
 pub mod ordering;
 pub mod sparse;
 pub mod time;
+pub mod vanka;

@@ -1,0 +1,373 @@
+//! GMRES with a geometric multigrid preconditioner (Vanka smoother) on the DFG 2D-1 Newton
+//! Jacobian, against the direct LU.
+//!
+//! The problem is that of `examples/solver_benchmark.rs`: the Q1/Q1 (LPS-stabilized)
+//! Navier–Stokes Jacobian of DFG 2D-1 (Schäfer & Turek 1996, Re = 20), 3 fields per node,
+//! assembled at the Stokes-like initial state (fluid at rest, parabolic inflow distributed),
+//! right-hand side the Newton residual. With `--newton-steps k` the Jacobian is taken after
+//! `k` full Newton steps whose linear systems are themselves solved by GMRES + multigrid
+//! (an Oseen-like system with the developed flow as convection field).
+//!
+//! For one finest level it measures: the hierarchy (meshes, dofs, constraints, patterns and
+//! prolongations of the coarser levels), the setup per matrix (coarse operators, Vanka block
+//! inverses, coarsest LU), the GMRES solve to `‖b − Ax‖ ≤ 10⁻⁸ ‖b‖`, the peak resident memory
+//! (`VmHWM`) and, with `--direct`, the direct LU of the same system and the difference of the
+//! solutions.
+//!
+//! ```text
+//! cargo build --release --example mg_benchmark
+//! target/release/examples/mg_benchmark --level 5 --direct          # one level
+//! target/release/examples/mg_benchmark --levels 3,4,5,6 --direct-max 5   # table, one process per level
+//! ```
+//!
+//! Options: `--coarsest 2`, `--blocks patch|cell`, `--mode mult|add`, `--omega 1.0`,
+//! `--pre 1 --post 1`, `--cycle v|w`, `--coarse-op rediscretized|galerkin`, `--restart 50`,
+//! `--tol 1e-8`, `--newton-steps 0`. Records go to `output/mg_benchmark/records.jsonl`.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use eulerfsi::assembly::Assembler;
+use eulerfsi::fe::FeQ;
+use eulerfsi::perf::{peak_memory_mib, reset_peak_memory};
+use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
+use eulerfsi::problems::dfg::{self, DfgParams};
+use eulerfsi::solver::direct::{DirectSolver, LinearSolver};
+use eulerfsi::solver::gmres::{gmres, norm, par_residual, GmresSettings};
+use eulerfsi::solver::multigrid::{
+    CoarseOperator, Cycle, MeshHierarchy, Multigrid, MultigridSettings,
+};
+use eulerfsi::solver::sparse::SparseMatrix;
+use eulerfsi::solver::vanka::{VankaBlocks, VankaMode, VankaSettings};
+
+/// What to run.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Config {
+    /// Finest level.
+    pub level: u8,
+    /// Coarsest level (LU there).
+    pub coarsest: u8,
+    /// Multigrid settings.
+    pub mg: MultigridSettings,
+    /// Coarse operators.
+    pub coarse_op: CoarseOperator,
+    /// GMRES settings.
+    pub restart: usize,
+    /// Relative tolerance.
+    pub tol: f64,
+    /// Newton steps (solved by GMRES + MG) before the measured system.
+    pub newton_steps: usize,
+    /// Also solve by the direct LU.
+    pub direct: bool,
+}
+
+/// One measurement.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Record {
+    pub config: Config,
+    pub preconditioner: String,
+    pub n_dofs: usize,
+    pub nnz: usize,
+    pub level_sizes: Vec<usize>,
+    pub level_nonzeros: Vec<usize>,
+    /// Coarser meshes, dofs, constraints, patterns, prolongations (once per mesh), s.
+    pub hierarchy_seconds: f64,
+    /// Coarse operators (assembly or Galerkin products), s.
+    pub operators_seconds: f64,
+    /// Vanka blocks, inverses, colourings, s.
+    pub smoother_seconds: f64,
+    /// Coarsest LU, s.
+    pub coarse_lu_seconds: f64,
+    /// Per-matrix setup: operators + smoother + coarse LU, s.
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+    /// One product with the fine matrix, s.
+    pub matvec_seconds: f64,
+    /// One multigrid cycle, s.
+    pub cycle_seconds: f64,
+    pub iterations: usize,
+    pub residual_history: Vec<f64>,
+    /// `‖b − Ax‖ / ‖b‖`, recomputed.
+    pub residual: f64,
+    /// Iterations of the Newton steps before (each solved by GMRES + MG).
+    pub newton_iterations: Vec<usize>,
+    /// MiB resident before the per-matrix setup (all meshes, dofs, transfers, the matrix).
+    pub base_mib: f64,
+    /// Peak resident memory from the per-matrix setup to the end of the GMRES solve, MiB.
+    pub peak_mib: f64,
+    /// Direct LU: numeric factorization + solve seconds, peak MiB, `‖x − x_LU‖/‖x_LU‖`.
+    pub lu_factor_seconds: Option<f64>,
+    pub lu_solve_seconds: Option<f64>,
+    pub lu_peak_mib: Option<f64>,
+    pub diff_to_lu: Option<f64>,
+}
+
+/// Runs one configuration.
+///
+/// # Panics
+/// On any failure (this is a benchmark).
+pub fn run(config: &Config) -> Record {
+    let params = DfgParams::default();
+    let kernel = NavierStokes {
+        fe: FeQ::Q1,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            delta0: params.delta0,
+            outflow_ids: vec![dfg::ids::OUTFLOW],
+        },
+    };
+    let t = Instant::now();
+    let h = MeshHierarchy::uniform(
+        dfg::coarse_mesh(),
+        config.coarsest,
+        config.level,
+        FeQ::Q1,
+        3,
+        |d| dfg::constraints(d, params.inflow),
+    )
+    .expect("hierarchy");
+    let hierarchy_seconds = t.elapsed().as_secs_f64();
+    let fine = h.finest();
+    let dofs = &h.dofs[fine];
+    let n = dofs.n_dofs();
+    let assembler = Assembler::with_pattern(dofs, h.patterns[fine].clone());
+    let mut x = vec![0.0; n];
+    h.constraints[fine].distribute(&mut x);
+    let settings = GmresSettings {
+        restart: config.restart,
+        rel_tol: config.tol,
+        max_iter: 500,
+        ..Default::default()
+    };
+    let assemble = |x: &[f64]| {
+        let mut a = assembler.new_matrix();
+        let mut b = vec![0.0; n];
+        assembler.assemble_system(
+            &kernel,
+            &h.homogeneous[fine],
+            Some(x),
+            &mut a,
+            &mut b,
+            false,
+        );
+        b.iter_mut().for_each(|v| *v = -*v);
+        (Arc::new(a), b)
+    };
+    let setup = |a: &Arc<SparseMatrix>, x: &[f64]| {
+        let t = Instant::now();
+        let ops = h.operators(config.coarse_op, &kernel, x, a.clone());
+        let t_ops = t.elapsed().as_secs_f64();
+        let mg = Multigrid::new(&h, ops, config.mg).expect("multigrid setup");
+        (mg, t_ops)
+    };
+    // Newton steps before the measured system.
+    let mut newton_iterations = Vec::new();
+    for _ in 0..config.newton_steps {
+        let (a, b) = assemble(&x);
+        let (mg, _) = setup(&a, &x);
+        let mut dx = vec![0.0; n];
+        let rep = gmres(&*a, &mg, &b, &mut dx, &settings).expect("GMRES (Newton step)");
+        newton_iterations.push(rep.iterations);
+        h.homogeneous[fine].distribute(&mut dx);
+        x.iter_mut().zip(&dx).for_each(|(p, q)| *p += q);
+    }
+    let (a, b) = assemble(&x);
+    // The measured setup and solve.
+    reset_peak_memory();
+    let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
+    let (mg, operators_seconds) = setup(&a, &x);
+    drop(x);
+    let times = mg.setup_times();
+    // Cost of one operator product and one cycle.
+    let (matvec_seconds, cycle_seconds) = {
+        let mut y = vec![0.0; n];
+        let t = Instant::now();
+        for _ in 0..10 {
+            eulerfsi::solver::gmres::par_matvec(&a, &b, &mut y);
+        }
+        let tm = t.elapsed().as_secs_f64() / 10.0;
+        let t = Instant::now();
+        eulerfsi::solver::gmres::Preconditioner::apply(&mg, &b, &mut y).expect("cycle");
+        (tm, t.elapsed().as_secs_f64())
+    };
+    let mut xs = vec![0.0; n];
+    let t = Instant::now();
+    let rep = gmres(&*a, &mg, &b, &mut xs, &settings).expect("GMRES");
+    let solve_seconds = t.elapsed().as_secs_f64();
+    let peak_mib = peak_memory_mib().unwrap_or(f64::NAN);
+    let mut r = vec![0.0; n];
+    par_residual(&a, &xs, &b, &mut r);
+    let residual = norm(&r) / norm(&b);
+    let preconditioner = eulerfsi::solver::gmres::Preconditioner::name(&mg);
+    let (level_sizes, level_nonzeros) = (mg.level_sizes(), mg.level_nonzeros());
+    drop(mg);
+    let mut record = Record {
+        config: config.clone(),
+        preconditioner,
+        n_dofs: n,
+        nnz: a.pattern().n_nonzeros(),
+        level_sizes,
+        level_nonzeros,
+        hierarchy_seconds,
+        operators_seconds,
+        smoother_seconds: times.smoother,
+        coarse_lu_seconds: times.coarse_lu,
+        setup_seconds: operators_seconds + times.smoother + times.coarse_lu,
+        solve_seconds,
+        matvec_seconds,
+        cycle_seconds,
+        iterations: rep.iterations,
+        residual_history: rep.residual_history,
+        residual,
+        newton_iterations,
+        base_mib,
+        peak_mib,
+        lu_factor_seconds: None,
+        lu_solve_seconds: None,
+        lu_peak_mib: None,
+        diff_to_lu: None,
+    };
+    if config.direct {
+        reset_peak_memory();
+        let mut lu = DirectSolver::new();
+        let t = Instant::now();
+        lu.factorize(&a).expect("LU");
+        record.lu_factor_seconds = Some(t.elapsed().as_secs_f64());
+        let mut xd = b.clone();
+        let t = Instant::now();
+        lu.solve_in_place(&mut xd).expect("LU solve");
+        record.lu_solve_seconds = Some(t.elapsed().as_secs_f64());
+        record.lu_peak_mib = peak_memory_mib();
+        let d: Vec<f64> = xs.iter().zip(&xd).map(|(p, q)| p - q).collect();
+        record.diff_to_lu = Some(norm(&d) / norm(&xd));
+    }
+    record
+}
+
+fn print_header() {
+    println!(
+        "| level | unknowns | levels | GMRES its | hierarchy (s) | setup (s) | solve (s) \
+         | peak (MiB) | ‖b−Ax‖/‖b‖ | LU factor + solve (s) | ‖x−x_LU‖/‖x_LU‖ |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+}
+
+fn print_row(v: &serde_json::Value) {
+    let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let lu = match (
+        v["lu_factor_seconds"].as_f64(),
+        v["lu_solve_seconds"].as_f64(),
+    ) {
+        (Some(a), Some(b)) => format!("{a:.2} + {b:.3}"),
+        _ => "—".into(),
+    };
+    println!(
+        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.0} | {:.1e} | {} | {} |",
+        v["config"]["level"],
+        v["n_dofs"],
+        v["level_sizes"].as_array().map_or(0, |a| a.len()),
+        v["iterations"],
+        f("hierarchy_seconds"),
+        f("setup_seconds"),
+        f("solve_seconds"),
+        f("peak_mib"),
+        f("residual"),
+        lu,
+        v["diff_to_lu"]
+            .as_f64()
+            .map_or("—".to_string(), |d| format!("{d:.1e}")),
+    );
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let num = |flag: &str, d: f64| value(flag).and_then(|v| v.parse().ok()).unwrap_or(d);
+    let smoother = VankaSettings {
+        blocks: match value("--blocks").as_deref() {
+            Some("cell") => VankaBlocks::Cell,
+            _ => VankaBlocks::Patch,
+        },
+        mode: match value("--mode").as_deref() {
+            Some("add") => VankaMode::Additive,
+            _ => VankaMode::Multiplicative,
+        },
+        omega: num("--omega", 1.0),
+    };
+    let config = Config {
+        level: num("--level", 4.0) as u8,
+        coarsest: num("--coarsest", 2.0) as u8,
+        mg: MultigridSettings {
+            pre: num("--pre", 1.0) as usize,
+            post: num("--post", 1.0) as usize,
+            cycle: match value("--cycle").as_deref() {
+                Some("w") | Some("W") => Cycle::W,
+                _ => Cycle::V,
+            },
+            smoother,
+        },
+        coarse_op: match value("--coarse-op").as_deref() {
+            Some("galerkin") => CoarseOperator::Galerkin,
+            _ => CoarseOperator::Rediscretized,
+        },
+        restart: num("--restart", 50.0) as usize,
+        tol: num("--tol", 1e-8),
+        newton_steps: num("--newton-steps", 0.0) as usize,
+        direct: args.iter().any(|a| a == "--direct"),
+    };
+    let out_dir = PathBuf::from(value("--out").unwrap_or_else(|| "output/mg_benchmark".into()));
+    std::fs::create_dir_all(&out_dir).expect("output directory");
+    if let Some(levels) = value("--levels") {
+        // One child process per level (clean memory peaks).
+        let exe = std::env::current_exe().expect("current executable");
+        let direct_max = num("--direct-max", 5.0) as u8;
+        let pass: Vec<String> = args[1..]
+            .iter()
+            .scan(false, |skip, a| {
+                let s = *skip;
+                *skip = a == "--levels" || a == "--direct-max";
+                Some((s, a.clone()))
+            })
+            .filter(|(s, a)| !s && a != "--levels" && a != "--direct-max" && a != "--direct")
+            .map(|(_, a)| a)
+            .collect();
+        let mut rows = Vec::new();
+        for l in levels.split(',') {
+            let lv: u8 = l.parse().expect("level");
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.args(&pass).args(["--level", l]);
+            if lv <= direct_max {
+                cmd.arg("--direct");
+            }
+            let out = cmd.output().expect("child run");
+            eprint!("{}", String::from_utf8_lossy(&out.stderr));
+            let text = String::from_utf8_lossy(&out.stdout);
+            match text.lines().find(|l| l.starts_with('{')) {
+                Some(line) => rows.push(line.to_string()),
+                None => eprintln!("level {l}: run failed ({})", out.status),
+            }
+        }
+        print_header();
+        for line in rows {
+            print_row(&serde_json::from_str(&line).expect("record"));
+        }
+        return;
+    }
+    let record = run(&config);
+    let line = serde_json::to_string(&record).expect("json");
+    println!("{line}");
+    let log = out_dir.join("records.jsonl");
+    let mut old = std::fs::read_to_string(&log).unwrap_or_default();
+    old.push_str(&line);
+    old.push('\n');
+    std::fs::write(&log, old).expect("write records");
+    print_header();
+    print_row(&serde_json::from_str(&line).expect("record"));
+}
