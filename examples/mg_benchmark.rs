@@ -181,17 +181,22 @@ pub fn run(config: &Config) -> Record {
     let (mg, operators_seconds) = setup(&a, &x);
     drop(x);
     let times = mg.setup_times();
-    // Cost of one operator product and one cycle.
+    // Cost of one operator product and one cycle (minimum of repetitions: the machine is shared).
     let (matvec_seconds, cycle_seconds) = {
         let mut y = vec![0.0; n];
-        let t = Instant::now();
+        let mut tm = f64::INFINITY;
         for _ in 0..10 {
+            let t = Instant::now();
             eulerfsi::solver::gmres::par_matvec(&a, &b, &mut y);
+            tm = tm.min(t.elapsed().as_secs_f64());
         }
-        let tm = t.elapsed().as_secs_f64() / 10.0;
-        let t = Instant::now();
-        eulerfsi::solver::gmres::Preconditioner::apply(&mg, &b, &mut y).expect("cycle");
-        (tm, t.elapsed().as_secs_f64())
+        let mut tc = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            eulerfsi::solver::gmres::Preconditioner::apply(&mg, &b, &mut y).expect("cycle");
+            tc = tc.min(t.elapsed().as_secs_f64());
+        }
+        (tm, tc)
     };
     let mut xs = vec![0.0; n];
     let t = Instant::now();

@@ -241,10 +241,13 @@ pub fn gmres(
             return Err(fail(it, rel, "no convergence"));
         }
         // Arnoldi cycle.
-        v.truncate(0);
-        let mut v0 = r.clone();
-        v0.par_iter_mut().for_each(|e| *e /= beta);
-        v.push(v0);
+        // Basis vectors are kept across restarts (no fresh allocation per cycle).
+        if v.is_empty() {
+            v.push(vec![0.0; n]);
+        }
+        v[0].par_iter_mut()
+            .zip(&r)
+            .for_each(|(e, ri)| *e = ri / beta);
         g.iter_mut().for_each(|e| *e = 0.0);
         g[0] = beta;
         let mut k = 0;
@@ -287,9 +290,12 @@ pub fn gmres(
             if est <= target || hk1 == 0.0 {
                 break;
             }
-            let mut vk = w.clone();
-            vk.par_iter_mut().for_each(|e| *e /= hk1);
-            v.push(vk);
+            if v.len() <= k {
+                v.push(vec![0.0; n]);
+            }
+            v[k].par_iter_mut()
+                .zip(&w)
+                .for_each(|(e, wi)| *e = wi / hk1);
         }
         // y = H⁻¹ g (upper triangular k × k), x += M⁻¹ (V y).
         let mut y = vec![0.0; k];

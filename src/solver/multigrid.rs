@@ -483,6 +483,7 @@ pub struct Multigrid {
     levels: Vec<Level>,
     settings: MultigridSettings,
     times: MultigridSetupTimes,
+    scratch: std::sync::Mutex<Vec<Scratch>>,
 }
 
 impl Multigrid {
@@ -515,12 +516,15 @@ impl Multigrid {
         let mut coarse = DirectSolver::new();
         coarse.factorize(&ops[0])?;
         times.coarse_lu = t.elapsed().as_secs_f64();
+        let scratch =
+            std::sync::Mutex::new((0..levels.len()).map(|_| Scratch::default()).collect());
         Ok(Self {
             coarse_a: ops[0].clone(),
             coarse,
             levels,
             settings,
             times,
+            scratch,
         })
     }
 
@@ -561,36 +565,51 @@ impl Multigrid {
         }
         let lv = &self.levels[l - 1];
         let a = &*lv.a;
-        let n = a.n_rows();
+        let (n, nc) = (a.n_rows(), lv.p.n_cols());
+        // Reused buffers (fresh large allocations cost page faults on every cycle).
+        let mut s = std::mem::take(&mut self.scratch.lock().expect("scratch")[l - 1]);
+        s.r.resize(n, 0.0);
+        s.rc.resize(nc, 0.0);
+        s.ec.resize(nc, 0.0);
         x.iter_mut().for_each(|v| *v = 0.0);
         for _ in 0..self.settings.pre {
             lv.smoother.smooth(a, b, x);
         }
-        let mut r = vec![0.0; n];
-        par_residual(a, x, b, &mut r);
-        let nc = lv.p.n_cols();
-        let mut rc = vec![0.0; nc];
-        par_matvec(&lv.r, &r, &mut rc);
-        drop(r);
-        let mut ec = vec![0.0; nc];
-        self.cycle(l - 1, &rc, &mut ec)?;
-        if self.settings.cycle == Cycle::W && l > 1 {
-            // Second coarse correction on the updated coarse residual.
-            let ac = &*self.levels[l - 2].a;
-            let mut rc2 = vec![0.0; nc];
-            par_residual(ac, &ec, &rc, &mut rc2);
-            let mut e2 = vec![0.0; nc];
-            self.cycle(l - 1, &rc2, &mut e2)?;
-            axpy(1.0, &e2, &mut ec);
+        par_residual(a, x, b, &mut s.r);
+        par_matvec(&lv.r, &s.r, &mut s.rc);
+        let result = self.cycle(l - 1, &s.rc, &mut s.ec).and_then(|_| {
+            if self.settings.cycle == Cycle::W && l > 1 {
+                // Second coarse correction on the updated coarse residual.
+                let ac = &*self.levels[l - 2].a;
+                s.rc2.resize(nc, 0.0);
+                s.e2.resize(nc, 0.0);
+                par_residual(ac, &s.ec, &s.rc, &mut s.rc2);
+                self.cycle(l - 1, &s.rc2, &mut s.e2)?;
+                axpy(1.0, &s.e2, &mut s.ec);
+            }
+            Ok(())
+        });
+        if result.is_ok() {
+            // r ← P e_c, x += r.
+            par_matvec(&lv.p, &s.ec, &mut s.r);
+            axpy(1.0, &s.r, x);
+            for _ in 0..self.settings.post {
+                lv.smoother.smooth_backward(a, b, x);
+            }
         }
-        let mut e = vec![0.0; n];
-        par_matvec(&lv.p, &ec, &mut e);
-        axpy(1.0, &e, x);
-        for _ in 0..self.settings.post {
-            lv.smoother.smooth_backward(a, b, x);
-        }
-        Ok(())
+        self.scratch.lock().expect("scratch")[l - 1] = s;
+        result
     }
+}
+
+/// Work vectors of one level of the cycle.
+#[derive(Default)]
+struct Scratch {
+    r: Vec<f64>,
+    rc: Vec<f64>,
+    ec: Vec<f64>,
+    rc2: Vec<f64>,
+    e2: Vec<f64>,
 }
 
 impl Preconditioner for Multigrid {

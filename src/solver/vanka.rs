@@ -110,6 +110,11 @@ pub struct Vanka {
     inv: Vec<f64>,
     /// Blocks of each colour (multiplicative mode).
     colors: Vec<Vec<usize>>,
+    /// Rows are processed in groups of this many (the fields of a node, 1 if not applicable).
+    grouped: usize,
+    /// Node-blocked column structure ([`node_structure`]) if `grouped > 1`.
+    node_ptr: Vec<usize>,
+    node_cols: Vec<u32>,
     /// For each dof the blocks containing it and the position there (additive mode).
     dof_ptr: Vec<usize>,
     dof_slots: Vec<usize>,
@@ -249,8 +254,19 @@ impl Vanka {
             VankaMode::Multiplicative => color_blocks(a, &block_ptr, &block_dofs, nodal),
             VankaMode::Additive => Vec::new(),
         };
+        let structure =
+            if matches!(nodal, 2 | 3 | 5) && blocks_grouped(&block_ptr, &block_dofs, nodal) {
+                node_structure(a, nodal)
+            } else {
+                None
+            };
+        let grouped = if structure.is_some() { nodal } else { 1 };
+        let (node_ptr, node_cols) = structure.unwrap_or_default();
         Ok(Self {
             settings,
+            grouped,
+            node_ptr,
+            node_cols,
             n,
             block_ptr,
             block_dofs,
@@ -279,7 +295,9 @@ impl Vanka {
             + self.block_ptr.len()
             + self.inv_ptr.len()
             + self.dof_ptr.len()
-            + self.dof_slots.len())
+            + self.dof_slots.len()
+            + self.node_ptr.len())
+            + 4 * self.node_cols.len()
     }
 
     /// One smoothing step on `A x = b` (forward colour order if multiplicative).
@@ -360,12 +378,20 @@ impl Vanka {
                 // SAFETY: blocks of one colour are not coupled by `a`: this block reads only
                 // entries of `x` that no other block of the colour writes, and writes only
                 // its own dofs, which no other block of the colour reads or writes.
-                for &i in dofs {
-                    let mut s = b[i];
-                    for j in rp[i]..rp[i + 1] {
-                        s -= vals[j] * unsafe { *xp.0.add(ci[j]) };
+                let (np, nc) = (&self.node_ptr[..], &self.node_cols[..]);
+                match self.grouped {
+                    3 => block_residual::<3>(dofs, rp, np, nc, vals, b, xp, r),
+                    2 => block_residual::<2>(dofs, rp, np, nc, vals, b, xp, r),
+                    5 => block_residual::<5>(dofs, rp, np, nc, vals, b, xp, r),
+                    _ => {
+                        for &i in dofs {
+                            let mut s = b[i];
+                            for j in rp[i]..rp[i + 1] {
+                                s -= vals[j] * unsafe { *xp.0.add(ci[j]) };
+                            }
+                            r.push(s);
+                        }
                     }
-                    r.push(s);
                 }
                 dx.clear();
                 for i in 0..len {
@@ -378,6 +404,95 @@ impl Vanka {
             },
         );
     }
+}
+
+/// `r = (b − A x)_B` for the rows of block `dofs`, in groups of the `F` fields of a node,
+/// whose rows share one node-blocked column structure: `ncol[nptr[n]..nptr[n + 1]]` are the
+/// neighbour nodes `m` and the row of field `f` holds the entries of `(m, 0..F)` consecutively.
+/// One index load and one contiguous `F`-vector of `x` per neighbour node.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn block_residual<const F: usize>(
+    dofs: &[usize],
+    rp: &[usize],
+    nptr: &[usize],
+    ncol: &[u32],
+    vals: &[f64],
+    b: &[f64],
+    xp: SharedMut,
+    r: &mut Vec<f64>,
+) {
+    for g in dofs.chunks_exact(F) {
+        let i0 = g[0];
+        let node = i0 / F;
+        let mut s = [0.0; F];
+        let mut off = [0usize; F];
+        for f in 0..F {
+            s[f] = b[i0 + f];
+            off[f] = rp[i0 + f];
+        }
+        for (j, &m) in ncol[nptr[node]..nptr[node + 1]].iter().enumerate() {
+            // SAFETY: see `Vanka::color_step`.
+            let xm: [f64; F] = unsafe { *(xp.0.add(m as usize * F) as *const [f64; F]) };
+            for f in 0..F {
+                let v = &vals[off[f] + j * F..off[f] + j * F + F];
+                for q in 0..F {
+                    s[f] -= v[q] * xm[q];
+                }
+            }
+        }
+        r.extend_from_slice(&s);
+    }
+}
+
+/// Node-blocked structure of `a` for `nf` fields: for every node the list of neighbour nodes,
+/// if every row of the node's fields is `[(m, 0), …, (m, nf − 1) for m in the list]`.
+fn node_structure(a: &SparseMatrix, nf: usize) -> Option<(Vec<usize>, Vec<u32>)> {
+    if nf <= 1
+        || a.n_rows() % nf != 0
+        || a.n_cols() != a.n_rows()
+        || a.n_rows() / nf > u32::MAX as usize
+    {
+        return None;
+    }
+    let p = a.pattern();
+    let n_nodes = a.n_rows() / nf;
+    let ok = (0..n_nodes).into_par_iter().all(|n| {
+        let r0 = p.row(n * nf);
+        r0.len() % nf == 0
+            && r0
+                .chunks_exact(nf)
+                .all(|c| c[0] % nf == 0 && c.iter().enumerate().all(|(g, &x)| x == c[0] + g))
+            && (1..nf).all(|f| p.row(n * nf + f) == r0)
+    });
+    if !ok {
+        return None;
+    }
+    let mut nptr = Vec::with_capacity(n_nodes + 1);
+    nptr.push(0usize);
+    for n in 0..n_nodes {
+        nptr.push(nptr[n] + p.row(n * nf).len() / nf);
+    }
+    let ncol: Vec<u32> = (0..n_nodes)
+        .flat_map(|n| {
+            p.row(n * nf)
+                .iter()
+                .step_by(nf)
+                .map(move |&c| (c / nf) as u32)
+        })
+        .collect();
+    Some((nptr, ncol))
+}
+
+/// Whether every block consists of whole groups of `nf` consecutive dofs starting at a
+/// multiple of `nf`.
+fn blocks_grouped(block_ptr: &[usize], block_dofs: &[usize], nf: usize) -> bool {
+    block_ptr.windows(2).all(|w| {
+        let d = &block_dofs[w[0]..w[1]];
+        d.len() % nf == 0
+            && d.chunks_exact(nf)
+                .all(|g| g[0] % nf == 0 && g.iter().enumerate().all(|(f, &x)| x == g[0] + f))
+    })
 }
 
 /// Greedy colouring of the blocks such that no matrix entry couples two blocks of one colour
