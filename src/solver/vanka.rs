@@ -105,7 +105,7 @@ pub struct Vanka {
     n: usize,
     block_ptr: Vec<usize>,
     block_dofs: Vec<usize>,
-    /// Offsets of each block's inverse (row-major) in `inv`.
+    /// Offsets of each block's inverse (column-major) in `inv`.
     inv_ptr: Vec<usize>,
     inv: Vec<f64>,
     /// Blocks of each colour (multiplicative mode).
@@ -120,39 +120,40 @@ pub struct Vanka {
     dof_slots: Vec<usize>,
 }
 
-/// Inverts the row-major `n × n` matrix `m` in place (Gauss–Jordan with partial pivoting).
-/// Returns `false` if a pivot is zero or tiny relative to the largest entry.
+/// Inverts the row-major `n × n` matrix `m` in place (Gauss–Jordan with partial pivoting,
+/// `n³` multiply-adds; the row interchanges are undone as column interchanges of the inverse
+/// at the end) and stores the inverse column-major in `m`. Returns `false` if a pivot is zero
+/// or tiny relative to the largest entry.
 fn invert_dense(m: &mut [f64], n: usize) -> bool {
     let scale = m.iter().fold(0.0f64, |s, v| s.max(v.abs()));
     if scale == 0.0 || !scale.is_finite() {
         return false;
     }
-    let mut inv = vec![0.0; n * n];
-    for i in 0..n {
-        inv[i * n + i] = 1.0;
-    }
+    let mut piv = vec![0usize; n];
+    let mut rowk = vec![0.0; n];
     for k in 0..n {
-        let (mut piv, mut best) = (k, m[k * n + k].abs());
+        let (mut p, mut best) = (k, m[k * n + k].abs());
         for i in k + 1..n {
             let v = m[i * n + k].abs();
             if v > best {
-                piv = i;
+                p = i;
                 best = v;
             }
         }
         if best <= 1e-14 * scale {
             return false;
         }
-        if piv != k {
+        if p != k {
             for j in 0..n {
-                m.swap(k * n + j, piv * n + j);
-                inv.swap(k * n + j, piv * n + j);
+                m.swap(k * n + j, p * n + j);
             }
         }
+        piv[k] = p;
         let d = 1.0 / m[k * n + k];
+        m[k * n + k] = 1.0;
         for j in 0..n {
             m[k * n + j] *= d;
-            inv[k * n + j] *= d;
+            rowk[j] = m[k * n + j];
         }
         for i in 0..n {
             if i == k {
@@ -162,13 +163,27 @@ fn invert_dense(m: &mut [f64], n: usize) -> bool {
             if f == 0.0 {
                 continue;
             }
-            for j in 0..n {
-                m[i * n + j] -= f * m[k * n + j];
-                inv[i * n + j] -= f * inv[k * n + j];
+            m[i * n + k] = 0.0;
+            m[i * n..(i + 1) * n]
+                .iter_mut()
+                .zip(&rowk)
+                .for_each(|(x, r)| *x -= f * r);
+        }
+    }
+    for k in (0..n).rev() {
+        let p = piv[k];
+        if p != k {
+            for i in 0..n {
+                m.swap(i * n + k, i * n + p);
             }
         }
     }
-    m.copy_from_slice(&inv);
+    // Stored column-major, so that applying it is a sum of columns (vectorizable).
+    for i in 0..n {
+        for j in i + 1..n {
+            m.swap(i * n + j, j * n + i);
+        }
+    }
     true
 }
 
@@ -196,6 +211,12 @@ impl Vanka {
         }
         let block_dofs: Vec<usize> = blocks.iter().flatten().copied().collect();
         let mut inv = vec![0.0; *inv_ptr.last().unwrap()];
+        let structure =
+            if matches!(nodal, 2 | 3 | 5) && blocks_grouped(&block_ptr, &block_dofs, nodal) {
+                node_structure(a, nodal)
+            } else {
+                None
+            };
         // Dense local matrices and their inverses, blocks in parallel (disjoint ranges).
         let p = a.pattern();
         let (rp, ci, vals) = (p.row_ptr(), p.col_idx(), a.values());
@@ -213,10 +234,33 @@ impl Vanka {
             .filter_map(|(k, m)| {
                 let b = &blocks[k];
                 let nb = b.len();
-                for (li, &i) in b.iter().enumerate() {
-                    for j in rp[i]..rp[i + 1] {
-                        if let Ok(lj) = b.binary_search(&ci[j]) {
-                            m[li * nb + lj] = vals[j];
+                match &structure {
+                    Some((nptr, ncol)) => {
+                        // Node-blocked: one search per neighbour node, F × F values copied.
+                        let f = nodal;
+                        for (gi, g) in b.chunks_exact(f).enumerate() {
+                            let node = g[0] / f;
+                            for (j, &mn) in ncol[nptr[node]..nptr[node + 1]].iter().enumerate() {
+                                let Some(gj) =
+                                    b.chunks_exact(f).position(|h| h[0] == mn as usize * f)
+                                else {
+                                    continue;
+                                };
+                                for fi in 0..f {
+                                    let src = rp[g[0] + fi] + j * f;
+                                    let dst = (gi * f + fi) * nb + gj * f;
+                                    m[dst..dst + f].copy_from_slice(&vals[src..src + f]);
+                                }
+                            }
+                        }
+                    }
+                    None => {
+                        for (li, &i) in b.iter().enumerate() {
+                            for j in rp[i]..rp[i + 1] {
+                                if let Ok(lj) = b.binary_search(&ci[j]) {
+                                    m[li * nb + lj] = vals[j];
+                                }
+                            }
                         }
                     }
                 }
@@ -254,12 +298,6 @@ impl Vanka {
             VankaMode::Multiplicative => color_blocks(a, &block_ptr, &block_dofs, nodal),
             VankaMode::Additive => Vec::new(),
         };
-        let structure =
-            if matches!(nodal, 2 | 3 | 5) && blocks_grouped(&block_ptr, &block_dofs, nodal) {
-                node_structure(a, nodal)
-            } else {
-                None
-            };
         let grouped = if structure.is_some() { nodal } else { 1 };
         let (node_ptr, node_cols) = structure.unwrap_or_default();
         Ok(Self {
@@ -345,9 +383,10 @@ impl Vanka {
             let dofs = &self.block_dofs[self.block_ptr[k]..self.block_ptr[k + 1]];
             let m = &self.inv[self.inv_ptr[k]..self.inv_ptr[k + 1]];
             let len = dofs.len();
-            for (i, o) in out.iter_mut().enumerate() {
-                let row = &m[i * len..(i + 1) * len];
-                *o = row.iter().zip(dofs).map(|(w, &d)| w * r[d]).sum();
+            out.iter_mut().for_each(|o| *o = 0.0);
+            for (j, &d) in dofs.iter().enumerate() {
+                let (col, rj) = (&m[j * len..(j + 1) * len], r[d]);
+                out.iter_mut().zip(col).for_each(|(o, w)| *o += w * rj);
             }
         });
         // Gather per dof in the fixed block order.
@@ -394,9 +433,10 @@ impl Vanka {
                     }
                 }
                 dx.clear();
-                for i in 0..len {
-                    let row = &m[i * len..(i + 1) * len];
-                    dx.push(row.iter().zip(r.iter()).map(|(w, v)| w * v).sum::<f64>());
+                dx.resize(len, 0.0);
+                for (j, &rj) in r.iter().enumerate() {
+                    let col = &m[j * len..(j + 1) * len];
+                    dx.iter_mut().zip(col).for_each(|(d, w)| *d += w * rj);
                 }
                 for (&d, &v) in dofs.iter().zip(dx.iter()) {
                     unsafe { *xp.0.add(d) += omega * v };
@@ -431,15 +471,20 @@ fn block_residual<const F: usize>(
             s[f] = b[i0 + f];
             off[f] = rp[i0 + f];
         }
+        // F × F independent partial sums (no dependency chain through one accumulator).
+        let mut acc = [[0.0; F]; F];
         for (j, &m) in ncol[nptr[node]..nptr[node + 1]].iter().enumerate() {
             // SAFETY: see `Vanka::color_step`.
             let xm: [f64; F] = unsafe { *(xp.0.add(m as usize * F) as *const [f64; F]) };
             for f in 0..F {
                 let v = &vals[off[f] + j * F..off[f] + j * F + F];
                 for q in 0..F {
-                    s[f] -= v[q] * xm[q];
+                    acc[f][q] += v[q] * xm[q];
                 }
             }
+        }
+        for f in 0..F {
+            s[f] -= acc[f].iter().sum::<f64>();
         }
         r.extend_from_slice(&s);
     }
@@ -585,7 +630,7 @@ mod tests {
         assert!(invert_dense(&mut m, 3));
         for i in 0..3 {
             for j in 0..3 {
-                let s: f64 = (0..3).map(|k| a[i * 3 + k] * m[k * 3 + j]).sum();
+                let s: f64 = (0..3).map(|k| a[i * 3 + k] * m[j * 3 + k]).sum();
                 assert!((s - if i == j { 1.0 } else { 0.0 }).abs() < 1e-14);
             }
         }
