@@ -82,6 +82,9 @@ pub struct Record {
     /// Per-matrix setup: operators + smoother + coarse LU, s.
     pub setup_seconds: f64,
     pub solve_seconds: f64,
+    /// CPU seconds (all threads) of the per-matrix setup and of the solve.
+    pub setup_cpu_seconds: f64,
+    pub solve_cpu_seconds: f64,
     /// One product with the fine matrix, s.
     pub matvec_seconds: f64,
     /// One multigrid cycle, s.
@@ -100,7 +103,27 @@ pub struct Record {
     pub lu_factor_seconds: Option<f64>,
     pub lu_solve_seconds: Option<f64>,
     pub lu_peak_mib: Option<f64>,
+    /// CPU seconds of the LU factorization + solve.
+    pub lu_cpu_seconds: Option<f64>,
     pub diff_to_lu: Option<f64>,
+}
+
+/// CPU seconds (user + system, all threads) of this process so far, from `/proc/self/stat`
+/// (clock ticks of 1/100 s); NaN where unavailable. On a shared machine the wall times of a
+/// run depend on the load; the CPU time does much less.
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    // Fields after the parenthesized command name; utime and stime are fields 14 and 15.
+    let rest = s.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
 }
 
 /// Runs one configuration.
@@ -178,7 +201,9 @@ pub fn run(config: &Config) -> Record {
     // The measured setup and solve.
     reset_peak_memory();
     let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
+    let cpu0 = cpu_seconds();
     let (mg, operators_seconds) = setup(&a, &x);
+    let setup_cpu_seconds = cpu_seconds() - cpu0;
     drop(x);
     let times = mg.setup_times();
     // Cost of one operator product and one cycle (minimum of repetitions: the machine is shared).
@@ -200,8 +225,10 @@ pub fn run(config: &Config) -> Record {
     };
     let mut xs = vec![0.0; n];
     let t = Instant::now();
+    let cpu0 = cpu_seconds();
     let rep = gmres(&*a, &mg, &b, &mut xs, &settings).expect("GMRES");
     let solve_seconds = t.elapsed().as_secs_f64();
+    let solve_cpu_seconds = cpu_seconds() - cpu0;
     let peak_mib = peak_memory_mib().unwrap_or(f64::NAN);
     let mut r = vec![0.0; n];
     par_residual(&a, &xs, &b, &mut r);
@@ -222,6 +249,8 @@ pub fn run(config: &Config) -> Record {
         coarse_lu_seconds: times.coarse_lu,
         setup_seconds: operators_seconds + times.smoother + times.coarse_lu,
         solve_seconds,
+        setup_cpu_seconds,
+        solve_cpu_seconds,
         matvec_seconds,
         cycle_seconds,
         iterations: rep.iterations,
@@ -233,11 +262,13 @@ pub fn run(config: &Config) -> Record {
         lu_factor_seconds: None,
         lu_solve_seconds: None,
         lu_peak_mib: None,
+        lu_cpu_seconds: None,
         diff_to_lu: None,
     };
     if config.direct {
         reset_peak_memory();
         let mut lu = DirectSolver::new();
+        let cpu0 = cpu_seconds();
         let t = Instant::now();
         lu.factorize(&a).expect("LU");
         record.lu_factor_seconds = Some(t.elapsed().as_secs_f64());
@@ -245,6 +276,7 @@ pub fn run(config: &Config) -> Record {
         let t = Instant::now();
         lu.solve_in_place(&mut xd).expect("LU solve");
         record.lu_solve_seconds = Some(t.elapsed().as_secs_f64());
+        record.lu_cpu_seconds = Some(cpu_seconds() - cpu0);
         record.lu_peak_mib = peak_memory_mib();
         let d: Vec<f64> = xs.iter().zip(&xd).map(|(p, q)| p - q).collect();
         record.diff_to_lu = Some(norm(&d) / norm(&xd));
@@ -255,9 +287,10 @@ pub fn run(config: &Config) -> Record {
 fn print_header() {
     println!(
         "| level | unknowns | levels | GMRES its | hierarchy (s) | setup (s) | solve (s) \
-         | peak (MiB) | ‖b−Ax‖/‖b‖ | LU factor + solve (s) | ‖x−x_LU‖/‖x_LU‖ |"
+         | CPU setup + solve (s) | cycle (s) | matvec (s) | peak (MiB) | ‖b−Ax‖/‖b‖ \
+         | LU factor + solve (s) | LU CPU (s) | LU peak (MiB) | ‖x−x_LU‖/‖x_LU‖ |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
 }
 
 fn print_row(v: &serde_json::Value) {
@@ -270,7 +303,7 @@ fn print_row(v: &serde_json::Value) {
         _ => "—".into(),
     };
     println!(
-        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.0} | {:.1e} | {} | {} |",
+        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} + {:.1} | {:.3} | {:.4} | {:.0} | {:.1e} | {} | {} | {} | {} |",
         v["config"]["level"],
         v["n_dofs"],
         v["level_sizes"].as_array().map_or(0, |a| a.len()),
@@ -278,9 +311,19 @@ fn print_row(v: &serde_json::Value) {
         f("hierarchy_seconds"),
         f("setup_seconds"),
         f("solve_seconds"),
+        f("setup_cpu_seconds"),
+        f("solve_cpu_seconds"),
+        f("cycle_seconds"),
+        f("matvec_seconds"),
         f("peak_mib"),
         f("residual"),
         lu,
+        v["lu_cpu_seconds"]
+            .as_f64()
+            .map_or("—".to_string(), |d| format!("{d:.1}")),
+        v["lu_peak_mib"]
+            .as_f64()
+            .map_or("—".to_string(), |d| format!("{d:.0}")),
         v["diff_to_lu"]
             .as_f64()
             .map_or("—".to_string(), |d| format!("{d:.1e}")),
