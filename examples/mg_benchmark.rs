@@ -192,7 +192,8 @@ pub fn run(config: &Config) -> Record {
         let (a, b) = assemble(&x);
         let (mg, _) = setup(&a, &x);
         let mut dx = vec![0.0; n];
-        let rep = gmres(&*a, &mg, &b, &mut dx, &settings).expect("GMRES (Newton step)");
+        let rep =
+            gmres(&mg.fine_operator(), &mg, &b, &mut dx, &settings).expect("GMRES (Newton step)");
         newton_iterations.push(rep.iterations);
         h.homogeneous[fine].distribute(&mut dx);
         x.iter_mut().zip(&dx).for_each(|(p, q)| *p += q);
@@ -226,7 +227,7 @@ pub fn run(config: &Config) -> Record {
     let mut xs = vec![0.0; n];
     let t = Instant::now();
     let cpu0 = cpu_seconds();
-    let rep = gmres(&*a, &mg, &b, &mut xs, &settings).expect("GMRES");
+    let rep = gmres(&mg.fine_operator(), &mg, &b, &mut xs, &settings).expect("GMRES");
     let solve_seconds = t.elapsed().as_secs_f64();
     let solve_cpu_seconds = cpu_seconds() - cpu0;
     let peak_mib = peak_memory_mib().unwrap_or(f64::NAN);

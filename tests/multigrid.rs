@@ -58,7 +58,7 @@ fn mg_solve(finest: u8, settings: &GmresSettings) -> (eulerfsi::Result<usize>, V
     let ops = h.operators(CoarseOperator::Rediscretized, &kernel(), &x, a.clone());
     let mg = Multigrid::new(&h, ops, MultigridSettings::default()).unwrap();
     let mut xs = vec![0.0; b.len()];
-    let r = gmres(&*a, &mg, &b, &mut xs, settings).map(|r| r.iterations);
+    let r = gmres(&mg.fine_operator(), &mg, &b, &mut xs, settings).map(|r| r.iterations);
     (r, xs)
 }
 

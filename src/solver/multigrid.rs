@@ -47,7 +47,7 @@ use crate::error::{Error, Result};
 use crate::fe::{transfer, AffineConstraints, DofHandler, FeQ, N_NODES};
 use crate::mesh::{CellId, CoarseMesh, QuadMesh};
 use crate::solver::direct::{DirectSolver, LinearSolver};
-use crate::solver::gmres::{axpy, par_matvec, par_residual, Preconditioner};
+use crate::solver::gmres::{axpy, par_matvec, LinearOperator, Preconditioner};
 use crate::solver::sparse::{SparseMatrix, SparsityPattern};
 use crate::solver::vanka::{self, Vanka, VankaBlocks, VankaMode, VankaSettings};
 
@@ -528,6 +528,13 @@ impl Multigrid {
         })
     }
 
+    /// The finest-level matrix as an operator for GMRES, its products over the smoother's
+    /// node-blocked column structure (the same values as the CSR product up to rounding, and
+    /// as deterministic).
+    pub fn fine_operator(&self) -> FineOperator<'_> {
+        FineOperator(self)
+    }
+
     /// Setup times.
     pub fn setup_times(&self) -> MultigridSetupTimes {
         self.times
@@ -575,15 +582,17 @@ impl Multigrid {
         for _ in 0..self.settings.pre {
             lv.smoother.smooth(a, b, x);
         }
-        par_residual(a, x, b, &mut s.r);
+        lv.smoother.residual(a, x, Some(b), &mut s.r);
         par_matvec(&lv.r, &s.r, &mut s.rc);
         let result = self.cycle(l - 1, &s.rc, &mut s.ec).and_then(|_| {
             if self.settings.cycle == Cycle::W && l > 1 {
                 // Second coarse correction on the updated coarse residual.
-                let ac = &*self.levels[l - 2].a;
+                let coarser = &self.levels[l - 2];
                 s.rc2.resize(nc, 0.0);
                 s.e2.resize(nc, 0.0);
-                par_residual(ac, &s.ec, &s.rc, &mut s.rc2);
+                coarser
+                    .smoother
+                    .residual(&coarser.a, &s.ec, Some(&s.rc), &mut s.rc2);
                 self.cycle(l - 1, &s.rc2, &mut s.e2)?;
                 axpy(1.0, &s.e2, &mut s.ec);
             }
@@ -610,6 +619,24 @@ struct Scratch {
     ec: Vec<f64>,
     rc2: Vec<f64>,
     e2: Vec<f64>,
+}
+
+/// See [`Multigrid::fine_operator`].
+pub struct FineOperator<'a>(&'a Multigrid);
+
+impl LinearOperator for FineOperator<'_> {
+    fn n(&self) -> usize {
+        self.0
+            .levels
+            .last()
+            .map_or(self.0.coarse_a.n_rows(), |l| l.a.n_rows())
+    }
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        match self.0.levels.last() {
+            Some(l) => l.smoother.residual(&l.a, x, None, y),
+            None => par_matvec(&self.0.coarse_a, x, y),
+        }
+    }
 }
 
 impl Preconditioner for Multigrid {

@@ -107,7 +107,8 @@ pub struct Vanka {
     block_dofs: Vec<usize>,
     /// Offsets of each block's inverse (column-major) in `inv`.
     inv_ptr: Vec<usize>,
-    inv: Vec<f64>,
+    /// Single precision: the smoother needs no more, and the sweeps are bound by memory traffic.
+    inv: Vec<f32>,
     /// Blocks of each colour (multiplicative mode).
     colors: Vec<Vec<usize>>,
     /// Rows are processed in groups of this many (the fields of a node, 1 if not applicable).
@@ -210,7 +211,7 @@ impl Vanka {
             inv_ptr.push(inv_ptr.last().unwrap() + b.len() * b.len());
         }
         let block_dofs: Vec<usize> = blocks.iter().flatten().copied().collect();
-        let mut inv = vec![0.0; *inv_ptr.last().unwrap()];
+        let mut inv = vec![0.0f32; *inv_ptr.last().unwrap()];
         let structure =
             if matches!(nodal, 2 | 3 | 5) && blocks_grouped(&block_ptr, &block_dofs, nodal) {
                 node_structure(a, nodal)
@@ -220,7 +221,7 @@ impl Vanka {
         // Dense local matrices and their inverses, blocks in parallel (disjoint ranges).
         let p = a.pattern();
         let (rp, ci, vals) = (p.row_ptr(), p.col_idx(), a.values());
-        let mut pieces: Vec<(usize, &mut [f64])> = Vec::with_capacity(blocks.len());
+        let mut pieces: Vec<(usize, &mut [f32])> = Vec::with_capacity(blocks.len());
         {
             let mut rest = &mut inv[..];
             for (k, b) in blocks.iter().enumerate() {
@@ -231,9 +232,12 @@ impl Vanka {
         }
         let bad: Option<usize> = pieces
             .into_par_iter()
-            .filter_map(|(k, m)| {
+            .map_init(Vec::new, |buf: &mut Vec<f64>, (k, out)| {
                 let b = &blocks[k];
                 let nb = b.len();
+                buf.clear();
+                buf.resize(nb * nb, 0.0);
+                let m = &mut buf[..];
                 match &structure {
                     Some((nptr, ncol)) => {
                         // Node-blocked: one search per neighbour node, F × F values copied.
@@ -264,8 +268,13 @@ impl Vanka {
                         }
                     }
                 }
-                (!invert_dense(m, nb)).then_some(k)
+                let ok = invert_dense(m, nb);
+                out.iter_mut()
+                    .zip(m.iter())
+                    .for_each(|(o, v)| *o = *v as f32);
+                (!ok).then_some(k)
             })
+            .flatten()
             .min();
         if let Some(k) = bad {
             return Err(Error::LinearSolver {
@@ -328,14 +337,68 @@ impl Vanka {
 
     /// Bytes held by the block inverses and index arrays.
     pub fn memory_bytes(&self) -> usize {
-        8 * (self.inv.len()
-            + self.block_dofs.len()
-            + self.block_ptr.len()
-            + self.inv_ptr.len()
-            + self.dof_ptr.len()
-            + self.dof_slots.len()
-            + self.node_ptr.len())
+        4 * self.inv.len()
+            + 8 * (self.block_dofs.len()
+                + self.block_ptr.len()
+                + self.inv_ptr.len()
+                + self.dof_ptr.len()
+                + self.dof_slots.len()
+                + self.node_ptr.len())
             + 4 * self.node_cols.len()
+    }
+
+    /// `r = b − A x` (`b = None`: `r = A x`), in parallel by rows, over the node-blocked column
+    /// structure when it is available (each row summed in a fixed order).
+    pub fn residual(&self, a: &SparseMatrix, x: &[f64], b: Option<&[f64]>, r: &mut [f64]) {
+        match self.grouped {
+            3 => self.grouped_residual::<3>(a, x, b, r),
+            2 => self.grouped_residual::<2>(a, x, b, r),
+            5 => self.grouped_residual::<5>(a, x, b, r),
+            _ => match b {
+                Some(b) => par_residual(a, x, b, r),
+                None => crate::solver::gmres::par_matvec(a, x, r),
+            },
+        }
+    }
+
+    fn grouped_residual<const F: usize>(
+        &self,
+        a: &SparseMatrix,
+        x: &[f64],
+        b: Option<&[f64]>,
+        r: &mut [f64],
+    ) {
+        const NODES: usize = 512;
+        assert_eq!(x.len(), self.n);
+        assert_eq!(r.len(), self.n);
+        let (rp, vals) = (a.pattern().row_ptr(), a.values());
+        r.par_chunks_mut(F * NODES).enumerate().for_each(|(c, rs)| {
+            for (k, rn) in rs.chunks_exact_mut(F).enumerate() {
+                let node = c * NODES + k;
+                let cols = &self.node_cols[self.node_ptr[node]..self.node_ptr[node + 1]];
+                let rows: [&[f64]; F] = std::array::from_fn(|f| {
+                    let s = rp[node * F + f];
+                    &vals[s..s + cols.len() * F]
+                });
+                let mut acc = [[0.0; F]; F];
+                for (j, &m) in cols.iter().enumerate() {
+                    let xm = &x[m as usize * F..m as usize * F + F];
+                    for f in 0..F {
+                        for q in 0..F {
+                            // SAFETY: `j · F + q < cols.len() · F`, the length of the row slice.
+                            acc[f][q] += unsafe { *rows[f].get_unchecked(j * F + q) } * xm[q];
+                        }
+                    }
+                }
+                for f in 0..F {
+                    let ax: f64 = acc[f].iter().sum();
+                    rn[f] = match b {
+                        Some(b) => b[node * F + f] - ax,
+                        None => ax,
+                    };
+                }
+            }
+        });
     }
 
     /// One smoothing step on `A x = b` (forward colour order if multiplicative).
@@ -386,7 +449,9 @@ impl Vanka {
             out.iter_mut().for_each(|o| *o = 0.0);
             for (j, &d) in dofs.iter().enumerate() {
                 let (col, rj) = (&m[j * len..(j + 1) * len], r[d]);
-                out.iter_mut().zip(col).for_each(|(o, w)| *o += w * rj);
+                out.iter_mut()
+                    .zip(col)
+                    .for_each(|(o, &w)| *o += f64::from(w) * rj);
             }
         });
         // Gather per dof in the fixed block order.
@@ -436,7 +501,9 @@ impl Vanka {
                 dx.resize(len, 0.0);
                 for (j, &rj) in r.iter().enumerate() {
                     let col = &m[j * len..(j + 1) * len];
-                    dx.iter_mut().zip(col).for_each(|(d, w)| *d += w * rj);
+                    dx.iter_mut()
+                        .zip(col)
+                        .for_each(|(d, &w)| *d += f64::from(w) * rj);
                 }
                 for (&d, &v) in dofs.iter().zip(dx.iter()) {
                     unsafe { *xp.0.add(d) += omega * v };
@@ -473,13 +540,16 @@ fn block_residual<const F: usize>(
         }
         // F × F independent partial sums (no dependency chain through one accumulator).
         let mut acc = [[0.0; F]; F];
-        for (j, &m) in ncol[nptr[node]..nptr[node + 1]].iter().enumerate() {
-            // SAFETY: see `Vanka::color_step`.
+        let cols = &ncol[nptr[node]..nptr[node + 1]];
+        // The F rows of the node, each `cols.len() · F` entries ([`node_structure`] checked it).
+        let rows: [&[f64]; F] = std::array::from_fn(|f| &vals[off[f]..off[f] + cols.len() * F]);
+        for (j, &m) in cols.iter().enumerate() {
+            // SAFETY: see `Vanka::color_step` for `x`; `j · F + q < cols.len() · F`, the length
+            // of every row slice.
             let xm: [f64; F] = unsafe { *(xp.0.add(m as usize * F) as *const [f64; F]) };
             for f in 0..F {
-                let v = &vals[off[f] + j * F..off[f] + j * F + F];
                 for q in 0..F {
-                    acc[f][q] += v[q] * xm[q];
+                    acc[f][q] += unsafe { *rows[f].get_unchecked(j * F + q) } * xm[q];
                 }
             }
         }
