@@ -16,6 +16,16 @@
 //! is that of the sequential sweep in colour order, independent of the thread count. The
 //! backward sweep ([`Vanka::smooth_backward`]) reverses the colour order (symmetric
 //! Gauss–Seidel when combined with the forward sweep).
+//!
+//! The inverses are stored in single precision, column-major (applied as a sum of columns).
+//! When the matrix is node-blocked (every field of a node has the same columns, all fields of
+//! each neighbour node), the block residuals and [`Vanka::residual`] run over a 32-bit list of
+//! neighbour nodes, one index and one contiguous field vector of `x` per neighbour.
+//!
+//! On the DFG Navier–Stokes systems the multiplicative patch variant is the one that pays
+//! (`docs/PERFORMANCE.md`, "Multigrid-preconditioned GMRES"): the additive one does not converge
+//! as a multigrid smoother there, the cell blocks converge like the patch blocks at a higher
+//! cost per sweep.
 
 use rayon::prelude::*;
 
