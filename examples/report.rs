@@ -293,7 +293,10 @@ fn fsi1_table(root: &Path) -> Res<String> {
         let n = band.cycles.len();
         for (i, c) in band.cycles.iter().enumerate().skip(n.saturating_sub(2)) {
             rows.push((
-                format!("band of 3 cells at level {} around the obstacle", first + 1 + i),
+                format!(
+                    "band of 3 cells at level {} around the obstacle",
+                    first + 1 + i
+                ),
                 c,
             ));
         }
