@@ -112,3 +112,111 @@ fn dfg_adaptive_loop_small() {
     assert!(cycles[2].result.n_dofs > cycles[0].result.n_dofs);
     assert!(max_level_near[2] > max_level_near[0], "{max_level_near:?}");
 }
+
+/// The estimator with the continuous Navier–Stokes form on the *discrete* (polygonal)
+/// geometry, for the decomposition in [`dfg_drag_effectivity_uniform`].
+struct PolygonalNs(eulerfsi::physics::navier_stokes::NavierStokes);
+
+impl eulerfsi::adapt::WeightedResidual for PolygonalNs {
+    type WeightScratch = (
+        eulerfsi::physics::navier_stokes::NsTestScratch,
+        eulerfsi::physics::navier_stokes::NsTestScratch,
+    );
+    fn weight_scratch(&self) -> Self::WeightScratch {
+        use eulerfsi::fe::FeQ;
+        let mut q2 = self.0.tested_scratch(FeQ::Q2, 3);
+        q2.curved_boundaries = false;
+        (self.0.tested_scratch(FeQ::Q1, 2), q2)
+    }
+    fn residual_tested(
+        &self,
+        ctx: &eulerfsi::assembly::PatchContext,
+        test: eulerfsi::fe::FeQ,
+        s: &mut Self::WeightScratch,
+        out: &mut [f64],
+    ) {
+        match test {
+            eulerfsi::fe::FeQ::Q1 => self.0.residual_tested_into(ctx, true, &mut s.0, out),
+            eulerfsi::fe::FeQ::Q2 => self.0.residual_tested_into(ctx, false, &mut s.1, out),
+        }
+    }
+}
+
+/// DFG 2D-1 drag on the four coarsest uniform meshes (1284 to 72096 unknowns): the estimate
+/// `η = η_R + η_D` (residual part with the continuous form on the bent cylinder boundary,
+/// Dirichlet data part) has effectivity within [0.5, 2] on the finest of them (measured 0.69;
+/// the estimator before the curved-boundary and data terms gave -0.08 there). The data and
+/// geometry parts are both positive (the interpolated parabola carries too little flux, the
+/// polygon is smaller than the cylinder) and of order `h²`. On the coarser meshes the
+/// linearized error representation itself is off (with the dual of a much finer mesh it gives
+/// effectivity -0.3, 0.45, 0.8 on the three coarsest meshes), so they are not tested.
+#[test]
+fn dfg_drag_effectivity_uniform() {
+    use eulerfsi::adapt::estimator;
+    use eulerfsi::adapt::{run_dfg_adaptive, AdaptiveSettings, CycleState, Indicator};
+    use eulerfsi::assembly::Assembler;
+    use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
+    use eulerfsi::problems::dfg::{self, DfgParams};
+    let params = DfgParams::default();
+    let settings = AdaptiveSettings {
+        first_refinements: 1,
+        cycles: 4,
+        max_dofs: 100_000,
+        indicator: Indicator::Uniform,
+        ..Default::default()
+    };
+    let mut polygonal = Vec::new();
+    let mut obs = |st: &CycleState| {
+        let kernel = PolygonalNs(NavierStokes {
+            fe: eulerfsi::fe::FeQ::Q1,
+            params: FluidParams {
+                rho: params.rho,
+                nu: params.nu,
+                alpha0: params.alpha0,
+                delta0: params.delta0,
+                outflow_ids: vec![dfg::ids::OUTFLOW],
+            },
+        });
+        let assembler = Assembler::new(st.dofs);
+        let e = estimator::estimate(st.mesh, &assembler, &kernel, st.x, st.z);
+        polygonal.push(e.total);
+    };
+    let cycles = run_dfg_adaptive(&params, &settings, None, &mut obs).unwrap();
+    for (c, poly) in cycles.iter().zip(&polygonal) {
+        let err = c.goal_reference - c.goal_value;
+        println!(
+            "dofs {:6}: error {err:+.4e}  eta {:+.4e} (eff {:.3}) = residual {:+.4e} + data {:+.4e}; polygonal residual {poly:+.4e}",
+            c.result.n_dofs,
+            c.estimate,
+            c.effectivity,
+            c.estimate - c.estimate_data,
+            c.estimate_data,
+        );
+    }
+    let effs: Vec<f64> = cycles.iter().map(|c| c.effectivity).collect();
+    let last = cycles.last().unwrap();
+    assert_eq!(last.result.n_dofs, 72096);
+    assert!(
+        (0.5..=2.0).contains(&last.effectivity),
+        "effectivities {effs:?}"
+    );
+    // Data and geometry parts: positive, reduced by about 4 per refinement.
+    let geometry: Vec<f64> = cycles
+        .iter()
+        .zip(&polygonal)
+        .map(|(c, p)| c.estimate - c.estimate_data - p)
+        .collect();
+    for k in 1..cycles.len() {
+        for (what, v) in [
+            (
+                "data",
+                [cycles[k - 1].estimate_data, cycles[k].estimate_data],
+            ),
+            ("geometry", [geometry[k - 1], geometry[k]]),
+        ] {
+            assert!(v[1] > 0.0, "{what} {v:?}");
+            let r = v[0] / v[1];
+            assert!((3.0..=5.0).contains(&r), "{what} reduction {r} ({v:?})");
+        }
+    }
+}

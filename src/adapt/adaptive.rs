@@ -95,6 +95,9 @@ pub struct AdaptiveCycle {
     pub goal_reference: f64,
     /// The DWR estimate `η ≈ J_ref - J_h`.
     pub estimate: f64,
+    /// The part of `η` from the interpolated Dirichlet data
+    /// ([`estimator::dirichlet_data_estimate`]).
+    pub estimate_data: f64,
     /// `Σ_P |η_P|`.
     pub estimate_abs: f64,
     /// `η / (J_ref - J_h)`.
@@ -123,6 +126,8 @@ impl AdaptiveCycle {
         rec.values
             .insert("goal_error".into(), self.goal_reference - self.goal_value);
         rec.values.insert("estimate_abs".into(), self.estimate_abs);
+        rec.values
+            .insert("estimate_data".into(), self.estimate_data);
         rec.times.insert("dual".into(), self.t_dual);
         rec.times.insert("estimate".into(), self.t_estimate);
         rec.times.insert("refine".into(), self.t_refine);
@@ -235,7 +240,14 @@ pub fn run_dfg_adaptive(
         )?;
         let t_dual = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
-        let est = estimator::estimate(&mesh, &assembler, &kernel, &x, &z);
+        let mut est = estimator::estimate(&mesh, &assembler, &kernel, &x, &z);
+        let data = estimator::dirichlet_data_estimate(&mesh, &assembler, &kernel, &cons, &x, &z)
+            .expect("the Navier–Stokes kernel provides the linearized form");
+        for (e, d) in est.patch.iter_mut().zip(&data) {
+            *e += d;
+        }
+        let estimate_data: f64 = data.iter().sum();
+        est.total += estimate_data;
         let t_estimate = t2.elapsed().as_secs_f64();
         let result = DfgResult {
             n_dofs: dofs.n_dofs(),
@@ -256,6 +268,7 @@ pub fn run_dfg_adaptive(
             goal_value: j_h,
             goal_reference: reference,
             estimate: est.total,
+            estimate_data,
             estimate_abs: est.total_abs(),
             effectivity: est.total / (reference - j_h),
             t_dual,

@@ -58,6 +58,21 @@ pub trait WeightedResidual: Sync {
         s: &mut Self::WeightScratch,
         out: &mut [f64],
     );
+    /// The linearized continuous form `R'(U_h)(δ, ψ_k)` for the Q2 basis functions `ψ_k`
+    /// in the direction `δ = Σ_n d^{(2)}_n ψ_n - Σ_n d^{(1)}_n φ_n` (`dir_q2`, `dir_q1`:
+    /// local coefficients in the Q2 and Q1 basis), on the geometry of the Q2-tested residual.
+    /// Returns `false` if the kernel does not provide it (then the Dirichlet data error is not
+    /// estimated, [`dirichlet_data_estimate`]).
+    fn linearized_tested_q2(
+        &self,
+        _ctx: &PatchContext,
+        _dir_q2: &[f64],
+        _dir_q1: &[f64],
+        _s: &mut Self::WeightScratch,
+        _out: &mut [f64],
+    ) -> bool {
+        false
+    }
 }
 
 /// Scratch of the Navier–Stokes estimator kernel.
@@ -90,6 +105,17 @@ impl WeightedResidual for NavierStokes {
             FeQ::Q1 => self.residual_tested_into(ctx, true, &mut s.q1, out),
             FeQ::Q2 => self.residual_tested_into(ctx, false, &mut s.q2, out),
         }
+    }
+    fn linearized_tested_q2(
+        &self,
+        ctx: &PatchContext,
+        dir_q2: &[f64],
+        dir_q1: &[f64],
+        s: &mut NsWeightScratch,
+        out: &mut [f64],
+    ) -> bool {
+        self.linearized_tested_into(ctx, dir_q2, dir_q1, &mut s.q2, out);
+        true
     }
 }
 
@@ -304,6 +330,108 @@ pub fn estimate<E: WeightedResidual>(
     let patch: Vec<f64> = r2.iter().zip(&r1).map(|(a, b)| -(a - b)).collect();
     let total = patch.iter().sum();
     DwrEstimate { patch, total }
+}
+
+/// The Dirichlet data values of `constraints`: `g_i` at every dof with a Dirichlet line (a line
+/// without entries), zero elsewhere.
+pub fn dirichlet_values(constraints: &AffineConstraints) -> Vec<f64> {
+    let mut g = vec![0.0; constraints.n_dofs()];
+    for line in constraints.lines() {
+        if line.entries.is_empty() {
+            g[line.dof] = line.inhomogeneity;
+        }
+    }
+    g
+}
+
+/// The error of the interpolated Dirichlet data, localized per patch.
+///
+/// The discrete solution takes the nodal interpolant `g_h` of the Dirichlet data `g`, so
+/// `e = U - U_h` is not in `V^0` and the error representation of [`crate::adapt::goal`] gets
+/// the term `-R'(U_h)(e_D, z)` with `e_D` any extension of `g - g_h` (the dual equation kills
+/// the rest of `e`):
+/// \[ J(U) - J_h ≈ -R(U_h)(z - z_h) - R'(U_h)(e_D, z). \]
+/// With `G` the nodal vector of the data ([`dirichlet_values`]) we take
+/// `e_D = I^{(2)}_{2h} G - G`: on a Dirichlet patch face it is the quadratic interpolant of
+/// `g` through the face's three nodes minus the linear one (exact for the parabolic DFG
+/// inflow), and it is conforming (hanging values as in [`q2_interpolant_values`]). The dual is
+/// replaced by `I^{(2)}_{2h} z_h` as for the weights:
+/// \[ η^D_P = -R'(U_h)(I^{(2)}_{2h} G - G, I^{(2)}_{2h} z_h)|_P . \]
+/// Patches where `e_D` vanishes contribute zero. Returns `None` if the kernel does not provide
+/// the linearized form.
+pub fn dirichlet_data_estimate<E: WeightedResidual>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    constraints: &AffineConstraints,
+    x: &[f64],
+    z: &[f64],
+) -> Option<Vec<f64>> {
+    let dofs = assembler.dofs();
+    let nf = dofs.n_fields();
+    let g = dirichlet_values(constraints);
+    let gt = q2_interpolant_values(mesh, dofs, &g);
+    let zt = q2_interpolant_values(mesh, dofs, z);
+    let supported = std::sync::atomic::AtomicBool::new(true);
+    let kernel = DataKernel {
+        dofs,
+        kernel,
+        g: &g,
+        gt: &gt,
+        supported: &supported,
+    };
+    let patch = assembler.map_patches(&kernel, Some(x), false, |p, loc| {
+        let nodes = dofs.patch_nodes(p);
+        -(0..loc.n)
+            .map(|k| zt[nodes[k % N_NODES] * nf + k / N_NODES] * loc.vector[k])
+            .sum::<f64>()
+    });
+    supported
+        .load(std::sync::atomic::Ordering::Relaxed)
+        .then_some(patch)
+}
+
+/// Runs [`WeightedResidual::linearized_tested_q2`] in the direction `I^{(2)}_{2h} G - G`
+/// through the assembler (zero on patches where the direction vanishes).
+struct DataKernel<'a, E> {
+    dofs: &'a DofHandler,
+    kernel: &'a E,
+    g: &'a [f64],
+    gt: &'a [f64],
+    supported: &'a std::sync::atomic::AtomicBool,
+}
+
+impl<E: WeightedResidual> PatchKernel for DataKernel<'_, E> {
+    type Scratch = (E::WeightScratch, Vec<f64>, Vec<f64>);
+    fn scratch(&self) -> Self::Scratch {
+        (self.kernel.weight_scratch(), Vec::new(), Vec::new())
+    }
+    fn local_system(&self, ctx: &PatchContext, s: &mut Self::Scratch, out: &mut LocalSystem) {
+        let n = out.n;
+        let nf = n / N_NODES;
+        out.vector.iter_mut().for_each(|v| *v = 0.0);
+        let (ws, d2, d1) = s;
+        d2.clear();
+        d1.clear();
+        let gn = self.dofs.patch_nodes(ctx.patch);
+        for k in 0..n {
+            let i = gn[k % N_NODES] * nf + k / N_NODES;
+            d2.push(self.gt[i]);
+            d1.push(self.g[i]);
+        }
+        // The direction `I^{(2)}_{2h} G - G` vanishes where `G` does (it is zero on the patch
+        // iff all nine nodal values are).
+        if d1.iter().all(|&v| v == 0.0) && d2.iter().all(|&v| v == 0.0) {
+            return;
+        }
+        if !self
+            .kernel
+            .linearized_tested_q2(ctx, d2, d1, ws, &mut out.vector)
+        {
+            self.supported
+                .store(false, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
 }
 
 /// A goal-independent baseline indicator: the hierarchical (energy-norm) indicator

@@ -325,39 +325,225 @@ impl PatchKernel for NavierStokes {
     }
 }
 
+/// Reference nodes of the four patch faces in the direction of the face parameter `τ`
+/// (face 0: `s = 0`, 1: `s = 1`, 2: `t = 0`, 3: `t = 1`; see [`crate::mesh::coarse`]).
+const FACE_NODES: [[usize; 3]; 4] = [[0, 3, 6], [2, 5, 8], [0, 1, 2], [6, 7, 8]];
+
+/// `L2_k(τ) - L1_k(τ)` and its derivative for the 1D quadratic Lagrange basis `L2` and the
+/// piecewise linear hats `L1` on the nodes `0, 1/2, 1`.
+fn bulge_basis(tau: f64) -> ([f64; 3], [f64; 3]) {
+    let l2 = [
+        (1.0 - tau) * (1.0 - 2.0 * tau),
+        4.0 * tau * (1.0 - tau),
+        tau * (2.0 * tau - 1.0),
+    ];
+    let d2 = [4.0 * tau - 3.0, 4.0 - 8.0 * tau, 4.0 * tau - 1.0];
+    let (l1, d1) = if tau < 0.5 {
+        ([1.0 - 2.0 * tau, 2.0 * tau, 0.0], [-2.0, 2.0, 0.0])
+    } else {
+        ([0.0, 2.0 - 2.0 * tau, 2.0 * tau - 1.0], [0.0, -2.0, 2.0])
+    };
+    (
+        [l2[0] - l1[0], l2[1] - l1[1], l2[2] - l1[2]],
+        [d2[0] - d1[0], d2[1] - d1[1], d2[2] - d1[2]],
+    )
+}
+
+/// Which faces of a patch lie on a curved boundary: boundary faces (not `skip`) whose three
+/// nodes are not collinear.
+pub fn curved_faces(nodes: &[[f64; 2]; N_NODES], face_ids: [u8; 4], skip: &[u8]) -> [bool; 4] {
+    let mut out = [false; 4];
+    for f in 0..4 {
+        if face_ids[f] == crate::mesh::INTERIOR || skip.contains(&face_ids[f]) {
+            continue;
+        }
+        let [a, b, c] = FACE_NODES[f].map(|n| nodes[n]);
+        let (u, w) = ([c[0] - a[0], c[1] - a[1]], [b[0] - a[0], b[1] - a[1]]);
+        let cross = u[0] * w[1] - u[1] * w[0];
+        out[f] = cross.abs() > 1e-10 * (u[0] * u[0] + u[1] * u[1]);
+    }
+    out
+}
+
+/// The map of a Q1 patch whose boundary faces on a curved boundary are bent into the parabola
+/// through their three nodes:
+/// \[ x(s,t) = \sum_n x_n \hat φ_n(s,t) + \sum_{f\ \mathrm{curved}} λ_f(s,t)
+///    \sum_{k=0}^{2} x_{f,k} \big(L^{(2)}_k - L^{(1)}_k\big)(τ_f), \]
+/// with `λ_f` the patch-linear blend that is 1 on face `f` and 0 on the opposite face, `τ_f`
+/// the face parameter, `L^{(2)}` the quadratic Lagrange and `L^{(1)}` the piecewise linear
+/// basis on the face's nodes. The correction vanishes at every node and on every face other
+/// than `f` (there `τ_f ∈ {0, 1}` or `λ_f = 0`), so the mapped patches stay conforming with
+/// their (straight) neighbours, and on `f` the boundary is the parabola through three points of
+/// the exact curve (position error `O(h³)` instead of the chord's `O(h²)`).
+///
+/// Returns `∂x/∂(s,t)` at the reference point `p` given the Q1 Jacobian `jac` there.
+fn bent_jacobian(
+    nodes: &[[f64; 2]; N_NODES],
+    curved: [bool; 4],
+    p: [f64; 2],
+    mut jac: [[f64; 2]; 2],
+) -> [[f64; 2]; 2] {
+    let (s, t) = (p[0], p[1]);
+    for f in 0..4 {
+        if !curved[f] {
+            continue;
+        }
+        let tau = if f < 2 { t } else { s };
+        let (b, db) = bulge_basis(tau);
+        let mut bx = [0.0; 2];
+        let mut dbx = [0.0; 2];
+        for k in 0..3 {
+            let x = nodes[FACE_NODES[f][k]];
+            for i in 0..2 {
+                bx[i] += x[i] * b[k];
+                dbx[i] += x[i] * db[k];
+            }
+        }
+        // (λ, ∂λ/∂(s,t)) and the column of τ.
+        let (lam, dlam, tcol) = match f {
+            0 => (1.0 - s, [-1.0, 0.0], 1),
+            1 => (s, [1.0, 0.0], 1),
+            2 => (1.0 - t, [0.0, -1.0], 0),
+            _ => (t, [0.0, 1.0], 0),
+        };
+        for i in 0..2 {
+            jac[i][0] += dlam[0] * bx[i];
+            jac[i][1] += dlam[1] * bx[i];
+            jac[i][tcol] += lam * dbx[i];
+        }
+    }
+    jac
+}
+
+/// Trial (Q1 or Q2, isoparametric) and test shape functions at the points of a rule, on the
+/// trial geometry with curved boundary faces bent ([`bent_jacobian`], Q1 trial only).
+struct CurvedValues {
+    quad: Quadrature,
+    trial_v: Vec<[f64; N_NODES]>,
+    trial_rg: Vec<[[f64; 2]; N_NODES]>,
+    test_v: Vec<[f64; N_NODES]>,
+    test_rg: Vec<[[f64; 2]; N_NODES]>,
+    trial_g: Vec<[[f64; 2]; N_NODES]>,
+    test_g: Vec<[[f64; 2]; N_NODES]>,
+    jxw: Vec<f64>,
+}
+
+impl CurvedValues {
+    fn new(trial: FeQ, test: FeQ, quad: Quadrature) -> Self {
+        let n = quad.len();
+        let (mut trial_v, mut trial_rg, mut test_v, mut test_rg) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        for &p in &quad.points {
+            let (v, g) = trial.shape(p);
+            trial_v.push(v);
+            trial_rg.push(g);
+            let (v, g) = test.shape(p);
+            test_v.push(v);
+            test_rg.push(g);
+        }
+        Self {
+            quad,
+            trial_v,
+            trial_rg,
+            test_v,
+            test_rg,
+            trial_g: vec![[[0.0; 2]; N_NODES]; n],
+            test_g: vec![[[0.0; 2]; N_NODES]; n],
+            jxw: vec![0.0; n],
+        }
+    }
+
+    fn reinit(&mut self, nodes: &[[f64; 2]; N_NODES], curved: [bool; 4]) {
+        let bend = curved.iter().any(|&c| c);
+        for q in 0..self.quad.len() {
+            let g = &self.trial_rg[q];
+            let mut jac = [[0.0; 2]; 2];
+            for n in 0..N_NODES {
+                for i in 0..2 {
+                    jac[i][0] += nodes[n][i] * g[n][0];
+                    jac[i][1] += nodes[n][i] * g[n][1];
+                }
+            }
+            if bend {
+                jac = bent_jacobian(nodes, curved, self.quad.points[q], jac);
+            }
+            let det = jac[0][0] * jac[1][1] - jac[0][1] * jac[1][0];
+            let inv_det = 1.0 / det;
+            let (a, b, c, d) = (jac[0][0], jac[0][1], jac[1][0], jac[1][1]);
+            let map =
+                |gs: f64, gt: f64| [(d * gs - c * gt) * inv_det, (-b * gs + a * gt) * inv_det];
+            for n in 0..N_NODES {
+                self.trial_g[q][n] = map(g[n][0], g[n][1]);
+                let tg = self.test_rg[q][n];
+                self.test_g[q][n] = map(tg[0], tg[1]);
+            }
+            self.jxw[q] = det * self.quad.weights[q];
+        }
+    }
+}
+
 /// Scratch of [`NavierStokes::residual_tested_into`].
 pub struct NsTestScratch {
     fv: FeValues,
     tv: TestValues,
+    cv: CurvedValues,
     face: FaceValues,
     face_test: FaceValues,
     stiffness: [[f64; N_NODES]; N_NODES],
+    /// Evaluate the continuous form (without LPS) on the patch map with curved boundary faces
+    /// bent ([`bent_jacobian`]); default `true`. With `false` it is evaluated on the bilinear
+    /// cells of the discrete domain.
+    pub curved_boundaries: bool,
 }
 
 impl NavierStokes {
     /// Scratch for testing with `test_fe` on `n_gauss × n_gauss` Gauss points per cell (and
     /// `n_gauss` points per cell edge on outflow faces).
     pub fn tested_scratch(&self, test_fe: FeQ, n_gauss: usize) -> NsTestScratch {
-        let fv = FeValues::new(self.fe, Quadrature::gauss_subdivided(n_gauss, 1));
+        let quad = Quadrature::gauss_subdivided(n_gauss, 1);
+        let fv = FeValues::new(self.fe, quad.clone());
         let tv = TestValues::new(test_fe, &fv);
         NsTestScratch {
             fv,
             tv,
+            cv: CurvedValues::new(self.fe, test_fe, quad),
             face: FaceValues::new(self.fe, n_gauss),
             face_test: FaceValues::new(test_fe, n_gauss),
             stiffness: [[0.0; N_NODES]; N_NODES],
+            curved_boundaries: true,
         }
     }
 
+    /// The faces of the patch `ctx` that the continuous form bends (none for a Q2 trial element,
+    /// whose isoparametric map is curved already, and none on do-nothing faces).
+    fn bent_faces(&self, ctx: &PatchContext, s: &NsTestScratch) -> [bool; 4] {
+        if !s.curved_boundaries || self.fe != FeQ::Q1 {
+            return [false; 4];
+        }
+        curved_faces(ctx.nodes, ctx.face_ids, &self.params.outflow_ids)
+    }
+
     /// The residual of the trial function with local coefficients `ctx.solution`, tested with
-    /// the 27 basis functions of the *test* element of `scratch` (local dof `field * 9 + node`),
-    /// on the trial element's geometry ([`TestValues`]). With `with_lps` the pressure
-    /// stabilization `Σ_P α_P (∇(p - i_{2h}p), ∇(ξ - i_{2h}ξ))_P` is included (the fluctuation
-    /// of a test function is taken with the same corner interpolation `i_{2h}`).
+    /// the 27 basis functions of the *test* element of `scratch` (local dof `field * 9 + node`).
     ///
-    /// With the trial element as test element, `with_lps` and the standard rule
-    /// (`n_gauss = degree + 1`) this is exactly the vector of [`PatchKernel::local_system`].
-    /// The DWR estimator uses it with Q2 test functions against a Q1 solution.
+    /// With `with_lps` (the *discrete* residual) it is evaluated on the trial element's
+    /// geometry ([`TestValues`]) and includes the pressure stabilization
+    /// `Σ_P α_P (∇(p - i_{2h}p), ∇(ξ - i_{2h}ξ))_P` (the fluctuation of a test function is taken
+    /// with the same corner interpolation `i_{2h}`). With the trial element as test element and
+    /// the standard rule (`n_gauss = degree + 1`) this is exactly the vector of
+    /// [`PatchKernel::local_system`].
+    ///
+    /// Without `with_lps` it is the *continuous* form `R(U_h)(ψ)`, evaluated on the exact
+    /// domain up to `O(h³)`: patches with a face on a curved boundary use the bent map of
+    /// [`bent_jacobian`] (unless [`NsTestScratch::curved_boundaries`] is off). The Q1 solution
+    /// is transported with the map (it still vanishes on the bent no-slip face), so the
+    /// DWR estimate `-R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the error of the
+    /// polygonal boundary approximation (see [`crate::adapt::estimator`]). The DWR estimator
+    /// uses it with Q2 test functions against a Q1 solution.
     ///
     /// # Panics
     /// If `ctx.solution` is `None` or `out` is shorter than 27.
@@ -374,19 +560,40 @@ impl NavierStokes {
         let (rho, nu) = (self.params.rho, self.params.nu);
         let mu = rho * nu;
         out[..27].iter_mut().for_each(|v| *v = 0.0);
-        s.fv.reinit(ctx.nodes);
-        s.tv.reinit(&s.fv);
         s.stiffness = [[0.0; N_NODES]; N_NODES];
-        let fv = &s.fv;
         let cv = [&c[0..9], &c[9..18]];
         let cp = &c[18..27];
-        for q in 0..fv.n_points() {
-            let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
-            let (psi, tg) = (s.tv.values(q), s.tv.grads(q));
+        let continuous = !with_lps;
+        if continuous {
+            let bent = self.bent_faces(ctx, s);
+            s.cv.reinit(ctx.nodes, bent);
+        } else {
+            s.fv.reinit(ctx.nodes);
+            s.tv.reinit(&s.fv);
+        }
+        for q in 0..s.fv.n_points() {
+            let (phi, g, w, psi, tg) = if continuous {
+                (
+                    &s.cv.trial_v[q],
+                    &s.cv.trial_g[q],
+                    s.cv.jxw[q],
+                    &s.cv.test_v[q],
+                    &s.cv.test_g[q],
+                )
+            } else {
+                (
+                    s.fv.values(q),
+                    s.fv.grads(q),
+                    s.fv.jxw(q),
+                    s.tv.values(q),
+                    s.tv.grads(q),
+                )
+            };
+            let sup = s.fv.support(q);
             let mut v = [0.0; 2];
             let mut gv = [[0.0; 2]; 2];
             let mut p = 0.0;
-            for &k in fv.support(q) {
+            for &k in sup {
                 for a in 0..2 {
                     v[a] += cv[a][k] * phi[k];
                     gv[a][0] += cv[a][k] * g[k][0];
@@ -406,7 +613,7 @@ impl NavierStokes {
                 }
                 out[18 + i] += w * div * psi[i];
                 if with_lps {
-                    for &j in fv.support(q) {
+                    for &j in sup {
                         s.stiffness[i][j] += w * (tg[i][0] * g[j][0] + tg[i][1] * g[j][1]);
                     }
                 }
@@ -444,6 +651,76 @@ impl NavierStokes {
                         out[a * 9 + i] -= w * mu * t * psi[i];
                     }
                 }
+            }
+        }
+    }
+
+    /// The linearized continuous form `R'(U_h)(δ, ψ_k)` for the 27 test functions `ψ_k` of the
+    /// scratch's test element, in the direction
+    /// `δ = Σ_n d^{(2)}_n ψ_n - Σ_n d^{(1)}_n φ_n` (per field; `dir_test` the coefficients in the
+    /// test element, `dir_trial` in the trial element), on the same geometry as the continuous
+    /// form of [`Self::residual_tested_into`]:
+    /// \[ R'(U)(δ, ψ) = (ρ(δv·∇v + v·∇δv), ψ_v) + (ρν(∇δv + ∇δvᵀ), ∇ψ_v) - (δp, \operatorname{div} ψ_v)
+    ///    + (\operatorname{div} δv, ψ_p). \]
+    /// The do-nothing face term is left out: it is meant for directions supported next to
+    /// Dirichlet boundaries (the estimate of the Dirichlet data error), which do not touch the
+    /// outflow boundary.
+    ///
+    /// # Panics
+    /// If `ctx.solution` is `None` or a slice is shorter than 27.
+    pub fn linearized_tested_into(
+        &self,
+        ctx: &PatchContext,
+        dir_test: &[f64],
+        dir_trial: &[f64],
+        s: &mut NsTestScratch,
+        out: &mut [f64],
+    ) {
+        let c = ctx
+            .solution
+            .expect("Navier–Stokes needs the current iterate");
+        let (rho, nu) = (self.params.rho, self.params.nu);
+        let mu = rho * nu;
+        out[..27].iter_mut().for_each(|v| *v = 0.0);
+        let bent = self.bent_faces(ctx, s);
+        s.cv.reinit(ctx.nodes, bent);
+        let cv = &s.cv;
+        for q in 0..cv.quad.len() {
+            let (phi, g, w, psi, tg) = (
+                &cv.trial_v[q],
+                &cv.trial_g[q],
+                cv.jxw[q],
+                &cv.test_v[q],
+                &cv.test_g[q],
+            );
+            let mut v = [0.0; 2];
+            let mut gv = [[0.0; 2]; 2];
+            let mut dv = [0.0; 2];
+            let mut gdv = [[0.0; 2]; 2];
+            let mut dp = 0.0;
+            for k in 0..N_NODES {
+                for a in 0..2 {
+                    v[a] += c[a * 9 + k] * phi[k];
+                    let (d2, d1) = (dir_test[a * 9 + k], dir_trial[a * 9 + k]);
+                    dv[a] += d2 * psi[k] - d1 * phi[k];
+                    for b in 0..2 {
+                        gv[a][b] += c[a * 9 + k] * g[k][b];
+                        gdv[a][b] += d2 * tg[k][b] - d1 * g[k][b];
+                    }
+                }
+                dp += dir_test[18 + k] * psi[k] - dir_trial[18 + k] * phi[k];
+            }
+            let div = gdv[0][0] + gdv[1][1];
+            let conv = [
+                dv[0] * gv[0][0] + dv[1] * gv[0][1] + v[0] * gdv[0][0] + v[1] * gdv[0][1],
+                dv[0] * gv[1][0] + dv[1] * gv[1][1] + v[0] * gdv[1][0] + v[1] * gdv[1][1],
+            ];
+            for i in 0..N_NODES {
+                for a in 0..2 {
+                    let visc: f64 = (0..2).map(|b| (gdv[a][b] + gdv[b][a]) * tg[i][b]).sum();
+                    out[a * 9 + i] += w * (rho * conv[a] * psi[i] + mu * visc - dp * tg[i][a]);
+                }
+                out[18 + i] += w * div * psi[i];
             }
         }
     }
@@ -666,6 +943,163 @@ pub(crate) mod tests {
                     out.vector[i]
                 );
             }
+        }
+    }
+    /// A patch of the annulus `r ≤ |x| ≤ r + d`, angle `θ_0 ≤ θ ≤ θ_0 + Δ` (reference `s`
+    /// radially, `t` along the angle), nodes on the circles.
+    fn annulus_patch(r: f64, d: f64, th0: f64, dth: f64) -> [[f64; 2]; 9] {
+        let mut n = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                let (rr, th) = (r + d * a as f64 / 2.0, th0 + dth * b as f64 / 2.0);
+                n[a + 3 * b] = [rr * th.cos(), rr * th.sin()];
+            }
+        }
+        n
+    }
+
+    fn ns_q1() -> NavierStokes {
+        NavierStokes {
+            fe: FeQ::Q1,
+            params: FluidParams {
+                rho: 1.3,
+                nu: 0.01,
+                alpha0: 0.5,
+                delta0: 0.0,
+                outflow_ids: vec![1],
+            },
+        }
+    }
+
+    #[test]
+    fn bent_map_reproduces_the_annulus_area() {
+        // Inner and outer faces on boundaries (ids 4), the radial faces interior.
+        let (r, d, dth) = (0.05, 0.02, 0.4);
+        let nodes = annulus_patch(r, d, 0.3, dth);
+        let ids = [4, 4, crate::mesh::INTERIOR, crate::mesh::INTERIOR];
+        assert_eq!(curved_faces(&nodes, ids, &[1]), [true, true, false, false]);
+        // A do-nothing face is never bent.
+        let ids_out = [1, 4, crate::mesh::INTERIOR, crate::mesh::INTERIOR];
+        assert_eq!(
+            curved_faces(&nodes, ids_out, &[1]),
+            [false, true, false, false]
+        );
+        let rel_area_error = |dth: f64, curved: [bool; 4]| {
+            let nodes = annulus_patch(r, d, 0.3, dth);
+            let exact = 0.5 * dth * ((r + d) * (r + d) - r * r);
+            let mut cv = CurvedValues::new(FeQ::Q1, FeQ::Q2, Quadrature::gauss_subdivided(3, 1));
+            cv.reinit(&nodes, curved);
+            (cv.jxw.iter().sum::<f64>() - exact) / exact
+        };
+        let bent = [true, true, false, false];
+        let (es, eb) = (rel_area_error(dth, [false; 4]), rel_area_error(dth, bent));
+        assert!(es < -1e-3, "the chords cut off {es:e}");
+        assert!(eb.abs() < 1e-2 * es.abs(), "bent {eb:e} vs straight {es:e}");
+        // Orders under halving the angle: O(Δ²) for the chords, O(Δ⁴) for the parabolas.
+        let (es2, eb2) = (
+            rel_area_error(dth / 2.0, [false; 4]),
+            rel_area_error(dth / 2.0, bent),
+        );
+        assert!((es / es2 - 4.0).abs() < 0.1, "chords {es:e} {es2:e}");
+        assert!((eb / eb2 - 16.0).abs() < 1.0, "parabolas {eb:e} {eb2:e}");
+        // Without curved faces the map is the bilinear one of FeValues.
+        let mut fv = FeValues::new(FeQ::Q1, Quadrature::gauss_subdivided(3, 1));
+        fv.reinit(&nodes);
+        let mut cv = CurvedValues::new(FeQ::Q1, FeQ::Q1, Quadrature::gauss_subdivided(3, 1));
+        cv.reinit(&nodes, [false; 4]);
+        for q in 0..fv.n_points() {
+            assert!((fv.jxw(q) - cv.jxw[q]).abs() < 1e-15);
+            for k in 0..9 {
+                for c in 0..2 {
+                    assert!((fv.grads(q)[k][c] - cv.trial_g[q][k][c]).abs() < 1e-9);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn linearized_form_matches_finite_differences_on_a_bent_patch() {
+        let nodes = annulus_patch(0.05, 0.02, 0.3, 0.4);
+        let kernel = ns_q1();
+        let ctx_ids = [
+            4,
+            crate::mesh::INTERIOR,
+            crate::mesh::INTERIOR,
+            crate::mesh::INTERIOR,
+        ];
+        let c: Vec<f64> = (0..27)
+            .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4)
+            .collect();
+        let d: Vec<f64> = (0..27)
+            .map(|k| ((k * 104729) % 17) as f64 / 17.0 - 0.5)
+            .collect();
+        let mut s = kernel.tested_scratch(FeQ::Q2, 3);
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: ctx_ids,
+        };
+        // Q1 direction `d`: δ = Σ 0·ψ - Σ (-d) φ.
+        let minus_d: Vec<f64> = d.iter().map(|v| -v).collect();
+        let mut lin = vec![0.0; 27];
+        kernel.linearized_tested_into(&ctx, &[0.0; 27], &minus_d, &mut s, &mut lin);
+        let eps = 1e-6;
+        let mut r = [vec![0.0; 27], vec![0.0; 27]];
+        for (k, sign) in [(0, 1.0), (1, -1.0)] {
+            let ck: Vec<f64> = c.iter().zip(&d).map(|(a, b)| a + sign * eps * b).collect();
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&ck),
+                face_ids: ctx_ids,
+            };
+            kernel.residual_tested_into(&ctx, false, &mut s, &mut r[k]);
+        }
+        let scale = lin.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..27 {
+            let fd = (r[0][i] - r[1][i]) / (2.0 * eps);
+            assert!((fd - lin[i]).abs() < 1e-7 * scale, "{i}: {fd} {}", lin[i]);
+        }
+    }
+
+    #[test]
+    fn linearized_form_q2_direction_of_a_bilinear_field_is_its_q1_direction() {
+        // On a parallelogram a patch-bilinear field has the same nodal values in Q1 and Q2.
+        let mut nodes = [[0.0; 2]; 9];
+        for n in 0..9 {
+            let (s, t) = ((n % 3) as f64 / 2.0, (n / 3) as f64 / 2.0);
+            nodes[n] = [0.1 * s + 0.03 * t, 0.01 * s + 0.08 * t];
+        }
+        let kernel = ns_q1();
+        let c: Vec<f64> = (0..27)
+            .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4)
+            .collect();
+        let d: Vec<f64> = (0..27)
+            .map(|k| {
+                let (s, t) = ((k % 3) as f64 / 2.0, ((k % 9) / 3) as f64 / 2.0);
+                1.0 + (k / 9) as f64 + 2.0 * s - t + 3.0 * s * t
+            })
+            .collect();
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [crate::mesh::INTERIOR; 4],
+        };
+        let mut s = kernel.tested_scratch(FeQ::Q2, 3);
+        let (mut a, mut b) = (vec![0.0; 27], vec![0.0; 27]);
+        kernel.linearized_tested_into(&ctx, &d, &[0.0; 27], &mut s, &mut a);
+        let minus_d: Vec<f64> = d.iter().map(|v| -v).collect();
+        kernel.linearized_tested_into(&ctx, &[0.0; 27], &minus_d, &mut s, &mut b);
+        let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..27 {
+            assert!(
+                (a[i] - b[i]).abs() < 1e-12 * scale,
+                "{i}: {} {}",
+                a[i],
+                b[i]
+            );
         }
     }
 }
