@@ -224,13 +224,13 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
     let uniform = records.iter().find(|(n, _)| n == "uniform").map(|(_, r)| r);
     for (name, r) in records {
         writeln!(s, "## {name}\n").unwrap();
-        writeln!(s, "| cycle | dofs | cells | drag J_h | rel. error | η/J_ref | η_D/J_ref | effectivity | Newton | t total (s) | t dual (s) | t estimate (s) |").unwrap();
-        writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|").unwrap();
+        writeln!(s, "| cycle | dofs | cells | drag J_h | rel. error | η/J_ref | η_D/J_ref | Σ\\|η_P\\|/\\|η\\| | effectivity | Newton | t total (s) | t dual (s) | t estimate (s) |").unwrap();
+        writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|").unwrap();
         for c in &r.cycles {
             let v = &c.values;
             writeln!(
                 s,
-                "| {} | {} | {} | {:.8} | {:+.3e} | {:+.3e} | {:+.3e} | {:.3} | {} | {:.2} | {:.2} | {:.2} |",
+                "| {} | {} | {} | {:.8} | {:+.3e} | {:+.3e} | {:+.3e} | {:.0} | {:.3} | {} | {:.2} | {:.2} | {:.2} |",
                 c.cycle,
                 c.n_dofs,
                 c.n_cells,
@@ -238,6 +238,7 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
                 v["goal_error"] / dfg::reference::DRAG,
                 v["estimate"] / dfg::reference::DRAG,
                 v.get("estimate_data").copied().unwrap_or(f64::NAN) / dfg::reference::DRAG,
+                v["estimate_abs"] / v["estimate"].abs(),
                 v["effectivity"],
                 c.newton_iterations,
                 c.times["total"],

@@ -220,3 +220,54 @@ fn dfg_drag_effectivity_uniform() {
         }
     }
 }
+
+/// The Dirichlet data estimate with hanging nodes next to the inflow: refining the inflow
+/// layer below `y = 0.2` (hanging nodes on `y = 0.2` and `x ≈ 0.1` next to the boundary) gives
+/// a value between the coarse one and the one with the whole inflow layer refined, which is a
+/// quarter of the coarse one (`g - g_h = O(h²)`); the data function `G` is conforming there.
+#[test]
+fn dfg_data_estimate_with_hanging_nodes_at_the_inflow() {
+    use eulerfsi::adapt::adaptive::dfg_cycle;
+    use eulerfsi::adapt::estimator::dirichlet_values;
+    use eulerfsi::adapt::DfgGoal;
+    use eulerfsi::fe::{AffineConstraints, DofHandler, FeQ};
+    use eulerfsi::problems::dfg::{self, DfgParams};
+    let params = DfgParams::default();
+    let base = QuadMesh::new(dfg::coarse_mesh(), 2).unwrap();
+    let data = |f: &dyn Fn([f64; 2]) -> bool| {
+        let flags: Vec<bool> = (0..base.n_active_cells())
+            .map(|i| {
+                let v = base.cell_vertices(i);
+                f([(v[0][0] + v[3][0]) / 2.0, (v[0][1] + v[3][1]) / 2.0])
+            })
+            .collect();
+        let mesh = base.refine(&flags).unwrap().0;
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, 3);
+        let n_hanging = dofs.hanging_nodes().len();
+        // `G` is conforming: every hanging value is the mean of its masters (also next to the
+        // inflow, where one master carries data and the constraint line keeps the other).
+        let g = dirichlet_values(&dofs, &dfg::constraints(&dofs, params.inflow));
+        let mut h = AffineConstraints::hanging_nodes(&dofs);
+        h.close();
+        for line in h.lines() {
+            let mean: f64 = line.entries.iter().map(|&(m, w)| w * g[m]).sum();
+            assert!(
+                (g[line.dof] - mean).abs() < 1e-14,
+                "hanging dof {}",
+                line.dof
+            );
+        }
+        let c = dfg_cycle(&mesh, dofs, &params, DfgGoal::Drag, None).unwrap();
+        (c.cycle.estimate_data, n_hanging)
+    };
+    let (coarse, _) = data(&|_| false);
+    let (half, n_half) = data(&|c| c[0] < 0.1 && c[1] < 0.2);
+    let (full, _) = data(&|c| c[0] < 0.1);
+    println!("data estimate: coarse {coarse:+.4e}, lower half refined {half:+.4e} ({n_half} hanging nodes), inflow layer refined {full:+.4e}");
+    assert!(n_half > 0);
+    assert!(
+        (3.5..=4.5).contains(&(coarse / full)),
+        "{coarse:e} {full:e}"
+    );
+    assert!(full < half && half < coarse, "{coarse:e} {half:e} {full:e}");
+}

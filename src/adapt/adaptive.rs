@@ -173,108 +173,24 @@ pub fn run_dfg_adaptive(
         });
     }
     let mut mesh = QuadMesh::new(dfg::coarse_mesh(), settings.first_refinements)?;
-    let (component, reference) = match settings.goal {
-        DfgGoal::Drag => (VX, dfg::reference::DRAG),
-        DfgGoal::Lift => (VY, dfg::reference::LIFT),
-    };
     let mut previous: Option<(QuadMesh, DofHandler, Vec<f64>)> = None;
     let mut out = Vec::new();
     for cycle in 0..settings.cycles {
-        let t0 = Instant::now();
-        // Step 1: dofs, transfer of the previous solution.
         let dofs = DofHandler::new(&mesh, FeQ::Q1, 3);
         if dofs.n_dofs() > settings.max_dofs && cycle > 0 {
             break;
         }
-        let mut x = match &previous {
-            None => vec![0.0; dofs.n_dofs()],
-            Some((om, od, ox)) => crate::fe::transfer::interpolate(om, od, ox, &mesh, &dofs),
-        };
-        let cons = dfg::constraints(&dofs, params.inflow);
-        cons.distribute(&mut x);
-        let assembler = Assembler::new(&dofs);
-        let t_setup = t0.elapsed().as_secs_f64();
-        let kernel = NavierStokes {
-            fe: FeQ::Q1,
-            params: FluidParams {
-                rho: params.rho,
-                nu: params.nu,
-                alpha0: params.alpha0,
-                delta0: params.delta0,
-                outflow_ids: vec![dfg::ids::OUTFLOW],
-            },
-        };
-        // Step 2: Newton.
-        let system = AssembledSystem::new(&assembler, &kernel, &cons);
-        let mut solver = DirectSolver::new();
-        let report = newton::solve(&system, &mut x, &mut solver, &params.newton)?;
-        drop(system);
-        // Step 3: functionals.
-        let (drag_boundary, lift_boundary) = dfg::boundary_forces(&dofs, &x, params);
-        let (drag, lift) = dfg::residual_forces(&dofs, &assembler, &kernel, &x, params);
-        let dp = dfg::pressure_difference(&dofs, &x)?;
-        let mut none = AffineConstraints::new(dofs.n_dofs());
-        none.close();
-        let mut raw = vec![0.0; dofs.n_dofs()];
-        assembler.assemble_vector(&kernel, &none, Some(&x), &mut raw, false);
-        let goal = ResidualFunctional {
-            label: format!("{:?}", settings.goal).to_lowercase(),
-            psi: dfg::cylinder_test_function(&dofs, component),
-            scale: dfg::coefficient_scale(params),
-        };
-        let ctx = GoalContext {
-            dofs: &dofs,
-            x: &x,
-            raw_residual: &raw,
-        };
-        let j_h = goal.value(&ctx);
-        // Step 4: dual and estimate.
-        let t1 = Instant::now();
-        let z = estimator::solve_dual(
-            &assembler,
-            &kernel,
-            &cons,
-            &x,
-            &solver,
-            &goal.derivative(&ctx),
-        )?;
-        let t_dual = t1.elapsed().as_secs_f64();
-        let t2 = Instant::now();
-        let mut est = estimator::estimate(&mesh, &assembler, &kernel, &x, &z);
-        let data = estimator::dirichlet_data_estimate(&mesh, &assembler, &kernel, &cons, &x, &z)
-            .expect("the Navier–Stokes kernel provides the linearized form");
-        for (e, d) in est.patch.iter_mut().zip(&data) {
-            *e += d;
-        }
-        let estimate_data: f64 = data.iter().sum();
-        est.total += estimate_data;
-        let t_estimate = t2.elapsed().as_secs_f64();
-        let result = DfgResult {
-            n_dofs: dofs.n_dofs(),
-            n_cells: mesh.n_active_cells(),
-            h_min: mesh.h_min(),
-            drag,
-            lift,
-            drag_boundary,
-            lift_boundary,
-            dp,
-            newton: report,
-            t_setup,
-            t_total: t0.elapsed().as_secs_f64(),
-        };
-        let mut rec = AdaptiveCycle {
-            cycle,
-            result,
-            goal_value: j_h,
-            goal_reference: reference,
-            estimate: est.total,
-            estimate_data,
-            estimate_abs: est.total_abs(),
-            effectivity: est.total / (reference - j_h),
-            t_dual,
-            t_estimate,
-            t_refine: 0.0,
-        };
+        let start = previous
+            .as_ref()
+            .map(|(om, od, ox)| (om, od, ox.as_slice()));
+        let DfgCycle {
+            cycle: mut rec,
+            dofs,
+            x,
+            z,
+            estimate: est,
+        } = dfg_cycle(&mesh, dofs, params, settings.goal, start)?;
+        rec.cycle = cycle;
         // Step 5: marking indicators.
         let marking_indicators = match settings.indicator {
             Indicator::Uniform => vec![1.0; dofs.n_patches()],
@@ -310,6 +226,138 @@ pub fn run_dfg_adaptive(
         }
     }
     Ok(out)
+}
+
+/// One solved and estimated DFG mesh ([`dfg_cycle`]).
+pub struct DfgCycle {
+    /// The cycle's results (`cycle` 0, `t_refine` 0).
+    pub cycle: AdaptiveCycle,
+    /// Its dofs.
+    pub dofs: DofHandler,
+    /// The primal solution.
+    pub x: Vec<f64>,
+    /// The dual solution.
+    pub z: Vec<f64>,
+    /// The DWR estimate (residual and Dirichlet data parts) with its patch indicators.
+    pub estimate: DwrEstimate,
+}
+
+/// Steps 1 to 4 of the loop (module docs) on `mesh` with the Q1 dofs `dofs`: Newton from
+/// `start` (a previous mesh, its dofs and solution, interpolated) or from rest, the
+/// functionals, the dual and the estimate `η = η_R + η_D` (residual part,
+/// [`estimator::estimate`], and Dirichlet data part, [`estimator::dirichlet_data_estimate`]).
+///
+/// # Errors
+/// Newton or linear solver failures.
+pub fn dfg_cycle(
+    mesh: &QuadMesh,
+    dofs: DofHandler,
+    params: &DfgParams,
+    goal_kind: DfgGoal,
+    start: Option<(&QuadMesh, &DofHandler, &[f64])>,
+) -> Result<DfgCycle> {
+    let t0 = Instant::now();
+    let (component, reference) = match goal_kind {
+        DfgGoal::Drag => (VX, dfg::reference::DRAG),
+        DfgGoal::Lift => (VY, dfg::reference::LIFT),
+    };
+    // Step 1: transfer of the previous solution.
+    let mut x = match start {
+        None => vec![0.0; dofs.n_dofs()],
+        Some((om, od, ox)) => crate::fe::transfer::interpolate(om, od, ox, mesh, &dofs),
+    };
+    let cons = dfg::constraints(&dofs, params.inflow);
+    cons.distribute(&mut x);
+    let assembler = Assembler::new(&dofs);
+    let t_setup = t0.elapsed().as_secs_f64();
+    let kernel = NavierStokes {
+        fe: FeQ::Q1,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            delta0: params.delta0,
+            outflow_ids: vec![dfg::ids::OUTFLOW],
+        },
+    };
+    // Step 2: Newton.
+    let system = AssembledSystem::new(&assembler, &kernel, &cons);
+    let mut solver = DirectSolver::new();
+    let report = newton::solve(&system, &mut x, &mut solver, &params.newton)?;
+    drop(system);
+    // Step 3: functionals.
+    let (drag_boundary, lift_boundary) = dfg::boundary_forces(&dofs, &x, params);
+    let (drag, lift) = dfg::residual_forces(&dofs, &assembler, &kernel, &x, params);
+    let dp = dfg::pressure_difference(&dofs, &x)?;
+    let mut none = AffineConstraints::new(dofs.n_dofs());
+    none.close();
+    let mut raw = vec![0.0; dofs.n_dofs()];
+    assembler.assemble_vector(&kernel, &none, Some(&x), &mut raw, false);
+    let goal = ResidualFunctional {
+        label: format!("{goal_kind:?}").to_lowercase(),
+        psi: dfg::cylinder_test_function(&dofs, component),
+        scale: dfg::coefficient_scale(params),
+    };
+    let ctx = GoalContext {
+        dofs: &dofs,
+        x: &x,
+        raw_residual: &raw,
+    };
+    let j_h = goal.value(&ctx);
+    // Step 4: dual and estimate.
+    let t1 = Instant::now();
+    let z = estimator::solve_dual(
+        &assembler,
+        &kernel,
+        &cons,
+        &x,
+        &solver,
+        &goal.derivative(&ctx),
+    )?;
+    let t_dual = t1.elapsed().as_secs_f64();
+    let t2 = Instant::now();
+    let mut est = estimator::estimate(mesh, &assembler, &kernel, &x, &z);
+    let data = estimator::dirichlet_data_estimate(mesh, &assembler, &kernel, &cons, &x, &z)
+        .expect("the Navier–Stokes kernel provides the linearized form");
+    for (e, d) in est.patch.iter_mut().zip(&data) {
+        *e += d;
+    }
+    let estimate_data: f64 = data.iter().sum();
+    est.total += estimate_data;
+    let t_estimate = t2.elapsed().as_secs_f64();
+    let result = DfgResult {
+        n_dofs: dofs.n_dofs(),
+        n_cells: mesh.n_active_cells(),
+        h_min: mesh.h_min(),
+        drag,
+        lift,
+        drag_boundary,
+        lift_boundary,
+        dp,
+        newton: report,
+        t_setup,
+        t_total: t0.elapsed().as_secs_f64(),
+    };
+    let rec = AdaptiveCycle {
+        cycle: 0,
+        result,
+        goal_value: j_h,
+        goal_reference: reference,
+        estimate: est.total,
+        estimate_data,
+        estimate_abs: est.total_abs(),
+        effectivity: est.total / (reference - j_h),
+        t_dual,
+        t_estimate,
+        t_refine: 0.0,
+    };
+    Ok(DfgCycle {
+        cycle: rec,
+        dofs,
+        x,
+        z,
+        estimate: est,
+    })
 }
 
 /// One cycle of the Poisson verification ([`poisson_dwr_cycle`]).

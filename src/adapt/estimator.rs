@@ -332,15 +332,24 @@ pub fn estimate<E: WeightedResidual>(
     DwrEstimate { patch, total }
 }
 
-/// The Dirichlet data values of `constraints`: `g_i` at every dof with a Dirichlet line (a line
-/// without entries), zero elsewhere.
-pub fn dirichlet_values(constraints: &AffineConstraints) -> Vec<f64> {
+/// The Q1 function `G` of the Dirichlet data of `constraints`: `g_i` at every dof with a
+/// Dirichlet line (a line without entries), zero at the other regular nodes, and the Q1
+/// hanging-node values (mean of the masters) at hanging nodes, so that `G` is conforming.
+///
+/// The hanging values matter: a hanging node next to a Dirichlet boundary has a line with an
+/// entry (its interior master) and `G` must take half the boundary value there, not zero;
+/// measured on adapted DFG meshes, leaving it zero made the data estimate jump between cycles
+/// by factors of 2 to 10.
+pub fn dirichlet_values(dofs: &DofHandler, constraints: &AffineConstraints) -> Vec<f64> {
     let mut g = vec![0.0; constraints.n_dofs()];
     for line in constraints.lines() {
         if line.entries.is_empty() {
             g[line.dof] = line.inhomogeneity;
         }
     }
+    let mut h = AffineConstraints::hanging_nodes(dofs);
+    h.close();
+    h.distribute(&mut g);
     g
 }
 
@@ -351,7 +360,7 @@ pub fn dirichlet_values(constraints: &AffineConstraints) -> Vec<f64> {
 /// the term `-R'(U_h)(e_D, z)` with `e_D` any extension of `g - g_h` (the dual equation kills
 /// the rest of `e`):
 /// \[ J(U) - J_h ≈ -R(U_h)(z - z_h) - R'(U_h)(e_D, z). \]
-/// With `G` the nodal vector of the data ([`dirichlet_values`]) we take
+/// With `G` the Q1 function of the data ([`dirichlet_values`]) we take
 /// `e_D = I^{(2)}_{2h} G - G`: on a Dirichlet patch face it is the quadratic interpolant of
 /// `g` through the face's three nodes minus the linear one (exact for the parabolic DFG
 /// inflow), and it is conforming (hanging values as in [`q2_interpolant_values`]). The dual is
@@ -369,7 +378,7 @@ pub fn dirichlet_data_estimate<E: WeightedResidual>(
 ) -> Option<Vec<f64>> {
     let dofs = assembler.dofs();
     let nf = dofs.n_fields();
-    let g = dirichlet_values(constraints);
+    let g = dirichlet_values(dofs, constraints);
     let gt = q2_interpolant_values(mesh, dofs, &g);
     let zt = q2_interpolant_values(mesh, dofs, z);
     let supported = std::sync::atomic::AtomicBool::new(true);
