@@ -258,6 +258,13 @@ fn dfg_data_estimate_with_hanging_nodes_at_the_inflow() {
             );
         }
         let c = dfg_cycle(&mesh, dofs, &params, DfgGoal::Drag, None).unwrap();
+        // The localized indicators sum to the estimate.
+        let sum: f64 = c.estimate.patch.iter().sum();
+        assert!(
+            (sum - c.cycle.estimate).abs() < 1e-9 * c.estimate.total_abs(),
+            "{sum:e} {:e}",
+            c.cycle.estimate
+        );
         (c.cycle.estimate_data, n_hanging)
     };
     let (coarse, _) = data(&|_| false);

@@ -37,6 +37,9 @@ pub enum Indicator {
     Uniform,
     /// The DWR patch indicators of the goal.
     Dwr,
+    /// The DWR indicators of the goal localized by the partition of unity
+    /// ([`estimator::pu_indicators`], plus the Dirichlet data part).
+    DwrPu,
     /// The goal-independent hierarchical gradient indicator of the velocity
     /// ([`estimator::gradient_indicator`]).
     Gradient,
@@ -195,6 +198,7 @@ pub fn run_dfg_adaptive(
         let marking_indicators = match settings.indicator {
             Indicator::Uniform => vec![1.0; dofs.n_patches()],
             Indicator::Dwr => est.patch.clone(),
+            Indicator::DwrPu => pu_marking_indicators(&mesh, &dofs, params, &x, &z)?,
             Indicator::Gradient => estimator::gradient_indicator(&mesh, &dofs, &x, &[VX, VY]),
         };
         observer(&CycleState {
@@ -226,6 +230,41 @@ pub fn run_dfg_adaptive(
         }
     }
     Ok(out)
+}
+
+/// The partition-of-unity localized DWR indicators of a solved DFG mesh: residual part
+/// ([`estimator::pu_indicators`]) plus Dirichlet data part.
+fn pu_marking_indicators(
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    params: &DfgParams,
+    x: &[f64],
+    z: &[f64],
+) -> Result<Vec<f64>> {
+    let cons = dfg::constraints(dofs, params.inflow);
+    let assembler = Assembler::new(dofs);
+    let kernel = NavierStokes {
+        fe: FeQ::Q1,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            delta0: params.delta0,
+            outflow_ids: vec![dfg::ids::OUTFLOW],
+        },
+    };
+    let mut eta = estimator::pu_indicators(mesh, &assembler, &kernel, x, z).ok_or_else(|| {
+        Error::InvalidParameter {
+            name: "indicator".into(),
+            reason: "the kernel has no partition-of-unity localization".into(),
+        }
+    })?;
+    let data = estimator::dirichlet_data_estimate(mesh, &assembler, &kernel, &cons, x, z)
+        .unwrap_or_default();
+    for (e, d) in eta.iter_mut().zip(&data) {
+        *e += d;
+    }
+    Ok(eta)
 }
 
 /// One solved and estimated DFG mesh ([`dfg_cycle`]).

@@ -63,6 +63,22 @@ pub trait WeightedResidual: Sync {
     /// local coefficients in the Q2 and Q1 basis), on the geometry of the Q2-tested residual.
     /// Returns `false` if the kernel does not provide it (then the Dirichlet data error is not
     /// estimated, [`dirichlet_data_estimate`]).
+    /// The partition-of-unity localization `out[n] = R(U_h)(w φ_n)` of the continuous form
+    /// for the nine Q1 hats of the patch and the weight
+    /// `w = Σ_k w^{(2)}_k ψ_k - Σ_k w^{(1)}_k φ_k` ([`pu_indicators`]); also returns in
+    /// `consistency` the patch's `R_h(U_h)(z_h) - R(U_h)(z_h)` for the Q1 coefficients `w_q1`.
+    /// Returns `false` if the kernel does not provide it.
+    fn pu_localized(
+        &self,
+        _ctx: &PatchContext,
+        _w_q2: &[f64],
+        _w_q1: &[f64],
+        _s: &mut Self::WeightScratch,
+        _out: &mut [f64; N_NODES],
+        _consistency: &mut f64,
+    ) -> bool {
+        false
+    }
     fn linearized_tested_q2(
         &self,
         _ctx: &PatchContext,
@@ -79,6 +95,8 @@ pub trait WeightedResidual: Sync {
 pub struct NsWeightScratch {
     q1: NsTestScratch,
     q2: NsTestScratch,
+    q1_continuous: NsTestScratch,
+    buf: [Vec<f64>; 2],
 }
 
 impl WeightedResidual for NavierStokes {
@@ -92,7 +110,24 @@ impl WeightedResidual for NavierStokes {
         NsWeightScratch {
             q1: self.tested_scratch(FeQ::Q1, self.fe.degree() + 1),
             q2: self.tested_scratch(FeQ::Q2, N_GAUSS_Q2),
+            q1_continuous: self.tested_scratch(FeQ::Q1, N_GAUSS_Q2),
+            buf: [vec![0.0; 27], vec![0.0; 27]],
         }
+    }
+    fn pu_localized(
+        &self,
+        ctx: &PatchContext,
+        w_q2: &[f64],
+        w_q1: &[f64],
+        s: &mut NsWeightScratch,
+        out: &mut [f64; N_NODES],
+        consistency: &mut f64,
+    ) -> bool {
+        self.pu_localized_into(ctx, w_q2, w_q1, &mut s.q2, out);
+        self.residual_tested_into(ctx, true, &mut s.q1, &mut s.buf[0]);
+        self.residual_tested_into(ctx, false, &mut s.q1_continuous, &mut s.buf[1]);
+        *consistency = (0..27).map(|k| w_q1[k] * (s.buf[0][k] - s.buf[1][k])).sum();
+        true
     }
     fn residual_tested(
         &self,
@@ -330,6 +365,124 @@ pub fn estimate<E: WeightedResidual>(
     let patch: Vec<f64> = r2.iter().zip(&r1).map(|(a, b)| -(a - b)).collect();
     let total = patch.iter().sum();
     DwrEstimate { patch, total }
+}
+
+/// Patch indicators by the partition-of-unity localization (Richter & Wick 2015) of the
+/// residual part `η_R = -R(U_h)(I^{(2)}_{2h} z_h - z_h) + [R_h(U_h)(z_h) - R(U_h)(z_h)]`
+/// (the same total as [`estimate`]): with the global Q1 hats `ψ_i` (`Σ_i ψ_i = 1`, hanging
+/// nodes folded into their masters),
+/// \[ η_i = -R(U_h)\big((I^{(2)}_{2h} z_h - z_h) ψ_i\big), \qquad
+///     η_P = \sum_{i ∈ P} η_i / n_i + [R_h(U_h)(z_h) - R(U_h)(z_h)]_P , \]
+/// `n_i` the number of patches containing the regular node `i`. The patch-wise split of
+/// [`estimate`] contains the patch-boundary terms `∫_{∂P} σ(U_h) n · w`, of first order, that
+/// cancel between neighbours: measured on adapted DFG meshes `Σ_P |η_P|` was 100 to 280 times
+/// `|η|`, and marking followed that noise. `ψ_i w` vanishes on the boundary of the support of
+/// `ψ_i`, so these terms do not appear. Returns `None` if the kernel does not provide it.
+pub fn pu_indicators<E: WeightedResidual>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    x: &[f64],
+    z: &[f64],
+) -> Option<Vec<f64>> {
+    let dofs = assembler.dofs();
+    let nf = dofs.n_fields();
+    let zt = q2_interpolant_values(mesh, dofs, z);
+    let supported = std::sync::atomic::AtomicBool::new(true);
+    let k = PuKernel {
+        dofs,
+        kernel,
+        zt: &zt,
+        z,
+        supported: &supported,
+    };
+    // Per patch: the nine local nodal parts and the consistency part.
+    let parts = assembler.map_patches(&k, Some(x), false, |_, loc| {
+        let mut a = [0.0; N_NODES + 1];
+        a.copy_from_slice(&loc.vector[..N_NODES + 1]);
+        a
+    });
+    if !supported.load(std::sync::atomic::Ordering::Relaxed) {
+        return None;
+    }
+    // Hanging nodes: the global hat of a master contains the master's share of the hanging
+    // node's local hat.
+    let mut h = AffineConstraints::hanging_nodes(dofs);
+    h.close();
+    let n_nodes = dofs.n_nodes();
+    let mut nodal = vec![0.0; n_nodes];
+    let mut count = vec![0usize; n_nodes];
+    for (p, a) in parts.iter().enumerate() {
+        for (n, &node) in dofs.patch_nodes(p).iter().enumerate() {
+            match h.line(node * nf) {
+                Some(line) if !line.entries.is_empty() => {
+                    for &(m, w) in &line.entries {
+                        nodal[m / nf] -= w * a[n];
+                    }
+                }
+                _ => {
+                    nodal[node] -= a[n];
+                    count[node] += 1;
+                }
+            }
+        }
+    }
+    Some(
+        parts
+            .iter()
+            .enumerate()
+            .map(|(p, a)| {
+                let mut e = a[N_NODES];
+                for &node in dofs.patch_nodes(p) {
+                    if count[node] > 0 {
+                        e += nodal[node] / count[node] as f64;
+                    }
+                }
+                e
+            })
+            .collect(),
+    )
+}
+
+/// Runs [`WeightedResidual::pu_localized`] through the assembler: `vector[0..9]` the nodal
+/// parts, `vector[9]` the consistency part.
+struct PuKernel<'a, E> {
+    dofs: &'a DofHandler,
+    kernel: &'a E,
+    zt: &'a [f64],
+    z: &'a [f64],
+    supported: &'a std::sync::atomic::AtomicBool,
+}
+
+impl<E: WeightedResidual> PatchKernel for PuKernel<'_, E> {
+    type Scratch = (E::WeightScratch, Vec<f64>, Vec<f64>);
+    fn scratch(&self) -> Self::Scratch {
+        (self.kernel.weight_scratch(), Vec::new(), Vec::new())
+    }
+    fn local_system(&self, ctx: &PatchContext, s: &mut Self::Scratch, out: &mut LocalSystem) {
+        let n = out.n;
+        let nf = n / N_NODES;
+        let (ws, w2, w1) = s;
+        w2.clear();
+        w1.clear();
+        let gn = self.dofs.patch_nodes(ctx.patch);
+        for k in 0..n {
+            let i = gn[k % N_NODES] * nf + k / N_NODES;
+            w2.push(self.zt[i]);
+            w1.push(self.z[i]);
+        }
+        let mut loc = [0.0; N_NODES];
+        let mut cons = 0.0;
+        if !self
+            .kernel
+            .pu_localized(ctx, w2, w1, ws, &mut loc, &mut cons)
+        {
+            self.supported
+                .store(false, std::sync::atomic::Ordering::Relaxed);
+        }
+        out.vector[..N_NODES].copy_from_slice(&loc);
+        out.vector[N_NODES] = cons;
+    }
 }
 
 /// The Q1 function `G` of the Dirichlet data of `constraints`: `g_i` at every dof with a

@@ -655,6 +655,118 @@ impl NavierStokes {
         }
     }
 
+    /// The partition-of-unity localization of the continuous form: `out[n] = R(U_h)(w φ_n)`
+    /// for the nine Q1 hat functions `φ_n` of the patch, with the weight
+    /// `w = Σ_k w^{(2)}_k ψ_k - Σ_k w^{(1)}_k φ_k` (per field; `w_test` the coefficients in the
+    /// scratch's test element, `w_trial` in the Q1 trial element), on the geometry of the
+    /// continuous form of [`Self::residual_tested_into`]. Summed over the nodes this is
+    /// `R(U_h)(w)|_P` (the hats sum to one); the nodal sums over the patches are the localized
+    /// indicators of Richter & Wick (2015), free of the cancelling patch-boundary terms of the
+    /// patch-wise split.
+    ///
+    /// # Panics
+    /// If `ctx.solution` is `None` or a slice is shorter than 27.
+    pub fn pu_localized_into(
+        &self,
+        ctx: &PatchContext,
+        w_test: &[f64],
+        w_trial: &[f64],
+        s: &mut NsTestScratch,
+        out: &mut [f64; N_NODES],
+    ) {
+        let c = ctx
+            .solution
+            .expect("Navier–Stokes needs the current iterate");
+        let (rho, nu) = (self.params.rho, self.params.nu);
+        let mu = rho * nu;
+        *out = [0.0; N_NODES];
+        let bent = self.bent_faces(ctx, s);
+        s.cv.reinit(ctx.nodes, bent);
+        let cv = &s.cv;
+        for q in 0..cv.quad.len() {
+            let (phi, g, jw, psi, tg) = (
+                &cv.trial_v[q],
+                &cv.trial_g[q],
+                cv.jxw[q],
+                &cv.test_v[q],
+                &cv.test_g[q],
+            );
+            let mut v = [0.0; 2];
+            let mut gv = [[0.0; 2]; 2];
+            let mut p = 0.0;
+            let mut w = [0.0; 3];
+            let mut gw = [[0.0; 2]; 3];
+            for k in 0..N_NODES {
+                for a in 0..2 {
+                    v[a] += c[a * 9 + k] * phi[k];
+                    for b in 0..2 {
+                        gv[a][b] += c[a * 9 + k] * g[k][b];
+                    }
+                }
+                p += c[18 + k] * phi[k];
+                for f in 0..3 {
+                    let (a2, a1) = (w_test[f * 9 + k], w_trial[f * 9 + k]);
+                    w[f] += a2 * psi[k] - a1 * phi[k];
+                    for b in 0..2 {
+                        gw[f][b] += a2 * tg[k][b] - a1 * g[k][b];
+                    }
+                }
+            }
+            let div = gv[0][0] + gv[1][1];
+            // Densities: R(W) = Σ_a (f_a W_a + F_a · ∇W_a) + f_p W_p.
+            let f = [
+                rho * (v[0] * gv[0][0] + v[1] * gv[0][1]),
+                rho * (v[0] * gv[1][0] + v[1] * gv[1][1]),
+            ];
+            let mut big_f = [[0.0; 2]; 2];
+            for a in 0..2 {
+                for b in 0..2 {
+                    big_f[a][b] = mu * (gv[a][b] + gv[b][a]) - if a == b { p } else { 0.0 };
+                }
+            }
+            for &n in s.fv.support(q) {
+                let mut r = div * w[2] * phi[n];
+                for a in 0..2 {
+                    r += f[a] * w[a] * phi[n];
+                    for b in 0..2 {
+                        r += big_f[a][b] * (phi[n] * gw[a][b] + w[a] * g[n][b]);
+                    }
+                }
+                out[n] += jw * r;
+            }
+        }
+        for fi in 0..4 {
+            if !self.params.outflow_ids.contains(&ctx.face_ids[fi]) {
+                continue;
+            }
+            s.face.reinit(ctx.nodes, fi);
+            s.face_test.reinit(ctx.nodes, fi);
+            let fc = &s.face;
+            for q in 0..fc.n_points() {
+                let (phi, g, jw, nrm) = (fc.values(q), fc.grads(q), fc.jxw(q), fc.normal(q));
+                let psi = s.face_test.values(q);
+                let mut gv = [[0.0; 2]; 2];
+                let mut w = [0.0; 2];
+                for k in 0..N_NODES {
+                    for a in 0..2 {
+                        gv[a][0] += c[a * 9 + k] * g[k][0];
+                        gv[a][1] += c[a * 9 + k] * g[k][1];
+                        w[a] += w_test[a * 9 + k] * psi[k] - w_trial[a * 9 + k] * phi[k];
+                    }
+                }
+                for n in 0..N_NODES {
+                    if phi[n] == 0.0 {
+                        continue;
+                    }
+                    for a in 0..2 {
+                        let t: f64 = (0..2).map(|b| gv[b][a] * nrm[b]).sum();
+                        out[n] -= jw * mu * t * w[a] * phi[n];
+                    }
+                }
+            }
+        }
+    }
+
     /// The linearized continuous form `R'(U_h)(δ, ψ_k)` for the 27 test functions `ψ_k` of the
     /// scratch's test element, in the direction
     /// `δ = Σ_n d^{(2)}_n ψ_n - Σ_n d^{(1)}_n φ_n` (per field; `dir_test` the coefficients in the
@@ -1101,5 +1213,37 @@ pub(crate) mod tests {
                 b[i]
             );
         }
+    }
+    #[test]
+    fn pu_localization_sums_to_the_tested_residual() {
+        let nodes = annulus_patch(0.05, 0.02, 0.3, 0.4);
+        let kernel = ns_q1();
+        let c: Vec<f64> = (0..27)
+            .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4)
+            .collect();
+        let w2: Vec<f64> = (0..27)
+            .map(|k| ((k * 104729) % 17) as f64 / 17.0 - 0.5)
+            .collect();
+        let w1: Vec<f64> = (0..27).map(|k| ((k * 31) % 11) as f64 / 11.0).collect();
+        // Bent face 0 and an outflow face 1.
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [4, 1, crate::mesh::INTERIOR, crate::mesh::INTERIOR],
+        };
+        let mut s2 = kernel.tested_scratch(FeQ::Q2, 3);
+        let mut s1 = kernel.tested_scratch(FeQ::Q1, 3);
+        let mut pu = [0.0; 9];
+        kernel.pu_localized_into(&ctx, &w2, &w1, &mut s2, &mut pu);
+        let (mut r2, mut r1) = (vec![0.0; 27], vec![0.0; 27]);
+        kernel.residual_tested_into(&ctx, false, &mut s2, &mut r2);
+        kernel.residual_tested_into(&ctx, false, &mut s1, &mut r1);
+        let direct: f64 = (0..27).map(|k| w2[k] * r2[k] - w1[k] * r1[k]).sum();
+        let sum: f64 = pu.iter().sum();
+        assert!(
+            (sum - direct).abs() < 1e-12 * direct.abs().max(1e-3),
+            "{sum} {direct}"
+        );
     }
 }
