@@ -178,13 +178,14 @@ fn plots(records: &[(String, RunRecord)], dir: &Path) -> Result<()> {
             points: r
                 .cycles
                 .iter()
-                .map(|c| (c.cycle as f64, c.values["effectivity"]))
+                .map(|c| (c.cycle as f64, c.values["effectivity"].clamp(-3.0, 3.0)))
                 .collect(),
             style: SeriesStyle::LinePoints,
         })
         .collect();
     let plot = LinePlot {
-        title: "DFG 2D-1, Q1: effectivity eta / (J_ref - J_h) of the drag estimator".into(),
+        title: "DFG 2D-1, Q1: effectivity eta / (J_ref - J_h) of the drag estimator (clipped to [-3, 3])"
+            .into(),
         x_label: "cycle".into(),
         y_label: "effectivity".into(),
         series,
@@ -251,13 +252,24 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
         }
         writeln!(s).unwrap();
         if let Some(u) = uniform {
-            let first = r
+            // The first cycle from which on the error stays below the tolerance (a sign change
+            // of the error passes through zero and must not count).
+            let rel = |c: &eulerfsi::output::record::CycleRecord| {
+                c.values["goal_error"].abs() / dfg::reference::DRAG
+            };
+            let k = r
                 .cycles
                 .iter()
-                .find(|c| c.values["goal_error"].abs() / dfg::reference::DRAG <= 1e-4);
+                .rposition(|c| rel(c) > 1e-4)
+                .map_or(0, |i| i + 1);
             let need = uniform_dofs_for(u, 1e-4);
-            if let (Some(c), Some(nu)) = (first, need) {
-                writeln!(s, "First cycle with relative error ≤ 1e-4: cycle {} with {} unknowns; uniform refinement needs ≈ {:.0} (log-log interpolation of the uniform record): ratio {:.1}.\n", c.cycle, c.n_dofs, nu, nu / c.n_dofs as f64).unwrap();
+            match (r.cycles.get(k), need) {
+                (Some(c), Some(nu)) => writeln!(s, "First cycle from which on the relative error stays ≤ 1e-4: cycle {} with {} unknowns; uniform refinement needs ≈ {:.0} (log-log interpolation of the uniform record): ratio {:.1}.\n", c.cycle, c.n_dofs, nu, nu / c.n_dofs as f64).unwrap(),
+                _ => {
+                    if let Some(c) = r.cycles.last() {
+                        writeln!(s, "Relative error 1e-4 not reached for good: last cycle {} with {} unknowns at {:.2e}.\n", c.cycle, c.n_dofs, rel(c)).unwrap();
+                    }
+                }
             }
         }
     }

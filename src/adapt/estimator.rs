@@ -10,9 +10,30 @@
 //! The sign convention (`η ≈ J(U) - J(U_h)`) is derived in [`crate::adapt::goal`]. The
 //! Q1-tested part is the *discrete* residual (standard rule, with the LPS stabilization: exactly
 //! what Newton solved), the Q2-tested part the *continuous* form (3×3 Gauss points per cell, no
-//! stabilization), so `η = -R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the
-//! stabilization and quadrature consistency errors. Since `R_h(U_h)(z_h - g) = 0`,
+//! stabilization, curved boundary faces bent, see below), so
+//! `η = -R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the stabilization and
+//! quadrature consistency errors. Since `R_h(U_h)(z_h - g) = 0`,
 //! `J_h + η = -R(U_h)(I^{(2)}_{2h} z_h)` for the residual drag.
+//!
+//! # What the residual part does not see (measured on DFG 2D-1, not details)
+//! The representation `J(U) - J_h ≈ -R(U)(z) + R_h(U_h)(z_h)` of [`crate::adapt::goal`]
+//! holds on the *exact* domain with the *exact* Dirichlet data. The Q1 solution lives on the
+//! polygon inscribed in the cylinder and takes the nodal interpolant of the parabolic inflow;
+//! both errors are `O(h²)`, the order of the goal error, and the patch-wise estimate above
+//! missed them (uniform meshes: effectivity −3.3 … +0.10). Hence:
+//! * the Q2-tested continuous form is evaluated on the patch map with the cylinder faces bent
+//!   onto the parabola through their nodes
+//!   ([`crate::physics::navier_stokes::NavierStokes::residual_tested_into`]); this adds the
+//!   polygon's error, `+0.95 %` of the drag on the coarsest mesh, falling by 3.6 to 3.8 per
+//!   refinement;
+//! * the data error `-R'(U_h)(e_D, z)`, `e_D = I^{(2)}_{2h} G - G`, is added per patch
+//!   ([`dirichlet_data_estimate`]): `+2.0 %` of the drag on the coarsest mesh, falling by 4.0
+//!   per refinement (the interpolated parabola carries `Σ h_i³ / H³` too little flux).
+//!
+//! With both, the uniform effectivities are 0.69 and 0.96 on the meshes with 72096 and 285504
+//! unknowns. On the coarser meshes the linearized representation itself fails (with a dual from
+//! a four times refined mesh instead of `I^{(2)}_{2h} z_h` it gives −0.3, 0.45, 0.8 on the three
+//! coarsest meshes).
 //!
 //! # Hanging nodes (measured, not a detail)
 //! Taking the nine nodal values of `z_h` as they are (hanging node = mean of the coarse
@@ -375,9 +396,13 @@ pub fn estimate<E: WeightedResidual>(
 ///     η_P = \sum_{i ∈ P} η_i / n_i + [R_h(U_h)(z_h) - R(U_h)(z_h)]_P , \]
 /// `n_i` the number of patches containing the regular node `i`. The patch-wise split of
 /// [`estimate`] contains the patch-boundary terms `∫_{∂P} σ(U_h) n · w`, of first order, that
-/// cancel between neighbours: measured on adapted DFG meshes `Σ_P |η_P|` was 100 to 280 times
-/// `|η|`, and marking followed that noise. `ψ_i w` vanishes on the boundary of the support of
-/// `ψ_i`, so these terms do not appear. Returns `None` if the kernel does not provide it.
+/// cancel between neighbours (measured on adapted DFG meshes: `Σ_P |η_P|` 60 to 280 times
+/// `|η|`). `ψ_i w` vanishes on the boundary of the support of `ψ_i`, so these terms do not
+/// appear. Measured (study `dwr_pu`): effectivity 0.92 to 1.04 from 12k unknowns on, but
+/// `Σ_P |η_P| / |η|` is still 90 to 145, and the largest indicators sit one patch away from
+/// the inflow with alternating signs (±1.1e-3 on level-8 patches, not reduced by refining
+/// them), so Dörfler marking stalls on cycles that add 2 to 5 % unknowns. Returns `None` if the
+/// kernel does not provide it.
 pub fn pu_indicators<E: WeightedResidual>(
     mesh: &QuadMesh,
     assembler: &Assembler,

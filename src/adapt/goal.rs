@@ -23,7 +23,9 @@
 //! `R'(U)(φ, z) = 0` for all `φ ∈ V^0` (zero volume data). Then
 //! \[ J(U) - J_h = -R(U)(z) + R(U_h)(z_h) = -[R(U)(z) - R(U_h)(z)] - R(U_h)(z - z_h)
 //!    ≈ -R'(U_h)(e, z) - R(U_h)(z - z_h) = -R(U_h)(z - z_h), \]
-//! since `e = U - U_h ∈ V^0`. So the **dual Dirichlet data are `z = +sΨ`** (sign `+` with the
+//! since `e = U - U_h ∈ V^0` — if the discrete Dirichlet data are exact and the discrete
+//! domain is the exact one. Otherwise `-R'(U_h)(e_D, z)`, `e_D` an extension of the data error,
+//! and the domain error are added ([`crate::adapt::estimator`] module docs). So the **dual Dirichlet data are `z = +sΨ`** (sign `+` with the
 //! convention `η = -R(U_h)(w)`; equivalently `ζ = -z = -sΨ` with `η = +R(U_h)(w(ζ))`), the
 //! lifting is `g = sΨ_h` and `rhs = 0`. Written as `A'ᵀ z_{std} = J'` with `z_{std} ∈ V^0`,
 //! `J'(φ) = -sR'(φ, Ψ_h)`, one has `z = z_{std} + sΨ_h`: the lifting must be added before
