@@ -10,9 +10,30 @@
 //! The sign convention (`η ≈ J(U) - J(U_h)`) is derived in [`crate::adapt::goal`]. The
 //! Q1-tested part is the *discrete* residual (standard rule, with the LPS stabilization: exactly
 //! what Newton solved), the Q2-tested part the *continuous* form (3×3 Gauss points per cell, no
-//! stabilization), so `η = -R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the
-//! stabilization and quadrature consistency errors. Since `R_h(U_h)(z_h - g) = 0`,
+//! stabilization, curved boundary faces bent, see below), so
+//! `η = -R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the stabilization and
+//! quadrature consistency errors. Since `R_h(U_h)(z_h - g) = 0`,
 //! `J_h + η = -R(U_h)(I^{(2)}_{2h} z_h)` for the residual drag.
+//!
+//! # What the residual part does not see (measured on DFG 2D-1, not details)
+//! The representation `J(U) - J_h ≈ -R(U)(z) + R_h(U_h)(z_h)` of [`crate::adapt::goal`]
+//! holds on the *exact* domain with the *exact* Dirichlet data. The Q1 solution lives on the
+//! polygon inscribed in the cylinder and takes the nodal interpolant of the parabolic inflow;
+//! both errors are `O(h²)`, the order of the goal error, and the patch-wise estimate above
+//! missed them (uniform meshes: effectivity −3.3 … +0.10). Hence:
+//! * the Q2-tested continuous form is evaluated on the patch map with the cylinder faces bent
+//!   onto the parabola through their nodes
+//!   ([`crate::physics::navier_stokes::NavierStokes::residual_tested_into`]); this adds the
+//!   polygon's error, `+0.95 %` of the drag on the coarsest mesh, falling by 3.6 to 3.8 per
+//!   refinement;
+//! * the data error `-R'(U_h)(e_D, z)`, `e_D = I^{(2)}_{2h} G - G`, is added per patch
+//!   ([`dirichlet_data_estimate`]): `+2.0 %` of the drag on the coarsest mesh, falling by 4.0
+//!   per refinement (the interpolated parabola carries `Σ h_i³ / H³` too little flux).
+//!
+//! With both, the uniform effectivities are 0.69 and 0.96 on the meshes with 72096 and 285504
+//! unknowns. On the coarser meshes the linearized representation itself fails (with a dual from
+//! a four times refined mesh instead of `I^{(2)}_{2h} z_h` it gives −0.3, 0.45, 0.8 on the three
+//! coarsest meshes).
 //!
 //! # Hanging nodes (measured, not a detail)
 //! Taking the nine nodal values of `z_h` as they are (hanging node = mean of the coarse
@@ -58,12 +79,45 @@ pub trait WeightedResidual: Sync {
         s: &mut Self::WeightScratch,
         out: &mut [f64],
     );
+    /// The linearized continuous form `R'(U_h)(δ, ψ_k)` for the Q2 basis functions `ψ_k`
+    /// in the direction `δ = Σ_n d^{(2)}_n ψ_n - Σ_n d^{(1)}_n φ_n` (`dir_q2`, `dir_q1`:
+    /// local coefficients in the Q2 and Q1 basis), on the geometry of the Q2-tested residual.
+    /// Returns `false` if the kernel does not provide it (then the Dirichlet data error is not
+    /// estimated, [`dirichlet_data_estimate`]).
+    /// The partition-of-unity localization `out[n] = R(U_h)(w φ_n)` of the continuous form
+    /// for the nine Q1 hats of the patch and the weight
+    /// `w = Σ_k w^{(2)}_k ψ_k - Σ_k w^{(1)}_k φ_k` ([`pu_indicators`]); also returns in
+    /// `consistency` the patch's `R_h(U_h)(z_h) - R(U_h)(z_h)` for the Q1 coefficients `w_q1`.
+    /// Returns `false` if the kernel does not provide it.
+    fn pu_localized(
+        &self,
+        _ctx: &PatchContext,
+        _w_q2: &[f64],
+        _w_q1: &[f64],
+        _s: &mut Self::WeightScratch,
+        _out: &mut [f64; N_NODES],
+        _consistency: &mut f64,
+    ) -> bool {
+        false
+    }
+    fn linearized_tested_q2(
+        &self,
+        _ctx: &PatchContext,
+        _dir_q2: &[f64],
+        _dir_q1: &[f64],
+        _s: &mut Self::WeightScratch,
+        _out: &mut [f64],
+    ) -> bool {
+        false
+    }
 }
 
 /// Scratch of the Navier–Stokes estimator kernel.
 pub struct NsWeightScratch {
     q1: NsTestScratch,
     q2: NsTestScratch,
+    q1_continuous: NsTestScratch,
+    buf: [Vec<f64>; 2],
 }
 
 impl WeightedResidual for NavierStokes {
@@ -77,7 +131,24 @@ impl WeightedResidual for NavierStokes {
         NsWeightScratch {
             q1: self.tested_scratch(FeQ::Q1, self.fe.degree() + 1),
             q2: self.tested_scratch(FeQ::Q2, N_GAUSS_Q2),
+            q1_continuous: self.tested_scratch(FeQ::Q1, N_GAUSS_Q2),
+            buf: [vec![0.0; 27], vec![0.0; 27]],
         }
+    }
+    fn pu_localized(
+        &self,
+        ctx: &PatchContext,
+        w_q2: &[f64],
+        w_q1: &[f64],
+        s: &mut NsWeightScratch,
+        out: &mut [f64; N_NODES],
+        consistency: &mut f64,
+    ) -> bool {
+        self.pu_localized_into(ctx, w_q2, w_q1, &mut s.q2, out);
+        self.residual_tested_into(ctx, true, &mut s.q1, &mut s.buf[0]);
+        self.residual_tested_into(ctx, false, &mut s.q1_continuous, &mut s.buf[1]);
+        *consistency = (0..27).map(|k| w_q1[k] * (s.buf[0][k] - s.buf[1][k])).sum();
+        true
     }
     fn residual_tested(
         &self,
@@ -90,6 +161,17 @@ impl WeightedResidual for NavierStokes {
             FeQ::Q1 => self.residual_tested_into(ctx, true, &mut s.q1, out),
             FeQ::Q2 => self.residual_tested_into(ctx, false, &mut s.q2, out),
         }
+    }
+    fn linearized_tested_q2(
+        &self,
+        ctx: &PatchContext,
+        dir_q2: &[f64],
+        dir_q1: &[f64],
+        s: &mut NsWeightScratch,
+        out: &mut [f64],
+    ) -> bool {
+        self.linearized_tested_into(ctx, dir_q2, dir_q1, &mut s.q2, out);
+        true
     }
 }
 
@@ -304,6 +386,239 @@ pub fn estimate<E: WeightedResidual>(
     let patch: Vec<f64> = r2.iter().zip(&r1).map(|(a, b)| -(a - b)).collect();
     let total = patch.iter().sum();
     DwrEstimate { patch, total }
+}
+
+/// Patch indicators by the partition-of-unity localization (Richter & Wick 2015) of the
+/// residual part `η_R = -R(U_h)(I^{(2)}_{2h} z_h - z_h) + [R_h(U_h)(z_h) - R(U_h)(z_h)]`
+/// (the same total as [`estimate`]): with the global Q1 hats `ψ_i` (`Σ_i ψ_i = 1`, hanging
+/// nodes folded into their masters),
+/// \[ η_i = -R(U_h)\big((I^{(2)}_{2h} z_h - z_h) ψ_i\big), \qquad
+///     η_P = \sum_{i ∈ P} η_i / n_i + [R_h(U_h)(z_h) - R(U_h)(z_h)]_P , \]
+/// `n_i` the number of patches containing the regular node `i`. The patch-wise split of
+/// [`estimate`] contains the patch-boundary terms `∫_{∂P} σ(U_h) n · w`, of first order, that
+/// cancel between neighbours (measured on adapted DFG meshes: `Σ_P |η_P|` 60 to 280 times
+/// `|η|`). `ψ_i w` vanishes on the boundary of the support of `ψ_i`, so these terms do not
+/// appear. Measured (study `dwr_pu`): effectivity 0.92 to 1.04 from 12k unknowns on, but
+/// `Σ_P |η_P| / |η|` is still 90 to 145, and the largest indicators sit one patch away from
+/// the inflow with alternating signs (±1.1e-3 on level-8 patches, not reduced by refining
+/// them), so Dörfler marking stalls on cycles that add 2 to 5 % unknowns. Returns `None` if the
+/// kernel does not provide it.
+pub fn pu_indicators<E: WeightedResidual>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    x: &[f64],
+    z: &[f64],
+) -> Option<Vec<f64>> {
+    let dofs = assembler.dofs();
+    let nf = dofs.n_fields();
+    let zt = q2_interpolant_values(mesh, dofs, z);
+    let supported = std::sync::atomic::AtomicBool::new(true);
+    let k = PuKernel {
+        dofs,
+        kernel,
+        zt: &zt,
+        z,
+        supported: &supported,
+    };
+    // Per patch: the nine local nodal parts and the consistency part.
+    let parts = assembler.map_patches(&k, Some(x), false, |_, loc| {
+        let mut a = [0.0; N_NODES + 1];
+        a.copy_from_slice(&loc.vector[..N_NODES + 1]);
+        a
+    });
+    if !supported.load(std::sync::atomic::Ordering::Relaxed) {
+        return None;
+    }
+    // Hanging nodes: the global hat of a master contains the master's share of the hanging
+    // node's local hat.
+    let mut h = AffineConstraints::hanging_nodes(dofs);
+    h.close();
+    let n_nodes = dofs.n_nodes();
+    let mut nodal = vec![0.0; n_nodes];
+    let mut count = vec![0usize; n_nodes];
+    for (p, a) in parts.iter().enumerate() {
+        for (n, &node) in dofs.patch_nodes(p).iter().enumerate() {
+            match h.line(node * nf) {
+                Some(line) if !line.entries.is_empty() => {
+                    for &(m, w) in &line.entries {
+                        nodal[m / nf] -= w * a[n];
+                    }
+                }
+                _ => {
+                    nodal[node] -= a[n];
+                    count[node] += 1;
+                }
+            }
+        }
+    }
+    Some(
+        parts
+            .iter()
+            .enumerate()
+            .map(|(p, a)| {
+                let mut e = a[N_NODES];
+                for &node in dofs.patch_nodes(p) {
+                    if count[node] > 0 {
+                        e += nodal[node] / count[node] as f64;
+                    }
+                }
+                e
+            })
+            .collect(),
+    )
+}
+
+/// Runs [`WeightedResidual::pu_localized`] through the assembler: `vector[0..9]` the nodal
+/// parts, `vector[9]` the consistency part.
+struct PuKernel<'a, E> {
+    dofs: &'a DofHandler,
+    kernel: &'a E,
+    zt: &'a [f64],
+    z: &'a [f64],
+    supported: &'a std::sync::atomic::AtomicBool,
+}
+
+impl<E: WeightedResidual> PatchKernel for PuKernel<'_, E> {
+    type Scratch = (E::WeightScratch, Vec<f64>, Vec<f64>);
+    fn scratch(&self) -> Self::Scratch {
+        (self.kernel.weight_scratch(), Vec::new(), Vec::new())
+    }
+    fn local_system(&self, ctx: &PatchContext, s: &mut Self::Scratch, out: &mut LocalSystem) {
+        let n = out.n;
+        let nf = n / N_NODES;
+        let (ws, w2, w1) = s;
+        w2.clear();
+        w1.clear();
+        let gn = self.dofs.patch_nodes(ctx.patch);
+        for k in 0..n {
+            let i = gn[k % N_NODES] * nf + k / N_NODES;
+            w2.push(self.zt[i]);
+            w1.push(self.z[i]);
+        }
+        let mut loc = [0.0; N_NODES];
+        let mut cons = 0.0;
+        if !self
+            .kernel
+            .pu_localized(ctx, w2, w1, ws, &mut loc, &mut cons)
+        {
+            self.supported
+                .store(false, std::sync::atomic::Ordering::Relaxed);
+        }
+        out.vector[..N_NODES].copy_from_slice(&loc);
+        out.vector[N_NODES] = cons;
+    }
+}
+
+/// The Q1 function `G` of the Dirichlet data of `constraints`: `g_i` at every dof with a
+/// Dirichlet line (a line without entries), zero at the other regular nodes, and the Q1
+/// hanging-node values (mean of the masters) at hanging nodes, so that `G` is conforming.
+///
+/// The hanging values matter: a hanging node next to a Dirichlet boundary has a line with an
+/// entry (its interior master) and `G` must take half the boundary value there, not zero;
+/// measured on adapted DFG meshes, leaving it zero made the data estimate jump between cycles
+/// by factors of 2 to 10.
+pub fn dirichlet_values(dofs: &DofHandler, constraints: &AffineConstraints) -> Vec<f64> {
+    let mut g = vec![0.0; constraints.n_dofs()];
+    for line in constraints.lines() {
+        if line.entries.is_empty() {
+            g[line.dof] = line.inhomogeneity;
+        }
+    }
+    let mut h = AffineConstraints::hanging_nodes(dofs);
+    h.close();
+    h.distribute(&mut g);
+    g
+}
+
+/// The error of the interpolated Dirichlet data, localized per patch.
+///
+/// The discrete solution takes the nodal interpolant `g_h` of the Dirichlet data `g`, so
+/// `e = U - U_h` is not in `V^0` and the error representation of [`crate::adapt::goal`] gets
+/// the term `-R'(U_h)(e_D, z)` with `e_D` any extension of `g - g_h` (the dual equation kills
+/// the rest of `e`):
+/// \[ J(U) - J_h ≈ -R(U_h)(z - z_h) - R'(U_h)(e_D, z). \]
+/// With `G` the Q1 function of the data ([`dirichlet_values`]) we take
+/// `e_D = I^{(2)}_{2h} G - G`: on a Dirichlet patch face it is the quadratic interpolant of
+/// `g` through the face's three nodes minus the linear one (exact for the parabolic DFG
+/// inflow), and it is conforming (hanging values as in [`q2_interpolant_values`]). The dual is
+/// replaced by `I^{(2)}_{2h} z_h` as for the weights:
+/// \[ η^D_P = -R'(U_h)(I^{(2)}_{2h} G - G, I^{(2)}_{2h} z_h)|_P . \]
+/// Patches where `e_D` vanishes contribute zero. Returns `None` if the kernel does not provide
+/// the linearized form.
+pub fn dirichlet_data_estimate<E: WeightedResidual>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    constraints: &AffineConstraints,
+    x: &[f64],
+    z: &[f64],
+) -> Option<Vec<f64>> {
+    let dofs = assembler.dofs();
+    let nf = dofs.n_fields();
+    let g = dirichlet_values(dofs, constraints);
+    let gt = q2_interpolant_values(mesh, dofs, &g);
+    let zt = q2_interpolant_values(mesh, dofs, z);
+    let supported = std::sync::atomic::AtomicBool::new(true);
+    let kernel = DataKernel {
+        dofs,
+        kernel,
+        g: &g,
+        gt: &gt,
+        supported: &supported,
+    };
+    let patch = assembler.map_patches(&kernel, Some(x), false, |p, loc| {
+        let nodes = dofs.patch_nodes(p);
+        -(0..loc.n)
+            .map(|k| zt[nodes[k % N_NODES] * nf + k / N_NODES] * loc.vector[k])
+            .sum::<f64>()
+    });
+    supported
+        .load(std::sync::atomic::Ordering::Relaxed)
+        .then_some(patch)
+}
+
+/// Runs [`WeightedResidual::linearized_tested_q2`] in the direction `I^{(2)}_{2h} G - G`
+/// through the assembler (zero on patches where the direction vanishes).
+struct DataKernel<'a, E> {
+    dofs: &'a DofHandler,
+    kernel: &'a E,
+    g: &'a [f64],
+    gt: &'a [f64],
+    supported: &'a std::sync::atomic::AtomicBool,
+}
+
+impl<E: WeightedResidual> PatchKernel for DataKernel<'_, E> {
+    type Scratch = (E::WeightScratch, Vec<f64>, Vec<f64>);
+    fn scratch(&self) -> Self::Scratch {
+        (self.kernel.weight_scratch(), Vec::new(), Vec::new())
+    }
+    fn local_system(&self, ctx: &PatchContext, s: &mut Self::Scratch, out: &mut LocalSystem) {
+        let n = out.n;
+        let nf = n / N_NODES;
+        out.vector.iter_mut().for_each(|v| *v = 0.0);
+        let (ws, d2, d1) = s;
+        d2.clear();
+        d1.clear();
+        let gn = self.dofs.patch_nodes(ctx.patch);
+        for k in 0..n {
+            let i = gn[k % N_NODES] * nf + k / N_NODES;
+            d2.push(self.gt[i]);
+            d1.push(self.g[i]);
+        }
+        // The direction `I^{(2)}_{2h} G - G` vanishes where `G` does (it is zero on the patch
+        // iff all nine nodal values are).
+        if d1.iter().all(|&v| v == 0.0) && d2.iter().all(|&v| v == 0.0) {
+            return;
+        }
+        if !self
+            .kernel
+            .linearized_tested_q2(ctx, d2, d1, ws, &mut out.vector)
+        {
+            self.supported
+                .store(false, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
 }
 
 /// A goal-independent baseline indicator: the hierarchical (energy-norm) indicator
