@@ -257,9 +257,8 @@ impl BenchmarkCommand for BallArgs {
                 pvd.push((row.t, name));
                 write_pvd(&dir.join("ball.pvd"), &pvd)?;
             }
-            if row.step > 0 {
-                progress.advance();
-            }
+            // The step number, not a count of calls: a resumed run continues the bar.
+            progress.set_position(row.step);
             if row.step > 0 && row.step.is_multiple_of(10) {
                 progress.note(format!(
                     "ball step {:5}/{n_steps}: t = {:.3}, J_v = {:+.4}, gap = {:.4}, volume = {:.5}, \

@@ -80,11 +80,10 @@ impl Progress {
         }
     }
 
-    /// Advances the bar by one item without printing a line (a time step between two
-    /// reported ones).
-    pub fn advance(&self) {
+    /// Sets the bar to `n` finished items (a resumed run starts where it stopped).
+    pub fn set_position(&self, n: usize) {
         if let Progress::Bar(bar, _) = self {
-            bar.inc(1);
+            bar.set_position(n as u64);
         }
     }
 
