@@ -266,6 +266,11 @@ const Q2_FINDINGS: &str = r##"* **g = 2 meets the issue's targets** (u_y within 
   step started from ‖R‖ = 5.4e5 (largest entries: v_y rows of fluid nodes beside the tip).
   With the limit that step is retried at k/2 and k/4 and the run goes on. Level 5 (the next
   halving of h, about 4× the unknowns) was not run in this session.
+* **g = 8 with Q2 on level 4 reaches its stationary limit** with the bar's tip down at the
+  channel bottom (lowest solid node y = 0.0125 m): u(A) = (−59.69, −185.17)e-3, 10.7 % (u_x,
+  target 5 %) and 3.7 % (u_y, target 3 %) from the seed's values, 144 steps, 1,009 s:
+  `cargo run --release --example csm1 -- --gravity 8 --levels 4 --element q2 --ramp 10
+  --max-move 0.5 --out docs/results/csm1/q2_l4_g8_ramp10`. Targets not reached on level 4.
 * Before that fix, g = 4 was not reached with Q2: on level 4 the pseudo-time path stopped during the load ramp
   (T_ramp = 5 s) at t = 4.04 s, u(A) = (−14.5, −92.9)e-3: the step after a remeshing starts
   at ‖R‖ = 6.7e3 and Newton (natural monotonicity) cannot reduce it at any step size down
@@ -490,6 +495,7 @@ fn report(dir: &Path) -> Result<String, String> {
     let q2 = find("q2_l4")?;
     let q2_ramp10 = find("q2_l4_g4_ramp10_failed")?;
     let q2_g4 = find("q2_l4_g4_ramp10")?;
+    let q2_g8 = find("q2_l4_g8_ramp10")?;
     let cli = find("cli_g2")?;
     let l3 = find("l3_ramp1")?;
     let g8 = find("g8_l3_ramp10")?;
@@ -569,6 +575,12 @@ fn report(dir: &Path) -> Result<String, String> {
         "Q2",
         ", T_ramp = 10 s, steps of > 15 Newton iterations rejected",
     );
+    q2_row(
+        &mut s,
+        &q2_g8[get(&q2_g8, 8.0, "q2_l4_g8_ramp10")?],
+        "Q2",
+        ", T_ramp = 10 s",
+    );
     let _ = writeln!(
         s,
         "{} (no record) |\n",
@@ -577,7 +589,7 @@ fn report(dir: &Path) -> Result<String, String> {
     let _ = writeln!(
         s,
         "Errors as |(|u| − |ref|)/|ref||; for failed runs the unknowns and u(A) (in parentheses) of \
-         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`, `q2_l4_g4_ramp10/`.\n"
+         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`, `q2_l4_g4_ramp10/`, `q2_l4_g8_ramp10/`.\n"
     );
     if let Some(r) = cli.first().and_then(|c| c.result.as_ref()) {
         let _ = writeln!(

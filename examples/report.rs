@@ -225,6 +225,7 @@ fn csm1_table(root: &Path) -> Res<String> {
         (2.0, "Q1, 3", "l3_ramp1"),
         (4.0, "Q2, 4", "q2_l4"),
         (4.0, "Q2, 4, T_ramp 10 s", "q2_l4_g4_ramp10"),
+        (8.0, "Q2, 4, T_ramp 10 s", "q2_l4_g8_ramp10"),
     ] {
         let (rx, ry) = csm::reference(g).ok_or(format!("no reference for g = {g}"))?;
         let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
