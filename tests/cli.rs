@@ -3,45 +3,10 @@
 //! second in release), so the whole file takes a few seconds.
 
 use std::path::Path;
-use std::process::Output;
 
-use assert_cmd::Command;
+mod common;
+use common::{assert_fails, run, run_in, stderr, stdout};
 use serde_json::Value;
-
-/// Runs `eulerfsi args...` in `cwd` (so a default `output/` lands in a temporary folder).
-fn run_in(cwd: &Path, args: &[&str]) -> Output {
-    Command::cargo_bin("eulerfsi")
-        .unwrap()
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn run(args: &[&str]) -> Output {
-    let dir = tempfile::tempdir().unwrap();
-    run_in(dir.path(), args)
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// The run failed with `code`, said `error:` and every one of `needles`, and did not panic.
-fn assert_fails(o: &Output, code: i32, needles: &[&str]) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(code), "stderr: {err}");
-    assert!(err.contains("error:"), "stderr: {err}");
-    for n in needles {
-        assert!(err.contains(n), "`{n}` not in stderr: {err}");
-    }
-    assert!(!err.contains("panicked"), "stderr: {err}");
-    assert!(!err.contains("RUST_BACKTRACE"), "stderr: {err}");
-}
 
 fn read_record(dir: &Path) -> Value {
     let text = std::fs::read_to_string(dir.join("record.json")).unwrap();

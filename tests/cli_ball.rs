@@ -4,38 +4,10 @@
 //! panic). The runs use the coarsest meshes and two or three time steps (about a second each).
 
 use std::path::Path;
-use std::process::Output;
 
-use assert_cmd::Command;
+mod common;
+use common::{assert_fails, run_in, stderr, stdout};
 use serde_json::Value;
-
-fn run_in(cwd: &Path, args: &[&str]) -> Output {
-    Command::cargo_bin("eulerfsi")
-        .unwrap()
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-fn stdout(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-/// The run failed with `code`, named every one of `needles` and did not panic.
-fn assert_fails(o: &Output, code: i32, needles: &[&str]) {
-    let err = stderr(o);
-    assert_eq!(o.status.code(), Some(code), "stderr: {err}");
-    assert!(err.contains("error:"), "stderr: {err}");
-    for n in needles {
-        assert!(err.contains(n), "`{n}` not in stderr: {err}");
-    }
-    assert!(!err.contains("panicked"), "stderr: {err}");
-}
 
 /// A bad input is refused with exit code 2 before anything is written.
 fn assert_refused(args: &[&str], needles: &[&str]) {

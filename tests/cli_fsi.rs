@@ -2,35 +2,9 @@
 //! code 2, the option named, no panic) and a small fsi1 run whose record carries the contract's
 //! keys. The fsi1 run uses the coarsest Turek–Hron mesh (2410 unknowns, about a second).
 
-use std::path::Path;
-use std::process::Output;
-
-use assert_cmd::Command;
+mod common;
+use common::{assert_fails, run, run_in};
 use serde_json::Value;
-
-fn run_in(cwd: &Path, args: &[&str]) -> Output {
-    Command::cargo_bin("eulerfsi")
-        .unwrap()
-        .current_dir(cwd)
-        .args(args)
-        .output()
-        .unwrap()
-}
-
-fn run(args: &[&str]) -> Output {
-    let dir = tempfile::tempdir().unwrap();
-    run_in(dir.path(), args)
-}
-
-fn assert_fails(o: &Output, code: i32, needles: &[&str]) {
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(code), "stderr: {err}");
-    assert!(err.contains("error:"), "stderr: {err}");
-    for n in needles {
-        assert!(err.contains(n), "`{n}` not in stderr: {err}");
-    }
-    assert!(!err.contains("panicked"), "stderr: {err}");
-}
 
 #[test]
 fn help_explains_the_fsi_options_with_units() {
