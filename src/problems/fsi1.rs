@@ -522,21 +522,7 @@ pub fn estimated_dofs(refinements: u8) -> usize {
 /// # Errors
 /// Invalid levels.
 pub fn obstacle_mesh(n_global: u8, level: u8, band: f64) -> Result<QuadMesh> {
-    use crate::ips::reference_solid::{Disk, Union};
-    let base = QuadMesh::new(csm::coarse_mesh(), n_global)?;
-    if level <= n_global {
-        return Ok(base);
-    }
-    let dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
-    let x = vec![0.0; dofs.n_dofs()];
-    let obstacle = Union(
-        Box::new(turek_hron_bar()),
-        Box::new(Disk {
-            center: csm::CENTER,
-            radius: csm::RADIUS,
-        }),
-    );
-    csm::adapt_to_interface(&base, &base, &dofs, &x, &obstacle, level, band)
+    obstacle_band_mesh(n_global, level, band, level, None)
 }
 
 /// The obstacle (cylinder ∪ bar) as a reference solid.
@@ -569,33 +555,27 @@ pub fn obstacle_band_mesh(
     if level <= n_global {
         return Ok(base);
     }
-    let solid = obstacle();
-    match previous {
-        Some(old) => csm::adapt_to_interface_band(
-            &base,
-            &old.mesh,
-            &old.dofs,
-            &old.x,
-            &solid,
-            level,
-            band,
-            interior_level,
-        ),
+    // Without a previous solution: the reference position (zero deformation on the base).
+    let rest;
+    let (mesh, dofs, x) = match previous {
+        Some(old) => (&old.mesh, &old.dofs, &old.x),
         None => {
             let dofs = DofHandler::new(&base, FeQ::Q1, N_FIELDS);
             let x = vec![0.0; dofs.n_dofs()];
-            csm::adapt_to_interface_band(
-                &base,
-                &base,
-                &dofs,
-                &x,
-                &solid,
-                level,
-                band,
-                interior_level,
-            )
+            rest = (dofs, x);
+            (&base, &rest.0, &rest.1)
         }
-    }
+    };
+    csm::adapt_to_interface_band(
+        &base,
+        mesh,
+        dofs,
+        x,
+        &obstacle(),
+        level,
+        band,
+        interior_level,
+    )
 }
 
 /// The record entry of one solved mesh.
