@@ -20,7 +20,8 @@
 //! `--report-only` rebuilds the plot and the report from the stored records.
 //! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`
 //! (0 skips a study), `--band-width W`, `--interior-level L`,
-//! `--max-dofs N`, `--out DIR`.
+//! `--max-dofs N`, `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
+//! preconditioners, [`eulerfsi::solver::lagged`]).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -43,6 +44,7 @@ struct Options {
     band_width: f64,
     interior_level: u8,
     max_dofs: usize,
+    lagged_lu: bool,
     out: PathBuf,
 }
 
@@ -57,6 +59,7 @@ fn parse() -> Result<Options, String> {
         band_width: 3.0,
         interior_level: 5,
         max_dofs: 400_000,
+        lagged_lu: false,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -66,6 +69,7 @@ fn parse() -> Result<Options, String> {
         match a.as_str() {
             "--quick" => o.quick = true,
             "--report-only" => o.report_only = true,
+            "--lagged-lu" => o.lagged_lu = true,
             "--uniform-cycles" => {
                 o.uniform_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
@@ -163,7 +167,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             }
             continue;
         }
-        let study = Fsi1Study {
+        let mut study = Fsi1Study {
             refinement,
             cycles,
             max_dofs: o.max_dofs,
@@ -176,6 +180,9 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             },
             ..Default::default()
         };
+        if o.lagged_lu {
+            study.params.lagged_lu = Some(Default::default());
+        }
         let mut params = serde_json::Map::new();
         params.insert("study".into(), serde_json::to_value(&study).unwrap());
         let dir = o.out.join(name);

@@ -202,3 +202,46 @@ fn fsi1_newton_failure_prints_history_and_keeps_the_record() {
     assert_eq!(rec["parameters"]["newton-max-iter"], 1);
     assert_eq!(rec["cycles"].as_array().unwrap().len(), 0);
 }
+
+#[test]
+fn lagged_lu_gives_the_same_fsi1_solution_with_fewer_factorizations() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut records = Vec::new();
+    for lagged in [false, true] {
+        let out = dir.path().join(format!("lagged_{lagged}"));
+        let mut args = vec![
+            "--output",
+            out.to_str().unwrap(),
+            "fsi1",
+            "--refinements",
+            "1",
+            "--cycles",
+            "2",
+            "--no-vtu",
+        ];
+        if lagged {
+            args.push("--lagged-lu");
+        }
+        let o = run_in(dir.path(), &args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rec: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap())
+                .unwrap();
+        records.push(rec["cycles"].as_array().unwrap().clone());
+    }
+    for (direct, lagged) in records[0].iter().zip(&records[1]) {
+        for key in ["drag", "lift", "drag_boundary", "uy_a"] {
+            let (a, b) = (
+                direct["values"][key].as_f64().unwrap(),
+                lagged["values"][key].as_f64().unwrap(),
+            );
+            assert!((a - b).abs() <= 1e-7 * a.abs(), "{key}: {a} vs {b}");
+        }
+        assert!(direct["values"].get("factorizations").is_none());
+        let f = lagged["values"]["factorizations"].as_f64().unwrap();
+        let reuses = lagged["values"]["lu_reuses"].as_f64().unwrap();
+        let newton = lagged["newton_iterations"].as_f64().unwrap();
+        assert!(f >= 1.0 && reuses >= 1.0, "{lagged}");
+        assert!(f < newton, "{f} factorizations for {newton} Newton steps");
+    }
+}

@@ -136,6 +136,11 @@ pub struct Fsi1Args {
     /// Maximum number of frozen-domain solves per mesh (>= 1).
     #[arg(long, value_name = "N", default_value_t = defaults().max_geometry_iterations, allow_hyphen_values = true)]
     pub max_geometry_iter: usize,
+    /// Reuse LU factorizations over Newton steps and frozen-domain solves: GMRES on the new
+    /// matrix preconditioned by the old factors, a new factorization only when GMRES needs
+    /// too many iterations (same solution to the Newton tolerance, far fewer factorizations).
+    #[arg(long)]
+    pub lagged_lu: bool,
     /// Do not write a VTU file of each solution.
     #[arg(long)]
     pub no_vtu: bool,
@@ -172,6 +177,7 @@ impl Fsi1Args {
         };
         params.geometry_tol = self.geometry_tol;
         params.max_geometry_iterations = self.max_geometry_iter;
+        params.lagged_lu = self.lagged_lu.then(Default::default);
         Fsi1Study {
             params,
             refinement: match self.adaptive {

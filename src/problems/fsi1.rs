@@ -27,7 +27,8 @@ use crate::ips::ReferenceSolid;
 use crate::mesh::QuadMesh;
 use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, P, UX, UY, VX, VY};
 use crate::physics::solid_law::SvkEulerian;
-use crate::solver::direct::DirectSolver;
+use crate::solver::direct::{DirectSolver, LinearSolver};
+use crate::solver::lagged::{LaggedSettings, LaggedSolver, LaggedStats};
 use crate::solver::newton::{self, AssembledSystem, NewtonReport, NewtonSettings};
 use nalgebra::Matrix2;
 use std::sync::Arc;
@@ -70,6 +71,10 @@ pub struct Fsi1Params {
     /// Largest number of geometry (re-freeze and re-solve) iterations.
     #[serde(default = "default_max_geometry_iterations")]
     pub max_geometry_iterations: usize,
+    /// Reuse LU factorizations over Newton steps and geometry iterations as GMRES
+    /// preconditioners ([`LaggedSolver`]); `None`: factorize every Newton matrix.
+    #[serde(default)]
+    pub lagged_lu: Option<LaggedSettings>,
 }
 
 fn default_geometry_tol() -> f64 {
@@ -94,6 +99,7 @@ impl Default for Fsi1Params {
             },
             geometry_tol: default_geometry_tol(),
             max_geometry_iterations: default_max_geometry_iterations(),
+            lagged_lu: None,
         }
     }
 }
@@ -115,6 +121,9 @@ impl Fsi1Params {
                 name: "lambda-s".into(),
                 reason: format!("must be finite and > -mu_s, got {}", self.fsi.lambda_s),
             });
+        }
+        if let Some(l) = &self.lagged_lu {
+            l.validate()?;
         }
         Ok(())
     }
@@ -156,6 +165,8 @@ pub struct Fsi1Result {
     pub t_estimate: f64,
     /// Total seconds.
     pub t_total: f64,
+    /// What the lagged LU did (`None`: every Newton matrix factorized).
+    pub linear: Option<LaggedStats>,
 }
 
 /// Constraints: hanging nodes; parabolic inflow; no-slip walls and cylinder; `u = 0` on the
@@ -218,16 +229,18 @@ pub fn solve(
     let kernel = FullyEulerian::new(params.element, params.fsi.clone(), solid);
     let mut x = x0.unwrap_or_else(|| vec![0.0; dofs.n_dofs()]);
     cons.distribute(&mut x);
-    let mut solver = DirectSolver::new();
-    let (report, geometry, geometry_times) = solve_geometric_fixed_point(
-        &dofs,
-        &assembler,
-        &kernel,
-        &cons,
-        &mut x,
-        &mut solver,
-        params,
-    )?;
+    let mut direct = DirectSolver::new();
+    let mut lagged = params
+        .lagged_lu
+        .clone()
+        .map(|s| LaggedSolver::new(DirectSolver::new(), s));
+    let solver: &mut dyn LinearSolver = match lagged.as_mut() {
+        Some(l) => l,
+        None => &mut direct,
+    };
+    let (report, geometry, geometry_times) =
+        solve_geometric_fixed_point(&dofs, &assembler, &kernel, &cons, &mut x, solver, params)?;
+    let linear = lagged.as_ref().map(LaggedSolver::stats);
     let newton_iterations = geometry.iter().map(|g| g.0).sum();
     let t_phases = geometry_phase_times(&geometry_times);
     let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x);
@@ -251,6 +264,7 @@ pub fn solve(
         estimate: None,
         t_estimate: 0.0,
         t_total: t0.elapsed().as_secs_f64(),
+        linear,
     };
     Ok((result, dofs, x))
 }
@@ -279,7 +293,7 @@ fn solve_geometric_fixed_point(
     kernel: &FullyEulerian,
     cons: &AffineConstraints,
     x: &mut Vec<f64>,
-    solver: &mut DirectSolver,
+    solver: &mut dyn LinearSolver,
     params: &Fsi1Params,
 ) -> Result<(NewtonReport, Vec<(usize, f64)>, Vec<[f64; 3]>)> {
     let nf = dofs.n_fields();
@@ -609,6 +623,16 @@ pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::Cycl
         );
         rec.times.insert("estimate".to_string(), r.t_estimate);
     }
+    if let Some(l) = &r.linear {
+        for (k, v) in [
+            ("factorizations", l.factorizations),
+            ("lu_reuses", l.reuses),
+            ("gmres_iterations", l.gmres_iterations),
+            ("lu_reuse_fallbacks", l.fallbacks),
+        ] {
+            rec.values.insert(k.to_string(), v as f64);
+        }
+    }
     for (k, v) in [
         ("assembly", ta),
         ("factorization", tf),
@@ -888,7 +912,6 @@ pub fn drag_estimate(
 ) -> Result<DwrEstimate> {
     use crate::adapt::estimator;
     use crate::adapt::goal::DualData;
-    use crate::solver::direct::LinearSolver;
     use crate::solver::newton::NonlinearSystem;
     if dofs.fe() != FeQ::Q1 {
         return Err(Error::InvalidParameter {

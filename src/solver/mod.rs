@@ -3,6 +3,7 @@
 
 pub mod direct;
 pub mod gmres;
+pub mod lagged;
 pub mod multigrid;
 pub mod newton;
 pub mod ordering;
