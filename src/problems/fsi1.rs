@@ -312,6 +312,10 @@ fn solve_geometric_fixed_point(
         frozen.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
         let system = AssembledSystem::new(assembler, &frozen, cons);
         let old = x.clone();
+        if !history.is_empty() {
+            // Phases changed at some quadrature points: a different matrix.
+            solver.expect_new_matrix();
+        }
         let rep = newton::solve(&system, x, solver, &settings)?;
         let (ta, tf, ts) = rep.times();
         times.push([ta, tf, ts]);

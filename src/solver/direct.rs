@@ -106,6 +106,11 @@ pub trait LinearSolver {
 
     /// A short human-readable name of the solver, for logs and error messages.
     fn name(&self) -> &str;
+
+    /// Tells the solver that the next matrix may differ much from the last one (e.g. the
+    /// equations changed at some quadrature points), so reusing work done for the last one is
+    /// not worth trying. Solvers that reuse nothing ignore it.
+    fn expect_new_matrix(&mut self) {}
 }
 
 /// Fill-reducing column ordering used by [`DirectSolver`].
