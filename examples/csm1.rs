@@ -43,6 +43,10 @@ struct Args {
     /// Print Newton and fixed-point iterations.
     #[arg(long)]
     verbose: bool,
+    /// Reuse each step's first LU factorization as the GMRES preconditioner of its later
+    /// Newton matrices.
+    #[arg(long)]
+    lagged_lu: bool,
     /// `pseudo-time` (default) or `continuation`.
     #[arg(long, default_value = "pseudo-time")]
     method: String,
@@ -109,6 +113,7 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
         ..Default::default()
     };
     p.fsi.cut_depth = args.cut_depth;
+    p.lagged_lu = args.lagged_lu.then(Default::default);
     p.element = match args.element.as_str() {
         "q2" => eulerfsi::fe::FeQ::Q2,
         _ => eulerfsi::fe::FeQ::Q1,

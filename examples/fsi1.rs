@@ -21,7 +21,8 @@
 //! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`
 //! (0 skips a study), `--band-width W`, `--interior-level L`,
 //! `--max-dofs N`, `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
-//! preconditioners, [`eulerfsi::solver::lagged`]).
+//! preconditioners, [`eulerfsi::solver::lagged`]), `--equilibrate` (scale rows and columns
+//! before the LU, [`eulerfsi::solver::scaled`]).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -45,6 +46,7 @@ struct Options {
     interior_level: u8,
     max_dofs: usize,
     lagged_lu: bool,
+    equilibrate: bool,
     out: PathBuf,
 }
 
@@ -60,6 +62,7 @@ fn parse() -> Result<Options, String> {
         interior_level: 5,
         max_dofs: 400_000,
         lagged_lu: false,
+        equilibrate: false,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -70,6 +73,7 @@ fn parse() -> Result<Options, String> {
             "--quick" => o.quick = true,
             "--report-only" => o.report_only = true,
             "--lagged-lu" => o.lagged_lu = true,
+            "--equilibrate" => o.equilibrate = true,
             "--uniform-cycles" => {
                 o.uniform_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
@@ -183,6 +187,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         if o.lagged_lu {
             study.params.lagged_lu = Some(Default::default());
         }
+        study.params.equilibrate = o.equilibrate;
         let mut params = serde_json::Map::new();
         params.insert("study".into(), serde_json::to_value(&study).unwrap());
         let dir = o.out.join(name);

@@ -154,6 +154,10 @@ pub struct Csm1Args {
     /// Maximum Newton iterations per time step (>= 1).
     #[arg(long, value_name = "N", default_value_t = defaults().newton.max_iterations, allow_hyphen_values = true)]
     pub newton_max_iter: usize,
+    /// Reuse each pseudo-time step's first LU factorization as the GMRES preconditioner of
+    /// its later Newton matrices (same solution to the Newton tolerance, fewer factorizations).
+    #[arg(long)]
+    pub lagged_lu: bool,
     /// Do not write the VTU file and pictures.
     #[arg(long)]
     pub no_vtu: bool,
@@ -196,6 +200,7 @@ impl Csm1Args {
         pt.settings.t_end = self.t_end;
         pt.settings.max_steps = self.max_steps;
         pt.settings.stationary_tol = self.stationary_tol;
+        p.lagged_lu = self.lagged_lu.then(Default::default);
         p
     }
 

@@ -54,7 +54,8 @@ use crate::ips::reference_solid::turek_hron_bar;
 use crate::ips::ReferenceSolid;
 use crate::mesh::{coarse, CoarseMesh, QuadMesh};
 use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, UX, UY, VX, VY};
-use crate::solver::direct::{DirectSolver, Ordering};
+use crate::solver::direct::{DirectSolver, LinearSolver, Ordering};
+use crate::solver::lagged::{LaggedSettings, LaggedSolver};
 use crate::solver::newton::{self, AssembledSystem, NewtonSettings};
 use std::sync::Arc;
 use std::time::Instant;
@@ -130,6 +131,10 @@ pub struct CsmParams {
     pub newton: NewtonSettings,
     /// Settings of the pseudo-time path ([`solve_pseudo_time`]).
     pub pseudo_time: PseudoTime,
+    /// Reuse each pseudo-time step's first LU factorization over its later Newton matrices
+    /// as a GMRES preconditioner ([`LaggedSolver`]); `None`: factorize every Newton matrix.
+    #[serde(default)]
+    pub lagged_lu: Option<LaggedSettings>,
 }
 
 /// Settings of the pseudo-time path to the stationary limit ([`solve_pseudo_time`]).
@@ -232,6 +237,7 @@ impl Default for CsmParams {
                 verbose: false,
             },
             pseudo_time: PseudoTime::default(),
+            lagged_lu: None,
         }
     }
 }
@@ -248,6 +254,9 @@ impl CsmParams {
                 reason,
             })
         };
+        if let Some(l) = &self.lagged_lu {
+            l.validate()?;
+        }
         let f = &self.fsi;
         for (name, v) in [
             ("rho-f", f.rho_f),
@@ -973,10 +982,19 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
         });
         let mut settings = self.params.newton.clone();
         settings.abs_tol = settings.abs_tol.max(self.newton_tol);
-        let mut solver = match std::env::var("CSM_ORDERING").as_deref() {
+        let mut direct = match std::env::var("CSM_ORDERING").as_deref() {
             Ok("nd") => DirectSolver::new().with_ordering(Ordering::nested_dissection()),
             Ok("amd") => DirectSolver::new().with_ordering(Ordering::Amd),
             _ => DirectSolver::new(),
+        };
+        let mut lagged = self
+            .params
+            .lagged_lu
+            .clone()
+            .map(|l| LaggedSolver::new(DirectSolver::new(), l));
+        let solver: &mut dyn LinearSolver = match lagged.as_mut() {
+            Some(l) => l,
+            None => &mut direct,
         };
         let mut its = 0;
         let mut res = f64::NAN;
@@ -988,7 +1006,11 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
             )));
             let system = AssembledSystem::new(&assembler, &kernel, &self.cons);
             let start = x.clone();
-            let rep = match newton_natural(&system, x, &mut solver, &settings) {
+            if it > 0 {
+                // Re-frozen: the phases changed at some quadrature points.
+                solver.expect_new_matrix();
+            }
+            let rep = match newton_natural(&system, x, solver, &settings) {
                 Ok(rep) => rep,
                 Err(Error::NewtonFailed {
                     iterations,
@@ -1013,10 +1035,9 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
                 let (ta, tf, ts) = rep.times();
                 eprintln!(
                     "  step t={:.4} k={k:.4} geometry {it}: {} Newton, max|u - u_frozen| = {change:.3e}, \
-                     assembly {ta:.2} s, LU {tf:.2} s, solves {ts:.2} s, symbolic {:.2} s",
+                     assembly {ta:.2} s, LU {tf:.2} s, solves {ts:.2} s",
                     t + k,
                     rep.iterations(),
-                    solver.last_symbolic_seconds()
                 );
             }
             let scale = (0..self.dofs.n_nodes())

@@ -30,6 +30,7 @@ use crate::physics::solid_law::SvkEulerian;
 use crate::solver::direct::{DirectSolver, LinearSolver};
 use crate::solver::lagged::{LaggedSettings, LaggedSolver, LaggedStats};
 use crate::solver::newton::{self, AssembledSystem, NewtonReport, NewtonSettings};
+use crate::solver::scaled::ScaledSolver;
 use nalgebra::Matrix2;
 use std::sync::Arc;
 use std::time::Instant;
@@ -75,6 +76,9 @@ pub struct Fsi1Params {
     /// preconditioners ([`LaggedSolver`]); `None`: factorize every Newton matrix.
     #[serde(default)]
     pub lagged_lu: Option<LaggedSettings>,
+    /// Equilibrate rows and columns before the LU ([`ScaledSolver`]).
+    #[serde(default)]
+    pub equilibrate: bool,
 }
 
 fn default_geometry_tol() -> f64 {
@@ -100,6 +104,7 @@ impl Default for Fsi1Params {
             geometry_tol: default_geometry_tol(),
             max_geometry_iterations: default_max_geometry_iterations(),
             lagged_lu: None,
+            equilibrate: false,
         }
     }
 }
@@ -229,18 +234,17 @@ pub fn solve(
     let kernel = FullyEulerian::new(params.element, params.fsi.clone(), solid);
     let mut x = x0.unwrap_or_else(|| vec![0.0; dofs.n_dofs()]);
     cons.distribute(&mut x);
-    let mut direct = DirectSolver::new();
-    let mut lagged = params
-        .lagged_lu
-        .clone()
-        .map(|s| LaggedSolver::new(DirectSolver::new(), s));
-    let solver: &mut dyn LinearSolver = match lagged.as_mut() {
-        Some(l) => l,
-        None => &mut direct,
-    };
-    let (report, geometry, geometry_times) =
-        solve_geometric_fixed_point(&dofs, &assembler, &kernel, &cons, &mut x, solver, params)?;
-    let linear = lagged.as_ref().map(LaggedSolver::stats);
+    let mut solver = Fsi1Solver::new(params);
+    let (report, geometry, geometry_times) = solve_geometric_fixed_point(
+        &dofs,
+        &assembler,
+        &kernel,
+        &cons,
+        &mut x,
+        solver.as_dyn(),
+        params,
+    )?;
+    let linear = solver.stats();
     let newton_iterations = geometry.iter().map(|g| g.0).sum();
     let t_phases = geometry_phase_times(&geometry_times);
     let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x);
@@ -267,6 +271,45 @@ pub fn solve(
         linear,
     };
     Ok((result, dofs, x))
+}
+
+/// The linear solver of [`solve`] chosen by [`Fsi1Params::lagged_lu`] and
+/// [`Fsi1Params::equilibrate`].
+enum Fsi1Solver {
+    Direct(DirectSolver),
+    Scaled(ScaledSolver),
+    Lagged(LaggedSolver<DirectSolver>),
+    LaggedScaled(LaggedSolver<ScaledSolver>),
+}
+
+impl Fsi1Solver {
+    fn new(params: &Fsi1Params) -> Self {
+        match (params.lagged_lu.clone(), params.equilibrate) {
+            (None, false) => Self::Direct(DirectSolver::new()),
+            (None, true) => Self::Scaled(ScaledSolver::new(DirectSolver::new())),
+            (Some(l), false) => Self::Lagged(LaggedSolver::new(DirectSolver::new(), l)),
+            (Some(l), true) => {
+                Self::LaggedScaled(LaggedSolver::new(ScaledSolver::new(DirectSolver::new()), l))
+            }
+        }
+    }
+
+    fn as_dyn(&mut self) -> &mut dyn LinearSolver {
+        match self {
+            Self::Direct(s) => s,
+            Self::Scaled(s) => s,
+            Self::Lagged(s) => s,
+            Self::LaggedScaled(s) => s,
+        }
+    }
+
+    fn stats(&self) -> Option<LaggedStats> {
+        match self {
+            Self::Lagged(s) => Some(s.stats()),
+            Self::LaggedScaled(s) => Some(s.stats()),
+            _ => None,
+        }
+    }
 }
 
 /// The stationary solve as a fixed point over the domain affiliation: Newton's method on the
@@ -636,6 +679,8 @@ pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::Cycl
         ] {
             rec.values.insert(k.to_string(), v as f64);
         }
+        rec.times
+            .insert("all_factorizations".to_string(), l.factorization_seconds);
     }
     for (k, v) in [
         ("assembly", ta),

@@ -90,6 +90,8 @@ pub struct LaggedStats {
     pub gmres_iterations: usize,
     /// Solves with stale factors where GMRES did not reach the tolerance.
     pub fallbacks: usize,
+    /// Wall time of all factorizations (s), also those inside a solve after a fallback.
+    pub factorization_seconds: f64,
 }
 
 struct State<S> {
@@ -158,7 +160,9 @@ where
         self.factored = None;
         self.stale_for = None;
         self.refactor_next = false;
+        let t0 = std::time::Instant::now();
         self.inner.factorize(a)?;
+        self.stats.factorization_seconds += t0.elapsed().as_secs_f64();
         self.factored = Some(a.pattern().clone());
         self.stats.factorizations += 1;
         Ok(())

@@ -7,6 +7,7 @@ pub mod lagged;
 pub mod multigrid;
 pub mod newton;
 pub mod ordering;
+pub mod scaled;
 pub mod sparse;
 pub mod time;
 pub mod vanka;
