@@ -557,14 +557,12 @@ pub fn dirichlet_data_estimate<E: WeightedResidual>(
     let dofs = assembler.dofs();
     let nf = dofs.n_fields();
     let g = dirichlet_values(dofs, constraints);
-    let gt = q2_interpolant_values(mesh, dofs, &g);
     let zt = q2_interpolant_values(mesh, dofs, z);
     let supported = std::sync::atomic::AtomicBool::new(true);
     let kernel = DataKernel {
         dofs,
         kernel,
         g: &g,
-        gt: &gt,
         supported: &supported,
     };
     let patch = assembler.map_patches(&kernel, Some(x), false, |p, loc| {
@@ -578,14 +576,54 @@ pub fn dirichlet_data_estimate<E: WeightedResidual>(
         .then_some(patch)
 }
 
-/// Runs [`WeightedResidual::linearized_tested_q2`] in the direction `I^{(2)}_{2h} G - G`
-/// through the assembler (zero on patches where the direction vanishes).
+/// Runs [`WeightedResidual::linearized_tested_q2`] in the direction `δ_P` of
+/// [`data_direction`] (zero on patches without a data face).
 struct DataKernel<'a, E> {
     dofs: &'a DofHandler,
     kernel: &'a E,
     g: &'a [f64],
-    gt: &'a [f64],
     supported: &'a std::sync::atomic::AtomicBool,
+}
+
+/// The local coefficients of the patch-supported data direction
+/// `δ_P = Σ_f λ_f(s,t) (L^{(2)} - L^{(1)}) g_f(τ_f)` over the faces `f` of the patch on a
+/// Dirichlet boundary: `g_f` the data at the face's three nodes, `L^{(2)}` their quadratic
+/// and `L^{(1)}` their piecewise linear interpolant along the face, `λ_f` the patch-linear
+/// blend that is 1 on `f` and 0 on the opposite face. In the representation
+/// `δ = Σ_n d_n ψ_n - Σ_n d_n φ_n` (the same coefficients `d` in the Q2 and the Q1 basis) the
+/// coefficients are the nodal values `d_n = Σ_f λ_f(n) g_f(τ_f(n))`: the Q2 interpolant of
+/// these values is `λ_f L^{(2)} g_f`, the Q1 one `λ_f L^{(1)} g_f` (both exact, `λ_f` is
+/// linear in the normal direction). `δ_P` is `O(h²)` with `O(h)` gradients, vanishes on the
+/// patch's other faces (so the sum over the patches is conforming) and its trace on `f` is the
+/// data error `g - g_h` of a quadratic `g`. Returns `false` if no face carries data.
+pub fn data_direction(face_ids: [u8; 4], g: &[f64], nf: usize, out: &mut [f64]) -> bool {
+    use crate::fe::element::FACE_NODES;
+    out.iter_mut().for_each(|v| *v = 0.0);
+    let mut any = false;
+    for f in 0..4 {
+        if face_ids[f] == crate::mesh::INTERIOR {
+            continue;
+        }
+        for field in 0..nf {
+            let gf = FACE_NODES[f].map(|n| g[field * N_NODES + n]);
+            if gf.iter().all(|&v| v == 0.0) {
+                continue;
+            }
+            any = true;
+            for n in 0..N_NODES {
+                let (i, j) = (n % 3, n / 3);
+                // (λ_f at node n, index of n's projection on the face).
+                let (lam, k) = match f {
+                    0 => (1.0 - 0.5 * i as f64, j),
+                    1 => (0.5 * i as f64, j),
+                    2 => (1.0 - 0.5 * j as f64, i),
+                    _ => (0.5 * j as f64, i),
+                };
+                out[field * N_NODES + n] += lam * gf[k];
+            }
+        }
+    }
+    any
 }
 
 impl<E: WeightedResidual> PatchKernel for DataKernel<'_, E> {
@@ -597,23 +635,19 @@ impl<E: WeightedResidual> PatchKernel for DataKernel<'_, E> {
         let n = out.n;
         let nf = n / N_NODES;
         out.vector.iter_mut().for_each(|v| *v = 0.0);
-        let (ws, d2, d1) = s;
-        d2.clear();
-        d1.clear();
+        let (ws, gl, d) = s;
+        gl.clear();
         let gn = self.dofs.patch_nodes(ctx.patch);
         for k in 0..n {
-            let i = gn[k % N_NODES] * nf + k / N_NODES;
-            d2.push(self.gt[i]);
-            d1.push(self.g[i]);
+            gl.push(self.g[gn[k % N_NODES] * nf + k / N_NODES]);
         }
-        // The direction `I^{(2)}_{2h} G - G` vanishes where `G` does (it is zero on the patch
-        // iff all nine nodal values are).
-        if d1.iter().all(|&v| v == 0.0) && d2.iter().all(|&v| v == 0.0) {
+        d.resize(n, 0.0);
+        if !data_direction(ctx.face_ids, gl, nf, d) {
             return;
         }
         if !self
             .kernel
-            .linearized_tested_q2(ctx, d2, d1, ws, &mut out.vector)
+            .linearized_tested_q2(ctx, d, d, ws, &mut out.vector)
         {
             self.supported
                 .store(false, std::sync::atomic::Ordering::Relaxed);
