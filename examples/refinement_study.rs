@@ -5,7 +5,12 @@
 //! * `uniform`: every cell refined;
 //! * `dwr`: DWR patch indicators of the drag, error-balancing marking;
 //! * `dwr_fraction`: DWR indicators, fixed fraction (Dörfler 0.5);
-//! * `dwr_pu`: DWR indicators localized by the partition of unity, Dörfler 0.5;
+//! * `dwr_pu`: DWR indicators localized by the partition of unity (signed patch sums of the
+//!   nodal indicators, plus the consistency and data parts), Dörfler 0.5;
+//! * `dwr_pu_abs`: as `dwr_pu` with the absolute values of the nodal, consistency and data
+//!   parts (no cancellation inside a patch), Dörfler 0.5;
+//! * `dwr_pu_abs_03`: as `dwr_pu_abs` with Dörfler 0.3 (smaller steps);
+//! * `dwr_pu_balance`: `dwr_pu` indicators, error-balancing marking;
 //! * `gradient`: the goal-independent hierarchical gradient indicator of the velocity, fixed
 //!   fraction 0.5 (baseline).
 //! The DWR estimate is computed in every cycle of every strategy.
@@ -39,12 +44,27 @@ pub struct Config {
     pub pictures: bool,
 }
 
+/// All strategies, in the order of the page.
+const STRATEGIES: [&str; 8] = [
+    "uniform",
+    "dwr",
+    "dwr_fraction",
+    "dwr_pu",
+    "dwr_pu_abs",
+    "dwr_pu_abs_03",
+    "dwr_pu_balance",
+    "gradient",
+];
+
 fn settings_of(name: &str, cfg: &Config) -> AdaptiveSettings {
     let (indicator, marking) = match name {
         "uniform" => (Indicator::Uniform, Marking::FixedFraction(1.0)),
         "dwr" => (Indicator::Dwr, Marking::ErrorBalancing { order: 2.0 }),
         "dwr_fraction" => (Indicator::Dwr, Marking::FixedFraction(0.5)),
         "dwr_pu" => (Indicator::DwrPu, Marking::FixedFraction(0.5)),
+        "dwr_pu_abs" => (Indicator::DwrPuAbs, Marking::FixedFraction(0.5)),
+        "dwr_pu_abs_03" => (Indicator::DwrPuAbs, Marking::FixedFraction(0.3)),
+        "dwr_pu_balance" => (Indicator::DwrPu, Marking::ErrorBalancing { order: 2.0 }),
         "gradient" => (Indicator::Gradient, Marking::FixedFraction(0.5)),
         _ => panic!("unknown strategy {name}"),
     };
@@ -140,37 +160,61 @@ fn values(r: &RunRecord, key: &str) -> Vec<(f64, f64)> {
 
 /// Step 2: plots from the records.
 fn plots(records: &[(String, RunRecord)], dir: &Path) -> Result<()> {
-    let mut series = Vec::new();
-    for (name, r) in records {
-        series.push(Series {
+    let rel = |r: &RunRecord, key: &str| -> Vec<(f64, f64)> {
+        values(r, key)
+            .into_iter()
+            .map(|(n, e)| (n, e.abs() / dfg::reference::DRAG))
+            .collect()
+    };
+    // All strategies' errors, then error and estimate of a few.
+    let errors = records
+        .iter()
+        .map(|(name, r)| Series {
             label: format!("|error|, {name}"),
-            points: values(r, "goal_error")
-                .into_iter()
-                .map(|(n, e)| (n, e.abs() / dfg::reference::DRAG))
-                .collect(),
+            points: rel(r, "goal_error"),
+            style: SeriesStyle::LinePoints,
+        })
+        .collect();
+    let mut both = Vec::new();
+    for (name, r) in records.iter().filter(|(n, _)| {
+        ["uniform", "dwr_fraction", "dwr_pu_abs", "gradient"].contains(&n.as_str())
+    }) {
+        both.push(Series {
+            label: format!("|error|, {name}"),
+            points: rel(r, "goal_error"),
             style: SeriesStyle::LinePoints,
         });
-        series.push(Series {
+        both.push(Series {
             label: format!("|eta|, {name}"),
-            points: values(r, "estimate")
-                .into_iter()
-                .map(|(n, e)| (n, e.abs() / dfg::reference::DRAG))
-                .collect(),
+            points: rel(r, "estimate"),
             style: SeriesStyle::Dashed,
         });
     }
-    let plot = LinePlot {
-        title: "DFG 2D-1, Q1: relative drag error and estimate against unknowns".into(),
-        x_label: "unknowns".into(),
-        y_label: "relative error / estimate".into(),
-        log_x: true,
-        log_y: true,
-        series,
-        reference_slopes: vec![(-1.0, "O(N^-1) = O(h^2)".into())],
-        hlines: vec![(1e-4, "1e-4".into())],
-        ..Default::default()
-    };
-    write_line_plot(&dir.join("error_vs_dofs.png"), &plot, (1100, 760))?;
+    for (file, title, series) in [
+        (
+            "error_vs_dofs.png",
+            "DFG 2D-1, Q1: relative drag error against unknowns",
+            errors,
+        ),
+        (
+            "estimate_vs_dofs.png",
+            "DFG 2D-1, Q1: relative drag error and DWR estimate against unknowns",
+            both,
+        ),
+    ] {
+        let plot = LinePlot {
+            title: title.into(),
+            x_label: "unknowns".into(),
+            y_label: "relative error / estimate".into(),
+            log_x: true,
+            log_y: true,
+            series,
+            reference_slopes: vec![(-1.0, "O(N^-1) = O(h^2)".into())],
+            hlines: vec![(1e-4, "1e-4".into())],
+            ..Default::default()
+        };
+        write_line_plot(&dir.join(file), &plot, (1100, 760))?;
+    }
     let series = records
         .iter()
         .map(|(name, r)| Series {
@@ -195,9 +239,11 @@ fn plots(records: &[(String, RunRecord)], dir: &Path) -> Result<()> {
     write_line_plot(&dir.join("effectivity.png"), &plot, (1000, 700))
 }
 
-/// Unknowns uniform refinement needs for relative error `tol`, log-log interpolation of the
-/// uniform record (extrapolation beyond the last cycle with the last slope).
-fn uniform_dofs_for(r: &RunRecord, tol: f64) -> Option<f64> {
+/// Unknowns a record needs for relative error `tol`: log-log interpolation between the last
+/// cycle above `tol` and the next one, from which on the error stays below `tol` (a sign change
+/// of the error passes through zero and must not count). If the last cycle is still above
+/// `tol`: `None`, or with `extrapolate` the extrapolation with the slope of the last two cycles.
+fn dofs_for(r: &RunRecord, tol: f64, extrapolate: bool) -> Option<f64> {
     let pts: Vec<(f64, f64)> = r
         .cycles
         .iter()
@@ -208,14 +254,15 @@ fn uniform_dofs_for(r: &RunRecord, tol: f64) -> Option<f64> {
             )
         })
         .collect();
-    for w in pts.windows(2).rev().take(1).chain(pts.windows(2)) {
-        let ((x0, y0), (x1, y1)) = (w[0], w[1]);
-        let t = (tol.ln() - y0) / (y1 - y0);
-        if (0.0..=1.0).contains(&t) || (w[1] == *pts.last().unwrap() && t > 1.0) {
-            return Some((x0 + t * (x1 - x0)).exp());
-        }
-    }
-    None
+    let k = pts.iter().rposition(|p| p.1 > tol.ln())?;
+    let (i, j) = match k + 1 < pts.len() {
+        true => (k, k + 1),
+        false if extrapolate && k > 0 => (k - 1, k),
+        false => return None,
+    };
+    let ((x0, y0), (x1, y1)) = (pts[i], pts[j]);
+    let t = (tol.ln() - y0) / (y1 - y0);
+    (y1 < y0).then(|| (x0 + t * (x1 - x0)).exp())
 }
 
 /// Step 3: the markdown page from the records.
@@ -223,17 +270,22 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
     use std::fmt::Write;
     let mut s = String::new();
     writeln!(s, "# Refinement study: DFG 2D-1 residual drag, Q1 (generated by `examples/refinement_study.rs`)\n").unwrap();
-    writeln!(s, "Reference drag coefficient {:.11}. Error = J_ref − J_h (signed, relative), η the DWR estimate, effectivity η/(J_ref − J_h). η contains η_D, the error of the interpolated parabolic inflow data (`estimator::dirichlet_data_estimate`); its residual part is evaluated on the patch map with the cylinder faces bent onto the parabola through their nodes (`navier_stokes::residual_tested_into`), so it contains the error of the polygonal cylinder. Σ|η_P|/|η| measures how much the signed patch indicators cancel.\n", dfg::reference::DRAG).unwrap();
+    writeln!(s, "Reference drag coefficient {:.11}. Error = J_ref − J_h (signed, relative), η the DWR estimate, effectivity η/(J_ref − J_h). η contains η_D, the error of the interpolated parabolic inflow data (`estimator::dirichlet_data_estimate`, localized on the inflow patches by a patch-supported direction); its residual part is evaluated on the patch map with the cylinder faces bent onto the parabola through their nodes (`navier_stokes::residual_tested_into`), so it contains the error of the polygonal cylinder. Σ|η_P|/|η| measures how much the signed patch-wise split of η (`estimator::estimate`) cancels, Σ|m_P|/|Σm_P| the same for the indicators m_P that drove the marking (1 for nonnegative indicators).\n", dfg::reference::DRAG).unwrap();
+    writeln!(s, "Why the patch-wise split is not used for marking (measured on the meshes of `dwr_fraction`, details in `estimator`): its patch values contain the patch-boundary terms ∫_∂P σ(U_h)n·w, which cancel between neighbours; near the inflow (where the absolute pressure is largest and the dual has its upstream layer) they dominate: on the mesh of cycle 10 (53382 unknowns) the absolute patch values over x < 0.1 sum to 9.6e-3 (relative), those of the partition-of-unity localization of the same residual to 2.5e-5. The earlier data estimate used the direction I_2h G − G, which is O(1) (not O(h²)) inside the inflow patches; its patch values alternated (±2.4e-4 relative on level-7 patches, not reduced by refining them) and summed to 5e-5: this is what `dwr_pu` marked in the earlier version of this page (stagnation at 1.77e-4).\n").unwrap();
     let uniform = records.iter().find(|(n, _)| n == "uniform").map(|(_, r)| r);
     for (name, r) in records {
         writeln!(s, "## {name}\n").unwrap();
-        writeln!(s, "| cycle | dofs | cells | drag J_h | rel. error | η/J_ref | η_D/J_ref | Σ\\|η_P\\|/\\|η\\| | effectivity | Newton | t total (s) | t dual (s) | t estimate (s) |").unwrap();
-        writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|---|").unwrap();
+        writeln!(s, "| cycle | dofs | cells | drag J_h | rel. error | η/J_ref | η_D/J_ref | Σ\\|η_P\\|/\\|η\\| | Σ\\|m_P\\|/\\|Σm_P\\| | effectivity | Newton | t total (s) | t dual (s) | t estimate (s) |").unwrap();
+        writeln!(
+            s,
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        )
+        .unwrap();
         for c in &r.cycles {
             let v = &c.values;
             writeln!(
                 s,
-                "| {} | {} | {} | {:.8} | {:+.3e} | {:+.3e} | {:+.3e} | {:.0} | {:.3} | {} | {:.2} | {:.2} | {:.2} |",
+                "| {} | {} | {} | {:.8} | {:+.3e} | {:+.3e} | {:+.3e} | {:.0} | {:.1} | {:.3} | {} | {:.2} | {:.2} | {:.2} |",
                 c.cycle,
                 c.n_dofs,
                 c.n_cells,
@@ -242,6 +294,8 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
                 v["estimate"] / dfg::reference::DRAG,
                 v.get("estimate_data").copied().unwrap_or(f64::NAN) / dfg::reference::DRAG,
                 v["estimate_abs"] / v["estimate"].abs(),
+                v.get("marking_abs").copied().unwrap_or(f64::NAN)
+                    / v.get("marking_sum").copied().unwrap_or(f64::NAN).abs(),
                 v["effectivity"],
                 c.newton_iterations,
                 c.times["total"],
@@ -262,9 +316,15 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
                 .iter()
                 .rposition(|c| rel(c) > 1e-4)
                 .map_or(0, |i| i + 1);
-            let need = uniform_dofs_for(u, 1e-4);
+            let need = dofs_for(u, 1e-4, true);
             match (r.cycles.get(k), need) {
-                (Some(c), Some(nu)) => writeln!(s, "First cycle from which on the relative error stays ≤ 1e-4: cycle {} with {} unknowns; uniform refinement needs ≈ {:.0} (log-log interpolation of the uniform record): ratio {:.1}.\n", c.cycle, c.n_dofs, nu, nu / c.n_dofs as f64).unwrap(),
+                (Some(c), Some(nu)) => {
+                    writeln!(s, "First cycle from which on the relative error stays ≤ 1e-4: cycle {} with {} unknowns; uniform refinement needs ≈ {:.0} (log-log extrapolation of the uniform record, see below): ratio {:.1}.", c.cycle, c.n_dofs, nu, nu / c.n_dofs as f64).unwrap();
+                    if let Some(na) = dofs_for(r, 1e-4, false).filter(|_| name != "uniform") {
+                        writeln!(s, "The same log-log interpolation of this record (between cycle {} and cycle {}) crosses 1e-4 at ≈ {:.0} unknowns: ratio {:.1}.", c.cycle.saturating_sub(1), c.cycle, na, nu / na).unwrap();
+                    }
+                    writeln!(s).unwrap();
+                }
                 _ => {
                     if let Some(c) = r.cycles.last() {
                         writeln!(s, "Relative error 1e-4 not reached for good: last cycle {} with {} unknowns at {:.2e}.\n", c.cycle, c.n_dofs, rel(c)).unwrap();
@@ -273,7 +333,19 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
             }
         }
     }
-    writeln!(s, "## Plots\n\n![error](refinement_study/error_vs_dofs.png)\n\n![effectivity](refinement_study/effectivity.png)\n").unwrap();
+    if let Some(u) = uniform {
+        let n = u.cycles.len();
+        if n >= 3 {
+            let e = |i: usize| u.cycles[i].values["goal_error"].abs() / dfg::reference::DRAG;
+            let d = |i: usize| u.cycles[i].n_dofs as f64;
+            let slope = |i: usize| (e(i - 1) / e(i)).ln() / (d(i) / d(i - 1)).ln();
+            writeln!(s, "## The uniform reference\n").unwrap();
+            writeln!(s, "The uniform record ends above 1e-4 (the next uniform mesh has more than 1.1 million unknowns), so its unknowns for 1e-4 are extrapolated from its last two cycles in log-log scale. The error reduction per refinement on the last three meshes is {:.2} and {:.2} (slopes {:.3} and {:.3} in the unknowns, approaching the asymptotic 1 of O(h²)); with the last slope the uniform sequence needs ≈ {:.0} unknowns, with the asymptotic slope 1 it would need ≈ {:.0}. The ratios above use the smaller number.\n",
+                e(n - 3) / e(n - 2), e(n - 2) / e(n - 1), slope(n - 2), slope(n - 1),
+                dofs_for(u, 1e-4, true).unwrap_or(f64::NAN), d(n - 1) * e(n - 1) / 1e-4).unwrap();
+        }
+    }
+    writeln!(s, "## Plots\n\n![error](refinement_study/error_vs_dofs.png)\n\n![estimate](refinement_study/estimate_vs_dofs.png)\n\n![effectivity](refinement_study/effectivity.png)\n").unwrap();
     for (name, _) in records.iter().filter(|(n, _)| n != "uniform") {
         writeln!(s, "### Final mesh, {name}\n\n![channel](refinement_study/mesh_{name}_channel.png)\n![zoom](refinement_study/mesh_{name}_zoom.png)\n![eta](refinement_study/mesh_{name}_eta_zoom.png)\n").unwrap();
     }
@@ -287,9 +359,7 @@ fn main() -> Result<()> {
     let max_dofs = args.first().and_then(|s| s.parse().ok()).unwrap_or(200_000);
     let mut strategies: Vec<String> = args.iter().skip(1).cloned().collect();
     if strategies.is_empty() {
-        strategies = ["uniform", "dwr", "dwr_fraction", "dwr_pu", "gradient"]
-            .map(String::from)
-            .to_vec();
+        strategies = STRATEGIES.map(String::from).to_vec();
     }
     let out_dir = PathBuf::from("docs/results/refinement_study");
     let cfg = Config {
@@ -305,7 +375,7 @@ fn main() -> Result<()> {
     }
     // Plots and page from *all* records on disk (strategies may be run separately).
     let mut records = Vec::new();
-    for name in ["uniform", "dwr", "dwr_fraction", "dwr_pu", "gradient"] {
+    for name in STRATEGIES {
         let p = out_dir.join(name).join("record.json");
         if p.exists() {
             records.push((name.to_string(), RunRecord::read(&p)?));

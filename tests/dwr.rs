@@ -113,6 +113,58 @@ fn dfg_adaptive_loop_small() {
     assert!(max_level_near[2] > max_level_near[0], "{max_level_near:?}");
 }
 
+/// The default marking (partition-of-unity indicators with absolute values plus the data part,
+/// Dörfler 0.5) on DFG 2D-1 up to 30000 unknowns: effectivity within [0.5, 2] from 10000
+/// unknowns on (measured 1.12, 1.01, 1.01), the error below 3e-4 at the end (measured 2.5e-4;
+/// uniform refinement has 6.6e-4 with 72096 unknowns), and the cylinder refined at least as
+/// far as the inflow in every cycle (measured: one or two levels more up to 17000 unknowns, the same
+/// level 6 at the end, where the inflow's data error and the dual's upstream layer get their
+/// share).
+#[test]
+fn dfg_pu_marking_effectivity_and_mesh() {
+    use eulerfsi::adapt::{run_dfg_adaptive, AdaptiveSettings, CycleState, Indicator};
+    use eulerfsi::problems::dfg::{self, DfgParams};
+    let params = DfgParams::default();
+    let settings = AdaptiveSettings {
+        first_refinements: 1,
+        cycles: 12,
+        max_dofs: 30_000,
+        ..Default::default()
+    };
+    assert_eq!(settings.indicator, Indicator::DwrPuAbs);
+    let mut levels = Vec::new();
+    let mut obs = |st: &CycleState| {
+        let max_level = |f: &dyn Fn([f64; 2]) -> bool| {
+            (0..st.mesh.n_active_cells())
+                .filter(|&i| st.mesh.cell_vertices(i).iter().any(|&v| f(v)))
+                .map(|i| st.mesh.cells()[i].level)
+                .max()
+                .unwrap()
+        };
+        let cylinder = max_level(&|v| (v[0] - dfg::CENTER[0]).hypot(v[1] - dfg::CENTER[1]) < 0.06);
+        let inflow = max_level(&|v| v[0] < 0.05);
+        levels.push((cylinder, inflow));
+    };
+    let cycles = run_dfg_adaptive(&params, &settings, None, &mut obs).unwrap();
+    for (c, l) in cycles.iter().zip(&levels) {
+        println!(
+            "dofs {:6}: error {:+.3e} eff {:.3}, max level cylinder {} inflow {}",
+            c.result.n_dofs,
+            (c.goal_reference - c.goal_value) / c.goal_reference,
+            c.effectivity,
+            l.0,
+            l.1
+        );
+    }
+    let last = cycles.last().unwrap();
+    assert!(last.result.n_dofs > 20_000);
+    for c in cycles.iter().filter(|c| c.result.n_dofs > 10_000) {
+        assert!((0.5..=2.0).contains(&c.effectivity), "{}", c.effectivity);
+    }
+    assert!(last.relative_error() < 3e-4, "{}", last.relative_error());
+    assert!(levels.iter().all(|(c, i)| c >= i), "{levels:?}");
+}
+
 /// The estimator with the continuous Navier–Stokes form on the *discrete* (polygonal)
 /// geometry, for the decomposition in [`dfg_drag_effectivity_uniform`].
 struct PolygonalNs(eulerfsi::physics::navier_stokes::NavierStokes);
@@ -144,7 +196,7 @@ impl eulerfsi::adapt::WeightedResidual for PolygonalNs {
 
 /// DFG 2D-1 drag on the four coarsest uniform meshes (1284 to 72096 unknowns): the estimate
 /// `η = η_R + η_D` (residual part with the continuous form on the bent cylinder boundary,
-/// Dirichlet data part) has effectivity within [0.5, 2] on the finest of them (measured 0.69;
+/// Dirichlet data part) has effectivity within [0.5, 2] on the finest of them (measured 0.71;
 /// the estimator before the curved-boundary and data terms gave -0.08 there). The data and
 /// geometry parts are both positive (the interpolated parabola carries too little flux, the
 /// polygon is smaller than the cylinder) and of order `h²`. On the coarser meshes the
@@ -225,12 +277,18 @@ fn dfg_drag_effectivity_uniform() {
 /// layer below `y = 0.2` (hanging nodes on `y = 0.2` and `x ≈ 0.1` next to the boundary) gives
 /// a value between the coarse one and the one with the whole inflow layer refined, which is a
 /// quarter of the coarse one (`g - g_h = O(h²)`); the data function `G` is conforming there.
+/// Its patch values are all positive (the patch-supported direction of
+/// `estimator::data_direction`; the former direction `I_2h G - G` gave alternating values that
+/// cancelled by a factor 100 on adapted meshes), and the partition-of-unity indicators plus the
+/// data part sum to the estimate.
 #[test]
 fn dfg_data_estimate_with_hanging_nodes_at_the_inflow() {
     use eulerfsi::adapt::adaptive::dfg_cycle;
-    use eulerfsi::adapt::estimator::dirichlet_values;
+    use eulerfsi::adapt::estimator::{self, dirichlet_values};
     use eulerfsi::adapt::DfgGoal;
+    use eulerfsi::assembly::Assembler;
     use eulerfsi::fe::{AffineConstraints, DofHandler, FeQ};
+    use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
     use eulerfsi::problems::dfg::{self, DfgParams};
     let params = DfgParams::default();
     let base = QuadMesh::new(dfg::coarse_mesh(), 2).unwrap();
@@ -265,6 +323,36 @@ fn dfg_data_estimate_with_hanging_nodes_at_the_inflow() {
             "{sum:e} {:e}",
             c.cycle.estimate
         );
+        let kernel = NavierStokes {
+            fe: FeQ::Q1,
+            params: FluidParams {
+                rho: params.rho,
+                nu: params.nu,
+                alpha0: params.alpha0,
+                delta0: params.delta0,
+                outflow_ids: vec![dfg::ids::OUTFLOW],
+            },
+        };
+        let asm = Assembler::new(&c.dofs);
+        let cons = dfg::constraints(&c.dofs, params.inflow);
+        let d =
+            estimator::dirichlet_data_estimate(&mesh, &asm, &kernel, &cons, &c.x, &c.z).unwrap();
+        let d_sum: f64 = d.iter().sum();
+        assert!((d_sum - c.cycle.estimate_data).abs() < 1e-12 * d_sum.abs());
+        assert!(d.iter().all(|&v| v >= 0.0), "negative data patch values");
+        let pu = estimator::pu_localization(&mesh, &asm, &kernel, &c.x, &c.z).unwrap();
+        let signed = pu.patch_indicators(&c.dofs, false);
+        let pu_sum = signed.iter().sum::<f64>() + d_sum;
+        assert!(
+            (pu_sum - c.cycle.estimate).abs() < 1e-9 * c.estimate.total_abs(),
+            "{pu_sum:e} {:e}",
+            c.cycle.estimate
+        );
+        let absolute = pu.patch_indicators(&c.dofs, true);
+        assert!(signed
+            .iter()
+            .zip(&absolute)
+            .all(|(s, a)| *a >= s.abs() * (1.0 - 1e-12)));
         (c.cycle.estimate_data, n_hanging)
     };
     let (coarse, _) = data(&|_| false);

@@ -8,8 +8,9 @@
 //! 4. The dual problem with the transposed LU ([`super::estimator::solve_dual`]), the DWR
 //!    estimate `η` and its patch indicators ([`super::estimator::estimate`]); the effectivity
 //!    `η / (J_ref - J_h)`.
-//! 5. Marking by the chosen [`Indicator`] and [`Marking`], refinement of whole patches with 2:1
-//!    balance ([`QuadMesh::refine`]).
+//! 5. Marking by the chosen [`Indicator`] and [`Marking`] (default: the partition-of-unity
+//!    indicators with absolute values plus the data part, Dörfler 0.5), refinement of whole
+//!    patches with 2:1 balance ([`QuadMesh::refine`]).
 //!
 //! The DWR estimate is computed in every cycle whatever drives the refinement, so uniform and
 //! baseline runs report `η` and its effectivity too.
@@ -35,11 +36,17 @@ use std::time::Instant;
 pub enum Indicator {
     /// Refine every cell.
     Uniform,
-    /// The DWR patch indicators of the goal.
+    /// The patch-wise split of the DWR estimate ([`estimator::estimate`]). Its patch values
+    /// contain cancelling patch-boundary terms (see [`estimator`], "Localization for
+    /// marking"): kept for comparison, not suited to marking.
     Dwr,
     /// The DWR indicators of the goal localized by the partition of unity
     /// ([`estimator::pu_indicators`], plus the Dirichlet data part).
     DwrPu,
+    /// As [`Indicator::DwrPu`], with the absolute values of the nodal, consistency and data
+    /// parts ([`estimator::PuLocalization::patch_indicators`] with `absolute`): no
+    /// cancellation inside a patch.
+    DwrPuAbs,
     /// The goal-independent hierarchical gradient indicator of the velocity
     /// ([`estimator::gradient_indicator`]).
     Gradient,
@@ -78,8 +85,8 @@ impl Default for AdaptiveSettings {
             first_refinements: 1,
             cycles: 10,
             max_dofs: 200_000,
-            indicator: Indicator::Dwr,
-            marking: Marking::ErrorBalancing { order: 2.0 },
+            indicator: Indicator::DwrPuAbs,
+            marking: Marking::FixedFraction(0.5),
             goal: DfgGoal::Drag,
         }
     }
@@ -103,6 +110,10 @@ pub struct AdaptiveCycle {
     pub estimate_data: f64,
     /// `Σ_P |η_P|`.
     pub estimate_abs: f64,
+    /// `Σ_P |m_P|` of the indicators `m_P` that drove the marking.
+    pub marking_abs: f64,
+    /// `Σ_P m_P` of the indicators that drove the marking.
+    pub marking_sum: f64,
     /// `η / (J_ref - J_h)`.
     pub effectivity: f64,
     /// Seconds for the dual solve.
@@ -129,6 +140,8 @@ impl AdaptiveCycle {
         rec.values
             .insert("goal_error".into(), self.goal_reference - self.goal_value);
         rec.values.insert("estimate_abs".into(), self.estimate_abs);
+        rec.values.insert("marking_abs".into(), self.marking_abs);
+        rec.values.insert("marking_sum".into(), self.marking_sum);
         rec.values
             .insert("estimate_data".into(), self.estimate_data);
         rec.times.insert("dual".into(), self.t_dual);
@@ -198,9 +211,12 @@ pub fn run_dfg_adaptive(
         let marking_indicators = match settings.indicator {
             Indicator::Uniform => vec![1.0; dofs.n_patches()],
             Indicator::Dwr => est.patch.clone(),
-            Indicator::DwrPu => pu_marking_indicators(&mesh, &dofs, params, &x, &z)?,
+            Indicator::DwrPu => pu_marking_indicators(&mesh, &dofs, params, &x, &z, false)?,
+            Indicator::DwrPuAbs => pu_marking_indicators(&mesh, &dofs, params, &x, &z, true)?,
             Indicator::Gradient => estimator::gradient_indicator(&mesh, &dofs, &x, &[VX, VY]),
         };
+        rec.marking_abs = marking_indicators.iter().map(|v| v.abs()).sum();
+        rec.marking_sum = marking_indicators.iter().sum();
         observer(&CycleState {
             cycle: &rec,
             mesh: &mesh,
@@ -240,6 +256,7 @@ fn pu_marking_indicators(
     params: &DfgParams,
     x: &[f64],
     z: &[f64],
+    absolute: bool,
 ) -> Result<Vec<f64>> {
     let cons = dfg::constraints(dofs, params.inflow);
     let assembler = Assembler::new(dofs);
@@ -253,16 +270,17 @@ fn pu_marking_indicators(
             outflow_ids: vec![dfg::ids::OUTFLOW],
         },
     };
-    let mut eta = estimator::pu_indicators(mesh, &assembler, &kernel, x, z).ok_or_else(|| {
+    let pu = estimator::pu_localization(mesh, &assembler, &kernel, x, z).ok_or_else(|| {
         Error::InvalidParameter {
             name: "indicator".into(),
             reason: "the kernel has no partition-of-unity localization".into(),
         }
     })?;
+    let mut eta = pu.patch_indicators(dofs, absolute);
     let data = estimator::dirichlet_data_estimate(mesh, &assembler, &kernel, &cons, x, z)
         .unwrap_or_default();
     for (e, d) in eta.iter_mut().zip(&data) {
-        *e += d;
+        *e += if absolute { d.abs() } else { *d };
     }
     Ok(eta)
 }
@@ -385,6 +403,8 @@ pub fn dfg_cycle(
         estimate: est.total,
         estimate_data,
         estimate_abs: est.total_abs(),
+        marking_abs: 0.0,
+        marking_sum: 0.0,
         effectivity: est.total / (reference - j_h),
         t_dual,
         t_estimate,

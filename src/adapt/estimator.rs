@@ -26,11 +26,12 @@
 //!   ([`crate::physics::navier_stokes::NavierStokes::residual_tested_into`]); this adds the
 //!   polygon's error, `+0.95 %` of the drag on the coarsest mesh, falling by 3.6 to 3.8 per
 //!   refinement;
-//! * the data error `-R'(U_h)(e_D, z)`, `e_D = I^{(2)}_{2h} G - G`, is added per patch
-//!   ([`dirichlet_data_estimate`]): `+2.0 %` of the drag on the coarsest mesh, falling by 4.0
-//!   per refinement (the interpolated parabola carries `Σ h_i³ / H³` too little flux).
+//! * the data error `-R'(U_h)(e_D, z)`, `e_D` the data error `g - g_h` extended into each
+//!   inflow patch ([`data_direction`]), is added per patch ([`dirichlet_data_estimate`]):
+//!   `+1.9 %` of the drag on the coarsest mesh, falling by 3.7 to 4.0 per refinement (the
+//!   interpolated parabola carries `Σ h_i³ / H³` too little flux).
 //!
-//! With both, the uniform effectivities are 0.69 and 0.96 on the meshes with 72096 and 285504
+//! With both, the uniform effectivities are 0.71 and 0.99 on the meshes with 72096 and 285504
 //! unknowns. On the coarser meshes the linearized representation itself fails (with a dual from
 //! a four times refined mesh instead of `I^{(2)}_{2h} z_h` it gives −0.3, 0.45, 0.8 on the three
 //! coarsest meshes).
@@ -48,6 +49,25 @@
 //! `I^{(2)}_{2h} z_h` is a continuous piecewise-Q2 function on the patch mesh and the weight
 //! `w` is nonzero at hanging nodes. Per cell we report a quarter of `η_P` (cells are refined
 //! in whole patches anyway).
+//!
+//! # Localization for marking (measured, not a detail)
+//! The patch-wise split `η_P` of [`estimate`] sums to the estimate but is useless for marking:
+//! `-R(U_h)(w)|_P` contains the patch-boundary terms `∫_{∂P} σ(U_h) n · w`, of lower order
+//! than the local contributions, which cancel between neighbours; with the absolute pressure in
+//! `σ` and the upstream layer of the drag dual they dominate near the inflow. On the meshes of
+//! the study's `dwr_fraction` (53382 unknowns) the absolute patch values over `x < 0.1` summed
+//! to 9.6e-3 of the drag, those of the partition-of-unity localization [`pu_localization`] of
+//! the same residual to 2.5e-5; over the whole domain `Σ_P |η_P| / |η|` is 60 to 280. The
+//! partition-of-unity indicators have a clear sign structure instead (around the cylinder a
+//! positive layer within 0.009 of the surface and a negative one outside, negative along the
+//! channel walls beside it). Marking uses them ([`PuLocalization::patch_indicators`]) plus
+//! the data part of [`dirichlet_data_estimate`], which is localized on the inflow patches.
+//! Measured in the refinement study (`examples/refinement_study.rs`, Dörfler marking with 0.5
+//! or 0.3): with both, the drag error crosses 1e-4 at 76000 to 78000 unknowns (log-log
+//! interpolation between cycles; uniform refinement: about 428000), the effectivity is 0.92 to
+//! 1.12 from 10000 unknowns on, and the meshes are refined at the cylinder, in the gaps beside
+//! it along the walls, upstream and in the near wake. The patch-wise split reached 1e-4 for
+//! good only with 141636 unknowns.
 
 use super::goal::DualData;
 use crate::assembly::{Assembler, LocalSystem, PatchContext, PatchKernel};
@@ -398,11 +418,8 @@ pub fn estimate<E: WeightedResidual>(
 /// [`estimate`] contains the patch-boundary terms `∫_{∂P} σ(U_h) n · w`, of first order, that
 /// cancel between neighbours (measured on adapted DFG meshes: `Σ_P |η_P|` 60 to 280 times
 /// `|η|`). `ψ_i w` vanishes on the boundary of the support of `ψ_i`, so these terms do not
-/// appear. Measured (study `dwr_pu`): effectivity 0.92 to 1.04 from 12k unknowns on, but
-/// `Σ_P |η_P| / |η|` is still 90 to 145, and the largest indicators sit one patch away from
-/// the inflow with alternating signs (±1.1e-3 on level-8 patches, not reduced by refining
-/// them), so Dörfler marking stalls on cycles that add 2 to 5 % unknowns. Returns `None` if the
-/// kernel does not provide it.
+/// appear (module docs, "Localization for marking"). Returns `None` if the kernel does not
+/// provide it.
 pub fn pu_indicators<E: WeightedResidual>(
     mesh: &QuadMesh,
     assembler: &Assembler,
@@ -410,6 +427,51 @@ pub fn pu_indicators<E: WeightedResidual>(
     x: &[f64],
     z: &[f64],
 ) -> Option<Vec<f64>> {
+    let pu = pu_localization(mesh, assembler, kernel, x, z)?;
+    Some(pu.patch_indicators(assembler.dofs(), false))
+}
+
+/// The partition-of-unity localization of [`pu_indicators`] before it is distributed to the
+/// patches.
+#[derive(Clone, Debug, Default)]
+pub struct PuLocalization {
+    /// `η_i` of every regular node (zero at hanging nodes, whose share went to their masters).
+    pub nodal: Vec<f64>,
+    /// Number of patches containing each regular node.
+    pub count: Vec<usize>,
+    /// The consistency part `[R_h(U_h)(z_h) - R(U_h)(z_h)]_P` of every patch.
+    pub consistency: Vec<f64>,
+}
+
+impl PuLocalization {
+    /// Patch indicators `Σ_{i ∈ P} η_i / n_i + c_P` (`absolute = false`, signed, summing to
+    /// the estimate) or `Σ_{i ∈ P} |η_i| / n_i + |c_P|` (`absolute = true`: no cancellation
+    /// between the nodes of a patch, summing to `Σ_i |η_i| + Σ_P |c_P|`).
+    pub fn patch_indicators(&self, dofs: &DofHandler, absolute: bool) -> Vec<f64> {
+        let f = |v: f64| if absolute { v.abs() } else { v };
+        (0..dofs.n_patches())
+            .map(|p| {
+                let mut e = f(self.consistency[p]);
+                for &node in dofs.patch_nodes(p) {
+                    if self.count[node] > 0 {
+                        e += f(self.nodal[node]) / self.count[node] as f64;
+                    }
+                }
+                e
+            })
+            .collect()
+    }
+}
+
+/// Computes the [`PuLocalization`] (see [`pu_indicators`]); `None` if the kernel does not
+/// provide it.
+pub fn pu_localization<E: WeightedResidual>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    x: &[f64],
+    z: &[f64],
+) -> Option<PuLocalization> {
     let dofs = assembler.dofs();
     let nf = dofs.n_fields();
     let zt = q2_interpolant_values(mesh, dofs, z);
@@ -452,21 +514,11 @@ pub fn pu_indicators<E: WeightedResidual>(
             }
         }
     }
-    Some(
-        parts
-            .iter()
-            .enumerate()
-            .map(|(p, a)| {
-                let mut e = a[N_NODES];
-                for &node in dofs.patch_nodes(p) {
-                    if count[node] > 0 {
-                        e += nodal[node] / count[node] as f64;
-                    }
-                }
-                e
-            })
-            .collect(),
-    )
+    Some(PuLocalization {
+        nodal,
+        count,
+        consistency: parts.iter().map(|a| a[N_NODES]).collect(),
+    })
 }
 
 /// Runs [`WeightedResidual::pu_localized`] through the assembler: `vector[0..9]` the nodal
@@ -539,13 +591,27 @@ pub fn dirichlet_values(dofs: &DofHandler, constraints: &AffineConstraints) -> V
 /// the rest of `e`):
 /// \[ J(U) - J_h ≈ -R(U_h)(z - z_h) - R'(U_h)(e_D, z). \]
 /// With `G` the Q1 function of the data ([`dirichlet_values`]) we take
-/// `e_D = I^{(2)}_{2h} G - G`: on a Dirichlet patch face it is the quadratic interpolant of
-/// `g` through the face's three nodes minus the linear one (exact for the parabolic DFG
-/// inflow), and it is conforming (hanging values as in [`q2_interpolant_values`]). The dual is
-/// replaced by `I^{(2)}_{2h} z_h` as for the weights:
-/// \[ η^D_P = -R'(U_h)(I^{(2)}_{2h} G - G, I^{(2)}_{2h} z_h)|_P . \]
-/// Patches where `e_D` vanishes contribute zero. Returns `None` if the kernel does not provide
+/// `e_D = Σ_P δ_P`, the sum over the patches with a data face of the patch-supported
+/// directions of [`data_direction`]: on a Dirichlet patch face `δ_P` is the quadratic
+/// interpolant of `g` through the face's three nodes minus the piecewise linear one (exact for
+/// the parabolic DFG inflow), blended linearly to zero across the patch. The dual is replaced
+/// by `I^{(2)}_{2h} z_h` as for the weights:
+/// \[ η^D_P = -R'(U_h)(δ_P, I^{(2)}_{2h} z_h)|_P . \]
+/// Patches without a data face contribute zero. Returns `None` if the kernel does not provide
 /// the linearized form.
+///
+/// # The extension matters for the localization (measured, not a detail)
+/// Only the trace of `e_D` is data; the extension is arbitrary for the *total* only if the dual
+/// is exact. The former choice `e_D = I^{(2)}_{2h} G - G` has the right trace but is `O(g)`
+/// inside the inflow patches (the Q2 interpolant of nodal values `g, 0, 0` across the patch
+/// undershoots to `-g/8` where the Q1 one is zero), with `O(g/h)` gradients. Its patch values
+/// were dominated by these interior parts: on adapted DFG meshes they alternated in sign
+/// along the inflow, ±2.4e-4 of the drag on level-7 patches and ±1.9e-4 on level-8 patches (not
+/// reduced by refining them), summing to 5e-5 (`Σ|η^D_P| / |η^D|` about 130), and dominated the
+/// marking near the inflow. `δ_P` is `O(h²)` with `O(h)` gradients and supported in its patch;
+/// the totals on uniform meshes changed by 4 to 5 % (relative to the drag:
+/// 1.91e-2, 5.15e-3, 1.31e-3, 3.30e-4 on the meshes with 1284 to 72096 unknowns, reduction
+/// 3.7 to 4.0 per refinement), and every patch value is positive (`Σ|η^D_P| = η^D`).
 pub fn dirichlet_data_estimate<E: WeightedResidual>(
     mesh: &QuadMesh,
     assembler: &Assembler,
@@ -696,4 +762,54 @@ pub fn gradient_indicator(
             },
         )
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The data direction of a patch with data `g(τ) = τ (1 - τ)` on face 0 (`s = 0`): the
+    /// coefficients are `g` on the face, `g / 2` in the middle column and zero on the opposite
+    /// face; the implied `δ = Σ d_n (ψ_n - φ_n)` is `g - L1 g` on the face (the data error of the
+    /// piecewise linear trace), `λ (g - L1 g)` inside, and vanishes on the other faces.
+    #[test]
+    fn data_direction_is_the_face_error_blended_into_the_patch() {
+        let g = |t: f64| t * (1.0 - t);
+        let mut gl = vec![0.0; 2 * N_NODES];
+        for (k, &n) in crate::fe::element::FACE_NODES[0].iter().enumerate() {
+            gl[N_NODES + n] = g(0.5 * k as f64); // second field only
+        }
+        let ids = [0, crate::mesh::INTERIOR, 2, crate::mesh::INTERIOR];
+        let mut d = vec![0.0; 2 * N_NODES];
+        assert!(data_direction(ids, &gl, 2, &mut d));
+        assert!(d[..N_NODES].iter().all(|&v| v == 0.0));
+        for n in 0..N_NODES {
+            let (i, j) = (n % 3, n / 3);
+            let want = (1.0 - 0.5 * i as f64) * g(0.5 * j as f64);
+            assert!((d[N_NODES + n] - want).abs() < 1e-15, "node {n}");
+        }
+        let delta = |p: [f64; 2]| {
+            let (v2, _) = FeQ::Q2.shape(p);
+            let (v1, _) = FeQ::Q1.shape(p);
+            (0..N_NODES)
+                .map(|n| d[N_NODES + n] * (v2[n] - v1[n]))
+                .sum::<f64>()
+        };
+        for &t in &[0.1, 0.3, 0.6, 0.85] {
+            let l1 = if t < 0.5 {
+                2.0 * t * g(0.5)
+            } else {
+                (2.0 - 2.0 * t) * g(0.5)
+            };
+            for &s in &[0.0, 0.25, 0.7] {
+                let want = (1.0 - s) * (g(t) - l1);
+                assert!((delta([s, t]) - want).abs() < 1e-14, "({s}, {t})");
+            }
+            // Other faces.
+            assert!(delta([1.0, t]).abs() < 1e-15);
+            assert!(delta([t, 0.0]).abs() < 1e-15 && delta([t, 1.0]).abs() < 1e-15);
+        }
+        // No data on the boundary faces: nothing to estimate.
+        assert!(!data_direction(ids, &vec![0.0; 2 * N_NODES], 2, &mut d));
+    }
 }
