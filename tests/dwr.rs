@@ -113,8 +113,8 @@ fn dfg_adaptive_loop_small() {
     assert!(max_level_near[2] > max_level_near[0], "{max_level_near:?}");
 }
 
-/// The default marking (partition-of-unity indicators with absolute values plus the data part,
-/// Dörfler 0.5) on DFG 2D-1 up to 30000 unknowns: effectivity within [0.5, 2] from 10000
+/// The default indicator (partition-of-unity indicators with absolute values plus the data
+/// part) with Dörfler 0.5 on DFG 2D-1 up to 30000 unknowns: effectivity within [0.5, 2] from 10000
 /// unknowns on (measured 1.12, 1.01, 1.01), the error below 3e-4 at the end (measured 2.5e-4;
 /// uniform refinement has 6.6e-4 with 72096 unknowns), and the cylinder refined at least as
 /// far as the inflow in every cycle (measured: one or two levels more up to 17000 unknowns, the same
@@ -129,6 +129,7 @@ fn dfg_pu_marking_effectivity_and_mesh() {
         first_refinements: 1,
         cycles: 12,
         max_dofs: 30_000,
+        marking: Marking::FixedFraction(0.5),
         ..Default::default()
     };
     assert_eq!(settings.indicator, Indicator::DwrPuAbs);

@@ -8,9 +8,11 @@
 //! 4. The dual problem with the transposed LU ([`super::estimator::solve_dual`]), the DWR
 //!    estimate `η` and its patch indicators ([`super::estimator::estimate`]); the effectivity
 //!    `η / (J_ref - J_h)`.
-//! 5. Marking by the chosen [`Indicator`] and [`Marking`] (default: the partition-of-unity
-//!    indicators with absolute values plus the data part, Dörfler 0.5), refinement of whole
-//!    patches with 2:1 balance ([`QuadMesh::refine`]).
+//! 5. Marking by the chosen [`Indicator`] (default: the partition-of-unity indicators with
+//!    absolute values plus the data part) and [`Marking`] (default: error balancing; Dörfler
+//!    0.5 or 0.3 reach the same errors with the same unknowns in smaller, steadier steps, see
+//!    the refinement study), refinement of whole patches with 2:1 balance
+//!    ([`QuadMesh::refine`]).
 //!
 //! The DWR estimate is computed in every cycle whatever drives the refinement, so uniform and
 //! baseline runs report `η` and its effectivity too.
@@ -86,7 +88,7 @@ impl Default for AdaptiveSettings {
             cycles: 10,
             max_dofs: 200_000,
             indicator: Indicator::DwrPuAbs,
-            marking: Marking::FixedFraction(0.5),
+            marking: Marking::ErrorBalancing { order: 2.0 },
             goal: DfgGoal::Drag,
         }
     }
