@@ -11,6 +11,9 @@
 //!   parts (no cancellation inside a patch), Dörfler 0.5;
 //! * `dwr_pu_abs_03`: as `dwr_pu_abs` with Dörfler 0.3 (smaller steps);
 //! * `dwr_pu_balance`: `dwr_pu` indicators, error-balancing marking;
+//! * `dwr_sym`: the mean of the `dwr_pu_abs` indicators and of the absolute partition-of-unity
+//!   indicators of the dual residual `-R'(U_h)(I_2h u_h - u_h, z_h)` (symmetric estimator),
+//!   Dörfler 0.5;
 //! * `gradient`: the goal-independent hierarchical gradient indicator of the velocity, fixed
 //!   fraction 0.5 (baseline).
 //! The DWR estimate is computed in every cycle of every strategy.
@@ -45,7 +48,7 @@ pub struct Config {
 }
 
 /// All strategies, in the order of the page.
-const STRATEGIES: [&str; 8] = [
+const STRATEGIES: [&str; 9] = [
     "uniform",
     "dwr",
     "dwr_fraction",
@@ -53,6 +56,7 @@ const STRATEGIES: [&str; 8] = [
     "dwr_pu_abs",
     "dwr_pu_abs_03",
     "dwr_pu_balance",
+    "dwr_sym",
     "gradient",
 ];
 
@@ -65,6 +69,7 @@ fn settings_of(name: &str, cfg: &Config) -> AdaptiveSettings {
         "dwr_pu_abs" => (Indicator::DwrPuAbs, Marking::FixedFraction(0.5)),
         "dwr_pu_abs_03" => (Indicator::DwrPuAbs, Marking::FixedFraction(0.3)),
         "dwr_pu_balance" => (Indicator::DwrPu, Marking::ErrorBalancing { order: 2.0 }),
+        "dwr_sym" => (Indicator::DwrSym, Marking::FixedFraction(0.5)),
         "gradient" => (Indicator::Gradient, Marking::FixedFraction(0.5)),
         _ => panic!("unknown strategy {name}"),
     };
@@ -80,11 +85,11 @@ fn settings_of(name: &str, cfg: &Config) -> AdaptiveSettings {
 
 fn mesh_pictures(dir: &Path, name: &str, st: &CycleState) -> Result<()> {
     let cells = eulerfsi::output::fields::cell_quads(st.dofs);
+    // The indicators that drove the marking (a quarter of the patch value per cell).
     let eta: Vec<f64> = st
-        .estimate
-        .cell_indicators()
+        .marking_indicators
         .iter()
-        .map(|v| v.abs().max(1e-14).log10())
+        .flat_map(|&v| [(0.25 * v.abs()).max(1e-14).log10(); 4])
         .collect();
     let level: Vec<f64> = st.mesh.cells().iter().map(|c| c.level as f64).collect();
     for (suffix, window, values, what) in [
@@ -94,7 +99,7 @@ fn mesh_pictures(dir: &Path, name: &str, st: &CycleState) -> Result<()> {
             "eta_zoom",
             Some(([0.05, 0.0], [0.6, 0.41])),
             &eta,
-            "log10 |eta_K|",
+            "log10 |m_K| (marking)",
         ),
     ] {
         let pic = MeshPicture {
@@ -176,9 +181,10 @@ fn plots(records: &[(String, RunRecord)], dir: &Path) -> Result<()> {
         })
         .collect();
     let mut both = Vec::new();
-    for (name, r) in records.iter().filter(|(n, _)| {
-        ["uniform", "dwr_fraction", "dwr_pu_abs", "gradient"].contains(&n.as_str())
-    }) {
+    for (name, r) in records
+        .iter()
+        .filter(|(n, _)| ["uniform", "dwr_fraction", "dwr_sym", "gradient"].contains(&n.as_str()))
+    {
         both.push(Series {
             label: format!("|error|, {name}"),
             points: rel(r, "goal_error"),
@@ -340,7 +346,7 @@ fn markdown(records: &[(String, RunRecord)], path: &Path) -> Result<()> {
             let d = |i: usize| u.cycles[i].n_dofs as f64;
             let slope = |i: usize| (e(i - 1) / e(i)).ln() / (d(i) / d(i - 1)).ln();
             writeln!(s, "## The uniform reference\n").unwrap();
-            writeln!(s, "The uniform record ends above 1e-4 (the next uniform mesh has more than 1.1 million unknowns), so its unknowns for 1e-4 are extrapolated from its last two cycles in log-log scale. The error reduction per refinement on the last three meshes is {:.2} and {:.2} (slopes {:.3} and {:.3} in the unknowns, approaching the asymptotic 1 of O(h²)); with the last slope the uniform sequence needs ≈ {:.0} unknowns, with the asymptotic slope 1 it would need ≈ {:.0}. The ratios above use the smaller number.\n",
+            writeln!(s, "The uniform record ends above 1e-4 (the next uniform mesh has more than 1.1 million unknowns), so its unknowns for 1e-4 are extrapolated from its last two cycles in log-log scale. The error reduction per refinement on the last three meshes is {:.2} and {:.2} (slopes {:.3} and {:.3} in the unknowns, approaching the asymptotic 1 of O(h²)); with the last slope the uniform sequence needs ≈ {:.0} unknowns, with the asymptotic slope 1 it would need ≈ {:.0}. The ratios above use the smaller number. The \"first cycle\" ratios compare a cycle of an adaptive sequence with this interpolated uniform number, which is conservative for the adaptive runs (their cycles grow the unknowns by factors 1.3 to 1.7, so the crossing can lie anywhere in such a step); the interpolated ratios compare like with like.\n",
                 e(n - 3) / e(n - 2), e(n - 2) / e(n - 1), slope(n - 2), slope(n - 1),
                 dofs_for(u, 1e-4, true).unwrap_or(f64::NAN), d(n - 1) * e(n - 1) / 1e-4).unwrap();
         }

@@ -113,13 +113,13 @@ fn dfg_adaptive_loop_small() {
     assert!(max_level_near[2] > max_level_near[0], "{max_level_near:?}");
 }
 
-/// The default indicator (partition-of-unity indicators with absolute values plus the data
-/// part) with Dörfler 0.5 on DFG 2D-1 up to 30000 unknowns: effectivity within [0.5, 2] from 10000
-/// unknowns on (measured 1.12, 1.01, 1.01), the error below 3e-4 at the end (measured 2.5e-4;
-/// uniform refinement has 6.6e-4 with 72096 unknowns), and the cylinder refined at least as
-/// far as the inflow in every cycle (measured: one or two levels more up to 17000 unknowns, the same
-/// level 6 at the end, where the inflow's data error and the dual's upstream layer get their
-/// share).
+/// The default indicator (mean of the partition-of-unity indicators of the primal residual,
+/// absolute values, plus the data part, and of the dual residual) with Dörfler 0.5 on DFG 2D-1
+/// up to 30000 unknowns: effectivity within [0.5, 2] from 10000 unknowns on (measured 0.99,
+/// 1.10, 0.95), the error below 3e-4 at the end (measured 2.2e-4; uniform refinement has
+/// 6.6e-4 with 72096 unknowns), and the cylinder refined at least as far as the inflow in every
+/// cycle (measured: one level more in most cycles, the same level 6 at the end, where the
+/// inflow's data error and the dual's upstream layer get their share).
 #[test]
 fn dfg_pu_marking_effectivity_and_mesh() {
     use eulerfsi::adapt::{run_dfg_adaptive, AdaptiveSettings, CycleState, Indicator};
@@ -132,7 +132,7 @@ fn dfg_pu_marking_effectivity_and_mesh() {
         marking: Marking::FixedFraction(0.5),
         ..Default::default()
     };
-    assert_eq!(settings.indicator, Indicator::DwrPuAbs);
+    assert_eq!(settings.indicator, Indicator::DwrSym);
     let mut levels = Vec::new();
     let mut obs = |st: &CycleState| {
         let max_level = |f: &dyn Fn([f64; 2]) -> bool| {

@@ -8,8 +8,9 @@
 //! 4. The dual problem with the transposed LU ([`super::estimator::solve_dual`]), the DWR
 //!    estimate `η` and its patch indicators ([`super::estimator::estimate`]); the effectivity
 //!    `η / (J_ref - J_h)`.
-//! 5. Marking by the chosen [`Indicator`] (default: the partition-of-unity indicators with
-//!    absolute values plus the data part) and [`Marking`] (default: error balancing; Dörfler
+//! 5. Marking by the chosen [`Indicator`] (default: the mean of the partition-of-unity
+//!    indicators of the primal residual, with absolute values, plus the data part, and of the
+//!    dual residual) and [`Marking`] (default: error balancing; Dörfler
 //!    0.5 or 0.3 reach the same errors with the same unknowns in smaller, steadier steps, see
 //!    the refinement study), refinement of whole patches with 2:1 balance
 //!    ([`QuadMesh::refine`]).
@@ -49,6 +50,9 @@ pub enum Indicator {
     /// parts ([`estimator::PuLocalization::patch_indicators`] with `absolute`): no
     /// cancellation inside a patch.
     DwrPuAbs,
+    /// The mean of the [`Indicator::DwrPuAbs`] indicators and of the absolute dual residual
+    /// indicators of the symmetric estimator ([`estimator::dual_pu_localization`]).
+    DwrSym,
     /// The goal-independent hierarchical gradient indicator of the velocity
     /// ([`estimator::gradient_indicator`]).
     Gradient,
@@ -87,7 +91,7 @@ impl Default for AdaptiveSettings {
             first_refinements: 1,
             cycles: 10,
             max_dofs: 200_000,
-            indicator: Indicator::DwrPuAbs,
+            indicator: Indicator::DwrSym,
             marking: Marking::ErrorBalancing { order: 2.0 },
             goal: DfgGoal::Drag,
         }
@@ -215,6 +219,18 @@ pub fn run_dfg_adaptive(
             Indicator::Dwr => est.patch.clone(),
             Indicator::DwrPu => pu_marking_indicators(&mesh, &dofs, params, &x, &z, false)?,
             Indicator::DwrPuAbs => pu_marking_indicators(&mesh, &dofs, params, &x, &z, true)?,
+            Indicator::DwrSym => {
+                let mut m = pu_marking_indicators(&mesh, &dofs, params, &x, &z, true)?;
+                let assembler = Assembler::new(&dofs);
+                let dual =
+                    estimator::dual_pu_localization(&mesh, &assembler, &ns_kernel(params), &x, &z)
+                        .expect("the Navier–Stokes kernel provides the dual localization")
+                        .patch_indicators(&dofs, true);
+                for (a, b) in m.iter_mut().zip(&dual) {
+                    *a = 0.5 * (*a + b);
+                }
+                m
+            }
             Indicator::Gradient => estimator::gradient_indicator(&mesh, &dofs, &x, &[VX, VY]),
         };
         rec.marking_abs = marking_indicators.iter().map(|v| v.abs()).sum();
@@ -285,6 +301,20 @@ fn pu_marking_indicators(
         *e += if absolute { d.abs() } else { *d };
     }
     Ok(eta)
+}
+
+/// The Q1 Navier–Stokes kernel of a DFG run.
+fn ns_kernel(params: &DfgParams) -> NavierStokes {
+    NavierStokes {
+        fe: FeQ::Q1,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            delta0: params.delta0,
+            outflow_ids: vec![dfg::ids::OUTFLOW],
+        },
+    }
 }
 
 /// One solved and estimated DFG mesh ([`dfg_cycle`]).

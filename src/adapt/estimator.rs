@@ -67,7 +67,10 @@
 //! interpolation between cycles; uniform refinement: about 428000), the effectivity is 0.92 to
 //! 1.12 from 10000 unknowns on, and the meshes are refined at the cylinder, in the gaps beside
 //! it along the walls, upstream and in the near wake. The patch-wise split reached 1e-4 for
-//! good only with 141636 unknowns.
+//! good only with 141636 unknowns. Adding the dual residual of the symmetric estimator
+//! ([`dual_pu_localization`], `-R'(U_h)(I^{(2)}_{2h} u_h - u_h, z_h)`, whose total follows the
+//! primal one: 0.7 of it on the uniform mesh with 72096 unknowns) to the marking, as the mean
+//! of both absolute localizations, moves the crossing to about 72000 unknowns.
 
 use super::goal::DualData;
 use crate::assembly::{Assembler, LocalSystem, PatchContext, PatchKernel};
@@ -117,6 +120,21 @@ pub trait WeightedResidual: Sync {
         _s: &mut Self::WeightScratch,
         _out: &mut [f64; N_NODES],
         _consistency: &mut f64,
+    ) -> bool {
+        false
+    }
+    /// The partition-of-unity localization of the linearized form in a weighted direction,
+    /// `out[n] = R'(U_h)(δ φ_n, Z)` with `δ = Σ_k d^{(2)}_k ψ_k - Σ_k d^{(1)}_k φ_k` and the Q1
+    /// function `Z` with local coefficients `z` ([`dual_pu_localization`]). Returns `false` if
+    /// the kernel does not provide it.
+    fn linearized_pu(
+        &self,
+        _ctx: &PatchContext,
+        _dir_q2: &[f64],
+        _dir_q1: &[f64],
+        _z: &[f64],
+        _s: &mut Self::WeightScratch,
+        _out: &mut [f64; N_NODES],
     ) -> bool {
         false
     }
@@ -191,6 +209,18 @@ impl WeightedResidual for NavierStokes {
         out: &mut [f64],
     ) -> bool {
         self.linearized_tested_into(ctx, dir_q2, dir_q1, &mut s.q2, out);
+        true
+    }
+    fn linearized_pu(
+        &self,
+        ctx: &PatchContext,
+        dir_q2: &[f64],
+        dir_q1: &[f64],
+        z: &[f64],
+        s: &mut NsWeightScratch,
+        out: &mut [f64; N_NODES],
+    ) -> bool {
+        self.linearized_pu_into(ctx, dir_q2, dir_q1, z, &mut s.q2, out);
         true
     }
 }
@@ -473,7 +503,6 @@ pub fn pu_localization<E: WeightedResidual>(
     z: &[f64],
 ) -> Option<PuLocalization> {
     let dofs = assembler.dofs();
-    let nf = dofs.n_fields();
     let zt = q2_interpolant_values(mesh, dofs, z);
     let supported = std::sync::atomic::AtomicBool::new(true);
     let k = PuKernel {
@@ -492,8 +521,19 @@ pub fn pu_localization<E: WeightedResidual>(
     if !supported.load(std::sync::atomic::Ordering::Relaxed) {
         return None;
     }
-    // Hanging nodes: the global hat of a master contains the master's share of the hanging
-    // node's local hat.
+    let (nodal, count) = fold_nodal(dofs, &parts);
+    Some(PuLocalization {
+        nodal,
+        count,
+        consistency: parts.iter().map(|a| a[N_NODES]).collect(),
+    })
+}
+
+/// Sums `-a_P[n]` of every patch `P` to its global nodes (`η_i`), hanging nodes folded into
+/// their masters (the global hat of a master contains the master's share of the hanging node's
+/// local hat); also returns the number of patches containing each regular node.
+fn fold_nodal(dofs: &DofHandler, parts: &[[f64; N_NODES + 1]]) -> (Vec<f64>, Vec<usize>) {
+    let nf = dofs.n_fields();
     let mut h = AffineConstraints::hanging_nodes(dofs);
     h.close();
     let n_nodes = dofs.n_nodes();
@@ -514,11 +554,84 @@ pub fn pu_localization<E: WeightedResidual>(
             }
         }
     }
+    (nodal, count)
+}
+
+/// The partition-of-unity localization of the dual residual part of the symmetric DWR
+/// estimator, `η*_i = -R'(U_h)((I^{(2)}_{2h} u_h - u_h) ψ_i, z_h)` with the global Q1 hats
+/// `ψ_i` ([`WeightedResidual::linearized_pu`]; consistency part zero). For the residual drag
+/// the dual data are zero, so this is `ρ*(z_h)(I^{(2)}_{2h} u_h - u_h)` localized. Returns
+/// `None` if the kernel does not provide it.
+pub fn dual_pu_localization<E: WeightedResidual>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    x: &[f64],
+    z: &[f64],
+) -> Option<PuLocalization> {
+    let dofs = assembler.dofs();
+    let xt = q2_interpolant_values(mesh, dofs, x);
+    let supported = std::sync::atomic::AtomicBool::new(true);
+    let k = DualPuKernel {
+        dofs,
+        kernel,
+        xt: &xt,
+        x,
+        z,
+        supported: &supported,
+    };
+    let parts = assembler.map_patches(&k, Some(x), false, |_, loc| {
+        let mut a = [0.0; N_NODES + 1];
+        a[..N_NODES].copy_from_slice(&loc.vector[..N_NODES]);
+        a
+    });
+    if !supported.load(std::sync::atomic::Ordering::Relaxed) {
+        return None;
+    }
+    let (nodal, count) = fold_nodal(dofs, &parts);
     Some(PuLocalization {
         nodal,
         count,
-        consistency: parts.iter().map(|a| a[N_NODES]).collect(),
+        consistency: vec![0.0; parts.len()],
     })
+}
+
+/// Runs [`WeightedResidual::linearized_pu`] through the assembler.
+struct DualPuKernel<'a, E> {
+    dofs: &'a DofHandler,
+    kernel: &'a E,
+    xt: &'a [f64],
+    x: &'a [f64],
+    z: &'a [f64],
+    supported: &'a std::sync::atomic::AtomicBool,
+}
+
+impl<E: WeightedResidual> PatchKernel for DualPuKernel<'_, E> {
+    type Scratch = (E::WeightScratch, [Vec<f64>; 3]);
+    fn scratch(&self) -> Self::Scratch {
+        (self.kernel.weight_scratch(), Default::default())
+    }
+    fn local_system(&self, ctx: &PatchContext, s: &mut Self::Scratch, out: &mut LocalSystem) {
+        let n = out.n;
+        let nf = n / N_NODES;
+        let (ws, [d2, d1, zl]) = s;
+        d2.clear();
+        d1.clear();
+        zl.clear();
+        let gn = self.dofs.patch_nodes(ctx.patch);
+        for k in 0..n {
+            let i = gn[k % N_NODES] * nf + k / N_NODES;
+            d2.push(self.xt[i]);
+            d1.push(self.x[i]);
+            zl.push(self.z[i]);
+        }
+        let mut loc = [0.0; N_NODES];
+        if !self.kernel.linearized_pu(ctx, d2, d1, zl, ws, &mut loc) {
+            self.supported
+                .store(false, std::sync::atomic::Ordering::Relaxed);
+        }
+        out.vector[..N_NODES].copy_from_slice(&loc);
+    }
 }
 
 /// Runs [`WeightedResidual::pu_localized`] through the assembler: `vector[0..9]` the nodal

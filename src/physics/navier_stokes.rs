@@ -767,6 +767,91 @@ impl NavierStokes {
         }
     }
 
+    /// The partition-of-unity localization of the linearized continuous form in a weighted
+    /// *direction*: `out[n] = R'(U_h)(δ φ_n, Z)` for the nine Q1 hats `φ_n` of the patch, the
+    /// direction `δ = Σ_k d^{(2)}_k ψ_k - Σ_k d^{(1)}_k φ_k` (per field; `dir_test` in the
+    /// scratch's test element, `dir_trial` in the Q1 trial element) and the Q1 function
+    /// `Z = Σ_k z_k φ_k`, on the geometry of the continuous form of
+    /// [`Self::residual_tested_into`]. With `δ = I^{(2)}_{2h} u_h - u_h` and `Z` the dual this
+    /// localizes the dual residual `-R'(U_h)(I^{(2)}_{2h} u_h - u_h, z_h)` of the symmetric DWR
+    /// estimator. The do-nothing face term is left out (the drag dual is negligible at the
+    /// outflow).
+    ///
+    /// # Panics
+    /// If `ctx.solution` is `None` or a slice is shorter than 27.
+    pub fn linearized_pu_into(
+        &self,
+        ctx: &PatchContext,
+        dir_test: &[f64],
+        dir_trial: &[f64],
+        z: &[f64],
+        s: &mut NsTestScratch,
+        out: &mut [f64; N_NODES],
+    ) {
+        let c = ctx
+            .solution
+            .expect("Navier–Stokes needs the current iterate");
+        let (rho, nu) = (self.params.rho, self.params.nu);
+        let mu = rho * nu;
+        *out = [0.0; N_NODES];
+        let bent = self.bent_faces(ctx, s);
+        s.cv.reinit(ctx.nodes, bent);
+        let cv = &s.cv;
+        for q in 0..cv.quad.len() {
+            let (phi, g, jw, psi, tg) = (
+                &cv.trial_v[q],
+                &cv.trial_g[q],
+                cv.jxw[q],
+                &cv.test_v[q],
+                &cv.test_g[q],
+            );
+            let mut v = [0.0; 2];
+            let mut gv = [[0.0; 2]; 2];
+            let mut dv = [0.0; 2];
+            let mut gdv = [[0.0; 2]; 2];
+            let mut dp = 0.0;
+            let mut zv = [0.0; 2];
+            let mut gz = [[0.0; 2]; 2];
+            let mut zp = 0.0;
+            for k in 0..N_NODES {
+                for a in 0..2 {
+                    v[a] += c[a * 9 + k] * phi[k];
+                    let (d2, d1) = (dir_test[a * 9 + k], dir_trial[a * 9 + k]);
+                    dv[a] += d2 * psi[k] - d1 * phi[k];
+                    zv[a] += z[a * 9 + k] * phi[k];
+                    for b in 0..2 {
+                        gv[a][b] += c[a * 9 + k] * g[k][b];
+                        gdv[a][b] += d2 * tg[k][b] - d1 * g[k][b];
+                        gz[a][b] += z[a * 9 + k] * g[k][b];
+                    }
+                }
+                dp += dir_test[18 + k] * psi[k] - dir_trial[18 + k] * phi[k];
+                zp += z[18 + k] * phi[k];
+            }
+            let div_z = gz[0][0] + gz[1][1];
+            for &n in s.fv.support(q) {
+                // D = δv φ_n, ∇D = φ_n ∇δv + δv ⊗ ∇φ_n.
+                let d = [dv[0] * phi[n], dv[1] * phi[n]];
+                let mut gd = [[0.0; 2]; 2];
+                for a in 0..2 {
+                    for b in 0..2 {
+                        gd[a][b] = gdv[a][b] * phi[n] + dv[a] * g[n][b];
+                    }
+                }
+                let mut r = (gd[0][0] + gd[1][1]) * zp - dp * phi[n] * div_z;
+                for a in 0..2 {
+                    let conv =
+                        d[0] * gv[a][0] + d[1] * gv[a][1] + v[0] * gd[a][0] + v[1] * gd[a][1];
+                    r += rho * conv * zv[a];
+                    for b in 0..2 {
+                        r += mu * (gd[a][b] + gd[b][a]) * gz[a][b];
+                    }
+                }
+                out[n] += jw * r;
+            }
+        }
+    }
+
     /// The linearized continuous form `R'(U_h)(δ, ψ_k)` for the 27 test functions `ψ_k` of the
     /// scratch's test element, in the direction
     /// `δ = Σ_n d^{(2)}_n ψ_n - Σ_n d^{(1)}_n φ_n` (per field; `dir_test` the coefficients in the
@@ -1214,6 +1299,51 @@ pub(crate) mod tests {
             );
         }
     }
+    /// The partition-of-unity localization in the direction sums to the linearized form tested
+    /// with `Z`: for `Z` bilinear in the patch's reference coordinates (so the same function in
+    /// the Q1 and the Q2 basis) `Σ_n R'(U)(δ φ_n, Z) = Σ_k z_k R'(U)(δ, ψ_k)`, on a bent patch.
+    #[test]
+    fn linearized_pu_sums_to_the_linearized_form() {
+        let nodes = annulus_patch(0.05, 0.02, 0.3, 0.4);
+        let kernel = ns_q1();
+        let c: Vec<f64> = (0..27)
+            .map(|k| ((k * 7919) % 23) as f64 / 23.0 - 0.4)
+            .collect();
+        let d2: Vec<f64> = (0..27)
+            .map(|k| ((k * 104729) % 17) as f64 / 17.0 - 0.5)
+            .collect();
+        let d1: Vec<f64> = (0..27).map(|k| ((k * 31) % 11) as f64 / 11.0).collect();
+        let z: Vec<f64> = (0..27)
+            .map(|k| {
+                let (f, n) = ((k / 9) as f64, k % 9);
+                let (s, t) = ((n % 3) as f64 / 2.0, (n / 3) as f64 / 2.0);
+                0.3 + f * 0.2 - (0.5 + f) * s + 0.7 * t + (1.1 - f) * s * t
+            })
+            .collect();
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [
+                4,
+                crate::mesh::INTERIOR,
+                crate::mesh::INTERIOR,
+                crate::mesh::INTERIOR,
+            ],
+        };
+        let mut s2 = kernel.tested_scratch(FeQ::Q2, 3);
+        let mut pu = [0.0; 9];
+        kernel.linearized_pu_into(&ctx, &d2, &d1, &z, &mut s2, &mut pu);
+        let mut r = vec![0.0; 27];
+        kernel.linearized_tested_into(&ctx, &d2, &d1, &mut s2, &mut r);
+        let direct: f64 = (0..27).map(|k| z[k] * r[k]).sum();
+        let sum: f64 = pu.iter().sum();
+        assert!(
+            (sum - direct).abs() < 1e-12 * direct.abs().max(1e-3),
+            "{sum} {direct}"
+        );
+    }
+
     #[test]
     fn pu_localization_sums_to_the_tested_residual() {
         let nodes = annulus_patch(0.05, 0.02, 0.3, 0.4);
