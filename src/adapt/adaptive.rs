@@ -92,7 +92,7 @@ impl Default for AdaptiveSettings {
             cycles: 10,
             max_dofs: 200_000,
             indicator: Indicator::DwrSym,
-            marking: Marking::ErrorBalancing { order: 2.0 },
+            marking: Marking::FixedFraction(0.5),
             goal: DfgGoal::Drag,
         }
     }

@@ -53,7 +53,8 @@ pub enum Adaptive {
     /// Refine every cell once.
     Uniform,
     /// Goal-oriented (dual weighted residual) refinement for the residual drag (Q1 only):
-    /// error-balancing marking, each cycle's record carries `estimate` and `effectivity`.
+    /// partition-of-unity indicators of the primal and dual residuals, Dörfler marking of
+    /// half the estimate; each cycle's record carries `estimate` and `effectivity`.
     Dwr,
     /// Refine the cells cut by the fluid-solid interface; not applicable to dfg (no solid).
     Interface,
