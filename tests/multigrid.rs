@@ -1,6 +1,8 @@
 //! GMRES with the geometric multigrid preconditioner on small DFG 2D-1 Newton systems: agreement
 //! with the direct LU, mesh-independent iteration counts, errors that name the solver,
-//! independence of the thread count, and the prolongation's interpolation property.
+//! independence of the thread count, and the prolongation's interpolation property. Then the
+//! same behind the `LinearSolver` trait ([`GmresMultigrid`]): plain and transposed solves against
+//! the LU, its errors, and DFG 2D-1 solved by Newton with it against Newton with the LU.
 
 use std::sync::Arc;
 
@@ -10,6 +12,7 @@ use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
 use eulerfsi::problems::dfg::{self, DfgParams};
 use eulerfsi::solver::direct::{DirectSolver, LinearSolver};
 use eulerfsi::solver::gmres::{gmres, norm, GmresSettings};
+use eulerfsi::solver::mg_solver::{GmresMultigrid, GmresMultigridSettings, LinearSolverKind};
 use eulerfsi::solver::multigrid::{CoarseOperator, MeshHierarchy, Multigrid, MultigridSettings};
 use eulerfsi::solver::sparse::SparseMatrix;
 
@@ -152,4 +155,165 @@ fn prolongation_interpolates_bilinear_functions_at_free_dofs() {
     for l in h.homogeneous[1].lines() {
         assert_eq!(xf[l.dof], 0.0);
     }
+}
+
+fn rel_diff(x: &[f64], y: &[f64]) -> f64 {
+    let d: Vec<f64> = x.iter().zip(y).map(|(p, q)| p - q).collect();
+    norm(&d) / norm(y)
+}
+
+#[test]
+fn gmres_multigrid_solver_agrees_with_the_lu_plain_and_transposed() {
+    let (h, a, b, x) = system(3);
+    let k = kernel();
+    let mut settings = GmresMultigridSettings::default();
+    settings.gmres.rel_tol = 1e-10;
+    let mut mg = GmresMultigrid::new(&h, &k, settings);
+    assert!(mg.name().contains("GMRES(50)") && mg.name().contains("3 levels"));
+    mg.set_linearization_point(&x);
+    mg.factorize(&a).unwrap();
+    let mut lu = DirectSolver::new();
+    lu.factorize(&a).unwrap();
+    // A right-hand side with a part in every field, and the Newton residual.
+    let c: Vec<f64> = (0..b.len())
+        .map(|i| {
+            if h.homogeneous[2].is_constrained(i) {
+                0.0
+            } else {
+                ((i * 7919) % 113) as f64 / 113.0 - 0.5
+            }
+        })
+        .collect();
+    for rhs in [&b, &c] {
+        let (mut xm, mut xd) = (rhs.clone(), rhs.clone());
+        mg.solve_in_place(&mut xm).unwrap();
+        lu.solve_in_place(&mut xd).unwrap();
+        let its = mg.last_iterations().unwrap();
+        assert!(its > 1 && its <= 60, "{its} iterations");
+        assert!(
+            rel_diff(&xm, &xd) < 1e-7,
+            "plain: {:.2e}",
+            rel_diff(&xm, &xd)
+        );
+        let (mut ym, mut yd) = (rhs.clone(), rhs.clone());
+        mg.solve_transpose_in_place(&mut ym).unwrap();
+        lu.solve_transpose_in_place(&mut yd).unwrap();
+        let its_t = mg.last_iterations().unwrap();
+        assert!(its_t > 1 && its_t <= 60, "{its_t} iterations (transposed)");
+        assert!(
+            rel_diff(&ym, &yd) < 1e-7,
+            "transposed: {:.2e}",
+            rel_diff(&ym, &yd)
+        );
+        // The matrix is not symmetric: the two solutions differ.
+        assert!(rel_diff(&ym, &xm) > 1e-3);
+    }
+}
+
+#[test]
+fn gmres_multigrid_solver_errors_name_the_solver() {
+    let (h, a, b, x) = system(2);
+    let k = kernel();
+    // Rediscretization without the iterate.
+    let mut mg = GmresMultigrid::new(&h, &k, GmresMultigridSettings::default());
+    let e = mg.factorize(&a).unwrap_err().to_string();
+    assert!(
+        e.contains("GMRES(50) + multigrid") && e.contains("linearization point"),
+        "{e}"
+    );
+    // Solving before any setup.
+    let mut y = b.clone();
+    let e = mg.solve_in_place(&mut y).unwrap_err().to_string();
+    assert!(
+        e.contains("GMRES(50) + multigrid") && e.contains("factorize"),
+        "{e}"
+    );
+    // A matrix of another mesh.
+    let (_, a3, _, _) = system(3);
+    mg.set_linearization_point(&x);
+    let e = mg.factorize(&a3).unwrap_err().to_string();
+    assert!(e.contains("not on the finest level's pattern"), "{e}");
+    // No convergence: the iteration count and the residual are named.
+    let mut settings = GmresMultigridSettings::default();
+    settings.gmres.max_iter = 2;
+    settings.gmres.rel_tol = 1e-14;
+    let mut mg = GmresMultigrid::new(&h, &k, settings);
+    mg.set_linearization_point(&x);
+    mg.factorize(&a).unwrap();
+    let mut y = b.clone();
+    let e = mg.solve_in_place(&mut y).unwrap_err().to_string();
+    assert!(
+        e.contains("GMRES(50)")
+            && e.contains("multigrid")
+            && e.contains("after 2 iterations")
+            && e.contains("relative residual"),
+        "{e}"
+    );
+    let mut y = b.clone();
+    let e = mg.solve_transpose_in_place(&mut y).unwrap_err().to_string();
+    assert!(e.contains("after 2 iterations"), "{e}");
+    // A right-hand side of the wrong length.
+    let mut y = vec![1.0; 3];
+    let e = mg.solve_in_place(&mut y).unwrap_err().to_string();
+    assert!(e.contains("length 3"), "{e}");
+}
+
+#[test]
+fn dfg_newton_with_gmres_multigrid_gives_the_drag_of_the_lu() {
+    let mesh = eulerfsi::mesh::QuadMesh::new(dfg::coarse_mesh(), 3).unwrap();
+    let direct = DfgParams::default();
+    let iterative = DfgParams {
+        linear_solver: LinearSolverKind::GmresMg,
+        ..Default::default()
+    };
+    let (rd, _) = dfg::solve(&mesh, &direct, None).unwrap();
+    let (rm, _) = dfg::solve(&mesh, &iterative, None).unwrap();
+    let name = &rm.newton.linear_solver;
+    assert!(
+        name.contains("GMRES") && name.contains("3 levels"),
+        "{name}"
+    );
+    assert!(rd.newton.linear_solver.contains("LU"));
+    // Both stop at Newton's tolerance; the iterative solve may need one step more.
+    let tol = direct.newton.abs_tol;
+    assert!(rm.newton.final_residual <= tol && rd.newton.final_residual <= tol);
+    let (nm, nd) = (rm.newton.iterations(), rd.newton.iterations());
+    assert!(
+        nm >= nd && nm <= nd + 1,
+        "Newton iterations {nm} (GMRES) vs {nd} (LU)"
+    );
+    let its = rm.newton.linear_iterations();
+    assert_eq!(its.len(), nm);
+    assert!(
+        its.iter().all(|&i| (1..=60).contains(&i)),
+        "GMRES iterations {its:?}"
+    );
+    assert!(rd.newton.linear_iterations().is_empty());
+    // Same discrete solution to Newton's tolerance: the functionals agree far below the
+    // discretization error (drag 5.55 on this mesh against 5.5795).
+    for (m, d, what) in [
+        (rm.drag, rd.drag, "drag"),
+        (rm.drag_boundary, rd.drag_boundary, "boundary drag"),
+        (rm.lift, rd.lift, "lift"),
+        (rm.dp, rd.dp, "dp"),
+    ] {
+        assert!(
+            (m - d).abs() <= 1e-8 * d.abs().max(1e-2),
+            "{what}: {m} vs {d}"
+        );
+    }
+}
+
+#[test]
+fn gmres_multigrid_refuses_locally_refined_meshes() {
+    let mesh = dfg::graded_mesh(2, &[0.1]).unwrap();
+    let params = DfgParams {
+        linear_solver: LinearSolverKind::GmresMg,
+        ..Default::default()
+    };
+    let e = dfg::solve(&mesh, &params, None).err().unwrap().to_string();
+    assert!(
+        e.contains("solver") && e.contains("uniformly refined") && e.contains("2..=3"),
+        "{e}"
+    );
 }

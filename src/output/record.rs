@@ -115,6 +115,13 @@ pub struct CycleRecord {
     /// apart from the computed `values`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub peak_memory_mib: Option<f64>,
+    /// The linear solver of the Newton steps, where recorded (e.g. `direct LU (faer)`,
+    /// `GMRES(50) + multigrid V(1,1) 4 levels`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub linear_solver: Option<String>,
+    /// Iterations of an iterative linear solver per Newton step (empty for a direct solver).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub linear_iterations: Vec<usize>,
 }
 
 impl RunRecord {

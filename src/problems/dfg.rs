@@ -11,7 +11,9 @@ use crate::fe::values::FaceValues;
 use crate::fe::{AffineConstraints, DofHandler, FeQ, N_NODES};
 use crate::mesh::{coarse, CoarseMesh, QuadMesh};
 use crate::physics::navier_stokes::{FluidParams, NavierStokes, P, VX, VY};
-use crate::solver::direct::DirectSolver;
+use crate::solver::direct::{DirectSolver, LinearSolver};
+use crate::solver::mg_solver::{GmresMultigrid, GmresMultigridSettings, LinearSolverKind};
+use crate::solver::multigrid::MeshHierarchy;
 use crate::solver::newton::{self, AssembledSystem, NewtonReport, NewtonSettings};
 use std::sync::Arc;
 use std::time::Instant;
@@ -66,7 +68,16 @@ pub struct DfgParams {
     pub delta0: f64,
     /// Newton settings.
     pub newton: NewtonSettings,
+    /// The linear solver of the Newton steps; [`LinearSolverKind::GmresMg`] needs a uniformly
+    /// refined mesh (hierarchy levels [`MG_COARSEST`]`..=` the mesh's level).
+    #[serde(default)]
+    pub linear_solver: LinearSolverKind,
 }
+
+/// Coarsest level of the multigrid hierarchy (one refinement of the 92-cell coarse mesh,
+/// 1,2e3 unknowns: its LU is negligible; a coarsest level 2 or 3 gives the same GMRES counts,
+/// `docs/PERFORMANCE.md`).
+pub const MG_COARSEST: u8 = 1;
 
 impl Default for DfgParams {
     fn default() -> Self {
@@ -78,6 +89,7 @@ impl Default for DfgParams {
             alpha0: 0.5,
             delta0: 0.0,
             newton: NewtonSettings::default(),
+            linear_solver: LinearSolverKind::Direct,
         }
     }
 }
@@ -146,7 +158,7 @@ pub struct DfgResult {
     pub lift_boundary: f64,
     /// Pressure difference.
     pub dp: f64,
-    /// Newton's report.
+    /// Newton's report (with the GMRES iterations per step for an iterative solver).
     pub newton: NewtonReport,
     /// Setup seconds (dofs, constraints, pattern).
     pub t_setup: f64,
@@ -220,7 +232,21 @@ pub fn solve_from(
     params.validate()?;
     let t0 = Instant::now();
     let cons = constraints(&dofs, params.inflow);
-    let assembler = Assembler::new(&dofs);
+    // The multigrid hierarchy, whose finest pattern the assembler then shares.
+    let hierarchy = match params.linear_solver {
+        LinearSolverKind::Direct => None,
+        LinearSolverKind::GmresMg => Some(MeshHierarchy::for_uniform_mesh(
+            mesh,
+            MG_COARSEST,
+            params.element,
+            3,
+            |d| constraints(d, params.inflow),
+        )?),
+    };
+    let assembler = match &hierarchy {
+        Some(h) => Assembler::with_pattern(&dofs, h.patterns[h.finest()].clone()),
+        None => Assembler::new(&dofs),
+    };
     let t_setup = t0.elapsed().as_secs_f64();
     let kernel = NavierStokes {
         fe: params.element,
@@ -234,8 +260,22 @@ pub fn solve_from(
     };
     cons.distribute(&mut x);
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
-    let mut solver = DirectSolver::new();
-    let report = newton::solve(&system, &mut x, &mut solver, &params.newton)?;
+    let mut direct;
+    let mut iterative;
+    let solver: &mut dyn LinearSolver = match &hierarchy {
+        None => {
+            direct = DirectSolver::new();
+            &mut direct
+        }
+        Some(h) => {
+            let mut settings = GmresMultigridSettings::default();
+            // The last linear solve need not go far below Newton's own stopping test.
+            settings.gmres.abs_tol = 0.1 * params.newton.abs_tol;
+            iterative = GmresMultigrid::new(h, &kernel, settings);
+            &mut iterative
+        }
+    };
+    let report = newton::solve(&system, &mut x, solver, &params.newton)?;
     let (drag_boundary, lift_boundary) = boundary_forces(&dofs, &x, params);
     let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x, params);
     let dp = pressure_difference(&dofs, &x)?;
@@ -439,6 +479,8 @@ pub fn cycle_record(cycle: usize, r: &DfgResult) -> crate::output::record::Cycle
         n_cells: r.n_cells,
         h_min: r.h_min,
         newton_iterations: r.newton.iterations(),
+        linear_solver: Some(r.newton.linear_solver.clone()),
+        linear_iterations: r.newton.linear_iterations(),
         ..Default::default()
     };
     for (k, v) in [

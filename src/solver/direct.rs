@@ -106,6 +106,19 @@ pub trait LinearSolver {
 
     /// A short human-readable name of the solver, for logs and error messages.
     fn name(&self) -> &str;
+
+    /// Tells the solver the iterate `x` at which the next matrix given to
+    /// [`factorize`](LinearSolver::factorize) is the Jacobian (constraints distributed).
+    /// Solvers that rediscretize the problem on coarser meshes (the multigrid of
+    /// [`crate::solver::mg_solver::GmresMultigrid`]) need it; the default ignores it.
+    fn set_linearization_point(&mut self, _x: &[f64]) {}
+
+    /// Iterations of the last successful [`solve_in_place`](LinearSolver::solve_in_place) or
+    /// [`solve_transpose_in_place`](LinearSolver::solve_transpose_in_place) of an iterative
+    /// solver; `None` for a direct solver (the default).
+    fn last_iterations(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Fill-reducing column ordering used by [`DirectSolver`].

@@ -138,7 +138,7 @@ pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
 }
 
 /// Settings of [`gmres`].
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct GmresSettings {
     /// Restart length `m` (Krylov vectors kept).
     pub restart: usize,

@@ -3,6 +3,7 @@
 
 pub mod direct;
 pub mod gmres;
+pub mod mg_solver;
 pub mod multigrid;
 pub mod newton;
 pub mod ordering;

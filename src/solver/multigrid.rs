@@ -371,6 +371,53 @@ impl MeshHierarchy {
         Ok(h)
     }
 
+    /// The hierarchy whose finest level is `mesh`, which must be a uniform refinement of its
+    /// coarse mesh (every active cell on one level `L`): levels `min(coarsest, L) ..= L`.
+    /// The finest level's mesh and dofs are rebuilt from the coarse mesh; its cells are checked
+    /// to be those of `mesh` in the same order (hence the same dof numbering).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] (`solver`) if `mesh` is not uniformly refined or its level
+    /// is 0, or its cells are in another order: no hierarchy of nested uniform meshes exists for it (adaptive and locally refined
+    /// meshes need a hierarchy of their own, which is not implemented).
+    pub fn for_uniform_mesh(
+        mesh: &QuadMesh,
+        coarsest: u8,
+        fe: FeQ,
+        n_fields: usize,
+        constraints: impl Fn(&DofHandler) -> AffineConstraints,
+    ) -> Result<Self> {
+        let (lo, hi) = mesh.level_range();
+        if lo != hi || hi == 0 {
+            return Err(Error::InvalidParameter {
+                name: "solver".into(),
+                reason: format!(
+                    "GMRES + multigrid needs a uniformly refined mesh (at least once), but the \
+                     active cells are on levels {lo}..={hi}; there is no multigrid hierarchy for \
+                     locally refined meshes, use the direct solver"
+                ),
+            });
+        }
+        let h = Self::uniform(
+            mesh.coarse().clone(),
+            coarsest.clamp(1, hi),
+            hi,
+            fe,
+            n_fields,
+            constraints,
+        )?;
+        if h.meshes[h.finest()].cells() != mesh.cells() {
+            return Err(Error::InvalidParameter {
+                name: "solver".into(),
+                reason: "the mesh is uniform but its cells are not in the order of a fresh \
+                         uniform refinement, so the multigrid hierarchy's dof numbering would \
+                         differ; use the direct solver"
+                    .into(),
+            });
+        }
+        Ok(h)
+    }
+
     /// Number of levels.
     pub fn n_levels(&self) -> usize {
         self.meshes.len()

@@ -90,8 +90,12 @@ pub struct NewtonStep {
     pub t_assembly: f64,
     /// Seconds spent factorizing.
     pub t_factorization: f64,
-    /// Seconds spent in triangular solves.
+    /// Seconds spent in triangular solves (or iterative solves).
     pub t_solve: f64,
+    /// Iterations of an iterative linear solver for this step's Newton direction (e.g.
+    /// GMRES), `None` for a direct solver.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub linear_iterations: Option<usize>,
 }
 
 /// What Newton's method did.
@@ -101,6 +105,8 @@ pub struct NewtonReport {
     pub steps: Vec<NewtonStep>,
     /// Final residual norm.
     pub final_residual: f64,
+    /// The linear solver's name ([`LinearSolver::name`]).
+    pub linear_solver: String,
 }
 
 impl NewtonReport {
@@ -114,6 +120,13 @@ impl NewtonReport {
         h.push(self.final_residual);
         h
     }
+    /// Iterations of the iterative linear solver per Newton step (empty for a direct solver).
+    pub fn linear_iterations(&self) -> Vec<usize> {
+        self.steps
+            .iter()
+            .filter_map(|s| s.linear_iterations)
+            .collect()
+    }
     /// Total seconds in assembly, factorization and solves.
     pub fn times(&self) -> (f64, f64, f64) {
         self.steps.iter().fold((0.0, 0.0, 0.0), |t, s| {
@@ -122,27 +135,36 @@ impl NewtonReport {
     }
 }
 
-/// One Newton direction: assembles the Jacobian and residual at `x`, refactorizes and solves
-/// `J dx = -R`, distributes the homogeneous constraints. Returns `dx` and the seconds spent in
-/// assembly, factorization and solve.
+/// One Newton direction: assembles the Jacobian and residual at `x`, refactorizes (for an
+/// iterative solver: sets up its preconditioner at `x`) and solves `J dx = -R`, distributes
+/// the homogeneous constraints. Returns `dx`, the seconds spent in assembly, factorization and
+/// solve, and the linear solver's iterations (iterative solvers only).
 fn newton_direction(
     system: &dyn NonlinearSystem,
     x: &[f64],
     a: &mut SparseMatrix,
     r: &mut [f64],
     solver: &mut dyn LinearSolver,
-) -> Result<(Vec<f64>, f64, f64, f64)> {
+) -> Result<(Vec<f64>, f64, f64, f64, Option<usize>)> {
     let t0 = Instant::now();
     system.jacobian(x, a, r)?;
     let t_assembly = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
+    solver.set_linearization_point(x);
     solver.factorize(a)?;
     let t_factorization = t1.elapsed().as_secs_f64();
     let t2 = Instant::now();
     let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
     solver.solve_in_place(&mut dx)?;
+    let iterations = solver.last_iterations();
     system.update_constraints().distribute(&mut dx);
-    Ok((dx, t_assembly, t_factorization, t2.elapsed().as_secs_f64()))
+    Ok((
+        dx,
+        t_assembly,
+        t_factorization,
+        t2.elapsed().as_secs_f64(),
+        iterations,
+    ))
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -166,7 +188,10 @@ pub fn solve(
     let mut r = vec![0.0; n];
     let mut trial = vec![0.0; n];
     let mut r_trial = vec![0.0; n];
-    let mut report = NewtonReport::default();
+    let mut report = NewtonReport {
+        linear_solver: solver.name().to_string(),
+        ..Default::default()
+    };
     system.residual(x, &mut r)?;
     let mut res = norm(&r);
     let res0 = res;
@@ -198,7 +223,7 @@ pub fn solve(
                 ),
             ));
         }
-        let (dx, t_assembly, t_factorization, t_solve) =
+        let (dx, t_assembly, t_factorization, t_solve, linear_iterations) =
             newton_direction(system, x, &mut a, &mut r, solver)?;
         // Backtracking.
         let mut lambda = 1.0;
@@ -238,6 +263,7 @@ pub fn solve(
             t_assembly,
             t_factorization,
             t_solve,
+            linear_iterations,
         });
         x.copy_from_slice(&trial);
         std::mem::swap(&mut r, &mut r_trial);
@@ -332,7 +358,10 @@ pub fn solve_natural(
     let mut r = vec![0.0; n];
     let mut trial = vec![0.0; n];
     let mut r_trial = vec![0.0; n];
-    let mut report = NewtonReport::default();
+    let mut report = NewtonReport {
+        linear_solver: solver.name().to_string(),
+        ..Default::default()
+    };
     system.residual(x, &mut r)?;
     let mut res = norm(&r);
     let res0 = res;
@@ -366,7 +395,7 @@ pub fn solve_natural(
                 ),
             ));
         }
-        let (dx, t_assembly, t_factorization, mut t_solve) =
+        let (dx, t_assembly, t_factorization, mut t_solve, linear_iterations) =
             newton_direction(system, x, &mut a, &mut r, solver)?;
         let mut scale = vec![1e-12f64; nf];
         for i in 0..n {
@@ -421,6 +450,7 @@ pub fn solve_natural(
             t_assembly,
             t_factorization,
             t_solve,
+            linear_iterations,
         });
         x.copy_from_slice(&trial);
         std::mem::swap(&mut r, &mut r_trial);
