@@ -123,6 +123,75 @@ fn dwr_run_records_estimate_and_effectivity() {
 }
 
 #[test]
+fn gmres_mg_solver_runs_and_is_recorded() {
+    // Refinements 2 and 3: hierarchies of two and three levels (coarsest level 1).
+    let dir = tempfile::tempdir().unwrap();
+    let run_with = |solver: &str| {
+        let out = dir.path().join(solver);
+        let o = run(&[
+            "dfg",
+            "--refinements",
+            "2",
+            "--cycles",
+            "2",
+            "--solver",
+            solver,
+            "--no-vtu",
+            "--output",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(0), "stderr: {}", stderr(&o));
+        read_record(&out)
+    };
+    let mg = run_with("gmres-mg");
+    let lu = run_with("direct");
+    assert_eq!(mg["parameters"]["solver"], "gmres-mg");
+    assert_eq!(lu["parameters"]["solver"], "direct");
+    let (cm, cl) = (
+        mg["cycles"].as_array().unwrap(),
+        lu["cycles"].as_array().unwrap(),
+    );
+    assert_eq!(cm.len(), 2);
+    for (k, (m, l)) in cm.iter().zip(cl).enumerate() {
+        let name = m["linear_solver"].as_str().unwrap();
+        assert!(
+            name.contains("GMRES") && name.contains(&format!("{} levels", k + 2)),
+            "{name}"
+        );
+        assert!(l["linear_solver"].as_str().unwrap().contains("LU"));
+        // One GMRES count per Newton step, none for the LU.
+        let its = m["linear_iterations"].as_array().unwrap();
+        assert_eq!(its.len() as u64, m["newton_iterations"].as_u64().unwrap());
+        assert!(its.iter().all(|i| (1..=300).contains(&i.as_u64().unwrap())));
+        assert!(l.get("linear_iterations").is_none());
+        let (dm, dl) = (
+            m["values"]["drag"].as_f64().unwrap(),
+            l["values"]["drag"].as_f64().unwrap(),
+        );
+        assert!((dm - dl).abs() <= 1e-8 * dl.abs(), "drag {dm} vs {dl}");
+    }
+}
+
+#[test]
+fn gmres_mg_solver_refuses_non_uniform_meshes() {
+    assert_fails(
+        &run(&tiny_dfg(&["--solver", "gmres-mg", "--adaptive", "dwr"])),
+        2,
+        &["solver", "gmres-mg", "uniform"],
+    );
+    assert_fails(
+        &run(&tiny_dfg(&[
+            "--solver",
+            "gmres-mg",
+            "--cylinder-radii",
+            "0.1",
+        ])),
+        2,
+        &["solver", "cylinder-radii"],
+    );
+}
+
+#[test]
 fn unknown_element() {
     assert_fails(&run(&tiny_dfg(&["--element", "q3"])), 2, &["q3", "q1"]);
 }

@@ -95,6 +95,16 @@ fn odd_numerical_options_in_every_subcommand() {
         refused(&[sub, "--cycles", "1000000000000"], &["cycles", "100"]);
         refused(&[sub, "--max-dofs", "0"], &["max-dofs"]);
     }
+    // The linear solver: a value that is not one of them names the flag and the choices.
+    refused(
+        &["dfg", "--solver", "lu"],
+        &["--solver", "lu", "direct", "gmres-mg"],
+    );
+    refused(&["dfg", "--solver", ""], &["--solver"]);
+    refused(
+        &["dfg", "--solver", "gmres-mg", "--adaptive", "dwr"],
+        &["solver", "uniform"],
+    );
     refused(&["ball", "--dt", "1e-300"], &["dt"]);
     refused(&["csm1", "--dt", "1e-300"], &["dt"]);
     refused(&["csm1", "--dt-max", "nan"], &["dt-max"]);

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use eulerfsi::fe::FeQ;
 use eulerfsi::output::record::{RecordWriter, RECORD_FILE};
 use eulerfsi::problems::dfg::{self, reference, DfgParams, DfgResult, DfgStudy};
+use eulerfsi::solver::mg_solver::LinearSolverKind;
 use eulerfsi::solver::newton::NewtonSettings;
 
 use super::progress::Progress;
@@ -57,6 +58,28 @@ pub enum Adaptive {
     Dwr,
     /// Refine the cells cut by the fluid-solid interface; not applicable to dfg (no solid).
     Interface,
+}
+
+/// The linear solver of Newton's steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Solver {
+    /// Sparse direct LU (faer, COLAMD ordering).
+    Direct,
+    /// Restarted GMRES(50) preconditioned by a geometric multigrid V(1,1)-cycle (Vanka
+    /// smoother, rediscretized coarse levels) on the uniformly refined meshes, relative
+    /// tolerance 1e-6 per Newton step; uniform refinement only (no --adaptive dwr, no
+    /// --cylinder-radii).
+    GmresMg,
+}
+
+impl From<Solver> for LinearSolverKind {
+    fn from(s: Solver) -> Self {
+        match s {
+            Solver::Direct => LinearSolverKind::Direct,
+            Solver::GmresMg => LinearSolverKind::GmresMg,
+        }
+    }
 }
 
 /// Options of `eulerfsi dfg`. The field names are the long flags and the config-file keys.
@@ -137,6 +160,14 @@ pub struct DfgArgs {
     /// refined once more, e.g. `0.2,0.1`. Empty for uniform meshes.
     #[arg(long, value_delimiter = ',', value_name = "R1,R2,...")]
     pub cylinder_radii: Vec<f64>,
+    /// Linear solver of the Newton steps.
+    #[arg(long, value_enum, default_value_t = Solver::Direct)]
+    #[serde(default = "default_solver")]
+    pub solver: Solver,
+}
+
+fn default_solver() -> Solver {
+    Solver::Direct
 }
 
 impl DfgArgs {
@@ -157,6 +188,7 @@ impl DfgArgs {
                     max_backtracks: self.newton_max_backtracks,
                     verbose: false,
                 },
+                linear_solver: self.solver.into(),
             },
             first_refinements: self.refinements,
             cycles: self.cycles,
@@ -273,6 +305,25 @@ impl BenchmarkCommand for DfgArgs {
                 "newton-max-iter",
                 "must be at least 1, got 0".into(),
             ));
+        }
+        if self.solver == Solver::GmresMg {
+            // The multigrid hierarchy exists for uniform refinements of the coarse mesh only.
+            if self.adaptive != Adaptive::Uniform {
+                return Err(invalid(
+                    "solver",
+                    "`gmres-mg` needs uniformly refined meshes (`--adaptive uniform`): there is \
+                     no multigrid hierarchy for adaptive meshes; use `--solver direct`"
+                        .into(),
+                ));
+            }
+            if !self.cylinder_radii.is_empty() {
+                return Err(invalid(
+                    "solver",
+                    "`gmres-mg` needs uniformly refined meshes: not with --cylinder-radii; \
+                     use `--solver direct`"
+                        .into(),
+                ));
+            }
         }
         match self.adaptive {
             Adaptive::Uniform => Ok(()),
