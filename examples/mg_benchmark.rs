@@ -1,5 +1,5 @@
 //! GMRES with a geometric multigrid preconditioner (Vanka smoother) on the DFG 2D-1 Newton
-//! Jacobian, against the direct LU.
+//! Jacobian and on the Fully Eulerian csm-1 / fsi-1 Jacobians, against the direct LU.
 //!
 //! The problem is that of `examples/solver_benchmark.rs`: the Q1/Q1 (LPS-stabilized)
 //! Navier–Stokes Jacobian of DFG 2D-1 (Schäfer & Turek 1996, Re = 20), 3 fields per node,
@@ -20,30 +20,78 @@
 //! target/release/examples/mg_benchmark --levels 3,4,5,6 --direct-max 5   # table, one process per level
 //! ```
 //!
+//! With `--problem csm|fsi` the matrix is instead the Fully Eulerian Jacobian
+//! (`physics::fully_eulerian`, 5 fields `v, p, u`, Q1, seed Problem 6.7) of csm-1 (gravity 2 on
+//! the bar, fluid at rest) or fsi-1 (inflow Ū = 0.2) on the uniformly refined Turek–Hron meshes:
+//! `--state rest` (default) at the undeformed state (the first Newton matrix, right-hand side
+//! the load or the inflow's residual), `--state solved` at the solution of the next coarser
+//! level computed by the LU (csm-1: the frozen-domain Newton solution from rest; fsi-1: the
+//! converged stationary solve) interpolated to the finest level, right-hand side its residual.
+//! The coarse operators are rediscretized at the injected state, so each level sees its own
+//! interface (cut patches, affiliation from the injected `u`). Per-field relative residuals of
+//! the final GMRES iterate go to stderr and the record.
+//!
+//! ```text
+//! target/release/examples/mg_benchmark --problem csm --levels 2,3,4 --direct-max 3 --coarsest 1
+//! target/release/examples/mg_benchmark --problem fsi --state solved --levels 2,3,4 --direct-max 3 --coarsest 1
+//! ```
+//!
 //! Options: `--coarsest 2`, `--blocks patch|cell`, `--mode mult|add`, `--omega 1.0`,
 //! `--pre 1 --post 1`, `--cycle v|w`, `--coarse-op rediscretized|galerkin`, `--restart 50`,
-//! `--tol 1e-8`, `--newton-steps 0`. Records go to `output/mg_benchmark/records.jsonl`.
+//! `--tol 1e-8`, `--max-iter 500`, `--newton-steps 0` (dfg), `--problem dfg|csm|fsi`,
+//! `--state rest|solved` (csm, fsi). Records go to `output/mg_benchmark/records.jsonl`.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-use eulerfsi::assembly::Assembler;
-use eulerfsi::fe::FeQ;
+use eulerfsi::assembly::{Assembler, PatchKernel};
+use eulerfsi::fe::{transfer, DofHandler, FeQ};
+use eulerfsi::ips::reference_solid::turek_hron_bar;
+use eulerfsi::mesh::QuadMesh;
 use eulerfsi::perf::{peak_memory_mib, reset_peak_memory};
+use eulerfsi::physics::fully_eulerian::{FullyEulerian, N_FIELDS};
 use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
 use eulerfsi::problems::dfg::{self, DfgParams};
+use eulerfsi::problems::{csm, fsi1};
 use eulerfsi::solver::direct::{DirectSolver, LinearSolver};
 use eulerfsi::solver::gmres::{gmres, norm, par_residual, GmresSettings};
 use eulerfsi::solver::multigrid::{
     CoarseOperator, Cycle, MeshHierarchy, Multigrid, MultigridSettings,
 };
+use eulerfsi::solver::newton::AssembledSystem;
 use eulerfsi::solver::sparse::SparseMatrix;
 use eulerfsi::solver::vanka::{VankaBlocks, VankaMode, VankaSettings};
+
+/// Which Jacobian.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Problem {
+    /// DFG 2D-1 (Navier–Stokes, 3 fields).
+    Dfg,
+    /// csm-1 (Fully Eulerian, 5 fields, fluid at rest, gravity on the bar).
+    Csm,
+    /// fsi-1 (Fully Eulerian, 5 fields, inflow 0.2).
+    Fsi,
+}
+
+/// The state at which the Fully Eulerian Jacobian is taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum State {
+    /// Undeformed, fluid at rest (fsi-1: the inflow data): the first Newton matrix.
+    Rest,
+    /// A solution on the next coarser level, interpolated (a late Newton matrix).
+    Solved,
+}
 
 /// What to run.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Config {
+    /// Which Jacobian.
+    pub problem: Problem,
+    /// State of the csm/fsi Jacobian.
+    pub state: State,
     /// Finest level.
     pub level: u8,
     /// Coarsest level (LU there).
@@ -56,6 +104,8 @@ pub struct Config {
     pub restart: usize,
     /// Relative tolerance.
     pub tol: f64,
+    /// GMRES iteration limit.
+    pub max_iter: usize,
     /// Newton steps (solved by GMRES + MG) before the measured system.
     pub newton_steps: usize,
     /// Also solve by the direct LU.
@@ -73,6 +123,8 @@ pub struct Record {
     pub level_nonzeros: Vec<usize>,
     /// Coarser meshes, dofs, constraints, patterns, prolongations (once per mesh), s.
     pub hierarchy_seconds: f64,
+    /// csm/fsi: computing the state on the coarser level (LU), s.
+    pub state_seconds: f64,
     /// Coarse operators (assembly or Galerkin products), s.
     pub operators_seconds: f64,
     /// Vanka blocks, inverses, colourings, s.
@@ -93,6 +145,12 @@ pub struct Record {
     pub residual_history: Vec<f64>,
     /// `‖b − Ax‖ / ‖b‖`, recomputed.
     pub residual: f64,
+    /// The same per field, `‖r_f‖ / ‖b_f‖`.
+    pub field_residuals: Vec<f64>,
+    /// `‖b‖`.
+    pub rhs_norm: f64,
+    /// Setup or GMRES failure.
+    pub error: Option<String>,
     /// Iterations of the Newton steps before (each solved by GMRES + MG).
     pub newton_iterations: Vec<usize>,
     /// MiB resident before the per-matrix setup (all meshes, dofs, transfers, the matrix).
@@ -129,8 +187,18 @@ fn cpu_seconds() -> f64 {
 /// Runs one configuration.
 ///
 /// # Panics
-/// On any failure (this is a benchmark).
+/// On a failure of the setup (this is a benchmark); a failing GMRES solve is recorded
+/// (`error`), not a panic.
 pub fn run(config: &Config) -> Record {
+    match config.problem {
+        Problem::Dfg => run_dfg(config),
+        Problem::Csm | Problem::Fsi => run_fully_eulerian(config),
+    }
+}
+
+/// DFG 2D-1: the Jacobian at the Stokes-like initial state, or after `newton_steps` Newton
+/// steps solved by GMRES + multigrid.
+fn run_dfg(config: &Config) -> Record {
     let params = DfgParams::default();
     let kernel = NavierStokes {
         fe: FeQ::Q1,
@@ -154,43 +222,17 @@ pub fn run(config: &Config) -> Record {
     .expect("hierarchy");
     let hierarchy_seconds = t.elapsed().as_secs_f64();
     let fine = h.finest();
-    let dofs = &h.dofs[fine];
-    let n = dofs.n_dofs();
-    let assembler = Assembler::with_pattern(dofs, h.patterns[fine].clone());
+    let n = h.dofs[fine].n_dofs();
     let mut x = vec![0.0; n];
     h.constraints[fine].distribute(&mut x);
-    let settings = GmresSettings {
-        restart: config.restart,
-        rel_tol: config.tol,
-        max_iter: 500,
-        ..Default::default()
-    };
-    let assemble = |x: &[f64]| {
-        let mut a = assembler.new_matrix();
-        let mut b = vec![0.0; n];
-        assembler.assemble_system(
-            &kernel,
-            &h.homogeneous[fine],
-            Some(x),
-            &mut a,
-            &mut b,
-            false,
-        );
-        b.iter_mut().for_each(|v| *v = -*v);
-        (Arc::new(a), b)
-    };
-    let setup = |a: &Arc<SparseMatrix>, x: &[f64]| {
-        let t = Instant::now();
-        let ops = h.operators(config.coarse_op, &kernel, x, a.clone());
-        let t_ops = t.elapsed().as_secs_f64();
-        let mg = Multigrid::new(&h, ops, config.mg).expect("multigrid setup");
-        (mg, t_ops)
-    };
+    let settings = gmres_settings(config);
+    let assembler = Assembler::with_pattern(&h.dofs[fine], h.patterns[fine].clone());
     // Newton steps before the measured system.
     let mut newton_iterations = Vec::new();
     for _ in 0..config.newton_steps {
-        let (a, b) = assemble(&x);
-        let (mg, _) = setup(&a, &x);
+        let (a, b) = assemble(&assembler, &kernel, &h, &x);
+        let ops = h.operators(config.coarse_op, &kernel, &x, a.clone());
+        let mg = Multigrid::new(&h, ops, config.mg).expect("multigrid setup");
         let mut dx = vec![0.0; n];
         let rep =
             gmres(&mg.fine_operator(), &mg, &b, &mut dx, &settings).expect("GMRES (Newton step)");
@@ -198,74 +240,241 @@ pub fn run(config: &Config) -> Record {
         h.homogeneous[fine].distribute(&mut dx);
         x.iter_mut().zip(&dx).for_each(|(p, q)| *p += q);
     }
-    let (a, b) = assemble(&x);
-    // The measured setup and solve.
+    let mut record = measure(config, &h, &kernel, &assembler, x, hierarchy_seconds);
+    record.newton_iterations = newton_iterations;
+    record
+}
+
+/// csm-1 or fsi-1: the Fully Eulerian Jacobian (5 fields, Q1) on the uniform Turek–Hron
+/// meshes, at rest (`--state rest`: csm-1 under gravity, fsi-1 with the inflow) or at a
+/// solution interpolated from one level coarser (`--state solved`: csm-1 the frozen-domain
+/// Newton solution from rest, fsi-1 the converged stationary solution, both by the LU).
+fn run_fully_eulerian(config: &Config) -> Record {
+    let is_fsi = config.problem == Problem::Fsi;
+    let (fsi, inflow) = if is_fsi {
+        let p = fsi1::Fsi1Params::default();
+        (p.fsi, p.inflow)
+    } else {
+        let mut p = csm::CsmParams::default();
+        p.fsi.gravity = p.gravity;
+        (p.fsi, 0.0)
+    };
+    let kernel = FullyEulerian::new(FeQ::Q1, fsi.clone(), Arc::new(turek_hron_bar()));
+    let cons = move |d: &DofHandler| {
+        if is_fsi {
+            fsi1::constraints(d, inflow)
+        } else {
+            csm::constraints(d)
+        }
+    };
+    let t = Instant::now();
+    let h = MeshHierarchy::uniform(
+        csm::coarse_mesh(),
+        config.coarsest,
+        config.level,
+        FeQ::Q1,
+        N_FIELDS,
+        cons,
+    )
+    .expect("hierarchy");
+    let hierarchy_seconds = t.elapsed().as_secs_f64();
+    let fine = h.finest();
+    let n = h.dofs[fine].n_dofs();
+    let mut x = vec![0.0; n];
+    let t = Instant::now();
+    if config.state == State::Solved {
+        let sl = config.level.saturating_sub(1).max(1);
+        let mesh = QuadMesh::new(csm::coarse_mesh(), sl).expect("state mesh");
+        let (dofs, xs) = if is_fsi {
+            let (r, dofs, xs) =
+                fsi1::solve(&mesh, &fsi1::Fsi1Params::default(), None).expect("fsi-1 state");
+            eprintln!(
+                "state: fsi-1 on level {sl} ({} unknowns), drag {:.4}, {} Newton iterations",
+                dofs.n_dofs(),
+                r.drag,
+                r.newton_iterations
+            );
+            (dofs, xs)
+        } else {
+            let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+            let c = csm::constraints(&dofs);
+            let mut xs = vec![0.0; dofs.n_dofs()];
+            let mut frozen = kernel.clone();
+            frozen.frozen_affiliation =
+                Some(Arc::new(FullyEulerian::local_deformations(&dofs, &xs)));
+            let asm = Assembler::new(&dofs);
+            let system = AssembledSystem::new(&asm, &frozen, &c);
+            let rep = csm::newton_natural(
+                &system,
+                &mut xs,
+                &mut DirectSolver::new(),
+                &csm::CsmParams::default().newton,
+            )
+            .expect("csm-1 state");
+            eprintln!(
+                "state: csm-1 frozen at rest on level {sl} ({} unknowns), {} Newton iterations",
+                dofs.n_dofs(),
+                rep.iterations()
+            );
+            (dofs, xs)
+        };
+        x = transfer::interpolate(&mesh, &dofs, &xs, &h.meshes[fine], &h.dofs[fine]);
+    }
+    let state_seconds = t.elapsed().as_secs_f64();
+    h.constraints[fine].distribute(&mut x);
+    let assembler = Assembler::with_pattern(&h.dofs[fine], h.patterns[fine].clone());
+    let mut record = measure(config, &h, &kernel, &assembler, x, hierarchy_seconds);
+    record.state_seconds = state_seconds;
+    record
+}
+
+fn gmres_settings(config: &Config) -> GmresSettings {
+    GmresSettings {
+        restart: config.restart,
+        rel_tol: config.tol,
+        max_iter: config.max_iter,
+        ..Default::default()
+    }
+}
+
+/// The Newton matrix at `x` and its right-hand side `−R(x)`.
+fn assemble<K: PatchKernel>(
+    assembler: &Assembler,
+    kernel: &K,
+    h: &MeshHierarchy,
+    x: &[f64],
+) -> (Arc<SparseMatrix>, Vec<f64>) {
+    let fine = h.finest();
+    let mut a = assembler.new_matrix();
+    let mut b = vec![0.0; x.len()];
+    assembler.assemble_system(kernel, &h.homogeneous[fine], Some(x), &mut a, &mut b, false);
+    b.iter_mut().for_each(|v| *v = -*v);
+    (Arc::new(a), b)
+}
+
+/// `‖r_f‖ / ‖b_f‖` for every field `f` (fields interleaved).
+fn field_residuals(r: &[f64], b: &[f64], nf: usize) -> Vec<f64> {
+    (0..nf)
+        .map(|f| {
+            let (mut rr, mut bb) = (0.0, 0.0);
+            for i in (f..r.len()).step_by(nf) {
+                rr += r[i] * r[i];
+                bb += b[i] * b[i];
+            }
+            if bb > 0.0 {
+                (rr / bb).sqrt()
+            } else {
+                rr.sqrt()
+            }
+        })
+        .collect()
+}
+
+/// The measured setup and solve of the Newton system at `x` on the finest level of `h`.
+fn measure<K: PatchKernel>(
+    config: &Config,
+    h: &MeshHierarchy,
+    kernel: &K,
+    assembler: &Assembler,
+    x: Vec<f64>,
+    hierarchy_seconds: f64,
+) -> Record {
+    let fine = h.finest();
+    let n = h.dofs[fine].n_dofs();
+    let nf = h.dofs[fine].n_fields();
+    let settings = gmres_settings(config);
+    let (a, b) = assemble(assembler, kernel, h, &x);
     reset_peak_memory();
     let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
     let cpu0 = cpu_seconds();
-    let (mg, operators_seconds) = setup(&a, &x);
+    let t = Instant::now();
+    let ops = h.operators(config.coarse_op, kernel, &x, a.clone());
+    let operators_seconds = t.elapsed().as_secs_f64();
+    let mg = Multigrid::new(h, ops, config.mg);
     let setup_cpu_seconds = cpu_seconds() - cpu0;
     drop(x);
-    let times = mg.setup_times();
-    // Cost of one operator product and one cycle (minimum of repetitions: the machine is shared).
-    let (matvec_seconds, cycle_seconds) = {
-        let mut y = vec![0.0; n];
-        let mut tm = f64::INFINITY;
-        for _ in 0..10 {
-            let t = Instant::now();
-            eulerfsi::solver::gmres::par_matvec(&a, &b, &mut y);
-            tm = tm.min(t.elapsed().as_secs_f64());
-        }
-        let mut tc = f64::INFINITY;
-        for _ in 0..3 {
-            let t = Instant::now();
-            eulerfsi::solver::gmres::Preconditioner::apply(&mg, &b, &mut y).expect("cycle");
-            tc = tc.min(t.elapsed().as_secs_f64());
-        }
-        (tm, tc)
-    };
-    let mut xs = vec![0.0; n];
-    let t = Instant::now();
-    let cpu0 = cpu_seconds();
-    let rep = gmres(&mg.fine_operator(), &mg, &b, &mut xs, &settings).expect("GMRES");
-    let solve_seconds = t.elapsed().as_secs_f64();
-    let solve_cpu_seconds = cpu_seconds() - cpu0;
-    let peak_mib = peak_memory_mib().unwrap_or(f64::NAN);
-    let mut r = vec![0.0; n];
-    par_residual(&a, &xs, &b, &mut r);
-    let residual = norm(&r) / norm(&b);
-    let preconditioner = eulerfsi::solver::gmres::Preconditioner::name(&mg);
-    let (level_sizes, level_nonzeros) = (mg.level_sizes(), mg.level_nonzeros());
-    drop(mg);
     let mut record = Record {
         config: config.clone(),
-        preconditioner,
+        preconditioner: String::new(),
         n_dofs: n,
         nnz: a.pattern().n_nonzeros(),
-        level_sizes,
-        level_nonzeros,
+        level_sizes: Vec::new(),
+        level_nonzeros: Vec::new(),
         hierarchy_seconds,
+        state_seconds: 0.0,
         operators_seconds,
-        smoother_seconds: times.smoother,
-        coarse_lu_seconds: times.coarse_lu,
-        setup_seconds: operators_seconds + times.smoother + times.coarse_lu,
-        solve_seconds,
+        smoother_seconds: f64::NAN,
+        coarse_lu_seconds: f64::NAN,
+        setup_seconds: f64::NAN,
+        solve_seconds: f64::NAN,
         setup_cpu_seconds,
-        solve_cpu_seconds,
-        matvec_seconds,
-        cycle_seconds,
-        iterations: rep.iterations,
-        residual_history: rep.residual_history,
-        residual,
-        newton_iterations,
+        solve_cpu_seconds: f64::NAN,
+        matvec_seconds: f64::NAN,
+        cycle_seconds: f64::NAN,
+        iterations: 0,
+        residual_history: Vec::new(),
+        residual: f64::NAN,
+        field_residuals: Vec::new(),
+        rhs_norm: norm(&b),
+        error: None,
+        newton_iterations: Vec::new(),
         base_mib,
-        peak_mib,
+        peak_mib: f64::NAN,
         lu_factor_seconds: None,
         lu_solve_seconds: None,
         lu_peak_mib: None,
         lu_cpu_seconds: None,
         diff_to_lu: None,
     };
+    let mut xs = vec![0.0; n];
+    match mg {
+        Err(e) => record.error = Some(format!("setup: {e}")),
+        Ok(mg) => {
+            let times = mg.setup_times();
+            record.smoother_seconds = times.smoother;
+            record.coarse_lu_seconds = times.coarse_lu;
+            record.setup_seconds = operators_seconds + times.smoother + times.coarse_lu;
+            record.preconditioner = eulerfsi::solver::gmres::Preconditioner::name(&mg);
+            record.level_sizes = mg.level_sizes();
+            record.level_nonzeros = mg.level_nonzeros();
+            // Cost of one product and one cycle (minimum of repetitions: the machine is shared).
+            let mut y = vec![0.0; n];
+            let mut tm = f64::INFINITY;
+            for _ in 0..10 {
+                let t = Instant::now();
+                eulerfsi::solver::gmres::par_matvec(&a, &b, &mut y);
+                tm = tm.min(t.elapsed().as_secs_f64());
+            }
+            let mut tc = f64::INFINITY;
+            for _ in 0..3 {
+                let t = Instant::now();
+                let _ = eulerfsi::solver::gmres::Preconditioner::apply(&mg, &b, &mut y);
+                tc = tc.min(t.elapsed().as_secs_f64());
+            }
+            record.matvec_seconds = tm;
+            record.cycle_seconds = tc;
+            let t = Instant::now();
+            let cpu0 = cpu_seconds();
+            let out = gmres(&mg.fine_operator(), &mg, &b, &mut xs, &settings);
+            record.solve_seconds = t.elapsed().as_secs_f64();
+            record.solve_cpu_seconds = cpu_seconds() - cpu0;
+            record.peak_mib = peak_memory_mib().unwrap_or(f64::NAN);
+            match out {
+                Ok(rep) => {
+                    record.iterations = rep.iterations;
+                    record.residual_history = rep.residual_history;
+                }
+                Err(e) => {
+                    record.iterations = settings.max_iter;
+                    record.error = Some(e.to_string());
+                }
+            }
+            let mut r = vec![0.0; n];
+            par_residual(&a, &xs, &b, &mut r);
+            record.residual = norm(&r) / norm(&b);
+            record.field_residuals = field_residuals(&r, &b, nf);
+        }
+    }
     if config.direct {
         reset_peak_memory();
         let mut lu = DirectSolver::new();
@@ -287,11 +496,11 @@ pub fn run(config: &Config) -> Record {
 
 fn print_header() {
     println!(
-        "| level | unknowns | levels | GMRES its | hierarchy (s) | setup (s) | solve (s) \
+        "| problem | level | unknowns | levels | GMRES its | hierarchy (s) | setup (s) | solve (s) \
          | CPU setup + solve (s) | cycle (s) | matvec (s) | peak (MiB) | ‖b−Ax‖/‖b‖ \
          | LU factor + solve (s) | LU CPU (s) | LU peak (MiB) | ‖x−x_LU‖/‖x_LU‖ |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
 }
 
 fn print_row(v: &serde_json::Value) {
@@ -303,12 +512,20 @@ fn print_row(v: &serde_json::Value) {
         (Some(a), Some(b)) => format!("{a:.2} + {b:.3}"),
         _ => "—".into(),
     };
+    let problem = match v["config"]["problem"].as_str() {
+        Some("dfg") | None => "dfg".to_string(),
+        Some(p) => format!("{p} ({})", v["config"]["state"].as_str().unwrap_or("")),
+    };
+    let its = if v["error"].is_string() {
+        format!("fails ({})", v["iterations"])
+    } else {
+        v["iterations"].to_string()
+    };
     println!(
-        "| {} | {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.1} + {:.1} | {:.3} | {:.4} | {:.0} | {:.1e} | {} | {} | {} | {} |",
+        "| {problem} | {} | {} | {} | {its} | {:.2} | {:.2} | {:.2} | {:.1} + {:.1} | {:.3} | {:.4} | {:.0} | {:.1e} | {} | {} | {} | {} |",
         v["config"]["level"],
         v["n_dofs"],
         v["level_sizes"].as_array().map_or(0, |a| a.len()),
-        v["iterations"],
         f("hierarchy_seconds"),
         f("setup_seconds"),
         f("solve_seconds"),
@@ -328,6 +545,22 @@ fn print_row(v: &serde_json::Value) {
         v["diff_to_lu"]
             .as_f64()
             .map_or("—".to_string(), |d| format!("{d:.1e}")),
+    );
+    let fields: Vec<String> = v["field_residuals"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|x| format!("{:.1e}", x.as_f64().unwrap_or(f64::NAN)))
+                .collect()
+        })
+        .unwrap_or_default();
+    eprintln!(
+        "level {}: per-field ‖r_f‖/‖b_f‖ = [{}]{}",
+        v["config"]["level"],
+        fields.join(", "),
+        v["error"]
+            .as_str()
+            .map_or(String::new(), |e| format!("; {e}"))
     );
 }
 
@@ -351,6 +584,19 @@ fn main() {
         omega: num("--omega", 1.0),
     };
     let config = Config {
+        problem: match value("--problem").as_deref() {
+            None | Some("dfg") => Problem::Dfg,
+            Some("csm") => Problem::Csm,
+            Some("fsi") => Problem::Fsi,
+            Some(other) => {
+                eprintln!("--problem must be dfg, csm or fsi, got {other}");
+                std::process::exit(2);
+            }
+        },
+        state: match value("--state").as_deref() {
+            Some("solved") => State::Solved,
+            _ => State::Rest,
+        },
         level: num("--level", 4.0) as u8,
         coarsest: num("--coarsest", 2.0) as u8,
         mg: MultigridSettings {
@@ -368,6 +614,7 @@ fn main() {
         },
         restart: num("--restart", 50.0) as usize,
         tol: num("--tol", 1e-8),
+        max_iter: num("--max-iter", 500.0) as usize,
         newton_steps: num("--newton-steps", 0.0) as usize,
         direct: args.iter().any(|a| a == "--direct"),
     };
