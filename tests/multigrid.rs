@@ -317,3 +317,23 @@ fn gmres_multigrid_refuses_locally_refined_meshes() {
         "{e}"
     );
 }
+
+#[test]
+fn dfg_newton_with_gmres_multigrid_does_not_depend_on_the_thread_count() {
+    let mesh = eulerfsi::mesh::QuadMesh::new(dfg::coarse_mesh(), 2).unwrap();
+    let params = DfgParams {
+        linear_solver: LinearSolverKind::GmresMg,
+        ..Default::default()
+    };
+    let run = |t: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .unwrap()
+            .install(|| dfg::solve(&mesh, &params, None).unwrap().0)
+    };
+    let (r1, r3) = (run(1), run(3));
+    assert_eq!(r1.newton.linear_iterations(), r3.newton.linear_iterations());
+    assert_eq!(r1.newton.history(), r3.newton.history());
+    assert_eq!(r1.drag.to_bits(), r3.drag.to_bits());
+}

@@ -106,6 +106,8 @@ pub struct GmresMultigridTimes {
 pub struct GmresMultigrid<'a, K: PatchKernel> {
     hierarchy: &'a MeshHierarchy,
     kernel: &'a K,
+    /// Kernels of the coarse levels (coarsest first) if they differ from `kernel`.
+    level_kernels: Option<Vec<K>>,
     settings: GmresMultigridSettings,
     name: String,
     state: Option<Vec<f64>>,
@@ -119,7 +121,8 @@ pub struct GmresMultigrid<'a, K: PatchKernel> {
 impl<'a, K: PatchKernel> GmresMultigrid<'a, K> {
     /// A solver for the systems of `kernel` on the finest level of `hierarchy` (the systems'
     /// constrained rows and columns decoupled as [`crate::assembly::Assembler::assemble_system`]
-    /// does with the hierarchy's homogeneous constraints).
+    /// does with the hierarchy's homogeneous constraints). `kernel` rediscretizes every coarse
+    /// level, so it must not carry data of one mesh (use [`Self::with_level_kernels`] then).
     pub fn new(
         hierarchy: &'a MeshHierarchy,
         kernel: &'a K,
@@ -137,6 +140,7 @@ impl<'a, K: PatchKernel> GmresMultigrid<'a, K> {
         Self {
             hierarchy,
             kernel,
+            level_kernels: None,
             settings,
             name,
             state: None,
@@ -146,6 +150,29 @@ impl<'a, K: PatchKernel> GmresMultigrid<'a, K> {
             last: Mutex::new(None),
             times: Mutex::new(GmresMultigridTimes::default()),
         }
+    }
+
+    /// As [`Self::new`], with `coarse_kernels[l]` rediscretizing coarse level `l` (coarsest
+    /// first, one per level below the finest): for kernels with per-mesh data, e.g. the
+    /// Fully Eulerian kernel with a frozen domain affiliation, which must then be frozen on
+    /// every level at the injection of the same state, so that all levels see one interface.
+    ///
+    /// # Panics
+    /// If `coarse_kernels` does not have one kernel per coarse level.
+    pub fn with_level_kernels(
+        hierarchy: &'a MeshHierarchy,
+        kernel: &'a K,
+        coarse_kernels: Vec<K>,
+        settings: GmresMultigridSettings,
+    ) -> Self {
+        assert_eq!(
+            coarse_kernels.len(),
+            hierarchy.finest(),
+            "one kernel per coarse level"
+        );
+        let mut s = Self::new(hierarchy, kernel, settings);
+        s.level_kernels = Some(coarse_kernels);
+        s
     }
 
     /// The settings.
@@ -246,7 +273,10 @@ impl<K: PatchKernel> LinearSolver for GmresMultigrid<'_, K> {
                          (set_linearization_point) before factorize",
                     )
                 })?;
-                h.rediscretize(self.kernel, x, a_fine)
+                match &self.level_kernels {
+                    None => h.rediscretize(self.kernel, x, a_fine),
+                    Some(k) => h.rediscretize_with(|l| &k[l], x, a_fine),
+                }
             }
         };
         let t_ops = t.elapsed().as_secs_f64();

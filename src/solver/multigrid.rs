@@ -455,6 +455,17 @@ impl MeshHierarchy {
         x_fine: &[f64],
         a_fine: Arc<SparseMatrix>,
     ) -> Vec<Arc<SparseMatrix>> {
+        self.rediscretize_with(|_| kernel, x_fine, a_fine)
+    }
+
+    /// As [`Self::rediscretize`], with the kernel of coarse level `l` given by `kernel_of(l)`
+    /// (for kernels that carry per-mesh data, e.g. a frozen domain affiliation per patch).
+    pub fn rediscretize_with<'k, K: PatchKernel + 'k>(
+        &self,
+        kernel_of: impl Fn(usize) -> &'k K,
+        x_fine: &[f64],
+        a_fine: Arc<SparseMatrix>,
+    ) -> Vec<Arc<SparseMatrix>> {
         let states = self.inject(x_fine);
         let mut ops: Vec<Arc<SparseMatrix>> = (0..self.finest())
             .map(|l| {
@@ -462,7 +473,7 @@ impl MeshHierarchy {
                 let mut a = assembler.new_matrix();
                 let mut b = vec![0.0; self.dofs[l].n_dofs()];
                 assembler.assemble_system(
-                    kernel,
+                    kernel_of(l),
                     &self.homogeneous[l],
                     Some(&states[l]),
                     &mut a,
