@@ -101,6 +101,12 @@ fn odd_numerical_options_in_every_subcommand() {
         &["--solver", "lu", "direct", "gmres-mg"],
     );
     refused(&["dfg", "--solver", ""], &["--solver"]);
+    for t in ["0", "1", "-1e-6", "nan", "x"] {
+        refused(
+            &["dfg", "--solver", "gmres-mg", "--gmres-tol", t],
+            &["gmres-tol"],
+        );
+    }
     refused(
         &["dfg", "--solver", "gmres-mg", "--adaptive", "dwr"],
         &["solver", "uniform"],

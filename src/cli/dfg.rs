@@ -164,6 +164,15 @@ pub struct DfgArgs {
     #[arg(long, value_enum, default_value_t = Solver::Direct)]
     #[serde(default = "default_solver")]
     pub solver: Solver,
+    /// With `--solver gmres-mg`: GMRES stops each Newton step at this relative residual
+    /// ‖J δx + R‖ ≤ TOL ‖R‖ (in (0, 1); the inexact Newton forcing term).
+    #[arg(long, value_name = "TOL", default_value_t = DfgParams::default().gmres_rel_tol, allow_hyphen_values = true)]
+    #[serde(default = "default_gmres_tol")]
+    pub gmres_tol: f64,
+}
+
+fn default_gmres_tol() -> f64 {
+    DfgParams::default().gmres_rel_tol
 }
 
 fn default_solver() -> Solver {
@@ -189,6 +198,7 @@ impl DfgArgs {
                     verbose: false,
                 },
                 linear_solver: self.solver.into(),
+                gmres_rel_tol: self.gmres_tol,
             },
             first_refinements: self.refinements,
             cycles: self.cycles,

@@ -72,6 +72,14 @@ pub struct DfgParams {
     /// refined mesh (hierarchy levels [`MG_COARSEST`]`..=` the mesh's level).
     #[serde(default)]
     pub linear_solver: LinearSolverKind,
+    /// Relative tolerance of GMRES per Newton step (the forcing term of the inexact Newton
+    /// method, see [`crate::solver::mg_solver`]), for [`LinearSolverKind::GmresMg`].
+    #[serde(default = "default_gmres_rel_tol")]
+    pub gmres_rel_tol: f64,
+}
+
+fn default_gmres_rel_tol() -> f64 {
+    GmresMultigridSettings::default().gmres.rel_tol
 }
 
 /// Coarsest level of the multigrid hierarchy (one refinement of the 92-cell coarse mesh,
@@ -90,6 +98,7 @@ impl Default for DfgParams {
             delta0: 0.0,
             newton: NewtonSettings::default(),
             linear_solver: LinearSolverKind::Direct,
+            gmres_rel_tol: default_gmres_rel_tol(),
         }
     }
 }
@@ -107,6 +116,13 @@ impl DfgParams {
             return Err(Error::InvalidParameter {
                 name: "delta0".into(),
                 reason: "must be finite and >= 0".into(),
+            });
+        }
+        if !(self.gmres_rel_tol.is_finite() && self.gmres_rel_tol > 0.0 && self.gmres_rel_tol < 1.0)
+        {
+            return Err(Error::InvalidParameter {
+                name: "gmres-tol".into(),
+                reason: format!("must be in (0, 1), got {}", self.gmres_rel_tol),
             });
         }
         if !(self.alpha0.is_finite() && self.alpha0 >= 0.0) {
@@ -269,6 +285,7 @@ pub fn solve_from(
         }
         Some(h) => {
             let mut settings = GmresMultigridSettings::default();
+            settings.gmres.rel_tol = params.gmres_rel_tol;
             // The last linear solve need not go far below Newton's own stopping test.
             settings.gmres.abs_tol = 0.1 * params.newton.abs_tol;
             iterative = GmresMultigrid::new(h, &kernel, settings);
