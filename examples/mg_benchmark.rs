@@ -39,7 +39,9 @@
 //! Options: `--coarsest 2`, `--blocks patch|cell`, `--mode mult|add`, `--omega 1.0`,
 //! `--pre 1 --post 1`, `--cycle v|w`, `--coarse-op rediscretized|galerkin`, `--restart 50`,
 //! `--tol 1e-8`, `--max-iter 500`, `--newton-steps 0` (dfg), `--problem dfg|csm|fsi`,
-//! `--state rest|solved` (csm, fsi). Records go to `output/mg_benchmark/records.jsonl`.
+//! `--state rest|solved` (csm, fsi), `--newton` (csm, fsi: a frozen-domain Newton solve with
+//! GMRES + MG and, with `--direct`, with the LU), `--coarse-affiliation frozen|iterate` (the
+//! coarse levels' affiliation in that solve). Records go to `output/mg_benchmark/records.jsonl`.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -56,10 +58,11 @@ use eulerfsi::problems::dfg::{self, DfgParams};
 use eulerfsi::problems::{csm, fsi1};
 use eulerfsi::solver::direct::{DirectSolver, LinearSolver};
 use eulerfsi::solver::gmres::{gmres, norm, par_residual, GmresSettings};
+use eulerfsi::solver::mg_solver::{GmresMultigrid, GmresMultigridSettings};
 use eulerfsi::solver::multigrid::{
     CoarseOperator, Cycle, MeshHierarchy, Multigrid, MultigridSettings,
 };
-use eulerfsi::solver::newton::AssembledSystem;
+use eulerfsi::solver::newton::{self, AssembledSystem};
 use eulerfsi::solver::sparse::SparseMatrix;
 use eulerfsi::solver::vanka::{VankaBlocks, VankaMode, VankaSettings};
 
@@ -110,6 +113,38 @@ pub struct Config {
     pub newton_steps: usize,
     /// Also solve by the direct LU.
     pub direct: bool,
+    /// csm/fsi: also a frozen-domain Newton solve with each solver.
+    pub newton: bool,
+    /// In that solve, freeze the coarse levels' affiliation at the injected state (else take
+    /// it from the injected iterate).
+    pub coarse_frozen: bool,
+}
+
+/// One frozen-domain Newton solve of [`newton_compare`].
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct NewtonRun {
+    pub solver: String,
+    pub iterations: usize,
+    /// GMRES iterations per Newton step (empty for the LU).
+    pub linear_iterations: Vec<usize>,
+    pub residuals: Vec<f64>,
+    pub assembly_seconds: f64,
+    /// Factorization (LU) or multigrid setup (GMRES + MG), s.
+    pub setup_seconds: f64,
+    pub solve_seconds: f64,
+    pub total_seconds: f64,
+    pub error: Option<String>,
+    #[serde(skip)]
+    pub x: Vec<f64>,
+}
+
+/// Newton with GMRES + MG against Newton with the LU.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct NewtonComparison {
+    pub multigrid: NewtonRun,
+    pub direct: Option<NewtonRun>,
+    /// `‖x_f − x_LU,f‖ / ‖x_LU,f‖` of the two Newton solutions per field.
+    pub field_diff: Vec<f64>,
 }
 
 /// One measurement.
@@ -164,6 +199,10 @@ pub struct Record {
     /// CPU seconds of the LU factorization + solve.
     pub lu_cpu_seconds: Option<f64>,
     pub diff_to_lu: Option<f64>,
+    /// The same per field, `‖x_f − x_LU,f‖ / ‖x_LU,f‖`.
+    pub field_diff_to_lu: Vec<f64>,
+    /// csm/fsi with `--newton`: a frozen-domain Newton solve with each solver.
+    pub newton: Option<NewtonComparison>,
 }
 
 /// CPU seconds (user + system, all threads) of this process so far, from `/proc/self/stat`
@@ -323,9 +362,119 @@ fn run_fully_eulerian(config: &Config) -> Record {
     let state_seconds = t.elapsed().as_secs_f64();
     h.constraints[fine].distribute(&mut x);
     let assembler = Assembler::with_pattern(&h.dofs[fine], h.patterns[fine].clone());
+    let newton = config
+        .newton
+        .then(|| newton_compare(config, &h, &kernel, &assembler, &x));
     let mut record = measure(config, &h, &kernel, &assembler, x, hierarchy_seconds);
     record.state_seconds = state_seconds;
+    record.newton = newton;
     record
+}
+
+/// A frozen-domain Newton solve (the inner solve of the geometric fixed point of
+/// `problems::fsi1` / `problems::csm`) on the finest level from `x0`, once with
+/// [`GmresMultigrid`] and (with `--direct`) once with the LU.
+fn newton_compare(
+    config: &Config,
+    h: &MeshHierarchy,
+    kernel: &FullyEulerian,
+    assembler: &Assembler,
+    x0: &[f64],
+) -> NewtonComparison {
+    let fine = h.finest();
+    let mut frozen = kernel.clone();
+    frozen.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(
+        &h.dofs[fine],
+        x0,
+    )));
+    let system = AssembledSystem::new(assembler, &frozen, &h.constraints[fine]);
+    let is_fsi = config.problem == Problem::Fsi;
+    let settings = if is_fsi {
+        fsi1::Fsi1Params::default().newton
+    } else {
+        csm::CsmParams::default().newton
+    };
+    let solve = |solver: &mut dyn LinearSolver| {
+        let mut x = x0.to_vec();
+        // The accepted iterations, also of a run that fails.
+        let seen = std::rc::Rc::new(std::cell::RefCell::new(Vec::<f64>::new()));
+        let sink = seen.clone();
+        newton::set_iteration_observer(Some(Box::new(move |_, r| sink.borrow_mut().push(r))));
+        let t = Instant::now();
+        let rep = if is_fsi {
+            newton::solve(&system, &mut x, solver, &settings)
+        } else {
+            csm::newton_natural(&system, &mut x, solver, &settings)
+        };
+        let seconds = t.elapsed().as_secs_f64();
+        newton::set_iteration_observer(None);
+        match rep {
+            Ok(r) => {
+                let (ta, tf, ts) = r.times();
+                NewtonRun {
+                    solver: r.linear_solver.clone(),
+                    iterations: r.iterations(),
+                    linear_iterations: r.linear_iterations(),
+                    residuals: r.history(),
+                    assembly_seconds: ta,
+                    setup_seconds: tf,
+                    solve_seconds: ts,
+                    total_seconds: seconds,
+                    error: None,
+                    x,
+                }
+            }
+            Err(e) => NewtonRun {
+                solver: solver.name().to_string(),
+                iterations: seen.borrow().len(),
+                residuals: seen.borrow().clone(),
+                total_seconds: seconds,
+                error: Some(e.to_string()),
+                ..Default::default()
+            },
+        }
+    };
+    let mut gm = GmresMultigridSettings::default();
+    gm.coarse_operator = config.coarse_op;
+    gm.multigrid = config.mg;
+    gm.gmres.abs_tol = 0.1 * settings.abs_tol;
+    // The frozen affiliation is a per-patch table of one mesh: on the coarse levels either
+    // frozen at the injection of the same state (`--coarse-affiliation frozen`, all levels see
+    // one interface) or taken from the injected iterate (`iterate`).
+    let mut mg = if config.coarse_frozen {
+        let states = h.inject(x0);
+        let kernels = (0..fine)
+            .map(|l| {
+                let mut k = kernel.clone();
+                k.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(
+                    &h.dofs[l], &states[l],
+                )));
+                k
+            })
+            .collect();
+        GmresMultigrid::with_level_kernels(h, kernel, kernels, gm)
+    } else {
+        GmresMultigrid::new(h, kernel, gm)
+    };
+    let mut cmp = NewtonComparison {
+        multigrid: solve(&mut mg),
+        ..Default::default()
+    };
+    if config.direct {
+        let lu = solve(&mut DirectSolver::new());
+        if cmp.multigrid.error.is_none() && lu.error.is_none() {
+            let d: Vec<f64> = cmp
+                .multigrid
+                .x
+                .iter()
+                .zip(&lu.x)
+                .map(|(p, q)| p - q)
+                .collect();
+            cmp.field_diff = field_residuals(&d, &lu.x, h.dofs[fine].n_fields());
+        }
+        cmp.direct = Some(lu);
+    }
+    cmp
 }
 
 fn gmres_settings(config: &Config) -> GmresSettings {
@@ -425,6 +574,8 @@ fn measure<K: PatchKernel>(
         lu_peak_mib: None,
         lu_cpu_seconds: None,
         diff_to_lu: None,
+        field_diff_to_lu: Vec::new(),
+        newton: None,
     };
     let mut xs = vec![0.0; n];
     match mg {
@@ -490,6 +641,7 @@ fn measure<K: PatchKernel>(
         record.lu_peak_mib = peak_memory_mib();
         let d: Vec<f64> = xs.iter().zip(&xd).map(|(p, q)| p - q).collect();
         record.diff_to_lu = Some(norm(&d) / norm(&xd));
+        record.field_diff_to_lu = field_residuals(&d, &xd, nf);
     }
     record
 }
@@ -554,10 +706,56 @@ fn print_row(v: &serde_json::Value) {
                 .collect()
         })
         .unwrap_or_default();
+    let diffs: Vec<String> = v["field_diff_to_lu"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|x| format!("{:.1e}", x.as_f64().unwrap_or(f64::NAN)))
+                .collect()
+        })
+        .unwrap_or_default();
+    let nw = &v["newton"];
+    if nw.is_object() {
+        for which in ["multigrid", "direct"] {
+            let r = &nw[which];
+            if !r.is_object() {
+                continue;
+            }
+            let g = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+            eprintln!(
+                "level {} Newton, {}: {} iterations, GMRES {}, assembly {:.2} s, setup {:.2} s, \
+                 solve {:.2} s, total {:.2} s, |R| {}{}",
+                v["config"]["level"],
+                r["solver"].as_str().unwrap_or(""),
+                r["iterations"],
+                r["linear_iterations"],
+                g("assembly_seconds"),
+                g("setup_seconds"),
+                g("solve_seconds"),
+                g("total_seconds"),
+                r["residuals"]
+                    .as_array()
+                    .map(|a| a
+                        .iter()
+                        .map(|x| format!("{:.1e}", x.as_f64().unwrap_or(f64::NAN)))
+                        .collect::<Vec<_>>()
+                        .join(" "))
+                    .unwrap_or_default(),
+                r["error"]
+                    .as_str()
+                    .map_or(String::new(), |e| format!("; {e}")),
+            );
+        }
+        eprintln!(
+            "level {} Newton solutions, per-field ‖x_MG − x_LU‖/‖x_LU‖: {}",
+            v["config"]["level"], nw["field_diff"]
+        );
+    }
     eprintln!(
-        "level {}: per-field ‖r_f‖/‖b_f‖ = [{}]{}",
+        "level {}: per-field ‖r_f‖/‖b_f‖ = [{}], ‖x_f − x_LU,f‖/‖x_LU,f‖ = [{}]{}",
         v["config"]["level"],
         fields.join(", "),
+        diffs.join(", "),
         v["error"]
             .as_str()
             .map_or(String::new(), |e| format!("; {e}"))
@@ -617,6 +815,8 @@ fn main() {
         max_iter: num("--max-iter", 500.0) as usize,
         newton_steps: num("--newton-steps", 0.0) as usize,
         direct: args.iter().any(|a| a == "--direct"),
+        newton: args.iter().any(|a| a == "--newton"),
+        coarse_frozen: value("--coarse-affiliation").as_deref() != Some("iterate"),
     };
     let out_dir = PathBuf::from(value("--out").unwrap_or_else(|| "output/mg_benchmark".into()));
     std::fs::create_dir_all(&out_dir).expect("output directory");
