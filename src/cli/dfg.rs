@@ -420,9 +420,16 @@ impl BenchmarkCommand for DfgArgs {
 
 /// One line per finished cycle (cycles counted from 0, as in the record and the summary).
 fn cycle_line(cycle: usize, n_cycles: usize, r: &DfgResult) -> String {
+    let its = r.newton.linear_iterations();
+    let gmres = if its.is_empty() {
+        String::new()
+    } else {
+        let list: Vec<String> = its.iter().map(|i| i.to_string()).collect();
+        format!(" (GMRES {})", list.join("/"))
+    };
     format!(
-        "dfg [{}/{n_cycles}] cycle {cycle}: {} unknowns, {} Newton iterations, c_D = {:.6}, \
-         c_L = {:.6}, Δp = {:.6}, {}",
+        "dfg [{}/{n_cycles}] cycle {cycle}: {} unknowns, {} Newton iterations{gmres}, \
+         c_D = {:.6}, c_L = {:.6}, Δp = {:.6}, {}",
         cycle + 1,
         r.n_dofs,
         r.newton.iterations(),
