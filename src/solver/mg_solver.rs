@@ -19,9 +19,10 @@
 //! # Tolerance inside Newton (inexact Newton)
 //! With `b = −R(x_k)` the relative tolerance is a forcing term `η` of the inexact Newton method
 //! (Dembo, Eisenstat & Steihaug, SIAM J. Numer. Anal. 19 (1982)): `‖R(x_k) + A δx‖ ≤ η ‖R(x_k)‖`
-//! gives linear convergence with rate about `η` once the quadratic term is smaller, so a fixed
-//! `η = 10⁻⁶` keeps Newton's iteration count that of the exact method on the DFG systems, while
-//! the GMRES count is about 2/3 of that for `10⁻⁸` (measured, `docs/PERFORMANCE.md`). Set
+//! gives linear convergence with rate about `η` once the quadratic term is smaller. Measured on
+//! DFG 2D-1 levels 4 and 5 (`docs/PERFORMANCE.md`): `η = 10⁻⁴, 10⁻⁶, 10⁻⁸` all keep the 5
+//! Newton steps of the exact method, with 0.57×, 0.82× and 1× the GMRES iterations; the
+//! default `10⁻⁶` is the value also measured on the Fully Eulerian systems. Set
 //! `abs_tol` below Newton's absolute tolerance (callers use a tenth of it), so the last linear
 //! solve is not wasted on digits below the nonlinear stopping test.
 //!
@@ -31,6 +32,16 @@
 //! blocks of the first coarse level become singular (`docs/PERFORMANCE.md`, "Galerkin vs
 //! rediscretized coarse operators"); [`CoarseOperator::Galerkin`] is kept for systems without
 //! patch stabilization and for comparison.
+//!
+//! # Kernels with per-mesh data (the Fully Eulerian frozen affiliation)
+//! The coarse levels are assembled by the kernel given to [`GmresMultigrid::new`]. A kernel
+//! that carries data of one mesh — the Fully Eulerian kernel with its
+//! `frozen_affiliation`, a per-patch table — needs one kernel per level
+//! ([`GmresMultigrid::with_level_kernels`]), frozen at the injection of the *same* state, so that
+//! all levels see one interface. Measured on csm-1 (`docs/PERFORMANCE.md`, "Multigrid on the Fully
+//! Eulerian systems"): with the coarse affiliation taken from the current iterate instead, GMRES
+//! stagnates (relative residual 2·10⁻³ after 300 iterations on level 3) once Newton's iterate is
+//! far from the frozen state; with consistent levels it needs 12–29 iterations per step.
 //!
 //! # Errors
 //! Every error is an [`Error::LinearSolver`] naming the solver (`GMRES(m) + multigrid …`); a
