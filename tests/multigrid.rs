@@ -229,7 +229,7 @@ fn gmres_multigrid_solver_errors_name_the_solver() {
         "{e}"
     );
     // A matrix of another mesh.
-    let (_, a3, _, _) = system(3);
+    let (h3, a3, _, _) = system(3);
     mg.set_linearization_point(&x);
     let e = mg.factorize(&a3).unwrap_err().to_string();
     assert!(e.contains("not on the finest level's pattern"), "{e}");
@@ -256,6 +256,21 @@ fn gmres_multigrid_solver_errors_name_the_solver() {
     let mut y = vec![1.0; 3];
     let e = mg.solve_in_place(&mut y).unwrap_err().to_string();
     assert!(e.contains("length 3"), "{e}");
+    // Galerkin coarse operators drop the LPS pressure stabilization: the setup reports the
+    // singular Vanka block of the middle level (of three) under this solver's name
+    // (docs/PERFORMANCE.md).
+    let settings = GmresMultigridSettings {
+        coarse_operator: CoarseOperator::Galerkin,
+        ..Default::default()
+    };
+    let mut mg = GmresMultigrid::new(&h3, &k, settings);
+    let e = mg.factorize(&a3).unwrap_err().to_string();
+    assert!(
+        e.contains("GMRES(50) + multigrid") && e.contains("Vanka") && e.contains("singular"),
+        "{e}"
+    );
+    let mut y = vec![0.0; a3.n_rows()];
+    assert!(mg.solve_in_place(&mut y).is_err());
 }
 
 #[test]

@@ -291,7 +291,8 @@ impl<K: PatchKernel> LinearSolver for GmresMultigrid<'_, K> {
             }
         };
         let t_ops = t.elapsed().as_secs_f64();
-        let mg = Multigrid::new(h, ops.clone(), self.settings.multigrid)?;
+        let mg = Multigrid::new(h, ops.clone(), self.settings.multigrid)
+            .map_err(|e| self.error(format!("multigrid setup: {e}")))?;
         let st = mg.setup_times();
         let mut times = self.times.lock().expect("times");
         times.operators += t_ops;
@@ -327,7 +328,8 @@ impl<K: PatchKernel> LinearSolver for GmresMultigrid<'_, K> {
             let ops: Vec<Arc<SparseMatrix>> =
                 self.ops.iter().map(|a| Arc::new(transpose(a))).collect();
             let t_ops = t.elapsed().as_secs_f64();
-            let mg = Multigrid::new(self.hierarchy, ops, self.settings.multigrid)?;
+            let mg = Multigrid::new(self.hierarchy, ops, self.settings.multigrid)
+                .map_err(|e| self.error(format!("multigrid setup (transposed): {e}")))?;
             let st = mg.setup_times();
             let mut times = self.times.lock().expect("times");
             times.operators += t_ops;
