@@ -83,7 +83,7 @@ fn default_gmres_rel_tol() -> f64 {
 }
 
 /// Coarsest level of the multigrid hierarchy (one refinement of the 92-cell coarse mesh,
-/// 1,2e3 unknowns: its LU is negligible; a coarsest level 2 or 3 gives the same GMRES counts,
+/// about 1.2e3 unknowns: its LU is negligible; a coarsest level 2 or 3 gave the same GMRES counts,
 /// `docs/PERFORMANCE.md`).
 pub const MG_COARSEST: u8 = 1;
 

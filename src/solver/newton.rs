@@ -135,17 +135,26 @@ impl NewtonReport {
     }
 }
 
+/// A Newton direction and what it cost.
+struct Direction {
+    dx: Vec<f64>,
+    t_assembly: f64,
+    t_factorization: f64,
+    t_solve: f64,
+    /// Iterations of an iterative linear solver.
+    linear_iterations: Option<usize>,
+}
+
 /// One Newton direction: assembles the Jacobian and residual at `x`, refactorizes (for an
 /// iterative solver: sets up its preconditioner at `x`) and solves `J dx = -R`, distributes
-/// the homogeneous constraints. Returns `dx`, the seconds spent in assembly, factorization and
-/// solve, and the linear solver's iterations (iterative solvers only).
+/// the homogeneous constraints.
 fn newton_direction(
     system: &dyn NonlinearSystem,
     x: &[f64],
     a: &mut SparseMatrix,
     r: &mut [f64],
     solver: &mut dyn LinearSolver,
-) -> Result<(Vec<f64>, f64, f64, f64, Option<usize>)> {
+) -> Result<Direction> {
     let t0 = Instant::now();
     system.jacobian(x, a, r)?;
     let t_assembly = t0.elapsed().as_secs_f64();
@@ -156,15 +165,15 @@ fn newton_direction(
     let t2 = Instant::now();
     let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
     solver.solve_in_place(&mut dx)?;
-    let iterations = solver.last_iterations();
+    let linear_iterations = solver.last_iterations();
     system.update_constraints().distribute(&mut dx);
-    Ok((
+    Ok(Direction {
         dx,
         t_assembly,
         t_factorization,
-        t2.elapsed().as_secs_f64(),
-        iterations,
-    ))
+        t_solve: t2.elapsed().as_secs_f64(),
+        linear_iterations,
+    })
 }
 
 fn norm(v: &[f64]) -> f64 {
@@ -223,8 +232,13 @@ pub fn solve(
                 ),
             ));
         }
-        let (dx, t_assembly, t_factorization, t_solve, linear_iterations) =
-            newton_direction(system, x, &mut a, &mut r, solver)?;
+        let Direction {
+            dx,
+            t_assembly,
+            t_factorization,
+            t_solve,
+            linear_iterations,
+        } = newton_direction(system, x, &mut a, &mut r, solver)?;
         // Backtracking.
         let mut lambda = 1.0;
         let mut accepted = None;
@@ -395,8 +409,13 @@ pub fn solve_natural(
                 ),
             ));
         }
-        let (dx, t_assembly, t_factorization, mut t_solve, linear_iterations) =
-            newton_direction(system, x, &mut a, &mut r, solver)?;
+        let Direction {
+            dx,
+            t_assembly,
+            t_factorization,
+            mut t_solve,
+            linear_iterations,
+        } = newton_direction(system, x, &mut a, &mut r, solver)?;
         let mut scale = vec![1e-12f64; nf];
         for i in 0..n {
             let f = i % nf;
