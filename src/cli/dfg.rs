@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use eulerfsi::fe::FeQ;
 use eulerfsi::output::record::{RecordWriter, RECORD_FILE};
 use eulerfsi::problems::dfg::{self, reference, DfgParams, DfgResult, DfgStudy};
+use eulerfsi::solver::mg_solver::LinearSolverKind;
 use eulerfsi::solver::newton::NewtonSettings;
 
 use super::progress::Progress;
@@ -58,6 +59,28 @@ pub enum Adaptive {
     Dwr,
     /// Refine the cells cut by the fluid-solid interface; not applicable to dfg (no solid).
     Interface,
+}
+
+/// The linear solver of Newton's steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Solver {
+    /// Sparse direct LU (faer, COLAMD ordering).
+    Direct,
+    /// Restarted GMRES(50) preconditioned by a geometric multigrid V(1,1)-cycle (Vanka
+    /// smoother, rediscretized coarse levels) on the uniformly refined meshes, relative
+    /// tolerance 1e-6 per Newton step; uniform refinement only (no --adaptive dwr, no
+    /// --cylinder-radii).
+    GmresMg,
+}
+
+impl From<Solver> for LinearSolverKind {
+    fn from(s: Solver) -> Self {
+        match s {
+            Solver::Direct => LinearSolverKind::Direct,
+            Solver::GmresMg => LinearSolverKind::GmresMg,
+        }
+    }
 }
 
 /// Options of `eulerfsi dfg`. The field names are the long flags and the config-file keys.
@@ -138,6 +161,23 @@ pub struct DfgArgs {
     /// refined once more, e.g. `0.2,0.1`. Empty for uniform meshes.
     #[arg(long, value_delimiter = ',', value_name = "R1,R2,...")]
     pub cylinder_radii: Vec<f64>,
+    /// Linear solver of the Newton steps.
+    #[arg(long, value_enum, default_value_t = Solver::Direct)]
+    #[serde(default = "default_solver")]
+    pub solver: Solver,
+    /// With `--solver gmres-mg`: GMRES stops each Newton step at this relative residual
+    /// ‖J δx + R‖ ≤ TOL ‖R‖ (in (0, 1); the inexact Newton forcing term).
+    #[arg(long, value_name = "TOL", default_value_t = DfgParams::default().gmres_rel_tol, allow_hyphen_values = true)]
+    #[serde(default = "default_gmres_tol")]
+    pub gmres_tol: f64,
+}
+
+fn default_gmres_tol() -> f64 {
+    DfgParams::default().gmres_rel_tol
+}
+
+fn default_solver() -> Solver {
+    Solver::Direct
 }
 
 impl DfgArgs {
@@ -158,6 +198,8 @@ impl DfgArgs {
                     max_backtracks: self.newton_max_backtracks,
                     verbose: false,
                 },
+                linear_solver: self.solver.into(),
+                gmres_rel_tol: self.gmres_tol,
             },
             first_refinements: self.refinements,
             cycles: self.cycles,
@@ -275,6 +317,25 @@ impl BenchmarkCommand for DfgArgs {
                 "must be at least 1, got 0".into(),
             ));
         }
+        if self.solver == Solver::GmresMg {
+            // The multigrid hierarchy exists for uniform refinements of the coarse mesh only.
+            if self.adaptive != Adaptive::Uniform {
+                return Err(invalid(
+                    "solver",
+                    "`gmres-mg` needs uniformly refined meshes (`--adaptive uniform`): there is \
+                     no multigrid hierarchy for adaptive meshes; use `--solver direct`"
+                        .into(),
+                ));
+            }
+            if !self.cylinder_radii.is_empty() {
+                return Err(invalid(
+                    "solver",
+                    "`gmres-mg` needs uniformly refined meshes: not with --cylinder-radii; \
+                     use `--solver direct`"
+                        .into(),
+                ));
+            }
+        }
         match self.adaptive {
             Adaptive::Uniform => Ok(()),
             Adaptive::Dwr if self.element == Element::Q1 => Ok(()),
@@ -360,9 +421,16 @@ impl BenchmarkCommand for DfgArgs {
 
 /// One line per finished cycle (cycles counted from 0, as in the record and the summary).
 fn cycle_line(cycle: usize, n_cycles: usize, r: &DfgResult) -> String {
+    let its = r.newton.linear_iterations();
+    let gmres = if its.is_empty() {
+        String::new()
+    } else {
+        let list: Vec<String> = its.iter().map(|i| i.to_string()).collect();
+        format!(" (GMRES {})", list.join("/"))
+    };
     format!(
-        "dfg [{}/{n_cycles}] cycle {cycle}: {} unknowns, {} Newton iterations, c_D = {:.6}, \
-         c_L = {:.6}, Δp = {:.6}, {}",
+        "dfg [{}/{n_cycles}] cycle {cycle}: {} unknowns, {} Newton iterations{gmres}, \
+         c_D = {:.6}, c_L = {:.6}, Δp = {:.6}, {}",
         cycle + 1,
         r.n_dofs,
         r.newton.iterations(),

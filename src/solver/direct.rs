@@ -111,6 +111,19 @@ pub trait LinearSolver {
     /// equations changed at some quadrature points), so reusing work done for the last one is
     /// not worth trying. Solvers that reuse nothing ignore it.
     fn expect_new_matrix(&mut self) {}
+
+    /// Tells the solver the iterate `x` at which the next matrix given to
+    /// [`factorize`](LinearSolver::factorize) is the Jacobian (constraints distributed).
+    /// Solvers that rediscretize the problem on coarser meshes (the multigrid of
+    /// [`crate::solver::mg_solver::GmresMultigrid`]) need it; the default ignores it.
+    fn set_linearization_point(&mut self, _x: &[f64]) {}
+
+    /// Iterations of the last successful [`solve_in_place`](LinearSolver::solve_in_place) or
+    /// [`solve_transpose_in_place`](LinearSolver::solve_transpose_in_place) of an iterative
+    /// solver; `None` for a direct solver (the default).
+    fn last_iterations(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// Fill-reducing column ordering used by [`DirectSolver`].

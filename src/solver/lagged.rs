@@ -102,6 +102,8 @@ struct State<S> {
     stale_for: Option<SparseMatrix>,
     refactor_next: bool,
     stats: LaggedStats,
+    /// GMRES iterations of the last solve (`None`: solved with current factors).
+    last: Option<usize>,
 }
 
 /// A [`LinearSolver`] that reuses the factorization of `S` (module docs).
@@ -135,6 +137,7 @@ impl<S: LinearSolver + Sync> LaggedSolver<S> {
                 stale_for: None,
                 refactor_next: false,
                 stats: LaggedStats::default(),
+                last: None,
             }),
             settings,
             name,
@@ -199,6 +202,7 @@ impl<S: LinearSolver + Send + Sync> LinearSolver for LaggedSolver<S> {
 
     fn solve_in_place(&self, b: &mut [f64]) -> Result<()> {
         let mut st = self.lock();
+        st.last = None;
         let Some(a) = st.stale_for.as_ref() else {
             return st.inner.solve_in_place(b);
         };
@@ -220,6 +224,7 @@ impl<S: LinearSolver + Send + Sync> LinearSolver for LaggedSolver<S> {
                 b.copy_from_slice(&x);
                 st.stats.reuses += 1;
                 st.stats.gmres_iterations += report.iterations;
+                st.last = Some(report.iterations);
                 if report.iterations > self.settings.refactor_above {
                     st.refactor_next = true;
                 }
@@ -235,12 +240,18 @@ impl<S: LinearSolver + Send + Sync> LinearSolver for LaggedSolver<S> {
 
     fn solve_transpose_in_place(&self, b: &mut [f64]) -> Result<()> {
         let mut st = self.lock();
+        st.last = None;
         st.refresh()?;
         st.inner.solve_transpose_in_place(b)
     }
 
     fn name(&self) -> &str {
         &self.name
+    }
+
+    /// GMRES iterations of the last solve if it reused older factors.
+    fn last_iterations(&self) -> Option<usize> {
+        self.lock().last
     }
 
     /// The next [`LinearSolver::factorize`] factorizes.
@@ -335,6 +346,7 @@ mod tests {
         s.solve_in_place(&mut x).unwrap();
         let st = s.stats();
         assert_eq!((st.factorizations, st.reuses, st.fallbacks), (1, 1, 0));
+        assert_eq!(s.last_iterations(), Some(st.gmres_iterations));
         assert!(st.gmres_iterations <= 10, "{st:?}");
         // The solution is that of the new matrix, not of the old one.
         let x1 = direct(&a1, &b, false);

@@ -4,6 +4,7 @@
 pub mod direct;
 pub mod gmres;
 pub mod lagged;
+pub mod mg_solver;
 pub mod multigrid;
 pub mod newton;
 pub mod ordering;

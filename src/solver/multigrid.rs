@@ -371,6 +371,53 @@ impl MeshHierarchy {
         Ok(h)
     }
 
+    /// The hierarchy whose finest level is `mesh`, which must be a uniform refinement of its
+    /// coarse mesh (every active cell on one level `L`): levels `min(coarsest, L) ..= L`.
+    /// The finest level's mesh and dofs are rebuilt from the coarse mesh; its cells are checked
+    /// to be those of `mesh` in the same order (hence the same dof numbering).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] (`solver`) if `mesh` is not uniformly refined or its level
+    /// is 0, or its cells are in another order: no hierarchy of nested uniform meshes exists for it (adaptive and locally refined
+    /// meshes need a hierarchy of their own, which is not implemented).
+    pub fn for_uniform_mesh(
+        mesh: &QuadMesh,
+        coarsest: u8,
+        fe: FeQ,
+        n_fields: usize,
+        constraints: impl Fn(&DofHandler) -> AffineConstraints,
+    ) -> Result<Self> {
+        let (lo, hi) = mesh.level_range();
+        if lo != hi || hi == 0 {
+            return Err(Error::InvalidParameter {
+                name: "solver".into(),
+                reason: format!(
+                    "GMRES + multigrid needs a uniformly refined mesh (at least once), but the \
+                     active cells are on levels {lo}..={hi}; there is no multigrid hierarchy for \
+                     locally refined meshes, use the direct solver"
+                ),
+            });
+        }
+        let h = Self::uniform(
+            mesh.coarse().clone(),
+            coarsest.clamp(1, hi),
+            hi,
+            fe,
+            n_fields,
+            constraints,
+        )?;
+        if h.meshes[h.finest()].cells() != mesh.cells() {
+            return Err(Error::InvalidParameter {
+                name: "solver".into(),
+                reason: "the mesh is uniform but its cells are not in the order of a fresh \
+                         uniform refinement, so the multigrid hierarchy's dof numbering would \
+                         differ; use the direct solver"
+                    .into(),
+            });
+        }
+        Ok(h)
+    }
+
     /// Number of levels.
     pub fn n_levels(&self) -> usize {
         self.meshes.len()
@@ -408,6 +455,17 @@ impl MeshHierarchy {
         x_fine: &[f64],
         a_fine: Arc<SparseMatrix>,
     ) -> Vec<Arc<SparseMatrix>> {
+        self.rediscretize_with(|_| kernel, x_fine, a_fine)
+    }
+
+    /// As [`Self::rediscretize`], with the kernel of coarse level `l` given by `kernel_of(l)`
+    /// (for kernels that carry per-mesh data, e.g. a frozen domain affiliation per patch).
+    pub fn rediscretize_with<'k, K: PatchKernel + 'k>(
+        &self,
+        kernel_of: impl Fn(usize) -> &'k K,
+        x_fine: &[f64],
+        a_fine: Arc<SparseMatrix>,
+    ) -> Vec<Arc<SparseMatrix>> {
         let states = self.inject(x_fine);
         let mut ops: Vec<Arc<SparseMatrix>> = (0..self.finest())
             .map(|l| {
@@ -415,7 +473,7 @@ impl MeshHierarchy {
                 let mut a = assembler.new_matrix();
                 let mut b = vec![0.0; self.dofs[l].n_dofs()];
                 assembler.assemble_system(
-                    kernel,
+                    kernel_of(l),
                     &self.homogeneous[l],
                     Some(&states[l]),
                     &mut a,
