@@ -386,7 +386,7 @@ fn solve_geometric_fixed_point(
                         .fold(f64::INFINITY, |m, c| m.min(c.1));
         let scale = u_max(x).max(1e-6);
         // A limit cycle of the discontinuous χ_s: the frozen solve returns to the state of
-        // two to four iterations before (measured on the level-5 obstacle mesh: a node of
+        // two to eight iterations before (measured on the level-5 obstacle mesh: a node of
         // the extension alternating by 1.09e-3 m, the rest unchanged to 1e-14). Either state
         // is a solution of its own frozen problem; the second is kept.
         let cycled = earlier
@@ -396,11 +396,12 @@ fn solve_geometric_fixed_point(
         {
             return Ok((rep, history, times));
         }
-        // Keep the states of the last three iterations before this one: cycles of period
-        // 2 to 4 (measured on the fourth DWR mesh of fsi-1: period 4, max |du| 1.26e-3,
-        // 1.14e-3, 0.53e-3, 0.66e-3 repeating to 1e-14).
+        // Keep the states of the last seven iterations before this one: cycles of period
+        // 2 to 8 (measured on the fourth DWR mesh of fsi-1: period 4, max |du| 1.26e-3,
+        // 1.14e-3, 0.53e-3, 0.66e-3 repeating to 1e-14; on the level-7 band mesh, 170k
+        // unknowns: period 8, max |du| 0.92e-3 ... 1.02e-3 repeating to 1e-15).
         earlier.push_back(old);
-        if earlier.len() > 3 {
+        if earlier.len() > 7 {
             earlier.pop_front();
         }
     }
