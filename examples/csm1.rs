@@ -501,6 +501,7 @@ fn report(dir: &Path) -> Result<String, String> {
     let q2_ramp10 = find("q2_l4_g4_ramp10_failed")?;
     let q2_g4 = find("q2_l4_g4_ramp10")?;
     let q2_g8 = find("q2_l4_g8_ramp10")?;
+    let q2_l5 = find("q2_l5_g2_ramp10_failed")?;
     let cli = find("cli_g2")?;
     let l3 = find("l3_ramp1")?;
     let g8 = find("g8_l3_ramp10")?;
@@ -586,6 +587,12 @@ fn report(dir: &Path) -> Result<String, String> {
         "Q2",
         ", T_ramp = 10 s",
     );
+    q2_row(
+        &mut s,
+        &q2_l5[get(&q2_l5, 2.0, "q2_l5_g2_ramp10_failed")?],
+        "Q2",
+        ", T_ramp = 10 s, max-move 0.5, lagged LU",
+    );
     let _ = writeln!(
         s,
         "{} (no record) |\n",
@@ -594,7 +601,7 @@ fn report(dir: &Path) -> Result<String, String> {
     let _ = writeln!(
         s,
         "Errors as |(|u| − |ref|)/|ref||; for failed runs the unknowns and u(A) (in parentheses) of \
-         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`, `q2_l4_g4_ramp10/`, `q2_l4_g8_ramp10/`.\n"
+         the last accepted step. Sources: `q2_l4/`, `cli_g2/`, `l3_ramp1/`, `q2_l4_g4_ramp10_failed/`, `q2_l4_g4_ramp10/`, `q2_l4_g8_ramp10/`, `q2_l5_g2_ramp10_failed/` (`cargo run --release --example csm1 -- --gravity 2 --levels 5 --element q2 --ramp 10 --max-move 0.5 --lagged-lu`, 17 min: the step at t = 4.38 s starts from ‖R‖ = 1.3e3 in the v_y / u_y rows at the tip and fails at every step size down to k_min).\n"
     );
     if let Some(r) = cli.first().and_then(|c| c.result.as_ref()) {
         let _ = writeln!(
