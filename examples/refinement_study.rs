@@ -14,6 +14,9 @@
 //! * `dwr_sym`: the mean of the `dwr_pu_abs` indicators and of the absolute partition-of-unity
 //!   indicators of the dual residual `-R'(U_h)(I_2h u_h - u_h, z_h)` (symmetric estimator),
 //!   Dörfler 0.5;
+//! * `dwr_sym_coarsen`: as `dwr_sym`, and patches whose indicator is below 25 % of the mean
+//!   patch indicator are coarsened where the patch structure and 2:1 balance allow
+//!   ([`eulerfsi::mesh::QuadMesh::adapt`]);
 //! * `gradient`: the goal-independent hierarchical gradient indicator of the velocity, fixed
 //!   fraction 0.5 (baseline).
 //! The DWR estimate is computed in every cycle of every strategy.
@@ -48,7 +51,7 @@ pub struct Config {
 }
 
 /// All strategies, in the order of the page.
-const STRATEGIES: [&str; 9] = [
+const STRATEGIES: [&str; 10] = [
     "uniform",
     "dwr",
     "dwr_fraction",
@@ -57,6 +60,7 @@ const STRATEGIES: [&str; 9] = [
     "dwr_pu_abs_03",
     "dwr_pu_balance",
     "dwr_sym",
+    "dwr_sym_coarsen",
     "gradient",
 ];
 
@@ -69,7 +73,7 @@ fn settings_of(name: &str, cfg: &Config) -> AdaptiveSettings {
         "dwr_pu_abs" => (Indicator::DwrPuAbs, Marking::FixedFraction(0.5)),
         "dwr_pu_abs_03" => (Indicator::DwrPuAbs, Marking::FixedFraction(0.3)),
         "dwr_pu_balance" => (Indicator::DwrPu, Marking::ErrorBalancing { order: 2.0 }),
-        "dwr_sym" => (Indicator::DwrSym, Marking::FixedFraction(0.5)),
+        "dwr_sym" | "dwr_sym_coarsen" => (Indicator::DwrSym, Marking::FixedFraction(0.5)),
         "gradient" => (Indicator::Gradient, Marking::FixedFraction(0.5)),
         _ => panic!("unknown strategy {name}"),
     };
@@ -80,6 +84,7 @@ fn settings_of(name: &str, cfg: &Config) -> AdaptiveSettings {
         indicator,
         marking,
         goal: DfgGoal::Drag,
+        coarsen_below: (name == "dwr_sym_coarsen").then_some(0.25),
     }
 }
 
@@ -375,8 +380,9 @@ fn main() -> Result<()> {
         strategies,
         pictures: true,
     };
-    // `report` alone: only the plots and the page from the records on disk.
-    if cfg.strategies != ["report"] {
+    // `report` alone (as the only argument or after max_dofs): only the plots and the page
+    // from the records on disk.
+    if cfg.strategies != ["report"] && args != ["report"] {
         run(&cfg)?;
     }
     // Plots and page from *all* records on disk (strategies may be run separately).

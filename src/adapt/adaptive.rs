@@ -83,6 +83,11 @@ pub struct AdaptiveSettings {
     pub marking: Marking,
     /// The goal functional.
     pub goal: DfgGoal,
+    /// Coarsen the patches whose marking indicator is below this fraction of the mean patch
+    /// indicator ([`super::marking::coarsen_candidates`], [`QuadMesh::adapt`]; never below
+    /// `first_refinements`); `None`: refine only.
+    #[serde(default)]
+    pub coarsen_below: Option<f64>,
 }
 
 impl Default for AdaptiveSettings {
@@ -94,6 +99,7 @@ impl Default for AdaptiveSettings {
             indicator: Indicator::DwrSym,
             marking: Marking::FixedFraction(0.5),
             goal: DfgGoal::Drag,
+            coarsen_below: None,
         }
     }
 }
@@ -251,7 +257,16 @@ pub fn run_dfg_adaptive(
                 Indicator::Uniform => vec![true; mesh.n_active_cells()],
                 _ => cell_flags(&settings.marking.mark(&marking_indicators)),
             };
-            let (new_mesh, _) = mesh.refine(&flags)?;
+            let new_mesh = match (settings.indicator, settings.coarsen_below) {
+                (Indicator::Uniform, _) | (_, None) => mesh.refine(&flags)?.0,
+                (_, Some(fraction)) => {
+                    let coarsen = cell_flags(&super::marking::coarsen_candidates(
+                        &marking_indicators,
+                        fraction,
+                    ));
+                    mesh.adapt(&flags, &coarsen, settings.first_refinements)?
+                }
+            };
             rec.t_refine = t3.elapsed().as_secs_f64();
             previous = Some((std::mem::replace(&mut mesh, new_mesh), dofs.clone(), x));
         }

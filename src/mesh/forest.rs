@@ -522,6 +522,59 @@ impl QuadMesh {
         bad.iter().flat_map(|&b| [b; 4]).collect()
     }
 
+    /// Refines the patches with a `refine` flag and coarsens those whose four cells all carry
+    /// a `coarsen` flag (and no `refine` flag), never below level `min_level`: the mesh is
+    /// rebuilt from the `min_level` mesh by refining every cell that is an ancestor of a
+    /// wanted cell. So coarsening a patch happens only where the patch structure and the 2:1
+    /// balance allow it — the patch's parent and its three siblings must all become leaves, and
+    /// no neighbour may stay two levels finer — and is silently dropped elsewhere.
+    ///
+    /// # Errors
+    /// `min_level` 0 or above [`MAX_LEVEL`]; a cell would exceed [`MAX_LEVEL`].
+    pub fn adapt(&self, refine: &[bool], coarsen: &[bool], min_level: u8) -> Result<QuadMesh> {
+        assert_eq!(refine.len(), self.cells.len());
+        assert_eq!(coarsen.len(), self.cells.len());
+        // Cells that must be refined in the new mesh: every proper ancestor of a wanted cell.
+        let mut split: FxHashSet<CellId> = FxHashSet::default();
+        for p in 0..self.n_patches() {
+            let r = refine[4 * p..4 * p + 4].iter().any(|&f| f);
+            let c = !r && coarsen[4 * p..4 * p + 4].iter().all(|&f| f);
+            let cell = self.cells[4 * p];
+            let wanted = if r {
+                cell.level + 1
+            } else if c && cell.level > min_level {
+                cell.level - 1
+            } else {
+                cell.level
+            };
+            for k in 0..4 {
+                let mut a = self.cells[4 * p + k];
+                if a.level >= wanted {
+                    while a.level >= wanted && a.level > 0 {
+                        a = a.parent();
+                    }
+                    if a.level >= wanted {
+                        continue;
+                    }
+                }
+                loop {
+                    if !split.insert(a) || a.level == 0 {
+                        break;
+                    }
+                    a = a.parent();
+                }
+            }
+        }
+        let mut mesh = QuadMesh::new(self.coarse.clone(), min_level)?;
+        loop {
+            let flags: Vec<bool> = mesh.cells.iter().map(|c| split.contains(c)).collect();
+            if !flags.iter().any(|&f| f) {
+                return Ok(mesh);
+            }
+            mesh = mesh.refine(&flags)?.0;
+        }
+    }
+
     /// Checks the invariants: sorted, patch structure, 2:1 balance. Used by tests.
     pub fn check_invariants(&self) -> std::result::Result<(), String> {
         if self.cells.len() % 4 != 0 {
@@ -628,6 +681,47 @@ mod tests {
         let (lo, hi) = m.level_range();
         assert_eq!(hi, 6);
         assert!(lo <= 3, "the far corner should stay coarse, got level {lo}");
+    }
+
+    #[test]
+    fn adapt_refines_coarsens_and_keeps_the_rest() {
+        let m = QuadMesh::new(unit(), 3).unwrap();
+        let n = m.n_active_cells();
+        let none = vec![false; n];
+        let all = vec![true; n];
+        // Nothing flagged: the same mesh.
+        assert_eq!(m.adapt(&none, &none, 1).unwrap().cells(), m.cells());
+        // Everything coarsened: one level less; never below min_level.
+        let c = m.adapt(&none, &all, 1).unwrap();
+        assert_eq!(c.cells(), QuadMesh::new(unit(), 2).unwrap().cells());
+        let c = m.adapt(&none, &all, 3).unwrap();
+        assert_eq!(c.cells(), m.cells());
+        // Refinement flags: as `refine`.
+        let corner: Vec<bool> = (0..n)
+            .map(|i| {
+                let v = m.cell_vertices(i);
+                v[0][0] < 1e-12 && v[0][1] < 1e-12
+            })
+            .collect();
+        assert_eq!(
+            m.adapt(&corner, &none, 1).unwrap().cells(),
+            m.refine(&corner).unwrap().0.cells()
+        );
+        // Refine at one corner, coarsen the right half (x > 0.5 is the second root): the
+        // right half drops to level 2, the corner goes to level 4, balance holds.
+        let right: Vec<bool> = (0..n).map(|i| m.cell_vertices(i)[0][0] >= 0.5).collect();
+        let a = m.adapt(&corner, &right, 1).unwrap();
+        a.check_invariants().unwrap();
+        for (i, cell) in a.cells().iter().enumerate() {
+            let x = a.cell_vertices(i)[0][0];
+            if x >= 0.5 {
+                assert_eq!(cell.level, 2, "cell {i} at x = {x}");
+            }
+        }
+        assert_eq!(a.level_range().1, 4);
+        // A coarsening flag on part of a patch group is dropped (patch structure).
+        let one: Vec<bool> = (0..n).map(|i| i < 4).collect();
+        assert_eq!(m.adapt(&none, &one, 1).unwrap().cells(), m.cells());
     }
 
     #[test]
