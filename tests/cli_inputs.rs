@@ -111,6 +111,12 @@ fn odd_numerical_options_in_every_subcommand() {
         &["dfg", "--solver", "gmres-mg", "--adaptive", "dwr"],
         &["solver", "uniform"],
     );
+    for c in ["1", "-0.1", "nan", "x"] {
+        refused(
+            &["dfg", "--adaptive", "dwr", "--coarsen-below", c],
+            &["coarsen-below"],
+        );
+    }
     refused(&["ball", "--dt", "1e-300"], &["dt"]);
     refused(&["csm1", "--dt", "1e-300"], &["dt"]);
     refused(&["csm1", "--dt-max", "nan"], &["dt-max"]);

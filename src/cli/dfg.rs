@@ -119,6 +119,12 @@ pub struct DfgArgs {
     /// machine's memory at about 8 KB per unknown.
     #[arg(long, value_name = "N", default_value_t = DfgStudy::default().max_dofs, allow_hyphen_values = true)]
     pub max_dofs: usize,
+    /// With `--adaptive dwr`: also coarsen the patches whose indicator is below this fraction
+    /// of the mean patch indicator, where the patch structure and 2:1 balance allow (in
+    /// [0, 1); default: refine only).
+    #[arg(long, value_name = "FRACTION", allow_hyphen_values = true)]
+    #[serde(default)]
+    pub coarsen_below: Option<f64>,
     /// Constant α_0 of the local projection stabilization (dimensionless, >= 0):
     /// α_P = α_0 h_P² / (ν + |v| h_P) on each patch P.
     #[arg(long, value_name = "A", default_value_t = DfgParams::default().alpha0, allow_hyphen_values = true)]
@@ -246,6 +252,14 @@ impl BenchmarkCommand for DfgArgs {
         }
         if self.cycles == 0 {
             return Err(invalid("cycles", "must be at least 1, got 0".into()));
+        }
+        if let Some(c) = self.coarsen_below {
+            if !(0.0..1.0).contains(&c) {
+                return Err(invalid(
+                    "coarsen-below",
+                    format!("must lie in [0, 1), got {c}"),
+                ));
+            }
         }
         if self.cycles > MAX_CYCLES {
             return Err(invalid(
@@ -623,6 +637,7 @@ impl DfgArgs {
             first_refinements: self.refinements,
             cycles: self.cycles,
             max_dofs: self.max_dofs,
+            coarsen_below: self.coarsen_below,
             ..Default::default()
         };
         let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
