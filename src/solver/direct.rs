@@ -777,51 +777,7 @@ impl LinearSolver for DirectSolver {
 mod tests {
     use super::*;
 
-    /// 2D 5-point Laplacian on an `m x m` grid (Dirichlet), plus a nonsymmetric upwind
-    /// convection term of strength `c` in x and `0.5 c` in y, plus `shift` on the diagonal.
-    fn convection_diffusion(m: usize, c: f64, shift: f64) -> SparseMatrix {
-        let idx = |i: usize, j: usize| i * m + j;
-        let mut rows = Vec::with_capacity(m * m);
-        for i in 0..m {
-            for j in 0..m {
-                let mut r = vec![idx(i, j)];
-                if i > 0 {
-                    r.push(idx(i - 1, j));
-                }
-                if i + 1 < m {
-                    r.push(idx(i + 1, j));
-                }
-                if j > 0 {
-                    r.push(idx(i, j - 1));
-                }
-                if j + 1 < m {
-                    r.push(idx(i, j + 1));
-                }
-                r.sort_unstable();
-                rows.push(r);
-            }
-        }
-        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(m * m, &rows)));
-        for i in 0..m {
-            for j in 0..m {
-                let k = idx(i, j);
-                a.add(k, k, 4.0 + c + 0.5 * c + shift);
-                if i > 0 {
-                    a.add(k, idx(i - 1, j), -1.0 - 0.5 * c);
-                }
-                if i + 1 < m {
-                    a.add(k, idx(i + 1, j), -1.0);
-                }
-                if j > 0 {
-                    a.add(k, idx(i, j - 1), -1.0 - c);
-                }
-                if j + 1 < m {
-                    a.add(k, idx(i, j + 1), -1.0);
-                }
-            }
-        }
-        a
-    }
+    use crate::solver::sparse::test_matrices::convection_diffusion;
 
     /// Saddle-point-like matrix `[[K, Bᵀ], [B, 0]]` whose (2,2) block has *stored* zero
     /// diagonal entries, so pivoting is required.

@@ -270,47 +270,7 @@ mod tests {
 
     /// Nonsymmetric convection–diffusion on an `m x m` grid, convection `c`.
     fn matrix(m: usize, c: f64) -> SparseMatrix {
-        let idx = |i: usize, j: usize| i * m + j;
-        let mut rows = Vec::new();
-        for i in 0..m {
-            for j in 0..m {
-                let mut r = vec![idx(i, j)];
-                if i > 0 {
-                    r.push(idx(i - 1, j));
-                }
-                if i + 1 < m {
-                    r.push(idx(i + 1, j));
-                }
-                if j > 0 {
-                    r.push(idx(i, j - 1));
-                }
-                if j + 1 < m {
-                    r.push(idx(i, j + 1));
-                }
-                r.sort_unstable();
-                rows.push(r);
-            }
-        }
-        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(m * m, &rows)));
-        for i in 0..m {
-            for j in 0..m {
-                let k = idx(i, j);
-                a.add(k, k, 4.0 + 1.5 * c);
-                if i > 0 {
-                    a.add(k, idx(i - 1, j), -1.0 - 0.5 * c);
-                }
-                if i + 1 < m {
-                    a.add(k, idx(i + 1, j), -1.0);
-                }
-                if j > 0 {
-                    a.add(k, idx(i, j - 1), -1.0 - c);
-                }
-                if j + 1 < m {
-                    a.add(k, idx(i, j + 1), -1.0);
-                }
-            }
-        }
-        a
+        crate::solver::sparse::test_matrices::convection_diffusion(m, c, 0.0)
     }
 
     fn rhs(n: usize) -> Vec<f64> {
