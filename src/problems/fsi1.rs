@@ -389,9 +389,21 @@ fn solve_geometric_fixed_point(
         // two to eight iterations before (measured on the level-5 obstacle mesh: a node of
         // the extension alternating by 1.09e-3 m, the rest unchanged to 1e-14). Either state
         // is a solution of its own frozen problem; the second is kept.
+        // Compared in the deformation only, against the deformation's size: the pressure
+        // (O(10) Pa) repeats only to rounding, which exceeded 1e-9 · |u|_max = 2e-12 on the
+        // level-7 band mesh and hid a period-8 cycle there.
+        let u_difference = |b: &[f64]| {
+            (0..dofs.n_nodes())
+                .map(|n| {
+                    (b[n * nf + UX] - x[n * nf + UX])
+                        .abs()
+                        .max((b[n * nf + UY] - x[n * nf + UY]).abs())
+                })
+                .fold(0.0f64, f64::max)
+        };
         let cycled = earlier
             .iter()
-            .any(|b: &Vec<f64>| max_abs_difference(b, x) <= 1e-9 * scale);
+            .any(|b: &Vec<f64>| u_difference(b) <= 1e-9 * scale);
         if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) || cycled
         {
             return Ok((rep, history, times));
@@ -996,14 +1008,6 @@ fn dwr_flags(old: &Fsi1Solution, est: &DwrEstimate) -> Vec<bool> {
         *f |= a.is_none();
     }
     flags
-}
-
-/// `max_i |a_i - b_i|`.
-fn max_abs_difference(a: &[f64], b: &[f64]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| (p - q).abs())
-        .fold(0.0f64, f64::max)
 }
 
 /// Column sums of the per-iteration phase times.
