@@ -26,7 +26,7 @@ use crate::error::{Error, Result};
 use crate::fe::{AffineConstraints, DofHandler, FeQ};
 use crate::mesh::QuadMesh;
 use crate::output::record::{keys, CycleRecord, RecordWriter};
-use crate::physics::navier_stokes::{FluidParams, NavierStokes, VX, VY};
+use crate::physics::navier_stokes::{NavierStokes, VX, VY};
 use crate::physics::poisson::Poisson;
 use crate::problems::dfg::{self, DfgParams, DfgResult};
 use crate::solver::direct::{DirectSolver, LinearSolver};
@@ -293,16 +293,7 @@ fn pu_marking_indicators(
 ) -> Result<Vec<f64>> {
     let cons = dfg::constraints(dofs, params.inflow);
     let assembler = Assembler::new(dofs);
-    let kernel = NavierStokes {
-        fe: FeQ::Q1,
-        params: FluidParams {
-            rho: params.rho,
-            nu: params.nu,
-            alpha0: params.alpha0,
-            delta0: params.delta0,
-            outflow_ids: vec![dfg::ids::OUTFLOW],
-        },
-    };
+    let kernel = ns_kernel(params);
     let pu = estimator::pu_localization(mesh, &assembler, &kernel, x, z).ok_or_else(|| {
         Error::InvalidParameter {
             name: "indicator".into(),
@@ -320,16 +311,7 @@ fn pu_marking_indicators(
 
 /// The Q1 Navier–Stokes kernel of a DFG run.
 fn ns_kernel(params: &DfgParams) -> NavierStokes {
-    NavierStokes {
-        fe: FeQ::Q1,
-        params: FluidParams {
-            rho: params.rho,
-            nu: params.nu,
-            alpha0: params.alpha0,
-            delta0: params.delta0,
-            outflow_ids: vec![dfg::ids::OUTFLOW],
-        },
-    }
+    dfg::kernel(params, FeQ::Q1)
 }
 
 /// One solved and estimated DFG mesh ([`dfg_cycle`]).
@@ -374,16 +356,7 @@ pub fn dfg_cycle(
     cons.distribute(&mut x);
     let assembler = Assembler::new(&dofs);
     let t_setup = t0.elapsed().as_secs_f64();
-    let kernel = NavierStokes {
-        fe: FeQ::Q1,
-        params: FluidParams {
-            rho: params.rho,
-            nu: params.nu,
-            alpha0: params.alpha0,
-            delta0: params.delta0,
-            outflow_ids: vec![dfg::ids::OUTFLOW],
-        },
-    };
+    let kernel = ns_kernel(params);
     // Step 2: Newton.
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
     let mut solver = DirectSolver::new();

@@ -264,16 +264,7 @@ pub fn solve_from(
         None => Assembler::new(&dofs),
     };
     let t_setup = t0.elapsed().as_secs_f64();
-    let kernel = NavierStokes {
-        fe: params.element,
-        params: FluidParams {
-            rho: params.rho,
-            nu: params.nu,
-            alpha0: params.alpha0,
-            delta0: params.delta0,
-            outflow_ids: vec![ids::OUTFLOW],
-        },
-    };
+    let kernel = kernel(params, params.element);
     cons.distribute(&mut x);
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
     let mut direct;
@@ -660,4 +651,18 @@ pub fn write_plots(results: &[DfgResult], element: FeQ, dir: &std::path::Path) -
         &[(&label, results)],
         &dir.join(format!("dfg_convergence_{}.png", element_name(element))),
     )
+}
+
+/// The Navier–Stokes kernel of a DFG run with element `fe` (do-nothing outflow).
+pub fn kernel(params: &DfgParams, fe: FeQ) -> NavierStokes {
+    NavierStokes {
+        fe,
+        params: FluidParams {
+            rho: params.rho,
+            nu: params.nu,
+            alpha0: params.alpha0,
+            delta0: params.delta0,
+            outflow_ids: vec![ids::OUTFLOW],
+        },
+    }
 }
