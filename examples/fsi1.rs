@@ -22,7 +22,11 @@
 //! (0 skips a study), `--band-width W`, `--interior-level L`,
 //! `--max-dofs N`, `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
 //! preconditioners, [`eulerfsi::solver::lagged`]), `--equilibrate` (scale rows and columns
-//! before the LU, [`eulerfsi::solver::scaled`]).
+//! before the LU, [`eulerfsi::solver::scaled`]), `--locally-modified` (resolve the interface
+//! on cut patches by locally modified patches, [`eulerfsi::ips::modified`]), `--verbose`
+//! (Newton and geometry iterations on stderr), `--downstream-columns N` (coarse columns
+//! between the cylinder's box and the outflow; the default 22 puts a mesh line on the bar's
+//! tip, 21 does not), `--first-refinements N` (global refinements of the bulk; default 2).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -47,6 +51,10 @@ struct Options {
     max_dofs: usize,
     lagged_lu: bool,
     equilibrate: bool,
+    locally_modified: bool,
+    verbose: bool,
+    downstream_columns: Option<usize>,
+    first_refinements: Option<u8>,
     out: PathBuf,
 }
 
@@ -63,6 +71,10 @@ fn parse() -> Result<Options, String> {
         max_dofs: 400_000,
         lagged_lu: false,
         equilibrate: false,
+        locally_modified: false,
+        verbose: false,
+        downstream_columns: None,
+        first_refinements: None,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -74,6 +86,14 @@ fn parse() -> Result<Options, String> {
             "--report-only" => o.report_only = true,
             "--lagged-lu" => o.lagged_lu = true,
             "--equilibrate" => o.equilibrate = true,
+            "--locally-modified" => o.locally_modified = true,
+            "--verbose" => o.verbose = true,
+            "--first-refinements" => {
+                o.first_refinements = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?)
+            }
+            "--downstream-columns" => {
+                o.downstream_columns = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?)
+            }
             "--uniform-cycles" => {
                 o.uniform_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
@@ -127,7 +147,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
     let mut all: Vec<(&str, Vec<Fsi1Result>)> = Vec::new();
     // Uniform: from the coarsest mesh (the 550k-unknown fifth mesh needs more than the
     // 24 GB of this machine with the default LU ordering: measured, killed at 23.7 GB).
-    let first = if o.quick { 1 } else { 2 };
+    let first = o.first_refinements.unwrap_or(if o.quick { 1 } else { 2 });
     for (name, refinement, cycles, first, interior) in [
         (
             "uniform",
@@ -188,6 +208,9 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             study.params.lagged_lu = Some(Default::default());
         }
         study.params.equilibrate = o.equilibrate;
+        study.params.fsi.locally_modified = o.locally_modified;
+        study.params.newton.verbose = o.verbose;
+        study.downstream_columns = o.downstream_columns;
         let mut params = serde_json::Map::new();
         params.insert("study".into(), serde_json::to_value(&study).unwrap());
         let dir = o.out.join(name);

@@ -93,6 +93,16 @@ pub struct Fsi1Args {
     /// 2^k × 2^k sub-squares with Gauss points on each (0 to 6).
     #[arg(long, value_name = "K", default_value_t = defaults().fsi.cut_depth, allow_hyphen_values = true)]
     pub cut_depth: u32,
+    /// Resolve the interface by locally modified patches: on a patch the interface crosses,
+    /// nodes move onto the interface and the element is P1 on eight triangles that follow it
+    /// (needs `--element q1`; patches it cannot handle keep the cut-cell quadrature).
+    #[arg(long)]
+    pub locally_modified: bool,
+    /// Columns of the coarse mesh between the cylinder's box and the outflow (>= 1; default
+    /// 22 columns of 0.1 m, which put a mesh line on the bar's tip x = 0.6 on every level; 21
+    /// does not).
+    #[arg(long, value_name = "N", allow_hyphen_values = true)]
+    pub downstream_columns: Option<usize>,
     /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
     /// > 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_u, allow_hyphen_values = true)]
@@ -166,6 +176,7 @@ impl Fsi1Args {
         f.deformation_scale = self.deformation_scale;
         f.alpha0 = self.alpha0;
         f.cut_depth = self.cut_depth;
+        f.locally_modified = self.locally_modified;
         params.inflow = self.inflow;
         params.element = self.element.into();
         params.newton = NewtonSettings {
@@ -191,6 +202,7 @@ impl Fsi1Args {
             band: self.band,
             interior_level: None,
             write_vtu: !self.no_vtu,
+            downstream_columns: self.downstream_columns,
         }
     }
 
@@ -292,6 +304,18 @@ impl BenchmarkCommand for Fsi1Args {
             LU_BYTES_PER_DOF_FSI,
             "lower --max-dofs or --cycles",
         )?;
+        if self.downstream_columns == Some(0) {
+            return Err(invalid(
+                "downstream-columns",
+                "must be at least 1, got 0".into(),
+            ));
+        }
+        if self.locally_modified && self.element != Element::Q1 {
+            return Err(invalid(
+                "locally-modified",
+                "needs `--element q1` (the modified patches carry P1 on triangles)".into(),
+            ));
+        }
         match self.adaptive {
             Adaptive::Dwr if self.element != Element::Q1 => Err(invalid(
                 "adaptive",

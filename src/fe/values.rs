@@ -4,7 +4,7 @@
 //! after [`FeValues::reinit`] on a patch, the physical points, gradients and `JxW` values.
 //! It allocates only when created, never per patch or per point.
 
-use super::element::{FeQ, N_NODES};
+use super::element::{FeQ, CHILD_NODES, N_NODES};
 use super::quadrature::Quadrature;
 
 /// Per-point values of the nine patch shape functions on one physical patch.
@@ -18,6 +18,9 @@ pub struct FeValues {
     points: Vec<[f64; 2]>,
     grads: Vec<[[f64; 2]; N_NODES]>,
     jxw: Vec<f64>,
+    /// The rule per triangle of [`Self::triangles`] (barycentric points, weights summing
+    /// to 1); empty for the patch rules.
+    tri_rule: Vec<([f64; 3], f64)>,
 }
 
 impl FeValues {
@@ -42,6 +45,7 @@ impl FeValues {
             points: vec![[0.0; 2]; n],
             grads: vec![[[0.0; 2]; N_NODES]; n],
             jxw: vec![0.0; n],
+            tri_rule: Vec::new(),
         }
     }
 
@@ -127,7 +131,137 @@ impl FeValues {
     pub fn reference_point(&self, q: usize) -> [f64; 2] {
         self.quad.points[q]
     }
+
+    /// Tables for the P1 element on `n_triangles` triangles of a patch (the locally modified
+    /// patches of [`crate::ips::modified`]), [`TRIANGLE_RULE`] on each of the `4^depth`
+    /// sub-triangles of every triangle (midpoint subdivision); filled by
+    /// [`Self::reinit_triangles`]. Points `q` of triangle `t` are
+    /// `t * m .. (t + 1) * m` with `m = 6 · 4^depth` ([`Self::points_per_triangle`]).
+    pub fn triangles(n_triangles: usize, depth: u32) -> Self {
+        let tri_rule = subdivided_triangle_rule(depth);
+        let n = n_triangles * tri_rule.len();
+        Self {
+            fe: FeQ::Q1,
+            quad: Quadrature {
+                points: vec![[0.0; 2]; n],
+                weights: vec![0.0; n],
+            },
+            ref_values: vec![[0.0; N_NODES]; n],
+            ref_grads: vec![[[0.0; 2]; N_NODES]; n],
+            support: vec![&CHILD_NODES[0][..]; n],
+            points: vec![[0.0; 2]; n],
+            grads: vec![[[0.0; 2]; N_NODES]; n],
+            jxw: vec![0.0; n],
+            tri_rule,
+        }
+    }
+
+    /// Quadrature points per triangle of [`Self::triangles`].
+    pub fn points_per_triangle(&self) -> usize {
+        self.tri_rule.len()
+    }
+
+    /// P1 on the straight triangles `triangles = [(local nodes (counterclockwise), cell)]` with
+    /// the node positions `nodes`: per point the three barycentric values, the constant
+    /// gradients and `JxW`; the support is the triangle's cell ([`CHILD_NODES`]), whose fourth
+    /// node has value and gradient zero. The reference points are the unmodified patch's
+    /// reference positions of the same barycentric combinations. Returns the smallest triangle
+    /// area (non-positive: degenerate or inverted).
+    ///
+    /// # Panics
+    /// If `triangles` does not have the length given to [`Self::triangles`].
+    pub fn reinit_triangles(
+        &mut self,
+        nodes: &[[f64; 2]; N_NODES],
+        triangles: &[([usize; 3], usize)],
+    ) -> f64 {
+        let nq = self.tri_rule.len();
+        assert_eq!(triangles.len() * nq, self.points.len());
+        let mut min_area = f64::INFINITY;
+        for (t, &(tri, cell)) in triangles.iter().enumerate() {
+            let p = tri.map(|k| nodes[k]);
+            let r = tri.map(|k| [(k % 3) as f64 * 0.5, (k / 3) as f64 * 0.5]);
+            let det = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1])
+                - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+            min_area = min_area.min(0.5 * det);
+            // Gradients of the barycentric coordinates.
+            let inv = 1.0 / det;
+            let g = [
+                [(p[1][1] - p[2][1]) * inv, (p[2][0] - p[1][0]) * inv],
+                [(p[2][1] - p[0][1]) * inv, (p[0][0] - p[2][0]) * inv],
+                [(p[0][1] - p[1][1]) * inv, (p[1][0] - p[0][0]) * inv],
+            ];
+            for (i, &(lam, w)) in self.tri_rule.iter().enumerate() {
+                let q = t * nq + i;
+                let mut x = [0.0; 2];
+                let mut xr = [0.0; 2];
+                self.ref_values[q] = [0.0; N_NODES];
+                self.grads[q] = [[0.0; 2]; N_NODES];
+                for j in 0..3 {
+                    self.ref_values[q][tri[j]] = lam[j];
+                    self.grads[q][tri[j]] = g[j];
+                    for a in 0..2 {
+                        x[a] += lam[j] * p[j][a];
+                        xr[a] += lam[j] * r[j][a];
+                    }
+                }
+                self.points[q] = x;
+                self.quad.points[q] = xr;
+                self.quad.weights[q] = w;
+                self.jxw[q] = 0.5 * det * w;
+                self.support[q] = &CHILD_NODES[cell];
+            }
+        }
+        min_area
+    }
 }
+
+/// [`TRIANGLE_RULE`] on each of the `4^depth` sub-triangles of the midpoint subdivision of a
+/// triangle, in barycentric coordinates.
+fn subdivided_triangle_rule(depth: u32) -> Vec<([f64; 3], f64)> {
+    let m = 1usize << depth;
+    let h = 1.0 / m as f64;
+    let w_scale = h * h;
+    let mut rule = Vec::with_capacity(m * m * TRIANGLE_RULE.len());
+    // Sub-triangles in the (λ1, λ2) lattice: "up" (i, j), (i+1, j), (i, j+1) and "down"
+    // (i+1, j), (i+1, j+1), (i, j+1).
+    let mut push = |c: [[f64; 2]; 3]| {
+        for &(lam, w) in &TRIANGLE_RULE {
+            let l1 = lam[0] * c[0][0] + lam[1] * c[1][0] + lam[2] * c[2][0];
+            let l2 = lam[0] * c[0][1] + lam[1] * c[1][1] + lam[2] * c[2][1];
+            rule.push(([1.0 - l1 - l2, l1, l2], w * w_scale));
+        }
+    };
+    for j in 0..m {
+        for i in 0..m - j {
+            let (x, y) = (i as f64 * h, j as f64 * h);
+            push([[x, y], [x + h, y], [x, y + h]]);
+            if i + j + 1 < m {
+                push([[x + h, y], [x + h, y + h], [x, y + h]]);
+            }
+        }
+    }
+    rule
+}
+
+/// The symmetric 6-point rule on a triangle, exact for degree 4 (Dunavant 1985): barycentric
+/// coordinates and weights (summing to 1; times the area).
+pub const TRIANGLE_RULE: [([f64; 3], f64); 6] = {
+    const A1: f64 = 0.816_847_572_980_459;
+    const B1: f64 = 0.091_576_213_509_771;
+    const W1: f64 = 0.109_951_743_655_322;
+    const A2: f64 = 0.108_103_018_168_070;
+    const B2: f64 = 0.445_948_490_915_965;
+    const W2: f64 = 0.223_381_589_678_011;
+    [
+        ([A1, B1, B1], W1),
+        ([B1, A1, B1], W1),
+        ([B1, B1, A1], W1),
+        ([A2, B2, B2], W2),
+        ([B2, A2, B2], W2),
+        ([B2, B2, A2], W2),
+    ]
+};
 
 /// Maps a reference point of a patch to physical coordinates (isoparametric map of `fe`).
 pub fn map_point(fe: FeQ, nodes: &[[f64; 2]; N_NODES], p: [f64; 2]) -> [f64; 2] {
@@ -185,6 +319,63 @@ pub fn inverse_map(fe: FeQ, nodes: &[[f64; 2]; N_NODES], x: [f64; 2]) -> Option<
 
 #[cfg(test)]
 mod tests {
+
+    /// The subdivided triangle rules integrate degree-4 polynomials exactly, and P1 on the
+    /// triangles of a patch reproduces linear functions with their gradients.
+    #[test]
+    fn triangle_rules_and_p1_on_patch_triangles() {
+        // A skewed patch split into eight triangles (cell diagonals a–d).
+        let nodes: [[f64; 2]; N_NODES] = std::array::from_fn(|k| {
+            let (s, t) = ((k % 3) as f64 * 0.5, (k / 3) as f64 * 0.5);
+            [0.3 + s + 0.1 * t, -0.2 + 0.05 * s + 0.8 * t]
+        });
+        let mut tris = Vec::new();
+        for (cell, &[a, b, c, d]) in CHILD_NODES.iter().enumerate() {
+            tris.push(([a, b, d], cell));
+            tris.push(([a, d, c], cell));
+        }
+        for depth in 0..3 {
+            let mut fv = FeValues::triangles(8, depth);
+            assert_eq!(fv.points_per_triangle(), 6 << (2 * depth));
+            assert!(fv.reinit_triangles(&nodes, &tris) > 0.0);
+            // Exact integrals over the polygon via the triangles' own exact rule at depth 0
+            // agree with every depth for x⁴ + x y³ (degree 4).
+            let f = |x: [f64; 2]| x[0].powi(4) + x[0] * x[1].powi(3);
+            let mut ref_fv = FeValues::triangles(8, 0);
+            ref_fv.reinit_triangles(&nodes, &tris);
+            let int = |fv: &FeValues| {
+                (0..fv.n_points())
+                    .map(|q| f(fv.point(q)) * fv.jxw(q))
+                    .sum::<f64>()
+            };
+            assert!((int(&fv) - int(&ref_fv)).abs() < 1e-13, "depth {depth}");
+            // Area of the patch (the straight-sided polygon of its nine nodes).
+            let area: f64 = (0..fv.n_points()).map(|q| fv.jxw(q)).sum();
+            let exact: f64 = tris
+                .iter()
+                .map(|(t, _)| {
+                    let p = t.map(|k| nodes[k]);
+                    0.5 * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1])
+                        - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]))
+                })
+                .sum();
+            assert!((area - exact).abs() < 1e-14);
+            // P1 reproduces l(x) = 2 + 3x - y and its gradient.
+            let l = |x: [f64; 2]| 2.0 + 3.0 * x[0] - x[1];
+            for q in 0..fv.n_points() {
+                let (v, g) = (fv.values(q), fv.grads(q));
+                let val: f64 = (0..N_NODES).map(|k| v[k] * l(nodes[k])).sum();
+                let gx: f64 = (0..N_NODES).map(|k| g[k][0] * l(nodes[k])).sum();
+                let gy: f64 = (0..N_NODES).map(|k| g[k][1] * l(nodes[k])).sum();
+                assert!((val - l(fv.point(q))).abs() < 1e-13);
+                assert!((gx - 3.0).abs() < 1e-12 && (gy + 1.0).abs() < 1e-12);
+                assert!(fv
+                    .support(q)
+                    .iter()
+                    .all(|k| CHILD_NODES[tris[q / fv.points_per_triangle()].1].contains(k)));
+            }
+        }
+    }
     use super::*;
 
     fn skewed_patch() -> [[f64; 2]; 9] {

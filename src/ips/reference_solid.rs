@@ -53,6 +53,21 @@ pub trait ReferenceSolid: Send + Sync {
         let _ = n;
         Vec::new()
     }
+
+    /// Corners of the boundary (points where it is not smooth), for the locally modified
+    /// patches ([`crate::ips::modified`]), which put a node on them. The default: none.
+    fn corners(&self) -> Vec<[f64; 2]> {
+        Vec::new()
+    }
+}
+
+/// The corners of `a` that lie on the boundary of the set combination (neither strictly
+/// inside nor strictly outside it by more than rounding).
+fn boundary_corners(of: &[&dyn ReferenceSolid], result: &dyn ReferenceSolid) -> Vec<[f64; 2]> {
+    of.iter()
+        .flat_map(|s| s.corners())
+        .filter(|&c| result.signed_distance(c).abs() <= 1e-12)
+        .collect()
 }
 
 /// Disk $\{\hat x : |\hat x - c| < r\}$; exact signed distance $|\hat x - c| - r$.
@@ -126,6 +141,11 @@ impl ReferenceSolid for Rectangle {
         let ([x0, y0], [x1, y1]) = (self.min, self.max);
         vec![vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]]]
     }
+
+    fn corners(&self) -> Vec<[f64; 2]> {
+        let ([x0, y0], [x1, y1]) = (self.min, self.max);
+        vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]]
+    }
 }
 
 /// Union $A\cup B$, $d = \min(d_A, d_B)$ (sign-exact; exact distance outside only).
@@ -141,6 +161,12 @@ pub struct Intersection(pub Box<dyn ReferenceSolid>, pub Box<dyn ReferenceSolid>
 pub struct Difference(pub Box<dyn ReferenceSolid>, pub Box<dyn ReferenceSolid>);
 
 impl ReferenceSolid for Union {
+    /// The operands' corners on the boundary of the result (corners where the operands'
+    /// boundaries intersect are not listed).
+    fn corners(&self) -> Vec<[f64; 2]> {
+        boundary_corners(&[self.0.as_ref(), self.1.as_ref()], self)
+    }
+
     fn signed_distance(&self, x: [f64; 2]) -> f64 {
         self.0.signed_distance(x).min(self.1.signed_distance(x))
     }
@@ -157,6 +183,12 @@ impl ReferenceSolid for Union {
 }
 
 impl ReferenceSolid for Intersection {
+    /// The operands' corners on the boundary of the result (corners where the operands'
+    /// boundaries intersect are not listed).
+    fn corners(&self) -> Vec<[f64; 2]> {
+        boundary_corners(&[self.0.as_ref(), self.1.as_ref()], self)
+    }
+
     fn signed_distance(&self, x: [f64; 2]) -> f64 {
         self.0.signed_distance(x).max(self.1.signed_distance(x))
     }
@@ -173,6 +205,12 @@ impl ReferenceSolid for Intersection {
 }
 
 impl ReferenceSolid for Difference {
+    /// The operands' corners on the boundary of the result (corners where the operands'
+    /// boundaries intersect are not listed).
+    fn corners(&self) -> Vec<[f64; 2]> {
+        boundary_corners(&[self.0.as_ref(), self.1.as_ref()], self)
+    }
+
     fn signed_distance(&self, x: [f64; 2]) -> f64 {
         self.0.signed_distance(x).max(-self.1.signed_distance(x))
     }

@@ -285,6 +285,23 @@ pub fn channel_with_hole(
     center: [f64; 2],
     radius: f64,
 ) -> Result<CoarseMesh> {
+    channel_with_hole_columns(length, height, center, radius, None)
+}
+
+/// [`channel_with_hole`] with `downstream_columns` equal columns between the hole's box and
+/// the outflow (`None`: as many as make them closest to square, the default). Another number
+/// moves the vertical mesh lines downstream of the box off the multiples of the box spacing
+/// (e.g. off the fsi-1 bar's tip at `x = 0.6`).
+///
+/// # Errors
+/// As [`channel_with_hole`]; `downstream_columns = Some(0)`.
+pub fn channel_with_hole_columns(
+    length: f64,
+    height: f64,
+    center: [f64; 2],
+    radius: f64,
+    downstream_columns: Option<usize>,
+) -> Result<CoarseMesh> {
     let s = 2.0 * radius; // grid spacing of the box around the hole
     let bad = |reason: &str| Error::InvalidParameter {
         name: "channel".into(),
@@ -306,7 +323,10 @@ pub fn channel_with_hole(
     xs.push(center[0]);
     xs.push(center[0] + s);
     let rest = length - (center[0] + s);
-    let n_right = (rest / s).round().max(1.0) as usize;
+    if downstream_columns == Some(0) {
+        return Err(bad("at least one column downstream of the hole's box"));
+    }
+    let n_right = downstream_columns.unwrap_or_else(|| (rest / s).round().max(1.0) as usize);
     for i in 1..=n_right {
         xs.push(center[0] + s + rest * i as f64 / n_right as f64);
     }

@@ -69,6 +69,7 @@ use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
 use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
 use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
+use crate::ips::modified::{modified_patches, ModifiedPatch};
 use crate::ips::ReferenceSolid;
 use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
 use crate::physics::poisson::TestValues;
@@ -122,6 +123,12 @@ pub struct FsiParams {
     /// affiliation (see [`FullyEulerian`], "Quadrature"); 0 keeps only the fold test `J > 0`.
     #[serde(default = "default_solid_det_min")]
     pub solid_det_min: f64,
+    /// Resolve the interface on the cut patches by locally modified patches
+    /// ([`crate::ips::modified`]: P1 on eight triangles whose edges follow the interface) in
+    /// the frozen-domain problems ([`FullyEulerian::freeze`]); patches the modification cannot
+    /// handle keep the subdivided cut rule.
+    #[serde(default)]
+    pub locally_modified: bool,
 }
 
 /// Default of [`FsiParams::solid_det_min`]: a volume change by a factor 5 either way. The
@@ -144,6 +151,11 @@ pub struct FullyEulerian {
     /// `[u_x (9), u_y (9)]` (indexed by patch) instead of the iterate's: the *frozen-domain*
     /// problem of the geometric fixed-point iteration in `problems::csm`.
     pub frozen_affiliation: Option<Arc<Vec<[f64; 18]>>>,
+    /// The locally modified patches of the frozen state (indexed by patch; `None` entries and
+    /// a `None` table: unmodified), set by [`Self::freeze`] with
+    /// [`FsiParams::locally_modified`]. Used by the discrete residual and Jacobian only (the
+    /// Q2-tested residual of the estimator keeps the cut rule).
+    pub modified_patches: Option<Arc<Vec<Option<ModifiedPatch>>>>,
     /// If set, the backward-Euler time derivative terms of one step (see [`TimeTerms`]).
     pub time: Option<TimeTerms>,
 }
@@ -196,6 +208,10 @@ pub struct FsiTestScratch {
 pub struct FsiScratch {
     standard: FeValues,
     cut: FeValues,
+    /// P1 on the triangles of a resolved locally modified patch.
+    modified: FeValues,
+    /// The same on the sub-triangles of an unresolved (conforming neighbour) patch.
+    modified_cut: FeValues,
     face: FaceValues,
     sampler: PatchSampler,
     stiffness: [[f64; N_NODES]; N_NODES],
@@ -220,8 +236,20 @@ impl FullyEulerian {
             params,
             solid,
             frozen_affiliation: None,
+            modified_patches: None,
             time: None,
         }
+    }
+
+    /// Freezes the domain affiliation at the deformation of the nodal vector `x` on `dofs`
+    /// (the frozen-domain problem of the geometric fixed point, [`Self::frozen_affiliation`]),
+    /// with [`FsiParams::locally_modified`] also the locally modified patches of that state
+    /// (Q1 only: the modification replaces the bilinear cells by linear triangles).
+    pub fn freeze(&mut self, dofs: &crate::fe::DofHandler, x: &[f64]) {
+        let u = Self::local_deformations(dofs, x);
+        self.modified_patches = (self.params.locally_modified && self.fe == FeQ::Q1)
+            .then(|| Arc::new(modified_patches(dofs, self.solid.as_ref(), &u)));
+        self.frozen_affiliation = Some(Arc::new(u));
     }
 
     /// Per-patch local coefficients `field * 9 + node` of the nodal vector `x` on `dofs`
@@ -353,7 +381,15 @@ impl FullyEulerian {
             .expect("the Fully Eulerian kernel needs the iterate");
         let frozen = self.frozen_affiliation.as_ref().map(|f| &f[ctx.patch][..]);
         let ua = affiliation_u.or(frozen).unwrap_or(&c[UX * 9..UY * 9 + 9]);
-        let kind = s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua);
+        // A locally modified patch (discrete form only): P1 on its triangles, each in one phase.
+        let modified = match (&self.modified_patches, tested.is_none()) {
+            (Some(m), true) => m[ctx.patch].as_ref(),
+            _ => None,
+        };
+        let kind = match modified {
+            Some(_) => PatchAffiliation::Cut,
+            None => s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua),
+        };
         let prm = &self.params;
         let (rho_f, mu_f) = (prm.rho_f, prm.rho_f * prm.nu_f);
         let (rho_s, grav) = (prm.rho_s, prm.gravity);
@@ -365,11 +401,23 @@ impl FullyEulerian {
         // Trial values, and the test tables (the trial functions themselves if not `tested`).
         let cut = kind == PatchAffiliation::Cut;
         let (fv, tv): (&FeValues, Option<&TestValues>) = match tested.as_deref_mut() {
-            None => {
-                let fv = if cut { &mut s.cut } else { &mut s.standard };
-                fv.reinit(ctx.nodes);
-                (&*fv, None)
-            }
+            None => match modified {
+                Some(m) => {
+                    let tris = m.triangles.map(|t| (t.nodes, t.cell));
+                    let fv = if m.resolved {
+                        &mut s.modified
+                    } else {
+                        &mut s.modified_cut
+                    };
+                    fv.reinit_triangles(&m.nodes, &tris);
+                    (&*fv, None)
+                }
+                None => {
+                    let fv = if cut { &mut s.cut } else { &mut s.standard };
+                    fv.reinit(ctx.nodes);
+                    (&*fv, None)
+                }
+            },
             Some(t) => {
                 let (fv, tv) = if cut {
                     (&mut t.cut, &mut t.t_cut)
@@ -459,10 +507,13 @@ impl FullyEulerian {
                 let det = (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0];
                 !(det >= prm.solid_det_min && det * prm.solid_det_min <= 1.0)
             };
-            let is_solid = match kind {
-                PatchAffiliation::Fluid => false,
-                PatchAffiliation::Solid => !folded(),
-                PatchAffiliation::Cut => {
+            let is_solid = match (modified, kind) {
+                (Some(m), _) if m.resolved => {
+                    m.triangles[q / fv.points_per_triangle()].solid && !folded()
+                }
+                (None, PatchAffiliation::Fluid) => false,
+                (None, PatchAffiliation::Solid) => !folded(),
+                (_, PatchAffiliation::Cut) | (Some(_), _) => {
                     self.solid.contains(initial_point(fv.point(q), ua_q)) && !folded()
                 }
             };
@@ -661,6 +712,8 @@ impl PatchKernel for FullyEulerian {
         FsiScratch {
             standard: FeValues::standard(self.fe),
             cut: FeValues::new(self.fe, cut_quadrature(self.params.cut_depth)),
+            modified: FeValues::triangles(8, 0),
+            modified_cut: FeValues::triangles(8, self.params.cut_depth),
             face: FaceValues::new(self.fe, self.fe.degree() + 1),
             sampler: PatchSampler::new(self.fe, self.params.cut_depth.max(2)),
             stiffness: [[0.0; N_NODES]; N_NODES],
@@ -710,6 +763,7 @@ mod tests {
             deformation_scale: 7.0,
             cut_depth: 2,
             solid_det_min: default_solid_det_min(),
+            locally_modified: false,
         }
     }
 
@@ -789,6 +843,37 @@ mod tests {
         check(&kernel, &patch(0.4, 0.5), [255; 4], PatchAffiliation::Solid);
         // Cut by the lower edge of the slab.
         check(&kernel, &patch(0.4, 0.42), [255; 4], PatchAffiliation::Cut);
+    }
+
+    /// The element Jacobian of a locally modified patch (P1 on its triangles, resolved and
+    /// unresolved) against central differences, affiliation and geometry frozen.
+    #[test]
+    fn jacobian_matches_finite_differences_on_locally_modified_patches() {
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        let nodes = patch(0.4, 0.42);
+        let c = coefficients(&nodes);
+        let mp = crate::ips::modified::modify_patch(&slab, &nodes, &c[UX * 9..], &[false; 9])
+            .expect("the slab's edge crosses the patch between opposite edges");
+        assert!(mp.resolved && mp.moved[4]);
+        let mut unresolved = mp.clone();
+        unresolved.resolved = false;
+        for m in [mp, unresolved] {
+            let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+            kernel.modified_patches = Some(Arc::new(vec![Some(m.clone())]));
+            let frozen = Frozen {
+                kernel: &kernel,
+                u: c[UX * 9..].to_vec(),
+            };
+            let err = check_jacobian(&frozen, N_FIELDS, &nodes, [255; 4], &c);
+            assert!(
+                err < 1e-7,
+                "resolved {}: relative Jacobian error {err:e}",
+                m.resolved
+            );
+        }
     }
 
     #[test]

@@ -1022,8 +1022,7 @@ impl<'p> Ball<'p> {
         // residual), then re-freeze, until the deformation no longer moves.
         for g in 0..self.params.geometry_iterations {
             let mut kernel = self.kernel();
-            kernel.frozen_affiliation =
-                Some(Arc::new(FullyEulerian::local_deformations(&st.dofs, &x)));
+            kernel.freeze(&st.dofs, &x);
             let sys = StepSystem {
                 assembler: &assembler,
                 locator: &locator,

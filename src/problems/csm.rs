@@ -220,6 +220,7 @@ impl Default for CsmParams {
                 deformation_scale: mu_s / (0.02 * 0.02),
                 cut_depth: 3,
                 solid_det_min: crate::physics::fully_eulerian::default_solid_det_min(),
+                locally_modified: false,
             },
             element: FeQ::Q1,
             n_global: 1,
@@ -658,7 +659,7 @@ pub fn solve_fixed_point(
     let mut first_residual = None;
     for _ in 0..max_fp {
         let mut kernel = FullyEulerian::new(dofs.fe(), fp.clone(), solid.clone());
-        kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
+        kernel.freeze(dofs, x);
         let system = AssembledSystem::new(&assembler, &kernel, &cons);
         let old = x.clone();
         let rep = newton_natural(&system, x, &mut solver, &settings)?;
@@ -1001,9 +1002,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
         let nf = self.dofs.n_fields();
         let mut frozen_at = x_old.to_vec();
         for it in 0..self.params.pseudo_time.geometry_iterations.max(1) {
-            kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(
-                &self.dofs, &frozen_at,
-            )));
+            kernel.freeze(&self.dofs, &frozen_at);
             let system = AssembledSystem::new(&assembler, &kernel, &self.cons);
             let start = x.clone();
             if it > 0 {

@@ -24,6 +24,7 @@ use crate::fe::values::FaceValues;
 use crate::fe::{AffineConstraints, DofHandler, FeQ, N_NODES};
 use crate::ips::reference_solid::{turek_hron_bar, TUREK_HRON_BAR_RECTANGLE};
 use crate::ips::ReferenceSolid;
+use crate::mesh::coarse::{self, CoarseMesh};
 use crate::mesh::QuadMesh;
 use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, P, UX, UY, VX, VY};
 use crate::physics::solid_law::SvkEulerian;
@@ -235,7 +236,7 @@ pub fn solve(
     let mut x = x0.unwrap_or_else(|| vec![0.0; dofs.n_dofs()]);
     cons.distribute(&mut x);
     let mut solver = Fsi1Solver::new(params);
-    let (report, geometry, geometry_times) = solve_geometric_fixed_point(
+    let (report, geometry, geometry_times, frozen) = solve_geometric_fixed_point(
         &dofs,
         &assembler,
         &kernel,
@@ -247,9 +248,11 @@ pub fn solve(
     let linear = solver.stats();
     let newton_iterations = geometry.iter().map(|g| g.0).sum();
     let t_phases = geometry_phase_times(&geometry_times);
-    let (drag, lift) = residual_forces(&dofs, &assembler, &kernel, &x);
+    // The residual of the discrete problem the last solve satisfied: the affiliation (and the
+    // locally modified patches) frozen at the state that solve started from.
+    let (drag, lift) = residual_forces(&dofs, &assembler, &frozen, &x);
     let (drag_boundary, lift_boundary) = boundary_forces(&dofs, &x, &params.fsi);
-    let (_, u_a) = csm::tip_deformation(&dofs, &x, TIP)?;
+    let (_, u_a) = tip_deformation(&dofs, &x, &frozen, TIP)?;
     drop(assembler);
     let result = Fsi1Result {
         n_dofs: dofs.n_dofs(),
@@ -271,6 +274,86 @@ pub fn solve(
         linear,
     };
     Ok((result, dofs, x))
+}
+
+/// `(x_A, u(x_A))` with `x_A − u(x_A) = a` as [`csm::tip_deformation`], the deformation
+/// evaluated with the element of the solve: P1 on the triangles of the locally modified
+/// patches of `kernel` (Q1 elsewhere).
+///
+/// # Errors
+/// As [`csm::tip_deformation`].
+pub fn tip_deformation(
+    dofs: &DofHandler,
+    x: &[f64],
+    kernel: &FullyEulerian,
+    a: [f64; 2],
+) -> Result<([f64; 2], [f64; 2])> {
+    use crate::assembly::norms;
+    let Some(mods) = &kernel.modified_patches else {
+        return csm::tip_deformation(dofs, x, a);
+    };
+    let fail = |reason: String| Error::InvalidParameter {
+        name: "tip point".into(),
+        reason,
+    };
+    let nf = dofs.n_fields();
+    // u and ∇u at `pt`.
+    let eval = |pt: [f64; 2]| -> Option<([f64; 2], [[f64; 2]; 2])> {
+        let loc = norms::locate_point(dofs, pt)?;
+        let Some(m) = mods[loc.patch].as_ref() else {
+            let (ux, gx) = norms::evaluate(dofs, x, UX, &loc);
+            let (uy, gy) = norms::evaluate(dofs, x, UY, &loc);
+            return Some(([ux, uy], [gx, gy]));
+        };
+        // The triangle whose smallest barycentric coordinate of `pt` is largest.
+        let g = dofs.patch_nodes(loc.patch);
+        let mut best: Option<(f64, [usize; 3], [f64; 3], [[f64; 2]; 3])> = None;
+        for t in &m.triangles {
+            let p = t.nodes.map(|k| m.nodes[k]);
+            let det = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1])
+                - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+            let lam = |i: usize| {
+                let (b, c) = (p[(i + 1) % 3], p[(i + 2) % 3]);
+                ((b[0] - pt[0]) * (c[1] - pt[1]) - (c[0] - pt[0]) * (b[1] - pt[1])) / det
+            };
+            let l = [lam(0), lam(1), lam(2)];
+            let grads = std::array::from_fn(|i| {
+                let (b, c) = (p[(i + 1) % 3], p[(i + 2) % 3]);
+                [(b[1] - c[1]) / det, (c[0] - b[0]) / det]
+            });
+            let worst = l[0].min(l[1]).min(l[2]);
+            if best.as_ref().is_none_or(|b| worst > b.0) {
+                best = Some((worst, t.nodes, l, grads));
+            }
+        }
+        let (_, tri, l, grads) = best?;
+        let (mut u, mut gu) = ([0.0; 2], [[0.0; 2]; 2]);
+        for i in 0..3 {
+            let node = g[tri[i]];
+            for (c, f) in [UX, UY].into_iter().enumerate() {
+                u[c] += x[node * nf + f] * l[i];
+                gu[c][0] += x[node * nf + f] * grads[i][0];
+                gu[c][1] += x[node * nf + f] * grads[i][1];
+            }
+        }
+        Some((u, gu))
+    };
+    let mut pt = a;
+    for _ in 0..50 {
+        let (u, gu) = eval(pt).ok_or_else(|| fail(format!("{pt:?} is outside the mesh")))?;
+        let r = [pt[0] - u[0] - a[0], pt[1] - u[1] - a[1]];
+        if r[0].abs() + r[1].abs() < 1e-13 {
+            return Ok((pt, u));
+        }
+        let f = [[1.0 - gu[0][0], -gu[0][1]], [-gu[1][0], 1.0 - gu[1][1]]];
+        let det = f[0][0] * f[1][1] - f[0][1] * f[1][0];
+        if !(det.abs() > 1e-12) {
+            return Err(fail(format!("singular I - ∇u at {pt:?}")));
+        }
+        pt[0] -= (f[1][1] * r[0] - f[0][1] * r[1]) / det;
+        pt[1] -= (-f[1][0] * r[0] + f[0][0] * r[1]) / det;
+    }
+    Err(fail("no convergence in 50 iterations".into()))
 }
 
 /// The linear solver of [`solve`] chosen by [`Fsi1Params::lagged_lu`] and
@@ -338,7 +421,12 @@ fn solve_geometric_fixed_point(
     x: &mut Vec<f64>,
     solver: &mut dyn LinearSolver,
     params: &Fsi1Params,
-) -> Result<(NewtonReport, Vec<(usize, f64)>, Vec<[f64; 3]>)> {
+) -> Result<(
+    NewtonReport,
+    Vec<(usize, f64)>,
+    Vec<[f64; 3]>,
+    FullyEulerian,
+)> {
     let nf = dofs.n_fields();
     let u_max = |x: &[f64]| {
         (0..dofs.n_nodes())
@@ -350,9 +438,11 @@ fn solve_geometric_fixed_point(
     let mut history: Vec<(usize, f64)> = Vec::new();
     let mut times: Vec<[f64; 3]> = Vec::new();
     let mut earlier: std::collections::VecDeque<Vec<f64>> = std::collections::VecDeque::new();
+    let mut aitken: Option<(Vec<f64>, f64)> = None;
+    let mut omega = 1.0;
     for _ in 0..params.max_geometry_iterations {
         let mut frozen = kernel.clone();
-        frozen.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, x)));
+        frozen.freeze(dofs, x);
         let system = AssembledSystem::new(assembler, &frozen, cons);
         let old = x.clone();
         if !history.is_empty() {
@@ -406,12 +496,40 @@ fn solve_geometric_fixed_point(
             .any(|b: &Vec<f64>| u_difference(b) <= 1e-9 * scale);
         if change <= params.geometry_tol * scale || (stagnated && change <= 1e-3 * scale) || cycled
         {
-            return Ok((rep, history, times));
+            return Ok((rep, history, times, frozen));
         }
         // Keep the states of the last seven iterations before this one: cycles of period
         // 2 to 8 (measured on the fourth DWR mesh of fsi-1: period 4, max |du| 1.26e-3,
         // 1.14e-3, 0.53e-3, 0.66e-3 repeating to 1e-14; on the level-7 band mesh, 170k
         // unknowns: period 8, max |du| 0.92e-3 ... 1.02e-3 repeating to 1e-15).
+        if kernel.params.locally_modified {
+            // Locally modified patches make the frozen geometry a continuous function of the
+            // deformation: the iteration contracts, but slowly (measured on the level-3 band
+            // mesh with the tip off the mesh lines: factor 0.86 per iteration). Aitken's
+            // dynamic relaxation of the next frozen state `x_k + ω_k r_k`, `r_k = G(x_k) - x_k`
+            // (Küttler & Wall, Comput. Mech. 43 (2008)), with the products taken over the
+            // deformation.
+            let r: Vec<f64> = x.iter().zip(&old).map(|(a, b)| a - b).collect();
+            if let Some((r_prev, w_prev)) = &aitken {
+                let (mut num, mut den) = (0.0, 0.0);
+                for n in 0..dofs.n_nodes() {
+                    for f in [UX, UY] {
+                        let d = r[n * nf + f] - r_prev[n * nf + f];
+                        num += r_prev[n * nf + f] * d;
+                        den += d * d;
+                    }
+                }
+                omega = if den > 0.0 {
+                    (-w_prev * num / den).clamp(0.1, 20.0)
+                } else {
+                    *w_prev
+                };
+            }
+            for (xi, (oi, ri)) in x.iter_mut().zip(old.iter().zip(&r)) {
+                *xi = oi + omega * ri;
+            }
+            aitken = Some((r, omega));
+        }
         earlier.push_back(old);
         if earlier.len() > 7 {
             earlier.pop_front();
@@ -566,6 +684,11 @@ pub struct Fsi1Study {
     pub interior_level: Option<u8>,
     /// Write a VTU file of every solution.
     pub write_vtu: bool,
+    /// Columns of the coarse mesh between the cylinder's box and the outflow
+    /// ([`coarse::channel_with_hole_columns`]; `None`: 22, spacing 0.1, which puts a mesh
+    /// line on the bar's tip `x = 0.6` on every level; 21 moves the lines off it).
+    #[serde(default)]
+    pub downstream_columns: Option<usize>,
 }
 
 impl Default for Fsi1Study {
@@ -579,7 +702,23 @@ impl Default for Fsi1Study {
             band: 2.0,
             interior_level: None,
             write_vtu: true,
+            downstream_columns: None,
         }
+    }
+}
+
+/// The coarse Turek–Hron channel with `downstream_columns` columns downstream of the
+/// cylinder's box (`None`: the default of [`csm::coarse_mesh`]).
+pub fn coarse_mesh(downstream_columns: Option<usize>) -> Result<Arc<CoarseMesh>> {
+    match downstream_columns {
+        None => Ok(csm::coarse_mesh()),
+        Some(n) => Ok(Arc::new(coarse::channel_with_hole_columns(
+            csm::LENGTH,
+            csm::HEIGHT,
+            csm::CENTER,
+            csm::RADIUS,
+            Some(n),
+        )?)),
     }
 }
 
@@ -625,7 +764,29 @@ pub fn obstacle_band_mesh(
     interior_level: u8,
     previous: Option<&Fsi1Solution>,
 ) -> Result<QuadMesh> {
-    let base = QuadMesh::new(csm::coarse_mesh(), n_global)?;
+    obstacle_band_mesh_on(
+        csm::coarse_mesh(),
+        n_global,
+        level,
+        band,
+        interior_level,
+        previous,
+    )
+}
+
+/// [`obstacle_band_mesh`] on the coarse mesh `coarse` (e.g. [`coarse_mesh`]).
+///
+/// # Errors
+/// Invalid levels.
+pub fn obstacle_band_mesh_on(
+    coarse: Arc<CoarseMesh>,
+    n_global: u8,
+    level: u8,
+    band: f64,
+    interior_level: u8,
+    previous: Option<&Fsi1Solution>,
+) -> Result<QuadMesh> {
+    let base = QuadMesh::new(coarse, n_global)?;
     if level <= n_global {
         return Ok(base);
     }
@@ -753,6 +914,7 @@ pub fn run_study(
             ),
         });
     }
+    let coarse = coarse_mesh(study.downstream_columns)?;
     let mut results = Vec::new();
     let mut previous: Option<Fsi1Solution> = None;
     let mut last_estimate: Option<DwrEstimate> = None;
@@ -771,15 +933,19 @@ pub fn run_study(
                     if estimated_dofs(study.first_refinements + c) > study.max_dofs {
                         break;
                     }
-                    QuadMesh::new(csm::coarse_mesh(), study.first_refinements + c)?
+                    QuadMesh::new(coarse.clone(), study.first_refinements + c)?
                 }
                 Fsi1Refinement::Interface => match study.interior_level {
-                    None => obstacle_mesh(
+                    None => obstacle_band_mesh_on(
+                        coarse.clone(),
                         study.first_refinements,
                         study.first_refinements + 1 + c,
                         study.band,
+                        study.first_refinements + 1 + c,
+                        None,
                     )?,
-                    Some(interior) => obstacle_band_mesh(
+                    Some(interior) => obstacle_band_mesh_on(
+                        coarse.clone(),
                         study.first_refinements,
                         study.first_refinements + 1 + c,
                         study.band,
@@ -787,10 +953,13 @@ pub fn run_study(
                         previous.as_ref(),
                     )?,
                 },
-                Fsi1Refinement::Dwr => obstacle_mesh(
+                Fsi1Refinement::Dwr => obstacle_band_mesh_on(
+                    coarse.clone(),
                     study.first_refinements,
                     study.first_refinements + 1,
                     study.band,
+                    study.first_refinements + 1,
+                    None,
                 )?,
             },
         };

@@ -1,0 +1,737 @@
+//! Locally modified patches: the interface resolved by the edges of eight triangles
+//! (DESIGN §2.6; the locally modified parametric finite elements of Frei & Richter, SIAM J.
+//! Numer. Anal. 52 (2014) 2315–2334, here on the Q1 patches of this code).
+//!
+//! # Why
+//! On a cut patch the Q1 functions of the four cells cannot have a kink inside a cell. The
+//! deformation equation of the solid, `s_d (v·∇u − v, ψ)_S`, forces `v = 0` on the solid part
+//! of a cut cell, and a bilinear function that vanishes on a set of positive area vanishes on
+//! the whole cell: the fluid then flows around the hull of the cut cells (measured on fsi-1:
+//! a bar 25 % too thick on three levels, drag +2 %, `docs/results/fsi1_analysis.md`).
+//!
+//! # What
+//! A patch the interface crosses once (two crossings of its boundary, on two different patch
+//! edges) keeps its nine nodes and its dofs, but the nodes move: the midpoints of the two
+//! crossed edges slide along their edges onto the crossings, and the centre moves onto the
+//! interface when the interface passes near it (or cuts the patch between opposite edges).
+//! The four cells are split into two triangles each, and the element on the patch is P1 on
+//! these eight triangles, every triangle in one phase (decided at its centroid). The interface
+//! is then a polyline of triangle edges through nodes: `v = 0` holds on it exactly, and the
+//! fluid velocity is free up to it.
+//!
+//! The configurations (patch edges numbered bottom 0, right 1, top 2, left 3):
+//! * **opposite** edges crossed: both midpoints onto the crossings, the centre onto the
+//!   interface along the line through the other two midpoints;
+//! * **adjacent** edges crossed (a corner cut off): both midpoints onto the crossings; if the
+//!   interface passes within 0.2 diagonals of the centre, the centre moves onto it along the
+//!   diagonal from the cut-off corner and the corner cell is split through corner and centre,
+//!   else the centre stays and the corner cell is split along the interface.
+//!
+//! Crossings are located by bisection of `χ_s` along a straight path, with the deformation
+//! that decides the affiliation interpolated by the unmodified Q1 functions (the frozen state
+//! of the geometric fixed point). A crossing is kept at least [`MIN_FRACTION`] of a cell edge
+//! away from the vertices, so no triangle degenerates (this moves the discrete interface by at
+//! most that fraction of a cell where it passes close to a vertex). Every other case — more
+//! crossings, two on one edge, a crossed edge on the domain boundary, hanging nodes, a
+//! triangle that would be inverted or would contain points of both phases — keeps the
+//! unmodified patch and its subdivided cut rule ([`super::affiliation::cut_quadrature`]).
+//!
+//! Neighbouring patches share the moved midpoint of their common edge: [`modified_patches`]
+//! computes it from the edge alone (canonical orientation, bitwise equal from both sides) and
+//! drops a modification whose moved node is not moved identically by every patch containing it.
+
+use crate::fe::element::{FeQ, CHILD_NODES, N_NODES};
+use crate::fe::DofHandler;
+use crate::ips::affiliation::initial_point;
+use crate::ips::ReferenceSolid;
+use rayon::prelude::*;
+
+/// Smallest distance of a moved node from a vertex, as a fraction of a cell edge.
+pub const MIN_FRACTION: f64 = 0.04;
+
+/// The boundary of a patch as a loop of local nodes, counterclockwise from node 0; loop
+/// sub-edges `2e` and `2e + 1` form patch edge `e` (bottom, right, top, left).
+const LOOP: [usize; 8] = [0, 1, 2, 5, 8, 7, 6, 3];
+/// Midpoint node of patch edge `e`.
+const EDGE_MID: [usize; 4] = [1, 5, 7, 3];
+/// The vertex shared by patch edges `e` and `e + 1 (mod 4)`.
+const CORNER: [usize; 4] = [2, 8, 6, 0];
+/// Bisection steps (the crossing to 2^-50 of the path length).
+const BISECTION_STEPS: usize = 50;
+
+/// One triangle of a modified patch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle {
+    /// Local patch nodes, counterclockwise.
+    pub nodes: [usize; 3],
+    /// The patch cell (0..4) it lies in: its nodes are among [`CHILD_NODES`]`[cell]`.
+    pub cell: usize,
+    /// Whether it is solid.
+    pub solid: bool,
+}
+
+/// A locally modified patch: moved node positions and eight single-phase triangles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModifiedPatch {
+    /// Physical positions of the nine nodes after the modification.
+    pub nodes: [[f64; 2]; N_NODES],
+    /// Which nodes moved.
+    pub moved: [bool; N_NODES],
+    /// The eight triangles, two per cell.
+    pub triangles: [Triangle; 8],
+    /// Whether the triangles resolve the interface (each in one phase, [`Triangle::solid`]).
+    /// `false`: a patch whose own cut is not resolved but whose neighbours moved nodes of its
+    /// edges; it takes their positions to stay conforming, and its phases are decided per
+    /// quadrature point of a subdivided triangle rule (`Triangle::solid` meaningless).
+    pub resolved: bool,
+}
+
+impl ModifiedPatch {
+    /// Area of the solid triangles.
+    pub fn solid_area(&self) -> f64 {
+        self.triangles
+            .iter()
+            .filter(|t| t.solid)
+            .map(|t| triangle_area(t.nodes.map(|k| self.nodes[k])))
+            .sum()
+    }
+}
+
+/// Reference coordinates of local node `k`.
+fn reference(k: usize) -> [f64; 2] {
+    [(k % 3) as f64 * 0.5, (k / 3) as f64 * 0.5]
+}
+
+fn triangle_area(p: [[f64; 2]; 3]) -> f64 {
+    0.5 * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]))
+}
+
+/// Largest interior angle (radians) of a triangle.
+fn max_angle(p: [[f64; 2]; 3]) -> f64 {
+    let mut m = 0.0f64;
+    for i in 0..3 {
+        let (a, b, c) = (p[i], p[(i + 1) % 3], p[(i + 2) % 3]);
+        let (u, v) = ([b[0] - a[0], b[1] - a[1]], [c[0] - a[0], c[1] - a[1]]);
+        let cos = (u[0] * v[0] + u[1] * v[1]) / (u[0].hypot(u[1]) * v[0].hypot(v[1]));
+        m = m.max(cos.clamp(-1.0, 1.0).acos());
+    }
+    m
+}
+
+/// The patch data the modification needs.
+struct Local<'a> {
+    solid: &'a dyn ReferenceSolid,
+    nodes: &'a [[f64; 2]; N_NODES],
+    /// `[u_x (9), u_y (9)]`.
+    u: &'a [f64],
+}
+
+impl Local<'_> {
+    fn node_solid(&self, k: usize) -> bool {
+        self.solid
+            .contains(initial_point(self.nodes[k], [self.u[k], self.u[9 + k]]))
+    }
+
+    /// Position and `χ_s` at reference point `r` (unmodified Q1 interpolation).
+    fn at(&self, r: [f64; 2]) -> ([f64; 2], bool) {
+        let (val, _) = FeQ::Q1.shape(r);
+        let (mut x, mut u) = ([0.0; 2], [0.0; 2]);
+        for k in 0..N_NODES {
+            for a in 0..2 {
+                x[a] += self.nodes[k][a] * val[k];
+            }
+            u[0] += self.u[k] * val[k];
+            u[1] += self.u[9 + k] * val[k];
+        }
+        (x, self.solid.contains(initial_point(x, u)))
+    }
+
+    /// The crossing on the cell edge between local nodes `a` and `b` (phases differ), kept
+    /// [`MIN_FRACTION`] away from `vertex`. Computed from the edge alone in a canonical
+    /// orientation, so both patches sharing the edge get the same bits. Returns the physical
+    /// point and its reference coordinates in this patch.
+    fn edge_crossing(&self, a: usize, b: usize, vertex: usize) -> ([f64; 2], [f64; 2]) {
+        let (xa, xb) = (self.nodes[a], self.nodes[b]);
+        let (p, q) = if (xa[0], xa[1]) <= (xb[0], xb[1]) {
+            (a, b)
+        } else {
+            (b, a)
+        };
+        let (xp, xq) = (self.nodes[p], self.nodes[q]);
+        let (up, uq) = ([self.u[p], self.u[9 + p]], [self.u[q], self.u[9 + q]]);
+        let solid_at = |s: f64| {
+            let x = [xp[0] + s * (xq[0] - xp[0]), xp[1] + s * (xq[1] - xp[1])];
+            let u = [up[0] + s * (uq[0] - up[0]), up[1] + s * (uq[1] - up[1])];
+            self.solid.contains(initial_point(x, u))
+        };
+        let s0 = solid_at(0.0);
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..BISECTION_STEPS {
+            let mid = 0.5 * (lo + hi);
+            if solid_at(mid) == s0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let mut s = 0.5 * (lo + hi);
+        if vertex == p {
+            s = s.max(MIN_FRACTION);
+        } else {
+            s = s.min(1.0 - MIN_FRACTION);
+        }
+        let x = [xp[0] + s * (xq[0] - xp[0]), xp[1] + s * (xq[1] - xp[1])];
+        let (rp, rq) = (reference(p), reference(q));
+        let r = [rp[0] + s * (rq[0] - rp[0]), rp[1] + s * (rq[1] - rp[1])];
+        (x, r)
+    }
+
+    /// The current position `x` (and its reference coordinates) of the reference solid's corner
+    /// `x − u(x) = ĉ` in this patch: `Some(None)` if no corner lies in it, `None` (the patch
+    /// cannot be modified) if two do or one lies within half [`MIN_FRACTION`] of the patch
+    /// boundary (in reference coordinates).
+    fn corner_in_patch(&self) -> Option<Option<([f64; 2], [f64; 2])>> {
+        let mut found = None;
+        for c in self.solid.corners() {
+            // x = ĉ + u(x), started at ĉ; u varies little over a patch.
+            let mut x = c;
+            let mut r = None;
+            for _ in 0..8 {
+                r = crate::fe::values::inverse_map(FeQ::Q1, self.nodes, x);
+                let Some(rr) = r else { break };
+                let (val, _) = FeQ::Q1.shape([rr[0].clamp(0.0, 1.0), rr[1].clamp(0.0, 1.0)]);
+                let mut u = [0.0; 2];
+                for k in 0..N_NODES {
+                    u[0] += self.u[k] * val[k];
+                    u[1] += self.u[9 + k] * val[k];
+                }
+                x = [c[0] + u[0], c[1] + u[1]];
+            }
+            let Some(r) = r else { continue };
+            let margin = 0.5 * MIN_FRACTION;
+            let inside = |m: f64| r.iter().all(|&t| t > -m && t < 1.0 + m);
+            if !inside(1e-12) {
+                continue;
+            }
+            if found.is_some() || !inside(-margin) {
+                return None;
+            }
+            found = Some((x, r));
+        }
+        Some(found)
+    }
+
+    /// The crossing of `χ_s` on the straight reference path `from → to` as a path parameter,
+    /// or `None` if both ends are in the same phase.
+    fn path_crossing(&self, from: [f64; 2], to: [f64; 2]) -> Option<f64> {
+        let point = |t: f64| {
+            [
+                from[0] + t * (to[0] - from[0]),
+                from[1] + t * (to[1] - from[1]),
+            ]
+        };
+        let s0 = self.at(from).1;
+        if self.at(to).1 == s0 {
+            return None;
+        }
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..BISECTION_STEPS {
+            let mid = 0.5 * (lo + hi);
+            if self.at(point(mid)).1 == s0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Some(0.5 * (lo + hi))
+    }
+}
+
+/// The locally modified version of one patch, or `None` if the interface does not cross it
+/// in one of the configurations of the [module documentation](self).
+///
+/// `nodes` are the nine node positions, `u = [u_x (9), u_y (9)]` the deformation that decides
+/// the affiliation, `fixed[k]` forbids moving node `k` (domain boundary nodes).
+pub fn modify_patch(
+    solid: &dyn ReferenceSolid,
+    nodes: &[[f64; 2]; N_NODES],
+    u: &[f64],
+    fixed: &[bool; N_NODES],
+) -> Option<ModifiedPatch> {
+    let loc = Local { solid, nodes, u };
+    let phase: [bool; N_NODES] = std::array::from_fn(|k| loc.node_solid(k));
+    if phase.iter().all(|&p| p == phase[0]) {
+        return None;
+    }
+    // Phase changes along the boundary loop.
+    let changes: Vec<usize> = (0..8)
+        .filter(|&i| phase[LOOP[i]] != phase[LOOP[(i + 1) % 8]])
+        .collect();
+    if changes.len() != 2 {
+        return None;
+    }
+    let (e1, e2) = (changes[0] / 2, changes[1] / 2);
+    if e1 == e2 {
+        return None;
+    }
+    let mut pos = *nodes;
+    let mut refs: [[f64; 2]; N_NODES] = std::array::from_fn(reference);
+    let mut moved = [false; N_NODES];
+    for &i in &changes {
+        let e = i / 2;
+        let mid = EDGE_MID[e];
+        if fixed[mid] {
+            return None;
+        }
+        let (a, b) = (LOOP[i], LOOP[(i + 1) % 8]);
+        let vertex = if a == mid { b } else { a };
+        let (x, r) = loc.edge_crossing(a, b, vertex);
+        pos[mid] = x;
+        refs[mid] = r;
+        moved[mid] = true;
+    }
+    // The centre and the forced diagonals: `forced[cell] = Some(d)` with `d` the pair of
+    // opposite cell nodes the split must use.
+    let mut forced: [Option<(usize, usize)>; 4] = [None; 4];
+    let move_centre = |t: f64, from: [f64; 2], to: [f64; 2]| {
+        let t = t.clamp(0.5 * MIN_FRACTION, 1.0 - 0.5 * MIN_FRACTION);
+        let r = [
+            from[0] + t * (to[0] - from[0]),
+            from[1] + t * (to[1] - from[1]),
+        ];
+        (loc.at(r).0, r)
+    };
+    // A corner of the reference solid whose current position lies in the patch (at most
+    // one, away from the patch boundary): only the corner configuration can take it.
+    let solid_corner = loc.corner_in_patch()?;
+    if (e1 + 2) % 4 == e2 {
+        if solid_corner.is_some() {
+            return None;
+        }
+        // Opposite edges: the centre onto the interface between the other two midpoints.
+        let (from, to) = (
+            reference(EDGE_MID[(e1 + 1) % 4]),
+            reference(EDGE_MID[(e1 + 3) % 4]),
+        );
+        let t = loc.path_crossing(from, to)?;
+        let (x, r) = move_centre(t, from, to);
+        pos[4] = x;
+        refs[4] = r;
+        moved[4] = true;
+    } else {
+        // Adjacent edges: the corner between them is cut off.
+        let e = if (e1 + 1) % 4 == e2 { e1 } else { e2 };
+        let corner = CORNER[e];
+        let opposite = 8 - corner;
+        let cell = CHILD_NODES.iter().position(|c| c.contains(&corner))?;
+        let (from, to) = (reference(corner), reference(opposite));
+        let t = loc.path_crossing(from, to)?;
+        if let Some((x, r)) = solid_corner {
+            // A corner of the solid: the centre onto it, the interface crossing → corner →
+            // crossing resolved exactly.
+            pos[4] = x;
+            refs[4] = r;
+            moved[4] = true;
+            forced[cell] = Some((corner, 4));
+        } else if t >= 0.3 {
+            let (x, r) = move_centre(t, from, to);
+            pos[4] = x;
+            refs[4] = r;
+            moved[4] = true;
+            forced[cell] = Some((corner, 4));
+        } else {
+            let mids: Vec<usize> = CHILD_NODES[cell]
+                .iter()
+                .copied()
+                .filter(|&k| k != corner && k != 4)
+                .collect();
+            forced[cell] = Some((mids[0], mids[1]));
+        }
+    }
+    let cells = triangulate(&pos, nodes, &forced)?;
+    let mut triangles = Vec::with_capacity(8);
+    for (tri, cell) in cells {
+        let r = [
+            (refs[tri[0]][0] + refs[tri[1]][0] + refs[tri[2]][0]) / 3.0,
+            (refs[tri[0]][1] + refs[tri[1]][1] + refs[tri[2]][1]) / 3.0,
+        ];
+        let solid = loc.at(r).1;
+        // Unmoved vertices lie off the interface: they must be in the triangle's phase.
+        if tri.iter().any(|&k| !moved[k] && phase[k] != solid) {
+            return None;
+        }
+        triangles.push(Triangle {
+            nodes: tri,
+            cell,
+            solid,
+        });
+    }
+    Some(ModifiedPatch {
+        nodes: pos,
+        moved,
+        triangles: triangles.try_into().ok()?,
+        resolved: true,
+    })
+}
+
+/// Two counterclockwise triangles per cell of the patch with node positions `pos`, along the
+/// diagonal `forced[cell]` (a pair of opposite cell nodes) or else the one with the smaller
+/// largest angle; `None` if a triangle is degenerate or inverted. `nodes` (the unmodified
+/// positions) set the scale of the degeneracy test.
+fn triangulate(
+    pos: &[[f64; 2]; N_NODES],
+    nodes: &[[f64; 2]; N_NODES],
+    forced: &[Option<(usize, usize)>; 4],
+) -> Option<[([usize; 3], usize); 8]> {
+    let mut out = [([0; 3], 0); 8];
+    for (cell, &[a, b, c, d]) in CHILD_NODES.iter().enumerate() {
+        // Splits along a–d or b–c (cell nodes lexicographic).
+        let splits = [([a, b, d], [a, d, c]), ([a, b, c], [b, d, c])];
+        let angle = |s: &([usize; 3], [usize; 3])| {
+            max_angle(s.0.map(|k| pos[k])).max(max_angle(s.1.map(|k| pos[k])))
+        };
+        let split = match forced[cell] {
+            Some((p, q)) if (p == a && q == d) || (p == d && q == a) => splits[0],
+            Some(_) => splits[1],
+            None => {
+                // A valid split (a non-convex cell has only one), then the better angles.
+                let valid = |s: &([usize; 3], [usize; 3])| {
+                    triangle_area(s.0.map(|k| pos[k])) > 0.0
+                        && triangle_area(s.1.map(|k| pos[k])) > 0.0
+                };
+                match (valid(&splits[0]), valid(&splits[1])) {
+                    (true, false) => splits[0],
+                    (false, true) => splits[1],
+                    _ if angle(&splits[0]) <= angle(&splits[1]) => splits[0],
+                    _ => splits[1],
+                }
+            }
+        };
+        let cell_area = triangle_area([nodes[a], nodes[b], nodes[d]]).abs();
+        for (i, tri) in [split.0, split.1].into_iter().enumerate() {
+            if !(triangle_area(tri.map(|k| pos[k])) > 1e-9 * cell_area) {
+                return None;
+            }
+            out[2 * cell + i] = (tri, cell);
+        }
+    }
+    Some(out)
+}
+
+/// A patch that only takes the moved positions `moved_to` of nodes on its edges from its
+/// neighbours ([`ModifiedPatch::resolved`] `false`), or `None` if that inverts a triangle.
+fn conforming_patch(
+    nodes: &[[f64; 2]; N_NODES],
+    moved_to: &[Option<[f64; 2]>; N_NODES],
+) -> Option<ModifiedPatch> {
+    let mut pos = *nodes;
+    let mut moved = [false; N_NODES];
+    for k in 0..N_NODES {
+        if let Some(x) = moved_to[k] {
+            pos[k] = x;
+            moved[k] = true;
+        }
+    }
+    let cells = triangulate(&pos, nodes, &[None; 4])?;
+    Some(ModifiedPatch {
+        nodes: pos,
+        moved,
+        triangles: cells.map(|(nodes, cell)| Triangle {
+            nodes,
+            cell,
+            solid: false,
+        }),
+        resolved: false,
+    })
+}
+
+/// The locally modified patches of a mesh for the deformation `u_local` (per patch
+/// `[u_x (9), u_y (9)]`, e.g. [`crate::physics::fully_eulerian::FullyEulerian::local_deformations`]).
+///
+/// Resolved patches ([`modify_patch`]) for every cut patch without hanging nodes whose
+/// configuration allows it; every other patch containing a node they move as an edge midpoint
+/// takes that position ([`ModifiedPatch::resolved`] `false`) so that the element stays
+/// conforming. A resolved patch is dropped (repeatedly, until nothing conflicts) if a node it
+/// moves is moved elsewhere by another patch, is a vertex or centre of another patch (hanging
+/// node situations), or lies on a patch with hanging nodes.
+pub fn modified_patches(
+    dofs: &DofHandler,
+    solid: &dyn ReferenceSolid,
+    u_local: &[[f64; 18]],
+) -> Vec<Option<ModifiedPatch>> {
+    let n_nodes = dofs.n_nodes();
+    let mut hanging = vec![false; n_nodes];
+    for h in dofs.hanging_nodes() {
+        hanging[h.node] = true;
+    }
+    let mut boundary = vec![false; n_nodes];
+    for &(n, _) in dofs.boundary_nodes() {
+        boundary[n] = true;
+    }
+    let has_hanging = |p: usize| dofs.patch_nodes(p).iter().any(|&n| hanging[n]);
+    let mut resolved: Vec<Option<ModifiedPatch>> = (0..dofs.n_patches())
+        .into_par_iter()
+        .map(|p| {
+            if has_hanging(p) {
+                return None;
+            }
+            let fixed = dofs.patch_nodes(p).map(|n| boundary[n]);
+            modify_patch(solid, &dofs.patch_points(p), &u_local[p], &fixed)
+        })
+        .collect();
+    // Every patch touching a node some resolved patch moves.
+    let mut touched = vec![false; n_nodes];
+    for (p, m) in resolved.iter().enumerate() {
+        if let Some(m) = m {
+            for k in 0..N_NODES {
+                touched[dofs.patch_nodes(p)[k]] |= m.moved[k];
+            }
+        }
+    }
+    let mut users: std::collections::BTreeMap<usize, Vec<(usize, usize)>> = Default::default();
+    for p in 0..dofs.n_patches() {
+        for (k, &n) in dofs.patch_nodes(p).iter().enumerate() {
+            if touched[n] {
+                users.entry(n).or_default().push((p, k));
+            }
+        }
+    }
+    let is_midpoint = |k: usize| EDGE_MID.contains(&k);
+    loop {
+        let mut drop = std::collections::BTreeSet::new();
+        // Moved positions, and the patches that move each node.
+        let mut moved_to: std::collections::BTreeMap<usize, ([f64; 2], Vec<usize>)> =
+            Default::default();
+        for (&n, list) in &users {
+            for &(p, k) in list {
+                let Some(m) = resolved[p].as_ref().filter(|m| m.moved[k]) else {
+                    continue;
+                };
+                let e = moved_to.entry(n).or_insert((m.nodes[k], Vec::new()));
+                if e.0 != m.nodes[k] {
+                    drop.insert(p);
+                    drop.extend(e.1.iter().copied());
+                }
+                e.1.push(p);
+            }
+        }
+        // Every other user must be able to take the position.
+        for (n, (_, movers)) in &moved_to {
+            for &(q, k) in &users[n] {
+                let takes = match &resolved[q] {
+                    Some(m) => m.moved[k],
+                    None => is_midpoint(k) && !has_hanging(q),
+                };
+                if !takes {
+                    drop.extend(movers.iter().copied());
+                }
+            }
+        }
+        drop.retain(|&p| resolved[p].is_some());
+        if drop.is_empty() {
+            // The conforming neighbours.
+            let mut out = resolved.clone();
+            let mut failed = Vec::new();
+            let mut pending: std::collections::BTreeMap<usize, [Option<[f64; 2]>; N_NODES]> =
+                Default::default();
+            for (n, (x, _)) in &moved_to {
+                for &(q, k) in &users[n] {
+                    if resolved[q].is_none() {
+                        pending.entry(q).or_insert([None; N_NODES])[k] = Some(*x);
+                    }
+                }
+            }
+            for (q, to) in pending {
+                match conforming_patch(&dofs.patch_points(q), &to) {
+                    Some(m) => out[q] = Some(m),
+                    None => failed.push(q),
+                }
+            }
+            if failed.is_empty() {
+                return out;
+            }
+            // Drop the movers of the nodes of a patch that cannot take them.
+            for q in failed {
+                for &n in dofs.patch_nodes(q) {
+                    if let Some((_, movers)) = moved_to.get(&n) {
+                        drop.extend(movers.iter().copied());
+                    }
+                }
+            }
+        }
+        for p in drop {
+            resolved[p] = None;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ips::reference_solid::Rectangle;
+
+    /// `{x + y < c}`.
+    struct HalfPlane(f64);
+
+    impl ReferenceSolid for HalfPlane {
+        fn signed_distance(&self, x: [f64; 2]) -> f64 {
+            (x[0] + x[1] - self.0) / 2f64.sqrt()
+        }
+        fn bounding_box(&self) -> ([f64; 2], [f64; 2]) {
+            ([-1e3; 2], [1e3; 2])
+        }
+    }
+
+    fn rect(min: [f64; 2], max: [f64; 2]) -> Rectangle {
+        Rectangle { min, max }
+    }
+
+    fn unit_patch(x0: f64, y0: f64, h: f64) -> [[f64; 2]; N_NODES] {
+        std::array::from_fn(|k| [x0 + reference(k)[0] * h, y0 + reference(k)[1] * h])
+    }
+
+    fn check_partition(m: &ModifiedPatch, area: f64) {
+        let total: f64 = m
+            .triangles
+            .iter()
+            .map(|t| triangle_area(t.nodes.map(|k| m.nodes[k])))
+            .sum();
+        assert!(
+            (total - area).abs() < 1e-14 * area.max(1.0),
+            "{total} vs {area}"
+        );
+        for t in &m.triangles {
+            assert!(
+                CHILD_NODES[t.cell]
+                    .iter()
+                    .filter(|k| t.nodes.contains(k))
+                    .count()
+                    == 3
+            );
+            assert!(max_angle(t.nodes.map(|k| m.nodes[k])) < 179f64.to_radians());
+        }
+    }
+
+    /// A straight interface is resolved exactly: the solid triangles cover exactly the solid
+    /// part of the patch, in the opposite-edge and both corner configurations.
+    #[test]
+    fn straight_interfaces_are_resolved_exactly() {
+        let nodes = unit_patch(0.0, 0.0, 1.0);
+        let u = [0.0; 18];
+        let fixed = [false; N_NODES];
+        // Horizontal edge y = 0.37: opposite edges.
+        let half = rect([-1.0, -1.0], [2.0, 0.37]);
+        let m = modify_patch(&half, &nodes, &u, &fixed).expect("opposite configuration");
+        check_partition(&m, 1.0);
+        assert!((m.solid_area() - 0.37).abs() < 1e-12, "{}", m.solid_area());
+        assert!(m.moved[3] && m.moved[5] && m.moved[4]);
+        // A small corner cut off by a straight line (centre stays).
+        let small = HalfPlane(0.25);
+        let m = modify_patch(&small, &nodes, &u, &fixed).expect("corner configuration");
+        check_partition(&m, 1.0);
+        assert!(!m.moved[4]);
+        assert!(
+            (m.solid_area() - 0.5 * 0.25 * 0.25).abs() < 1e-12,
+            "{}",
+            m.solid_area()
+        );
+        // A rectangle's corner in the patch: the centre moves onto it, resolved exactly.
+        let corner = rect([0.8, 0.7], [2.0, 2.0]);
+        let m = modify_patch(&corner, &nodes, &u, &fixed).expect("corner configuration");
+        check_partition(&m, 1.0);
+        assert!(m.moved[4]);
+        assert!(
+            (m.solid_area() - 0.2 * 0.3).abs() < 1e-12,
+            "{}",
+            m.solid_area()
+        );
+        // A large corner, the interface a straight line through the patch near the centre.
+        let diag = HalfPlane(0.9);
+        let m = modify_patch(&diag, &nodes, &u, &fixed).expect("corner with centre moved");
+        check_partition(&m, 1.0);
+        assert!(m.moved[4]);
+        let exact = 0.5 * 0.9 * 0.9;
+        assert!(
+            (m.solid_area() - exact).abs() < 1e-12,
+            "{} vs {exact}",
+            m.solid_area()
+        );
+    }
+
+    /// A corner of the solid inside the patch: the centre moves onto it and the solid part is
+    /// resolved exactly (the bar's tip corner, the rectangle `[x0, 0.6] × [y0, 0.21]`).
+    #[test]
+    fn a_solid_corner_gets_the_centre_node() {
+        let bar = crate::ips::reference_solid::turek_hron_bar();
+        // Cells of 4 mm: a patch (8 mm) sees only the corner, not the bar's other edge.
+        let h = 0.004;
+        for (fx, fy) in [(0.3, 0.4), (0.7, 0.2), (0.8, 0.9), (0.25, 0.6)] {
+            let (x0, y0) = (0.6 - fx * 2.0 * h, 0.21 - fy * 2.0 * h);
+            let nodes = unit_patch(x0, y0, 2.0 * h);
+            let m = modify_patch(&bar, &nodes, &[0.0; 18], &[false; N_NODES])
+                .unwrap_or_else(|| panic!("corner at ({fx}, {fy}) of the patch"));
+            check_partition(&m, 4.0 * h * h);
+            assert!(m.moved[4]);
+            assert!((m.nodes[4][0] - 0.6).abs() < 1e-14 && (m.nodes[4][1] - 0.21).abs() < 1e-14);
+            let exact = (0.6 - x0) * (0.21 - y0);
+            assert!(
+                (m.solid_area() - exact).abs() < 1e-12 * h * h,
+                "{} vs {exact}",
+                m.solid_area()
+            );
+        }
+    }
+
+    /// A corner near the patch's far corner makes the last cell non-convex: the split goes
+    /// through its reflex node (the fsi-1 tip on the level-4 band mesh, 21 downstream columns).
+    #[test]
+    fn a_non_convex_cell_is_split_through_its_reflex_node() {
+        let bar = crate::ips::reference_solid::turek_hron_bar();
+        let (hx, hy) = (0.10476190476190476 / 16.0, 0.00625);
+        let x0 = 0.6011904761904763 - 2.0 * hx;
+        for y0 in [0.2, 0.1875] {
+            let nodes: [[f64; 2]; 9] =
+                std::array::from_fn(|k| [x0 + (k % 3) as f64 * hx, y0 + (k / 3) as f64 * hy]);
+            let m = modify_patch(&bar, &nodes, &[0.0; 18], &[false; N_NODES]).unwrap();
+            check_partition(&m, 4.0 * hx * hy);
+            let exact = (0.6 - x0) * if y0 == 0.2 { 0.01 } else { 2.0 * hy - 0.0025 };
+            assert!(
+                (m.solid_area() - exact).abs() < 1e-12 * hx * hy,
+                "{} vs {exact}",
+                m.solid_area()
+            );
+        }
+    }
+
+    /// The deformation moves the interface: with `u = (0, d)` the solid `y < 0.3` appears as
+    /// `y < 0.3 + d`.
+    #[test]
+    fn the_deformation_moves_the_interface() {
+        let nodes = unit_patch(0.0, 0.0, 1.0);
+        let mut u = [0.0; 18];
+        u[9..].iter_mut().for_each(|v| *v = 0.25);
+        let half = rect([-1.0, -1.0], [2.0, 0.3]);
+        let m = modify_patch(&half, &nodes, &u, &[false; N_NODES]).unwrap();
+        assert!((m.solid_area() - 0.55).abs() < 1e-12, "{}", m.solid_area());
+    }
+
+    /// Interfaces near a vertex keep a minimum distance; a fixed node is never moved; two
+    /// crossings of one edge are not modified.
+    #[test]
+    fn degenerate_cases() {
+        let nodes = unit_patch(0.0, 0.0, 1.0);
+        let u = [0.0; 18];
+        let low = rect([-1.0, -1.0], [2.0, 1e-6]);
+        if let Some(m) = modify_patch(&low, &nodes, &u, &[false; N_NODES]) {
+            check_partition(&m, 1.0);
+            assert!(m.nodes[3][1] >= MIN_FRACTION * 0.5 - 1e-15);
+        }
+        let half = rect([-1.0, -1.0], [2.0, 0.37]);
+        let mut fixed = [false; N_NODES];
+        fixed[3] = true;
+        assert!(modify_patch(&half, &nodes, &u, &fixed).is_none());
+        // A thin strip entering and leaving through the bottom edge.
+        let strip = rect([0.4, -1.0], [0.6, 0.3]);
+        assert!(modify_patch(&strip, &nodes, &u, &[false; N_NODES]).is_none());
+    }
+}
