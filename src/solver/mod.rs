@@ -5,6 +5,7 @@ pub mod direct;
 pub mod gmres;
 pub mod lagged;
 pub mod mg_solver;
+pub mod multifrontal;
 pub mod multigrid;
 pub mod newton;
 pub mod ordering;

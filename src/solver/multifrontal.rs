@@ -1,0 +1,1154 @@
+//! Multifrontal sparse LU with a nested-dissection ordering: [`MultifrontalSolver`].
+//!
+//! faer's supernodal LU keeps every supernode's update block alive until all of it has been
+//! consumed, which under nested dissection keeps almost all of them alive at once (see
+//! `docs/PERFORMANCE.md`, "Direct solver orderings"). A multifrontal LU assembles each front
+//! from the original entries and its children's contribution blocks (extend-add), frees the
+//! children's blocks right away, partially factorizes the front with dense kernels and passes
+//! its Schur complement (the contribution block) on to its parent. Its working memory is the
+//! factors plus the contribution blocks alive along one path of the assembly tree.
+//!
+//! # Method
+//!
+//! * **Symbolic phase** (once per [`SparsityPattern`]): nested dissection of the compressed
+//!   node graph of `A + Aᵀ` ([`ordering::nested_dissection`]); the supernodal Cholesky
+//!   structure of `A + Aᵀ` under that ordering (faer's symbolic supernodal Cholesky, with its
+//!   default relaxed amalgamation); each supernode is a front: its columns are the fully
+//!   summed variables, the supernode's row pattern the contribution-block variables. The
+//!   assembly tree is the supernodal elimination tree. Node blocks stay together (the
+//!   ordering keeps them contiguous and they have identical structure).
+//! * **Numeric phase**: fronts in increasing order (children before parents). A front is a
+//!   dense column-major `m x m` matrix (`m = nf + nc`); it receives the rows and columns of
+//!   `A` of its fully summed variables (an entry `(i, j)` belongs to the front of the earlier
+//!   of `i`, `j` in the ordering) and the contribution blocks of its children, which are then
+//!   dropped. The first `nf` columns are factorized by a blocked right-looking LU whose pivot
+//!   search is restricted to the fully summed rows (a row of the contribution block is not
+//!   complete yet); then `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement
+//!   `S = A₂₂ − L₂₁ U₁₂` (one matrix product), which becomes the front's contribution block.
+//!   Dense kernels are faer's (`Par::Seq` by default; faer's products are deterministic, so
+//!   the result does not depend on the thread count either way).
+//! * **Pivoting: static pivoting plus iterative refinement** (no delayed pivots). Within the
+//!   fully summed rows the largest entry of the column is the pivot (partial pivoting). If it
+//!   is at most `τ = √ε · max|aᵢⱼ|` it is replaced by `±τ` and counted
+//!   ([`MultifrontalSolver::n_static_pivots`]); if the whole remaining column of the front is
+//!   exactly zero the matrix is singular and the factorization fails. When static pivots were
+//!   used, every solve is followed by iterative refinement with the original matrix (kept as a
+//!   copy of its values) until the residual stagnates; a solve whose refined residual stays
+//!   above `1e-10 (‖A‖ ‖x‖ + ‖b‖)` (max norms) is an error, and so is a factorization whose
+//!   probe solve (ones as right-hand side) fails that test.
+//! * **Storage**: per front, the first `nf` columns (`L₁₁\U₁₁` and `L₂₁`, `m x nf`) and `U₁₂`
+//!   (`nf x nc`) in one array for all fronts, and the local row permutations. The factors are
+//!   `P Q A Qᵀ = L U` with `Q` the ordering and `P` block diagonal (one block per front).
+//! * Transposed solves use the same factors (`Aᵀ = Qᵀ Uᵀ Lᵀ P Q`).
+//!
+//! All failures are [`Error::LinearSolver`] with `solver = "multifrontal LU"`; no
+//! user-reachable path panics.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use faer::linalg::matmul::matmul;
+use faer::linalg::triangular_solve::{
+    solve_lower_triangular_in_place, solve_unit_lower_triangular_in_place,
+    solve_unit_upper_triangular_in_place, solve_upper_triangular_in_place,
+};
+use faer::perm::PermRef;
+use faer::reborrow::{Reborrow, ReborrowMut};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw, SymmetricOrdering,
+};
+use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
+use faer::sparse::SymbolicSparseColMatRef;
+use faer::{Accum, MatMut, MatRef, Par, Side};
+
+use crate::error::{Error, Result};
+use crate::solver::direct::LinearSolver;
+use crate::solver::ordering::{self, NestedDissectionParams};
+use crate::solver::sparse::{SparseMatrix, SparsityPattern};
+
+/// Name reported in [`Error::LinearSolver`] and by [`LinearSolver::name`].
+const SOLVER_NAME: &str = "multifrontal LU";
+
+fn mf_error(reason: impl Into<String>) -> Error {
+    Error::LinearSolver {
+        solver: SOLVER_NAME.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Parameters of [`MultifrontalSolver`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultifrontalParams {
+    /// Nested dissection: subgraphs with at most this many nodes are not dissected further.
+    pub leaf_size: usize,
+    /// Nested dissection: BFS levels per separator.
+    pub separator_width: usize,
+    /// Column block size of the dense partial LU of a front.
+    pub block_size: usize,
+    /// Maximum number of iterative-refinement steps per solve (used when static pivots were
+    /// needed, or always if `always_refine`).
+    pub max_refinement_steps: usize,
+    /// Refine every solve, not only after static pivoting.
+    pub always_refine: bool,
+    /// Relaxed amalgamation of supernodes (faer's default thresholds) if true, fundamental
+    /// supernodes only if false.
+    pub relaxed_supernodes: bool,
+}
+
+impl Default for MultifrontalParams {
+    fn default() -> Self {
+        let nd = NestedDissectionParams::default();
+        Self {
+            leaf_size: nd.leaf_size,
+            separator_width: nd.separator_width,
+            block_size: 64,
+            max_refinement_steps: 10,
+            always_refine: false,
+            relaxed_supernodes: true,
+        }
+    }
+}
+
+/// The symbolic analysis: ordering and fronts.
+#[derive(Debug)]
+struct Symbolic {
+    n: usize,
+    /// `fwd[new] = old`, `inv[old] = new`.
+    fwd: Vec<usize>,
+    inv: Vec<usize>,
+    /// Front `f` has the fully summed variables `begin[f]..begin[f + 1]` (new numbering).
+    begin: Vec<usize>,
+    /// Contribution-block variables of `f` (new numbering, ascending, all `≥ begin[f + 1]`):
+    /// `rows[row_ptr[f]..row_ptr[f + 1]]`.
+    row_ptr: Vec<usize>,
+    rows: Vec<u32>,
+    /// Children of `f`: `children[child_ptr[f]..child_ptr[f + 1]]`.
+    child_ptr: Vec<usize>,
+    children: Vec<u32>,
+    /// Offset of front `f`'s factors in the factor array.
+    fac_off: Vec<usize>,
+    /// Largest front dimension.
+    max_front: usize,
+    /// CSC structure of `A` (`col_ptr`, row, position in the CSR value array) if the pattern
+    /// is not structurally symmetric; otherwise transposed entries are found by binary search.
+    transpose: Option<(Vec<usize>, Vec<u32>, Vec<usize>)>,
+}
+
+impl Symbolic {
+    fn n_fronts(&self) -> usize {
+        self.begin.len() - 1
+    }
+
+    fn front_rows(&self, f: usize) -> &[u32] {
+        &self.rows[self.row_ptr[f]..self.row_ptr[f + 1]]
+    }
+
+    fn front_children(&self, f: usize) -> &[u32] {
+        &self.children[self.child_ptr[f]..self.child_ptr[f + 1]]
+    }
+}
+
+/// Multifrontal LU solver (nested-dissection ordering, static pivoting with iterative
+/// refinement); see the [module documentation](self).
+#[derive(Debug)]
+pub struct MultifrontalSolver {
+    params: MultifrontalParams,
+    par: Par,
+    pattern: Option<Arc<SparsityPattern>>,
+    symbolic: Option<Symbolic>,
+    /// Factors of all fronts (see [`Symbolic::fac_off`]).
+    factors: Vec<f64>,
+    /// Local row permutation of each front: `perm[begin[f] + i]` is the local row of the
+    /// front's fully summed block moved to position `i`.
+    perm: Vec<u32>,
+    /// Copy of the factorized matrix, for iterative refinement.
+    matrix: Option<SparseMatrix>,
+    factorized: bool,
+    n_static_pivots: usize,
+    n_factorizations: usize,
+    n_symbolic_factorizations: usize,
+    last_symbolic_seconds: f64,
+    last_numeric_seconds: f64,
+    max_live_contribution: usize,
+}
+
+impl Default for MultifrontalSolver {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MultifrontalSolver {
+    /// A solver with the default parameters, sequential dense kernels.
+    pub fn new() -> Self {
+        Self::with_params(MultifrontalParams::default())
+    }
+
+    /// A solver with the given parameters.
+    pub fn with_params(params: MultifrontalParams) -> Self {
+        Self {
+            params,
+            par: Par::Seq,
+            pattern: None,
+            symbolic: None,
+            factors: Vec::new(),
+            perm: Vec::new(),
+            matrix: None,
+            factorized: false,
+            n_static_pivots: 0,
+            n_factorizations: 0,
+            n_symbolic_factorizations: 0,
+            last_symbolic_seconds: 0.0,
+            last_numeric_seconds: 0.0,
+            max_live_contribution: 0,
+        }
+    }
+
+    /// Sets the parallelism of the dense kernels (default [`Par::Seq`]).
+    pub fn with_parallelism(mut self, par: Par) -> Self {
+        self.par = par;
+        self
+    }
+
+    /// Number of pivots replaced by `±√ε max|aᵢⱼ|` in the last factorization.
+    pub fn n_static_pivots(&self) -> usize {
+        self.n_static_pivots
+    }
+
+    /// Number of successful numeric factorizations.
+    pub fn n_factorizations(&self) -> usize {
+        self.n_factorizations
+    }
+
+    /// Number of symbolic analyses.
+    pub fn n_symbolic_factorizations(&self) -> usize {
+        self.n_symbolic_factorizations
+    }
+
+    /// Wall time of the last symbolic analysis (s).
+    pub fn last_symbolic_seconds(&self) -> f64 {
+        self.last_symbolic_seconds
+    }
+
+    /// Wall time of the last numeric factorization, including the probe solve (s).
+    pub fn last_numeric_seconds(&self) -> f64 {
+        self.last_numeric_seconds
+    }
+
+    /// Number of stored factor entries (including explicit zeros of the amalgamation).
+    pub fn factor_entries(&self) -> usize {
+        self.factors.len()
+    }
+
+    /// Number of fronts of the symbolic analysis (0 before the first factorization).
+    pub fn n_fronts(&self) -> usize {
+        self.symbolic.as_ref().map_or(0, Symbolic::n_fronts)
+    }
+
+    /// Largest total number of contribution-block entries alive at one time during the last
+    /// factorization.
+    pub fn max_live_contribution(&self) -> usize {
+        self.max_live_contribution
+    }
+
+    /// Whether a usable factorization is held.
+    pub fn is_factorized(&self) -> bool {
+        self.factorized
+    }
+
+    fn ensure_symbolic(&mut self, pattern: &Arc<SparsityPattern>) -> Result<()> {
+        if let (Some(old), Some(_)) = (&self.pattern, &self.symbolic) {
+            if Arc::ptr_eq(old, pattern) || **old == **pattern {
+                self.pattern = Some(Arc::clone(pattern));
+                return Ok(());
+            }
+        }
+        self.pattern = None;
+        self.symbolic = None;
+        self.factorized = false;
+        self.factors = Vec::new();
+        let t = Instant::now();
+        let s = analyse(pattern, &self.params)?;
+        self.last_symbolic_seconds = t.elapsed().as_secs_f64();
+        self.n_symbolic_factorizations += 1;
+        self.symbolic = Some(s);
+        self.pattern = Some(Arc::clone(pattern));
+        Ok(())
+    }
+
+    fn factorize_numeric(&mut self, a: &SparseMatrix) -> Result<()> {
+        self.factorized = false;
+        let Some(s) = &self.symbolic else {
+            return Err(mf_error("internal: no symbolic analysis"));
+        };
+        let t = Instant::now();
+        let n = s.n;
+        let total = *s.fac_off.last().unwrap_or(&0);
+        if self.factors.len() != total {
+            self.factors = Vec::new();
+            self.factors.try_reserve_exact(total).map_err(|_| {
+                mf_error(format!("out of memory allocating {total} factor entries"))
+            })?;
+            self.factors.resize(total, 0.0);
+        }
+        self.perm.resize(n, 0);
+        let amax = a.values().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let tau = f64::EPSILON.sqrt() * amax;
+        let p = a.pattern();
+        let vals = a.values();
+        let mut loc = vec![u32::MAX; n];
+        let mut cbs: Vec<Option<Vec<f64>>> = vec![None; s.n_fronts()];
+        let mut live = 0usize;
+        let mut max_live = 0usize;
+        let mut n_static = 0usize;
+        let mut rel: Vec<usize> = Vec::new();
+        for f in 0..s.n_fronts() {
+            let (b, e) = (s.begin[f], s.begin[f + 1]);
+            let nf = e - b;
+            let rows = s.front_rows(f);
+            let nc = rows.len();
+            let m = nf + nc;
+            for (i, j) in (b..e).enumerate() {
+                loc[j] = i as u32;
+            }
+            for (i, &r) in rows.iter().enumerate() {
+                loc[r as usize] = (nf + i) as u32;
+            }
+            let mut front = Vec::new();
+            front
+                .try_reserve_exact(m * m)
+                .map_err(|_| mf_error(format!("out of memory allocating a front of {m}²")))?;
+            front.resize(m * m, 0.0);
+            // Original entries: row and column of every fully summed variable.
+            let bad_structure =
+                || mf_error("internal: matrix entry outside its front (symbolic analysis)");
+            for j in b..e {
+                let old = s.fwd[j];
+                let lj = j - b;
+                for pos in p.row_ptr()[old]..p.row_ptr()[old + 1] {
+                    let nk = s.inv[p.col_idx()[pos]];
+                    if nk >= b {
+                        let lk = loc[nk];
+                        if lk == u32::MAX {
+                            return Err(bad_structure());
+                        }
+                        front[lk as usize * m + lj] += vals[pos];
+                    }
+                }
+                match &s.transpose {
+                    None => {
+                        for &k in p.row(old) {
+                            let nk = s.inv[k];
+                            if nk >= e {
+                                if let Some(pos) = p.find(k, old) {
+                                    front[lj * m + loc[nk] as usize] += vals[pos];
+                                }
+                            }
+                        }
+                    }
+                    Some((cp, ri, src)) => {
+                        for q in cp[old]..cp[old + 1] {
+                            let nk = s.inv[ri[q] as usize];
+                            if nk >= e {
+                                let lk = loc[nk];
+                                if lk == u32::MAX {
+                                    return Err(bad_structure());
+                                }
+                                front[lj * m + lk as usize] += vals[src[q]];
+                            }
+                        }
+                    }
+                }
+            }
+            // Extend-add of the children's contribution blocks, which are freed.
+            for &c in s.front_children(f) {
+                let c = c as usize;
+                let Some(cb) = cbs[c].take() else {
+                    return Err(mf_error("internal: missing contribution block"));
+                };
+                let crows = s.front_rows(c);
+                let ncc = crows.len();
+                rel.clear();
+                for &r in crows {
+                    let l = loc[r as usize];
+                    if l == u32::MAX {
+                        return Err(mf_error(
+                            "internal: contribution block row outside the parent front",
+                        ));
+                    }
+                    rel.push(l as usize);
+                }
+                for (jj, &cj) in rel.iter().enumerate() {
+                    let col = &mut front[cj * m..(cj + 1) * m];
+                    let src = &cb[jj * ncc..(jj + 1) * ncc];
+                    for (&ri, &v) in rel.iter().zip(src) {
+                        col[ri] += v;
+                    }
+                }
+                live -= cb.len();
+            }
+            for j in b..e {
+                loc[j] = u32::MAX;
+            }
+            for &r in rows {
+                loc[r as usize] = u32::MAX;
+            }
+            // Partial factorization.
+            let perm = &mut self.perm[b..e];
+            for (i, q) in perm.iter_mut().enumerate() {
+                *q = i as u32;
+            }
+            match partial_lu(
+                &mut front,
+                m,
+                nf,
+                perm,
+                tau,
+                self.params.block_size.max(1),
+                self.par,
+            ) {
+                Ok(k) => n_static += k,
+                Err(j) => {
+                    return Err(mf_error(format!(
+                        "matrix is singular: column {} (ordered position {}) is zero after \
+                         elimination of the previous ones",
+                        s.fwd[b + j],
+                        b + j
+                    )))
+                }
+            }
+            let off = s.fac_off[f];
+            self.factors[off..off + m * nf].copy_from_slice(&front[..m * nf]);
+            let u12 = &mut self.factors[off + m * nf..off + m * nf + nf * nc];
+            for jj in 0..nc {
+                u12[jj * nf..(jj + 1) * nf]
+                    .copy_from_slice(&front[(nf + jj) * m..(nf + jj) * m + nf]);
+            }
+            if nc > 0 {
+                let mut cb = Vec::new();
+                cb.try_reserve_exact(nc * nc).map_err(|_| {
+                    mf_error(format!(
+                        "out of memory allocating a contribution block of {nc}²"
+                    ))
+                })?;
+                for jj in 0..nc {
+                    cb.extend_from_slice(&front[(nf + jj) * m + nf..(nf + jj + 1) * m]);
+                }
+                live += cb.len();
+                max_live = max_live.max(live);
+                cbs[f] = Some(cb);
+            }
+        }
+        self.n_static_pivots = n_static;
+        self.max_live_contribution = max_live;
+        self.factorized = true;
+        self.matrix = Some(a.clone());
+        // Probe solve: exposes a factorization that static pivoting could not make usable.
+        let mut probe = vec![1.0; n];
+        if let Err(e) = self.solve_impl(&mut probe, false) {
+            self.factorized = false;
+            self.matrix = None;
+            return Err(mf_error(format!(
+                "matrix is numerically singular or too ill-conditioned for static pivoting \
+                 ({} static pivots; probe solve: {e})",
+                n_static
+            )));
+        }
+        if n_static == 0 && !self.params.always_refine {
+            // No refinement will be made: the copy is not needed.
+            self.matrix = None;
+        }
+        self.last_numeric_seconds = t.elapsed().as_secs_f64();
+        self.n_factorizations += 1;
+        Ok(())
+    }
+
+    /// One solve with the factors (no refinement); `y` is in the original numbering.
+    fn solve_factors(&self, s: &Symbolic, y: &mut [f64], transpose: bool) {
+        let n = s.n;
+        let mut z: Vec<f64> = (0..n).map(|i| y[s.fwd[i]]).collect();
+        let mut tmp = vec![0.0; s.max_front];
+        let mut w = vec![0.0; s.max_front];
+        let par = self.par;
+        let views = |f: usize| {
+            let (b, e) = (s.begin[f], s.begin[f + 1]);
+            let nf = e - b;
+            let nc = s.row_ptr[f + 1] - s.row_ptr[f];
+            let m = nf + nc;
+            let off = s.fac_off[f];
+            let lu = MatRef::from_column_major_slice(&self.factors[off..off + m * nf], m, nf);
+            let u12 = MatRef::from_column_major_slice(
+                &self.factors[off + m * nf..off + m * nf + nf * nc],
+                nf,
+                nc,
+            );
+            (b, e, nf, nc, lu, u12)
+        };
+        if !transpose {
+            for f in 0..s.n_fronts() {
+                let (b, e, nf, nc, lu, _) = views(f);
+                let t = &mut tmp[..nf];
+                for (i, ti) in t.iter_mut().enumerate() {
+                    *ti = z[b + self.perm[b + i] as usize];
+                }
+                let l11 = lu.submatrix(0, 0, nf, nf);
+                solve_unit_lower_triangular_in_place(
+                    l11,
+                    MatMut::from_column_major_slice_mut(t, nf, 1),
+                    par,
+                );
+                z[b..e].copy_from_slice(t);
+                if nc > 0 {
+                    let wv = &mut w[..nc];
+                    matmul(
+                        MatMut::from_column_major_slice_mut(wv, nc, 1),
+                        Accum::Replace,
+                        lu.submatrix(nf, 0, nc, nf),
+                        MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
+                        1.0,
+                        par,
+                    );
+                    for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
+                        z[r as usize] -= v;
+                    }
+                }
+            }
+            for f in (0..s.n_fronts()).rev() {
+                let (b, e, nf, nc, lu, u12) = views(f);
+                let t = &mut tmp[..nf];
+                t.copy_from_slice(&z[b..e]);
+                if nc > 0 {
+                    let wv = &mut w[..nc];
+                    for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
+                        *wi = z[r as usize];
+                    }
+                    matmul(
+                        MatMut::from_column_major_slice_mut(t, nf, 1),
+                        Accum::Add,
+                        u12,
+                        MatRef::from_column_major_slice(&w[..nc], nc, 1),
+                        -1.0,
+                        par,
+                    );
+                }
+                let t = &mut tmp[..nf];
+                solve_upper_triangular_in_place(
+                    lu.submatrix(0, 0, nf, nf),
+                    MatMut::from_column_major_slice_mut(t, nf, 1),
+                    par,
+                );
+                z[b..e].copy_from_slice(t);
+            }
+        } else {
+            // Aᵀ: Uᵀ forward, Lᵀ backward, then the inverse row permutation.
+            for f in 0..s.n_fronts() {
+                let (b, e, nf, nc, lu, u12) = views(f);
+                let t = &mut tmp[..nf];
+                t.copy_from_slice(&z[b..e]);
+                solve_lower_triangular_in_place(
+                    lu.submatrix(0, 0, nf, nf).transpose(),
+                    MatMut::from_column_major_slice_mut(t, nf, 1),
+                    par,
+                );
+                z[b..e].copy_from_slice(t);
+                if nc > 0 {
+                    let wv = &mut w[..nc];
+                    matmul(
+                        MatMut::from_column_major_slice_mut(wv, nc, 1),
+                        Accum::Replace,
+                        u12.transpose(),
+                        MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
+                        1.0,
+                        par,
+                    );
+                    for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
+                        z[r as usize] -= v;
+                    }
+                }
+            }
+            for f in (0..s.n_fronts()).rev() {
+                let (b, e, nf, nc, lu, _) = views(f);
+                let t = &mut tmp[..nf];
+                t.copy_from_slice(&z[b..e]);
+                if nc > 0 {
+                    let wv = &mut w[..nc];
+                    for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
+                        *wi = z[r as usize];
+                    }
+                    matmul(
+                        MatMut::from_column_major_slice_mut(t, nf, 1),
+                        Accum::Add,
+                        lu.submatrix(nf, 0, nc, nf).transpose(),
+                        MatRef::from_column_major_slice(&w[..nc], nc, 1),
+                        -1.0,
+                        par,
+                    );
+                }
+                let t = &mut tmp[..nf];
+                solve_unit_upper_triangular_in_place(
+                    lu.submatrix(0, 0, nf, nf).transpose(),
+                    MatMut::from_column_major_slice_mut(t, nf, 1),
+                    par,
+                );
+                for (i, &v) in t.iter().enumerate() {
+                    z[b + self.perm[b + i] as usize] = v;
+                }
+                let _ = e;
+            }
+        }
+        for (i, &v) in z.iter().enumerate() {
+            y[s.fwd[i]] = v;
+        }
+    }
+
+    fn solve_impl(&self, b: &mut [f64], transpose: bool) -> Result<()> {
+        let (Some(s), true) = (&self.symbolic, self.factorized) else {
+            return Err(mf_error(
+                "solve requested before a successful factorization",
+            ));
+        };
+        if b.len() != s.n {
+            return Err(mf_error(format!(
+                "right-hand side has length {} but the matrix has dimension {}",
+                b.len(),
+                s.n
+            )));
+        }
+        let rhs = self.matrix.as_ref().map(|_| b.to_vec());
+        self.solve_factors(s, b, transpose);
+        if let (Some(a), Some(rhs)) = (&self.matrix, rhs) {
+            let amax = a.values().iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let inf = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let bmax = inf(&rhs);
+            let mut r = vec![0.0; s.n];
+            let mut last = f64::INFINITY;
+            let mut rel = f64::INFINITY;
+            for step in 0..=self.params.max_refinement_steps {
+                if transpose {
+                    a.matvec_transpose_into(b, &mut r);
+                } else {
+                    a.matvec_into(b, &mut r);
+                }
+                for (ri, &bi) in r.iter_mut().zip(&rhs) {
+                    *ri = bi - *ri;
+                }
+                let rn = inf(&r);
+                rel = rn / (amax * inf(b) + bmax).max(f64::MIN_POSITIVE);
+                if !rel.is_finite() || rel <= 4.0 * f64::EPSILON || rn >= 0.5 * last {
+                    break;
+                }
+                if step == self.params.max_refinement_steps {
+                    break;
+                }
+                last = rn;
+                self.solve_factors(s, &mut r, transpose);
+                for (xi, di) in b.iter_mut().zip(&r) {
+                    *xi += di;
+                }
+            }
+            if !(rel <= 1e-10) {
+                return Err(mf_error(format!(
+                    "iterative refinement did not converge (relative residual {rel:.1e}); the \
+                     matrix is singular or too ill-conditioned for static pivoting"
+                )));
+            }
+        }
+        if let Some(i) = b.iter().position(|v| !v.is_finite()) {
+            return Err(mf_error(format!(
+                "solution is not finite (entry {i} = {})",
+                b[i]
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl LinearSolver for MultifrontalSolver {
+    fn factorize(&mut self, a: &SparseMatrix) -> Result<()> {
+        if a.n_rows() != a.n_cols() {
+            return Err(mf_error(format!(
+                "matrix is not square ({} x {})",
+                a.n_rows(),
+                a.n_cols()
+            )));
+        }
+        if let Some(k) = a.values().iter().position(|v| !v.is_finite()) {
+            self.factorized = false;
+            return Err(mf_error(format!("matrix entry {k} is not finite")));
+        }
+        self.ensure_symbolic(a.pattern())?;
+        self.factorize_numeric(a)
+    }
+
+    fn solve_in_place(&self, b: &mut [f64]) -> Result<()> {
+        self.solve_impl(b, false)
+    }
+
+    fn solve_transpose_in_place(&self, b: &mut [f64]) -> Result<()> {
+        self.solve_impl(b, true)
+    }
+
+    fn name(&self) -> &str {
+        SOLVER_NAME
+    }
+}
+
+/// Partial LU of the first `nf` columns of the column-major `m x m` matrix `a`, pivoting in
+/// the rows `< nf` only; then `U₁₂` and the Schur complement in place. Returns the number of
+/// static pivots, or the local column that is exactly zero.
+fn partial_lu(
+    a: &mut [f64],
+    m: usize,
+    nf: usize,
+    perm: &mut [u32],
+    tau: f64,
+    bs: usize,
+    par: Par,
+) -> std::result::Result<usize, usize> {
+    let mut n_static = 0;
+    let mut k0 = 0;
+    while k0 < nf {
+        let kb = bs.min(nf - k0);
+        let k1 = k0 + kb;
+        // Unblocked LU of the panel (columns k0..k1, rows k0..m).
+        for j in k0..k1 {
+            let col = &a[j * m..(j + 1) * m];
+            let (mut p, mut best) = (j, col[j].abs());
+            for (i, v) in col.iter().enumerate().take(nf).skip(j + 1) {
+                if v.abs() > best {
+                    best = v.abs();
+                    p = i;
+                }
+            }
+            if p != j {
+                for c in 0..m {
+                    a.swap(c * m + j, c * m + p);
+                }
+                perm.swap(j, p);
+            }
+            let piv = a[j * m + j];
+            if piv.abs() <= tau {
+                if piv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
+                    return Err(j);
+                }
+                a[j * m + j] = if piv >= 0.0 { tau } else { -tau };
+                n_static += 1;
+            }
+            let inv = 1.0 / a[j * m + j];
+            for v in &mut a[j * m + j + 1..(j + 1) * m] {
+                *v *= inv;
+            }
+            let (left, right) = a.split_at_mut((j + 1) * m);
+            let lcol = &left[j * m + j + 1..(j + 1) * m];
+            for c in j + 1..k1 {
+                let cc = &mut right[(c - j - 1) * m..(c - j) * m];
+                let u = cc[j];
+                if u != 0.0 {
+                    for (x, &l) in cc[j + 1..].iter_mut().zip(lcol) {
+                        *x -= l * u;
+                    }
+                }
+            }
+        }
+        if k1 < nf {
+            let mat = MatMut::from_column_major_slice_mut(a, m, m);
+            let (left, right) = mat.split_at_col_mut(k1);
+            let left = left.rb();
+            let (top, bottom) = right.split_at_row_mut(k1);
+            let mut a12 = top.submatrix_mut(k0, 0, kb, nf - k1);
+            solve_unit_lower_triangular_in_place(left.submatrix(k0, k0, kb, kb), a12.rb_mut(), par);
+            matmul(
+                bottom.submatrix_mut(0, 0, m - k1, nf - k1),
+                Accum::Add,
+                left.submatrix(k1, k0, m - k1, kb),
+                a12.rb(),
+                -1.0,
+                par,
+            );
+        }
+        k0 = k1;
+    }
+    if m > nf {
+        let nc = m - nf;
+        let mat = MatMut::from_column_major_slice_mut(a, m, m);
+        let (left, right) = mat.split_at_col_mut(nf);
+        let left = left.rb();
+        let (mut top, bottom) = right.split_at_row_mut(nf);
+        solve_unit_lower_triangular_in_place(left.submatrix(0, 0, nf, nf), top.rb_mut(), par);
+        matmul(
+            bottom,
+            Accum::Add,
+            left.submatrix(nf, 0, nc, nf),
+            top.rb(),
+            -1.0,
+            par,
+        );
+    }
+    Ok(n_static)
+}
+
+/// Symbolic analysis of `p` (see the [module documentation](self)).
+fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic> {
+    let n = p.n_rows();
+    if n >= u32::MAX as usize {
+        return Err(mf_error("matrix too large (2³² rows or more)"));
+    }
+    let nnz = p.n_nonzeros();
+    // Structural symmetry; otherwise the CSC structure of A and the pattern of A + Aᵀ.
+    let symmetric = (0..n).all(|r| p.row(r).iter().all(|&c| p.find(c, r).is_some()));
+    let (transpose, sym_arrays) = if symmetric {
+        (None, None)
+    } else {
+        let mut cp = vec![0usize; n + 1];
+        for &c in p.col_idx() {
+            cp[c + 1] += 1;
+        }
+        for j in 0..n {
+            cp[j + 1] += cp[j];
+        }
+        let mut next = cp[..n].to_vec();
+        let mut ri = vec![0u32; nnz];
+        let mut src = vec![0usize; nnz];
+        for r in 0..n {
+            for k in p.row_ptr()[r]..p.row_ptr()[r + 1] {
+                let c = p.col_idx()[k];
+                ri[next[c]] = r as u32;
+                src[next[c]] = k;
+                next[c] += 1;
+            }
+        }
+        // Union pattern, row by row (both lists sorted).
+        let mut up = vec![0usize];
+        let mut ui = Vec::with_capacity(2 * nnz);
+        for r in 0..n {
+            let a = p.row(r);
+            let b = &ri[cp[r]..cp[r + 1]];
+            let (mut i, mut j) = (0, 0);
+            while i < a.len() || j < b.len() {
+                let x = if j == b.len() || (i < a.len() && a[i] <= b[j] as usize) {
+                    i += 1;
+                    a[i - 1]
+                } else {
+                    j += 1;
+                    b[j - 1] as usize
+                };
+                if ui.len() == *up.last().unwrap() || *ui.last().unwrap() != x {
+                    ui.push(x);
+                }
+            }
+            up.push(ui.len());
+        }
+        (Some((cp, ri, src)), Some((up, ui)))
+    };
+    let (rp, ci) = match &sym_arrays {
+        Some((up, ui)) => (up.as_slice(), ui.as_slice()),
+        None => (p.row_ptr(), p.col_idx()),
+    };
+    let nd = NestedDissectionParams {
+        leaf_size: params.leaf_size,
+        separator_width: params.separator_width,
+    };
+    let (_, perm) = ordering::nested_dissection(n, rp, ci, nd);
+    let view = SymbolicSparseColMatRef::new_checked(n, n, rp, None, ci);
+    let supernodal_params = if params.relaxed_supernodes {
+        SymbolicSupernodalParams::default()
+    } else {
+        SymbolicSupernodalParams { relax: None }
+    };
+    let chol = factorize_symbolic_cholesky(
+        view,
+        Side::Upper,
+        SymmetricOrdering::Custom(PermRef::new_checked(&perm.fwd, &perm.inv, n)),
+        CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+            supernodal_params,
+            ..Default::default()
+        },
+    )
+    .map_err(|e| mf_error(format!("symbolic analysis failed: {e:?}")))?;
+    drop(sym_arrays);
+    let SymbolicCholeskyRaw::Supernodal(sn) = chol.raw() else {
+        return Err(mf_error("internal: faer returned a simplicial structure"));
+    };
+    let ns = sn.n_supernodes();
+    let mut begin: Vec<usize> = sn.supernode_begin().iter().map(|&v| v).collect();
+    begin.push(n);
+    let rp_s = sn.col_ptr_for_row_idx();
+    let mut row_ptr = Vec::with_capacity(ns + 1);
+    row_ptr.push(0usize);
+    let mut rows: Vec<u32> = Vec::with_capacity(rp_s[ns]);
+    for f in 0..ns {
+        let start = rows.len();
+        rows.extend(sn.row_idx()[rp_s[f]..rp_s[f + 1]].iter().map(|&r| r as u32));
+        rows[start..].sort_unstable();
+        if rows[start..]
+            .first()
+            .is_some_and(|&r| (r as usize) < begin[f + 1])
+        {
+            return Err(mf_error("internal: supernode pattern overlaps its columns"));
+        }
+        row_ptr.push(rows.len());
+    }
+    drop(chol);
+    // Supernode of each column, parents, children.
+    let mut super_of = vec![0u32; n];
+    for f in 0..ns {
+        super_of[begin[f]..begin[f + 1]].fill(f as u32);
+    }
+    let parent: Vec<usize> = (0..ns)
+        .map(|f| {
+            rows[row_ptr[f]..row_ptr[f + 1]]
+                .first()
+                .map_or(usize::MAX, |&r| super_of[r as usize] as usize)
+        })
+        .collect();
+    drop(super_of);
+    let mut child_ptr = vec![0usize; ns + 1];
+    for &q in &parent {
+        if q != usize::MAX {
+            child_ptr[q + 1] += 1;
+        }
+    }
+    for f in 0..ns {
+        child_ptr[f + 1] += child_ptr[f];
+    }
+    let mut next = child_ptr[..ns].to_vec();
+    let mut children = vec![0u32; child_ptr[ns]];
+    for (f, &q) in parent.iter().enumerate() {
+        if q != usize::MAX {
+            children[next[q]] = f as u32;
+            next[q] += 1;
+        }
+    }
+    let mut fac_off = Vec::with_capacity(ns + 1);
+    fac_off.push(0usize);
+    let mut max_front = 0;
+    for f in 0..ns {
+        let nf = begin[f + 1] - begin[f];
+        let nc = row_ptr[f + 1] - row_ptr[f];
+        max_front = max_front.max(nf + nc);
+        fac_off.push(fac_off[f] + nf * (nf + 2 * nc));
+    }
+    Ok(Symbolic {
+        n,
+        fwd: perm.fwd,
+        inv: perm.inv,
+        begin,
+        row_ptr,
+        rows,
+        child_ptr,
+        children,
+        fac_off,
+        max_front,
+        transpose,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::direct::DirectSolver;
+    use crate::solver::sparse::test_matrices::convection_diffusion;
+
+    fn rhs(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|i| ((i * 7919) % 101) as f64 / 101.0 - 0.3)
+            .collect()
+    }
+
+    fn rel_diff(x: &[f64], y: &[f64]) -> f64 {
+        let d: f64 = x.iter().zip(y).map(|(a, b)| (a - b).powi(2)).sum::<f64>();
+        let s: f64 = y.iter().map(|b| b * b).sum::<f64>();
+        (d / s).sqrt()
+    }
+
+    /// Solves `a` and `aᵀ` with the multifrontal and the default direct solver and compares.
+    fn compare(a: &SparseMatrix, mf: &mut MultifrontalSolver) -> (f64, f64) {
+        let mut d = DirectSolver::new();
+        d.factorize(a).unwrap();
+        mf.factorize(a).unwrap();
+        let b = rhs(a.n_rows());
+        let (mut x, mut y) = (b.clone(), b.clone());
+        d.solve_in_place(&mut x).unwrap();
+        mf.solve_in_place(&mut y).unwrap();
+        let plain = rel_diff(&y, &x);
+        let (mut x, mut y) = (b.clone(), b);
+        d.solve_transpose_in_place(&mut x).unwrap();
+        mf.solve_transpose_in_place(&mut y).unwrap();
+        (plain, rel_diff(&y, &x))
+    }
+
+    /// Node-blocked Stokes-like saddle point on an `m x m` grid: per node (u, v, p), a
+    /// nonsymmetric convection-diffusion block for u and v, divergence couplings, and a zero
+    /// pressure diagonal (stored), so pivoting inside the fronts is required.
+    fn blocked_saddle_point(m: usize) -> SparseMatrix {
+        let node = |i: usize, j: usize| i * m + j;
+        let mut rows = Vec::new();
+        for i in 0..m {
+            for j in 0..m {
+                let mut nb = Vec::new();
+                for (di, dj) in [(0i64, 0i64), (-1, 0), (1, 0), (0, -1), (0, 1)] {
+                    let (a, b) = (i as i64 + di, j as i64 + dj);
+                    if a >= 0 && b >= 0 && a < m as i64 && b < m as i64 {
+                        nb.push(node(a as usize, b as usize));
+                    }
+                }
+                nb.sort_unstable();
+                let cols: Vec<usize> = nb.iter().flat_map(|&q| 3 * q..3 * q + 3).collect();
+                for _ in 0..3 {
+                    rows.push(cols.clone());
+                }
+            }
+        }
+        let n = 3 * m * m;
+        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(n, &rows)));
+        for i in 0..m {
+            for j in 0..m {
+                let q = node(i, j);
+                for f in 0..2 {
+                    a.add(3 * q + f, 3 * q + f, 4.3);
+                }
+                for (di, dj, w) in [
+                    (-1i64, 0i64, -1.2),
+                    (1, 0, -0.8),
+                    (0, -1, -1.1),
+                    (0, 1, -0.9),
+                ] {
+                    let (ii, jj) = (i as i64 + di, j as i64 + dj);
+                    if ii < 0 || jj < 0 || ii >= m as i64 || jj >= m as i64 {
+                        continue;
+                    }
+                    let r = node(ii as usize, jj as usize);
+                    for f in 0..2 {
+                        a.add(3 * q + f, 3 * r + f, w);
+                    }
+                    // Divergence / gradient: B and Bᵀ with the central difference sign.
+                    let (f, s) = if di != 0 {
+                        (0, di as f64)
+                    } else {
+                        (1, dj as f64)
+                    };
+                    a.add(3 * q + 2, 3 * r + f, 0.5 * s);
+                    a.add(3 * r + f, 3 * q + 2, -0.5 * s);
+                }
+            }
+        }
+        a
+    }
+
+    #[test]
+    fn solves_convection_diffusion_like_direct_solver() {
+        let a = convection_diffusion(40, 1.0, 0.0);
+        let mut mf = MultifrontalSolver::new();
+        let (d, dt) = compare(&a, &mut mf);
+        assert!(d < 1e-12 && dt < 1e-12, "{d:e} {dt:e}");
+        assert_eq!(mf.n_static_pivots(), 0);
+        assert!(mf.n_fronts() > 1);
+    }
+
+    #[test]
+    fn saddle_point_with_zero_pressure_diagonal() {
+        for relaxed in [true, false] {
+            let a = blocked_saddle_point(30);
+            let mut mf = MultifrontalSolver::with_params(MultifrontalParams {
+                relaxed_supernodes: relaxed,
+                leaf_size: 8,
+                ..Default::default()
+            });
+            let (d, dt) = compare(&a, &mut mf);
+            eprintln!(
+                "relaxed {relaxed}: {d:e} {dt:e}, {} static pivots, {} fronts",
+                mf.n_static_pivots(),
+                mf.n_fronts()
+            );
+            assert!(d < 1e-12 && dt < 1e-12, "{d:e} {dt:e}");
+        }
+    }
+
+    #[test]
+    fn nonsymmetric_pattern() {
+        // Convection-diffusion with one extra upper entry per row: structurally unsymmetric.
+        let base = convection_diffusion(12, 1.0, 0.0);
+        let n = base.n_rows();
+        let rows: Vec<Vec<usize>> = (0..n)
+            .map(|r| {
+                let mut v = base.pattern().row(r).to_vec();
+                if r + 7 < n {
+                    v.push(r + 7);
+                }
+                v.sort_unstable();
+                v.dedup();
+                v
+            })
+            .collect();
+        let mut a = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(n, &rows)));
+        for r in 0..n {
+            for &c in base.pattern().row(r) {
+                a.add(r, c, base.get(r, c));
+            }
+            if r + 7 < n {
+                a.add(r, r + 7, 0.3);
+            }
+        }
+        let mut mf = MultifrontalSolver::new();
+        let (d, dt) = compare(&a, &mut mf);
+        assert!(d < 1e-12 && dt < 1e-12, "{d:e} {dt:e}");
+    }
+
+    #[test]
+    fn refactorization_reuses_symbolic_analysis() {
+        let a = blocked_saddle_point(20);
+        let mut mf = MultifrontalSolver::new();
+        mf.factorize(&a).unwrap();
+        let mut a2 = a.clone();
+        for (k, v) in a2.values_mut().iter_mut().enumerate() {
+            *v *= 1.0 + 0.1 * ((k % 7) as f64 - 3.0) / 3.0;
+        }
+        let (d, dt) = compare(&a2, &mut mf);
+        assert!(d < 1e-12 && dt < 1e-12, "{d:e} {dt:e}");
+        assert_eq!(mf.n_symbolic_factorizations(), 1);
+        assert_eq!(mf.n_factorizations(), 2);
+        // A new pattern gives a new analysis.
+        let c = convection_diffusion(9, 0.5, 0.0);
+        let (d, _) = compare(&c, &mut mf);
+        assert!(d < 1e-12);
+        assert_eq!(mf.n_symbolic_factorizations(), 2);
+    }
+
+    #[test]
+    fn singular_matrices_are_errors() {
+        let mut a = convection_diffusion(10, 1.0, 0.0);
+        let p = Arc::clone(a.pattern());
+        for k in p.row_ptr()[37]..p.row_ptr()[38] {
+            a.values_mut()[k] = 0.0;
+        }
+        let mut mf = MultifrontalSolver::new();
+        let e = mf.factorize(&a).unwrap_err();
+        assert!(
+            matches!(&e, Error::LinearSolver { solver, .. } if solver == SOLVER_NAME),
+            "{e}"
+        );
+        assert!(!mf.is_factorized());
+        let mut b = vec![1.0; 100];
+        assert!(mf.solve_in_place(&mut b).is_err());
+        // Rank-deficient with nonzero diagonal.
+        let mut r = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(
+            2,
+            &[vec![0, 1], vec![0, 1]],
+        )));
+        r.values_mut().copy_from_slice(&[1.0, 1.0, 1.0, 1.0]);
+        assert!(MultifrontalSolver::new().factorize(&r).is_err());
+        // Structurally singular: an empty row.
+        let rows = vec![vec![0, 1], vec![], vec![1, 2]];
+        let mut z = SparseMatrix::zeros(Arc::new(SparsityPattern::from_rows(3, &rows)));
+        z.add(0, 0, 1.0);
+        z.add(0, 1, 2.0);
+        z.add(2, 1, 3.0);
+        z.add(2, 2, 4.0);
+        assert!(MultifrontalSolver::new().factorize(&z).is_err());
+        // Recovers with a regular matrix.
+        mf.factorize(&convection_diffusion(10, 1.0, 0.0)).unwrap();
+        mf.solve_in_place(&mut b).unwrap();
+        assert!(mf.solve_in_place(&mut [0.0; 3]).is_err());
+    }
+}
