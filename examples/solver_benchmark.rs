@@ -35,6 +35,7 @@ use eulerfsi::perf::{peak_memory_mib, reset_peak_memory};
 use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
 use eulerfsi::problems::dfg::{self, DfgParams};
 use eulerfsi::solver::direct::{DirectSolver, LinearSolver, Ordering};
+use eulerfsi::solver::multifrontal::{MultifrontalParams, MultifrontalSolver};
 use eulerfsi::solver::ordering::{nested_dissection, NestedDissectionParams};
 
 /// What to run.
@@ -42,12 +43,16 @@ use eulerfsi::solver::ordering::{nested_dissection, NestedDissectionParams};
 pub struct Config {
     /// Global refinement level of the DFG coarse mesh.
     pub level: u8,
-    /// Ordering name: `colamd`, `amd`, `nd` (nested dissection, width 1) or `nd2` (width 2).
+    /// Ordering name: `colamd`, `amd`, `nd` (nested dissection, width 1) or `nd2` (width 2)
+    /// for faer's LU; `mf` for the multifrontal LU (nested dissection, relaxed supernodes),
+    /// `mf-fund` for it with fundamental supernodes only.
     pub ordering: String,
     /// Leaf size of nested dissection (nodes).
     pub leaf_size: usize,
     /// Directory for solutions and records.
     pub out_dir: PathBuf,
+    /// Multifrontal runs: stop after the symbolic analysis if the factors would need more.
+    pub max_factor_mib: Option<f64>,
 }
 
 /// One measurement.
@@ -73,10 +78,39 @@ pub struct Record {
     /// Entries of the Cholesky factor of `A + Aᵀ` under the nested-dissection ordering (the
     /// fill of an LU without off-structure pivoting is about twice this), ND runs only.
     pub cholesky_nnz_nd: Option<usize>,
+    /// Multifrontal runs: stored factor entries, fronts, static pivots, largest live
+    /// contribution-block entries.
+    pub mf_factor_entries: Option<usize>,
+    pub mf_fronts: Option<usize>,
+    pub mf_static_pivots: Option<usize>,
+    pub mf_max_live_contribution: Option<usize>,
+}
+
+/// The solver under test.
+enum Solver {
+    Faer(DirectSolver),
+    Multifrontal(MultifrontalSolver),
+}
+
+impl Solver {
+    fn get(&mut self) -> &mut dyn LinearSolver {
+        match self {
+            Solver::Faer(s) => s,
+            Solver::Multifrontal(s) => s,
+        }
+    }
+
+    fn seconds(&self) -> (f64, f64) {
+        match self {
+            Solver::Faer(s) => (s.last_symbolic_seconds(), s.last_numeric_seconds()),
+            Solver::Multifrontal(s) => (s.last_symbolic_seconds(), s.last_numeric_seconds()),
+        }
+    }
 }
 
 fn ordering_of(name: &str, leaf_size: usize) -> Option<Ordering> {
     match name {
+        "mf" | "mf-fund" => Some(Ordering::nested_dissection()),
         "colamd" => Some(Ordering::Colamd),
         "amd" => Some(Ordering::Amd),
         "nd" | "nd2" => Some(Ordering::NestedDissection {
@@ -139,19 +173,48 @@ pub fn run(config: &Config) -> Record {
     // Step 3: factorize (twice: analysis + first numeric, then a refactorization) and solve.
     reset_peak_memory();
     let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
-    let mut solver = DirectSolver::new().with_ordering(ordering);
-    solver.factorize(&a).expect("factorization");
-    let (symbolic_seconds, numeric_seconds) = (
-        solver.last_symbolic_seconds(),
-        solver.last_numeric_seconds(),
-    );
-    solver.factorize(&a).expect("refactorization");
-    let refactor_seconds = solver.last_numeric_seconds();
+    let multifrontal = config.ordering.starts_with("mf");
+    let mut solver = if multifrontal {
+        let mut s = MultifrontalSolver::with_params(MultifrontalParams {
+            leaf_size: config.leaf_size,
+            relaxed_supernodes: config.ordering == "mf",
+            ..Default::default()
+        });
+        s.analyze(&a).expect("symbolic analysis");
+        let (entries, max_front) = s.predicted_factor_entries();
+        eprintln!(
+            "multifrontal: {} fronts, {entries} factor entries ({:.0} MiB), largest front {max_front}",
+            s.n_fronts(),
+            entries as f64 * 8.0 / 1048576.0
+        );
+        if let Some(limit) = config.max_factor_mib {
+            assert!(
+                entries as f64 * 8.0 / 1048576.0 <= limit,
+                "factors would exceed --max-factor-mib {limit}"
+            );
+        }
+        Solver::Multifrontal(s)
+    } else {
+        Solver::Faer(DirectSolver::new().with_ordering(ordering))
+    };
+    solver.get().factorize(&a).expect("factorization");
+    let (symbolic_seconds, numeric_seconds) = solver.seconds();
+    solver.get().factorize(&a).expect("refactorization");
+    let refactor_seconds = solver.seconds().1;
     let mut x = b.clone();
     let ts = Instant::now();
-    solver.solve_in_place(&mut x).expect("solve");
+    solver.get().solve_in_place(&mut x).expect("solve");
     let solve_seconds = ts.elapsed().as_secs_f64();
     let peak_mib = peak_memory_mib().unwrap_or(f64::NAN);
+    let mf_stats = match &solver {
+        Solver::Multifrontal(s) => Some((
+            s.factor_entries(),
+            s.n_fronts(),
+            s.n_static_pivots(),
+            s.max_live_contribution(),
+        )),
+        Solver::Faer(_) => None,
+    };
     drop(solver);
     let cholesky_nnz_nd = match ordering {
         Ordering::NestedDissection {
@@ -223,6 +286,10 @@ pub fn run(config: &Config) -> Record {
         residual,
         diff_to_colamd,
         cholesky_nnz_nd,
+        mf_factor_entries: mf_stats.map(|m| m.0),
+        mf_fronts: mf_stats.map(|m| m.1),
+        mf_static_pivots: mf_stats.map(|m| m.2),
+        mf_max_live_contribution: mf_stats.map(|m| m.3),
     }
 }
 
@@ -268,6 +335,7 @@ fn main() {
         out_dir: value("--out")
             .map(PathBuf::from)
             .unwrap_or_else(|| PathBuf::from("output/solver_benchmark")),
+        max_factor_mib: value("--max-factor-mib").and_then(|v| v.parse().ok()),
     };
     if args.iter().any(|a| a == "--all") {
         // COLAMD first: the others compare with its stored solution.
@@ -307,6 +375,12 @@ fn main() {
                 residual: f("residual"),
                 diff_to_colamd: v["diff_to_colamd"].as_f64(),
                 cholesky_nnz_nd: v["cholesky_nnz_nd"].as_u64().map(|c| c as usize),
+                mf_factor_entries: v["mf_factor_entries"].as_u64().map(|c| c as usize),
+                mf_fronts: v["mf_fronts"].as_u64().map(|c| c as usize),
+                mf_static_pivots: v["mf_static_pivots"].as_u64().map(|c| c as usize),
+                mf_max_live_contribution: v["mf_max_live_contribution"]
+                    .as_u64()
+                    .map(|c| c as usize),
             });
         }
         return;

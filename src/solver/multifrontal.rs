@@ -83,7 +83,8 @@ pub struct MultifrontalParams {
     pub leaf_size: usize,
     /// Nested dissection: BFS levels per separator.
     pub separator_width: usize,
-    /// Column block size of the dense partial LU of a front.
+    /// Panel width below which the recursive dense partial LU of a front works column by
+    /// column.
     pub block_size: usize,
     /// Maximum number of iterative-refinement steps per solve (used when static pivots were
     /// needed, or always if `always_refine`).
@@ -101,7 +102,7 @@ impl Default for MultifrontalParams {
         Self {
             leaf_size: nd.leaf_size,
             separator_width: nd.separator_width,
-            block_size: 64,
+            block_size: 8,
             max_refinement_steps: 10,
             always_refine: false,
             relaxed_supernodes: true,
@@ -240,6 +241,25 @@ impl MultifrontalSolver {
         self.factors.len()
     }
 
+    /// Computes (or keeps) the symbolic analysis of `a`'s pattern without factorizing.
+    ///
+    /// # Errors
+    /// As [`LinearSolver::factorize`] for the symbolic phase.
+    pub fn analyze(&mut self, a: &SparseMatrix) -> Result<()> {
+        if a.n_rows() != a.n_cols() {
+            return Err(mf_error("matrix is not square"));
+        }
+        self.ensure_symbolic(a.pattern())
+    }
+
+    /// Factor entries the symbolic analysis predicts (0 before it), and the largest front
+    /// dimension.
+    pub fn predicted_factor_entries(&self) -> (usize, usize) {
+        self.symbolic
+            .as_ref()
+            .map_or((0, 0), |s| (*s.fac_off.last().unwrap_or(&0), s.max_front))
+    }
+
     /// Number of fronts of the symbolic analysis (0 before the first factorization).
     pub fn n_fronts(&self) -> usize {
         self.symbolic.as_ref().map_or(0, Symbolic::n_fronts)
@@ -302,6 +322,17 @@ impl MultifrontalSolver {
         let mut max_live = 0usize;
         let mut n_static = 0usize;
         let mut rel: Vec<usize> = Vec::new();
+        // One front buffer for all fronts (the largest front's size).
+        let mut front_buf = Vec::new();
+        front_buf
+            .try_reserve_exact(s.max_front * s.max_front)
+            .map_err(|_| {
+                mf_error(format!(
+                    "out of memory allocating a front of {}²",
+                    s.max_front
+                ))
+            })?;
+        front_buf.resize(s.max_front * s.max_front, 0.0);
         for f in 0..s.n_fronts() {
             let (b, e) = (s.begin[f], s.begin[f + 1]);
             let nf = e - b;
@@ -314,11 +345,8 @@ impl MultifrontalSolver {
             for (i, &r) in rows.iter().enumerate() {
                 loc[r as usize] = (nf + i) as u32;
             }
-            let mut front = Vec::new();
-            front
-                .try_reserve_exact(m * m)
-                .map_err(|_| mf_error(format!("out of memory allocating a front of {m}²")))?;
-            front.resize(m * m, 0.0);
+            let front = &mut front_buf[..m * m];
+            front.fill(0.0);
             // Original entries: row and column of every fully summed variable.
             let bad_structure =
                 || mf_error("internal: matrix entry outside its front (symbolic analysis)");
@@ -399,7 +427,7 @@ impl MultifrontalSolver {
                 *q = i as u32;
             }
             match partial_lu(
-                &mut front,
+                front,
                 m,
                 nf,
                 perm,
@@ -696,6 +724,10 @@ impl LinearSolver for MultifrontalSolver {
 /// Partial LU of the first `nf` columns of the column-major `m x m` matrix `a`, pivoting in
 /// the rows `< nf` only; then `U₁₂` and the Schur complement in place. Returns the number of
 /// static pivots, or the local column that is exactly zero.
+///
+/// The `nf` columns are factorized recursively (left half, triangular solve and product for
+/// the right half, right half), down to panels of at most `bs` columns done column by
+/// column. Row interchanges are applied to whole rows, so every block sees them.
 fn partial_lu(
     a: &mut [f64],
     m: usize,
@@ -706,68 +738,7 @@ fn partial_lu(
     par: Par,
 ) -> std::result::Result<usize, usize> {
     let mut n_static = 0;
-    let mut k0 = 0;
-    while k0 < nf {
-        let kb = bs.min(nf - k0);
-        let k1 = k0 + kb;
-        // Unblocked LU of the panel (columns k0..k1, rows k0..m).
-        for j in k0..k1 {
-            let col = &a[j * m..(j + 1) * m];
-            let (mut p, mut best) = (j, col[j].abs());
-            for (i, v) in col.iter().enumerate().take(nf).skip(j + 1) {
-                if v.abs() > best {
-                    best = v.abs();
-                    p = i;
-                }
-            }
-            if p != j {
-                for c in 0..m {
-                    a.swap(c * m + j, c * m + p);
-                }
-                perm.swap(j, p);
-            }
-            let piv = a[j * m + j];
-            if piv.abs() <= tau {
-                if piv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
-                    return Err(j);
-                }
-                a[j * m + j] = if piv >= 0.0 { tau } else { -tau };
-                n_static += 1;
-            }
-            let inv = 1.0 / a[j * m + j];
-            for v in &mut a[j * m + j + 1..(j + 1) * m] {
-                *v *= inv;
-            }
-            let (left, right) = a.split_at_mut((j + 1) * m);
-            let lcol = &left[j * m + j + 1..(j + 1) * m];
-            for c in j + 1..k1 {
-                let cc = &mut right[(c - j - 1) * m..(c - j) * m];
-                let u = cc[j];
-                if u != 0.0 {
-                    for (x, &l) in cc[j + 1..].iter_mut().zip(lcol) {
-                        *x -= l * u;
-                    }
-                }
-            }
-        }
-        if k1 < nf {
-            let mat = MatMut::from_column_major_slice_mut(a, m, m);
-            let (left, right) = mat.split_at_col_mut(k1);
-            let left = left.rb();
-            let (top, bottom) = right.split_at_row_mut(k1);
-            let mut a12 = top.submatrix_mut(k0, 0, kb, nf - k1);
-            solve_unit_lower_triangular_in_place(left.submatrix(k0, k0, kb, kb), a12.rb_mut(), par);
-            matmul(
-                bottom.submatrix_mut(0, 0, m - k1, nf - k1),
-                Accum::Add,
-                left.submatrix(k1, k0, m - k1, kb),
-                a12.rb(),
-                -1.0,
-                par,
-            );
-        }
-        k0 = k1;
-    }
+    lu_columns(a, m, nf, 0, nf, perm, tau, bs, par, &mut n_static)?;
     if m > nf {
         let nc = m - nf;
         let mat = MatMut::from_column_major_slice_mut(a, m, m);
@@ -785,6 +756,88 @@ fn partial_lu(
         );
     }
     Ok(n_static)
+}
+
+/// LU of the columns `k0..k1` (rows `k0..m`, pivots among rows `< nf`) of `a`, all earlier
+/// columns' updates already applied to them.
+#[allow(clippy::too_many_arguments)]
+fn lu_columns(
+    a: &mut [f64],
+    m: usize,
+    nf: usize,
+    k0: usize,
+    k1: usize,
+    perm: &mut [u32],
+    tau: f64,
+    bs: usize,
+    par: Par,
+    n_static: &mut usize,
+) -> std::result::Result<(), usize> {
+    if k1 - k0 > bs {
+        let mid = k0 + (k1 - k0) / 2;
+        lu_columns(a, m, nf, k0, mid, perm, tau, bs, par, n_static)?;
+        {
+            let mat = MatMut::from_column_major_slice_mut(a, m, m);
+            let (left, right) = mat.split_at_col_mut(mid);
+            let left = left.rb();
+            let (top, bottom) = right.split_at_row_mut(mid);
+            let mut a12 = top.submatrix_mut(k0, 0, mid - k0, k1 - mid);
+            solve_unit_lower_triangular_in_place(
+                left.submatrix(k0, k0, mid - k0, mid - k0),
+                a12.rb_mut(),
+                par,
+            );
+            matmul(
+                bottom.submatrix_mut(0, 0, m - mid, k1 - mid),
+                Accum::Add,
+                left.submatrix(mid, k0, m - mid, mid - k0),
+                a12.rb(),
+                -1.0,
+                par,
+            );
+        }
+        return lu_columns(a, m, nf, mid, k1, perm, tau, bs, par, n_static);
+    }
+    for j in k0..k1 {
+        let col = &a[j * m..(j + 1) * m];
+        let (mut p, mut best) = (j, col[j].abs());
+        for (i, v) in col.iter().enumerate().take(nf).skip(j + 1) {
+            if v.abs() > best {
+                best = v.abs();
+                p = i;
+            }
+        }
+        if p != j {
+            for c in 0..m {
+                a.swap(c * m + j, c * m + p);
+            }
+            perm.swap(j, p);
+        }
+        let piv = a[j * m + j];
+        if piv.abs() <= tau {
+            if piv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
+                return Err(j);
+            }
+            a[j * m + j] = if piv >= 0.0 { tau } else { -tau };
+            *n_static += 1;
+        }
+        let inv = 1.0 / a[j * m + j];
+        for v in &mut a[j * m + j + 1..(j + 1) * m] {
+            *v *= inv;
+        }
+        let (left, right) = a.split_at_mut((j + 1) * m);
+        let lcol = &left[j * m + j + 1..(j + 1) * m];
+        for c in j + 1..k1 {
+            let cc = &mut right[(c - j - 1) * m..(c - j) * m];
+            let u = cc[j];
+            if u != 0.0 {
+                for (x, &l) in cc[j + 1..].iter_mut().zip(lcol) {
+                    *x -= l * u;
+                }
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Symbolic analysis of `p` (see the [module documentation](self)).
