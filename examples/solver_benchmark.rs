@@ -51,6 +51,8 @@ pub struct Config {
     pub leaf_size: usize,
     /// Directory for solutions and records.
     pub out_dir: PathBuf,
+    /// Threads of the dense kernels (faer `Par`); 1 is `Par::Seq`, the solvers' default.
+    pub threads: usize,
     /// Multifrontal runs: stop after the symbolic analysis if the factors would need more.
     pub max_factor_mib: Option<f64>,
 }
@@ -60,6 +62,7 @@ pub struct Config {
 pub struct Record {
     pub level: u8,
     pub ordering: String,
+    pub threads: usize,
     pub n_dofs: usize,
     pub nnz: usize,
     pub assembly_seconds: f64,
@@ -174,6 +177,11 @@ pub fn run(config: &Config) -> Record {
     reset_peak_memory();
     let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
     let multifrontal = config.ordering.starts_with("mf");
+    let par = if config.threads > 1 {
+        faer::Par::rayon(config.threads)
+    } else {
+        faer::Par::Seq
+    };
     let mut solver = if multifrontal {
         let mut s = MultifrontalSolver::with_params(MultifrontalParams {
             leaf_size: config.leaf_size,
@@ -183,9 +191,11 @@ pub fn run(config: &Config) -> Record {
         s.analyze(&a).expect("symbolic analysis");
         let (entries, max_front) = s.predicted_factor_entries();
         eprintln!(
-            "multifrontal: {} fronts, {entries} factor entries ({:.0} MiB), largest front {max_front}",
+            "multifrontal: {} fronts, {entries} factor entries ({:.0} MiB), largest front \
+             {max_front}, {:.3e} flops",
             s.n_fronts(),
-            entries as f64 * 8.0 / 1048576.0
+            entries as f64 * 8.0 / 1048576.0,
+            s.predicted_flops()
         );
         if let Some(limit) = config.max_factor_mib {
             assert!(
@@ -193,9 +203,13 @@ pub fn run(config: &Config) -> Record {
                 "factors would exceed --max-factor-mib {limit}"
             );
         }
-        Solver::Multifrontal(s)
+        Solver::Multifrontal(s.with_parallelism(par))
     } else {
-        Solver::Faer(DirectSolver::new().with_ordering(ordering))
+        Solver::Faer(
+            DirectSolver::new()
+                .with_ordering(ordering)
+                .with_parallelism(par),
+        )
     };
     solver.get().factorize(&a).expect("factorization");
     let (symbolic_seconds, numeric_seconds) = solver.seconds();
@@ -274,6 +288,7 @@ pub fn run(config: &Config) -> Record {
     Record {
         level: config.level,
         ordering: config.ordering.clone(),
+        threads: config.threads,
         n_dofs: dofs.n_dofs(),
         nnz: a.pattern().n_nonzeros(),
         assembly_seconds,
@@ -335,6 +350,7 @@ fn main() {
         out_dir: value("--out")
             .map(PathBuf::from)
             .unwrap_or_else(|| PathBuf::from("output/solver_benchmark")),
+        threads: value("--threads").and_then(|v| v.parse().ok()).unwrap_or(1),
         max_factor_mib: value("--max-factor-mib").and_then(|v| v.parse().ok()),
     };
     if args.iter().any(|a| a == "--all") {
@@ -346,6 +362,7 @@ fn main() {
             let out = std::process::Command::new(&exe)
                 .args(["--ordering", o, "--level", &config.level.to_string()])
                 .args(["--leaf-size", &config.leaf_size.to_string()])
+                .args(["--threads", &config.threads.to_string()])
                 .args(["--out", config.out_dir.to_str().expect("utf-8 path")])
                 .output()
                 .expect("child run");
@@ -363,6 +380,7 @@ fn main() {
             print_row(&Record {
                 level: v["level"].as_u64().unwrap_or(0) as u8,
                 ordering: v["ordering"].as_str().unwrap_or("?").into(),
+                threads: v["threads"].as_u64().unwrap_or(1) as usize,
                 n_dofs: v["n_dofs"].as_u64().unwrap_or(0) as usize,
                 nnz: v["nnz"].as_u64().unwrap_or(0) as usize,
                 assembly_seconds: f("assembly_seconds"),

@@ -130,6 +130,8 @@ struct Symbolic {
     fac_off: Vec<usize>,
     /// Largest front dimension.
     max_front: usize,
+    /// Floating-point operations of one numeric factorization (dense kernels).
+    flops: f64,
     /// CSC structure of `A` (`col_ptr`, row, position in the CSR value array) if the pattern
     /// is not structurally symmetric; otherwise transposed entries are found by binary search.
     transpose: Option<(Vec<usize>, Vec<u32>, Vec<usize>)>,
@@ -258,6 +260,11 @@ impl MultifrontalSolver {
         self.symbolic
             .as_ref()
             .map_or((0, 0), |s| (*s.fac_off.last().unwrap_or(&0), s.max_front))
+    }
+
+    /// Floating-point operations of one numeric factorization (0 before the analysis).
+    pub fn predicted_flops(&self) -> f64 {
+        self.symbolic.as_ref().map_or(0.0, |s| s.flops)
     }
 
     /// Number of fronts of the symbolic analysis (0 before the first factorization).
@@ -470,7 +477,8 @@ impl MultifrontalSolver {
         self.n_static_pivots = n_static;
         self.max_live_contribution = max_live;
         self.factorized = true;
-        self.matrix = Some(a.clone());
+        // The copy for iterative refinement (a full copy of the values) only when it is used.
+        self.matrix = (n_static > 0 || self.params.always_refine).then(|| a.clone());
         // Probe solve: exposes a factorization that static pivoting could not make usable.
         let mut probe = vec![1.0; n];
         if let Err(e) = self.solve_impl(&mut probe, false) {
@@ -481,10 +489,6 @@ impl MultifrontalSolver {
                  ({} static pivots; probe solve: {e})",
                 n_static
             )));
-        }
-        if n_static == 0 && !self.params.always_refine {
-            // No refinement will be made: the copy is not needed.
-            self.matrix = None;
         }
         self.last_numeric_seconds = t.elapsed().as_secs_f64();
         self.n_factorizations += 1;
@@ -976,10 +980,14 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
     let mut fac_off = Vec::with_capacity(ns + 1);
     fac_off.push(0usize);
     let mut max_front = 0;
+    let mut flops = 0.0;
     for f in 0..ns {
         let nf = begin[f + 1] - begin[f];
         let nc = row_ptr[f + 1] - row_ptr[f];
         max_front = max_front.max(nf + nc);
+        let (x, c) = (nf as f64, nc as f64);
+        // LU of the m x nf panel, U₁₂ solve, Schur product.
+        flops += x * x * (c + x) - x * x * x / 3.0 + x * x * c + 2.0 * x * c * c;
         fac_off.push(fac_off[f] + nf * (nf + 2 * nc));
     }
     Ok(Symbolic {
@@ -993,6 +1001,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
         children,
         fac_off,
         max_front,
+        flops,
         transpose,
     })
 }
