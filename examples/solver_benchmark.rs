@@ -25,27 +25,35 @@
 //! (JSON lines and solutions) go to `output/solver_benchmark/`.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 use eulerfsi::assembly::Assembler;
 use eulerfsi::fe::dofs::DofHandler;
 use eulerfsi::fe::FeQ;
+use eulerfsi::ips::reference_solid::turek_hron_bar;
 use eulerfsi::mesh::QuadMesh;
 use eulerfsi::perf::{peak_memory_mib, reset_peak_memory};
+use eulerfsi::physics::fully_eulerian::{FullyEulerian, N_FIELDS};
 use eulerfsi::physics::navier_stokes::{FluidParams, NavierStokes};
 use eulerfsi::problems::dfg::{self, DfgParams};
+use eulerfsi::problems::{csm, fsi1};
 use eulerfsi::solver::direct::{DirectSolver, LinearSolver, Ordering};
 use eulerfsi::solver::multifrontal::{MultifrontalParams, MultifrontalSolver};
 use eulerfsi::solver::ordering::{nested_dissection, NestedDissectionParams};
+use eulerfsi::solver::sparse::SparseMatrix;
 
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct Config {
-    /// Global refinement level of the DFG coarse mesh.
+    /// `dfg` (DFG 2D-1 Navier–Stokes Jacobian) or `fsi` (fsi-1 Fully Eulerian Jacobian).
+    pub problem: String,
+    /// Global refinement level of the coarse mesh.
     pub level: u8,
     /// Ordering name: `colamd`, `amd`, `nd` (nested dissection, width 1) or `nd2` (width 2)
     /// for faer's LU; `mf` for the multifrontal LU (nested dissection, relaxed supernodes),
-    /// `mf-fund` for it with fundamental supernodes only.
+    /// `mf-fund` for it with fundamental supernodes only; a suffix `-refine` refines every
+    /// solve (`MultifrontalParams::always_refine`).
     pub ordering: String,
     /// Leaf size of nested dissection (nodes).
     pub leaf_size: usize,
@@ -60,6 +68,7 @@ pub struct Config {
 /// One measurement.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Record {
+    pub problem: String,
     pub level: u8,
     pub ordering: String,
     pub threads: usize,
@@ -69,6 +78,10 @@ pub struct Record {
     pub symbolic_seconds: f64,
     pub numeric_seconds: f64,
     pub refactor_seconds: f64,
+    /// CPU seconds (all threads) of the first factorization including the symbolic analysis,
+    /// and of the refactorization.
+    pub factorize_cpu_seconds: f64,
+    pub refactor_cpu_seconds: f64,
     pub solve_seconds: f64,
     /// Resident memory before the factorization (mesh, dofs, matrix), MiB.
     pub base_mib: f64,
@@ -113,7 +126,7 @@ impl Solver {
 
 fn ordering_of(name: &str, leaf_size: usize) -> Option<Ordering> {
     match name {
-        "mf" | "mf-fund" => Some(Ordering::nested_dissection()),
+        "mf" | "mf-fund" | "mf-refine" | "mf-fund-refine" => Some(Ordering::nested_dissection()),
         "colamd" => Some(Ordering::Colamd),
         "amd" => Some(Ordering::Amd),
         "nd" | "nd2" => Some(Ordering::NestedDissection {
@@ -128,27 +141,23 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
-fn solution_path(dir: &Path, level: u8, ordering: &str) -> PathBuf {
-    dir.join(format!("x_level{level}_{ordering}.bin"))
+fn solution_path(dir: &Path, problem: &str, level: u8, ordering: &str) -> PathBuf {
+    let prefix = if problem == "dfg" {
+        String::new()
+    } else {
+        format!("{problem}_")
+    };
+    dir.join(format!("x_{prefix}level{level}_{ordering}.bin"))
 }
 
-/// Runs one ordering on one level.
-///
-/// # Panics
-/// On an unknown ordering name, mesh or solver failure (this is a benchmark).
-pub fn run(config: &Config) -> Record {
-    let ordering = ordering_of(&config.ordering, config.leaf_size).expect("unknown ordering");
+/// DFG 2D-1: the Jacobian at the Stokes-like initial state and the residual there.
+fn dfg_system(level: u8) -> (SparseMatrix, Vec<f64>) {
     let params = DfgParams::default();
-
-    // Step 1: mesh, dofs, constraints, the Stokes-like initial state.
-    let t = Instant::now();
-    let mesh = QuadMesh::new(dfg::coarse_mesh(), config.level).expect("mesh");
+    let mesh = QuadMesh::new(dfg::coarse_mesh(), level).expect("mesh");
     let dofs = DofHandler::new(&mesh, FeQ::Q1, 3);
     let constraints = dfg::constraints(&dofs, params.inflow);
     let mut x0 = vec![0.0; dofs.n_dofs()];
     constraints.distribute(&mut x0);
-
-    // Step 2: the Newton Jacobian and residual at x0.
     let kernel = NavierStokes {
         fe: FeQ::Q1,
         params: FluidParams {
@@ -170,8 +179,67 @@ pub fn run(config: &Config) -> Record {
         &mut b,
         false,
     );
+    (a, b)
+}
+
+/// fsi-1: the Fully Eulerian Jacobian (5 fields `v, p, u`, Q1) on the uniformly refined
+/// Turek–Hron mesh at rest with the inflow distributed (the first Newton matrix), and the
+/// residual there (as `examples/mg_benchmark.rs --problem fsi --state rest`).
+fn fsi_system(level: u8) -> (SparseMatrix, Vec<f64>) {
+    let p = fsi1::Fsi1Params::default();
+    let kernel = FullyEulerian::new(FeQ::Q1, p.fsi.clone(), Arc::new(turek_hron_bar()));
+    let mesh = QuadMesh::new(csm::coarse_mesh(), level).expect("mesh");
+    let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+    let constraints = fsi1::constraints(&dofs, p.inflow);
+    let mut x0 = vec![0.0; dofs.n_dofs()];
+    constraints.distribute(&mut x0);
+    let assembler = Assembler::new(&dofs);
+    let mut a = assembler.new_matrix();
+    let mut b = vec![0.0; dofs.n_dofs()];
+    assembler.assemble_system(
+        &kernel,
+        &constraints.homogenized(),
+        Some(&x0),
+        &mut a,
+        &mut b,
+        false,
+    );
+    (a, b)
+}
+
+/// CPU seconds (user + system, all threads) of this process so far, from `/proc/self/stat`
+/// (clock ticks of 1/100 s); NaN where unavailable. On the shared machine the wall times
+/// depend on the load; the CPU time much less.
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return f64::NAN;
+    };
+    let rest = s.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// Runs one ordering on one level.
+///
+/// # Panics
+/// On an unknown ordering name, mesh or solver failure (this is a benchmark).
+pub fn run(config: &Config) -> Record {
+    let ordering = ordering_of(&config.ordering, config.leaf_size).expect("unknown ordering");
+
+    // Steps 1-2: mesh, dofs, constraints, state; the Newton Jacobian and residual there.
+    let t = Instant::now();
+    let (a, b) = if config.problem == "fsi" {
+        fsi_system(config.level)
+    } else {
+        dfg_system(config.level)
+    };
     let assembly_seconds = t.elapsed().as_secs_f64();
-    drop(x0);
+    let n_dofs = a.n_rows();
 
     // Step 3: factorize (twice: analysis + first numeric, then a refactorization) and solve.
     reset_peak_memory();
@@ -182,10 +250,12 @@ pub fn run(config: &Config) -> Record {
     } else {
         faer::Par::Seq
     };
+    let c0 = cpu_seconds();
     let mut solver = if multifrontal {
         let mut s = MultifrontalSolver::with_params(MultifrontalParams {
             leaf_size: config.leaf_size,
-            relaxed_supernodes: config.ordering == "mf",
+            relaxed_supernodes: !config.ordering.starts_with("mf-fund"),
+            always_refine: config.ordering.ends_with("-refine"),
             ..Default::default()
         });
         s.analyze(&a).expect("symbolic analysis");
@@ -212,8 +282,11 @@ pub fn run(config: &Config) -> Record {
         )
     };
     solver.get().factorize(&a).expect("factorization");
+    let c1 = cpu_seconds();
     let (symbolic_seconds, numeric_seconds) = solver.seconds();
     solver.get().factorize(&a).expect("refactorization");
+    let refactor_cpu_seconds = cpu_seconds() - c1;
+    let factorize_cpu_seconds = c1 - c0;
     let refactor_seconds = solver.seconds().1;
     let mut x = b.clone();
     let ts = Instant::now();
@@ -270,31 +343,44 @@ pub fn run(config: &Config) -> Record {
     std::fs::create_dir_all(&config.out_dir).expect("output directory");
     let bytes: Vec<u8> = x.iter().flat_map(|v| v.to_le_bytes()).collect();
     std::fs::write(
-        solution_path(&config.out_dir, config.level, &config.ordering),
+        solution_path(
+            &config.out_dir,
+            &config.problem,
+            config.level,
+            &config.ordering,
+        ),
         bytes,
     )
     .expect("write solution");
-    let diff_to_colamd = std::fs::read(solution_path(&config.out_dir, config.level, "colamd"))
-        .ok()
-        .filter(|r| r.len() == 8 * x.len())
-        .map(|r| {
-            let xr: Vec<f64> = r
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-                .collect();
-            let d: Vec<f64> = x.iter().zip(&xr).map(|(p, q)| p - q).collect();
-            norm(&d) / norm(&xr)
-        });
+    let diff_to_colamd = std::fs::read(solution_path(
+        &config.out_dir,
+        &config.problem,
+        config.level,
+        "colamd",
+    ))
+    .ok()
+    .filter(|r| r.len() == 8 * x.len())
+    .map(|r| {
+        let xr: Vec<f64> = r
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect();
+        let d: Vec<f64> = x.iter().zip(&xr).map(|(p, q)| p - q).collect();
+        norm(&d) / norm(&xr)
+    });
     Record {
+        problem: config.problem.clone(),
         level: config.level,
         ordering: config.ordering.clone(),
         threads: config.threads,
-        n_dofs: dofs.n_dofs(),
+        n_dofs,
         nnz: a.pattern().n_nonzeros(),
         assembly_seconds,
         symbolic_seconds,
         numeric_seconds,
         refactor_seconds,
+        factorize_cpu_seconds,
+        refactor_cpu_seconds,
         solve_seconds,
         base_mib,
         peak_mib,
@@ -311,14 +397,17 @@ pub fn run(config: &Config) -> Record {
 fn print_header() {
     println!(
         "| level | unknowns | ordering | symbolic (s) | numeric (s) | refactor (s) | solve (s) \
-         | base (MiB) | peak (MiB) | ‖Ax−b‖/‖b‖ | ‖x−x_colamd‖/‖x_colamd‖ |"
+         | CPU analysis + numeric / refactor (s) | base (MiB) | peak (MiB) | ‖Ax−b‖/‖b‖ \
+         | ‖x−x_colamd‖/‖x_colamd‖ |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
 }
 
 fn print_row(r: &Record) {
     println!(
-        "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.0} | {:.0} | {:.1e} | {} |",
+        "| {} {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.3} | {:.1} / {:.1} | {:.0} | {:.0} | {:.1e} \
+         | {} |",
+        r.problem,
         r.level,
         r.n_dofs,
         r.ordering,
@@ -326,6 +415,8 @@ fn print_row(r: &Record) {
         r.numeric_seconds,
         r.refactor_seconds,
         r.solve_seconds,
+        r.factorize_cpu_seconds,
+        r.refactor_cpu_seconds,
         r.base_mib,
         r.peak_mib,
         r.residual,
@@ -342,6 +433,7 @@ fn main() {
             .and_then(|i| args.get(i + 1).cloned())
     };
     let config = Config {
+        problem: value("--problem").unwrap_or_else(|| "dfg".into()),
         level: value("--level").and_then(|v| v.parse().ok()).unwrap_or(5),
         ordering: value("--ordering").unwrap_or_else(|| "nd".into()),
         leaf_size: value("--leaf-size")
@@ -363,6 +455,7 @@ fn main() {
                 .args(["--ordering", o, "--level", &config.level.to_string()])
                 .args(["--leaf-size", &config.leaf_size.to_string()])
                 .args(["--threads", &config.threads.to_string()])
+                .args(["--problem", &config.problem])
                 .args(["--out", config.out_dir.to_str().expect("utf-8 path")])
                 .output()
                 .expect("child run");
@@ -378,6 +471,7 @@ fn main() {
             let v: serde_json::Value = serde_json::from_str(&line).expect("record");
             let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
             print_row(&Record {
+                problem: v["problem"].as_str().unwrap_or("dfg").into(),
                 level: v["level"].as_u64().unwrap_or(0) as u8,
                 ordering: v["ordering"].as_str().unwrap_or("?").into(),
                 threads: v["threads"].as_u64().unwrap_or(1) as usize,
@@ -387,6 +481,8 @@ fn main() {
                 symbolic_seconds: f("symbolic_seconds"),
                 numeric_seconds: f("numeric_seconds"),
                 refactor_seconds: f("refactor_seconds"),
+                factorize_cpu_seconds: f("factorize_cpu_seconds"),
+                refactor_cpu_seconds: f("refactor_cpu_seconds"),
                 solve_seconds: f("solve_seconds"),
                 base_mib: f("base_mib"),
                 peak_mib: f("peak_mib"),

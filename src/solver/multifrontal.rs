@@ -27,9 +27,12 @@
 //!   `S = A₂₂ − L₂₁ U₁₂` (one matrix product), which becomes the front's contribution block.
 //!   Dense kernels are faer's (`Par::Seq` by default; faer's products are deterministic, so
 //!   the result does not depend on the thread count either way).
+//! * **Scaling.** The matrix factorized is `Dᵣ A D_c` with `Dᵣ` scaling every row to max-norm
+//!   1 and then `D_c` every column (the fields of the Fully Eulerian systems differ by orders
+//!   of magnitude; an unscaled threshold flags valid pivots of the small-scaled fields).
 //! * **Pivoting: static pivoting plus iterative refinement** (no delayed pivots). Within the
 //!   fully summed rows the largest entry of the column is the pivot (partial pivoting). If it
-//!   is at most `τ = √ε · max|aᵢⱼ|` it is replaced by `±τ` and counted
+//!   is at most `τ = √ε` (of the scaled matrix) it is replaced by `±τ` and counted
 //!   ([`MultifrontalSolver::n_static_pivots`]); if the whole remaining column of the front is
 //!   exactly zero the matrix is singular and the factorization fails. When static pivots were
 //!   used, every solve is followed by iterative refinement with the original matrix (kept as a
@@ -166,6 +169,9 @@ pub struct MultifrontalSolver {
     perm: Vec<u32>,
     /// Copy of the factorized matrix, for iterative refinement.
     matrix: Option<SparseMatrix>,
+    /// Equilibration: the factors are those of `diag(row_scale) A diag(col_scale)`.
+    row_scale: Vec<f64>,
+    col_scale: Vec<f64>,
     factorized: bool,
     n_static_pivots: usize,
     n_factorizations: usize,
@@ -197,6 +203,8 @@ impl MultifrontalSolver {
             factors: Vec::new(),
             perm: Vec::new(),
             matrix: None,
+            row_scale: Vec::new(),
+            col_scale: Vec::new(),
             factorized: false,
             n_static_pivots: 0,
             n_factorizations: 0,
@@ -213,7 +221,7 @@ impl MultifrontalSolver {
         self
     }
 
-    /// Number of pivots replaced by `±√ε max|aᵢⱼ|` in the last factorization.
+    /// Number of pivots replaced by `±√ε` (scaled matrix) in the last factorization.
     pub fn n_static_pivots(&self) -> usize {
         self.n_static_pivots
     }
@@ -319,10 +327,34 @@ impl MultifrontalSolver {
             self.factors.resize(total, 0.0);
         }
         self.perm.resize(n, 0);
-        let amax = a.values().iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let tau = f64::EPSILON.sqrt() * amax;
         let p = a.pattern();
-        let vals = a.values();
+        // Equilibration: rows scaled to max 1, then columns to max 1.
+        let mut rs = vec![0.0f64; n];
+        for (r, v) in rs.iter_mut().enumerate() {
+            let m = a.values()[p.row_ptr()[r]..p.row_ptr()[r + 1]]
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()));
+            *v = if m > 0.0 { 1.0 / m } else { 1.0 };
+        }
+        let mut cs = vec![0.0f64; n];
+        for r in 0..n {
+            for k in p.row_ptr()[r]..p.row_ptr()[r + 1] {
+                let c = p.col_idx()[k];
+                cs[c] = cs[c].max((a.values()[k] * rs[r]).abs());
+            }
+        }
+        for v in &mut cs {
+            *v = if *v > 0.0 { 1.0 / *v } else { 1.0 };
+        }
+        let scaled: Vec<f64> = (0..n)
+            .flat_map(|r| {
+                let (rs, cs) = (&rs, &cs);
+                (p.row_ptr()[r]..p.row_ptr()[r + 1])
+                    .map(move |k| a.values()[k] * rs[r] * cs[p.col_idx()[k]])
+            })
+            .collect();
+        let tau = f64::EPSILON.sqrt();
+        let vals = &scaled[..];
         let mut loc = vec![u32::MAX; n];
         let mut cbs: Vec<Option<Vec<f64>>> = vec![None; s.n_fronts()];
         let mut live = 0usize;
@@ -474,6 +506,9 @@ impl MultifrontalSolver {
                 cbs[f] = Some(cb);
             }
         }
+        drop(scaled);
+        self.row_scale = rs;
+        self.col_scale = cs;
         self.n_static_pivots = n_static;
         self.max_live_contribution = max_live;
         self.factorized = true;
@@ -498,7 +533,12 @@ impl MultifrontalSolver {
     /// One solve with the factors (no refinement); `y` is in the original numbering.
     fn solve_factors(&self, s: &Symbolic, y: &mut [f64], transpose: bool) {
         let n = s.n;
-        let mut z: Vec<f64> = (0..n).map(|i| y[s.fwd[i]]).collect();
+        let (s_in, s_out) = if transpose {
+            (&self.col_scale, &self.row_scale)
+        } else {
+            (&self.row_scale, &self.col_scale)
+        };
+        let mut z: Vec<f64> = (0..n).map(|i| y[s.fwd[i]] * s_in[s.fwd[i]]).collect();
         let mut tmp = vec![0.0; s.max_front];
         let mut w = vec![0.0; s.max_front];
         let par = self.par;
@@ -629,7 +669,7 @@ impl MultifrontalSolver {
             }
         }
         for (i, &v) in z.iter().enumerate() {
-            y[s.fwd[i]] = v;
+            y[s.fwd[i]] = v * s_out[s.fwd[i]];
         }
     }
 
@@ -666,7 +706,11 @@ impl MultifrontalSolver {
                 }
                 let rn = inf(&r);
                 rel = rn / (amax * inf(b) + bmax).max(f64::MIN_POSITIVE);
-                if !rel.is_finite() || rel <= 4.0 * f64::EPSILON || rn >= 0.5 * last {
+                // With `always_refine` at least one correction is made, so that the residual
+                // (not only the backward error) becomes as small as it can.
+                let converged =
+                    rel <= 4.0 * f64::EPSILON && !(step == 0 && self.params.always_refine);
+                if !rel.is_finite() || converged || rn >= 0.5 * last {
                     break;
                 }
                 if step == self.params.max_refinement_steps {
