@@ -59,6 +59,8 @@ pub struct Config {
     pub leaf_size: usize,
     /// Directory for solutions and records.
     pub out_dir: PathBuf,
+    /// Multifrontal: `MultifrontalParams::relax_factor`.
+    pub relax_factor: usize,
     /// Threads of the dense kernels (faer `Par`); 1 is `Par::Seq`, the solvers' default.
     pub threads: usize,
     /// Multifrontal runs: stop after the symbolic analysis if the factors would need more.
@@ -255,6 +257,7 @@ pub fn run(config: &Config) -> Record {
         let mut s = MultifrontalSolver::with_params(MultifrontalParams {
             leaf_size: config.leaf_size,
             relaxed_supernodes: !config.ordering.starts_with("mf-fund"),
+            relax_factor: config.relax_factor,
             always_refine: config.ordering.ends_with("-refine"),
             ..Default::default()
         });
@@ -442,6 +445,7 @@ fn main() {
         out_dir: value("--out")
             .map(PathBuf::from)
             .unwrap_or_else(|| PathBuf::from("output/solver_benchmark")),
+        relax_factor: value("--relax").and_then(|v| v.parse().ok()).unwrap_or(1),
         threads: value("--threads").and_then(|v| v.parse().ok()).unwrap_or(1),
         max_factor_mib: value("--max-factor-mib").and_then(|v| v.parse().ok()),
     };

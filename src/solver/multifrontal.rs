@@ -97,6 +97,10 @@ pub struct MultifrontalParams {
     /// Relaxed amalgamation of supernodes (faer's default thresholds) if true, fundamental
     /// supernodes only if false.
     pub relaxed_supernodes: bool,
+    /// Factor on the column counts of faer's relaxation thresholds (`(4, 1.0), (16, 0.8),
+    /// (48, 0.1)`: merge when the merged supernode has at most that many columns and at most
+    /// that fraction of explicit zeros): larger values give fewer, larger fronts.
+    pub relax_factor: usize,
 }
 
 impl Default for MultifrontalParams {
@@ -109,6 +113,7 @@ impl Default for MultifrontalParams {
             max_refinement_steps: 10,
             always_refine: false,
             relaxed_supernodes: true,
+            relax_factor: 1,
         }
     }
 }
@@ -346,15 +351,8 @@ impl MultifrontalSolver {
         for v in &mut cs {
             *v = if *v > 0.0 { 1.0 / *v } else { 1.0 };
         }
-        let scaled: Vec<f64> = (0..n)
-            .flat_map(|r| {
-                let (rs, cs) = (&rs, &cs);
-                (p.row_ptr()[r]..p.row_ptr()[r + 1])
-                    .map(move |k| a.values()[k] * rs[r] * cs[p.col_idx()[k]])
-            })
-            .collect();
         let tau = f64::EPSILON.sqrt();
-        let vals = &scaled[..];
+        let vals = a.values();
         let mut loc = vec![u32::MAX; n];
         let mut cbs: Vec<Option<Vec<f64>>> = vec![None; s.n_fronts()];
         let mut live = 0usize;
@@ -399,7 +397,7 @@ impl MultifrontalSolver {
                         if lk == u32::MAX {
                             return Err(bad_structure());
                         }
-                        front[lk as usize * m + lj] += vals[pos];
+                        front[lk as usize * m + lj] += vals[pos] * rs[old] * cs[p.col_idx()[pos]];
                     }
                 }
                 match &s.transpose {
@@ -408,7 +406,7 @@ impl MultifrontalSolver {
                             let nk = s.inv[k];
                             if nk >= e {
                                 if let Some(pos) = p.find(k, old) {
-                                    front[lj * m + loc[nk] as usize] += vals[pos];
+                                    front[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
                                 }
                             }
                         }
@@ -421,7 +419,8 @@ impl MultifrontalSolver {
                                 if lk == u32::MAX {
                                     return Err(bad_structure());
                                 }
-                                front[lj * m + lk as usize] += vals[src[q]];
+                                let k = ri[q] as usize;
+                                front[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
                             }
                         }
                     }
@@ -506,7 +505,6 @@ impl MultifrontalSolver {
                 cbs[f] = Some(cb);
             }
         }
-        drop(scaled);
         self.row_scale = rs;
         self.col_scale = cs;
         self.n_static_pivots = n_static;
@@ -951,10 +949,15 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
     };
     let (_, perm) = ordering::nested_dissection(n, rp, ci, nd);
     let view = SymbolicSparseColMatRef::new_checked(n, n, rp, None, ci);
-    let supernodal_params = if params.relaxed_supernodes {
-        SymbolicSupernodalParams::default()
-    } else {
-        SymbolicSupernodalParams { relax: None }
+    let k = params.relax_factor.max(1);
+    let relax = [
+        (4 * k, 1.0),
+        (16 * k, 0.8),
+        (48 * k, 0.1),
+        (usize::MAX, 0.05),
+    ];
+    let supernodal_params = SymbolicSupernodalParams {
+        relax: params.relaxed_supernodes.then_some(&relax[..]),
     };
     let chol = factorize_symbolic_cholesky(
         view,
