@@ -44,6 +44,10 @@
 //!   (the separators). Any contiguous partition gives a correct factorization; pivoting
 //!   beyond that structure only adds fill. A symmetric permutation (rows too) would not
 //!   change anything: the row order is chosen by partial pivoting inside each supernode.
+//!   faer keeps every supernode's update block until it is consumed, which costs as much
+//!   memory as COLAMD under ND; the multifrontal LU with the same ordering
+//!   ([`crate::solver::multifrontal::MultifrontalSolver`]) frees them at once and needs 2.6–5×
+//!   less memory (`docs/PERFORMANCE.md`).
 //! * Parallelism defaults to [`Par::Seq`] (faster than rayon on small core counts); see
 //!   [`DirectSolver::with_parallelism`].
 

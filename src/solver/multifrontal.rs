@@ -342,10 +342,10 @@ impl MultifrontalSolver {
             *v = if m > 0.0 { 1.0 / m } else { 1.0 };
         }
         let mut cs = vec![0.0f64; n];
-        for r in 0..n {
+        for (r, &sr) in rs.iter().enumerate() {
             for k in p.row_ptr()[r]..p.row_ptr()[r + 1] {
                 let c = p.col_idx()[k];
-                cs[c] = cs[c].max((a.values()[k] * rs[r]).abs());
+                cs[c] = cs[c].max((a.values()[k] * sr).abs());
             }
         }
         for v in &mut cs {
@@ -453,9 +453,7 @@ impl MultifrontalSolver {
                 }
                 live -= cb.len();
             }
-            for j in b..e {
-                loc[j] = u32::MAX;
-            }
+            loc[b..e].fill(u32::MAX);
             for &r in rows {
                 loc[r as usize] = u32::MAX;
             }
@@ -720,7 +718,8 @@ impl MultifrontalSolver {
                     *xi += di;
                 }
             }
-            if !(rel <= 1e-10) {
+            // NaN counts as not converged.
+            if rel.is_nan() || rel > 1e-10 {
                 return Err(mf_error(format!(
                     "iterative refinement did not converge (relative residual {rel:.1e}); the \
                      matrix is singular or too ill-conditioned for static pivoting"
@@ -975,7 +974,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
         return Err(mf_error("internal: faer returned a simplicial structure"));
     };
     let ns = sn.n_supernodes();
-    let mut begin: Vec<usize> = sn.supernode_begin().iter().map(|&v| v).collect();
+    let mut begin: Vec<usize> = sn.supernode_begin().to_vec();
     begin.push(n);
     let rp_s = sn.col_ptr_for_row_idx();
     let mut row_ptr = Vec::with_capacity(ns + 1);
@@ -1222,6 +1221,32 @@ mod tests {
         let (d, _) = compare(&c, &mut mf);
         assert!(d < 1e-12);
         assert_eq!(mf.n_symbolic_factorizations(), 2);
+    }
+
+    #[test]
+    fn result_independent_of_thread_count() {
+        // Fronts large enough for faer's parallel kernels to split the work.
+        let a = blocked_saddle_point(60);
+        let b = rhs(a.n_rows());
+        let solve = |par: Par| {
+            let mut mf = MultifrontalSolver::new().with_parallelism(par);
+            mf.factorize(&a).unwrap();
+            let mut x = b.clone();
+            mf.solve_in_place(&mut x).unwrap();
+            let mut y = b.clone();
+            mf.solve_transpose_in_place(&mut y).unwrap();
+            (x, y)
+        };
+        let seq = solve(Par::Seq);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        let par = pool.install(|| solve(Par::rayon(3)));
+        assert!(
+            seq == par,
+            "results differ between Par::Seq and Par::rayon(3)"
+        );
     }
 
     #[test]
