@@ -8,6 +8,13 @@
 //! `‖Ax − b‖/‖b‖`. Each run stores its solution; a run with another ordering on the same level
 //! reports the relative difference to the stored COLAMD solution.
 //!
+//! `--ordering mf` runs the multifrontal LU ([`MultifrontalSolver`], nested dissection) instead
+//! (`mf-fund`: fundamental supernodes only; suffix `-refine`: iterative refinement of every
+//! solve); it prints the predicted factor size after the symbolic analysis, and
+//! `--max-factor-mib M` stops there if the factors would need more. `--problem fsi` takes the
+//! fsi-1 Fully Eulerian Jacobian (5 fields, Turek–Hron mesh, at rest) instead of DFG 2D-1.
+//! `--threads N` sets the dense kernels' parallelism of either solver (default 1 = `Par::Seq`).
+//!
 //! Run one ordering per process (clean memory peaks):
 //!
 //! ```text
@@ -21,7 +28,8 @@
 //! cargo run --release --example solver_benchmark -- --all --level 5
 //! ```
 //!
-//! Level 5 has 285,504 unknowns, level 6 1,136,256 (needs ~20 GB with COLAMD). Results
+//! Level 5 has 285,504 unknowns, level 6 1,136,256 (needs ~20 GB with COLAMD, 7.8 GB with
+//! `mf`); fsi-1 level 4 135,760, level 5 537,760 (more than 23 GB with COLAMD). Results
 //! (JSON lines and solutions) go to `output/solver_benchmark/`.
 
 use std::path::{Path, PathBuf};
