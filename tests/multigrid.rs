@@ -274,6 +274,31 @@ fn gmres_multigrid_solver_errors_name_the_solver() {
 }
 
 #[test]
+fn dfg_newton_with_the_multifrontal_lu_gives_the_drag_of_the_lu() {
+    let mesh = eulerfsi::mesh::QuadMesh::new(dfg::coarse_mesh(), 3).unwrap();
+    let direct = DfgParams::default();
+    let mf = DfgParams {
+        linear_solver: LinearSolverKind::Multifrontal,
+        ..Default::default()
+    };
+    let (rd, _) = dfg::solve(&mesh, &direct, None).unwrap();
+    let (rm, _) = dfg::solve(&mesh, &mf, None).unwrap();
+    assert!(
+        rm.newton.linear_solver.contains("multifrontal"),
+        "{}",
+        rm.newton.linear_solver
+    );
+    assert_eq!(rm.newton.iterations(), rd.newton.iterations());
+    assert!(
+        (rm.drag - rd.drag).abs() <= 1e-10 * rd.drag.abs(),
+        "drag {} vs {}",
+        rm.drag,
+        rd.drag
+    );
+    assert!((rm.lift - rd.lift).abs() <= 1e-9 * rd.lift.abs().max(1e-3));
+}
+
+#[test]
 fn dfg_newton_with_gmres_multigrid_gives_the_drag_of_the_lu() {
     let mesh = eulerfsi::mesh::QuadMesh::new(dfg::coarse_mesh(), 3).unwrap();
     let direct = DfgParams::default();

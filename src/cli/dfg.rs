@@ -72,6 +72,9 @@ pub enum Solver {
     /// tolerance 1e-6 per Newton step; uniform refinement only (no --adaptive dwr, no
     /// --cylinder-radii).
     GmresMg,
+    /// Multifrontal sparse LU with a nested-dissection ordering (2.6–5× less memory than the
+    /// direct LU on large meshes, see docs/PERFORMANCE.md).
+    Multifrontal,
 }
 
 impl From<Solver> for LinearSolverKind {
@@ -79,6 +82,7 @@ impl From<Solver> for LinearSolverKind {
         match s {
             Solver::Direct => LinearSolverKind::Direct,
             Solver::GmresMg => LinearSolverKind::GmresMg,
+            Solver::Multifrontal => LinearSolverKind::Multifrontal,
         }
     }
 }

@@ -13,6 +13,7 @@ use crate::mesh::{coarse, CoarseMesh, QuadMesh};
 use crate::physics::navier_stokes::{FluidParams, NavierStokes, P, VX, VY};
 use crate::solver::direct::{DirectSolver, LinearSolver};
 use crate::solver::mg_solver::{GmresMultigrid, GmresMultigridSettings, LinearSolverKind};
+use crate::solver::multifrontal::MultifrontalSolver;
 use crate::solver::multigrid::MeshHierarchy;
 use crate::solver::newton::{self, AssembledSystem, NewtonReport, NewtonSettings};
 use std::sync::Arc;
@@ -250,7 +251,7 @@ pub fn solve_from(
     let cons = constraints(&dofs, params.inflow);
     // The multigrid hierarchy, whose finest pattern the assembler then shares.
     let hierarchy = match params.linear_solver {
-        LinearSolverKind::Direct => None,
+        LinearSolverKind::Direct | LinearSolverKind::Multifrontal => None,
         LinearSolverKind::GmresMg => Some(MeshHierarchy::for_uniform_mesh(
             mesh,
             MG_COARSEST,
@@ -268,8 +269,13 @@ pub fn solve_from(
     cons.distribute(&mut x);
     let system = AssembledSystem::new(&assembler, &kernel, &cons);
     let mut direct;
+    let mut multifrontal;
     let mut iterative;
     let solver: &mut dyn LinearSolver = match &hierarchy {
+        None if params.linear_solver == LinearSolverKind::Multifrontal => {
+            multifrontal = MultifrontalSolver::new();
+            &mut multifrontal
+        }
         None => {
             direct = DirectSolver::new();
             &mut direct

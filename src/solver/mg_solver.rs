@@ -71,6 +71,10 @@ pub enum LinearSolverKind {
     Direct,
     /// [`GmresMultigrid`] with its default settings, on uniformly refined meshes only.
     GmresMg,
+    /// The multifrontal LU with nested dissection
+    /// ([`crate::solver::multifrontal::MultifrontalSolver`]): much less memory than
+    /// [`LinearSolverKind::Direct`] on large meshes.
+    Multifrontal,
 }
 
 /// Settings of [`GmresMultigrid`].
