@@ -69,6 +69,8 @@ pub struct Config {
     pub out_dir: PathBuf,
     /// Multifrontal: `MultifrontalParams::relax_factor`.
     pub relax_factor: usize,
+    /// Multifrontal: `MultifrontalParams::block_size` (panel width of the dense LU).
+    pub panel: usize,
     /// Threads of the dense kernels (faer `Par`); 1 is `Par::Seq`, the solvers' default.
     pub threads: usize,
     /// Multifrontal runs: stop after the symbolic analysis if the factors would need more.
@@ -266,6 +268,7 @@ pub fn run(config: &Config) -> Record {
             leaf_size: config.leaf_size,
             relaxed_supernodes: !config.ordering.starts_with("mf-fund"),
             relax_factor: config.relax_factor,
+            block_size: config.panel,
             always_refine: config.ordering.ends_with("-refine"),
             ..Default::default()
         });
@@ -454,6 +457,7 @@ fn main() {
             .map(PathBuf::from)
             .unwrap_or_else(|| PathBuf::from("output/solver_benchmark")),
         relax_factor: value("--relax").and_then(|v| v.parse().ok()).unwrap_or(1),
+        panel: value("--panel").and_then(|v| v.parse().ok()).unwrap_or(8),
         threads: value("--threads").and_then(|v| v.parse().ok()).unwrap_or(1),
         max_factor_mib: value("--max-factor-mib").and_then(|v| v.parse().ok()),
     };
