@@ -359,6 +359,7 @@ impl MultifrontalSolver {
         let mut max_live = 0usize;
         let mut n_static = 0usize;
         let mut rel: Vec<usize> = Vec::new();
+        let mut runs: Vec<(usize, usize, usize)> = Vec::new();
         // One front buffer for all fronts (the largest front's size).
         let mut front_buf = Vec::new();
         front_buf
@@ -444,11 +445,25 @@ impl MultifrontalSolver {
                     }
                     rel.push(l as usize);
                 }
+                // Runs of consecutive target rows (node blocks, neighbouring nodes): each run
+                // is one contiguous slice addition.
+                runs.clear();
+                let mut i = 0;
+                while i < ncc {
+                    let start = i;
+                    while i + 1 < ncc && rel[i + 1] == rel[i] + 1 {
+                        i += 1;
+                    }
+                    i += 1;
+                    runs.push((start, rel[start], i - start));
+                }
                 for (jj, &cj) in rel.iter().enumerate() {
                     let col = &mut front[cj * m..(cj + 1) * m];
                     let src = &cb[jj * ncc..(jj + 1) * ncc];
-                    for (&ri, &v) in rel.iter().zip(src) {
-                        col[ri] += v;
+                    for &(from, to, len) in &runs {
+                        for (x, &v) in col[to..to + len].iter_mut().zip(&src[from..from + len]) {
+                            *x += v;
+                        }
                     }
                 }
                 live -= cb.len();
