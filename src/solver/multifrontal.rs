@@ -21,12 +21,14 @@
 //!   dense column-major `m x m` matrix (`m = nf + nc`); it receives the rows and columns of
 //!   `A` of its fully summed variables (an entry `(i, j)` belongs to the front of the earlier
 //!   of `i`, `j` in the ordering) and the contribution blocks of its children, which are then
-//!   dropped. The first `nf` columns are factorized by a blocked right-looking LU whose pivot
-//!   search is restricted to the fully summed rows (a row of the contribution block is not
+//!   dropped. The first `nf` columns are factorized by a recursive LU (left half, triangular
+//!   solve and product for the right half, right half; panels of at most
+//!   [`MultifrontalParams::block_size`] columns column by column) whose pivot search is
+//!   restricted to the fully summed rows (a row of the contribution block is not
 //!   complete yet); then `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement
 //!   `S = A₂₂ − L₂₁ U₁₂` (one matrix product), which becomes the front's contribution block.
-//!   Dense kernels are faer's (`Par::Seq` by default; faer's products are deterministic, so
-//!   the result does not depend on the thread count either way).
+//!   Dense kernels are faer's (`Par::Seq` by default; with `Par::rayon` the results are the
+//!   same bit for bit, see the test `result_independent_of_thread_count`).
 //! * **Scaling.** The matrix factorized is `Dᵣ A D_c` with `Dᵣ` scaling every row to max-norm
 //!   1 and then `D_c` every column (the fields of the Fully Eulerian systems differ by orders
 //!   of magnitude; an unscaled threshold flags valid pivots of the small-scaled fields).
@@ -37,12 +39,15 @@
 //!   exactly zero the matrix is singular and the factorization fails. When static pivots were
 //!   used, every solve is followed by iterative refinement with the original matrix (kept as a
 //!   copy of its values) until the residual stagnates; a solve whose refined residual stays
-//!   above `1e-10 (‖A‖ ‖x‖ + ‖b‖)` (max norms) is an error, and so is a factorization whose
+//!   above `1e-10 (max|aᵢⱼ| ‖x‖∞ + ‖b‖∞)` (in the max norm) is an error, and so is a factorization whose
 //!   probe solve (ones as right-hand side) fails that test.
 //! * **Storage**: per front, the first `nf` columns (`L₁₁\U₁₁` and `L₂₁`, `m x nf`) and `U₁₂`
 //!   (`nf x nc`) in one array for all fronts, and the local row permutations. The factors are
-//!   `P Q A Qᵀ = L U` with `Q` the ordering and `P` block diagonal (one block per front).
-//! * Transposed solves use the same factors (`Aᵀ = Qᵀ Uᵀ Lᵀ P Q`).
+//!   `P Q Dᵣ A D_c Qᵀ = L U` with `Q` the ordering and `P` block diagonal (one block per
+//!   front).
+//! * Transposed solves use the same factors (`Aᵀ = Dᵣ⁻¹ Qᵀ Uᵀ Lᵀ P Q D_c⁻¹`).
+//! * Measured against faer's COLAMD LU in `docs/PERFORMANCE.md` ("Multifrontal LU with nested
+//!   dissection"): 2.6–5× less peak memory; no benchmark system needed a static pivot.
 //!
 //! All failures are [`Error::LinearSolver`] with `solver = "multifrontal LU"`; no
 //! user-reachable path panics.
