@@ -187,9 +187,9 @@ impl Local<'_> {
     }
 
     /// The current position `x` (and its reference coordinates) of the reference solid's corner
-    /// `x − u(x) = ĉ` in this patch: `Some(None)` if no corner lies in it, `None` (the patch
-    /// cannot be modified) if two do or one lies within half [`MIN_FRACTION`] of the patch
-    /// boundary (in reference coordinates).
+    /// `x − u(x) = ĉ` in this patch, kept half [`MIN_FRACTION`] (in reference coordinates)
+    /// inside it: `Some(None)` if no corner lies in it, `None` (the patch cannot be modified)
+    /// if two do.
     fn corner_in_patch(&self) -> Option<Option<([f64; 2], [f64; 2])>> {
         let mut found = None;
         for c in self.solid.corners() {
@@ -208,15 +208,18 @@ impl Local<'_> {
                 x = [c[0] + u[0], c[1] + u[1]];
             }
             let Some(r) = r else { continue };
-            let margin = 0.5 * MIN_FRACTION;
-            let inside = |m: f64| r.iter().all(|&t| t > -m && t < 1.0 + m);
-            if !inside(1e-12) {
+            if !r.iter().all(|&t| (0.0..=1.0).contains(&t)) {
                 continue;
             }
-            if found.is_some() || !inside(-margin) {
+            if found.is_some() {
                 return None;
             }
-            found = Some((x, r));
+            // Kept as far from the patch boundary as the crossings are from the vertices
+            // (an O(MIN_FRACTION · h) move of the corner), so that the corner cell does not
+            // degenerate as the corner passes from one patch into the next.
+            let margin = 0.5 * MIN_FRACTION;
+            let r = r.map(|t| t.clamp(margin, 1.0 - margin));
+            found = Some((self.at(r).0, r));
         }
         Some(found)
     }
@@ -351,15 +354,24 @@ pub fn modify_patch(
     let cells = triangulate(&pos, nodes, &forced)?;
     let mut triangles = Vec::with_capacity(8);
     for (tri, cell) in cells {
-        let r = [
-            (refs[tri[0]][0] + refs[tri[1]][0] + refs[tri[2]][0]) / 3.0,
-            (refs[tri[0]][1] + refs[tri[1]][1] + refs[tri[2]][1]) / 3.0,
-        ];
-        let solid = loc.at(r).1;
-        // Unmoved vertices lie off the interface: they must be in the triangle's phase.
-        if tri.iter().any(|&k| !moved[k] && phase[k] != solid) {
-            return None;
-        }
+        // Unmoved vertices lie off the interface and decide the phase (they must agree); a
+        // triangle with all vertices on the interface takes the phase of its centroid.
+        let mut fixed_phase = tri.iter().filter(|&&k| !moved[k]).map(|&k| phase[k]);
+        let solid = match fixed_phase.next() {
+            Some(p) => {
+                if fixed_phase.any(|q| q != p) {
+                    return None;
+                }
+                p
+            }
+            None => {
+                let r = [
+                    (refs[tri[0]][0] + refs[tri[1]][0] + refs[tri[2]][0]) / 3.0,
+                    (refs[tri[0]][1] + refs[tri[1]][1] + refs[tri[2]][1]) / 3.0,
+                ];
+                loc.at(r).1
+            }
+        };
         triangles.push(Triangle {
             nodes: tri,
             cell,
