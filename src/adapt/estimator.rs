@@ -410,6 +410,33 @@ pub fn solve_dual<K: PatchKernel>(
     Ok(rhs)
 }
 
+/// The DWR estimate at a converged Newton state in one call: the Jacobian of `kernel` at `x`
+/// (Dirichlet and hanging-node rows of `constraints`, the kernel's own linearization, e.g.
+/// the domain affiliation frozen for [`FullyEulerian`]) factorized by a direct LU, the dual
+/// `A'(U_h)ᵀ z = J'(U_h)` solved with the transposed factors ([`solve_dual`], data `data`),
+/// and the localized estimate ([`estimate`]). Returns the estimate and the dual `z`.
+///
+/// # Errors
+/// Assembly or linear solver errors.
+pub fn jacobian_dual_estimate<E: WeightedResidual + PatchKernel>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    constraints: &AffineConstraints,
+    x: &[f64],
+    data: &DualData,
+) -> Result<(DwrEstimate, Vec<f64>)> {
+    use crate::solver::newton::{AssembledSystem, NonlinearSystem};
+    let system = AssembledSystem::new(assembler, kernel, constraints);
+    let mut a = assembler.new_matrix();
+    let mut r = vec![0.0; x.len()];
+    system.jacobian(x, &mut a, &mut r)?;
+    let mut solver = crate::solver::direct::DirectSolver::new();
+    solver.factorize(&a)?;
+    let z = solve_dual(assembler, kernel, constraints, x, &solver, data)?;
+    Ok((estimate(mesh, assembler, kernel, x, &z), z))
+}
+
 /// The localized estimate
 /// `η_P = -Σ_k (z̃_k R(U_h)(ψ^{Q2}_k) - z_k R_h(U_h)(φ^{Q1}_k))` with `z̃` =
 /// [`q2_interpolant_values`] of `z` (module docs).

@@ -950,6 +950,9 @@ struct CsmTime<'p> {
     tip: std::cell::Cell<[f64; 2]>,
     /// Whether the last remeshing check left the mesh unchanged.
     mesh_converged: bool,
+    /// Rebuild the mesh around the interface ([`PseudoTime::remesh_every`]); `false`: keep
+    /// the mesh (the adaptive DWR loop's meshes).
+    remesh: bool,
 }
 
 impl CsmTime<'_> {
@@ -1088,6 +1091,10 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
     }
 
     fn after_step(&mut self, n: usize, _t: f64, x: &mut Vec<f64>) -> Result<bool> {
+        if !self.remesh {
+            self.mesh_converged = true;
+            return Ok(false);
+        }
         if !n.is_multiple_of(self.params.pseudo_time.remesh_every.max(1)) {
             return Ok(false);
         }
@@ -1237,16 +1244,43 @@ pub fn solve_pseudo_time(
     on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
 ) -> Result<(CsmResult, CsmSolution)> {
     params.validate()?;
-    let t0 = Instant::now();
-    let solid: Arc<dyn ReferenceSolid> = Arc::new(turek_hron_bar());
+    let solid = turek_hron_bar();
     let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
     let base_dofs = DofHandler::new(&base, params.element, N_FIELDS);
     let zero = vec![0.0; base_dofs.n_dofs()];
     let (tl, band) = (params.target_level, params.band);
-    let mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, solid.as_ref(), tl, band)?;
+    let mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, &solid, tl, band)?;
     let dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
+    let start = CsmSolution {
+        x: vec![0.0; dofs.n_dofs()],
+        mesh,
+        dofs,
+    };
+    pseudo_time_from(params, start, TIP, true, on_step)
+}
+
+/// The pseudo-time path of [`solve_pseudo_time`] from the state `start` (on its mesh), the
+/// tip search started at `tip_start`; with `remesh = false` the mesh is kept (the meshes of
+/// the adaptive DWR loop, [`crate::problems::csm_dwr`]) and [`CsmResult::mesh_converged`] is
+/// `true`. The gravity ramp of `params` applies from `t = 0` (set
+/// [`PseudoTime::ramp_time`] to 0 when `start` is already loaded).
+///
+/// # Errors
+/// As [`solve_pseudo_time`].
+pub fn pseudo_time_from(
+    params: &CsmParams,
+    start: CsmSolution,
+    tip_start: [f64; 2],
+    remesh: bool,
+    on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
+) -> Result<(CsmResult, CsmSolution)> {
+    params.validate()?;
+    let t0 = Instant::now();
+    let solid: Arc<dyn ReferenceSolid> = Arc::new(turek_hron_bar());
+    let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
+    let CsmSolution { mesh, dofs, mut x } = start;
     let cons = constraints(&dofs);
-    let mut x = vec![0.0; dofs.n_dofs()];
+    cons.distribute(&mut x);
     // The load scale of the Newton tolerance: the residual of the resting bar at full gravity.
     let newton_tol = {
         let assembler = Assembler::new(&dofs);
@@ -1254,8 +1288,9 @@ pub fn solve_pseudo_time(
         fsi.gravity = params.gravity;
         let kernel = FullyEulerian::new(dofs.fe(), fsi, solid.clone());
         let system = AssembledSystem::new(&assembler, &kernel, &cons);
-        let mut r = vec![0.0; x.len()];
-        newton::NonlinearSystem::residual(&system, &x, &mut r)?;
+        let rest = vec![0.0; dofs.n_dofs()];
+        let mut r = vec![0.0; rest.len()];
+        newton::NonlinearSystem::residual(&system, &rest, &mut r)?;
         params.pseudo_time.load_rel_tol * r.iter().map(|v| v * v).sum::<f64>().sqrt()
     };
     let h_min = mesh.h_min();
@@ -1268,8 +1303,9 @@ pub fn solve_pseudo_time(
         solid,
         newton_tol,
         h_min,
-        tip: std::cell::Cell::new(TIP),
+        tip: std::cell::Cell::new(tip_start),
         mesh_converged: false,
+        remesh,
     };
     let report =
         crate::solver::time::run(&mut problem, &mut x, &params.pseudo_time.settings, on_step)?;

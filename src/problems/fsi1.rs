@@ -763,7 +763,7 @@ pub fn run_study(
                 let est = last_estimate
                     .take()
                     .expect("the DWR cycle computed its estimate");
-                let flags = dwr_flags(old, &est);
+                let flags = dwr_flags(&old.dofs, &old.x, &est);
                 old.mesh.refine(&flags)?.0
             }
             _ => match study.refinement {
@@ -974,7 +974,6 @@ pub fn drag_estimate(
 ) -> Result<DwrEstimate> {
     use crate::adapt::estimator;
     use crate::adapt::goal::DualData;
-    use crate::solver::newton::NonlinearSystem;
     if dofs.fe() != FeQ::Q1 {
         return Err(Error::InvalidParameter {
             name: "element".into(),
@@ -984,26 +983,21 @@ pub fn drag_estimate(
     let cons = constraints(dofs, params.inflow);
     let assembler = Assembler::new(dofs);
     let kernel = FullyEulerian::new(FeQ::Q1, params.fsi.clone(), Arc::new(turek_hron_bar()));
-    let system = AssembledSystem::new(&assembler, &kernel, &cons);
-    let mut a = assembler.new_matrix();
-    let mut r = vec![0.0; dofs.n_dofs()];
-    system.jacobian(x, &mut a, &mut r)?;
-    let mut solver = DirectSolver::new();
-    solver.factorize(&a)?;
     let data = DualData {
         rhs: vec![0.0; dofs.n_dofs()],
         lifting: Some(cylinder_test_function(dofs, VX)),
     };
-    let z = estimator::solve_dual(&assembler, &kernel, &cons, x, &solver, &data)?;
-    Ok(estimator::estimate(mesh, &assembler, &kernel, x, &z))
+    let (est, _) = estimator::jacobian_dual_estimate(mesh, &assembler, &kernel, &cons, x, &data)?;
+    Ok(est)
 }
 
-/// Cell flags of a DWR cycle: the patches the error-balancing strategy marks from the drag
-/// indicators, and every cell the interface of `old` cuts.
-fn dwr_flags(old: &Fsi1Solution, est: &DwrEstimate) -> Vec<bool> {
+/// Cell flags of a Fully Eulerian DWR cycle on the Turek–Hron bar (fsi-1 drag, csm-1 tip):
+/// the patches the error-balancing strategy marks from the patch indicators of `est`, and every
+/// cell the interface of the solution `x` on `dofs` cuts.
+pub(crate) fn dwr_flags(dofs: &DofHandler, x: &[f64], est: &DwrEstimate) -> Vec<bool> {
     use crate::adapt::marking::{cell_flags, Marking};
     let mut flags = cell_flags(&Marking::ErrorBalancing { order: 2.0 }.mark(&est.patch));
-    let cut = crate::output::pictures::cell_affiliation(&old.dofs, &old.x, &turek_hron_bar(), UX);
+    let cut = crate::output::pictures::cell_affiliation(dofs, x, &turek_hron_bar(), UX);
     for (f, a) in flags.iter_mut().zip(cut) {
         *f |= a.is_none();
     }

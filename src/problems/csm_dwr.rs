@@ -1,0 +1,578 @@
+//! Goal-oriented (DWR) adaptivity for the csm-1 tip deformation `u(A)` (DESIGN §2.8, seed
+//! §6.5; BENCHMARKS §2.1).
+//!
+//! # Goal
+//! `J(U) = e·u(x_A)` with `e = e_y` (default) or `e_x`, where `x_A` is the *current* position of
+//! the material point `A`: `x_A - u(x_A) = A` (Initial Point Set; [`csm::tip_deformation`]).
+//! Its derivative is [`TipGoal::evaluate`]'s: differentiating `x_A - u(x_A) = A` in the
+//! direction `δu` gives `δx_A - δu(x_A) - ∇u(x_A) δx_A = 0`, and `u(x_A) = x_A - A`, so
+//! \[ J'(U)(δU) = e·δx_A = e·(I - ∇u(x_A))^{-1} δu(x_A) . \]
+//! (The shift of the evaluation point is what makes this differ from the plain point value:
+//! with `F = I - ∇u`, `F^{-1}` mixes the components; for the bent bar `|∇u| ≈ 0.1`.)
+//! It is a point functional: the dual has a Dirac right-hand side and a logarithmic
+//! singularity at `x_A`, so the weights next to `x_A` are the least reliable part of the
+//! estimate (see [`crate::adapt::goal::PointValue`]).
+//!
+//! # Loop ([`run`])
+//! 1. Cycle 0: the pseudo-time path of [`csm::solve_pseudo_time`] on the interface-refined
+//!    mesh of [`CsmParams::target_level`] (the mesh follows the interface there).
+//! 2. Every cycle: the dual `A'(U_h)ᵀ z = J'(U_h)` with the Jacobian at the converged state
+//!    (affiliation frozen at `U_h`, as in the last Newton step of the stationary limit), the
+//!    transposed LU, weights by patch-wise Q2 interpolation, `η ≈ J(U) - J(U_h)` split per
+//!    patch ([`crate::adapt::estimator::jacobian_dual_estimate`], the same kernel and code as
+//!    the fsi-1 drag estimate, [`fsi1::drag_estimate`]).
+//! 3. Mark as fsi-1's DWR: error balancing on the patch values plus every cut cell
+//!    ([`fsi1::dwr_flags`]); refine (no coarsening), transfer the solution (exact: the old
+//!    Q1 function is in the new space), and solve the stationary problem on the new mesh by
+//!    the geometric fixed point of [`csm::solve_fixed_point`] (frozen-domain Newton with the
+//!    natural monotonicity test) from the transferred state; if that fails, by the
+//!    pseudo-time path on the fixed mesh from the transferred state (full gravity, no ramp).
+//! 4. Stop after [`CsmDwrSettings::cycles`] cycles or before a mesh above
+//!    [`CsmDwrSettings::max_dofs`] unknowns.
+
+use super::csm::{self, CsmParams, CsmSolution, TIP};
+use super::fsi1;
+use crate::adapt::estimator::{self, DwrEstimate};
+use crate::adapt::goal::{DualData, GoalContext, GoalFunctional};
+use crate::assembly::{norms, Assembler};
+use crate::error::{Error, Result};
+use crate::fe::{transfer, DofHandler, FeQ, N_NODES};
+use crate::ips::reference_solid::turek_hron_bar;
+use crate::physics::fully_eulerian::{FullyEulerian, N_FIELDS, UX, UY};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// The component of the tip deformation that is the goal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TipComponent {
+    /// `u_x(A)`.
+    Ux,
+    /// `u_y(A)`.
+    Uy,
+}
+
+impl TipComponent {
+    /// 0 for `u_x`, 1 for `u_y`.
+    pub fn index(self) -> usize {
+        match self {
+            Self::Ux => 0,
+            Self::Uy => 1,
+        }
+    }
+    /// `"ux_a"` or `"uy_a"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ux => "ux_a",
+            Self::Uy => "uy_a",
+        }
+    }
+    /// The reference value for gravity `g` (BENCHMARKS §2.1), if tabulated.
+    pub fn reference(self, g: f64) -> Option<f64> {
+        csm::reference(g).map(|r| [r.0, r.1][self.index()])
+    }
+}
+
+/// The goal `J(U) = e·u(x_A)`, `x_A - u(x_A) = A` (module docs).
+#[derive(Clone, Debug)]
+pub struct TipGoal {
+    /// The component `e`.
+    pub component: TipComponent,
+    /// The material point `A`.
+    pub point: [f64; 2],
+    /// Where Newton's search for `x_A` starts ([`csm::tip_deformation_from`]).
+    pub start: [f64; 2],
+}
+
+/// [`TipGoal::evaluate`]'s result.
+#[derive(Clone, Debug)]
+pub struct TipGoalValue {
+    /// `x_A`.
+    pub x_a: [f64; 2],
+    /// `u(x_A)`.
+    pub u_a: [f64; 2],
+    /// `J(U_h)`.
+    pub value: f64,
+    /// `J'(U_h)(φ_i)` for every dof `i` (before constraints).
+    pub derivative: Vec<f64>,
+}
+
+impl TipGoal {
+    /// The goal for csm-1's `A = (0.6, 0.2)`, the search started at `A`.
+    pub fn new(component: TipComponent) -> Self {
+        Self {
+            component,
+            point: TIP,
+            start: TIP,
+        }
+    }
+
+    /// `x_A`, `u(x_A)`, `J(U_h)` and `J'(U_h) = e·(I - ∇u(x_A))^{-1} φ_i(x_A)` (for the dofs of
+    /// `u_x`, `u_y` of the patch containing `x_A`; derivation in the module docs).
+    ///
+    /// # Errors
+    /// The tip not found ([`csm::tip_deformation_from`]) or `I - ∇u(x_A)` singular.
+    pub fn evaluate(&self, dofs: &DofHandler, x: &[f64]) -> Result<TipGoalValue> {
+        let (x_a, u_a) = csm::tip_deformation_from(dofs, x, self.point, self.start)?;
+        let fail = |reason: String| Error::InvalidParameter {
+            name: "tip point".into(),
+            reason,
+        };
+        let loc = norms::locate_point(dofs, x_a)
+            .ok_or_else(|| fail(format!("{x_a:?} is outside the mesh")))?;
+        let (_, gx) = norms::evaluate(dofs, x, UX, &loc);
+        let (_, gy) = norms::evaluate(dofs, x, UY, &loc);
+        // F = I - ∇u, row i = component u_i.
+        let f = [[1.0 - gx[0], -gx[1]], [-gy[0], 1.0 - gy[1]]];
+        let det = f[0][0] * f[1][1] - f[0][1] * f[1][0];
+        if !(det.abs() > 1e-12) {
+            return Err(fail(format!("singular I - ∇u at {x_a:?}")));
+        }
+        let inv = [
+            [f[1][1] / det, -f[0][1] / det],
+            [-f[1][0] / det, f[0][0] / det],
+        ];
+        let c = self.component.index();
+        let (phi, _) = dofs.fe().shape(loc.reference);
+        let nodes = dofs.patch_nodes(loc.patch);
+        let nf = dofs.n_fields();
+        let mut derivative = vec![0.0; dofs.n_dofs()];
+        for k in 0..N_NODES {
+            if phi[k] == 0.0 {
+                continue;
+            }
+            for (d, field) in [UX, UY].into_iter().enumerate() {
+                derivative[nodes[k] * nf + field] += inv[c][d] * phi[k];
+            }
+        }
+        Ok(TipGoalValue {
+            x_a,
+            u_a,
+            value: u_a[c],
+            derivative,
+        })
+    }
+}
+
+impl GoalFunctional for TipGoal {
+    fn name(&self) -> String {
+        self.component.name().into()
+    }
+    /// `J(U_h)`, NaN if the tip is not found.
+    fn value(&self, ctx: &GoalContext) -> f64 {
+        self.evaluate(ctx.dofs, ctx.x)
+            .map(|v| v.value)
+            .unwrap_or(f64::NAN)
+    }
+    /// `J'(U_h)`, zero if the tip is not found.
+    fn derivative(&self, ctx: &GoalContext) -> DualData {
+        DualData {
+            rhs: self
+                .evaluate(ctx.dofs, ctx.x)
+                .map(|v| v.derivative)
+                .unwrap_or_else(|_| vec![0.0; ctx.dofs.n_dofs()]),
+            lifting: None,
+        }
+    }
+}
+
+/// The DWR estimate of the tip goal at the converged csm-1 state `x` on (`mesh`, `dofs`): the
+/// Fully Eulerian kernel at gravity `params.gravity` with the affiliation frozen at `x`, the
+/// csm-1 constraints, the dual `A'(U_h)ᵀ z = J'(U_h)` (homogeneous dual data). Returns the
+/// goal value and the estimate `η ≈ J(U) - J(U_h)`.
+///
+/// # Errors
+/// Not Q1; the tip not found; linear solver errors.
+pub fn tip_estimate(
+    params: &CsmParams,
+    sol: &CsmSolution,
+    goal: &TipGoal,
+) -> Result<(TipGoalValue, DwrEstimate)> {
+    let dofs = &sol.dofs;
+    if dofs.fe() != FeQ::Q1 {
+        return Err(Error::InvalidParameter {
+            name: "element".into(),
+            reason: "the DWR weights by patch-wise Q2 interpolation need Q1 elements".into(),
+        });
+    }
+    let value = goal.evaluate(dofs, &sol.x)?;
+    let cons = csm::constraints(dofs);
+    let assembler = Assembler::new(dofs);
+    let mut fsi = params.fsi.clone();
+    fsi.gravity = params.gravity;
+    let mut kernel = FullyEulerian::new(FeQ::Q1, fsi, Arc::new(turek_hron_bar()));
+    kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, &sol.x)));
+    let data = DualData {
+        rhs: value.derivative.clone(),
+        lifting: None,
+    };
+    let (est, _) =
+        estimator::jacobian_dual_estimate(&sol.mesh, &assembler, &kernel, &cons, &sol.x, &data)?;
+    Ok((value, est))
+}
+
+/// Settings of the adaptive loop.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct CsmDwrSettings {
+    /// The goal component.
+    pub goal: TipComponent,
+    /// Number of cycles (meshes), >= 1.
+    pub cycles: usize,
+    /// The loop stops before a mesh with more unknowns.
+    pub max_dofs: usize,
+}
+
+impl Default for CsmDwrSettings {
+    fn default() -> Self {
+        Self {
+            goal: TipComponent::Uy,
+            cycles: 4,
+            max_dofs: 50_000,
+        }
+    }
+}
+
+/// How a cycle's stationary state was computed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CycleSolve {
+    /// The pseudo-time path with the mesh following the interface (cycle 0).
+    PseudoTime,
+    /// The geometric fixed point from the transferred state.
+    FixedPoint,
+    /// The fixed point failed; the pseudo-time path on the fixed mesh from the transferred
+    /// state.
+    PseudoTimeFallback,
+}
+
+/// One cycle of the loop.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CsmDwrCycle {
+    /// Cycle number.
+    pub cycle: usize,
+    /// Unknowns.
+    pub n_dofs: usize,
+    /// Active cells.
+    pub n_cells: usize,
+    /// Smallest cell diameter.
+    pub h_min: f64,
+    /// `u_x(A)`.
+    pub ux_a: f64,
+    /// `u_y(A)`.
+    pub uy_a: f64,
+    /// `x_A`.
+    pub x_a: [f64; 2],
+    /// `J(U_h)`.
+    pub goal: f64,
+    /// `η ≈ J(U) - J(U_h)`.
+    pub estimate: f64,
+    /// `Σ_P |η_P|`.
+    pub estimate_abs: f64,
+    /// The reference `J` (BENCHMARKS §2.1) if tabulated for the gravity.
+    pub reference: Option<f64>,
+    /// `η / (J_ref - J_h)` if a reference exists.
+    pub effectivity: Option<f64>,
+    /// How the state was computed.
+    pub solve: CycleSolve,
+    /// Newton iterations (all frozen-domain solves or time steps of this cycle).
+    pub newton_iterations: usize,
+    /// Pseudo-time steps (0 for the fixed point).
+    pub steps: usize,
+    /// Largest nodal |v| (zero in the exact stationary state).
+    pub max_velocity: f64,
+    /// Seconds of the stationary solve.
+    pub t_solve: f64,
+    /// Seconds of the dual solve and the estimate.
+    pub t_estimate: f64,
+    /// Seconds of the cycle.
+    pub t_total: f64,
+    /// If the fixed point failed: why.
+    pub fixed_point_error: Option<String>,
+}
+
+impl CsmDwrCycle {
+    /// The record entry.
+    pub fn record(&self) -> crate::output::record::CycleRecord {
+        use crate::output::record::{keys, CycleRecord};
+        let mut rec = CycleRecord {
+            cycle: self.cycle,
+            n_dofs: self.n_dofs,
+            n_cells: self.n_cells,
+            h_min: self.h_min,
+            newton_iterations: self.newton_iterations,
+            ..Default::default()
+        };
+        for (k, v) in [
+            (keys::UX_A, self.ux_a),
+            (keys::UY_A, self.uy_a),
+            ("goal", self.goal),
+            (keys::ESTIMATE, self.estimate),
+            ("estimate_abs", self.estimate_abs),
+            ("steps", self.steps as f64),
+            ("max_velocity", self.max_velocity),
+        ] {
+            rec.values.insert(k.to_string(), v);
+        }
+        if let Some(r) = self.reference {
+            rec.values.insert("reference".into(), r);
+        }
+        if let Some(e) = self.effectivity {
+            rec.values.insert(keys::EFFECTIVITY.to_string(), e);
+        }
+        for (k, v) in [
+            ("solve", self.t_solve),
+            ("estimate", self.t_estimate),
+            ("total", self.t_total),
+        ] {
+            rec.times.insert(k.to_string(), v);
+        }
+        rec
+    }
+}
+
+/// Runs the adaptive loop (module docs); `observer` sees every cycle after its estimate (the
+/// CLI writes the record there), `on_step` every pseudo-time step.
+///
+/// # Errors
+/// Invalid parameters or settings (not Q1, no cycles), a failed solve (cycle 0's pseudo-time
+/// path, or both solves of a later cycle), the tip not found, linear solver errors.
+pub fn run(
+    params: &CsmParams,
+    settings: &CsmDwrSettings,
+    observer: &mut dyn FnMut(&CsmDwrCycle),
+    on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
+) -> Result<(Vec<CsmDwrCycle>, CsmSolution)> {
+    params.validate()?;
+    if params.element != FeQ::Q1 {
+        return Err(Error::InvalidParameter {
+            name: "element".into(),
+            reason: "DWR adaptivity needs Q1 (the weights interpolate the Q1 dual into Q2 on \
+                     patches)"
+                .into(),
+        });
+    }
+    if settings.cycles == 0 {
+        return Err(Error::InvalidParameter {
+            name: "cycles".into(),
+            reason: "must be at least 1".into(),
+        });
+    }
+    let g = params.gravity;
+    let reference = settings.goal.reference(g);
+    let mut cycles = Vec::new();
+    let t = Instant::now();
+    let (r0, mut sol) = csm::solve_pseudo_time(params, on_step)?;
+    let mut solved = Solved {
+        solve: CycleSolve::PseudoTime,
+        newton_iterations: r0.steps.iter().map(|s| s.newton_iterations).sum(),
+        steps: r0.steps.len(),
+        max_velocity: r0.max_velocity,
+        t_solve: t.elapsed().as_secs_f64(),
+        fixed_point_error: None,
+    };
+    let mut goal = TipGoal::new(settings.goal);
+    goal.start = r0.x_a;
+    for cycle in 0..settings.cycles {
+        let te = Instant::now();
+        let (value, est) = tip_estimate(params, &sol, &goal)?;
+        let t_estimate = te.elapsed().as_secs_f64();
+        goal.start = value.x_a;
+        let c = CsmDwrCycle {
+            cycle,
+            n_dofs: sol.dofs.n_dofs(),
+            n_cells: sol.mesh.n_active_cells(),
+            h_min: sol.mesh.h_min(),
+            ux_a: value.u_a[0],
+            uy_a: value.u_a[1],
+            x_a: value.x_a,
+            goal: value.value,
+            estimate: est.total,
+            estimate_abs: est.total_abs(),
+            reference,
+            effectivity: reference.map(|r| est.total / (r - value.value)),
+            solve: solved.solve,
+            newton_iterations: solved.newton_iterations,
+            steps: solved.steps,
+            max_velocity: solved.max_velocity,
+            t_solve: solved.t_solve,
+            t_estimate,
+            t_total: solved.t_solve + t_estimate,
+            fixed_point_error: solved.fixed_point_error.clone(),
+        };
+        observer(&c);
+        cycles.push(c);
+        if cycle + 1 == settings.cycles {
+            break;
+        }
+        let flags = fsi1::dwr_flags(&sol.dofs, &sol.x, &est);
+        let mesh = sol.mesh.refine(&flags)?.0;
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        if dofs.n_dofs() > settings.max_dofs {
+            break;
+        }
+        let x = transfer::interpolate(&sol.mesh, &sol.dofs, &sol.x, &mesh, &dofs);
+        let next = CsmSolution { mesh, dofs, x };
+        let (s, new_sol) = solve_on_mesh(params, next, goal.start, on_step)?;
+        solved = s;
+        sol = new_sol;
+    }
+    Ok((cycles, sol))
+}
+
+/// What [`solve_on_mesh`] did.
+struct Solved {
+    solve: CycleSolve,
+    newton_iterations: usize,
+    steps: usize,
+    max_velocity: f64,
+    t_solve: f64,
+    fixed_point_error: Option<String>,
+}
+
+/// The stationary state on the mesh of `start` from its (transferred) state: the geometric
+/// fixed point, and if it fails the pseudo-time path on the fixed mesh (full gravity at once).
+fn solve_on_mesh(
+    params: &CsmParams,
+    start: CsmSolution,
+    tip_start: [f64; 2],
+    on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
+) -> Result<(Solved, CsmSolution)> {
+    let t = Instant::now();
+    let mut x = start.x.clone();
+    let fp = csm::solve_fixed_point(
+        &start.dofs,
+        &params.fsi,
+        params.gravity,
+        &mut x,
+        &params.newton,
+        params.fp_tol,
+        params.max_fp,
+    );
+    let fixed_point_error = match fp {
+        Ok(rep) => {
+            let sol = CsmSolution {
+                mesh: start.mesh,
+                dofs: start.dofs,
+                x,
+            };
+            let max_velocity = max_velocity(&sol);
+            return Ok((
+                Solved {
+                    solve: CycleSolve::FixedPoint,
+                    newton_iterations: rep.newton_iterations.iter().sum(),
+                    steps: 0,
+                    max_velocity,
+                    t_solve: t.elapsed().as_secs_f64(),
+                    fixed_point_error: None,
+                },
+                sol,
+            ));
+        }
+        Err(e) => e.to_string(),
+    };
+    if params.newton.verbose {
+        eprintln!("csm dwr: fixed point failed ({fixed_point_error}); pseudo-time path");
+    }
+    let mut p = params.clone();
+    p.pseudo_time.ramp_time = 0.0;
+    let (r, sol) = csm::pseudo_time_from(&p, start, tip_start, false, on_step)?;
+    Ok((
+        Solved {
+            solve: CycleSolve::PseudoTimeFallback,
+            newton_iterations: r.steps.iter().map(|s| s.newton_iterations).sum(),
+            steps: r.steps.len(),
+            max_velocity: r.max_velocity,
+            t_solve: t.elapsed().as_secs_f64(),
+            fixed_point_error: Some(fixed_point_error),
+        },
+        sol,
+    ))
+}
+
+/// Largest nodal `|v|`.
+fn max_velocity(sol: &CsmSolution) -> f64 {
+    use crate::physics::fully_eulerian::{VX, VY};
+    let nf = sol.dofs.n_fields();
+    (0..sol.dofs.n_nodes())
+        .map(|n| sol.x[n * nf + VX].hypot(sol.x[n * nf + VY]))
+        .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::QuadMesh;
+
+    /// `J'(U)` of the tip goal against central differences of `J` in random directions of the
+    /// deformation, on a mesh with hanging nodes and a smooth bent-bar-like deformation
+    /// (`|∇u| ≈ 0.1`, so `(I - ∇u)^{-1}` differs from `I` by about 10 %).
+    #[test]
+    fn tip_goal_derivative_matches_finite_differences() {
+        let base = QuadMesh::new(csm::coarse_mesh(), 2).unwrap();
+        // Refine near the tip to get hanging nodes around x_A.
+        let flags: Vec<bool> = (0..base.n_active_cells())
+            .map(|i| {
+                let v = base.cell_vertices(i);
+                let c = [
+                    0.25 * v.iter().map(|p| p[0]).sum::<f64>(),
+                    0.25 * v.iter().map(|p| p[1]).sum::<f64>(),
+                ];
+                (c[0] - 0.6).abs() < 0.08 && (c[1] - 0.2).abs() < 0.08
+            })
+            .collect();
+        let mesh = base.refine(&flags).unwrap().0;
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = N_FIELDS;
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for n in 0..dofs.n_nodes() {
+            let p = dofs.node_point(n);
+            let s = (p[0] - 0.2).max(0.0);
+            x[n * nf + UX] = -0.02 * s * s + 0.003 * (p[1] - 0.2);
+            x[n * nf + UY] = -0.15 * s * s - 0.01 * s * (p[1] - 0.2);
+        }
+        let mut h = crate::fe::AffineConstraints::hanging_nodes(&dofs);
+        h.close();
+        h.distribute(&mut x);
+        let mut rng = 12345u64;
+        let mut rand = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for comp in [TipComponent::Ux, TipComponent::Uy] {
+            let goal = TipGoal::new(comp);
+            let v = goal.evaluate(&dofs, &x).unwrap();
+            assert!(v.u_a[1] < -0.01, "the tip moved: {:?}", v.u_a);
+            for _ in 0..3 {
+                let mut d: Vec<f64> = (0..x.len()).map(|_| rand()).collect();
+                h.distribute(&mut d);
+                let eps = 1e-7;
+                let shifted = |s: f64| {
+                    let xs: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + s * b).collect();
+                    goal.evaluate(&dofs, &xs).unwrap().value
+                };
+                let fd = (shifted(eps) - shifted(-eps)) / (2.0 * eps);
+                let exact: f64 = v.derivative.iter().zip(&d).map(|(a, b)| a * b).sum();
+                assert!(
+                    (fd - exact).abs() <= 1e-6 * exact.abs().max(1e-3),
+                    "{comp:?}: FD {fd}, derivative {exact}"
+                );
+            }
+            // The plain point value (without (I - ∇u)^{-1}) is measurably different.
+            let loc = norms::locate_point(&dofs, v.x_a).unwrap();
+            let (phi, _) = FeQ::Q1.shape(loc.reference);
+            let field = [UX, UY][comp.index()];
+            let mut plain = vec![0.0; x.len()];
+            for (k, &node) in dofs.patch_nodes(loc.patch).iter().enumerate() {
+                plain[node * nf + field] += phi[k];
+            }
+            let diff: f64 = plain
+                .iter()
+                .zip(&v.derivative)
+                .map(|(a, b)| (a - b).abs())
+                .sum();
+            assert!(diff > 1e-3, "{comp:?}: (I - ∇u)^-1 had no effect");
+        }
+    }
+}
