@@ -44,6 +44,10 @@ fn help_explains_the_fsi_options_with_units() {
                 "--dt",
                 "--t-end",
                 "--max-move",
+                "--goal",
+                "--cycles",
+                "--max-dofs",
+                "dwr",
                 "m/s²",
                 "-66.10",
             ][..],
@@ -84,6 +88,141 @@ fn bad_fsi_and_csm_input_is_named() {
         &["dt-max"],
     );
     assert_fails(&run(&["csm1", "--lambda-s", "-1e7"]), 2, &["lambda-s"]);
+    // `--adaptive dwr`: Q1 only (csm1's default element is q2), one gravity, valid cycles and
+    // max-dofs, a known goal.
+    for (args, flag) in [
+        (&["csm1", "--adaptive", "dwr"][..], "adaptive"),
+        (
+            &["csm1", "--adaptive", "dwr", "--element", "q2"][..],
+            "adaptive",
+        ),
+        (
+            &[
+                "csm1",
+                "--adaptive",
+                "dwr",
+                "--element",
+                "q1",
+                "--gravity",
+                "2,4",
+            ][..],
+            "gravity",
+        ),
+        (
+            &[
+                "csm1",
+                "--adaptive",
+                "dwr",
+                "--element",
+                "q1",
+                "--cycles",
+                "0",
+            ][..],
+            "cycles",
+        ),
+        (
+            &[
+                "csm1",
+                "--adaptive",
+                "dwr",
+                "--element",
+                "q1",
+                "--cycles",
+                "101",
+            ][..],
+            "cycles",
+        ),
+        (
+            &[
+                "csm1",
+                "--adaptive",
+                "dwr",
+                "--element",
+                "q1",
+                "--max-dofs",
+                "1000",
+            ][..],
+            "max-dofs",
+        ),
+        (
+            &[
+                "csm1",
+                "--adaptive",
+                "dwr",
+                "--element",
+                "q1",
+                "--max-dofs",
+                "-5",
+            ][..],
+            "max-dofs",
+        ),
+        (
+            &[
+                "csm1",
+                "--adaptive",
+                "dwr",
+                "--element",
+                "q1",
+                "--goal",
+                "uz",
+            ][..],
+            "goal",
+        ),
+    ] {
+        assert_fails(&run(args), 2, &[flag]);
+    }
+}
+
+/// `csm1 --adaptive dwr` on the coarsest mesh that holds the bar (level 2, 4370 unknowns):
+/// two cycles, each record with a finite estimate and effectivity (against u_y = −66.10e-3),
+/// the second mesh larger. About 40 s alone in release.
+#[test]
+fn csm1_dwr_cycles_record_estimate_and_effectivity() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("dwr");
+    let o = run_in(
+        dir.path(),
+        &[
+            "--output",
+            out.to_str().unwrap(),
+            "csm1",
+            "--adaptive",
+            "dwr",
+            "--element",
+            "q1",
+            "--refinements",
+            "1",
+            "--level",
+            "2",
+            "--ramp-time",
+            "1",
+            "--cycles",
+            "2",
+            "--no-vtu",
+        ],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rec: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    assert_eq!(rec["benchmark"], "csm1");
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 2);
+    let n: Vec<u64> = cycles
+        .iter()
+        .map(|c| c["n_dofs"].as_u64().unwrap())
+        .collect();
+    assert!(n[1] > n[0], "the DWR step refined nothing: {n:?}");
+    for c in cycles {
+        let v = &c["values"];
+        let eta = v["estimate"].as_f64().unwrap();
+        let eff = v["effectivity"].as_f64().unwrap();
+        let uy = v["uy_a"].as_f64().unwrap();
+        assert!(eta.is_finite() && eff.is_finite(), "{c}");
+        assert_eq!(v["goal"].as_f64().unwrap(), uy);
+        // Q1 locks: the coarse bar bends too little.
+        assert!(uy < 0.0 && uy > -66.10e-3, "u_y(A) = {uy}");
+        assert!((eff - eta / (-66.10e-3 - uy)).abs() <= 1e-9 * eff.abs().max(1.0));
+    }
 }
 
 #[test]

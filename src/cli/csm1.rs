@@ -17,13 +17,14 @@ use serde::{Deserialize, Serialize};
 use eulerfsi::error::Error;
 use eulerfsi::output::record::{keys, CycleRecord, RecordWriter, RECORD_FILE};
 use eulerfsi::problems::csm::{self, CsmParams, CsmResult};
+use eulerfsi::problems::csm_dwr::{self, CsmDwrCycle, CsmDwrSettings, TipComponent};
 
 use super::dfg::Element;
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
 use super::{
     at_least, check_memory, invalid, non_negative, num, positive, BenchmarkCommand, CliError,
-    RunContext, LU_BYTES_PER_DOF_FSI, MIN_DT,
+    RunContext, LU_BYTES_PER_DOF_FSI, MAX_CYCLES, MIN_DT,
 };
 
 /// How the mesh is adapted (csm-1 always follows the interface).
@@ -32,7 +33,34 @@ use super::{
 pub enum CsmAdaptive {
     /// Refine the cells in, on and near the solid to `--level`, rebuilt as the bar moves.
     Interface,
+    /// Goal-oriented: from the `interface` mesh of `--level`, refine the patches the DWR
+    /// estimator of the tip value (`--goal`) marks, and every cut cell, for `--cycles` meshes
+    /// or up to `--max-dofs`; records `estimate` and `effectivity` per cycle (Q1 only, one
+    /// gravity).
+    Dwr,
 }
+
+/// The goal of `--adaptive dwr`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CsmGoal {
+    /// u_x(A), the horizontal tip deformation.
+    Ux,
+    /// u_y(A), the vertical tip deformation.
+    Uy,
+}
+
+impl From<CsmGoal> for TipComponent {
+    fn from(g: CsmGoal) -> Self {
+        match g {
+            CsmGoal::Ux => TipComponent::Ux,
+            CsmGoal::Uy => TipComponent::Uy,
+        }
+    }
+}
+
+/// Default of `--max-dofs` for `--adaptive dwr` (about 3 GB for the direct LU).
+pub const DWR_MAX_DOFS: usize = 50_000;
 
 /// Options of `eulerfsi csm1`. The field names are the long flags and the config-file keys.
 #[derive(Clone, Debug, PartialEq, clap::Args, Serialize, Deserialize)]
@@ -90,6 +118,24 @@ pub struct Csm1Args {
     /// Mesh adaptation.
     #[arg(long, value_enum, value_name = "STRATEGY", default_value_t = CsmAdaptive::Interface)]
     pub adaptive: CsmAdaptive,
+    /// With `--adaptive dwr`: the goal functional, u_y(A) or u_x(A) of the material point
+    /// A = (0.6, 0.2) at its current position x_A (x_A - u(x_A) = A).
+    #[arg(long, value_enum, value_name = "GOAL", default_value_t = CsmGoal::Uy)]
+    pub goal: CsmGoal,
+    /// With `--adaptive dwr`: number of meshes (1 to 100); the loop stops before a mesh
+    /// larger than --max-dofs.
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 4,
+        allow_hyphen_values = true
+    )]
+    pub cycles: usize,
+    /// With `--adaptive dwr`: largest number of unknowns of a mesh (at least the first mesh's;
+    /// the direct LU needs about 60 KB per unknown, and the largest mesh must fit in this
+    /// machine's memory).
+    #[arg(long, value_name = "N", default_value_t = DWR_MAX_DOFS, allow_hyphen_values = true)]
+    pub max_dofs: usize,
     /// Width of the refined band around the interface, in level-L cell diameters (>= 0).
     #[arg(long, value_name = "CELLS", default_value_t = defaults().band, allow_hyphen_values = true)]
     pub band: f64,
@@ -299,10 +345,16 @@ impl BenchmarkCommand for Csm1Args {
                 "must be at least 1".into(),
             ));
         }
+        if self.adaptive == CsmAdaptive::Dwr {
+            self.validate_dwr()?;
+        }
         Ok(())
     }
 
     fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
+        if self.adaptive == CsmAdaptive::Dwr {
+            return self.run_dwr(ctx);
+        }
         let started = std::time::Instant::now();
         let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
         let n = self.gravity.len();
@@ -441,6 +493,215 @@ impl Csm1Args {
              csm1_g<G>_steps.jsonl  every time step\n  csm1_g<G>.vtu, csm1_g<G>_bar.png, \
              csm1_g<G>_tip.png  the stationary state\n",
             dir.display()
+        ));
+        out
+    }
+}
+
+impl Csm1Args {
+    /// The checks of `--adaptive dwr` (after the common ones).
+    fn validate_dwr(&self) -> eulerfsi::Result<()> {
+        if self.element != Element::Q1 {
+            return Err(invalid(
+                "adaptive",
+                "`dwr` needs `--element q1` (the weights interpolate the Q1 dual into Q2 on \
+                 patches)"
+                    .into(),
+            ));
+        }
+        if self.gravity.len() != 1 {
+            return Err(invalid(
+                "gravity",
+                format!(
+                    "`--adaptive dwr` takes one gravity, got {}",
+                    self.gravity.len()
+                ),
+            ));
+        }
+        if self.cycles == 0 || self.cycles > MAX_CYCLES {
+            return Err(invalid(
+                "cycles",
+                format!("must be between 1 and {MAX_CYCLES}, got {}", self.cycles),
+            ));
+        }
+        let first = self.estimated_dofs();
+        if (self.max_dofs as f64) < first {
+            return Err(invalid(
+                "max-dofs",
+                format!(
+                    "the first mesh (--level {}) has about {} unknowns, more than --max-dofs {}",
+                    self.level, first as usize, self.max_dofs
+                ),
+            ));
+        }
+        check_memory(
+            "max-dofs",
+            "the largest mesh of the adaptive loop",
+            self.max_dofs as f64,
+            LU_BYTES_PER_DOF_FSI,
+            "lower --max-dofs",
+        )
+    }
+
+    fn dwr_settings(&self) -> CsmDwrSettings {
+        CsmDwrSettings {
+            goal: self.goal.into(),
+            cycles: self.cycles,
+            max_dofs: self.max_dofs,
+        }
+    }
+
+    /// `--adaptive dwr`: the goal-oriented loop of [`csm_dwr::run`].
+    fn run_dwr(&self, ctx: &RunContext) -> Result<(), CliError> {
+        let started = std::time::Instant::now();
+        let g = self.gravity[0];
+        let params = self.params(g);
+        let settings = self.dwr_settings();
+        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        let progress = Progress::new(ctx.quiet, self.cycles);
+        progress.working_on(format!("g = {g}, cycle 0: time steps"));
+        let log_path = ctx.output.join(format!("csm1_g{g}_dwr_steps.jsonl"));
+        let mut log = std::fs::File::create(&log_path)
+            .map_err(|e| Error::Output(format!("cannot create `{}`: {e}", log_path.display())))?;
+        let mut done: Vec<CsmDwrCycle> = Vec::new();
+        let mut write_error: Option<Error> = None;
+        let cycles = self.cycles;
+        let current = std::cell::Cell::new(0usize);
+        let outcome = {
+            let mut on_step = |s: &eulerfsi::solver::time::StepRecord| {
+                if let Ok(line) = serde_json::to_string(s) {
+                    let _ = writeln!(log, "{line}");
+                }
+                if let [ux, uy] = s.monitor[..] {
+                    progress.working_on(format!(
+                        "g = {g}, cycle {}: step {} t = {:.3} s, u(A) = ({:.3}, {:.3})e-3 m",
+                        current.get(),
+                        s.step,
+                        s.t,
+                        1e3 * ux,
+                        1e3 * uy
+                    ));
+                }
+            };
+            let mut observer = |c: &CsmDwrCycle| {
+                let mut rec = c.record();
+                rec.values.insert("gravity".into(), g);
+                if let Err(e) = writer.push_cycle(rec) {
+                    write_error.get_or_insert(e);
+                }
+                progress.cycle_done(format!(
+                    "csm1 dwr [{}/{cycles}] cycle {}: {} unknowns, u(A) = ({:.3}, {:.3})e-3 m, \
+                     estimate {:.3e}, effectivity {}, {}",
+                    c.cycle + 1,
+                    c.cycle,
+                    c.n_dofs,
+                    1e3 * c.ux_a,
+                    1e3 * c.uy_a,
+                    c.estimate,
+                    c.effectivity
+                        .map_or_else(|| "–".to_string(), |e| format!("{e:.3}")),
+                    seconds(c.t_total)
+                ));
+                done.push(c.clone());
+                current.set(c.cycle + 1);
+                if c.cycle + 1 < cycles {
+                    progress.working_on(format!("cycle {}: solve, dual, estimate", c.cycle + 1));
+                }
+            };
+            csm_dwr::run(&params, &settings, &mut observer, &mut on_step)
+        };
+        progress.finish();
+        if let Some(e) = write_error {
+            return Err(e.into());
+        }
+        match outcome {
+            Ok((_, sol)) => {
+                if !self.no_vtu {
+                    csm::write_pictures(&ctx.output, &format!("csm1_g{g}_dwr_last"), &sol)?;
+                }
+                if !ctx.quiet {
+                    print!("{}", self.dwr_summary(g, &done, &ctx.output));
+                    println!("total {}", seconds(started.elapsed().as_secs_f64()));
+                }
+                Ok(())
+            }
+            Err(error) => {
+                if !ctx.quiet && !done.is_empty() {
+                    print!("{}", self.dwr_summary(g, &done, &ctx.output));
+                }
+                Err(CliError::Run {
+                    error,
+                    note: Some(format!(
+                        "stopped in cycle {}; {} holds the parameters and the cycles finished \
+                         before, {} every time step",
+                        done.len(),
+                        ctx.output.join(RECORD_FILE).display(),
+                        log_path.display()
+                    )),
+                })
+            }
+        }
+    }
+
+    fn dwr_summary(&self, g: f64, cycles: &[CsmDwrCycle], dir: &Path) -> String {
+        let goal: TipComponent = self.goal.into();
+        let refs = self.is_benchmark_setting();
+        let reference = goal.reference(g).filter(|_| refs);
+        let mut out = format!(
+            "\ncsm-1 DWR (Fully Eulerian, Q1, goal {}), g = {g}, μ_s = {}, λ_s = {}, ρ̂_s = {}\n\n",
+            goal.name(),
+            self.mu_s,
+            self.lambda_s,
+            self.rho_s
+        );
+        let mut table = Table::new(&[
+            "cycle",
+            "unknowns",
+            "h_min",
+            "mesh in pseudo-time",
+            "Newton",
+            "u_x(A) [1e-3 m]",
+            "u_y(A) [1e-3 m]",
+            "estimate [1e-3 m]",
+            "J_ref - J_h [1e-3 m]",
+            "effectivity",
+            "time",
+        ]);
+        for c in cycles {
+            let err = reference.map(|r| r - c.goal);
+            table.row(vec![
+                c.cycle.to_string(),
+                c.n_dofs.to_string(),
+                format!("{:.5}", c.h_min),
+                match (c.remeshed, c.first_error.is_some()) {
+                    (true, _) => "interface".into(),
+                    (false, false) => "fixed".into(),
+                    (false, true) => "fixed, retried".into(),
+                },
+                c.newton_iterations.to_string(),
+                format!("{:.3}", 1e3 * c.ux_a),
+                format!("{:.3}", 1e3 * c.uy_a),
+                format!("{:.3}", 1e3 * c.estimate),
+                err.map_or_else(|| "–".into(), |e| format!("{:.3}", 1e3 * e)),
+                match (err, refs) {
+                    (Some(e), true) => format!("{:.3}", c.estimate / e),
+                    _ => "–".into(),
+                },
+                seconds(c.t_total),
+            ]);
+        }
+        out.push_str(&table.render());
+        out.push_str(if reference.is_some() {
+            "(estimate η ≈ J - J_h; effectivity η / (J_ref - J_h), J_ref from BENCHMARKS §2.1)\n"
+        } else {
+            "(no reference for these parameters: no effectivity)\n"
+        });
+        out.push_str(&format!(
+            "\nfiles in {}:\n  {RECORD_FILE}  every parameter and every cycle (JSON)\n  \
+             csm1_g{g}_dwr_steps.jsonl  every pseudo-time step\n  csm1_g{g}_dwr_last.vtu, \
+             csm1_g{g}_dwr_last_bar.png, csm1_g{g}_dwr_last_tip.png  the last mesh{}\n",
+            dir.display(),
+            if self.no_vtu { " [off]" } else { "" }
         ));
         out
     }

@@ -23,11 +23,12 @@
 //!    the fsi-1 drag estimate, [`fsi1::drag_estimate`]).
 //! 3. Mark as fsi-1's DWR: error balancing on the patch values plus every cut cell
 //!    ([`fsi1::dwr_flags`]); refine (no coarsening), transfer the solution (exact: the old
-//!    Q1 function is in the new space), and solve the stationary problem on the new mesh by
-//!    the geometric fixed point of [`csm::solve_fixed_point`] (frozen-domain Newton with the
-//!    natural monotonicity test) from the transferred state; if that fails, by the
-//!    pseudo-time path on the fixed mesh from the transferred state (full gravity, no ramp).
-//! 4. Stop after [`CsmDwrSettings::cycles`] cycles or before a mesh above
+//!    Q1 function is in the new space), and go to the stationary limit on the new, fixed mesh
+//!    by the pseudo-time path from the transferred state (full gravity, half the motion per
+//!    step; a stationary Newton solve from there fails, see [`solve_on_mesh`]).
+//! 4. Before each estimate one stationary Newton solve on the domain frozen at the limit
+//!    ([`polish`]), so that `U_h` solves one discrete problem exactly.
+//! 5. Stop after [`CsmDwrSettings::cycles`] cycles or before a mesh above
 //!    [`CsmDwrSettings::max_dofs`] unknowns.
 
 use super::csm::{self, CsmParams, CsmSolution, TIP};
@@ -176,8 +177,9 @@ impl GoalFunctional for TipGoal {
     }
 }
 
-/// The DWR estimate of the tip goal at the converged csm-1 state `x` on (`mesh`, `dofs`): the
-/// Fully Eulerian kernel at gravity `params.gravity` with the affiliation frozen at `x`, the
+/// The DWR estimate of the tip goal at the converged csm-1 state `sol`: the Fully Eulerian
+/// kernel at gravity `params.gravity` with the affiliation frozen at `frozen_at` (the state of
+/// the last Newton solve's domain, [`polish`]), the
 /// csm-1 constraints, the dual `A'(U_h)ᵀ z = J'(U_h)` (homogeneous dual data). Returns the
 /// goal value and the estimate `η ≈ J(U) - J(U_h)`.
 ///
@@ -186,6 +188,7 @@ impl GoalFunctional for TipGoal {
 pub fn tip_estimate(
     params: &CsmParams,
     sol: &CsmSolution,
+    frozen_at: &[f64],
     goal: &TipGoal,
 ) -> Result<(TipGoalValue, DwrEstimate)> {
     let dofs = &sol.dofs;
@@ -201,7 +204,7 @@ pub fn tip_estimate(
     let mut fsi = params.fsi.clone();
     fsi.gravity = params.gravity;
     let mut kernel = FullyEulerian::new(FeQ::Q1, fsi, Arc::new(turek_hron_bar()));
-    kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, &sol.x)));
+    kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, frozen_at)));
     let data = DualData {
         rhs: value.derivative.clone(),
         lifting: None,
@@ -209,6 +212,47 @@ pub fn tip_estimate(
     let (est, _) =
         estimator::jacobian_dual_estimate(&sol.mesh, &assembler, &kernel, &cons, &sol.x, &data)?;
     Ok((value, est))
+}
+
+/// One stationary frozen-domain Newton solve ([`csm::newton_natural`], no time terms) from the
+/// converged state `sol`, the affiliation frozen at `sol.x`; returns the state before (the
+/// frozen domain) and the Newton iterations, and replaces `sol.x` by the result.
+///
+/// Why: the pseudo-time limit solves each step on the domain of the *previous* step and ends
+/// in a limit cycle of single quadrature points flipping phase, so `U_h` is not the exact
+/// solution of any one discrete problem, and `R_h(U_h)(z_h) ≠ 0` enters the estimate. Measured
+/// at level 3, g = 2, without it: three runs whose `u_y(A)` agreed to 3e-5 gave estimates
+/// −4.4e-3, +3.3e-3 and +11.0e-3. After this solve `U_h` solves the discrete problem on the
+/// frozen domain exactly (to the Newton tolerance) and the dual is that problem's.
+///
+/// # Errors
+/// Newton failure (then `sol` is unchanged).
+pub fn polish(params: &CsmParams, sol: &mut CsmSolution) -> Result<(Vec<f64>, usize)> {
+    use crate::solver::newton::{AssembledSystem, NonlinearSystem};
+    let dofs = &sol.dofs;
+    let cons = csm::constraints(dofs);
+    let assembler = Assembler::new(dofs);
+    let mut fsi = params.fsi.clone();
+    fsi.gravity = params.gravity;
+    let mut kernel = FullyEulerian::new(dofs.fe(), fsi, Arc::new(turek_hron_bar()));
+    // The Newton tolerance of the pseudo-time path: relative to the load residual at rest.
+    let load = {
+        let system = AssembledSystem::new(&assembler, &kernel, &cons);
+        let rest = vec![0.0; dofs.n_dofs()];
+        let mut r = vec![0.0; rest.len()];
+        system.residual(&rest, &mut r)?;
+        r.iter().map(|v| v * v).sum::<f64>().sqrt()
+    };
+    let frozen = sol.x.clone();
+    kernel.frozen_affiliation = Some(Arc::new(FullyEulerian::local_deformations(dofs, &frozen)));
+    let system = AssembledSystem::new(&assembler, &kernel, &cons);
+    let mut settings = params.newton.clone();
+    settings.abs_tol = settings.abs_tol.max(params.pseudo_time.load_rel_tol * load);
+    let mut x = sol.x.clone();
+    let mut solver = crate::solver::direct::DirectSolver::new();
+    let rep = csm::newton_natural(&system, &mut x, &mut solver, &settings)?;
+    sol.x = x;
+    Ok((frozen, rep.iterations()))
 }
 
 /// Settings of the adaptive loop.
@@ -230,19 +274,6 @@ impl Default for CsmDwrSettings {
             max_dofs: 50_000,
         }
     }
-}
-
-/// How a cycle's stationary state was computed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum CycleSolve {
-    /// The pseudo-time path with the mesh following the interface (cycle 0).
-    PseudoTime,
-    /// The geometric fixed point from the transferred state.
-    FixedPoint,
-    /// The fixed point failed; the pseudo-time path on the fixed mesh from the transferred
-    /// state.
-    PseudoTimeFallback,
 }
 
 /// One cycle of the loop.
@@ -272,22 +303,27 @@ pub struct CsmDwrCycle {
     pub reference: Option<f64>,
     /// `η / (J_ref - J_h)` if a reference exists.
     pub effectivity: Option<f64>,
-    /// How the state was computed.
-    pub solve: CycleSolve,
-    /// Newton iterations (all frozen-domain solves or time steps of this cycle).
+    /// Whether the state was computed with the mesh following the interface (cycle 0) or on
+    /// the fixed DWR mesh.
+    pub remeshed: bool,
+    /// Newton iterations (all time steps and the polish solve of this cycle).
     pub newton_iterations: usize,
-    /// Pseudo-time steps (0 for the fixed point).
+    /// Pseudo-time steps.
     pub steps: usize,
     /// Largest nodal |v| (zero in the exact stationary state).
     pub max_velocity: f64,
     /// Seconds of the stationary solve.
     pub t_solve: f64,
-    /// Seconds of the dual solve and the estimate.
+    /// Seconds of the polish solve ([`polish`]), the dual solve and the estimate.
     pub t_estimate: f64,
     /// Seconds of the cycle.
     pub t_total: f64,
-    /// If the fixed point failed: why.
-    pub fixed_point_error: Option<String>,
+    /// If the first pseudo-time attempt on a DWR mesh failed: why (the state is then that of
+    /// the retry with half the motion per step).
+    pub first_error: Option<String>,
+    /// Newton iterations of the stationary solve on the frozen domain before the estimate
+    /// ([`polish`]); `None` if it failed (the estimate is then of the unpolished state).
+    pub polish_iterations: Option<usize>,
 }
 
 impl CsmDwrCycle {
@@ -312,6 +348,9 @@ impl CsmDwrCycle {
             ("max_velocity", self.max_velocity),
         ] {
             rec.values.insert(k.to_string(), v);
+        }
+        if let Some(n) = self.polish_iterations {
+            rec.values.insert("polish_iterations".into(), n as f64);
         }
         if let Some(r) = self.reference {
             rec.values.insert("reference".into(), r);
@@ -363,18 +402,31 @@ pub fn run(
     let t = Instant::now();
     let (r0, mut sol) = csm::solve_pseudo_time(params, on_step)?;
     let mut solved = Solved {
-        solve: CycleSolve::PseudoTime,
         newton_iterations: r0.steps.iter().map(|s| s.newton_iterations).sum(),
         steps: r0.steps.len(),
         max_velocity: r0.max_velocity,
         t_solve: t.elapsed().as_secs_f64(),
-        fixed_point_error: None,
+        first_error: None,
+        polish_iterations: None,
     };
     let mut goal = TipGoal::new(settings.goal);
     goal.start = r0.x_a;
     for cycle in 0..settings.cycles {
         let te = Instant::now();
-        let (value, est) = tip_estimate(params, &sol, &goal)?;
+        let frozen = match polish(params, &mut sol) {
+            Ok((frozen, its)) => {
+                solved.newton_iterations += its;
+                solved.polish_iterations = Some(its);
+                frozen
+            }
+            Err(e) => {
+                if params.newton.verbose {
+                    eprintln!("csm dwr: the stationary polish failed ({e}); estimate unpolished");
+                }
+                sol.x.clone()
+            }
+        };
+        let (value, est) = tip_estimate(params, &sol, &frozen, &goal)?;
         let t_estimate = te.elapsed().as_secs_f64();
         goal.start = value.x_a;
         let c = CsmDwrCycle {
@@ -390,14 +442,15 @@ pub fn run(
             estimate_abs: est.total_abs(),
             reference,
             effectivity: reference.map(|r| est.total / (r - value.value)),
-            solve: solved.solve,
+            remeshed: cycle == 0,
             newton_iterations: solved.newton_iterations,
             steps: solved.steps,
             max_velocity: solved.max_velocity,
             t_solve: solved.t_solve,
             t_estimate,
             t_total: solved.t_solve + t_estimate,
-            fixed_point_error: solved.fixed_point_error.clone(),
+            first_error: solved.first_error.clone(),
+            polish_iterations: solved.polish_iterations,
         };
         observer(&c);
         cycles.push(c);
@@ -419,18 +472,32 @@ pub fn run(
     Ok((cycles, sol))
 }
 
-/// What [`solve_on_mesh`] did.
+/// What a cycle's solve did.
 struct Solved {
-    solve: CycleSolve,
     newton_iterations: usize,
     steps: usize,
     max_velocity: f64,
     t_solve: f64,
-    fixed_point_error: Option<String>,
+    first_error: Option<String>,
+    polish_iterations: Option<usize>,
 }
 
-/// The stationary state on the mesh of `start` from its (transferred) state: the geometric
-/// fixed point, and if it fails the pseudo-time path on the fixed mesh (full gravity at once).
+/// The stationary state on the mesh of `start` from its (transferred) state: the pseudo-time
+/// path on the fixed mesh (full gravity at once, the solid moving by at most
+/// [`FALLBACK_MOVE`] of the configured [`csm::PseudoTime::max_move_cells`] per step), retried
+/// once with half of that if it fails.
+///
+/// Why not a stationary Newton solve from the transferred state (the geometric fixed point of
+/// [`csm::solve_fixed_point`]): measured at g = 2 from the level-3 interface mesh (6270
+/// unknowns) refined by one DWR step (8530 unknowns), the transferred state starts at
+/// `‖R‖ = 465` and the frozen-domain Newton (natural monotonicity test) fails after 6 to 10
+/// iterations (`‖R‖ = 465, 436, 382, 287, 151, 119, 115` or, in another run,
+/// `…, 168, 190, 1.0e4`); on the next mesh (15720 unknowns) likewise from `‖R‖ = 2132`. The
+/// refined bar is softer (Q1 locks less), so the stationary state is millimetres away from
+/// the transferred one, and the frozen domain of the start is wrong by that much. The
+/// pseudo-time path gets there in 28 to 59 steps. With the full `max_move_cells = 1` it
+/// failed once (step 10, a Newton step that moved an extension node by 0.04 m left
+/// `‖R‖ = 1.1e7` for the next step); with 0.5 all measured cycles passed.
 fn solve_on_mesh(
     params: &CsmParams,
     start: CsmSolution,
@@ -438,65 +505,56 @@ fn solve_on_mesh(
     on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
 ) -> Result<(Solved, CsmSolution)> {
     let t = Instant::now();
-    let mut x = start.x.clone();
-    let fp = csm::solve_fixed_point(
-        &start.dofs,
-        &params.fsi,
-        params.gravity,
-        &mut x,
-        &params.newton,
-        params.fp_tol,
-        params.max_fp,
-    );
-    let fixed_point_error = match fp {
-        Ok(rep) => {
-            let sol = CsmSolution {
-                mesh: start.mesh,
-                dofs: start.dofs,
-                x,
-            };
-            let max_velocity = max_velocity(&sol);
-            return Ok((
-                Solved {
-                    solve: CycleSolve::FixedPoint,
-                    newton_iterations: rep.newton_iterations.iter().sum(),
-                    steps: 0,
-                    max_velocity,
-                    t_solve: t.elapsed().as_secs_f64(),
-                    fixed_point_error: None,
-                },
-                sol,
-            ));
-        }
-        Err(e) => e.to_string(),
-    };
-    if params.newton.verbose {
-        eprintln!("csm dwr: fixed point failed ({fixed_point_error}); pseudo-time path");
-    }
     let mut p = params.clone();
     p.pseudo_time.ramp_time = 0.0;
-    let (r, sol) = csm::pseudo_time_from(&p, start, tip_start, false, on_step)?;
+    p.pseudo_time.max_move_cells *= FALLBACK_MOVE;
+    let st = &mut p.pseudo_time.settings;
+    st.monitor_tol = st.monitor_tol.max(FIXED_MESH_MONITOR_TOL);
+    let mut first_error = None;
+    let (r, sol) = loop {
+        let attempt = CsmSolution {
+            mesh: start.mesh.clone(),
+            dofs: DofHandler::new(&start.mesh, FeQ::Q1, N_FIELDS),
+            x: start.x.clone(),
+        };
+        match csm::pseudo_time_from(&p, attempt, tip_start, false, on_step) {
+            Ok(done) => break done,
+            Err(e) if first_error.is_none() => {
+                if params.newton.verbose {
+                    eprintln!("csm dwr: pseudo-time path failed ({e}); again with half the motion");
+                }
+                first_error = Some(e.to_string());
+                p.pseudo_time.max_move_cells *= 0.5;
+            }
+            Err(e) => return Err(e),
+        }
+    };
     Ok((
         Solved {
-            solve: CycleSolve::PseudoTimeFallback,
             newton_iterations: r.steps.iter().map(|s| s.newton_iterations).sum(),
             steps: r.steps.len(),
             max_velocity: r.max_velocity,
             t_solve: t.elapsed().as_secs_f64(),
-            fixed_point_error: Some(fixed_point_error),
+            first_error,
+            polish_iterations: None,
         },
         sol,
     ))
 }
 
-/// Largest nodal `|v|`.
-fn max_velocity(sol: &CsmSolution) -> f64 {
-    use crate::physics::fully_eulerian::{VX, VY};
-    let nf = sol.dofs.n_fields();
-    (0..sol.dofs.n_nodes())
-        .map(|n| sol.x[n * nf + VX].hypot(sol.x[n * nf + VY]))
-        .fold(0.0, f64::max)
-}
+/// The relative change of the tip value per step below which the stationary test of the
+/// pseudo-time path on a fixed DWR mesh accepts ([`crate::solver::time::TimeSettings::
+/// monitor_tol`], at least). Why: on the fixed mesh the explicit interface ends in a two-state
+/// limit cycle of quadrature points flipping phase; measured from the level-2 interface mesh
+/// refined once (5260 unknowns): `u(A)` alternating between (−4.589, −53.165)e-3 and
+/// (−4.624, −53.295)e-3 from step 14 to step 130 (7.6e-3 relative in `u_x`, above the default
+/// 5e-3), at a rate of 2e-4 to 4e-4 m/s. The estimate is of the state after [`polish`], which
+/// solves one discrete problem exactly.
+pub const FIXED_MESH_MONITOR_TOL: f64 = 2e-2;
+
+/// The fraction of [`csm::PseudoTime::max_move_cells`] used on the refined meshes
+/// ([`solve_on_mesh`]).
+pub const FALLBACK_MOVE: f64 = 0.5;
 
 #[cfg(test)]
 mod tests {
