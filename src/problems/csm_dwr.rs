@@ -17,7 +17,7 @@
 //! 1. Cycle 0: the pseudo-time path of [`csm::solve_pseudo_time`] on the interface-refined
 //!    mesh of [`CsmParams::target_level`] (the mesh follows the interface there).
 //! 2. Every cycle: the dual `A'(U_h)ᵀ z = J'(U_h)` with the Jacobian at the converged state
-//!    (affiliation frozen at `U_h`, as in the last Newton step of the stationary limit), the
+//!    (affiliation frozen as in the last Newton step, that of [`polish`] below), the
 //!    transposed LU, weights by patch-wise Q2 interpolation, `η ≈ J(U) - J(U_h)` split per
 //!    patch ([`crate::adapt::estimator::jacobian_dual_estimate`], the same kernel and code as
 //!    the fsi-1 drag estimate, [`fsi1::drag_estimate`]).
@@ -26,6 +26,8 @@
 //!    Q1 function is in the new space), and go to the stationary limit on the new, fixed mesh
 //!    by the pseudo-time path from the transferred state (full gravity, half the motion per
 //!    step; a stationary Newton solve from there fails, see [`solve_on_mesh`]).
+//!    [`CsmRefinement::Interface`] instead refines to one more interface level (for the
+//!    comparison in `docs/results/csm1_dwr.md`, by the same solver path).
 //! 4. Before each estimate one stationary Newton solve on the domain frozen at the limit
 //!    ([`polish`]), so that `U_h` solves one discrete problem exactly.
 //! 5. Stop after [`CsmDwrSettings::cycles`] cycles or before a mesh above
@@ -264,6 +266,22 @@ pub struct CsmDwrSettings {
     pub cycles: usize,
     /// The loop stops before a mesh with more unknowns.
     pub max_dofs: usize,
+    /// How the next mesh is made.
+    #[serde(default)]
+    pub refinement: CsmRefinement,
+}
+
+/// How [`run`] makes the next mesh.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CsmRefinement {
+    /// The DWR marking ([`fsi1::dwr_flags`]).
+    #[default]
+    Dwr,
+    /// For comparison, by the same solver path: the interface mesh of one more level
+    /// around the current interface ([`csm::adapt_to_interface`] from the current mesh, so
+    /// nothing is coarsened), the estimate still computed.
+    Interface,
 }
 
 impl Default for CsmDwrSettings {
@@ -272,6 +290,7 @@ impl Default for CsmDwrSettings {
             goal: TipComponent::Uy,
             cycles: 4,
             max_dofs: 50_000,
+            refinement: CsmRefinement::Dwr,
         }
     }
 }
@@ -457,8 +476,21 @@ pub fn run(
         if cycle + 1 == settings.cycles {
             break;
         }
-        let flags = fsi1::dwr_flags(&sol.dofs, &sol.x, &est);
-        let mesh = sol.mesh.refine(&flags)?.0;
+        let mesh = match settings.refinement {
+            CsmRefinement::Dwr => {
+                let flags = fsi1::dwr_flags(&sol.dofs, &sol.x, &est);
+                sol.mesh.refine(&flags)?.0
+            }
+            CsmRefinement::Interface => csm::adapt_to_interface(
+                &sol.mesh,
+                &sol.mesh,
+                &sol.dofs,
+                &sol.x,
+                &turek_hron_bar(),
+                params.target_level + cycle as u8 + 1,
+                params.band,
+            )?,
+        };
         let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
         if dofs.n_dofs() > settings.max_dofs {
             break;
