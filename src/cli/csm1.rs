@@ -548,6 +548,7 @@ impl Csm1Args {
             goal: self.goal.into(),
             cycles: self.cycles,
             max_dofs: self.max_dofs,
+            ..Default::default()
         }
     }
 

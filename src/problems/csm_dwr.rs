@@ -28,8 +28,9 @@
 //!    step; a stationary Newton solve from there fails, see [`solve_on_mesh`]).
 //!    [`CsmRefinement::Interface`] instead refines to one more interface level (for the
 //!    comparison in `docs/results/csm1_dwr.md`, by the same solver path).
-//! 4. Before each estimate one stationary Newton solve on the domain frozen at the limit
-//!    ([`polish`]), so that `U_h` solves one discrete problem exactly.
+//! 4. Before each estimate: the geometric fixed point from the pseudo-time limit ([`settle`]),
+//!    then one stationary Newton solve on the domain frozen at its result ([`polish`]), so
+//!    that `U_h` solves one discrete problem exactly.
 //! 5. Stop after [`CsmDwrSettings::cycles`] cycles or before a mesh above
 //!    [`CsmDwrSettings::max_dofs`] unknowns.
 
@@ -325,13 +326,13 @@ pub struct CsmDwrCycle {
     /// Whether the state was computed with the mesh following the interface (cycle 0) or on
     /// the fixed DWR mesh.
     pub remeshed: bool,
-    /// Newton iterations (all time steps and the polish solve of this cycle).
+    /// Newton iterations (all time steps, the fixed point and the polish solve of this cycle).
     pub newton_iterations: usize,
     /// Pseudo-time steps.
     pub steps: usize,
     /// Largest nodal |v| (zero in the exact stationary state).
     pub max_velocity: f64,
-    /// Seconds of the stationary solve.
+    /// Seconds of the stationary solve (pseudo-time path and [`settle`]).
     pub t_solve: f64,
     /// Seconds of the polish solve ([`polish`]), the dual solve and the estimate.
     pub t_estimate: f64,
@@ -340,6 +341,11 @@ pub struct CsmDwrCycle {
     /// If the first pseudo-time attempt on a DWR mesh failed: why (the state is then that of
     /// the retry with half the motion per step).
     pub first_error: Option<String>,
+    /// Frozen-domain solves of the geometric fixed point from the pseudo-time limit
+    /// ([`settle`]); `None` if it failed.
+    pub geometry_iterations: Option<usize>,
+    /// Why [`settle`] failed (the state is then the pseudo-time limit, polished).
+    pub geometry_error: Option<String>,
     /// Newton iterations of the stationary solve on the frozen domain before the estimate
     /// ([`polish`]); `None` if it failed (the estimate is then of the unpolished state).
     pub polish_iterations: Option<usize>,
@@ -367,6 +373,13 @@ impl CsmDwrCycle {
             ("max_velocity", self.max_velocity),
         ] {
             rec.values.insert(k.to_string(), v);
+        }
+        rec.values.insert(
+            "geometry_converged".into(),
+            f64::from(u8::from(self.geometry_iterations.is_some())),
+        );
+        if let Some(n) = self.geometry_iterations {
+            rec.values.insert("geometry_iterations".into(), n as f64);
         }
         if let Some(n) = self.polish_iterations {
             rec.values.insert("polish_iterations".into(), n as f64);
@@ -431,6 +444,15 @@ pub fn run(
     let mut goal = TipGoal::new(settings.goal);
     goal.start = r0.x_a;
     for cycle in 0..settings.cycles {
+        let ts = Instant::now();
+        let settled = settle(params, &mut sol);
+        if let (Err(e), true) = (&settled, params.newton.verbose) {
+            eprintln!("csm dwr: the geometric fixed point failed ({e}); estimate of the pseudo-time state");
+        }
+        if let Ok((_, its)) = settled {
+            solved.newton_iterations += its;
+        }
+        solved.t_solve += ts.elapsed().as_secs_f64();
         let te = Instant::now();
         let frozen = match polish(params, &mut sol) {
             Ok((frozen, its)) => {
@@ -470,6 +492,8 @@ pub fn run(
             t_total: solved.t_solve + t_estimate,
             first_error: solved.first_error.clone(),
             polish_iterations: solved.polish_iterations,
+            geometry_iterations: settled.as_ref().ok().map(|s| s.0),
+            geometry_error: settled.err(),
         };
         observer(&c);
         cycles.push(c);
@@ -583,6 +607,46 @@ fn solve_on_mesh(
 /// 5e-3), at a rate of 2e-4 to 4e-4 m/s. The estimate is of the state after [`polish`], which
 /// solves one discrete problem exactly.
 pub const FIXED_MESH_MONITOR_TOL: f64 = 2e-2;
+
+/// The geometric fixed point of [`csm::solve_fixed_point`] (frozen-domain Newton solves,
+/// re-frozen until the solid's nodes stop moving) from the pseudo-time limit `sol` (replaced
+/// by the result if it converges). Returns the frozen-domain solves and their Newton
+/// iterations, or why it failed (then `sol` is unchanged).
+///
+/// Why: the stationary test of the pseudo-time path on a fixed mesh (with
+/// [`FIXED_MESH_MONITOR_TOL`]) also passes in a slow swing of the bar: measured on the second
+/// DWR mesh from level 3 (15810 unknowns), it stopped at step 19 with `u_y(A) = −64.88e-3`
+/// swinging back from −65.40e-3 (rate 1.7e-4 m/s), and on the next mesh (29920 unknowns) at
+/// step 12 at −61.56e-3 while the previous mesh's state was −64.7e-3; the stationary solve on
+/// the domain frozen there ([`polish`]) then gave −63.16e-3, a state whose domain is that of
+/// another deformation.
+pub fn settle(
+    params: &CsmParams,
+    sol: &mut CsmSolution,
+) -> std::result::Result<(usize, usize), String> {
+    let mut x = sol.x.clone();
+    match csm::solve_fixed_point(
+        &sol.dofs,
+        &params.fsi,
+        params.gravity,
+        &mut x,
+        &params.newton,
+        params.fp_tol,
+        params.max_fp.min(SETTLE_MAX_FP),
+    ) {
+        Ok(rep) => {
+            sol.x = x;
+            Ok((
+                rep.newton_iterations.len(),
+                rep.newton_iterations.iter().sum(),
+            ))
+        }
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// Largest number of frozen-domain solves of [`settle`].
+pub const SETTLE_MAX_FP: usize = 15;
 
 /// The fraction of [`csm::PseudoTime::max_move_cells`] used on the refined meshes
 /// ([`solve_on_mesh`]).
