@@ -515,7 +515,9 @@ fn report(dir: &Path) -> Result<String, String> {
          in `{}/*/` (`csm1.json` of the example, `record.json` of `eulerfsi csm1`, the step logs \
          `*_steps.jsonl`): every number in the tables comes from those files, the text between \
          them is fixed. Rows marked \"no record\" were measured in an earlier session whose \
-         files were not kept.\n",
+         files were not kept.\n\n\
+         Goal-oriented adaptivity for the tip value (`eulerfsi csm1 --adaptive dwr`, Q1): \
+         [csm1_dwr.md](csm1_dwr.md).\n",
         dir.display()
     );
     let _ = writeln!(

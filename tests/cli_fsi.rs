@@ -175,7 +175,9 @@ fn bad_fsi_and_csm_input_is_named() {
 
 /// `csm1 --adaptive dwr` on the coarsest mesh that holds the bar (level 2, 4370 unknowns):
 /// two cycles, each record with a finite estimate and effectivity (against u_y = −66.10e-3),
-/// the second mesh larger. About 40 s alone in release.
+/// the second mesh larger. `--t-end 20`: on the refined mesh the tip ends in a two-state limit
+/// cycle of 3 % in u_x (quadrature points flipping phase), above the stationary test's
+/// tolerance, and the path would run to the default t_end = 200 s (111 steps, 90 s of CPU).
 #[test]
 fn csm1_dwr_cycles_record_estimate_and_effectivity() {
     let dir = tempfile::tempdir().unwrap();
@@ -198,6 +200,8 @@ fn csm1_dwr_cycles_record_estimate_and_effectivity() {
             "1",
             "--cycles",
             "2",
+            "--t-end",
+            "20",
             "--no-vtu",
         ],
     );

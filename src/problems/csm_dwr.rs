@@ -601,11 +601,11 @@ fn solve_on_mesh(
 /// The relative change of the tip value per step below which the stationary test of the
 /// pseudo-time path on a fixed DWR mesh accepts ([`crate::solver::time::TimeSettings::
 /// monitor_tol`], at least). Why: on the fixed mesh the explicit interface ends in a two-state
-/// limit cycle of quadrature points flipping phase; measured from the level-2 interface mesh
-/// refined once (5260 unknowns): `u(A)` alternating between (−4.589, −53.165)e-3 and
-/// (−4.624, −53.295)e-3 from step 14 to step 130 (7.6e-3 relative in `u_x`, above the default
-/// 5e-3), at a rate of 2e-4 to 4e-4 m/s. The estimate is of the state after [`polish`], which
-/// solves one discrete problem exactly.
+/// limit cycle of quadrature points flipping phase, and the estimate is of the state after
+/// [`settle`] and [`polish`] anyway. Measured: on the level-3 meshes of the g = 2 study the
+/// paths stop within 12 to 30 steps with it; from the level-2 interface mesh refined once
+/// (5260 unknowns) the cycle alternates by 3 % in `u_x` and 1 % in `u_y` at 2.8e-4 m/s, above
+/// this, and the path runs to `t_end` (111 steps to 200 s).
 pub const FIXED_MESH_MONITOR_TOL: f64 = 2e-2;
 
 /// The geometric fixed point of [`csm::solve_fixed_point`] (frozen-domain Newton solves,
