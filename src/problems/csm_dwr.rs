@@ -540,7 +540,7 @@ struct Solved {
 
 /// The stationary state on the mesh of `start` from its (transferred) state: the pseudo-time
 /// path on the fixed mesh (full gravity at once, the solid moving by at most
-/// [`FALLBACK_MOVE`] of the configured [`csm::PseudoTime::max_move_cells`] per step), retried
+/// [`REFINED_MESH_MOVE`] of the configured [`csm::PseudoTime::max_move_cells`] per step), retried
 /// once with half of that if it fails.
 ///
 /// Why not a stationary Newton solve from the transferred state (the geometric fixed point of
@@ -563,7 +563,7 @@ fn solve_on_mesh(
     let t = Instant::now();
     let mut p = params.clone();
     p.pseudo_time.ramp_time = 0.0;
-    p.pseudo_time.max_move_cells *= FALLBACK_MOVE;
+    p.pseudo_time.max_move_cells *= REFINED_MESH_MOVE;
     let st = &mut p.pseudo_time.settings;
     st.monitor_tol = st.monitor_tol.max(FIXED_MESH_MONITOR_TOL);
     let mut first_error = None;
@@ -650,7 +650,7 @@ pub const SETTLE_MAX_FP: usize = 15;
 
 /// The fraction of [`csm::PseudoTime::max_move_cells`] used on the refined meshes
 /// ([`solve_on_mesh`]).
-pub const FALLBACK_MOVE: f64 = 0.5;
+pub const REFINED_MESH_MOVE: f64 = 0.5;
 
 #[cfg(test)]
 mod tests {
