@@ -292,10 +292,6 @@ pub fn tip_deformation(
     let Some(mods) = &kernel.modified_patches else {
         return csm::tip_deformation(dofs, x, a);
     };
-    let fail = |reason: String| Error::InvalidParameter {
-        name: "tip point".into(),
-        reason,
-    };
     let nf = dofs.n_fields();
     // u and ∇u at `pt`.
     let eval = |pt: [f64; 2]| -> Option<([f64; 2], [[f64; 2]; 2])> {
@@ -338,22 +334,7 @@ pub fn tip_deformation(
         }
         Some((u, gu))
     };
-    let mut pt = a;
-    for _ in 0..50 {
-        let (u, gu) = eval(pt).ok_or_else(|| fail(format!("{pt:?} is outside the mesh")))?;
-        let r = [pt[0] - u[0] - a[0], pt[1] - u[1] - a[1]];
-        if r[0].abs() + r[1].abs() < 1e-13 {
-            return Ok((pt, u));
-        }
-        let f = [[1.0 - gu[0][0], -gu[0][1]], [-gu[1][0], 1.0 - gu[1][1]]];
-        let det = f[0][0] * f[1][1] - f[0][1] * f[1][0];
-        if !(det.abs() > 1e-12) {
-            return Err(fail(format!("singular I - ∇u at {pt:?}")));
-        }
-        pt[0] -= (f[1][1] * r[0] - f[0][1] * r[1]) / det;
-        pt[1] -= (-f[1][0] * r[0] + f[0][0] * r[1]) / det;
-    }
-    Err(fail("no convergence in 50 iterations".into()))
+    csm::initial_point_preimage(a, a, eval)
 }
 
 /// The linear solver of [`solve`] chosen by [`Fsi1Params::lagged_lu`] and
