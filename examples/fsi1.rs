@@ -24,7 +24,8 @@
 //! preconditioners, [`eulerfsi::solver::lagged`]), `--equilibrate` (scale rows and columns
 //! before the LU, [`eulerfsi::solver::scaled`]), `--locally-modified` (resolve the interface
 //! on cut patches by locally modified patches, [`eulerfsi::ips::modified`]), `--verbose`
-//! (Newton and geometry iterations on stderr), `--downstream-columns N` (coarse columns
+//! (Newton and geometry iterations on stderr), `--multifrontal` (the multifrontal LU,
+//! [`eulerfsi::solver::multifrontal`]), `--downstream-columns N` (coarse columns
 //! between the cylinder's box and the outflow; the default 22 puts a mesh line on the bar's
 //! tip, 21 does not), `--first-refinements N` (global refinements of the bulk; default 2).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
@@ -52,6 +53,7 @@ struct Options {
     lagged_lu: bool,
     equilibrate: bool,
     locally_modified: bool,
+    multifrontal: bool,
     verbose: bool,
     downstream_columns: Option<usize>,
     first_refinements: Option<u8>,
@@ -72,6 +74,7 @@ fn parse() -> Result<Options, String> {
         lagged_lu: false,
         equilibrate: false,
         locally_modified: false,
+        multifrontal: false,
         verbose: false,
         downstream_columns: None,
         first_refinements: None,
@@ -87,6 +90,7 @@ fn parse() -> Result<Options, String> {
             "--lagged-lu" => o.lagged_lu = true,
             "--equilibrate" => o.equilibrate = true,
             "--locally-modified" => o.locally_modified = true,
+            "--multifrontal" => o.multifrontal = true,
             "--verbose" => o.verbose = true,
             "--first-refinements" => {
                 o.first_refinements = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?)
@@ -209,6 +213,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         }
         study.params.equilibrate = o.equilibrate;
         study.params.fsi.locally_modified = o.locally_modified;
+        study.params.multifrontal = o.multifrontal;
         study.params.newton.verbose = o.verbose;
         study.downstream_columns = o.downstream_columns;
         let mut params = serde_json::Map::new();

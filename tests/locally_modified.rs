@@ -48,3 +48,24 @@ fn resolving_the_interface_removes_the_hull_error_of_the_drag() {
         drag[0]
     );
 }
+
+/// The multifrontal LU (`Fsi1Params::multifrontal`) gives the same fsi-1 solution as the
+/// default LU, with the modified patches and the lagged factorizations.
+#[test]
+fn the_multifrontal_lu_gives_the_same_fsi1_solution() {
+    let coarse = fsi1::coarse_mesh(Some(21)).unwrap();
+    let mesh = fsi1::obstacle_band_mesh_on(coarse, 1, 2, 3.0, 3, None).unwrap();
+    let mut out = Vec::new();
+    for multifrontal in [false, true] {
+        let mut params = Fsi1Params::default();
+        params.lagged_lu = Some(Default::default());
+        params.fsi.locally_modified = true;
+        params.multifrontal = multifrontal;
+        let (r, _, _) = fsi1::solve(&mesh, &params, None).unwrap();
+        out.push([r.drag, r.lift, r.uy_a]);
+    }
+    for k in 0..3 {
+        let rel = (out[1][k] - out[0][k]).abs() / out[0][k].abs();
+        assert!(rel < 1e-7, "value {k}: {:?} vs {:?}", out[1], out[0]);
+    }
+}

@@ -95,7 +95,10 @@ pub struct Fsi1Args {
     pub cut_depth: u32,
     /// Resolve the interface by locally modified patches: on a patch the interface crosses,
     /// nodes move onto the interface and the element is P1 on eight triangles that follow it
-    /// (needs `--element q1`; patches it cannot handle keep the cut-cell quadrature).
+    /// (needs `--element q1`; patches it cannot handle keep the cut-cell quadrature). Use
+    /// `--refinements 2` or more: with `--refinements 1` patches span the bar's thickness and
+    /// the first frozen Newton solve fails (measured); `--downstream-columns 21` keeps mesh
+    /// lines off the bar's tip.
     #[arg(long)]
     pub locally_modified: bool,
     /// Columns of the coarse mesh between the cylinder's box and the outflow (>= 1; default
@@ -151,6 +154,10 @@ pub struct Fsi1Args {
     /// too many iterations (same solution to the Newton tolerance, far fewer factorizations).
     #[arg(long)]
     pub lagged_lu: bool,
+    /// Factorize with the multifrontal LU under nested dissection (2.6–5× less peak memory
+    /// than the default LU, same solution; the memory check above still assumes the default).
+    #[arg(long)]
+    pub multifrontal: bool,
     /// Do not write a VTU file of each solution.
     #[arg(long)]
     pub no_vtu: bool,
@@ -189,6 +196,7 @@ impl Fsi1Args {
         params.geometry_tol = self.geometry_tol;
         params.max_geometry_iterations = self.max_geometry_iter;
         params.lagged_lu = self.lagged_lu.then(Default::default);
+        params.multifrontal = self.multifrontal;
         Fsi1Study {
             params,
             refinement: match self.adaptive {

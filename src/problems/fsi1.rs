@@ -30,6 +30,7 @@ use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, P, UX, 
 use crate::physics::solid_law::SvkEulerian;
 use crate::solver::direct::{DirectSolver, LinearSolver};
 use crate::solver::lagged::{LaggedSettings, LaggedSolver, LaggedStats};
+use crate::solver::multifrontal::MultifrontalSolver;
 use crate::solver::newton::{self, AssembledSystem, NewtonReport, NewtonSettings};
 use crate::solver::scaled::ScaledSolver;
 use nalgebra::Matrix2;
@@ -80,6 +81,12 @@ pub struct Fsi1Params {
     /// Equilibrate rows and columns before the LU ([`ScaledSolver`]).
     #[serde(default)]
     pub equilibrate: bool,
+    /// Factorize with the multifrontal LU under nested dissection
+    /// ([`crate::solver::multifrontal`]: 2.6–5× less peak memory than the default LU, measured
+    /// in `docs/PERFORMANCE.md`) instead of faer's COLAMD LU; it equilibrates internally, so
+    /// [`Self::equilibrate`] is ignored with it.
+    #[serde(default)]
+    pub multifrontal: bool,
 }
 
 fn default_geometry_tol() -> f64 {
@@ -106,6 +113,7 @@ impl Default for Fsi1Params {
             max_geometry_iterations: default_max_geometry_iterations(),
             lagged_lu: None,
             equilibrate: false,
+            multifrontal: false,
         }
     }
 }
@@ -338,16 +346,26 @@ pub fn tip_deformation(
 }
 
 /// The linear solver of [`solve`] chosen by [`Fsi1Params::lagged_lu`] and
-/// [`Fsi1Params::equilibrate`].
+/// [`Fsi1Params::equilibrate`] and [`Fsi1Params::multifrontal`].
 enum Fsi1Solver {
     Direct(DirectSolver),
     Scaled(ScaledSolver),
     Lagged(LaggedSolver<DirectSolver>),
     LaggedScaled(LaggedSolver<ScaledSolver>),
+    Multifrontal(MultifrontalSolver),
+    LaggedMultifrontal(LaggedSolver<MultifrontalSolver>),
 }
 
 impl Fsi1Solver {
     fn new(params: &Fsi1Params) -> Self {
+        if params.multifrontal {
+            return match params.lagged_lu.clone() {
+                None => Self::Multifrontal(MultifrontalSolver::new()),
+                Some(l) => {
+                    Self::LaggedMultifrontal(LaggedSolver::new(MultifrontalSolver::new(), l))
+                }
+            };
+        }
         match (params.lagged_lu.clone(), params.equilibrate) {
             (None, false) => Self::Direct(DirectSolver::new()),
             (None, true) => Self::Scaled(ScaledSolver::new(DirectSolver::new())),
@@ -364,6 +382,8 @@ impl Fsi1Solver {
             Self::Scaled(s) => s,
             Self::Lagged(s) => s,
             Self::LaggedScaled(s) => s,
+            Self::Multifrontal(s) => s,
+            Self::LaggedMultifrontal(s) => s,
         }
     }
 
@@ -371,6 +391,7 @@ impl Fsi1Solver {
         match self {
             Self::Lagged(s) => Some(s.stats()),
             Self::LaggedScaled(s) => Some(s.stats()),
+            Self::LaggedMultifrontal(s) => Some(s.stats()),
             _ => None,
         }
     }
