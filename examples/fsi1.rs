@@ -157,7 +157,10 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             "uniform",
             Fsi1Refinement::Uniform,
             o.uniform_cycles,
-            1,
+            // The modified patches need two refinements (on the first mesh a patch spans
+            // the bar's thickness, see `fsi1 --locally-modified`).
+            o.first_refinements
+                .unwrap_or(if o.locally_modified { 2 } else { 1 }),
             None,
         ),
         (
@@ -252,11 +255,16 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
     let plot = o.out.join("fsi1_convergence.png");
     fsi1::write_convergence_plot(&studies, &plot)?;
     println!("wrote {}", plot.display());
-    let doc = o.out.parent().unwrap_or(Path::new(".")).join(if o.quick {
-        "fsi1_quick.md"
-    } else {
-        "fsi1.md"
-    });
+    // The report is named after the output folder: `docs/results/fsi1` → `docs/results/fsi1.md`.
+    let stem = o
+        .out
+        .file_name()
+        .map_or("fsi1".to_string(), |n| n.to_string_lossy().into_owned());
+    let doc = o
+        .out
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(format!("{stem}.md"));
     let records: Vec<(String, RunRecord)> = all
         .iter()
         .map(|(n, _)| {

@@ -426,14 +426,31 @@ pub fn jacobian_dual_estimate<E: WeightedResidual + PatchKernel>(
     x: &[f64],
     data: &DualData,
 ) -> Result<(DwrEstimate, Vec<f64>)> {
+    let mut solver = crate::solver::direct::DirectSolver::new();
+    jacobian_dual_estimate_with(mesh, assembler, kernel, constraints, x, data, &mut solver)
+}
+
+/// [`jacobian_dual_estimate`] with the LU `solver` (e.g. the multifrontal one, which needs a
+/// fraction of the memory on the five-field systems).
+///
+/// # Errors
+/// Assembly or linear solver errors.
+pub fn jacobian_dual_estimate_with<E: WeightedResidual + PatchKernel>(
+    mesh: &QuadMesh,
+    assembler: &Assembler,
+    kernel: &E,
+    constraints: &AffineConstraints,
+    x: &[f64],
+    data: &DualData,
+    solver: &mut dyn LinearSolver,
+) -> Result<(DwrEstimate, Vec<f64>)> {
     use crate::solver::newton::{AssembledSystem, NonlinearSystem};
     let system = AssembledSystem::new(assembler, kernel, constraints);
     let mut a = assembler.new_matrix();
     let mut r = vec![0.0; x.len()];
     system.jacobian(x, &mut a, &mut r)?;
-    let mut solver = crate::solver::direct::DirectSolver::new();
     solver.factorize(&a)?;
-    let z = solve_dual(assembler, kernel, constraints, x, &solver, data)?;
+    let z = solve_dual(assembler, kernel, constraints, x, &*solver, data)?;
     Ok((estimate(mesh, assembler, kernel, x, &z), z))
 }
 

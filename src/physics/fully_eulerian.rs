@@ -200,6 +200,11 @@ pub struct FsiTestScratch {
     cut: FeValues,
     t_standard: TestValues,
     t_cut: TestValues,
+    /// The triangles of a resolved / unresolved locally modified patch and their Q2 tables.
+    modified: FeValues,
+    modified_cut: FeValues,
+    t_modified: TestValues,
+    t_modified_cut: TestValues,
     face_test: FaceValues,
     local: LocalSystem,
 }
@@ -319,11 +324,20 @@ impl FullyEulerian {
     pub fn tested_scratch(&self) -> FsiTestScratch {
         let standard = FeValues::new(self.fe, Quadrature::gauss_subdivided(3, 1));
         let cut = FeValues::new(self.fe, cut_quadrature(self.params.cut_depth));
+        // One subdivision more than the discrete form on resolved modified patches (the Q2
+        // tests raise the degree); the discrete form's rule on unresolved ones, where the
+        // points decide the phase.
+        let modified = FeValues::triangles(8, 1);
+        let modified_cut = FeValues::triangles(8, self.params.cut_depth);
         FsiTestScratch {
             t_standard: TestValues::new(FeQ::Q2, &standard),
             t_cut: TestValues::new(FeQ::Q2, &cut),
+            t_modified: TestValues::new(FeQ::Q2, &modified),
+            t_modified_cut: TestValues::new(FeQ::Q2, &modified_cut),
             standard,
             cut,
+            modified,
+            modified_cut,
             face_test: FaceValues::new(FeQ::Q2, self.fe.degree() + 1),
             local: LocalSystem {
                 n: N_FIELDS * N_NODES,
@@ -381,11 +395,13 @@ impl FullyEulerian {
             .expect("the Fully Eulerian kernel needs the iterate");
         let frozen = self.frozen_affiliation.as_ref().map(|f| &f[ctx.patch][..]);
         let ua = affiliation_u.or(frozen).unwrap_or(&c[UX * 9..UY * 9 + 9]);
-        // A locally modified patch (discrete form only): P1 on its triangles, each in one phase.
-        let modified = match (&self.modified_patches, tested.is_none()) {
-            (Some(m), true) => m[ctx.patch].as_ref(),
-            _ => None,
-        };
+        // A locally modified patch: P1 on its triangles, each in one phase (the Q2-tested
+        // form too: the trial function is the discrete one, the tests `ψ̂_k ∘ Φ⁻¹` on the
+        // triangles, [`TestValues::reinit_points`]).
+        let modified = self
+            .modified_patches
+            .as_ref()
+            .and_then(|m| m[ctx.patch].as_ref());
         let kind = match modified {
             Some(_) => PatchAffiliation::Cut,
             None => s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua),
@@ -418,16 +434,29 @@ impl FullyEulerian {
                     (&*fv, None)
                 }
             },
-            Some(t) => {
-                let (fv, tv) = if cut {
-                    (&mut t.cut, &mut t.t_cut)
-                } else {
-                    (&mut t.standard, &mut t.t_standard)
-                };
-                fv.reinit(ctx.nodes);
-                tv.reinit(fv);
-                (&*fv, Some(&*tv))
-            }
+            Some(t) => match modified {
+                Some(m) => {
+                    let tris = m.triangles.map(|t| (t.nodes, t.cell));
+                    let (fv, tv) = if m.resolved {
+                        (&mut t.modified, &mut t.t_modified)
+                    } else {
+                        (&mut t.modified_cut, &mut t.t_modified_cut)
+                    };
+                    fv.reinit_triangles(&m.nodes, &tris);
+                    tv.reinit_points(fv);
+                    (&*fv, Some(&*tv))
+                }
+                None => {
+                    let (fv, tv) = if cut {
+                        (&mut t.cut, &mut t.t_cut)
+                    } else {
+                        (&mut t.standard, &mut t.t_standard)
+                    };
+                    fv.reinit(ctx.nodes);
+                    tv.reinit(fv);
+                    (&*fv, Some(&*tv))
+                }
+            },
         };
         let coef = |f: usize| &c[f * 9..f * 9 + 9];
         let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
@@ -873,6 +902,75 @@ mod tests {
                 "resolved {}: relative Jacobian error {err:e}",
                 m.resolved
             );
+        }
+    }
+
+    /// The Q2-tested (continuous) form on a locally modified patch tests the *discrete* trial
+    /// function (P1 on the triangles) on the triangles' phases: with weights `a + b s_k + c t_k`
+    /// (`s, t` the patch reference coordinates, reproduced exactly by both test spaces) it
+    /// equals the discrete form with the same weights. With the bilinear trial function on the
+    /// unmodified cells (the form before the modified patches were honoured) it does not.
+    #[test]
+    fn q2_tested_form_on_locally_modified_patches_is_the_discrete_one_for_linear_weights() {
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        let nodes = patch(0.4, 0.42);
+        let c = coefficients(&nodes);
+        let mp = crate::ips::modified::modify_patch(&slab, &nodes, &c[UX * 9..], &[false; 9])
+            .expect("the slab's edge crosses the patch between opposite edges");
+        let mut unresolved = mp.clone();
+        unresolved.resolved = false;
+        let ctx = PatchContext {
+            patch: 0,
+            nodes: &nodes,
+            solution: Some(&c),
+            face_ids: [255; 4],
+        };
+        let weighted = |r: &[f64], f: usize| -> f64 {
+            (0..9)
+                .map(|k| {
+                    let (sk, tk) = ((k % 3) as f64 / 2.0, (k / 3) as f64 / 2.0);
+                    (0.7 - 1.3 * sk + 2.1 * tk) * r[f * 9 + k]
+                })
+                .sum()
+        };
+        let forms = |kernel: &FullyEulerian| {
+            let (mut s, mut t) = (kernel.scratch(), kernel.tested_scratch());
+            let mut q1 = LocalSystem {
+                n: 45,
+                matrix: Vec::new(),
+                vector: vec![0.0; 45],
+                want_matrix: false,
+            };
+            kernel.local_system(&ctx, &mut s, &mut q1);
+            let mut q2 = vec![0.0; 45];
+            kernel.residual_tested_q2_into(&ctx, &mut s, &mut t, &mut q2);
+            (q1.vector, q2)
+        };
+        for m in [mp, unresolved] {
+            let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+            kernel.frozen_affiliation = Some(Arc::new(vec![c[UX * 9..].try_into().unwrap()]));
+            kernel.modified_patches = Some(Arc::new(vec![Some(m.clone())]));
+            let (q1, q2) = forms(&kernel);
+            for f in [VX, VY, UX, UY] {
+                let (a, b) = (weighted(&q1, f), weighted(&q2, f));
+                let scale = q1[f * 9..f * 9 + 9].iter().map(|v| v.abs()).sum::<f64>();
+                assert!(
+                    (a - b).abs() <= 1e-10 * scale,
+                    "resolved {}, field {f}: discrete {a:e}, Q2-tested {b:e}",
+                    m.resolved
+                );
+            }
+            // The same weights on the unmodified cells' form differ (the hull geometry).
+            if m.resolved {
+                let mut plain = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+                plain.frozen_affiliation = Some(Arc::new(vec![c[UX * 9..].try_into().unwrap()]));
+                let (_, q2_plain) = forms(&plain);
+                let (a, b) = (weighted(&q1, VX), weighted(&q2_plain, VX));
+                assert!((a - b).abs() > 1e-6 * a.abs().max(b.abs()), "{a:e} vs {b:e}");
+            }
         }
     }
 

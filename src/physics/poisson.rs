@@ -83,6 +83,25 @@ impl TestValues {
         self.fe
     }
 
+    /// Recomputes the tables at the current reference points of `trial` (which change from
+    /// patch to patch for the triangles of a locally modified patch,
+    /// [`FeValues::reinit_triangles`]), then maps the gradients as [`Self::reinit`]. On such a
+    /// patch the test functions are `ψ̂_k ∘ Φ⁻¹`, `Φ` the piecewise affine map from the
+    /// reference patch's triangles to the modified ones: continuous, and equal to `δ_kj` at
+    /// the (moved) nodes.
+    ///
+    /// # Panics
+    /// If `trial` has a different number of points than the tables.
+    pub fn reinit_points(&mut self, trial: &FeValues) {
+        assert_eq!(trial.n_points(), self.values.len());
+        for q in 0..self.values.len() {
+            let (v, g) = self.fe.shape(trial.reference_point(q));
+            self.values[q] = v;
+            self.ref_grads[q] = g;
+        }
+        self.reinit(trial);
+    }
+
     /// Maps the gradients to the patch `trial` was last reinitialized on.
     pub fn reinit(&mut self, trial: &FeValues) {
         for q in 0..self.values.len() {

@@ -1153,12 +1153,29 @@ pub fn drag_estimate(
     }
     let cons = constraints(dofs, params.inflow);
     let assembler = Assembler::new(dofs);
-    let kernel = FullyEulerian::new(FeQ::Q1, params.fsi.clone(), Arc::new(turek_hron_bar()));
+    // The frozen-domain problem the solution satisfies (with the locally modified patches of
+    // its state if they are on): its Jacobian for the dual, its discrete and Q2-tested forms
+    // for the estimate.
+    let mut kernel = FullyEulerian::new(FeQ::Q1, params.fsi.clone(), Arc::new(turek_hron_bar()));
+    kernel.freeze(dofs, x);
     let data = DualData {
         rhs: vec![0.0; dofs.n_dofs()],
         lifting: Some(cylinder_test_function(dofs, VX)),
     };
-    let (est, _) = estimator::jacobian_dual_estimate(mesh, &assembler, &kernel, &cons, x, &data)?;
+    let mut solver: Box<dyn LinearSolver> = if params.multifrontal {
+        Box::new(MultifrontalSolver::new())
+    } else {
+        Box::new(DirectSolver::new())
+    };
+    let (est, _) = estimator::jacobian_dual_estimate_with(
+        mesh,
+        &assembler,
+        &kernel,
+        &cons,
+        x,
+        &data,
+        solver.as_mut(),
+    )?;
     Ok(est)
 }
 
