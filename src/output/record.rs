@@ -45,6 +45,8 @@ pub mod keys {
     pub const DRAG_BOUNDARY: &str = "drag_boundary";
     /// Lift from the boundary-integral evaluation (for comparison with [`LIFT`]).
     pub const LIFT_BOUNDARY: &str = "lift_boundary";
+    /// fsi-1: the solid (bar base) part of [`DRAG_BOUNDARY`].
+    pub const DRAG_BOUNDARY_BASE: &str = "drag_boundary_base";
     /// Pressure difference between the two benchmark points.
     pub const DP: &str = "dp";
     /// x-displacement of the structure at the control point A.
@@ -56,11 +58,12 @@ pub mod keys {
     /// Effectivity index: estimate divided by the true (reference) error.
     pub const EFFECTIVITY: &str = "effectivity";
     /// All documented keys.
-    pub const ALL: [&str; 9] = [
+    pub const ALL: [&str; 10] = [
         DRAG,
         LIFT,
         DRAG_BOUNDARY,
         LIFT_BOUNDARY,
+        DRAG_BOUNDARY_BASE,
         DP,
         UX_A,
         UY_A,

@@ -23,6 +23,7 @@ use crate::error::{Error, Result};
 use crate::fe::values::FaceValues;
 use crate::fe::{AffineConstraints, DofHandler, FeQ, N_NODES};
 use crate::ips::reference_solid::{turek_hron_bar, TUREK_HRON_BAR_RECTANGLE};
+use crate::ips::modified::ModifiedPatch;
 use crate::ips::ReferenceSolid;
 use crate::mesh::coarse::{self, CoarseMesh};
 use crate::mesh::QuadMesh;
@@ -160,6 +161,9 @@ pub struct Fsi1Result {
     pub drag_boundary: f64,
     /// Lift, boundary integral (N/m).
     pub lift_boundary: f64,
+    /// The solid part of the boundary drag: `-∫_{Γ_base} σ_s n e_x ds` over the bar's base
+    /// (N/m; the rest is the fluid stress on the wetted circle).
+    pub drag_boundary_base: f64,
     /// `u_x(A)` (m).
     pub ux_a: f64,
     /// `u_y(A)` (m).
@@ -259,7 +263,8 @@ pub fn solve(
     // The residual of the discrete problem the last solve satisfied: the affiliation (and the
     // locally modified patches) frozen at the state that solve started from.
     let (drag, lift) = residual_forces(&dofs, &assembler, &frozen, &x);
-    let (drag_boundary, lift_boundary) = boundary_forces(&dofs, &x, &params.fsi);
+    let [fluid, base] = boundary_force_parts(&dofs, &x, &params.fsi);
+    let (drag_boundary, lift_boundary) = (fluid[0] + base[0], fluid[1] + base[1]);
     let (_, u_a) = tip_deformation(&dofs, &x, &frozen, TIP)?;
     drop(assembler);
     let result = Fsi1Result {
@@ -269,6 +274,7 @@ pub fn solve(
         drag,
         lift,
         drag_boundary,
+        drag_boundary_base: base[0],
         lift_boundary,
         ux_a: u_a[0],
         uy_a: u_a[1],
@@ -442,9 +448,20 @@ fn solve_geometric_fixed_point(
     let mut earlier: std::collections::VecDeque<Vec<f64>> = std::collections::VecDeque::new();
     let mut aitken: Option<(Vec<f64>, f64)> = None;
     let mut omega = 1.0;
+    let mut previous_patches: Option<Arc<Vec<Option<ModifiedPatch>>>> = None;
     for _ in 0..params.max_geometry_iterations {
         let mut frozen = kernel.clone();
         frozen.freeze(dofs, x);
+        if params.newton.verbose {
+            if let (Some(old), Some(new), Some(u)) = (
+                &previous_patches,
+                &frozen.modified_patches,
+                &frozen.frozen_affiliation,
+            ) {
+                report_topology_changes(dofs, kernel.solid.as_ref(), u, old, new);
+            }
+            previous_patches.clone_from(&frozen.modified_patches);
+        }
         let system = AssembledSystem::new(assembler, &frozen, cons);
         let old = x.clone();
         if !history.is_empty() {
@@ -522,13 +539,16 @@ fn solve_geometric_fixed_point(
                     }
                 }
                 omega = if den > 0.0 {
-                    (-w_prev * num / den).clamp(0.1, 20.0)
+                    (-w_prev * num / den).clamp(0.1, AITKEN_MAX)
                 } else {
                     *w_prev
                 };
             }
             for (xi, (oi, ri)) in x.iter_mut().zip(old.iter().zip(&r)) {
                 *xi = oi + omega * ri;
+            }
+            if params.newton.verbose {
+                eprintln!("  Aitken relaxation: omega = {omega:.3}");
             }
             aitken = Some((r, omega));
         }
@@ -547,6 +567,68 @@ fn solve_geometric_fixed_point(
         ),
         history: history.iter().map(|h| h.1).collect(),
     })
+}
+
+/// Largest Aitken relaxation factor of the geometric fixed point with locally modified patches.
+const AITKEN_MAX: f64 = 20.0;
+
+/// Prints (stderr) the patches whose locally modified configuration changed between two
+/// freezes: modified or not, resolved or not, which nodes moved, the triangles and their
+/// phases. Only the *positions* of the moved nodes may change for the frozen geometry to depend
+/// continuously on the deformation; a change listed here is a jump.
+fn report_topology_changes(
+    dofs: &DofHandler,
+    solid: &dyn ReferenceSolid,
+    u: &[[f64; 18]],
+    old: &[Option<ModifiedPatch>],
+    new: &[Option<ModifiedPatch>],
+) {
+    let topology = |m: &Option<ModifiedPatch>| {
+        m.as_ref()
+            .map(|m| (m.resolved, m.moved, m.triangles.map(|t| (t.nodes, t.solid))))
+    };
+    let changed: Vec<usize> = (0..old.len())
+        .filter(|&p| topology(&old[p]) != topology(&new[p]))
+        .collect();
+    if changed.is_empty() {
+        return;
+    }
+    eprintln!(
+        "  modified patches: {} changed their configuration",
+        changed.len()
+    );
+    let describe = |m: &Option<ModifiedPatch>| match m {
+        None => "unmodified".to_string(),
+        Some(m) => format!(
+            "{} moved {:?}",
+            if m.resolved { "resolved" } else { "unresolved" },
+            (0..N_NODES).filter(|&k| m.moved[k]).collect::<Vec<_>>()
+        ),
+    };
+    for &p in changed.iter().take(6) {
+        let pts = dofs.patch_points(p);
+        // Node phases now (rows bottom to top) and the signed distance of the initial points.
+        let phases: String = (0..N_NODES)
+            .map(|k| {
+                let x0 = crate::ips::affiliation::initial_point(pts[k], [u[p][k], u[p][9 + k]]);
+                let c = if solid.contains(x0) { 's' } else { 'f' };
+                if k % 3 == 2 && k < 8 {
+                    format!("{c}|")
+                } else {
+                    c.to_string()
+                }
+            })
+            .collect();
+        eprintln!(
+            "    patch {p} at ({:.5}, {:.5}), size {:.5} x {:.5}, node phases {phases}: {} -> {}",
+            pts[4][0],
+            pts[4][1],
+            pts[8][0] - pts[0][0],
+            pts[8][1] - pts[0][1],
+            describe(&old[p]),
+            describe(&new[p])
+        );
+    }
 }
 
 /// `Ψ_h`: `e_k` at the velocity nodes on the cylinder, hanging values from the constraints
@@ -582,6 +664,14 @@ pub fn residual_forces(
 /// point `x - u(x)` lies in the bar's rectangle (the circle itself is the boundary of `Ŝ`, so
 /// the rectangle decides).
 pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64) {
+    let [fluid, base] = boundary_force_parts(dofs, x, p);
+    (fluid[0] + base[0], fluid[1] + base[1])
+}
+
+/// The two parts of [`boundary_forces`]: `[fluid, base]`, the fluid stress over the wetted
+/// circle and the solid stress over the bar's base, each `[drag, lift]` (N/m). The base part
+/// carries the stress singularities of the bar's re-entrant corners at the cylinder.
+pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f64; 2]; 2] {
     let nf = dofs.n_fields();
     let mu = p.rho_f * p.nu_f;
     let svk = SvkEulerian {
@@ -590,7 +680,7 @@ pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64
     };
     let rect = TUREK_HRON_BAR_RECTANGLE;
     let mut fv = FaceValues::new(dofs.fe(), dofs.fe().degree() + 2);
-    let mut force = [0.0; 2];
+    let mut force = [[0.0; 2]; 2];
     for patch in 0..dofs.n_patches() {
         let fids = dofs.patch_face_ids(patch);
         for f in 0..4 {
@@ -637,13 +727,14 @@ pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64
                     s
                 };
                 let n = fv.normal(q);
+                let part = &mut force[usize::from(solid)];
                 for a in 0..2 {
-                    force[a] -= (sigma[a][0] * n[0] + sigma[a][1] * n[1]) * fv.jxw(q);
+                    part[a] -= (sigma[a][0] * n[0] + sigma[a][1] * n[1]) * fv.jxw(q);
                 }
             }
         }
     }
-    (force[0], force[1])
+    force
 }
 
 /// How the meshes of an fsi-1 study are built.
@@ -831,6 +922,7 @@ pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::Cycl
         (keys::DRAG, r.drag),
         (keys::LIFT, r.lift),
         (keys::DRAG_BOUNDARY, r.drag_boundary),
+        (keys::DRAG_BOUNDARY_BASE, r.drag_boundary_base),
         (keys::LIFT_BOUNDARY, r.lift_boundary),
         ("geometry_iterations", r.geometry.len() as f64),
         (keys::UX_A, r.ux_a),
@@ -927,7 +1019,12 @@ pub fn run_study(
                 let est = last_estimate
                     .take()
                     .expect("the DWR cycle computed its estimate");
-                let flags = dwr_flags(&old.dofs, &old.x, &est);
+                let flags = dwr_flags_with_layer(
+                    &old.dofs,
+                    &old.x,
+                    &est,
+                    study.params.fsi.locally_modified,
+                );
                 old.mesh.refine(&flags)?.0
             }
             _ => match study.refinement {
@@ -1183,11 +1280,36 @@ pub fn drag_estimate(
 /// the patches the error-balancing strategy marks from the patch indicators of `est`, and every
 /// cell the interface of the solution `x` on `dofs` cuts.
 pub(crate) fn dwr_flags(dofs: &DofHandler, x: &[f64], est: &DwrEstimate) -> Vec<bool> {
+    dwr_flags_with_layer(dofs, x, est, false)
+}
+
+/// [`dwr_flags`], with `layer` also every cell sharing a node with a cut cell: the interface's
+/// neighbours are refined with it, so that no hanging node lies on a patch the interface
+/// crosses (such patches keep the cut rule instead of the locally modified element).
+pub(crate) fn dwr_flags_with_layer(
+    dofs: &DofHandler,
+    x: &[f64],
+    est: &DwrEstimate,
+    layer: bool,
+) -> Vec<bool> {
     use crate::adapt::marking::{cell_flags, Marking};
+    use crate::fe::element::CHILD_NODES;
     let mut flags = cell_flags(&Marking::ErrorBalancing { order: 2.0 }.mark(&est.patch));
     let cut = crate::output::pictures::cell_affiliation(dofs, x, &turek_hron_bar(), UX);
-    for (f, a) in flags.iter_mut().zip(cut) {
-        *f |= a.is_none();
+    let cell_nodes = |c: usize| CHILD_NODES[c % 4].map(|k| dofs.patch_nodes(c / 4)[k]);
+    let mut near = vec![false; dofs.n_nodes()];
+    for (c, a) in cut.iter().enumerate() {
+        if a.is_none() {
+            flags[c] = true;
+            for n in cell_nodes(c) {
+                near[n] = true;
+            }
+        }
+    }
+    if layer {
+        for (c, f) in flags.iter_mut().enumerate() {
+            *f |= cell_nodes(c).iter().any(|&n| near[n]);
+        }
     }
     flags
 }
