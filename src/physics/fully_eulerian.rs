@@ -969,7 +969,10 @@ mod tests {
                 plain.frozen_affiliation = Some(Arc::new(vec![c[UX * 9..].try_into().unwrap()]));
                 let (_, q2_plain) = forms(&plain);
                 let (a, b) = (weighted(&q1, VX), weighted(&q2_plain, VX));
-                assert!((a - b).abs() > 1e-6 * a.abs().max(b.abs()), "{a:e} vs {b:e}");
+                assert!(
+                    (a - b).abs() > 1e-6 * a.abs().max(b.abs()),
+                    "{a:e} vs {b:e}"
+                );
             }
         }
     }
