@@ -13,7 +13,10 @@
 //! solve); it prints the predicted factor size after the symbolic analysis, and
 //! `--max-factor-mib M` stops there if the factors would need more. `--problem fsi` takes the
 //! fsi-1 Fully Eulerian Jacobian (5 fields, Turek–Hron mesh, at rest) instead of DFG 2D-1.
-//! `--threads N` sets the dense kernels' parallelism of either solver (default 1 = `Par::Seq`).
+//! `--threads N` sets the dense kernels' parallelism of faer's LU (default 1 = `Par::Seq`), and
+//! the threads of the multifrontal LU (`MultifrontalParams::threads`: concurrent subtrees,
+//! parallel dense kernels at the top of the tree); both factorizations run in a rayon pool of
+//! that size. `--refactor N` refactorizes N times and reports the fastest.
 //!
 //! Run one ordering per process (clean memory peaks):
 //!
@@ -75,6 +78,8 @@ pub struct Config {
     pub threads: usize,
     /// Multifrontal runs: stop after the symbolic analysis if the factors would need more.
     pub max_factor_mib: Option<f64>,
+    /// Number of refactorizations (`--refactor N`, default 1); the fastest is reported.
+    pub refactorizations: usize,
 }
 
 /// One measurement.
@@ -257,11 +262,18 @@ pub fn run(config: &Config) -> Record {
     reset_peak_memory();
     let base_mib = peak_memory_mib().unwrap_or(f64::NAN);
     let multifrontal = config.ordering.starts_with("mf");
-    let par = if config.threads > 1 {
+    // faer's LU: the dense kernels' parallelism. The multifrontal LU: its own threads
+    // (concurrent subtrees, parallel dense kernels at the top of the tree) on a pool of that
+    // size, in which both factorizations run.
+    let par = if config.threads > 1 && !multifrontal {
         faer::Par::rayon(config.threads)
     } else {
         faer::Par::Seq
     };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(config.threads.max(1))
+        .build()
+        .expect("thread pool");
     let c0 = cpu_seconds();
     let mut solver = if multifrontal {
         let mut s = MultifrontalSolver::with_params(MultifrontalParams {
@@ -270,6 +282,7 @@ pub fn run(config: &Config) -> Record {
             relax_factor: config.relax_factor,
             block_size: config.panel,
             always_refine: config.ordering.ends_with("-refine"),
+            threads: config.threads.max(1),
             ..Default::default()
         });
         s.analyze(&a).expect("symbolic analysis");
@@ -295,13 +308,25 @@ pub fn run(config: &Config) -> Record {
                 .with_parallelism(par),
         )
     };
-    solver.get().factorize(&a).expect("factorization");
+    pool.install(|| solver.get().factorize(&a).expect("factorization"));
     let c1 = cpu_seconds();
     let (symbolic_seconds, numeric_seconds) = solver.seconds();
-    solver.get().factorize(&a).expect("refactorization");
-    let refactor_cpu_seconds = cpu_seconds() - c1;
+    // `--refactor N` refactorizations: the fastest one's wall and CPU time (the machine is
+    // shared; all of them go to stderr).
+    let mut refactor_seconds = f64::INFINITY;
+    let mut refactor_cpu_seconds = f64::INFINITY;
+    for k in 0..config.refactorizations.max(1) {
+        let c = cpu_seconds();
+        pool.install(|| solver.get().factorize(&a).expect("refactorization"));
+        let (wall, cpu) = (solver.seconds().1, cpu_seconds() - c);
+        eprintln!(
+            "refactorization {}: {wall:.2} s wall, {cpu:.2} s CPU",
+            k + 1
+        );
+        refactor_seconds = refactor_seconds.min(wall);
+        refactor_cpu_seconds = refactor_cpu_seconds.min(cpu);
+    }
     let factorize_cpu_seconds = c1 - c0;
-    let refactor_seconds = solver.seconds().1;
     let mut x = b.clone();
     let ts = Instant::now();
     solver.get().solve_in_place(&mut x).expect("solve");
@@ -460,6 +485,9 @@ fn main() {
         panel: value("--panel").and_then(|v| v.parse().ok()).unwrap_or(8),
         threads: value("--threads").and_then(|v| v.parse().ok()).unwrap_or(1),
         max_factor_mib: value("--max-factor-mib").and_then(|v| v.parse().ok()),
+        refactorizations: value("--refactor")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1),
     };
     if args.iter().any(|a| a == "--all") {
         // COLAMD first: the others compare with its stored solution.

@@ -52,7 +52,9 @@
 //! All failures are [`Error::LinearSolver`] with `solver = "multifrontal LU"`; no
 //! user-reachable path panics.
 
-use std::sync::Arc;
+use std::collections::BinaryHeap;
+use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use faer::linalg::matmul::matmul;
@@ -68,6 +70,7 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
 use faer::sparse::SymbolicSparseColMatRef;
 use faer::{Accum, MatMut, MatRef, Par, Side};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::solver::direct::LinearSolver;
@@ -106,6 +109,11 @@ pub struct MultifrontalParams {
     /// (48, 0.1)`: merge when the merged supernode has at most that many columns and at most
     /// that fraction of explicit zeros): larger values give fewer, larger fronts.
     pub relax_factor: usize,
+    /// Threads of the numeric factorization: independent subtrees of the assembly tree are
+    /// factorized concurrently on the current rayon pool, the top fronts with parallel dense
+    /// kernels. 0 (default): the current rayon pool's size; 1: sequential. The factors are
+    /// the same bit for bit for every value.
+    pub threads: usize,
 }
 
 impl Default for MultifrontalParams {
@@ -119,6 +127,7 @@ impl Default for MultifrontalParams {
             always_refine: false,
             relaxed_supernodes: true,
             relax_factor: 1,
+            threads: 0,
         }
     }
 }
@@ -136,6 +145,8 @@ struct Symbolic {
     /// `rows[row_ptr[f]..row_ptr[f + 1]]`.
     row_ptr: Vec<usize>,
     rows: Vec<u32>,
+    /// Parent of `f` in the assembly tree (`usize::MAX` for a root).
+    parent: Vec<usize>,
     /// Children of `f`: `children[child_ptr[f]..child_ptr[f + 1]]`.
     child_ptr: Vec<usize>,
     children: Vec<u32>,
@@ -357,172 +368,87 @@ impl MultifrontalSolver {
             *v = if *v > 0.0 { 1.0 / *v } else { 1.0 };
         }
         let tau = f64::EPSILON.sqrt();
-        let vals = a.values();
-        let mut loc = vec![u32::MAX; n];
-        let mut cbs: Vec<Option<Vec<f64>>> = vec![None; s.n_fronts()];
-        let mut live = 0usize;
-        let mut max_live = 0usize;
-        let mut n_static = 0usize;
-        let mut rel: Vec<usize> = Vec::new();
-        let mut runs: Vec<(usize, usize, usize)> = Vec::new();
-        // One front buffer for all fronts (the largest front's size).
-        let mut front_buf = Vec::new();
-        front_buf
-            .try_reserve_exact(s.max_front * s.max_front)
-            .map_err(|_| {
-                mf_error(format!(
-                    "out of memory allocating a front of {}²",
-                    s.max_front
-                ))
-            })?;
-        front_buf.resize(s.max_front * s.max_front, 0.0);
-        for f in 0..s.n_fronts() {
-            let (b, e) = (s.begin[f], s.begin[f + 1]);
-            let nf = e - b;
-            let rows = s.front_rows(f);
-            let nc = rows.len();
-            let m = nf + nc;
-            for (i, j) in (b..e).enumerate() {
-                loc[j] = i as u32;
-            }
-            for (i, &r) in rows.iter().enumerate() {
-                loc[r as usize] = (nf + i) as u32;
-            }
-            let front = &mut front_buf[..m * m];
-            front.fill(0.0);
-            // Original entries: row and column of every fully summed variable.
-            let bad_structure =
-                || mf_error("internal: matrix entry outside its front (symbolic analysis)");
-            for j in b..e {
-                let old = s.fwd[j];
-                let lj = j - b;
-                for pos in p.row_ptr()[old]..p.row_ptr()[old + 1] {
-                    let nk = s.inv[p.col_idx()[pos]];
-                    if nk >= b {
-                        let lk = loc[nk];
-                        if lk == u32::MAX {
-                            return Err(bad_structure());
-                        }
-                        front[lk as usize * m + lj] += vals[pos] * rs[old] * cs[p.col_idx()[pos]];
-                    }
-                }
-                match &s.transpose {
-                    None => {
-                        for &k in p.row(old) {
-                            let nk = s.inv[k];
-                            if nk >= e {
-                                if let Some(pos) = p.find(k, old) {
-                                    front[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
-                                }
-                            }
-                        }
-                    }
-                    Some((cp, ri, src)) => {
-                        for q in cp[old]..cp[old + 1] {
-                            let nk = s.inv[ri[q] as usize];
-                            if nk >= e {
-                                let lk = loc[nk];
-                                if lk == u32::MAX {
-                                    return Err(bad_structure());
-                                }
-                                let k = ri[q] as usize;
-                                front[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
-                            }
-                        }
-                    }
-                }
-            }
-            // Extend-add of the children's contribution blocks, which are freed.
-            for &c in s.front_children(f) {
-                let c = c as usize;
-                let Some(cb) = cbs[c].take() else {
-                    return Err(mf_error("internal: missing contribution block"));
-                };
-                let crows = s.front_rows(c);
-                let ncc = crows.len();
-                rel.clear();
-                for &r in crows {
-                    let l = loc[r as usize];
-                    if l == u32::MAX {
-                        return Err(mf_error(
-                            "internal: contribution block row outside the parent front",
-                        ));
-                    }
-                    rel.push(l as usize);
-                }
-                // Runs of consecutive target rows (node blocks, neighbouring nodes): each run
-                // is one contiguous slice addition.
-                runs.clear();
-                let mut i = 0;
-                while i < ncc {
-                    let start = i;
-                    while i + 1 < ncc && rel[i + 1] == rel[i] + 1 {
-                        i += 1;
-                    }
-                    i += 1;
-                    runs.push((start, rel[start], i - start));
-                }
-                for (jj, &cj) in rel.iter().enumerate() {
-                    let col = &mut front[cj * m..(cj + 1) * m];
-                    let src = &cb[jj * ncc..(jj + 1) * ncc];
-                    for &(from, to, len) in &runs {
-                        for (x, &v) in col[to..to + len].iter_mut().zip(&src[from..from + len]) {
-                            *x += v;
-                        }
-                    }
-                }
-                live -= cb.len();
-            }
-            loc[b..e].fill(u32::MAX);
-            for &r in rows {
-                loc[r as usize] = u32::MAX;
-            }
-            // Partial factorization.
-            let perm = &mut self.perm[b..e];
-            for (i, q) in perm.iter_mut().enumerate() {
-                *q = i as u32;
-            }
-            match partial_lu(
-                front,
-                m,
-                nf,
-                perm,
-                tau,
-                self.params.block_size.max(1),
-                self.par,
-            ) {
-                Ok(k) => n_static += k,
-                Err(j) => {
-                    return Err(mf_error(format!(
-                        "matrix is singular: column {} (ordered position {}) is zero after \
-                         elimination of the previous ones",
-                        s.fwd[b + j],
-                        b + j
-                    )))
-                }
-            }
-            let off = s.fac_off[f];
-            self.factors[off..off + m * nf].copy_from_slice(&front[..m * nf]);
-            let u12 = &mut self.factors[off + m * nf..off + m * nf + nf * nc];
-            for jj in 0..nc {
-                u12[jj * nf..(jj + 1) * nf]
-                    .copy_from_slice(&front[(nf + jj) * m..(nf + jj) * m + nf]);
-            }
-            if nc > 0 {
-                let mut cb = Vec::new();
-                cb.try_reserve_exact(nc * nc).map_err(|_| {
-                    mf_error(format!(
-                        "out of memory allocating a contribution block of {nc}²"
-                    ))
-                })?;
-                for jj in 0..nc {
-                    cb.extend_from_slice(&front[(nf + jj) * m + nf..(nf + jj + 1) * m]);
-                }
-                live += cb.len();
-                max_live = max_live.max(live);
-                cbs[f] = Some(cb);
+        let threads = match self.params.threads {
+            0 => rayon::current_num_threads(),
+            t => t,
+        }
+        .max(1);
+        let par = self.par;
+        let inp = FrontInput {
+            s,
+            p,
+            vals: a.values(),
+            rs: &rs,
+            cs: &cs,
+            tau,
+            bs: self.params.block_size.max(1),
+        };
+        let ns = s.n_fronts();
+        let shared = Shared {
+            cbs: (0..ns).map(|_| Mutex::new(None)).collect(),
+            live: AtomicUsize::new(0),
+            max_live: AtomicUsize::new(0),
+        };
+        // Every front's part of the factor array and of the row permutation.
+        let mut outs: Vec<Option<FrontOut<'_>>> = Vec::with_capacity(ns);
+        {
+            let mut fr = &mut self.factors[..];
+            let mut pr = &mut self.perm[..];
+            for f in 0..ns {
+                let (x, rest) =
+                    std::mem::take(&mut fr).split_at_mut(s.fac_off[f + 1] - s.fac_off[f]);
+                fr = rest;
+                let (q, rest) = std::mem::take(&mut pr).split_at_mut(s.begin[f + 1] - s.begin[f]);
+                pr = rest;
+                outs.push(Some((f, x, q)));
             }
         }
+        let (groups, top) = schedule(s, threads);
+        let mut take = |fronts: &[usize]| -> Vec<FrontOut<'_>> {
+            fronts.iter().filter_map(|&f| outs[f].take()).collect()
+        };
+        let jobs: Vec<Vec<FrontOut<'_>>> = groups.iter().map(|g| take(g)).collect();
+        let top_job = take(&top);
+        // Independent subtrees concurrently (sequential dense kernels), then the top of the
+        // tree in order with parallel dense kernels. Every front is computed from the same
+        // data in the same order whatever the thread count, so the factors are too.
+        let results: Vec<std::result::Result<usize, (usize, Error)>> = if threads > 1 {
+            jobs.into_par_iter()
+                .map(|job| run_fronts(&inp, &shared, job, Par::Seq))
+                .collect()
+        } else {
+            jobs.into_iter()
+                .map(|job| run_fronts(&inp, &shared, job, par))
+                .collect()
+        };
+        let mut n_static = 0usize;
+        let mut first_err: Option<(usize, Error)> = None;
+        for r in results {
+            match r {
+                Ok(k) => n_static += k,
+                Err((f, e)) => {
+                    if first_err.as_ref().is_none_or(|(g, _)| f < *g) {
+                        first_err = Some((f, e));
+                    }
+                }
+            }
+        }
+        if first_err.is_none() && !top_job.is_empty() {
+            let par_top = if threads > 1 && matches!(par, Par::Seq) {
+                Par::rayon(threads)
+            } else {
+                par
+            };
+            match run_fronts(&inp, &shared, top_job, par_top) {
+                Ok(k) => n_static += k,
+                Err(e) => first_err = Some(e),
+            }
+        }
+        if let Some((_, e)) = first_err {
+            return Err(e);
+        }
+        let max_live = shared.max_live.load(AtomicOrdering::Relaxed);
+        drop(shared);
         self.row_scale = rs;
         self.col_scale = cs;
         self.n_static_pivots = n_static;
@@ -786,26 +712,354 @@ impl LinearSolver for MultifrontalSolver {
     }
 }
 
+/// Read-only data of the numeric factorization of the fronts.
+struct FrontInput<'a> {
+    s: &'a Symbolic,
+    p: &'a SparsityPattern,
+    vals: &'a [f64],
+    /// Equilibration (original numbering).
+    rs: &'a [f64],
+    cs: &'a [f64],
+    /// Static pivot threshold.
+    tau: f64,
+    /// Panel width of the dense LU.
+    bs: usize,
+}
+
+/// State shared by the threads: the contribution blocks waiting for their parent and the
+/// memory statistics.
+struct Shared {
+    cbs: Vec<Mutex<Option<Vec<f64>>>>,
+    live: AtomicUsize,
+    max_live: AtomicUsize,
+}
+
+/// A front and its parts of the factor array and of the row permutation.
+type FrontOut<'a> = (usize, &'a mut [f64], &'a mut [u32]);
+
+/// Work arrays of one thread.
+struct Workspace {
+    /// Local position of a variable (new numbering) in the current front, `u32::MAX` outside.
+    loc: Vec<u32>,
+    front: Vec<f64>,
+    rel: Vec<usize>,
+    runs: Vec<(usize, usize, usize)>,
+    piv: Vec<usize>,
+}
+
+/// Dense floating-point operations of a front with `nf` fully summed and `nc` contribution
+/// variables: LU of the `m x nf` panel, `U₁₂` solve, Schur product.
+fn front_flops(nf: usize, nc: usize) -> f64 {
+    let (x, c) = (nf as f64, nc as f64);
+    x * x * (c + x) - x * x * x / 3.0 + x * x * c + 2.0 * x * c * c
+}
+
+/// Subtrees split off below this fraction of the total flops divided by the thread count.
+const SUBTREE_SPLIT: f64 = 8.0;
+
+/// Splits the assembly tree for `threads` threads: the subtrees whose flops are below
+/// `total / (SUBTREE_SPLIT · threads)` and whose parent's subtree is not, packed into at most
+/// `4 · threads` groups of balanced flops (largest first); and the remaining fronts (the top
+/// of the tree). Each group's fronts and the top are in increasing order (children first).
+/// With one thread: one group of all fronts.
+fn schedule(s: &Symbolic, threads: usize) -> (Vec<Vec<usize>>, Vec<usize>) {
+    let ns = s.n_fronts();
+    if threads <= 1 || ns == 0 {
+        return (vec![(0..ns).collect()], Vec::new());
+    }
+    let mut sub: Vec<f64> = (0..ns)
+        .map(|f| front_flops(s.begin[f + 1] - s.begin[f], s.row_ptr[f + 1] - s.row_ptr[f]))
+        .collect();
+    for f in 0..ns {
+        if s.parent[f] != usize::MAX {
+            sub[s.parent[f]] += sub[f];
+        }
+    }
+    let roots: Vec<usize> = (0..ns).filter(|&f| s.parent[f] == usize::MAX).collect();
+    let total: f64 = roots.iter().map(|&r| sub[r]).sum();
+    let target = total / (SUBTREE_SPLIT * threads as f64);
+    // Flops are nonnegative, so their bit patterns order like the values.
+    let mut heap: BinaryHeap<(u64, usize)> = roots.iter().map(|&r| (sub[r].to_bits(), r)).collect();
+    let mut top = Vec::new();
+    while let Some(&(fl, f)) = heap.peek() {
+        if f64::from_bits(fl) <= target {
+            break;
+        }
+        heap.pop();
+        top.push(f);
+        for &c in s.front_children(f) {
+            heap.push((sub[c as usize].to_bits(), c as usize));
+        }
+    }
+    top.sort_unstable();
+    let mut subtrees: Vec<(u64, usize)> = heap.into_vec();
+    subtrees.sort_unstable_by(|x, y| y.cmp(x));
+    // Longest processing time first into the least loaded group.
+    let n_groups = subtrees.len().min(4 * threads);
+    let mut load = vec![0.0f64; n_groups];
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); n_groups];
+    let mut stack = Vec::new();
+    for &(fl, r) in &subtrees {
+        let g = (0..n_groups)
+            .min_by(|&i, &j| load[i].total_cmp(&load[j]).then(i.cmp(&j)))
+            .unwrap_or(0);
+        load[g] += f64::from_bits(fl);
+        stack.push(r);
+        while let Some(f) = stack.pop() {
+            groups[g].push(f);
+            stack.extend(s.front_children(f).iter().map(|&c| c as usize));
+        }
+    }
+    for g in &mut groups {
+        g.sort_unstable();
+    }
+    let mut order: Vec<usize> = (0..n_groups).collect();
+    order.sort_by(|&i, &j| load[j].total_cmp(&load[i]).then(i.cmp(&j)));
+    let groups = order
+        .into_iter()
+        .map(|g| std::mem::take(&mut groups[g]))
+        .collect();
+    if std::env::var_os("EULERFSI_MF_DEBUG").is_some() {
+        let top_flops: f64 = top
+            .iter()
+            .map(|&f| front_flops(s.begin[f + 1] - s.begin[f], s.row_ptr[f + 1] - s.row_ptr[f]))
+            .sum();
+        eprintln!(
+            "multifrontal schedule: {} subtrees in {n_groups} groups (loads {:?}), top {} fronts \
+             {:.1} % of {total:.3e} flops",
+            subtrees.len(),
+            load.iter()
+                .map(|l| format!("{:.2e}", l))
+                .collect::<Vec<_>>(),
+            top.len(),
+            100.0 * top_flops / total
+        );
+    }
+    (groups, top)
+}
+
+/// Factorizes the fronts of `job` (increasing order) with one workspace; returns the number
+/// of static pivots, or the first failing front and its error.
+fn run_fronts(
+    inp: &FrontInput<'_>,
+    sh: &Shared,
+    job: Vec<FrontOut<'_>>,
+    par: Par,
+) -> std::result::Result<usize, (usize, Error)> {
+    let s = inp.s;
+    let Some(first) = job.first().map(|j| j.0) else {
+        return Ok(0);
+    };
+    let dim = |f: usize| s.begin[f + 1] - s.begin[f] + s.row_ptr[f + 1] - s.row_ptr[f];
+    let max_m = job.iter().map(|j| dim(j.0)).max().unwrap_or(0);
+    let mut front = Vec::new();
+    front.try_reserve_exact(max_m * max_m).map_err(|_| {
+        (
+            first,
+            mf_error(format!("out of memory allocating a front of {max_m}²")),
+        )
+    })?;
+    front.resize(max_m * max_m, 0.0);
+    let mut ws = Workspace {
+        loc: vec![u32::MAX; s.n],
+        front,
+        rel: Vec::new(),
+        runs: Vec::new(),
+        piv: Vec::new(),
+    };
+    let mut n_static = 0;
+    for (f, fac, perm) in job {
+        n_static += factor_front(inp, sh, &mut ws, f, fac, perm, par).map_err(|e| (f, e))?;
+    }
+    Ok(n_static)
+}
+
+/// Assembles front `f` (original entries and the children's contribution blocks, which are
+/// freed), factorizes it partially, stores its factors in `fac` and its row permutation in
+/// `perm`, and leaves its contribution block in `sh`. Returns the number of static pivots.
+fn factor_front(
+    inp: &FrontInput<'_>,
+    sh: &Shared,
+    ws: &mut Workspace,
+    f: usize,
+    fac: &mut [f64],
+    perm: &mut [u32],
+    par: Par,
+) -> Result<usize> {
+    let (s, p, vals, rs, cs) = (inp.s, inp.p, inp.vals, inp.rs, inp.cs);
+    let loc = &mut ws.loc;
+    let (b, e) = (s.begin[f], s.begin[f + 1]);
+    let nf = e - b;
+    let rows = s.front_rows(f);
+    let nc = rows.len();
+    let m = nf + nc;
+    for (i, j) in (b..e).enumerate() {
+        loc[j] = i as u32;
+    }
+    for (i, &r) in rows.iter().enumerate() {
+        loc[r as usize] = (nf + i) as u32;
+    }
+    let front = &mut ws.front[..m * m];
+    front.fill(0.0);
+    // Original entries: row and column of every fully summed variable.
+    let bad_structure = || mf_error("internal: matrix entry outside its front (symbolic analysis)");
+    for j in b..e {
+        let old = s.fwd[j];
+        let lj = j - b;
+        for pos in p.row_ptr()[old]..p.row_ptr()[old + 1] {
+            let nk = s.inv[p.col_idx()[pos]];
+            if nk >= b {
+                let lk = loc[nk];
+                if lk == u32::MAX {
+                    return Err(bad_structure());
+                }
+                front[lk as usize * m + lj] += vals[pos] * rs[old] * cs[p.col_idx()[pos]];
+            }
+        }
+        match &s.transpose {
+            None => {
+                for &k in p.row(old) {
+                    let nk = s.inv[k];
+                    if nk >= e {
+                        if let Some(pos) = p.find(k, old) {
+                            front[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
+                        }
+                    }
+                }
+            }
+            Some((cp, ri, src)) => {
+                for q in cp[old]..cp[old + 1] {
+                    let nk = s.inv[ri[q] as usize];
+                    if nk >= e {
+                        let lk = loc[nk];
+                        if lk == u32::MAX {
+                            return Err(bad_structure());
+                        }
+                        let k = ri[q] as usize;
+                        front[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
+                    }
+                }
+            }
+        }
+    }
+    // Extend-add of the children's contribution blocks (in child order), which are freed.
+    for &c in s.front_children(f) {
+        let c = c as usize;
+        let taken = sh.cbs[c]
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        let Some(cb) = taken else {
+            return Err(mf_error("internal: missing contribution block"));
+        };
+        let crows = s.front_rows(c);
+        let ncc = crows.len();
+        let rel = &mut ws.rel;
+        rel.clear();
+        for &r in crows {
+            let l = loc[r as usize];
+            if l == u32::MAX {
+                return Err(mf_error(
+                    "internal: contribution block row outside the parent front",
+                ));
+            }
+            rel.push(l as usize);
+        }
+        // Runs of consecutive target rows (node blocks, neighbouring nodes): each run is one
+        // contiguous slice addition.
+        let runs = &mut ws.runs;
+        runs.clear();
+        let mut i = 0;
+        while i < ncc {
+            let start = i;
+            while i + 1 < ncc && rel[i + 1] == rel[i] + 1 {
+                i += 1;
+            }
+            i += 1;
+            runs.push((start, rel[start], i - start));
+        }
+        for (jj, &cj) in rel.iter().enumerate() {
+            let col = &mut front[cj * m..(cj + 1) * m];
+            let src = &cb[jj * ncc..(jj + 1) * ncc];
+            for &(from, to, len) in runs.iter() {
+                for (x, &v) in col[to..to + len].iter_mut().zip(&src[from..from + len]) {
+                    *x += v;
+                }
+            }
+        }
+        sh.live.fetch_sub(cb.len(), AtomicOrdering::Relaxed);
+    }
+    loc[b..e].fill(u32::MAX);
+    for &r in rows {
+        loc[r as usize] = u32::MAX;
+    }
+    // Partial factorization.
+    for (i, q) in perm.iter_mut().enumerate() {
+        *q = i as u32;
+    }
+    if ws.piv.len() < nf {
+        ws.piv.resize(nf, 0);
+    }
+    let n_static =
+        partial_lu(front, m, nf, perm, &mut ws.piv, inp.tau, inp.bs, par).map_err(|j| {
+            mf_error(format!(
+                "matrix is singular: column {} (ordered position {}) is zero after \
+                 elimination of the previous ones",
+                s.fwd[b + j],
+                b + j
+            ))
+        })?;
+    fac[..m * nf].copy_from_slice(&front[..m * nf]);
+    let u12 = &mut fac[m * nf..m * nf + nf * nc];
+    for jj in 0..nc {
+        u12[jj * nf..(jj + 1) * nf].copy_from_slice(&front[(nf + jj) * m..(nf + jj) * m + nf]);
+    }
+    if nc > 0 {
+        let mut cb = Vec::new();
+        cb.try_reserve_exact(nc * nc).map_err(|_| {
+            mf_error(format!(
+                "out of memory allocating a contribution block of {nc}²"
+            ))
+        })?;
+        for jj in 0..nc {
+            cb.extend_from_slice(&front[(nf + jj) * m + nf..(nf + jj + 1) * m]);
+        }
+        let now = sh.live.fetch_add(cb.len(), AtomicOrdering::Relaxed) + cb.len();
+        sh.max_live.fetch_max(now, AtomicOrdering::Relaxed);
+        *sh.cbs[f]
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(cb);
+    }
+    Ok(n_static)
+}
+
 /// Partial LU of the first `nf` columns of the column-major `m x m` matrix `a`, pivoting in
 /// the rows `< nf` only; then `U₁₂` and the Schur complement in place. Returns the number of
 /// static pivots, or the local column that is exactly zero.
 ///
 /// The `nf` columns are factorized recursively (left half, triangular solve and product for
 /// the right half, right half), down to panels of at most `bs` columns done column by
-/// column. Row interchanges are applied to whole rows, so every block sees them.
+/// column. Row interchanges are recorded in `piv` (length `≥ nf`) and applied lazily, block
+/// column by block column (contiguous memory), as in LAPACK's `getrf`: a panel swaps its own
+/// columns, the recursion applies a half's interchanges to the other half, and the columns
+/// `nf..m` receive all of them before `U₁₂` is computed. The result is the same as with
+/// whole-row interchanges at every pivot.
+#[allow(clippy::too_many_arguments)]
 fn partial_lu(
     a: &mut [f64],
     m: usize,
     nf: usize,
     perm: &mut [u32],
+    piv: &mut [usize],
     tau: f64,
     bs: usize,
     par: Par,
 ) -> std::result::Result<usize, usize> {
     let mut n_static = 0;
-    lu_columns(a, m, nf, 0, nf, perm, tau, bs, par, &mut n_static)?;
+    lu_columns(a, m, nf, 0, nf, perm, piv, tau, bs, par, &mut n_static)?;
     if m > nf {
         let nc = m - nf;
+        apply_interchanges(a, m, piv, 0, nf, nf, m);
         let mat = MatMut::from_column_major_slice_mut(a, m, m);
         let (left, right) = mat.split_at_col_mut(nf);
         let left = left.rb();
@@ -823,8 +1077,32 @@ fn partial_lu(
     Ok(n_static)
 }
 
+/// Applies the row interchanges `j <-> piv[j]`, `j = j0..j1` in this order, to the columns
+/// `c0..c1` of the column-major matrix `a` with `m` rows.
+fn apply_interchanges(
+    a: &mut [f64],
+    m: usize,
+    piv: &[usize],
+    j0: usize,
+    j1: usize,
+    c0: usize,
+    c1: usize,
+) {
+    if (j0..j1).all(|j| piv[j] == j) {
+        return;
+    }
+    for col in a[c0 * m..c1 * m].chunks_exact_mut(m) {
+        for (j, &p) in piv.iter().enumerate().take(j1).skip(j0) {
+            if p != j {
+                col.swap(j, p);
+            }
+        }
+    }
+}
+
 /// LU of the columns `k0..k1` (rows `k0..m`, pivots among rows `< nf`) of `a`, all earlier
-/// columns' updates already applied to them.
+/// columns' updates and interchanges already applied to them. On return the interchanges of
+/// `k0..k1` (recorded in `piv`) are applied to the columns `k0..k1` only.
 #[allow(clippy::too_many_arguments)]
 fn lu_columns(
     a: &mut [f64],
@@ -833,6 +1111,7 @@ fn lu_columns(
     k0: usize,
     k1: usize,
     perm: &mut [u32],
+    piv: &mut [usize],
     tau: f64,
     bs: usize,
     par: Par,
@@ -840,7 +1119,8 @@ fn lu_columns(
 ) -> std::result::Result<(), usize> {
     if k1 - k0 > bs {
         let mid = k0 + (k1 - k0) / 2;
-        lu_columns(a, m, nf, k0, mid, perm, tau, bs, par, n_static)?;
+        lu_columns(a, m, nf, k0, mid, perm, piv, tau, bs, par, n_static)?;
+        apply_interchanges(a, m, piv, k0, mid, mid, k1);
         {
             let mat = MatMut::from_column_major_slice_mut(a, m, m);
             let (left, right) = mat.split_at_col_mut(mid);
@@ -861,7 +1141,9 @@ fn lu_columns(
                 par,
             );
         }
-        return lu_columns(a, m, nf, mid, k1, perm, tau, bs, par, n_static);
+        lu_columns(a, m, nf, mid, k1, perm, piv, tau, bs, par, n_static)?;
+        apply_interchanges(a, m, piv, mid, k1, k0, mid);
+        return Ok(());
     }
     for j in k0..k1 {
         let col = &a[j * m..(j + 1) * m];
@@ -872,18 +1154,19 @@ fn lu_columns(
                 p = i;
             }
         }
+        piv[j] = p;
         if p != j {
-            for c in 0..m {
+            for c in k0..k1 {
                 a.swap(c * m + j, c * m + p);
             }
             perm.swap(j, p);
         }
-        let piv = a[j * m + j];
-        if piv.abs() <= tau {
-            if piv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
+        let pv = a[j * m + j];
+        if pv.abs() <= tau {
+            if pv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
                 return Err(j);
             }
-            a[j * m + j] = if piv >= 0.0 { tau } else { -tau };
+            a[j * m + j] = if pv >= 0.0 { tau } else { -tau };
             *n_static += 1;
         }
         let inv = 1.0 / a[j * m + j];
@@ -1051,9 +1334,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
         let nf = begin[f + 1] - begin[f];
         let nc = row_ptr[f + 1] - row_ptr[f];
         max_front = max_front.max(nf + nc);
-        let (x, c) = (nf as f64, nc as f64);
-        // LU of the m x nf panel, U₁₂ solve, Schur product.
-        flops += x * x * (c + x) - x * x * x / 3.0 + x * x * c + 2.0 * x * c * c;
+        flops += front_flops(nf, nc);
         fac_off.push(fac_off[f] + nf * (nf + 2 * nc));
     }
     Ok(Symbolic {
@@ -1063,6 +1344,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
         begin,
         row_ptr,
         rows,
+        parent,
         child_ptr,
         children,
         fac_off,
@@ -1267,6 +1549,97 @@ mod tests {
             seq == par,
             "results differ between Par::Seq and Par::rayon(3)"
         );
+    }
+
+    #[test]
+    fn subtree_parallelism_gives_the_same_factors() {
+        // Sequential (one thread) against 2 and 3 threads: concurrent subtrees, parallel dense
+        // kernels at the top of the tree. Also the transposed solve and a refactorization.
+        let a = blocked_saddle_point(70);
+        let b = rhs(a.n_rows());
+        let solve = |threads: usize| {
+            let mut mf = MultifrontalSolver::with_params(MultifrontalParams {
+                threads,
+                leaf_size: 16,
+                ..Default::default()
+            });
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                mf.factorize(&a).unwrap();
+                mf.factorize(&a).unwrap();
+            });
+            let mut x = b.clone();
+            mf.solve_in_place(&mut x).unwrap();
+            let mut y = b.clone();
+            mf.solve_transpose_in_place(&mut y).unwrap();
+            (mf.factors.clone(), mf.perm.clone(), x, y)
+        };
+        let seq = solve(1);
+        let s = MultifrontalSolver::with_params(MultifrontalParams {
+            leaf_size: 16,
+            ..Default::default()
+        });
+        let mut s = s;
+        s.analyze(&a).unwrap();
+        let (groups, top) = schedule(s.symbolic.as_ref().unwrap(), 2);
+        assert!(
+            groups.len() > 1 && !top.is_empty(),
+            "{} {}",
+            groups.len(),
+            top.len()
+        );
+        for threads in [2, 3] {
+            let par = solve(threads);
+            assert!(seq == par, "results differ between 1 and {threads} threads");
+        }
+    }
+
+    #[test]
+    fn parallel_matmul_is_deterministic() {
+        // The top fronts use faer's parallel kernels; their results must not depend on the
+        // number of threads (shapes as in large fronts: panels, Schur updates).
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        for &(m, k, n) in &[
+            (700, 300, 500),
+            (1200, 64, 1100),
+            (257, 513, 1031),
+            (900, 900, 40),
+        ] {
+            let g = |r: usize, c: usize, s: usize| {
+                ((r * 7919 + c * 104729 + s * 31) % 1009) as f64 / 1009.0 - 0.5
+            };
+            let a = faer::Mat::<f64>::from_fn(m, k, |i, j| g(i, j, 1));
+            let b = faer::Mat::<f64>::from_fn(k, n, |i, j| g(i, j, 2));
+            let c0 = faer::Mat::<f64>::from_fn(m, n, |i, j| g(i, j, 3));
+            let run = |par: Par| {
+                let mut c = c0.clone();
+                matmul(c.as_mut(), Accum::Add, a.as_ref(), b.as_ref(), -1.0, par);
+                let mut t = b.clone();
+                let l = faer::Mat::<f64>::from_fn(k, k, |i, j| {
+                    if i == j {
+                        1.0
+                    } else {
+                        g(i, j, 4) / k as f64
+                    }
+                });
+                solve_unit_lower_triangular_in_place(l.as_ref(), t.as_mut(), par);
+                (c, t)
+            };
+            let seq = run(Par::Seq);
+            for t in [2, 3] {
+                let par = pool.install(|| run(Par::rayon(t)));
+                assert!(
+                    seq == par,
+                    "{m}x{k}x{n}: Par::rayon({t}) differs from Par::Seq"
+                );
+            }
+        }
     }
 
     #[test]
