@@ -741,7 +741,6 @@ type FrontOut<'a> = (usize, &'a mut [f64], &'a mut [u32]);
 struct Workspace {
     /// Local position of a variable (new numbering) in the current front, `u32::MAX` outside.
     loc: Vec<u32>,
-    front: Vec<f64>,
     rel: Vec<usize>,
     runs: Vec<(usize, usize, usize)>,
     piv: Vec<usize>,
@@ -847,22 +846,8 @@ fn run_fronts(
     par: Par,
 ) -> std::result::Result<usize, (usize, Error)> {
     let s = inp.s;
-    let Some(first) = job.first().map(|j| j.0) else {
-        return Ok(0);
-    };
-    let dim = |f: usize| s.begin[f + 1] - s.begin[f] + s.row_ptr[f + 1] - s.row_ptr[f];
-    let max_m = job.iter().map(|j| dim(j.0)).max().unwrap_or(0);
-    let mut front = Vec::new();
-    front.try_reserve_exact(max_m * max_m).map_err(|_| {
-        (
-            first,
-            mf_error(format!("out of memory allocating a front of {max_m}²")),
-        )
-    })?;
-    front.resize(max_m * max_m, 0.0);
     let mut ws = Workspace {
         loc: vec![u32::MAX; s.n],
-        front,
         rel: Vec::new(),
         runs: Vec::new(),
         piv: Vec::new(),
@@ -899,8 +884,20 @@ fn factor_front(
     for (i, &r) in rows.iter().enumerate() {
         loc[r as usize] = (nf + i) as u32;
     }
-    let front = &mut ws.front[..m * m];
-    front.fill(0.0);
+    // The front `[L | R]`, `m x m`: its first `nf` columns directly in the factor array
+    // (`m x nf`, later `L₁₁\U₁₁` and `L₂₁`), the rest as `R₁ = U₁₂` (`nf x nc`, also in the
+    // factor array) and `R₂` (`nc x nc`, becomes the contribution block), all column-major;
+    // nothing is copied after the factorization.
+    let (lf, u12) = fac.split_at_mut(m * nf);
+    lf.fill(0.0);
+    u12.fill(0.0);
+    let mut schur = Vec::new();
+    schur.try_reserve_exact(nc * nc).map_err(|_| {
+        mf_error(format!(
+            "out of memory allocating a contribution block of {nc}²"
+        ))
+    })?;
+    schur.resize(nc * nc, 0.0);
     // Original entries: row and column of every fully summed variable.
     let bad_structure = || mf_error("internal: matrix entry outside its front (symbolic analysis)");
     for j in b..e {
@@ -913,7 +910,13 @@ fn factor_front(
                 if lk == u32::MAX {
                     return Err(bad_structure());
                 }
-                front[lk as usize * m + lj] += vals[pos] * rs[old] * cs[p.col_idx()[pos]];
+                let v = vals[pos] * rs[old] * cs[p.col_idx()[pos]];
+                let lk = lk as usize;
+                if lk < nf {
+                    lf[lk * m + lj] += v;
+                } else {
+                    u12[(lk - nf) * nf + lj] += v;
+                }
             }
         }
         match &s.transpose {
@@ -922,7 +925,7 @@ fn factor_front(
                     let nk = s.inv[k];
                     if nk >= e {
                         if let Some(pos) = p.find(k, old) {
-                            front[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
+                            lf[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
                         }
                     }
                 }
@@ -936,7 +939,7 @@ fn factor_front(
                             return Err(bad_structure());
                         }
                         let k = ri[q] as usize;
-                        front[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
+                        lf[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
                     }
                 }
             }
@@ -966,24 +969,41 @@ fn factor_front(
             rel.push(l as usize);
         }
         // Runs of consecutive target rows (node blocks, neighbouring nodes): each run is one
-        // contiguous slice addition.
+        // contiguous slice addition. A run does not cross row `nf` (in the columns `≥ nf`
+        // the rows `< nf` and `≥ nf` are in different arrays).
         let runs = &mut ws.runs;
         runs.clear();
         let mut i = 0;
         while i < ncc {
             let start = i;
-            while i + 1 < ncc && rel[i + 1] == rel[i] + 1 {
+            while i + 1 < ncc && rel[i + 1] == rel[i] + 1 && rel[i + 1] != nf {
                 i += 1;
             }
             i += 1;
             runs.push((start, rel[start], i - start));
         }
+        let add = |col: &mut [f64], src: &[f64], from: usize| {
+            for (x, &v) in col.iter_mut().zip(&src[from..]) {
+                *x += v;
+            }
+        };
         for (jj, &cj) in rel.iter().enumerate() {
-            let col = &mut front[cj * m..(cj + 1) * m];
             let src = &cb[jj * ncc..(jj + 1) * ncc];
-            for &(from, to, len) in runs.iter() {
-                for (x, &v) in col[to..to + len].iter_mut().zip(&src[from..from + len]) {
-                    *x += v;
+            if cj < nf {
+                let col = &mut lf[cj * m..(cj + 1) * m];
+                for &(from, to, len) in runs.iter() {
+                    add(&mut col[to..to + len], src, from);
+                }
+            } else {
+                let c = cj - nf;
+                let top = &mut u12[c * nf..(c + 1) * nf];
+                let bottom = &mut schur[c * nc..(c + 1) * nc];
+                for &(from, to, len) in runs.iter() {
+                    if to < nf {
+                        add(&mut top[to..to + len], src, from);
+                    } else {
+                        add(&mut bottom[to - nf..to - nf + len], src, from);
+                    }
                 }
             }
         }
@@ -1000,30 +1020,28 @@ fn factor_front(
     if ws.piv.len() < nf {
         ws.piv.resize(nf, 0);
     }
-    let n_static =
-        partial_lu(front, m, nf, perm, &mut ws.piv, inp.tau, inp.bs, par).map_err(|j| {
-            mf_error(format!(
-                "matrix is singular: column {} (ordered position {}) is zero after \
+    let n_static = partial_lu(
+        lf,
+        u12,
+        &mut schur,
+        m,
+        nf,
+        perm,
+        &mut ws.piv,
+        inp.tau,
+        inp.bs,
+        par,
+    )
+    .map_err(|j| {
+        mf_error(format!(
+            "matrix is singular: column {} (ordered position {}) is zero after \
                  elimination of the previous ones",
-                s.fwd[b + j],
-                b + j
-            ))
-        })?;
-    fac[..m * nf].copy_from_slice(&front[..m * nf]);
-    let u12 = &mut fac[m * nf..m * nf + nf * nc];
-    for jj in 0..nc {
-        u12[jj * nf..(jj + 1) * nf].copy_from_slice(&front[(nf + jj) * m..(nf + jj) * m + nf]);
-    }
+            s.fwd[b + j],
+            b + j
+        ))
+    })?;
     if nc > 0 {
-        let mut cb = Vec::new();
-        cb.try_reserve_exact(nc * nc).map_err(|_| {
-            mf_error(format!(
-                "out of memory allocating a contribution block of {nc}²"
-            ))
-        })?;
-        for jj in 0..nc {
-            cb.extend_from_slice(&front[(nf + jj) * m + nf..(nf + jj + 1) * m]);
-        }
+        let cb = schur;
         let now = sh.live.fetch_add(cb.len(), AtomicOrdering::Relaxed) + cb.len();
         sh.max_live.fetch_max(now, AtomicOrdering::Relaxed);
         *sh.cbs[f]
@@ -1033,20 +1051,25 @@ fn factor_front(
     Ok(n_static)
 }
 
-/// Partial LU of the first `nf` columns of the column-major `m x m` matrix `a`, pivoting in
-/// the rows `< nf` only; then `U₁₂` and the Schur complement in place. Returns the number of
-/// static pivots, or the local column that is exactly zero.
+/// Partial LU of the front `[L | R]` (`m x m`, `nf` fully summed variables) given as the
+/// column-major `m x nf` matrix `l`, the `nf x nc` matrix `u12` (rows `< nf` of `R`) and the
+/// `nc x nc` matrix `schur` (rows `≥ nf` of `R`), pivoting in the rows `< nf` only: `L₁₁\U₁₁`
+/// and `L₂₁` in `l`, then `U₁₂ = L₁₁⁻¹ P R₁` in `u12` and the Schur complement
+/// `R₂ − L₂₁ U₁₂` in `schur`. Returns the number of static pivots, or the local column that
+/// is exactly zero.
 ///
 /// The `nf` columns are factorized recursively (left half, triangular solve and product for
 /// the right half, right half), down to panels of at most `bs` columns done column by
 /// column. Row interchanges are recorded in `piv` (length `≥ nf`) and applied lazily, block
 /// column by block column (contiguous memory), as in LAPACK's `getrf`: a panel swaps its own
-/// columns, the recursion applies a half's interchanges to the other half, and the columns
-/// `nf..m` receive all of them before `U₁₂` is computed. The result is the same as with
-/// whole-row interchanges at every pivot.
+/// columns, the recursion applies a half's interchanges to the other half, and `U₁₂`
+/// receives all of them before it is computed. The result is the same as with whole-row
+/// interchanges at every pivot.
 #[allow(clippy::too_many_arguments)]
 fn partial_lu(
-    a: &mut [f64],
+    l: &mut [f64],
+    u12: &mut [f64],
+    schur: &mut [f64],
     m: usize,
     nf: usize,
     perm: &mut [u32],
@@ -1056,19 +1079,17 @@ fn partial_lu(
     par: Par,
 ) -> std::result::Result<usize, usize> {
     let mut n_static = 0;
-    lu_columns(a, m, nf, 0, nf, perm, piv, tau, bs, par, &mut n_static)?;
+    lu_columns(l, m, nf, 0, nf, perm, piv, tau, bs, par, &mut n_static)?;
     if m > nf {
         let nc = m - nf;
-        apply_interchanges(a, m, piv, 0, nf, nf, m);
-        let mat = MatMut::from_column_major_slice_mut(a, m, m);
-        let (left, right) = mat.split_at_col_mut(nf);
-        let left = left.rb();
-        let (mut top, bottom) = right.split_at_row_mut(nf);
-        solve_unit_lower_triangular_in_place(left.submatrix(0, 0, nf, nf), top.rb_mut(), par);
+        apply_interchanges(u12, nf, piv, 0, nf, 0, nc);
+        let l = MatRef::from_column_major_slice(l, m, nf);
+        let mut top = MatMut::from_column_major_slice_mut(u12, nf, nc);
+        solve_unit_lower_triangular_in_place(l.submatrix(0, 0, nf, nf), top.rb_mut(), par);
         matmul(
-            bottom,
+            MatMut::from_column_major_slice_mut(schur, nc, nc),
             Accum::Add,
-            left.submatrix(nf, 0, nc, nf),
+            l.submatrix(nf, 0, nc, nf),
             top.rb(),
             -1.0,
             par,
@@ -1100,7 +1121,8 @@ fn apply_interchanges(
     }
 }
 
-/// LU of the columns `k0..k1` (rows `k0..m`, pivots among rows `< nf`) of `a`, all earlier
+/// LU of the columns `k0..k1` (rows `k0..m`, pivots among rows `< nf`) of the column-major
+/// `m x nf` matrix `a`, all earlier
 /// columns' updates and interchanges already applied to them. On return the interchanges of
 /// `k0..k1` (recorded in `piv`) are applied to the columns `k0..k1` only.
 #[allow(clippy::too_many_arguments)]
@@ -1122,7 +1144,7 @@ fn lu_columns(
         lu_columns(a, m, nf, k0, mid, perm, piv, tau, bs, par, n_static)?;
         apply_interchanges(a, m, piv, k0, mid, mid, k1);
         {
-            let mat = MatMut::from_column_major_slice_mut(a, m, m);
+            let mat = MatMut::from_column_major_slice_mut(a, m, nf);
             let (left, right) = mat.split_at_col_mut(mid);
             let left = left.rb();
             let (top, bottom) = right.split_at_row_mut(mid);
