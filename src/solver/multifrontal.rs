@@ -473,6 +473,11 @@ impl MultifrontalSolver {
     }
 
     /// One solve with the factors (no refinement); `y` is in the original numbering.
+    ///
+    /// `A`: `L` forward (`L₁₁` unit lower, `L₂₁`, the front's row permutation on the way in),
+    /// then `U` backward (`U₁₁` upper, `U₁₂`). `Aᵀ`: `Uᵀ` forward (`U₁₁ᵀ` lower, `U₁₂ᵀ`), then
+    /// `Lᵀ` backward (`L₁₁ᵀ` unit upper, `L₂₁ᵀ`, the inverse row permutation on the way out).
+    /// Both are the same two sweeps with other block views.
     fn solve_factors(&self, s: &Symbolic, y: &mut [f64], transpose: bool) {
         let n = s.n;
         let (s_in, s_out) = if transpose {
@@ -483,136 +488,121 @@ impl MultifrontalSolver {
         let mut z: Vec<f64> = (0..n).map(|i| y[s.fwd[i]] * s_in[s.fwd[i]]).collect();
         let mut tmp = vec![0.0; s.max_front];
         let mut w = vec![0.0; s.max_front];
-        let par = self.par;
-        let views = |f: usize| {
-            let (b, e) = (s.begin[f], s.begin[f + 1]);
-            let nf = e - b;
-            let nc = s.row_ptr[f + 1] - s.row_ptr[f];
-            let m = nf + nc;
-            let off = s.fac_off[f];
-            let lu = MatRef::from_column_major_slice(&self.factors[off..off + m * nf], m, nf);
-            let u12 = MatRef::from_column_major_slice(
-                &self.factors[off + m * nf..off + m * nf + nf * nc],
-                nf,
-                nc,
-            );
-            (b, e, nf, nc, lu, u12)
-        };
-        if !transpose {
-            for f in 0..s.n_fronts() {
-                let (b, e, nf, nc, lu, _) = views(f);
-                let t = &mut tmp[..nf];
+        // Forward sweep (children first): `t = D⁻¹ z_f` with the lower triangular diagonal
+        // block `D`, then `z_rows -= O t` with the `nc x nf` off-diagonal block `O`.
+        for f in 0..s.n_fronts() {
+            let (b, nf, nc, lu, u12) = self.front_factors(s, f);
+            let (diag, off, unit) = if transpose {
+                (
+                    lu.submatrix(0, 0, nf, nf).transpose(),
+                    u12.transpose(),
+                    false,
+                )
+            } else {
+                (
+                    lu.submatrix(0, 0, nf, nf),
+                    lu.submatrix(nf, 0, nc, nf),
+                    true,
+                )
+            };
+            let t = &mut tmp[..nf];
+            if transpose {
+                t.copy_from_slice(&z[b..b + nf]);
+            } else {
                 for (i, ti) in t.iter_mut().enumerate() {
                     *ti = z[b + self.perm[b + i] as usize];
                 }
-                let l11 = lu.submatrix(0, 0, nf, nf);
-                solve_unit_lower_triangular_in_place(
-                    l11,
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
+            }
+            let tm = MatMut::from_column_major_slice_mut(t, nf, 1);
+            if unit {
+                solve_unit_lower_triangular_in_place(diag, tm, self.par);
+            } else {
+                solve_lower_triangular_in_place(diag, tm, self.par);
+            }
+            z[b..b + nf].copy_from_slice(&tmp[..nf]);
+            if nc > 0 {
+                let wv = &mut w[..nc];
+                matmul(
+                    MatMut::from_column_major_slice_mut(wv, nc, 1),
+                    Accum::Replace,
+                    off,
+                    MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
+                    1.0,
+                    self.par,
                 );
-                z[b..e].copy_from_slice(t);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    matmul(
-                        MatMut::from_column_major_slice_mut(wv, nc, 1),
-                        Accum::Replace,
-                        lu.submatrix(nf, 0, nc, nf),
-                        MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
-                        1.0,
-                        par,
-                    );
-                    for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
-                        z[r as usize] -= v;
-                    }
+                for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
+                    z[r as usize] -= v;
                 }
             }
-            for f in (0..s.n_fronts()).rev() {
-                let (b, e, nf, nc, lu, u12) = views(f);
-                let t = &mut tmp[..nf];
-                t.copy_from_slice(&z[b..e]);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
-                        *wi = z[r as usize];
-                    }
-                    matmul(
-                        MatMut::from_column_major_slice_mut(t, nf, 1),
-                        Accum::Add,
-                        u12,
-                        MatRef::from_column_major_slice(&w[..nc], nc, 1),
-                        -1.0,
-                        par,
-                    );
-                }
-                let t = &mut tmp[..nf];
-                solve_upper_triangular_in_place(
-                    lu.submatrix(0, 0, nf, nf),
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
-                );
-                z[b..e].copy_from_slice(t);
-            }
-        } else {
-            // Aᵀ: Uᵀ forward, Lᵀ backward, then the inverse row permutation.
-            for f in 0..s.n_fronts() {
-                let (b, e, nf, nc, lu, u12) = views(f);
-                let t = &mut tmp[..nf];
-                t.copy_from_slice(&z[b..e]);
-                solve_lower_triangular_in_place(
+        }
+        // Backward sweep (parents first): `t = D⁻¹ (z_f − O z_rows)` with the upper triangular
+        // diagonal block `D` and the `nf x nc` off-diagonal block `O`.
+        for f in (0..s.n_fronts()).rev() {
+            let (b, nf, nc, lu, u12) = self.front_factors(s, f);
+            let (diag, off, unit) = if transpose {
+                (
                     lu.submatrix(0, 0, nf, nf).transpose(),
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
-                );
-                z[b..e].copy_from_slice(t);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    matmul(
-                        MatMut::from_column_major_slice_mut(wv, nc, 1),
-                        Accum::Replace,
-                        u12.transpose(),
-                        MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
-                        1.0,
-                        par,
-                    );
-                    for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
-                        z[r as usize] -= v;
-                    }
+                    lu.submatrix(nf, 0, nc, nf).transpose(),
+                    true,
+                )
+            } else {
+                (lu.submatrix(0, 0, nf, nf), u12, false)
+            };
+            let t = &mut tmp[..nf];
+            t.copy_from_slice(&z[b..b + nf]);
+            if nc > 0 {
+                let wv = &mut w[..nc];
+                for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
+                    *wi = z[r as usize];
                 }
+                matmul(
+                    MatMut::from_column_major_slice_mut(t, nf, 1),
+                    Accum::Add,
+                    off,
+                    MatRef::from_column_major_slice(&w[..nc], nc, 1),
+                    -1.0,
+                    self.par,
+                );
             }
-            for f in (0..s.n_fronts()).rev() {
-                let (b, e, nf, nc, lu, _) = views(f);
-                let t = &mut tmp[..nf];
-                t.copy_from_slice(&z[b..e]);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
-                        *wi = z[r as usize];
-                    }
-                    matmul(
-                        MatMut::from_column_major_slice_mut(t, nf, 1),
-                        Accum::Add,
-                        lu.submatrix(nf, 0, nc, nf).transpose(),
-                        MatRef::from_column_major_slice(&w[..nc], nc, 1),
-                        -1.0,
-                        par,
-                    );
-                }
-                let t = &mut tmp[..nf];
-                solve_unit_upper_triangular_in_place(
-                    lu.submatrix(0, 0, nf, nf).transpose(),
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
-                );
-                for (i, &v) in t.iter().enumerate() {
+            let t = &mut tmp[..nf];
+            let tm = MatMut::from_column_major_slice_mut(t, nf, 1);
+            if unit {
+                solve_unit_upper_triangular_in_place(diag, tm, self.par);
+            } else {
+                solve_upper_triangular_in_place(diag, tm, self.par);
+            }
+            if transpose {
+                for (i, &v) in tmp[..nf].iter().enumerate() {
                     z[b + self.perm[b + i] as usize] = v;
                 }
-                let _ = e;
+            } else {
+                z[b..b + nf].copy_from_slice(&tmp[..nf]);
             }
         }
         for (i, &v) in z.iter().enumerate() {
             y[s.fwd[i]] = v * s_out[s.fwd[i]];
         }
+    }
+
+    /// Front `f`'s first variable, `nf`, `nc` and factor views: `L₁₁\U₁₁` over `L₂₁`
+    /// (`m x nf`) and `U₁₂` (`nf x nc`).
+    fn front_factors<'a>(
+        &'a self,
+        s: &Symbolic,
+        f: usize,
+    ) -> (usize, usize, usize, MatRef<'a, f64>, MatRef<'a, f64>) {
+        let (b, e) = (s.begin[f], s.begin[f + 1]);
+        let nf = e - b;
+        let nc = s.row_ptr[f + 1] - s.row_ptr[f];
+        let m = nf + nc;
+        let off = s.fac_off[f];
+        let lu = MatRef::from_column_major_slice(&self.factors[off..off + m * nf], m, nf);
+        let u12 = MatRef::from_column_major_slice(
+            &self.factors[off + m * nf..off + m * nf + nf * nc],
+            nf,
+            nc,
+        );
+        (b, nf, nc, lu, u12)
     }
 
     fn solve_impl(&self, b: &mut [f64], transpose: bool) -> Result<()> {
