@@ -16,7 +16,8 @@
 //! `--threads N` sets the dense kernels' parallelism of faer's LU (default 1 = `Par::Seq`), and
 //! the threads of the multifrontal LU (`MultifrontalParams::threads`: concurrent subtrees,
 //! parallel dense kernels at the top of the tree); both factorizations run in a rayon pool of
-//! that size. `--refactor N` refactorizes N times and reports the fastest.
+//! that size (`--top-seq`: sequential dense kernels at the top of the tree too). `--refactor N`
+//! refactorizes N times and reports the fastest.
 //!
 //! Run one ordering per process (clean memory peaks):
 //!
@@ -80,6 +81,8 @@ pub struct Config {
     pub max_factor_mib: Option<f64>,
     /// Number of refactorizations (`--refactor N`, default 1); the fastest is reported.
     pub refactorizations: usize,
+    /// Multifrontal: sequential dense kernels at the top of the tree too (`--top-seq`).
+    pub top_seq: bool,
 }
 
 /// One measurement.
@@ -283,6 +286,7 @@ pub fn run(config: &Config) -> Record {
             block_size: config.panel,
             always_refine: config.ordering.ends_with("-refine"),
             threads: config.threads.max(1),
+            parallel_top_kernels: !config.top_seq,
             ..Default::default()
         });
         s.analyze(&a).expect("symbolic analysis");
@@ -488,6 +492,7 @@ fn main() {
         refactorizations: value("--refactor")
             .and_then(|v| v.parse().ok())
             .unwrap_or(1),
+        top_seq: args.iter().any(|a| a == "--top-seq"),
     };
     if args.iter().any(|a| a == "--all") {
         // COLAMD first: the others compare with its stored solution.
@@ -499,6 +504,7 @@ fn main() {
                 .args(["--ordering", o, "--level", &config.level.to_string()])
                 .args(["--leaf-size", &config.leaf_size.to_string()])
                 .args(["--threads", &config.threads.to_string()])
+                .args(["--refactor", &config.refactorizations.to_string()])
                 .args(["--problem", &config.problem])
                 .args(["--out", config.out_dir.to_str().expect("utf-8 path")])
                 .output()

@@ -18,17 +18,29 @@
 //!   assembly tree is the supernodal elimination tree. Node blocks stay together (the
 //!   ordering keeps them contiguous and they have identical structure).
 //! * **Numeric phase**: fronts in increasing order (children before parents). A front is a
-//!   dense column-major `m x m` matrix (`m = nf + nc`); it receives the rows and columns of
-//!   `A` of its fully summed variables (an entry `(i, j)` belongs to the front of the earlier
-//!   of `i`, `j` in the ordering) and the contribution blocks of its children, which are then
-//!   dropped. The first `nf` columns are factorized by a recursive LU (left half, triangular
-//!   solve and product for the right half, right half; panels of at most
-//!   [`MultifrontalParams::block_size`] columns column by column) whose pivot search is
-//!   restricted to the fully summed rows (a row of the contribution block is not
-//!   complete yet); then `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement
-//!   `S = A₂₂ − L₂₁ U₁₂` (one matrix product), which becomes the front's contribution block.
-//!   Dense kernels are faer's (`Par::Seq` by default; with `Par::rayon` the results are the
-//!   same bit for bit, see the test `result_independent_of_thread_count`).
+//!   dense `m x m` matrix (`m = nf + nc`), assembled in place: its first `nf` columns directly
+//!   in the factor array (they become `L₁₁\U₁₁` over `L₂₁`), the rows `< nf` of the rest there
+//!   too (they become `U₁₂`), and the rows `≥ nf` of the rest in a new `nc x nc` array that
+//!   becomes the contribution block, so nothing is copied after the factorization. It
+//!   receives the rows and columns of `A` of its fully summed variables (an entry `(i, j)`
+//!   belongs to the front of the earlier of `i`, `j` in the ordering) and the contribution
+//!   blocks of its children (extend-add in child order), which are then dropped. The first
+//!   `nf` columns are factorized by a recursive LU (left half, triangular solve and product
+//!   for the right half, right half; panels of at most [`MultifrontalParams::block_size`]
+//!   columns column by column) whose pivot search is restricted to the fully summed rows (a
+//!   row of the contribution block is not complete yet); row interchanges are applied
+//!   lazily, block column by block column, as in LAPACK's `getrf`; then
+//!   `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement `S = A₂₂ − L₂₁ U₁₂`
+//!   (one matrix product), which is the front's contribution block.
+//! * **Threads** ([`MultifrontalParams::threads`], default: the current rayon pool): the
+//!   assembly tree is cut into the subtrees below `1/(8 · threads)` of the total flops, packed
+//!   into at most `4 · threads` groups of balanced flops that are factorized concurrently
+//!   (sequential dense kernels); the remaining fronts at the top of the tree (DFG: 15 fronts,
+//!   a third of the flops) follow in order with faer's parallel dense kernels. Each front is
+//!   computed from the same data in the same order whatever the thread count, and faer's
+//!   kernels give the same results sequentially and in parallel, so the factors are the same
+//!   bit for bit (tests `subtree_parallelism_gives_the_same_factors`,
+//!   `parallel_matmul_is_deterministic`, `result_independent_of_thread_count`).
 //! * **Scaling.** The matrix factorized is `Dᵣ A D_c` with `Dᵣ` scaling every row to max-norm
 //!   1 and then `D_c` every column (the fields of the Fully Eulerian systems differ by orders
 //!   of magnitude; an unscaled threshold flags valid pivots of the small-scaled fields).
@@ -114,6 +126,10 @@ pub struct MultifrontalParams {
     /// kernels. 0 (default): the current rayon pool's size; 1: sequential. The factors are
     /// the same bit for bit for every value.
     pub threads: usize,
+    /// With more than one thread: faer's parallel dense kernels for the top fronts (default);
+    /// if false they are sequential too (on a machine whose cores are busy with other work
+    /// the kernels' thread synchronization can cost more than it gains).
+    pub parallel_top_kernels: bool,
 }
 
 impl Default for MultifrontalParams {
@@ -128,6 +144,7 @@ impl Default for MultifrontalParams {
             relaxed_supernodes: true,
             relax_factor: 1,
             threads: 0,
+            parallel_top_kernels: true,
         }
     }
 }
@@ -236,7 +253,10 @@ impl MultifrontalSolver {
         }
     }
 
-    /// Sets the parallelism of the dense kernels (default [`Par::Seq`]).
+    /// Sets the parallelism of the dense kernels (default [`Par::Seq`]): of all fronts with one
+    /// thread ([`MultifrontalParams::threads`]), of the top fronts otherwise (where
+    /// [`Par::Seq`] means `Par::rayon(threads)`; the concurrent subtrees always use
+    /// [`Par::Seq`]); and of the solves.
     pub fn with_parallelism(mut self, par: Par) -> Self {
         self.par = par;
         self
@@ -342,10 +362,16 @@ impl MultifrontalSolver {
         let total = *s.fac_off.last().unwrap_or(&0);
         if self.factors.len() != total {
             self.factors = Vec::new();
-            self.factors.try_reserve_exact(total).map_err(|_| {
+            // Probe that the allocation succeeds (an error instead of an abort), then allocate
+            // zeroed memory: fresh pages from the system, not written here but first touched
+            // when the fronts are assembled (by the threads that factorize them), instead of a
+            // separate pass over the whole array.
+            let mut probe: Vec<f64> = Vec::new();
+            probe.try_reserve_exact(total).map_err(|_| {
                 mf_error(format!("out of memory allocating {total} factor entries"))
             })?;
-            self.factors.resize(total, 0.0);
+            drop(probe);
+            self.factors = vec![0.0; total];
         }
         self.perm.resize(n, 0);
         let p = a.pattern();
@@ -434,11 +460,12 @@ impl MultifrontalSolver {
             }
         }
         if first_err.is_none() && !top_job.is_empty() {
-            let par_top = if threads > 1 && matches!(par, Par::Seq) {
-                Par::rayon(threads)
-            } else {
-                par
-            };
+            let par_top =
+                if threads > 1 && matches!(par, Par::Seq) && self.params.parallel_top_kernels {
+                    Par::rayon(threads)
+                } else {
+                    par
+                };
             match run_fronts(&inp, &shared, top_job, par_top) {
                 Ok(k) => n_static += k,
                 Err(e) => first_err = Some(e),
