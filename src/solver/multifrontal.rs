@@ -18,17 +18,29 @@
 //!   assembly tree is the supernodal elimination tree. Node blocks stay together (the
 //!   ordering keeps them contiguous and they have identical structure).
 //! * **Numeric phase**: fronts in increasing order (children before parents). A front is a
-//!   dense column-major `m x m` matrix (`m = nf + nc`); it receives the rows and columns of
-//!   `A` of its fully summed variables (an entry `(i, j)` belongs to the front of the earlier
-//!   of `i`, `j` in the ordering) and the contribution blocks of its children, which are then
-//!   dropped. The first `nf` columns are factorized by a recursive LU (left half, triangular
-//!   solve and product for the right half, right half; panels of at most
-//!   [`MultifrontalParams::block_size`] columns column by column) whose pivot search is
-//!   restricted to the fully summed rows (a row of the contribution block is not
-//!   complete yet); then `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement
-//!   `S = A₂₂ − L₂₁ U₁₂` (one matrix product), which becomes the front's contribution block.
-//!   Dense kernels are faer's (`Par::Seq` by default; with `Par::rayon` the results are the
-//!   same bit for bit, see the test `result_independent_of_thread_count`).
+//!   dense `m x m` matrix (`m = nf + nc`), assembled in place: its first `nf` columns directly
+//!   in the factor array (they become `L₁₁\U₁₁` over `L₂₁`), the rows `< nf` of the rest there
+//!   too (they become `U₁₂`), and the rows `≥ nf` of the rest in a new `nc x nc` array that
+//!   becomes the contribution block, so nothing is copied after the factorization. It
+//!   receives the rows and columns of `A` of its fully summed variables (an entry `(i, j)`
+//!   belongs to the front of the earlier of `i`, `j` in the ordering) and the contribution
+//!   blocks of its children (extend-add in child order), which are then dropped. The first
+//!   `nf` columns are factorized by a recursive LU (left half, triangular solve and product
+//!   for the right half, right half; panels of at most [`MultifrontalParams::block_size`]
+//!   columns column by column) whose pivot search is restricted to the fully summed rows (a
+//!   row of the contribution block is not complete yet); row interchanges are applied
+//!   lazily, block column by block column, as in LAPACK's `getrf`; then
+//!   `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement `S = A₂₂ − L₂₁ U₁₂`
+//!   (one matrix product), which is the front's contribution block.
+//! * **Threads** ([`MultifrontalParams::threads`]; default 1, 0 = the current rayon pool): the
+//!   assembly tree is cut into the subtrees below `1/(8 · threads)` of the total flops, packed
+//!   into at most `4 · threads` groups of balanced flops that are factorized concurrently
+//!   (sequential dense kernels); the remaining fronts at the top of the tree (DFG: 15 fronts,
+//!   a third of the flops) follow in order with faer's parallel dense kernels. Each front is
+//!   computed from the same data in the same order whatever the thread count, and faer's
+//!   kernels give the same results sequentially and in parallel, so the factors are the same
+//!   bit for bit (tests `subtree_parallelism_gives_the_same_factors`,
+//!   `parallel_matmul_is_deterministic`, `result_independent_of_thread_count`).
 //! * **Scaling.** The matrix factorized is `Dᵣ A D_c` with `Dᵣ` scaling every row to max-norm
 //!   1 and then `D_c` every column (the fields of the Fully Eulerian systems differ by orders
 //!   of magnitude; an unscaled threshold flags valid pivots of the small-scaled fields).
@@ -52,7 +64,9 @@
 //! All failures are [`Error::LinearSolver`] with `solver = "multifrontal LU"`; no
 //! user-reachable path panics.
 
-use std::sync::Arc;
+use std::collections::BinaryHeap;
+use std::sync::atomic::{AtomicUsize, Ordering as AtomicOrdering};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 use faer::linalg::matmul::matmul;
@@ -68,6 +82,7 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::linalg::{SupernodalThreshold, SymbolicSupernodalParams};
 use faer::sparse::SymbolicSparseColMatRef;
 use faer::{Accum, MatMut, MatRef, Par, Side};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::solver::direct::LinearSolver;
@@ -106,6 +121,16 @@ pub struct MultifrontalParams {
     /// (48, 0.1)`: merge when the merged supernode has at most that many columns and at most
     /// that fraction of explicit zeros): larger values give fewer, larger fronts.
     pub relax_factor: usize,
+    /// Threads of the numeric factorization: independent subtrees of the assembly tree are
+    /// factorized concurrently on the current rayon pool, the top fronts with parallel dense
+    /// kernels. 1 (default): sequential; 0: the current rayon pool's size. The factors are
+    /// the same bit for bit for every value. (Default 1: on the shared 2-core machine of
+    /// `docs/PERFORMANCE.md`, with other jobs on both cores, 2 threads were slower.)
+    pub threads: usize,
+    /// With more than one thread: faer's parallel dense kernels for the top fronts (default);
+    /// if false they are sequential too (on a machine whose cores are busy with other work
+    /// the kernels' thread synchronization can cost more than it gains).
+    pub parallel_top_kernels: bool,
 }
 
 impl Default for MultifrontalParams {
@@ -119,6 +144,8 @@ impl Default for MultifrontalParams {
             always_refine: false,
             relaxed_supernodes: true,
             relax_factor: 1,
+            threads: 1,
+            parallel_top_kernels: true,
         }
     }
 }
@@ -136,6 +163,8 @@ struct Symbolic {
     /// `rows[row_ptr[f]..row_ptr[f + 1]]`.
     row_ptr: Vec<usize>,
     rows: Vec<u32>,
+    /// Parent of `f` in the assembly tree (`usize::MAX` for a root).
+    parent: Vec<usize>,
     /// Children of `f`: `children[child_ptr[f]..child_ptr[f + 1]]`.
     child_ptr: Vec<usize>,
     children: Vec<u32>,
@@ -225,7 +254,10 @@ impl MultifrontalSolver {
         }
     }
 
-    /// Sets the parallelism of the dense kernels (default [`Par::Seq`]).
+    /// Sets the parallelism of the dense kernels (default [`Par::Seq`]): of all fronts with one
+    /// thread ([`MultifrontalParams::threads`]), of the top fronts otherwise (where
+    /// [`Par::Seq`] means `Par::rayon(threads)`; the concurrent subtrees always use
+    /// [`Par::Seq`]); and of the solves.
     pub fn with_parallelism(mut self, par: Par) -> Self {
         self.par = par;
         self
@@ -331,10 +363,16 @@ impl MultifrontalSolver {
         let total = *s.fac_off.last().unwrap_or(&0);
         if self.factors.len() != total {
             self.factors = Vec::new();
-            self.factors.try_reserve_exact(total).map_err(|_| {
+            // Probe that the allocation succeeds (an error instead of an abort), then allocate
+            // zeroed memory: fresh pages from the system, not written here but first touched
+            // when the fronts are assembled (by the threads that factorize them), instead of a
+            // separate pass over the whole array.
+            let mut probe: Vec<f64> = Vec::new();
+            probe.try_reserve_exact(total).map_err(|_| {
                 mf_error(format!("out of memory allocating {total} factor entries"))
             })?;
-            self.factors.resize(total, 0.0);
+            drop(probe);
+            self.factors = vec![0.0; total];
         }
         self.perm.resize(n, 0);
         let p = a.pattern();
@@ -357,172 +395,88 @@ impl MultifrontalSolver {
             *v = if *v > 0.0 { 1.0 / *v } else { 1.0 };
         }
         let tau = f64::EPSILON.sqrt();
-        let vals = a.values();
-        let mut loc = vec![u32::MAX; n];
-        let mut cbs: Vec<Option<Vec<f64>>> = vec![None; s.n_fronts()];
-        let mut live = 0usize;
-        let mut max_live = 0usize;
-        let mut n_static = 0usize;
-        let mut rel: Vec<usize> = Vec::new();
-        let mut runs: Vec<(usize, usize, usize)> = Vec::new();
-        // One front buffer for all fronts (the largest front's size).
-        let mut front_buf = Vec::new();
-        front_buf
-            .try_reserve_exact(s.max_front * s.max_front)
-            .map_err(|_| {
-                mf_error(format!(
-                    "out of memory allocating a front of {}²",
-                    s.max_front
-                ))
-            })?;
-        front_buf.resize(s.max_front * s.max_front, 0.0);
-        for f in 0..s.n_fronts() {
-            let (b, e) = (s.begin[f], s.begin[f + 1]);
-            let nf = e - b;
-            let rows = s.front_rows(f);
-            let nc = rows.len();
-            let m = nf + nc;
-            for (i, j) in (b..e).enumerate() {
-                loc[j] = i as u32;
-            }
-            for (i, &r) in rows.iter().enumerate() {
-                loc[r as usize] = (nf + i) as u32;
-            }
-            let front = &mut front_buf[..m * m];
-            front.fill(0.0);
-            // Original entries: row and column of every fully summed variable.
-            let bad_structure =
-                || mf_error("internal: matrix entry outside its front (symbolic analysis)");
-            for j in b..e {
-                let old = s.fwd[j];
-                let lj = j - b;
-                for pos in p.row_ptr()[old]..p.row_ptr()[old + 1] {
-                    let nk = s.inv[p.col_idx()[pos]];
-                    if nk >= b {
-                        let lk = loc[nk];
-                        if lk == u32::MAX {
-                            return Err(bad_structure());
-                        }
-                        front[lk as usize * m + lj] += vals[pos] * rs[old] * cs[p.col_idx()[pos]];
-                    }
-                }
-                match &s.transpose {
-                    None => {
-                        for &k in p.row(old) {
-                            let nk = s.inv[k];
-                            if nk >= e {
-                                if let Some(pos) = p.find(k, old) {
-                                    front[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
-                                }
-                            }
-                        }
-                    }
-                    Some((cp, ri, src)) => {
-                        for q in cp[old]..cp[old + 1] {
-                            let nk = s.inv[ri[q] as usize];
-                            if nk >= e {
-                                let lk = loc[nk];
-                                if lk == u32::MAX {
-                                    return Err(bad_structure());
-                                }
-                                let k = ri[q] as usize;
-                                front[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
-                            }
-                        }
-                    }
-                }
-            }
-            // Extend-add of the children's contribution blocks, which are freed.
-            for &c in s.front_children(f) {
-                let c = c as usize;
-                let Some(cb) = cbs[c].take() else {
-                    return Err(mf_error("internal: missing contribution block"));
-                };
-                let crows = s.front_rows(c);
-                let ncc = crows.len();
-                rel.clear();
-                for &r in crows {
-                    let l = loc[r as usize];
-                    if l == u32::MAX {
-                        return Err(mf_error(
-                            "internal: contribution block row outside the parent front",
-                        ));
-                    }
-                    rel.push(l as usize);
-                }
-                // Runs of consecutive target rows (node blocks, neighbouring nodes): each run
-                // is one contiguous slice addition.
-                runs.clear();
-                let mut i = 0;
-                while i < ncc {
-                    let start = i;
-                    while i + 1 < ncc && rel[i + 1] == rel[i] + 1 {
-                        i += 1;
-                    }
-                    i += 1;
-                    runs.push((start, rel[start], i - start));
-                }
-                for (jj, &cj) in rel.iter().enumerate() {
-                    let col = &mut front[cj * m..(cj + 1) * m];
-                    let src = &cb[jj * ncc..(jj + 1) * ncc];
-                    for &(from, to, len) in &runs {
-                        for (x, &v) in col[to..to + len].iter_mut().zip(&src[from..from + len]) {
-                            *x += v;
-                        }
-                    }
-                }
-                live -= cb.len();
-            }
-            loc[b..e].fill(u32::MAX);
-            for &r in rows {
-                loc[r as usize] = u32::MAX;
-            }
-            // Partial factorization.
-            let perm = &mut self.perm[b..e];
-            for (i, q) in perm.iter_mut().enumerate() {
-                *q = i as u32;
-            }
-            match partial_lu(
-                front,
-                m,
-                nf,
-                perm,
-                tau,
-                self.params.block_size.max(1),
-                self.par,
-            ) {
-                Ok(k) => n_static += k,
-                Err(j) => {
-                    return Err(mf_error(format!(
-                        "matrix is singular: column {} (ordered position {}) is zero after \
-                         elimination of the previous ones",
-                        s.fwd[b + j],
-                        b + j
-                    )))
-                }
-            }
-            let off = s.fac_off[f];
-            self.factors[off..off + m * nf].copy_from_slice(&front[..m * nf]);
-            let u12 = &mut self.factors[off + m * nf..off + m * nf + nf * nc];
-            for jj in 0..nc {
-                u12[jj * nf..(jj + 1) * nf]
-                    .copy_from_slice(&front[(nf + jj) * m..(nf + jj) * m + nf]);
-            }
-            if nc > 0 {
-                let mut cb = Vec::new();
-                cb.try_reserve_exact(nc * nc).map_err(|_| {
-                    mf_error(format!(
-                        "out of memory allocating a contribution block of {nc}²"
-                    ))
-                })?;
-                for jj in 0..nc {
-                    cb.extend_from_slice(&front[(nf + jj) * m + nf..(nf + jj + 1) * m]);
-                }
-                live += cb.len();
-                max_live = max_live.max(live);
-                cbs[f] = Some(cb);
+        let threads = match self.params.threads {
+            0 => rayon::current_num_threads(),
+            t => t,
+        }
+        .max(1);
+        let par = self.par;
+        let inp = FrontInput {
+            s,
+            p,
+            vals: a.values(),
+            rs: &rs,
+            cs: &cs,
+            tau,
+            bs: self.params.block_size.max(1),
+        };
+        let ns = s.n_fronts();
+        let shared = Shared {
+            cbs: (0..ns).map(|_| Mutex::new(None)).collect(),
+            live: AtomicUsize::new(0),
+            max_live: AtomicUsize::new(0),
+        };
+        // Every front's part of the factor array and of the row permutation.
+        let mut outs: Vec<Option<FrontOut<'_>>> = Vec::with_capacity(ns);
+        {
+            let mut fr = &mut self.factors[..];
+            let mut pr = &mut self.perm[..];
+            for f in 0..ns {
+                let (x, rest) =
+                    std::mem::take(&mut fr).split_at_mut(s.fac_off[f + 1] - s.fac_off[f]);
+                fr = rest;
+                let (q, rest) = std::mem::take(&mut pr).split_at_mut(s.begin[f + 1] - s.begin[f]);
+                pr = rest;
+                outs.push(Some((f, x, q)));
             }
         }
+        let (groups, top) = schedule(s, threads);
+        let mut take = |fronts: &[usize]| -> Vec<FrontOut<'_>> {
+            fronts.iter().filter_map(|&f| outs[f].take()).collect()
+        };
+        let jobs: Vec<Vec<FrontOut<'_>>> = groups.iter().map(|g| take(g)).collect();
+        let top_job = take(&top);
+        // Independent subtrees concurrently (sequential dense kernels), then the top of the
+        // tree in order with parallel dense kernels. Every front is computed from the same
+        // data in the same order whatever the thread count, so the factors are too.
+        let results: Vec<std::result::Result<usize, (usize, Error)>> = if threads > 1 {
+            jobs.into_par_iter()
+                .map(|job| run_fronts(&inp, &shared, job, Par::Seq))
+                .collect()
+        } else {
+            jobs.into_iter()
+                .map(|job| run_fronts(&inp, &shared, job, par))
+                .collect()
+        };
+        let mut n_static = 0usize;
+        let mut first_err: Option<(usize, Error)> = None;
+        for r in results {
+            match r {
+                Ok(k) => n_static += k,
+                Err((f, e)) => {
+                    if first_err.as_ref().is_none_or(|(g, _)| f < *g) {
+                        first_err = Some((f, e));
+                    }
+                }
+            }
+        }
+        if first_err.is_none() && !top_job.is_empty() {
+            let par_top =
+                if threads > 1 && matches!(par, Par::Seq) && self.params.parallel_top_kernels {
+                    Par::rayon(threads)
+                } else {
+                    par
+                };
+            match run_fronts(&inp, &shared, top_job, par_top) {
+                Ok(k) => n_static += k,
+                Err(e) => first_err = Some(e),
+            }
+        }
+        if let Some((_, e)) = first_err {
+            return Err(e);
+        }
+        let max_live = shared.max_live.load(AtomicOrdering::Relaxed);
+        drop(shared);
         self.row_scale = rs;
         self.col_scale = cs;
         self.n_static_pivots = n_static;
@@ -547,6 +501,11 @@ impl MultifrontalSolver {
     }
 
     /// One solve with the factors (no refinement); `y` is in the original numbering.
+    ///
+    /// `A`: `L` forward (`L₁₁` unit lower, `L₂₁`, the front's row permutation on the way in),
+    /// then `U` backward (`U₁₁` upper, `U₁₂`). `Aᵀ`: `Uᵀ` forward (`U₁₁ᵀ` lower, `U₁₂ᵀ`), then
+    /// `Lᵀ` backward (`L₁₁ᵀ` unit upper, `L₂₁ᵀ`, the inverse row permutation on the way out).
+    /// Both are the same two sweeps with other block views.
     fn solve_factors(&self, s: &Symbolic, y: &mut [f64], transpose: bool) {
         let n = s.n;
         let (s_in, s_out) = if transpose {
@@ -557,136 +516,121 @@ impl MultifrontalSolver {
         let mut z: Vec<f64> = (0..n).map(|i| y[s.fwd[i]] * s_in[s.fwd[i]]).collect();
         let mut tmp = vec![0.0; s.max_front];
         let mut w = vec![0.0; s.max_front];
-        let par = self.par;
-        let views = |f: usize| {
-            let (b, e) = (s.begin[f], s.begin[f + 1]);
-            let nf = e - b;
-            let nc = s.row_ptr[f + 1] - s.row_ptr[f];
-            let m = nf + nc;
-            let off = s.fac_off[f];
-            let lu = MatRef::from_column_major_slice(&self.factors[off..off + m * nf], m, nf);
-            let u12 = MatRef::from_column_major_slice(
-                &self.factors[off + m * nf..off + m * nf + nf * nc],
-                nf,
-                nc,
-            );
-            (b, e, nf, nc, lu, u12)
-        };
-        if !transpose {
-            for f in 0..s.n_fronts() {
-                let (b, e, nf, nc, lu, _) = views(f);
-                let t = &mut tmp[..nf];
+        // Forward sweep (children first): `t = D⁻¹ z_f` with the lower triangular diagonal
+        // block `D`, then `z_rows -= O t` with the `nc x nf` off-diagonal block `O`.
+        for f in 0..s.n_fronts() {
+            let (b, nf, nc, lu, u12) = self.front_factors(s, f);
+            let (diag, off, unit) = if transpose {
+                (
+                    lu.submatrix(0, 0, nf, nf).transpose(),
+                    u12.transpose(),
+                    false,
+                )
+            } else {
+                (
+                    lu.submatrix(0, 0, nf, nf),
+                    lu.submatrix(nf, 0, nc, nf),
+                    true,
+                )
+            };
+            let t = &mut tmp[..nf];
+            if transpose {
+                t.copy_from_slice(&z[b..b + nf]);
+            } else {
                 for (i, ti) in t.iter_mut().enumerate() {
                     *ti = z[b + self.perm[b + i] as usize];
                 }
-                let l11 = lu.submatrix(0, 0, nf, nf);
-                solve_unit_lower_triangular_in_place(
-                    l11,
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
+            }
+            let tm = MatMut::from_column_major_slice_mut(t, nf, 1);
+            if unit {
+                solve_unit_lower_triangular_in_place(diag, tm, self.par);
+            } else {
+                solve_lower_triangular_in_place(diag, tm, self.par);
+            }
+            z[b..b + nf].copy_from_slice(&tmp[..nf]);
+            if nc > 0 {
+                let wv = &mut w[..nc];
+                matmul(
+                    MatMut::from_column_major_slice_mut(wv, nc, 1),
+                    Accum::Replace,
+                    off,
+                    MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
+                    1.0,
+                    self.par,
                 );
-                z[b..e].copy_from_slice(t);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    matmul(
-                        MatMut::from_column_major_slice_mut(wv, nc, 1),
-                        Accum::Replace,
-                        lu.submatrix(nf, 0, nc, nf),
-                        MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
-                        1.0,
-                        par,
-                    );
-                    for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
-                        z[r as usize] -= v;
-                    }
+                for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
+                    z[r as usize] -= v;
                 }
             }
-            for f in (0..s.n_fronts()).rev() {
-                let (b, e, nf, nc, lu, u12) = views(f);
-                let t = &mut tmp[..nf];
-                t.copy_from_slice(&z[b..e]);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
-                        *wi = z[r as usize];
-                    }
-                    matmul(
-                        MatMut::from_column_major_slice_mut(t, nf, 1),
-                        Accum::Add,
-                        u12,
-                        MatRef::from_column_major_slice(&w[..nc], nc, 1),
-                        -1.0,
-                        par,
-                    );
-                }
-                let t = &mut tmp[..nf];
-                solve_upper_triangular_in_place(
-                    lu.submatrix(0, 0, nf, nf),
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
-                );
-                z[b..e].copy_from_slice(t);
-            }
-        } else {
-            // Aᵀ: Uᵀ forward, Lᵀ backward, then the inverse row permutation.
-            for f in 0..s.n_fronts() {
-                let (b, e, nf, nc, lu, u12) = views(f);
-                let t = &mut tmp[..nf];
-                t.copy_from_slice(&z[b..e]);
-                solve_lower_triangular_in_place(
+        }
+        // Backward sweep (parents first): `t = D⁻¹ (z_f − O z_rows)` with the upper triangular
+        // diagonal block `D` and the `nf x nc` off-diagonal block `O`.
+        for f in (0..s.n_fronts()).rev() {
+            let (b, nf, nc, lu, u12) = self.front_factors(s, f);
+            let (diag, off, unit) = if transpose {
+                (
                     lu.submatrix(0, 0, nf, nf).transpose(),
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
-                );
-                z[b..e].copy_from_slice(t);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    matmul(
-                        MatMut::from_column_major_slice_mut(wv, nc, 1),
-                        Accum::Replace,
-                        u12.transpose(),
-                        MatRef::from_column_major_slice(&tmp[..nf], nf, 1),
-                        1.0,
-                        par,
-                    );
-                    for (&r, &v) in s.front_rows(f).iter().zip(wv.iter()) {
-                        z[r as usize] -= v;
-                    }
+                    lu.submatrix(nf, 0, nc, nf).transpose(),
+                    true,
+                )
+            } else {
+                (lu.submatrix(0, 0, nf, nf), u12, false)
+            };
+            let t = &mut tmp[..nf];
+            t.copy_from_slice(&z[b..b + nf]);
+            if nc > 0 {
+                let wv = &mut w[..nc];
+                for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
+                    *wi = z[r as usize];
                 }
+                matmul(
+                    MatMut::from_column_major_slice_mut(t, nf, 1),
+                    Accum::Add,
+                    off,
+                    MatRef::from_column_major_slice(&w[..nc], nc, 1),
+                    -1.0,
+                    self.par,
+                );
             }
-            for f in (0..s.n_fronts()).rev() {
-                let (b, e, nf, nc, lu, _) = views(f);
-                let t = &mut tmp[..nf];
-                t.copy_from_slice(&z[b..e]);
-                if nc > 0 {
-                    let wv = &mut w[..nc];
-                    for (wi, &r) in wv.iter_mut().zip(s.front_rows(f)) {
-                        *wi = z[r as usize];
-                    }
-                    matmul(
-                        MatMut::from_column_major_slice_mut(t, nf, 1),
-                        Accum::Add,
-                        lu.submatrix(nf, 0, nc, nf).transpose(),
-                        MatRef::from_column_major_slice(&w[..nc], nc, 1),
-                        -1.0,
-                        par,
-                    );
-                }
-                let t = &mut tmp[..nf];
-                solve_unit_upper_triangular_in_place(
-                    lu.submatrix(0, 0, nf, nf).transpose(),
-                    MatMut::from_column_major_slice_mut(t, nf, 1),
-                    par,
-                );
-                for (i, &v) in t.iter().enumerate() {
+            let t = &mut tmp[..nf];
+            let tm = MatMut::from_column_major_slice_mut(t, nf, 1);
+            if unit {
+                solve_unit_upper_triangular_in_place(diag, tm, self.par);
+            } else {
+                solve_upper_triangular_in_place(diag, tm, self.par);
+            }
+            if transpose {
+                for (i, &v) in tmp[..nf].iter().enumerate() {
                     z[b + self.perm[b + i] as usize] = v;
                 }
-                let _ = e;
+            } else {
+                z[b..b + nf].copy_from_slice(&tmp[..nf]);
             }
         }
         for (i, &v) in z.iter().enumerate() {
             y[s.fwd[i]] = v * s_out[s.fwd[i]];
         }
+    }
+
+    /// Front `f`'s first variable, `nf`, `nc` and factor views: `L₁₁\U₁₁` over `L₂₁`
+    /// (`m x nf`) and `U₁₂` (`nf x nc`).
+    fn front_factors<'a>(
+        &'a self,
+        s: &Symbolic,
+        f: usize,
+    ) -> (usize, usize, usize, MatRef<'a, f64>, MatRef<'a, f64>) {
+        let (b, e) = (s.begin[f], s.begin[f + 1]);
+        let nf = e - b;
+        let nc = s.row_ptr[f + 1] - s.row_ptr[f];
+        let m = nf + nc;
+        let off = s.fac_off[f];
+        let lu = MatRef::from_column_major_slice(&self.factors[off..off + m * nf], m, nf);
+        let u12 = MatRef::from_column_major_slice(
+            &self.factors[off + m * nf..off + m * nf + nf * nc],
+            nf,
+            nc,
+        );
+        (b, nf, nc, lu, u12)
     }
 
     fn solve_impl(&self, b: &mut [f64], transpose: bool) -> Result<()> {
@@ -786,35 +730,384 @@ impl LinearSolver for MultifrontalSolver {
     }
 }
 
-/// Partial LU of the first `nf` columns of the column-major `m x m` matrix `a`, pivoting in
-/// the rows `< nf` only; then `U₁₂` and the Schur complement in place. Returns the number of
-/// static pivots, or the local column that is exactly zero.
+/// Read-only data of the numeric factorization of the fronts.
+struct FrontInput<'a> {
+    s: &'a Symbolic,
+    p: &'a SparsityPattern,
+    vals: &'a [f64],
+    /// Equilibration (original numbering).
+    rs: &'a [f64],
+    cs: &'a [f64],
+    /// Static pivot threshold.
+    tau: f64,
+    /// Panel width of the dense LU.
+    bs: usize,
+}
+
+/// State shared by the threads: the contribution blocks waiting for their parent and the
+/// memory statistics.
+struct Shared {
+    cbs: Vec<Mutex<Option<Vec<f64>>>>,
+    live: AtomicUsize,
+    max_live: AtomicUsize,
+}
+
+/// A front and its parts of the factor array and of the row permutation.
+type FrontOut<'a> = (usize, &'a mut [f64], &'a mut [u32]);
+
+/// Work arrays of one thread.
+struct Workspace {
+    /// Local position of a variable (new numbering) in the current front, `u32::MAX` outside.
+    loc: Vec<u32>,
+    rel: Vec<usize>,
+    runs: Vec<(usize, usize, usize)>,
+    piv: Vec<usize>,
+}
+
+/// Dense floating-point operations of a front with `nf` fully summed and `nc` contribution
+/// variables: LU of the `m x nf` panel, `U₁₂` solve, Schur product.
+fn front_flops(nf: usize, nc: usize) -> f64 {
+    let (x, c) = (nf as f64, nc as f64);
+    x * x * (c + x) - x * x * x / 3.0 + x * x * c + 2.0 * x * c * c
+}
+
+/// Subtrees split off below this fraction of the total flops divided by the thread count.
+const SUBTREE_SPLIT: f64 = 8.0;
+
+/// Splits the assembly tree for `threads` threads: the subtrees whose flops are below
+/// `total / (SUBTREE_SPLIT · threads)` and whose parent's subtree is not, packed into at most
+/// `4 · threads` groups of balanced flops (largest first); and the remaining fronts (the top
+/// of the tree). Each group's fronts and the top are in increasing order (children first).
+/// With one thread: one group of all fronts.
+fn schedule(s: &Symbolic, threads: usize) -> (Vec<Vec<usize>>, Vec<usize>) {
+    let ns = s.n_fronts();
+    if threads <= 1 || ns == 0 {
+        return (vec![(0..ns).collect()], Vec::new());
+    }
+    let mut sub: Vec<f64> = (0..ns)
+        .map(|f| front_flops(s.begin[f + 1] - s.begin[f], s.row_ptr[f + 1] - s.row_ptr[f]))
+        .collect();
+    for f in 0..ns {
+        if s.parent[f] != usize::MAX {
+            sub[s.parent[f]] += sub[f];
+        }
+    }
+    let roots: Vec<usize> = (0..ns).filter(|&f| s.parent[f] == usize::MAX).collect();
+    let total: f64 = roots.iter().map(|&r| sub[r]).sum();
+    let target = total / (SUBTREE_SPLIT * threads as f64);
+    // Flops are nonnegative, so their bit patterns order like the values.
+    let mut heap: BinaryHeap<(u64, usize)> = roots.iter().map(|&r| (sub[r].to_bits(), r)).collect();
+    let mut top = Vec::new();
+    while let Some(&(fl, f)) = heap.peek() {
+        if f64::from_bits(fl) <= target {
+            break;
+        }
+        heap.pop();
+        top.push(f);
+        for &c in s.front_children(f) {
+            heap.push((sub[c as usize].to_bits(), c as usize));
+        }
+    }
+    top.sort_unstable();
+    let mut subtrees: Vec<(u64, usize)> = heap.into_vec();
+    subtrees.sort_unstable_by(|x, y| y.cmp(x));
+    // Longest processing time first into the least loaded group.
+    let n_groups = subtrees.len().min(4 * threads);
+    let mut load = vec![0.0f64; n_groups];
+    let mut groups: Vec<Vec<usize>> = vec![Vec::new(); n_groups];
+    let mut stack = Vec::new();
+    for &(fl, r) in &subtrees {
+        let g = (0..n_groups)
+            .min_by(|&i, &j| load[i].total_cmp(&load[j]).then(i.cmp(&j)))
+            .unwrap_or(0);
+        load[g] += f64::from_bits(fl);
+        stack.push(r);
+        while let Some(f) = stack.pop() {
+            groups[g].push(f);
+            stack.extend(s.front_children(f).iter().map(|&c| c as usize));
+        }
+    }
+    for g in &mut groups {
+        g.sort_unstable();
+    }
+    let mut order: Vec<usize> = (0..n_groups).collect();
+    order.sort_by(|&i, &j| load[j].total_cmp(&load[i]).then(i.cmp(&j)));
+    let groups = order
+        .into_iter()
+        .map(|g| std::mem::take(&mut groups[g]))
+        .collect();
+    if std::env::var_os("EULERFSI_MF_DEBUG").is_some() {
+        let top_flops: f64 = top
+            .iter()
+            .map(|&f| front_flops(s.begin[f + 1] - s.begin[f], s.row_ptr[f + 1] - s.row_ptr[f]))
+            .sum();
+        eprintln!(
+            "multifrontal schedule: {} subtrees in {n_groups} groups (loads {:?}), top {} fronts \
+             {:.1} % of {total:.3e} flops",
+            subtrees.len(),
+            load.iter()
+                .map(|l| format!("{:.2e}", l))
+                .collect::<Vec<_>>(),
+            top.len(),
+            100.0 * top_flops / total
+        );
+    }
+    (groups, top)
+}
+
+/// Factorizes the fronts of `job` (increasing order) with one workspace; returns the number
+/// of static pivots, or the first failing front and its error.
+fn run_fronts(
+    inp: &FrontInput<'_>,
+    sh: &Shared,
+    job: Vec<FrontOut<'_>>,
+    par: Par,
+) -> std::result::Result<usize, (usize, Error)> {
+    let s = inp.s;
+    let mut ws = Workspace {
+        loc: vec![u32::MAX; s.n],
+        rel: Vec::new(),
+        runs: Vec::new(),
+        piv: Vec::new(),
+    };
+    let mut n_static = 0;
+    for (f, fac, perm) in job {
+        n_static += factor_front(inp, sh, &mut ws, f, fac, perm, par).map_err(|e| (f, e))?;
+    }
+    Ok(n_static)
+}
+
+/// Assembles front `f` (original entries and the children's contribution blocks, which are
+/// freed), factorizes it partially, stores its factors in `fac` and its row permutation in
+/// `perm`, and leaves its contribution block in `sh`. Returns the number of static pivots.
+fn factor_front(
+    inp: &FrontInput<'_>,
+    sh: &Shared,
+    ws: &mut Workspace,
+    f: usize,
+    fac: &mut [f64],
+    perm: &mut [u32],
+    par: Par,
+) -> Result<usize> {
+    let (s, p, vals, rs, cs) = (inp.s, inp.p, inp.vals, inp.rs, inp.cs);
+    let loc = &mut ws.loc;
+    let (b, e) = (s.begin[f], s.begin[f + 1]);
+    let nf = e - b;
+    let rows = s.front_rows(f);
+    let nc = rows.len();
+    let m = nf + nc;
+    for (i, j) in (b..e).enumerate() {
+        loc[j] = i as u32;
+    }
+    for (i, &r) in rows.iter().enumerate() {
+        loc[r as usize] = (nf + i) as u32;
+    }
+    // The front `[L | R]`, `m x m`: its first `nf` columns directly in the factor array
+    // (`m x nf`, later `L₁₁\U₁₁` and `L₂₁`), the rest as `R₁ = U₁₂` (`nf x nc`, also in the
+    // factor array) and `R₂` (`nc x nc`, becomes the contribution block), all column-major;
+    // nothing is copied after the factorization.
+    let (lf, u12) = fac.split_at_mut(m * nf);
+    lf.fill(0.0);
+    u12.fill(0.0);
+    let mut schur = Vec::new();
+    schur.try_reserve_exact(nc * nc).map_err(|_| {
+        mf_error(format!(
+            "out of memory allocating a contribution block of {nc}²"
+        ))
+    })?;
+    schur.resize(nc * nc, 0.0);
+    // Original entries: row and column of every fully summed variable.
+    let bad_structure = || mf_error("internal: matrix entry outside its front (symbolic analysis)");
+    for j in b..e {
+        let old = s.fwd[j];
+        let lj = j - b;
+        for pos in p.row_ptr()[old]..p.row_ptr()[old + 1] {
+            let nk = s.inv[p.col_idx()[pos]];
+            if nk >= b {
+                let lk = loc[nk];
+                if lk == u32::MAX {
+                    return Err(bad_structure());
+                }
+                let v = vals[pos] * rs[old] * cs[p.col_idx()[pos]];
+                let lk = lk as usize;
+                if lk < nf {
+                    lf[lk * m + lj] += v;
+                } else {
+                    u12[(lk - nf) * nf + lj] += v;
+                }
+            }
+        }
+        match &s.transpose {
+            None => {
+                for &k in p.row(old) {
+                    let nk = s.inv[k];
+                    if nk >= e {
+                        if let Some(pos) = p.find(k, old) {
+                            lf[lj * m + loc[nk] as usize] += vals[pos] * rs[k] * cs[old];
+                        }
+                    }
+                }
+            }
+            Some((cp, ri, src)) => {
+                for q in cp[old]..cp[old + 1] {
+                    let nk = s.inv[ri[q] as usize];
+                    if nk >= e {
+                        let lk = loc[nk];
+                        if lk == u32::MAX {
+                            return Err(bad_structure());
+                        }
+                        let k = ri[q] as usize;
+                        lf[lj * m + lk as usize] += vals[src[q]] * rs[k] * cs[old];
+                    }
+                }
+            }
+        }
+    }
+    // Extend-add of the children's contribution blocks (in child order), which are freed.
+    for &c in s.front_children(f) {
+        let c = c as usize;
+        let taken = sh.cbs[c]
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .take();
+        let Some(cb) = taken else {
+            return Err(mf_error("internal: missing contribution block"));
+        };
+        let crows = s.front_rows(c);
+        let ncc = crows.len();
+        let rel = &mut ws.rel;
+        rel.clear();
+        for &r in crows {
+            let l = loc[r as usize];
+            if l == u32::MAX {
+                return Err(mf_error(
+                    "internal: contribution block row outside the parent front",
+                ));
+            }
+            rel.push(l as usize);
+        }
+        // Runs of consecutive target rows (node blocks, neighbouring nodes): each run is one
+        // contiguous slice addition. A run does not cross row `nf` (in the columns `≥ nf`
+        // the rows `< nf` and `≥ nf` are in different arrays).
+        let runs = &mut ws.runs;
+        runs.clear();
+        let mut i = 0;
+        while i < ncc {
+            let start = i;
+            while i + 1 < ncc && rel[i + 1] == rel[i] + 1 && rel[i + 1] != nf {
+                i += 1;
+            }
+            i += 1;
+            runs.push((start, rel[start], i - start));
+        }
+        let add = |col: &mut [f64], src: &[f64], from: usize| {
+            for (x, &v) in col.iter_mut().zip(&src[from..]) {
+                *x += v;
+            }
+        };
+        for (jj, &cj) in rel.iter().enumerate() {
+            let src = &cb[jj * ncc..(jj + 1) * ncc];
+            if cj < nf {
+                let col = &mut lf[cj * m..(cj + 1) * m];
+                for &(from, to, len) in runs.iter() {
+                    add(&mut col[to..to + len], src, from);
+                }
+            } else {
+                let c = cj - nf;
+                let top = &mut u12[c * nf..(c + 1) * nf];
+                let bottom = &mut schur[c * nc..(c + 1) * nc];
+                for &(from, to, len) in runs.iter() {
+                    if to < nf {
+                        add(&mut top[to..to + len], src, from);
+                    } else {
+                        add(&mut bottom[to - nf..to - nf + len], src, from);
+                    }
+                }
+            }
+        }
+        sh.live.fetch_sub(cb.len(), AtomicOrdering::Relaxed);
+    }
+    loc[b..e].fill(u32::MAX);
+    for &r in rows {
+        loc[r as usize] = u32::MAX;
+    }
+    // Partial factorization.
+    for (i, q) in perm.iter_mut().enumerate() {
+        *q = i as u32;
+    }
+    if ws.piv.len() < nf {
+        ws.piv.resize(nf, 0);
+    }
+    let n_static = partial_lu(
+        lf,
+        u12,
+        &mut schur,
+        m,
+        nf,
+        perm,
+        &mut ws.piv,
+        inp.tau,
+        inp.bs,
+        par,
+    )
+    .map_err(|j| {
+        mf_error(format!(
+            "matrix is singular: column {} (ordered position {}) is zero after \
+                 elimination of the previous ones",
+            s.fwd[b + j],
+            b + j
+        ))
+    })?;
+    if nc > 0 {
+        let cb = schur;
+        let now = sh.live.fetch_add(cb.len(), AtomicOrdering::Relaxed) + cb.len();
+        sh.max_live.fetch_max(now, AtomicOrdering::Relaxed);
+        *sh.cbs[f]
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(cb);
+    }
+    Ok(n_static)
+}
+
+/// Partial LU of the front `[L | R]` (`m x m`, `nf` fully summed variables) given as the
+/// column-major `m x nf` matrix `l`, the `nf x nc` matrix `u12` (rows `< nf` of `R`) and the
+/// `nc x nc` matrix `schur` (rows `≥ nf` of `R`), pivoting in the rows `< nf` only: `L₁₁\U₁₁`
+/// and `L₂₁` in `l`, then `U₁₂ = L₁₁⁻¹ P R₁` in `u12` and the Schur complement
+/// `R₂ − L₂₁ U₁₂` in `schur`. Returns the number of static pivots, or the local column that
+/// is exactly zero.
 ///
 /// The `nf` columns are factorized recursively (left half, triangular solve and product for
 /// the right half, right half), down to panels of at most `bs` columns done column by
-/// column. Row interchanges are applied to whole rows, so every block sees them.
+/// column. Row interchanges are recorded in `piv` (length `≥ nf`) and applied lazily, block
+/// column by block column (contiguous memory), as in LAPACK's `getrf`: a panel swaps its own
+/// columns, the recursion applies a half's interchanges to the other half, and `U₁₂`
+/// receives all of them before it is computed. The result is the same as with whole-row
+/// interchanges at every pivot.
+#[allow(clippy::too_many_arguments)]
 fn partial_lu(
-    a: &mut [f64],
+    l: &mut [f64],
+    u12: &mut [f64],
+    schur: &mut [f64],
     m: usize,
     nf: usize,
     perm: &mut [u32],
+    piv: &mut [usize],
     tau: f64,
     bs: usize,
     par: Par,
 ) -> std::result::Result<usize, usize> {
     let mut n_static = 0;
-    lu_columns(a, m, nf, 0, nf, perm, tau, bs, par, &mut n_static)?;
+    lu_columns(l, m, nf, 0, nf, perm, piv, tau, bs, par, &mut n_static)?;
     if m > nf {
         let nc = m - nf;
-        let mat = MatMut::from_column_major_slice_mut(a, m, m);
-        let (left, right) = mat.split_at_col_mut(nf);
-        let left = left.rb();
-        let (mut top, bottom) = right.split_at_row_mut(nf);
-        solve_unit_lower_triangular_in_place(left.submatrix(0, 0, nf, nf), top.rb_mut(), par);
+        apply_interchanges(u12, nf, piv, 0, nf, 0, nc);
+        let l = MatRef::from_column_major_slice(l, m, nf);
+        let mut top = MatMut::from_column_major_slice_mut(u12, nf, nc);
+        solve_unit_lower_triangular_in_place(l.submatrix(0, 0, nf, nf), top.rb_mut(), par);
         matmul(
-            bottom,
+            MatMut::from_column_major_slice_mut(schur, nc, nc),
             Accum::Add,
-            left.submatrix(nf, 0, nc, nf),
+            l.submatrix(nf, 0, nc, nf),
             top.rb(),
             -1.0,
             par,
@@ -823,8 +1116,33 @@ fn partial_lu(
     Ok(n_static)
 }
 
-/// LU of the columns `k0..k1` (rows `k0..m`, pivots among rows `< nf`) of `a`, all earlier
-/// columns' updates already applied to them.
+/// Applies the row interchanges `j <-> piv[j]`, `j = j0..j1` in this order, to the columns
+/// `c0..c1` of the column-major matrix `a` with `m` rows.
+fn apply_interchanges(
+    a: &mut [f64],
+    m: usize,
+    piv: &[usize],
+    j0: usize,
+    j1: usize,
+    c0: usize,
+    c1: usize,
+) {
+    if (j0..j1).all(|j| piv[j] == j) {
+        return;
+    }
+    for col in a[c0 * m..c1 * m].chunks_exact_mut(m) {
+        for (j, &p) in piv.iter().enumerate().take(j1).skip(j0) {
+            if p != j {
+                col.swap(j, p);
+            }
+        }
+    }
+}
+
+/// LU of the columns `k0..k1` (rows `k0..m`, pivots among rows `< nf`) of the column-major
+/// `m x nf` matrix `a`, all earlier
+/// columns' updates and interchanges already applied to them. On return the interchanges of
+/// `k0..k1` (recorded in `piv`) are applied to the columns `k0..k1` only.
 #[allow(clippy::too_many_arguments)]
 fn lu_columns(
     a: &mut [f64],
@@ -833,6 +1151,7 @@ fn lu_columns(
     k0: usize,
     k1: usize,
     perm: &mut [u32],
+    piv: &mut [usize],
     tau: f64,
     bs: usize,
     par: Par,
@@ -840,9 +1159,10 @@ fn lu_columns(
 ) -> std::result::Result<(), usize> {
     if k1 - k0 > bs {
         let mid = k0 + (k1 - k0) / 2;
-        lu_columns(a, m, nf, k0, mid, perm, tau, bs, par, n_static)?;
+        lu_columns(a, m, nf, k0, mid, perm, piv, tau, bs, par, n_static)?;
+        apply_interchanges(a, m, piv, k0, mid, mid, k1);
         {
-            let mat = MatMut::from_column_major_slice_mut(a, m, m);
+            let mat = MatMut::from_column_major_slice_mut(a, m, nf);
             let (left, right) = mat.split_at_col_mut(mid);
             let left = left.rb();
             let (top, bottom) = right.split_at_row_mut(mid);
@@ -861,7 +1181,9 @@ fn lu_columns(
                 par,
             );
         }
-        return lu_columns(a, m, nf, mid, k1, perm, tau, bs, par, n_static);
+        lu_columns(a, m, nf, mid, k1, perm, piv, tau, bs, par, n_static)?;
+        apply_interchanges(a, m, piv, mid, k1, k0, mid);
+        return Ok(());
     }
     for j in k0..k1 {
         let col = &a[j * m..(j + 1) * m];
@@ -872,18 +1194,19 @@ fn lu_columns(
                 p = i;
             }
         }
+        piv[j] = p;
         if p != j {
-            for c in 0..m {
+            for c in k0..k1 {
                 a.swap(c * m + j, c * m + p);
             }
             perm.swap(j, p);
         }
-        let piv = a[j * m + j];
-        if piv.abs() <= tau {
-            if piv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
+        let pv = a[j * m + j];
+        if pv.abs() <= tau {
+            if pv == 0.0 && a[j * m + j + 1..(j + 1) * m].iter().all(|&v| v == 0.0) {
                 return Err(j);
             }
-            a[j * m + j] = if piv >= 0.0 { tau } else { -tau };
+            a[j * m + j] = if pv >= 0.0 { tau } else { -tau };
             *n_static += 1;
         }
         let inv = 1.0 / a[j * m + j];
@@ -1051,9 +1374,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
         let nf = begin[f + 1] - begin[f];
         let nc = row_ptr[f + 1] - row_ptr[f];
         max_front = max_front.max(nf + nc);
-        let (x, c) = (nf as f64, nc as f64);
-        // LU of the m x nf panel, U₁₂ solve, Schur product.
-        flops += x * x * (c + x) - x * x * x / 3.0 + x * x * c + 2.0 * x * c * c;
+        flops += front_flops(nf, nc);
         fac_off.push(fac_off[f] + nf * (nf + 2 * nc));
     }
     Ok(Symbolic {
@@ -1063,6 +1384,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
         begin,
         row_ptr,
         rows,
+        parent,
         child_ptr,
         children,
         fac_off,
@@ -1267,6 +1589,97 @@ mod tests {
             seq == par,
             "results differ between Par::Seq and Par::rayon(3)"
         );
+    }
+
+    #[test]
+    fn subtree_parallelism_gives_the_same_factors() {
+        // Sequential (one thread) against 2 and 3 threads: concurrent subtrees, parallel dense
+        // kernels at the top of the tree. Also the transposed solve and a refactorization.
+        let a = blocked_saddle_point(70);
+        let b = rhs(a.n_rows());
+        let solve = |threads: usize| {
+            let mut mf = MultifrontalSolver::with_params(MultifrontalParams {
+                threads,
+                leaf_size: 16,
+                ..Default::default()
+            });
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                mf.factorize(&a).unwrap();
+                mf.factorize(&a).unwrap();
+            });
+            let mut x = b.clone();
+            mf.solve_in_place(&mut x).unwrap();
+            let mut y = b.clone();
+            mf.solve_transpose_in_place(&mut y).unwrap();
+            (mf.factors.clone(), mf.perm.clone(), x, y)
+        };
+        let seq = solve(1);
+        let s = MultifrontalSolver::with_params(MultifrontalParams {
+            leaf_size: 16,
+            ..Default::default()
+        });
+        let mut s = s;
+        s.analyze(&a).unwrap();
+        let (groups, top) = schedule(s.symbolic.as_ref().unwrap(), 2);
+        assert!(
+            groups.len() > 1 && !top.is_empty(),
+            "{} {}",
+            groups.len(),
+            top.len()
+        );
+        for threads in [2, 3] {
+            let par = solve(threads);
+            assert!(seq == par, "results differ between 1 and {threads} threads");
+        }
+    }
+
+    #[test]
+    fn parallel_matmul_is_deterministic() {
+        // The top fronts use faer's parallel kernels; their results must not depend on the
+        // number of threads (shapes as in large fronts: panels, Schur updates).
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        for &(m, k, n) in &[
+            (700, 300, 500),
+            (1200, 64, 1100),
+            (257, 513, 1031),
+            (900, 900, 40),
+        ] {
+            let g = |r: usize, c: usize, s: usize| {
+                ((r * 7919 + c * 104729 + s * 31) % 1009) as f64 / 1009.0 - 0.5
+            };
+            let a = faer::Mat::<f64>::from_fn(m, k, |i, j| g(i, j, 1));
+            let b = faer::Mat::<f64>::from_fn(k, n, |i, j| g(i, j, 2));
+            let c0 = faer::Mat::<f64>::from_fn(m, n, |i, j| g(i, j, 3));
+            let run = |par: Par| {
+                let mut c = c0.clone();
+                matmul(c.as_mut(), Accum::Add, a.as_ref(), b.as_ref(), -1.0, par);
+                let mut t = b.clone();
+                let l = faer::Mat::<f64>::from_fn(k, k, |i, j| {
+                    if i == j {
+                        1.0
+                    } else {
+                        g(i, j, 4) / k as f64
+                    }
+                });
+                solve_unit_lower_triangular_in_place(l.as_ref(), t.as_mut(), par);
+                (c, t)
+            };
+            let seq = run(Par::Seq);
+            for t in [2, 3] {
+                let par = pool.install(|| run(Par::rayon(t)));
+                assert!(
+                    seq == par,
+                    "{m}x{k}x{n}: Par::rayon({t}) differs from Par::Seq"
+                );
+            }
+        }
     }
 
     #[test]
