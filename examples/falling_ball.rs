@@ -82,6 +82,22 @@ struct Args {
     /// Print every Newton iteration.
     #[arg(long)]
     verbose: bool,
+    /// faer's LU (COLAMD) of the equilibrated matrix instead of the multifrontal LU (default).
+    #[arg(long)]
+    colamd_lu: bool,
+    /// Locally modified finite elements on the interface patches (`FsiParams::locally_modified`).
+    #[arg(long)]
+    locally_modified: bool,
+    /// Fail a step whose re-frozen Newton solve fails (no `BallParams::geometry_fallback`).
+    #[arg(long)]
+    no_geometry_fallback: bool,
+    /// Keep the bottom nodes fluid in the affiliation, at this many h outside the reference
+    /// ball (`BallParams::wall_film`; 0: off).
+    #[arg(long, default_value_t = 0.0)]
+    wall_film: f64,
+    /// Newton iterations per frozen-domain solve.
+    #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
+    newton_max_iter: usize,
 }
 
 fn main() {
@@ -106,6 +122,11 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 }
                 p.newton.verbose = args.verbose;
                 p.fix_u_bottom = args.fix_u_bottom && !args.free_u_bottom;
+                p.multifrontal = !args.colamd_lu;
+                p.fsi.locally_modified = args.locally_modified;
+                p.newton.max_iterations = args.newton_max_iter;
+                p.geometry_fallback = !args.no_geometry_fallback;
+                p.wall_film = args.wall_film;
                 let dir = args.out.join(format!("{}h{level}_k{dt}", args.tag));
                 run_one(&p, &dir, &args)?;
             }

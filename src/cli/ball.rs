@@ -123,6 +123,18 @@ pub struct BallArgs {
     /// `problems::ball` for why).
     #[arg(long)]
     pub fix_u_bottom: bool,
+    /// Factorize with faer's LU (COLAMD) of the equilibrated matrix instead of the multifrontal
+    /// LU under nested dissection (the default; same solutions, faster, less memory).
+    #[arg(long)]
+    pub colamd_lu: bool,
+    /// Locally modified finite elements on the interface patches (`ips::modified`: the nodes
+    /// slide onto the interface, P1 on eight triangles) in the frozen-domain Newton problems.
+    #[arg(long)]
+    pub locally_modified: bool,
+    /// Fail a step whose re-frozen Newton solve fails instead of keeping the previous
+    /// geometric iterate's converged solution (`BallParams::geometry_fallback`).
+    #[arg(long)]
+    pub no_geometry_fallback: bool,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -192,6 +204,9 @@ impl BallArgs {
         p.max_halvings = self.max_halvings;
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
+        p.multifrontal = !self.colamd_lu;
+        p.fsi.locally_modified = self.locally_modified;
+        p.geometry_fallback = !self.no_geometry_fallback;
         p
     }
 }
@@ -451,6 +466,9 @@ mod tests {
             max_halvings: BallParams::default().max_halvings,
             checkpoint_every: BallParams::default().checkpoint_every,
             fix_u_bottom: false,
+            colamd_lu: false,
+            locally_modified: false,
+            no_geometry_fallback: false,
             resume: false,
             vtu_every: 10,
         };

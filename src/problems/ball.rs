@@ -188,6 +188,30 @@ pub struct BallParams {
     pub fix_u_bottom: bool,
     /// The geometric iteration stops when `max |Δu| ≤ geometry_tol · h` over the solid nodes.
     pub geometry_tol: f64,
+    /// Factorize the Jacobians with the multifrontal LU under nested dissection
+    /// ([`crate::solver::multifrontal`], its symbolic analysis reused while the mesh stays) instead
+    /// of faer's LU (COLAMD) of the equilibrated matrix. `false` in files written before it existed.
+    #[serde(default)]
+    pub multifrontal: bool,
+    /// If the Newton solve on a re-frozen domain fails (geometric iteration 2, 3, ...), keep the
+    /// converged solution of the previous geometric iteration instead of failing the step: the
+    /// step is then solved with the domain affiliation (and the IPS transfer) lagged by one
+    /// geometric iterate, the solid having moved by more than `geometry_tol · h` in the last
+    /// iteration. Counted per step in [`StepRow::lagged_geometry`]. Why: near the wall the
+    /// re-frozen problems cycle (nodes of the last cell layer flipping phase, `‖R‖` jumping to
+    /// 1e2–1e3 on re-freezing after a converged solve; measured on h = 2^-4 at gap 0.03 and
+    /// 0.003), also with k/2, k/4, k/8. `false` in files written before it existed.
+    #[serde(default)]
+    pub geometry_fallback: bool,
+    /// Keep the nodes on the bottom fluid in the domain affiliation: where `x_i − u_i` of a
+    /// bottom node lies in `Ŝ` (or closer than `wall_film · h` to `∂Ŝ`), the deformation
+    /// *deciding the affiliation* there is replaced by one mapping the node to distance
+    /// `wall_film · h` outside `∂Ŝ` ([`wall_affiliation`]); the equations keep the iterate's `u`.
+    /// So the no-slip wall never holds solid nodes (the seed: "solid and boundary never touch")
+    /// and the fluid film in the last cell layer carries the contact pressure. 0: off. `0` in
+    /// files written before it existed.
+    #[serde(default)]
+    pub wall_film: f64,
 }
 
 impl Default for BallParams {
@@ -228,6 +252,9 @@ impl Default for BallParams {
             geometry_iterations: 4,
             geometry_tol: 1e-2,
             fix_u_bottom: false,
+            multifrontal: true,
+            geometry_fallback: true,
+            wall_film: 0.0,
         }
     }
 }
@@ -384,6 +411,10 @@ pub struct StepRow {
     pub newton_iterations: usize,
     /// Sub-steps the step was split into (1: none).
     pub substeps: usize,
+    /// Sub-steps solved on the domain frozen one geometric iterate behind
+    /// ([`BallParams::geometry_fallback`]; 0 in files written before it existed).
+    #[serde(default)]
+    pub lagged_geometry: usize,
     /// Final residual norm.
     pub residual: f64,
     /// Unknowns.
@@ -698,11 +729,35 @@ pub use crate::solver::scaled::ScaledSolver;
 
 static NEXT_GENERATION: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
 
-/// A factorized Jacobian with what it belongs to (step size, mesh).
+/// A factorized Jacobian with what it belongs to (step size, mesh). The solver object is kept
+/// when the factorization is dropped (`valid = false`), so that the multifrontal LU reuses its
+/// symbolic analysis (ordering and fronts) for the next Jacobian of the same pattern.
 pub struct Factorization {
-    solver: ScaledSolver,
+    solver: Box<dyn crate::solver::direct::LinearSolver>,
     k: f64,
     generation: usize,
+    valid: bool,
+}
+
+impl Factorization {
+    fn is_valid(lu: &Option<Factorization>) -> bool {
+        lu.as_ref().is_some_and(|f| f.valid)
+    }
+    fn invalidate(lu: &mut Option<Factorization>) {
+        if let Some(f) = lu.as_mut() {
+            f.valid = false;
+        }
+    }
+}
+
+/// A new linear solver for the step Jacobians: the multifrontal LU under nested dissection
+/// ([`BallParams::multifrontal`]) or faer's LU (COLAMD) of the equilibrated matrix.
+fn new_linear_solver(multifrontal: bool) -> Box<dyn crate::solver::direct::LinearSolver> {
+    if multifrontal {
+        Box::new(crate::solver::multifrontal::MultifrontalSolver::new())
+    } else {
+        Box::new(ScaledSolver::new(DirectSolver::new()))
+    }
 }
 
 fn l2(v: &[f64]) -> f64 {
@@ -731,8 +786,8 @@ fn chord_newton(
     key: (f64, usize),
     settings: &NewtonSettings,
     tol: f64,
+    multifrontal: bool,
 ) -> Result<(usize, f64)> {
-    use crate::solver::direct::LinearSolver;
     let n = x.len();
     let mut r = vec![0.0; n];
     let mut r_trial = vec![0.0; n];
@@ -790,15 +845,27 @@ fn chord_newton(
                 ),
             ));
         }
-        if lu.is_none() {
+        if !Factorization::is_valid(lu) {
             let a = matrix.get_or_insert_with(|| sys.new_matrix());
             sys.jacobian(x, a, &mut r)?;
-            let mut solver = ScaledSolver::new(DirectSolver::new());
+            let mut solver = match lu.take() {
+                Some(f) => f.solver,
+                None => new_linear_solver(multifrontal),
+            };
+            let t_lu = Instant::now();
             solver.factorize(a)?;
+            if settings.verbose {
+                eprintln!(
+                    "  LU ({}): {:.2} s",
+                    solver.name(),
+                    t_lu.elapsed().as_secs_f64()
+                );
+            }
             *lu = Some(Factorization {
                 solver,
                 k: key.0,
                 generation: key.1,
+                valid: true,
             });
             fresh = true;
             n_lu += 1;
@@ -836,7 +903,7 @@ fn chord_newton(
                 x.copy_from_slice(&trial);
                 std::mem::swap(&mut r, &mut r_trial);
                 if rt > 0.7 * res {
-                    *lu = None;
+                    Factorization::invalidate(lu);
                 }
                 fresh = false;
                 res = rt;
@@ -844,7 +911,7 @@ fn chord_newton(
             }
             None if !fresh => {
                 // The old Jacobian does not give a decrease: refactorize here and retry.
-                *lu = None;
+                Factorization::invalidate(lu);
             }
             None => {
                 return Err(fail(
@@ -899,6 +966,8 @@ struct Ball<'p> {
     newton_tol: f64,
     /// The last factorized Jacobian, reused across Newton iterations and steps.
     lu: std::cell::RefCell<Option<Factorization>>,
+    /// The active bottom nodes of the last [`step_constraints`].
+    wall_active: std::cell::RefCell<Vec<usize>>,
 }
 
 impl<'p> Ball<'p> {
@@ -916,6 +985,7 @@ impl<'p> Ball<'p> {
             fine,
             newton_tol: 0.0,
             lu: std::cell::RefCell::new(None),
+            wall_active: std::cell::RefCell::new(Vec::new()),
         })
     }
 
@@ -991,7 +1061,8 @@ impl<'p> Ball<'p> {
     }
 
     /// One step `t → t + k` from `x_old` with predictor `guess`; on failure two half steps,
-    /// up to `depth` times nested. Returns `(U^n, Newton iterations, sub-steps, residual)`.
+    /// up to `depth` times nested. Returns `(U^n, Newton iterations, sub-steps, residual,
+    /// sub-steps kept on a lagged domain)`.
     fn step(
         &self,
         st: &BallState,
@@ -999,7 +1070,7 @@ impl<'p> Ball<'p> {
         guess: Vec<f64>,
         k: f64,
         depth: u32,
-    ) -> Result<(Vec<f64>, usize, usize, f64)> {
+    ) -> Result<(Vec<f64>, usize, usize, f64, usize)> {
         let assembler = Assembler::new(&st.dofs);
         let locator = PointLocator::new(&st.mesh, &st.dofs);
         let mut x = guess;
@@ -1009,10 +1080,11 @@ impl<'p> Ball<'p> {
             .as_ref()
             .is_some_and(|f| f.k != k || f.generation != st.generation)
         {
-            *lu = None;
+            Factorization::invalidate(&mut lu);
         }
         let h = self.params.h();
         let mut its = 0;
+        let mut lagged = 0;
         let mut attempt = Err(Error::NewtonFailed {
             iterations: 0,
             reason: "no geometric iteration".into(),
@@ -1021,15 +1093,28 @@ impl<'p> Ball<'p> {
         // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
         // residual), then re-freeze, until the deformation no longer moves.
         for g in 0..self.params.geometry_iterations {
+            let (cons, active) = step_constraints(self.params, &st.dofs, &x);
+            {
+                let mut last = self.wall_active.borrow_mut();
+                if *last != active {
+                    // Other constraint rows: the factorized Jacobian does not fit.
+                    Factorization::invalidate(&mut lu);
+                    if self.params.newton.verbose {
+                        eprintln!("  wall film: {} active bottom nodes", active.len());
+                    }
+                    *last = active;
+                }
+            }
+            cons.distribute(&mut x);
             let mut kernel = self.kernel();
-            kernel.freeze(&st.dofs, &x);
+            kernel.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, &x));
             let sys = StepSystem {
                 assembler: &assembler,
                 locator: &locator,
                 kernel: &kernel,
                 x_old,
                 k,
-                constraints: st.cons.homogenized(),
+                constraints: cons.homogenized(),
                 fixed_transfer: (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
                     .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
             };
@@ -1041,6 +1126,7 @@ impl<'p> Ball<'p> {
                 (k, st.generation),
                 &self.params.newton,
                 self.newton_tol,
+                self.params.multifrontal,
             ) {
                 Ok((i, res)) => {
                     its += i;
@@ -1056,30 +1142,146 @@ impl<'p> Ball<'p> {
                     }
                 }
                 Err(e) => {
-                    attempt = Err(e);
+                    if g > 0 && self.params.geometry_fallback && attempt.is_ok() {
+                        // Keep the solution on the domain frozen at the previous geometric
+                        // iterate (converged there); see `BallParams::geometry_fallback`.
+                        if self.params.newton.verbose {
+                            eprintln!("  geometry {g} failed ({e}); keeping geometry {}", g - 1);
+                        }
+                        lagged = 1;
+                    } else {
+                        attempt = Err(e);
+                    }
                     break;
                 }
             }
         }
         drop(lu);
         match attempt {
-            Ok((x, its, res)) => Ok((x, its, 1, res)),
+            Ok((x, its, res)) => Ok((x, its, 1, res, lagged)),
             Err(e) if depth > 0 => {
                 if self.params.newton.verbose {
                     eprintln!("  step k = {k:.3e} failed ({e}); two half steps");
                 }
                 let half = 0.5 * k;
-                let (x1, i1, s1, _) = self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
+                let (x1, i1, s1, _, l1) = self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
                 let mut guess = x1.clone();
                 for (g, o) in guess.iter_mut().zip(x_old) {
                     *g += *g - o;
                 }
-                let (x2, i2, s2, r2) = self.step(st, &x1, guess, half, depth - 1)?;
-                Ok((x2, i1 + i2, s1 + s2, r2))
+                let (x2, i2, s2, r2, l2) = self.step(st, &x1, guess, half, depth - 1)?;
+                Ok((x2, i1 + i2, s1 + s2, r2, l1 + l2))
             }
             Err(e) => Err(e),
         }
     }
+}
+
+/// The nodal vector whose deformation decides the domain affiliation: `x` itself, or with
+/// [`BallParams::wall_film`] `= δ > 0` the deformation of the bottom nodes `x_i` whose initial
+/// point `X_i = x_i − u_i` lies within `δ h` outside `∂Ŝ` or inside `Ŝ` replaced by
+/// `x_i − X_i'`, `X_i' = (r + δ h) X_i / |X_i|` (the radial projection to distance `δ h`
+/// outside the reference disk of radius `r`): those nodes are fluid, the rest of the patch keeps
+/// the iterate's deformation.
+pub fn wall_affiliation(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> Vec<f64> {
+    let mut xa = x.to_vec();
+    let delta = params.wall_film * params.h();
+    if delta <= 0.0 {
+        return xa;
+    }
+    let nf = dofs.n_fields();
+    let r_min = RADIUS + delta;
+    for i in 0..dofs.n_nodes() {
+        let p = dofs.node_point(i);
+        if p[1] > -1.0 + 1e-12 {
+            continue;
+        }
+        let big_x = initial_point(p, [x[i * nf + UX], x[i * nf + UY]]);
+        let norm = (big_x[0] * big_x[0] + big_x[1] * big_x[1]).sqrt();
+        if norm >= r_min {
+            continue;
+        }
+        let dir = if norm > 1e-14 {
+            [big_x[0] / norm, big_x[1] / norm]
+        } else {
+            [0.0, -1.0]
+        };
+        xa[i * nf + UX] = p[0] - r_min * dir[0];
+        xa[i * nf + UY] = p[1] - r_min * dir[1];
+    }
+    xa
+}
+
+/// The constraints of one geometric iteration at the iterate `x`: [`constraints`] plus, with
+/// [`BallParams::wall_film`] `= δ > 0`, `u_i = x_i − X_i'` on every *active* bottom node `x_i`:
+/// the node `x_i + (0, h)` above it has the initial point `X_a = x_a − u_a` with
+/// `X_p = X_a − (0, h)` (the wall node's initial point if `u` were constant across the last
+/// cell layer, as the natural extension makes it) closer than `r + δ h` to the centre of `Ŝ`;
+/// `X_i' = (r + δ h) X_p / |X_p|`. The wall node then stays fluid at distance `δ h` outside `∂Ŝ`
+/// in the reference configuration, and `∇u` across the last layer measures how far the solid is
+/// pushed into it (the solid stress resists; with natural data `u` copies the solid's there and
+/// the solid passes into the wall without resistance: measured on h = 2^-4, volume −30 % and
+/// mass −2 … −30 % after t = 1.3). Returns the constraints and the active nodes.
+pub fn step_constraints(
+    params: &BallParams,
+    dofs: &DofHandler,
+    x: &[f64],
+) -> (AffineConstraints, Vec<usize>) {
+    let mut c = AffineConstraints::hanging_nodes(dofs);
+    let fields: &[usize] = if params.fix_u_bottom {
+        &[VX, VY, UX, UY]
+    } else {
+        &[VX, VY]
+    };
+    for &f in fields {
+        c.add_dirichlet(dofs, &[ids::BOTTOM], f, |_| 0.0);
+    }
+    let mut active = Vec::new();
+    let h = params.h();
+    let delta = params.wall_film * h;
+    if delta > 0.0 && !params.fix_u_bottom {
+        let nf = dofs.n_fields();
+        let key = |p: [f64; 2]| {
+            (
+                (p[0] / h * 4.0).round() as i64,
+                (p[1] / h * 4.0).round() as i64,
+            )
+        };
+        let mut by_point = std::collections::HashMap::new();
+        for i in 0..dofs.n_nodes() {
+            let p = dofs.node_point(i);
+            if p[1] < -1.0 + 1.5 * h {
+                by_point.insert(key(p), i);
+            }
+        }
+        let r_min = RADIUS + delta;
+        for i in 0..dofs.n_nodes() {
+            let p = dofs.node_point(i);
+            if p[1] > -1.0 + 1e-12 || c.is_constrained(i * nf + UX) || c.is_constrained(i * nf + UY)
+            {
+                continue;
+            }
+            let Some(&a) = by_point.get(&key([p[0], p[1] + h])) else {
+                continue;
+            };
+            let xa = initial_point(dofs.node_point(a), [x[a * nf + UX], x[a * nf + UY]]);
+            let xp = [xa[0], xa[1] - h];
+            let norm = (xp[0] * xp[0] + xp[1] * xp[1]).sqrt();
+            if norm >= r_min {
+                continue;
+            }
+            let dir = if norm > 1e-14 {
+                [xp[0] / norm, xp[1] / norm]
+            } else {
+                [0.0, -1.0]
+            };
+            c.add_line(i * nf + UX, Vec::new(), p[0] - r_min * dir[0]);
+            c.add_line(i * nf + UY, Vec::new(), p[1] - r_min * dir[1]);
+            active.push(i);
+        }
+    }
+    c.close();
+    (c, active)
 }
 
 /// `max max(|Δu_x|, |Δu_y|)` over the nodes that are solid (`x_i − u_i ∈ Ŝ`) in both nodal
@@ -1105,6 +1307,7 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
 
 /// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs).
 pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow {
+    let xa = wall_affiliation(params, dofs, x);
     let solid = falling_ball();
     let fsi = &params.fsi;
     let law = SvkEulerian::new(fsi.mu_s, fsi.lambda_s);
@@ -1126,10 +1329,12 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                 let nodes = dofs.patch_points(p);
                 let gn = dofs.patch_nodes(p);
                 let c = |f: usize, k: usize| x[gn[k] * nf + f];
+                // The deformation deciding the affiliation (see `wall_affiliation`).
+                let ca = |f: usize, k: usize| xa[gn[k] * nf + f];
                 let mut u18 = [0.0; 18];
                 for k in 0..N_NODES {
-                    u18[k] = c(UX, k);
-                    u18[9 + k] = c(UY, k);
+                    u18[k] = ca(UX, k);
+                    u18[9 + k] = ca(UY, k);
                 }
                 let mut out = [0.0; 5];
                 if dofs.patch_face_ids(p)[2] == ids::BOTTOM {
@@ -1171,21 +1376,21 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                 fv.reinit(&nodes);
                 for q in 0..fv.n_points() {
                     let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
-                    let mut u = [0.0; 2];
+                    let mut ua = [0.0; 2];
                     let mut gu = [[0.0; 2]; 2];
                     let mut vy = 0.0;
                     for &k in fv.support(q) {
                         for a in 0..2 {
-                            let ca = c(UX + a, k);
-                            u[a] += ca * phi[k];
-                            gu[a][0] += ca * g[k][0];
-                            gu[a][1] += ca * g[k][1];
+                            let cu = c(UX + a, k);
+                            ua[a] += ca(UX + a, k) * phi[k];
+                            gu[a][0] += cu * g[k][0];
+                            gu[a][1] += cu * g[k][1];
                         }
                         vy += c(VY, k) * phi[k];
                     }
                     let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
                     let j = jacobian_det(&gm);
-                    if !(j > 0.0) || !solid.contains(initial_point(fv.point(q), u)) {
+                    if !(j > 0.0) || !solid.contains(initial_point(fv.point(q), ua)) {
                         continue;
                     }
                     let sigma = law.stress(&gm);
@@ -1212,7 +1417,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         vy_mean: if s[1] > 0.0 { s[2] / s[1] } else { f64::NAN },
         solid_stress: s[3].sqrt(),
         wall_stress: s[4],
-        gap: gap(dofs, x, &solid),
+        gap: gap(dofs, &xa, &solid),
         n_dofs: dofs.n_dofs(),
         ..Default::default()
     }
@@ -1314,6 +1519,8 @@ fn read_checkpoint(dir: &Path, params: &BallParams, ball: &Ball) -> Result<Optio
         q.geometry_tol = 0.0;
         q.max_halvings = 0;
         q.checkpoint_every = 0;
+        q.multifrontal = false;
+        q.geometry_fallback = false;
         q
     };
     if normalized(&meta.params) != normalized(params) {
@@ -1440,7 +1647,7 @@ pub fn run(
             None => st.x.clone(),
         };
         let solved = ball.step(&st, &st.x, guess, k, params.max_halvings);
-        let (x_new, its, subs, res) = match solved {
+        let (x_new, its, subs, res, lagged) = match solved {
             Ok(s) => s,
             Err(e) => {
                 error = Some(format!(
@@ -1461,6 +1668,7 @@ pub fn run(
         row.k = k;
         row.newton_iterations = its;
         row.substeps = subs;
+        row.lagged_geometry = lagged;
         row.residual = res;
         row.n_cells = st.mesh.n_active_cells();
         if params.mesh == MeshMode::Interface && st.step.is_multiple_of(params.remesh_every) {
