@@ -283,7 +283,10 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let plot_runs: Vec<PlotRun> = table_runs
         .iter()
         .map(|r| PlotRun {
-            label: format!("h = 2^-{}, k = {}", r.params.refinements, r.params.dt),
+            label: format!(
+                "{} (h = 2^-{}, k = {})",
+                r.name, r.params.refinements, r.params.dt
+            ),
             rows: &r.rows,
             result: &r.result,
         })
@@ -317,21 +320,33 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let _ = writeln!(md, "## Runs\n");
     let _ = writeln!(
         md,
-        "| run | h | k | γ_s | u on bottom | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| run | h | k | γ_s | u on bottom | LU | locally modified | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | lagged-geometry steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in &runs {
         let res = &r.result;
         let _ = writeln!(
             md,
-            "| {} | 2^-{} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} |",
+            "| {} | 2^-{} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} | {} |",
             r.name,
             r.params.refinements,
             r.params.dt,
             r.params.fsi.gravity,
             if r.params.fix_u_bottom {
-                "u = 0"
+                "u = 0".to_string()
+            } else if r.params.wall_film > 0.0 {
+                format!("wall film {} h", r.params.wall_film)
             } else {
-                "natural"
+                "natural".to_string()
+            },
+            if r.params.multifrontal {
+                "multifrontal"
+            } else {
+                "COLAMD"
+            },
+            if r.params.fsi.locally_modified {
+                "yes"
+            } else {
+                "no"
             },
             res.n_dofs,
             r.rows.len() - 1,
@@ -340,6 +355,7 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
             res.mean_newton,
             res.max_newton,
             res.n_split_steps,
+            r.rows.iter().filter(|row| row.lagged_geometry > 0).count(),
             if res.finished {
                 "finished".to_string()
             } else {

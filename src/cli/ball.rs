@@ -135,6 +135,10 @@ pub struct BallArgs {
     /// geometric iterate's converged solution (`BallParams::geometry_fallback`).
     #[arg(long)]
     pub no_geometry_fallback: bool,
+    /// Keep the bottom nodes fluid at this many h outside the reference ball: their u is
+    /// constrained where the ball is in the last cell layer (`BallParams::wall_film`; 0: off).
+    #[arg(long, value_name = "DELTA", default_value_t = BallParams::default().wall_film)]
+    pub wall_film: f64,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -207,6 +211,7 @@ impl BallArgs {
         p.multifrontal = !self.colamd_lu;
         p.fsi.locally_modified = self.locally_modified;
         p.geometry_fallback = !self.no_geometry_fallback;
+        p.wall_film = self.wall_film;
         p
     }
 }
@@ -469,6 +474,7 @@ mod tests {
             colamd_lu: false,
             locally_modified: false,
             no_geometry_fallback: false,
+            wall_film: BallParams::default().wall_film,
             resume: false,
             vtu_every: 10,
         };

@@ -37,6 +37,26 @@
 //! steps (up to [`BallParams::max_halvings`] times); then the run stops with the error, its
 //! iteration count and residual history.
 //!
+//! The Jacobians are factorized by the multifrontal LU under nested dissection
+//! ([`BallParams::multifrontal`], the default; its symbolic analysis is kept while the mesh
+//! stays): on h = 2^-4 it gives the run of the COLAMD LU to all printed digits (gap, volume and
+//! mass error to 12 digits up to t = 1.01) at 0.66 instead of 1.65 s per step (0.04–0.09 s per
+//! LU). When the Newton solve on a re-frozen domain fails although the previous geometric
+//! iteration converged, the step keeps that solution ([`BallParams::geometry_fallback`]).
+//!
+//! # Contact: the wall film ([`BallParams::wall_film`])
+//! With natural data the extension copies the solid's `u` across the last cell layer, so the
+//! bottom nodes become solid as soon as the discrete ball reaches them; the no-slip wall then
+//! holds solid nodes, the solid passes into the wall without resistance (`∇u` across the layer
+//! stays small) and its reference material is lost behind it (measured on h = 2^-4: volume
+//! −30 %, mass −2 … −30 % after t = 1.3, no bounce). With `wall_film = δ > 0` the bottom nodes
+//! under the ball get `u` constrained such that their initial point lies `δ h` outside `∂Ŝ`
+//! ([`step_constraints`], per geometric iteration, continuous in the state), and the affiliation
+//! keeps every bottom node fluid ([`wall_affiliation`]): the solid never touches the wall (the
+//! seed: "solid and boundary never touch"), `∇u` across the last layer measures the compression
+//! and the solid stress resists it. This is a model of the unresolved film, not the seed's
+//! (which does not say how its ball is kept off the wall).
+//!
 //! # Mesh
 //! [`MeshMode::Uniform`] (`h = 2^{-L}`, the seed's tables) or [`MeshMode::Interface`]: every
 //! [`BallParams::remesh_every`] steps the mesh is rebuilt from the uniform base mesh of level
@@ -203,13 +223,14 @@ pub struct BallParams {
     /// 0.003), also with k/2, k/4, k/8. `false` in files written before it existed.
     #[serde(default)]
     pub geometry_fallback: bool,
-    /// Keep the nodes on the bottom fluid in the domain affiliation: where `x_i − u_i` of a
-    /// bottom node lies in `Ŝ` (or closer than `wall_film · h` to `∂Ŝ`), the deformation
-    /// *deciding the affiliation* there is replaced by one mapping the node to distance
-    /// `wall_film · h` outside `∂Ŝ` ([`wall_affiliation`]); the equations keep the iterate's `u`.
+    /// Keep the nodes on the bottom outside the ball: under the ball their `u` is constrained
+    /// such that `x_i − u_i` lies `wall_film · h` outside `∂Ŝ` ([`step_constraints`]), and the
+    /// affiliation treats every bottom node as fluid ([`wall_affiliation`]).
     /// So the no-slip wall never holds solid nodes (the seed: "solid and boundary never touch")
-    /// and the fluid film in the last cell layer carries the contact pressure. 0: off. `0` in
-    /// files written before it existed.
+    /// and the solid stress resists the compression across the last cell layer (module docs,
+    /// "Contact"). 0: off; default 0.5 (0.1 and 0.5 measured on h = 2^-4: the same fall, stop and
+    /// re-expansion, with 0.5 the ball's bottom rises from a gap of 0.011 to 0.024 afterwards,
+    /// with 0.1 it stays at 0.004). `0` in files written before it existed.
     #[serde(default)]
     pub wall_film: f64,
 }
@@ -254,7 +275,7 @@ impl Default for BallParams {
             fix_u_bottom: false,
             multifrontal: true,
             geometry_fallback: true,
-            wall_film: 0.0,
+            wall_film: 0.5,
         }
     }
 }
@@ -348,6 +369,12 @@ impl BallParams {
             return bad(
                 "max-halvings",
                 format!("must be <= 10, got {}", self.max_halvings),
+            );
+        }
+        if !(self.wall_film.is_finite() && self.wall_film >= 0.0) {
+            return bad(
+                "wall-film",
+                format!("must be finite and >= 0, got {}", self.wall_film),
             );
         }
         if self.geometry_iterations == 0 {
@@ -1212,12 +1239,16 @@ pub fn wall_affiliation(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> Ve
     xa
 }
 
+/// Bottom nodes with `|X_p| < r + δ h + WALL_BAND · h` are constrained by [`step_constraints`].
+pub const WALL_BAND: f64 = 2.0;
+
 /// The constraints of one geometric iteration at the iterate `x`: [`constraints`] plus, with
 /// [`BallParams::wall_film`] `= δ > 0`, `u_i = x_i − X_i'` on every *active* bottom node `x_i`:
 /// the node `x_i + (0, h)` above it has the initial point `X_a = x_a − u_a` with
 /// `X_p = X_a − (0, h)` (the wall node's initial point if `u` were constant across the last
-/// cell layer, as the natural extension makes it) closer than `r + δ h` to the centre of `Ŝ`;
-/// `X_i' = (r + δ h) X_p / |X_p|`. The wall node then stays fluid at distance `δ h` outside `∂Ŝ`
+/// cell layer, as the natural extension makes it) closer than `r + δ h + WALL_BAND · h` to the
+/// centre of `Ŝ`; `X_i' = max(|X_p|, r + δ h) X_p / |X_p|` (continuous in `X_p`: nodes enter
+/// and leave the set with `u_i = u_a`, no jump). The wall node then stays fluid at distance `δ h` outside `∂Ŝ`
 /// in the reference configuration, and `∇u` across the last layer measures how far the solid is
 /// pushed into it (the solid stress resists; with natural data `u` copies the solid's there and
 /// the solid passes into the wall without resistance: measured on h = 2^-4, volume −30 % and
@@ -1267,7 +1298,7 @@ pub fn step_constraints(
             let xa = initial_point(dofs.node_point(a), [x[a * nf + UX], x[a * nf + UY]]);
             let xp = [xa[0], xa[1] - h];
             let norm = (xp[0] * xp[0] + xp[1] * xp[1]).sqrt();
-            if norm >= r_min {
+            if norm >= r_min + WALL_BAND * h {
                 continue;
             }
             let dir = if norm > 1e-14 {
@@ -1275,8 +1306,10 @@ pub fn step_constraints(
             } else {
                 [0.0, -1.0]
             };
-            c.add_line(i * nf + UX, Vec::new(), p[0] - r_min * dir[0]);
-            c.add_line(i * nf + UY, Vec::new(), p[1] - r_min * dir[1]);
+            // Continuous in X_p: X_p itself (u copied from the node above) outside r_min.
+            let r = norm.max(r_min);
+            c.add_line(i * nf + UX, Vec::new(), p[0] - r * dir[0]);
+            c.add_line(i * nf + UY, Vec::new(), p[1] - r * dir[1]);
             active.push(i);
         }
     }
@@ -1929,6 +1962,60 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wall_film_keeps_the_bottom_nodes_outside_the_reference_ball() {
+        let mut p = BallParams::default();
+        p.refinements = 3;
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        // The ball translated by 0.65 down: its bottom 0.05 below the wall.
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for i in 0..dofs.n_nodes() {
+            x[i * nf + UY] = -0.65;
+        }
+        let solid = falling_ball();
+        let base = constraints(&dofs, false).n_constraints();
+        p.wall_film = 0.0;
+        let (c, active) = step_constraints(&p, &dofs, &x);
+        assert!(active.is_empty());
+        assert_eq!(c.n_constraints(), base);
+        p.wall_film = 0.1;
+        let (c, active) = step_constraints(&p, &dofs, &x);
+        assert!(!active.is_empty());
+        assert_eq!(c.n_constraints(), base + 2 * active.len());
+        let mut y = x.clone();
+        c.distribute(&mut y);
+        let r_min = RADIUS + 0.1 * p.h();
+        for i in 0..dofs.n_nodes() {
+            let pt = dofs.node_point(i);
+            if pt[1] > -1.0 + 1e-12 {
+                continue;
+            }
+            let big_x = initial_point(pt, [y[i * nf + UX], y[i * nf + UY]]);
+            let norm = (big_x[0] * big_x[0] + big_x[1] * big_x[1]).sqrt();
+            if active.contains(&i) {
+                assert!(norm >= r_min - 1e-12, "node {pt:?}: |X| = {norm}");
+                assert!(!solid.contains(big_x));
+            }
+            // The affiliation never holds a solid bottom node.
+            let xa = wall_affiliation(&p, &dofs, &y);
+            let xa_i = initial_point(pt, [xa[i * nf + UX], xa[i * nf + UY]]);
+            assert!(!solid.contains(xa_i), "node {pt:?} solid");
+        }
+        // Nodes directly under the ball's centre are active, far ones not.
+        let at = |x0: f64| {
+            (0..dofs.n_nodes())
+                .find(|&i| {
+                    let q = dofs.node_point(i);
+                    (q[0] - x0).abs() < 1e-12 && q[1] < -1.0 + 1e-12
+                })
+                .unwrap()
+        };
+        assert!(active.contains(&at(0.0)));
+        assert!(!active.contains(&at(0.875)));
+    }
 
     #[test]
     fn defaults_are_valid_and_bad_values_are_named() {
