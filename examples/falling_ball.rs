@@ -82,6 +82,22 @@ struct Args {
     /// Print every Newton iteration.
     #[arg(long)]
     verbose: bool,
+    /// faer's LU (COLAMD) of the equilibrated matrix instead of the multifrontal LU (default).
+    #[arg(long)]
+    colamd_lu: bool,
+    /// Locally modified finite elements on the interface patches (`FsiParams::locally_modified`).
+    #[arg(long)]
+    locally_modified: bool,
+    /// Fail a step whose re-frozen Newton solve fails (no `BallParams::geometry_fallback`).
+    #[arg(long)]
+    no_geometry_fallback: bool,
+    /// Keep the bottom nodes fluid in the affiliation, at this many h outside the reference
+    /// ball (`BallParams::wall_film`; 0: off).
+    #[arg(long, default_value_t = 0.0)]
+    wall_film: f64,
+    /// Newton iterations per frozen-domain solve.
+    #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
+    newton_max_iter: usize,
 }
 
 fn main() {
@@ -106,6 +122,11 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 }
                 p.newton.verbose = args.verbose;
                 p.fix_u_bottom = args.fix_u_bottom && !args.free_u_bottom;
+                p.multifrontal = !args.colamd_lu;
+                p.fsi.locally_modified = args.locally_modified;
+                p.newton.max_iterations = args.newton_max_iter;
+                p.geometry_fallback = !args.no_geometry_fallback;
+                p.wall_film = args.wall_film;
                 let dir = args.out.join(format!("{}h{level}_k{dt}", args.tag));
                 run_one(&p, &dir, &args)?;
             }
@@ -262,7 +283,10 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let plot_runs: Vec<PlotRun> = table_runs
         .iter()
         .map(|r| PlotRun {
-            label: format!("h = 2^-{}, k = {}", r.params.refinements, r.params.dt),
+            label: format!(
+                "{} (h = 2^-{}, k = {})",
+                r.name, r.params.refinements, r.params.dt
+            ),
             rows: &r.rows,
             result: &r.result,
         })
@@ -296,21 +320,33 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let _ = writeln!(md, "## Runs\n");
     let _ = writeln!(
         md,
-        "| run | h | k | γ_s | u on bottom | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| run | h | k | γ_s | u on bottom | LU | locally modified | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | lagged-geometry steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in &runs {
         let res = &r.result;
         let _ = writeln!(
             md,
-            "| {} | 2^-{} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} |",
+            "| {} | 2^-{} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} | {} |",
             r.name,
             r.params.refinements,
             r.params.dt,
             r.params.fsi.gravity,
             if r.params.fix_u_bottom {
-                "u = 0"
+                "u = 0".to_string()
+            } else if r.params.wall_film > 0.0 {
+                format!("wall film {} h", r.params.wall_film)
             } else {
-                "natural"
+                "natural".to_string()
+            },
+            if r.params.multifrontal {
+                "multifrontal"
+            } else {
+                "COLAMD"
+            },
+            if r.params.fsi.locally_modified {
+                "yes"
+            } else {
+                "no"
             },
             res.n_dofs,
             r.rows.len() - 1,
@@ -319,6 +355,7 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
             res.mean_newton,
             res.max_newton,
             res.n_split_steps,
+            r.rows.iter().filter(|row| row.lagged_geometry > 0).count(),
             if res.finished {
                 "finished".to_string()
             } else {
