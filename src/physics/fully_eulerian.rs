@@ -876,8 +876,10 @@ mod tests {
 
     /// The element Jacobian of a locally modified patch (P1 on its triangles, resolved and
     /// unresolved) against central differences, affiliation and geometry frozen.
-    #[test]
-    fn jacobian_matches_finite_differences_on_locally_modified_patches() {
+    /// A slab `(0, 2) × (0.5, 1)` whose lower edge crosses the patch `patch(0.4, 0.42)` between
+    /// opposite edges: the slab, the patch, its coefficients, and its resolved modification
+    /// with the same patch marked unresolved.
+    fn slab_modified_patch() -> (Rectangle, [[f64; 2]; 9], Vec<f64>, [ModifiedPatch; 2]) {
         let slab = Rectangle {
             min: [0.0, 0.5],
             max: [2.0, 1.0],
@@ -889,7 +891,13 @@ mod tests {
         assert!(mp.resolved && mp.moved[4]);
         let mut unresolved = mp.clone();
         unresolved.resolved = false;
-        for m in [mp, unresolved] {
+        (slab, nodes, c, [mp, unresolved])
+    }
+
+    #[test]
+    fn jacobian_matches_finite_differences_on_locally_modified_patches() {
+        let (slab, nodes, c, patches) = slab_modified_patch();
+        for m in patches {
             let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
             kernel.modified_patches = Some(Arc::new(vec![Some(m.clone())]));
             let frozen = Frozen {
@@ -912,16 +920,7 @@ mod tests {
     /// unmodified cells (the form before the modified patches were honoured) it does not.
     #[test]
     fn q2_tested_form_on_locally_modified_patches_is_the_discrete_one_for_linear_weights() {
-        let slab = Rectangle {
-            min: [0.0, 0.5],
-            max: [2.0, 1.0],
-        };
-        let nodes = patch(0.4, 0.42);
-        let c = coefficients(&nodes);
-        let mp = crate::ips::modified::modify_patch(&slab, &nodes, &c[UX * 9..], &[false; 9])
-            .expect("the slab's edge crosses the patch between opposite edges");
-        let mut unresolved = mp.clone();
-        unresolved.resolved = false;
+        let (slab, nodes, c, patches) = slab_modified_patch();
         let ctx = PatchContext {
             patch: 0,
             nodes: &nodes,
@@ -949,7 +948,7 @@ mod tests {
             kernel.residual_tested_q2_into(&ctx, &mut s, &mut t, &mut q2);
             (q1.vector, q2)
         };
-        for m in [mp, unresolved] {
+        for m in patches {
             let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
             kernel.frozen_affiliation = Some(Arc::new(vec![c[UX * 9..].try_into().unwrap()]));
             kernel.modified_patches = Some(Arc::new(vec![Some(m.clone())]));

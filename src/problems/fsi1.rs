@@ -1320,3 +1320,47 @@ fn geometry_phase_times(times: &[[f64; 3]]) -> [f64; 3] {
         .iter()
         .fold([0.0; 3], |a, t| [a[0] + t[0], a[1] + t[1], a[2] + t[2]])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::fe::element::CHILD_NODES;
+
+    /// The DWR flags with the interface layer contain every cut cell and every cell sharing a
+    /// node with one; without the layer, uncut neighbours stay unflagged.
+    #[test]
+    fn dwr_flags_with_layer_refine_the_neighbours_of_cut_cells() {
+        let mesh = QuadMesh::new(coarse_mesh(Some(21)).unwrap(), 2).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let x = vec![0.0; dofs.n_dofs()];
+        let mut patch = vec![0.0; dofs.n_patches()];
+        patch[0] = 1.0;
+        let est = DwrEstimate { patch, total: 1.0 };
+        let cut: Vec<bool> =
+            crate::output::pictures::cell_affiliation(&dofs, &x, &turek_hron_bar(), UX)
+                .iter()
+                .map(Option::is_none)
+                .collect();
+        let cell_nodes = |c: usize| CHILD_NODES[c % 4].map(|k| dofs.patch_nodes(c / 4)[k]);
+        let mut near = vec![false; dofs.n_nodes()];
+        for c in (0..cut.len()).filter(|&c| cut[c]) {
+            for n in cell_nodes(c) {
+                near[n] = true;
+            }
+        }
+        let neighbours: Vec<usize> = (0..cut.len())
+            .filter(|&c| !cut[c] && c / 4 != 0 && cell_nodes(c).iter().any(|&n| near[n]))
+            .collect();
+        assert!(cut.iter().filter(|&&c| c).count() > 10 && neighbours.len() > 10);
+        let with = dwr_flags_with_layer(&dofs, &x, &est, true);
+        let without = dwr_flags_with_layer(&dofs, &x, &est, false);
+        for c in 0..cut.len() {
+            if cut[c] {
+                assert!(with[c] && without[c], "cut cell {c} not flagged");
+            }
+        }
+        assert!(neighbours.iter().all(|&c| with[c]));
+        assert!(neighbours.iter().all(|&c| !without[c]));
+        assert!(with[0] && without[0], "the marked patch");
+    }
+}
