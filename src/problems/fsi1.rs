@@ -464,8 +464,11 @@ fn solve_geometric_fixed_point(
         }
         let system = AssembledSystem::new(assembler, &frozen, cons);
         let old = x.clone();
-        if !history.is_empty() {
-            // Phases changed at some quadrature points: a different matrix.
+        if !history.is_empty() && !kernel.params.locally_modified {
+            // Phases changed at some quadrature points: a different matrix. (With locally
+            // modified patches the frozen geometry, and so the matrix, moves continuously with
+            // the deformation: a lagged LU decides itself, by its GMRES iteration count,
+            // whether its factors still serve.)
             solver.expect_new_matrix();
         }
         let rep = newton::solve(&system, x, solver, &settings)?;
