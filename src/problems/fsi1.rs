@@ -1262,11 +1262,11 @@ pub fn drag_estimate(
         rhs: vec![0.0; dofs.n_dofs()],
         lifting: Some(cylinder_test_function(dofs, VX)),
     };
-    let mut solver: Box<dyn LinearSolver> = if params.multifrontal {
-        Box::new(MultifrontalSolver::new())
-    } else {
-        Box::new(DirectSolver::new())
-    };
+    // The solve's LU choice (multifrontal, equilibrated), factorized fresh for the dual.
+    let mut solver = Fsi1Solver::new(&Fsi1Params {
+        lagged_lu: None,
+        ..params.clone()
+    });
     let (est, _) = estimator::jacobian_dual_estimate_with(
         mesh,
         &assembler,
@@ -1274,7 +1274,7 @@ pub fn drag_estimate(
         &cons,
         x,
         &data,
-        solver.as_mut(),
+        solver.as_dyn(),
     )?;
     Ok(est)
 }
