@@ -75,6 +75,7 @@ use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patc
 use crate::physics::poisson::TestValues;
 use crate::physics::solid_law::{jacobian_det, jacobian_det_derivative, SvkEulerian};
 use nalgebra::Matrix2;
+use rayon::prelude::*;
 use std::sync::Arc;
 
 /// Field index of `v_x`.
@@ -138,6 +139,53 @@ pub fn default_solid_det_min() -> f64 {
     0.2
 }
 
+/// Per-patch node masks of the closures of the discrete phases (see
+/// [`FullyEulerian::closure_masks`]): bit `k` if local node `k` of the patch is a node of a
+/// solid patch or a vertex of a solid triangle of a resolved modified patch anywhere in the
+/// mesh, bit `16 + k` likewise for the fluid. Unresolved cut patches mark nothing (their
+/// interface is not a set of element edges), so their nodes keep both terms unless another
+/// patch marks them.
+pub fn closure_masks(
+    dofs: &crate::fe::DofHandler,
+    solid: &dyn ReferenceSolid,
+    sampler: &PatchSampler,
+    modified: &[Option<ModifiedPatch>],
+    u_local: &[[f64; 18]],
+) -> Vec<u32> {
+    let n_patches = dofs.n_patches();
+    let local: Vec<u32> = (0..n_patches)
+        .into_par_iter()
+        .map(|p| match &modified[p] {
+            Some(m) if m.resolved => m.triangles.iter().fold(0u32, |acc, t| {
+                let shift = if t.solid { 0 } else { 16 };
+                t.nodes.iter().fold(acc, |a, &k| a | 1 << (shift + k))
+            }),
+            Some(_) => 0,
+            None => match sampler.classify(solid, &dofs.patch_points(p), &u_local[p]) {
+                PatchAffiliation::Solid => 0x1ff,
+                PatchAffiliation::Fluid => 0x1ff << 16,
+                PatchAffiliation::Cut => 0,
+            },
+        })
+        .collect();
+    let mut node = vec![0u32; dofs.n_nodes()];
+    for (p, &m) in local.iter().enumerate() {
+        for (k, &n) in dofs.patch_nodes(p).iter().enumerate() {
+            node[n] |= ((m >> k) & 1) | ((m >> (16 + k)) & 1) << 16;
+        }
+    }
+    (0..n_patches)
+        .map(|p| {
+            dofs.patch_nodes(p)
+                .iter()
+                .enumerate()
+                .fold(0u32, |a, (k, &n)| {
+                    a | (node[n] & 1) << k | (node[n] >> 16 & 1) << (16 + k)
+                })
+        })
+        .collect()
+}
+
 /// The Fully Eulerian patch kernel.
 #[derive(Clone)]
 pub struct FullyEulerian {
@@ -156,6 +204,15 @@ pub struct FullyEulerian {
     /// [`FsiParams::locally_modified`]. Used by the discrete residual and Jacobian only (the
     /// Q2-tested residual of the estimator keeps the cut rule).
     pub modified_patches: Option<Arc<Vec<Option<ModifiedPatch>>>>,
+    /// Per patch, which of its nine nodes lie in the closure of the resolved discrete solid
+    /// (bits 0..9) and of the discrete fluid (bits 16..25), set with
+    /// [`Self::modified_patches`] ([`closure_masks`]). The extension terms are tested only
+    /// with the functions of the other phase's interior: `α_u (∇u, ∇ψ_i)_F` skips solid-closure
+    /// nodes `i` and `α_p (∇p, ∇ξ_i)_S` skips fluid-closure nodes, so that a node on the
+    /// interface carries the deformation equation and the divergence equation alone — the
+    /// test space `ψ_f ∈ H¹_0(F(t); I)` of Problem 6.7 (the extension with Dirichlet data on
+    /// the interface, seed §6.2).
+    pub closure_masks: Option<Arc<Vec<u32>>>,
     /// If set, the backward-Euler time derivative terms of one step (see [`TimeTerms`]).
     pub time: Option<TimeTerms>,
 }
@@ -242,6 +299,7 @@ impl FullyEulerian {
             solid,
             frozen_affiliation: None,
             modified_patches: None,
+            closure_masks: None,
             time: None,
         }
     }
@@ -254,6 +312,10 @@ impl FullyEulerian {
         let u = Self::local_deformations(dofs, x);
         self.modified_patches = (self.params.locally_modified && self.fe == FeQ::Q1)
             .then(|| Arc::new(modified_patches(dofs, self.solid.as_ref(), &u)));
+        self.closure_masks = self.modified_patches.as_ref().map(|m| {
+            let sampler = PatchSampler::new(self.fe, self.params.cut_depth.max(2));
+            Arc::new(closure_masks(dofs, self.solid.as_ref(), &sampler, m, &u))
+        });
         self.frozen_affiliation = Some(Arc::new(u));
     }
 
@@ -458,6 +520,10 @@ impl FullyEulerian {
                 }
             },
         };
+        // Rows the extension terms skip (see [`Self::closure_masks`]).
+        let mask = self.closure_masks.as_ref().map_or(0, |m| m[ctx.patch]);
+        let extends_u = |i: usize| mask & (1 << i) == 0;
+        let extends_p = |i: usize| mask & (1 << (16 + i)) == 0;
         let coef = |f: usize| &c[f * 9..f * 9 + 9];
         let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
         // Backward Euler: 1/k and the old coefficients (zero 1/k: stationary).
@@ -560,8 +626,10 @@ impl FullyEulerian {
                         out.vector[a * 9 + i] += w
                             * (rho_f * (dtv[a] + conv[a]) * tphi[i] + mu_f * visc
                                 - st.p * tg[i][a]);
-                        let lap = st.gu[a][0] * tg[i][0] + st.gu[a][1] * tg[i][1];
-                        out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
+                        if extends_u(i) {
+                            let lap = st.gu[a][0] * tg[i][0] + st.gu[a][1] * tg[i][1];
+                            out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
+                        }
                     }
                     out.vector[P * 9 + i] += w * div * tphi[i];
                 }
@@ -590,8 +658,10 @@ impl FullyEulerian {
                             }
                             out.matrix[row + P * 9 + j] -= w * phi[j] * g[i][a];
                             out.matrix[(P * 9 + i) * n + a * 9 + j] += w * g[j][a] * phi[i];
-                            out.matrix[((UX + a) * 9 + i) * n + (UX + a) * 9 + j] +=
-                                w * alpha_u * gij;
+                            if extends_u(i) {
+                                out.matrix[((UX + a) * 9 + i) * n + (UX + a) * 9 + j] +=
+                                    w * alpha_u * gij;
+                            }
                         }
                     }
                 }
@@ -623,8 +693,10 @@ impl FullyEulerian {
                         let def = dtu[a] + cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a];
                         out.vector[(UX + a) * 9 + i] += w * sd * def * tphi[i];
                     }
-                    let lap_p = st.gp[0] * tg[i][0] + st.gp[1] * tg[i][1];
-                    out.vector[P * 9 + i] += w * alpha_p * lap_p;
+                    if extends_p(i) {
+                        let lap_p = st.gp[0] * tg[i][0] + st.gp[1] * tg[i][1];
+                        out.vector[P * 9 + i] += w * alpha_p * lap_p;
+                    }
                 }
                 if !jac {
                     continue;
@@ -666,7 +738,9 @@ impl FullyEulerian {
                             out.matrix[row_d + (UX + a) * 9 + j] +=
                                 w * sd * (v_grad_j + inv_k * phi[j]) * phi[i];
                         }
-                        out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
+                        if extends_p(i) {
+                            out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
+                        }
                     }
                 }
             }
