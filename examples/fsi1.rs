@@ -27,7 +27,9 @@
 //! (Newton and geometry iterations on stderr), `--multifrontal` (the multifrontal LU,
 //! [`eulerfsi::solver::multifrontal`]), `--downstream-columns N` (coarse columns
 //! between the cylinder's box and the outflow; the default 22 puts a mesh line on the bar's
-//! tip, 21 does not), `--first-refinements N` (global refinements of the bulk; default 2).
+//! tip, 21 does not), `--first-refinements N` (global refinements of the bulk; default 2),
+//! `--inflow U` (mean inflow `Ū`, default 0.2) and `--gravity g` (on the solid, default 0:
+//! with `--inflow 0` a csm-like test of the solid's discretization on the fsi-1 meshes).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -57,6 +59,8 @@ struct Options {
     verbose: bool,
     downstream_columns: Option<usize>,
     first_refinements: Option<u8>,
+    inflow: Option<f64>,
+    gravity: Option<f64>,
     out: PathBuf,
 }
 
@@ -78,6 +82,8 @@ fn parse() -> Result<Options, String> {
         verbose: false,
         downstream_columns: None,
         first_refinements: None,
+        inflow: None,
+        gravity: None,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -112,6 +118,8 @@ fn parse() -> Result<Options, String> {
             "--interior-level" => {
                 o.interior_level = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
+            "--inflow" => o.inflow = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
+            "--gravity" => o.gravity = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--max-dofs" => o.max_dofs = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--out" => {
                 o.out = PathBuf::from(value(&a)?);
@@ -219,6 +227,12 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         study.params.multifrontal = o.multifrontal;
         study.params.newton.verbose = o.verbose;
         study.downstream_columns = o.downstream_columns;
+        if let Some(u) = o.inflow {
+            study.params.inflow = u;
+        }
+        if let Some(g) = o.gravity {
+            study.params.fsi.gravity = g;
+        }
         let mut params = serde_json::Map::new();
         params.insert("study".into(), serde_json::to_value(&study).unwrap());
         let dir = o.out.join(name);

@@ -130,7 +130,14 @@ impl Fsi1Params {
         positive("viscosity", self.fsi.nu_f)?;
         positive("rho-s", self.fsi.rho_s)?;
         positive("mu-s", self.fsi.mu_s)?;
-        positive("inflow", self.inflow)?;
+        for (name, v) in [("inflow", self.inflow), ("gravity", self.fsi.gravity)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::InvalidParameter {
+                    name: name.into(),
+                    reason: format!("must be finite and >= 0, got {v}"),
+                });
+            }
+        }
         if !(self.fsi.lambda_s.is_finite() && self.fsi.lambda_s > -self.fsi.mu_s) {
             return Err(Error::InvalidParameter {
                 name: "lambda-s".into(),
@@ -483,10 +490,26 @@ fn solve_geometric_fixed_point(
         let change = csm::solid_motion(dofs, kernel.solid.as_ref(), &old, x);
         history.push((rep.iterations(), change));
         if params.newton.verbose {
+            let tip = tip_deformation(dofs, x, &frozen, TIP).map_or(f64::NAN, |t| t.1[1]);
+            // Where the deformation changed most.
+            let (at, _) = (0..dofs.n_nodes()).fold((0, -1.0), |(m, d), n| {
+                let dn = (x[n * nf + UX] - old[n * nf + UX])
+                    .abs()
+                    .max((x[n * nf + UY] - old[n * nf + UY]).abs());
+                if dn > d {
+                    (n, dn)
+                } else {
+                    (m, d)
+                }
+            });
+            let pt = dofs.node_point(at);
             eprintln!(
-                "  geometry iteration {}: {} Newton steps, max|du| = {change:.3e}",
+                "  geometry iteration {}: {} Newton steps, max|du| = {change:.3e}, u_y(A) = \
+                 {tip:.6e}, largest change of u at ({:.5}, {:.5})",
                 history.len(),
-                rep.iterations()
+                rep.iterations(),
+                pt[0],
+                pt[1]
             );
         }
         let n = history.len();
