@@ -503,11 +503,16 @@ fn solve_geometric_fixed_point(
                 }
             });
             let pt = dofs.node_point(at);
+            let (_, lift) = residual_forces(dofs, assembler, &frozen, x);
+            let base = boundary_force_parts(dofs, x, &kernel.params)[1];
             eprintln!(
                 "  geometry iteration {}: {} Newton steps, max|du| = {change:.3e}, u_y(A) = \
-                 {tip:.6e}, largest change of u at ({:.5}, {:.5})",
+                 {tip:.6e}, lift {lift:.5}, base force ({:.5}, {:.5}), largest change of u \
+                 at ({:.5}, {:.5})",
                 history.len(),
                 rep.iterations(),
+                base[0],
+                base[1],
                 pt[0],
                 pt[1]
             );
