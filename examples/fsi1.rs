@@ -29,7 +29,8 @@
 //! between the cylinder's box and the outflow; the default 22 puts a mesh line on the bar's
 //! tip, 21 does not), `--first-refinements N` (global refinements of the bulk; default 2),
 //! `--inflow U` (mean inflow `Ū`, default 0.2) and `--gravity g` (on the solid, default 0:
-//! with `--inflow 0` a csm-like test of the solid's discretization on the fsi-1 meshes).
+//! with `--inflow 0` a csm-like test of the solid's discretization on the fsi-1 meshes),
+//! `--mu-s`, `--lambda-s` (Lamé parameters of the bar, default 5e5, 2e6).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -61,6 +62,8 @@ struct Options {
     first_refinements: Option<u8>,
     inflow: Option<f64>,
     gravity: Option<f64>,
+    mu_s: Option<f64>,
+    lambda_s: Option<f64>,
     out: PathBuf,
 }
 
@@ -84,6 +87,8 @@ fn parse() -> Result<Options, String> {
         first_refinements: None,
         inflow: None,
         gravity: None,
+        mu_s: None,
+        lambda_s: None,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -120,6 +125,8 @@ fn parse() -> Result<Options, String> {
             }
             "--inflow" => o.inflow = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--gravity" => o.gravity = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
+            "--mu-s" => o.mu_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
+            "--lambda-s" => o.lambda_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--max-dofs" => o.max_dofs = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--out" => {
                 o.out = PathBuf::from(value(&a)?);
@@ -232,6 +239,12 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         }
         if let Some(g) = o.gravity {
             study.params.fsi.gravity = g;
+        }
+        if let Some(m) = o.mu_s {
+            study.params.fsi.mu_s = m;
+        }
+        if let Some(l) = o.lambda_s {
+            study.params.fsi.lambda_s = l;
         }
         let mut params = serde_json::Map::new();
         params.insert("study".into(), serde_json::to_value(&study).unwrap());
