@@ -61,7 +61,7 @@ pub struct Fsi1Args {
         allow_hyphen_values = true
     )]
     pub gravity: f64,
-    /// Mean inflow velocity Ū in m/s (finite, > 0); the parabolic profile peaks at 1.5 Ū.
+    /// Mean inflow velocity Ū in m/s (finite, ≥ 0); the parabolic profile peaks at 1.5 Ū.
     #[arg(long, value_name = "M/S", default_value_t = defaults().inflow, allow_hyphen_values = true)]
     pub inflow: f64,
     /// Finite element for all five fields.
