@@ -463,11 +463,32 @@ impl FaceValues {
 
     /// Evaluates on face `f` (numbered as in [`crate::mesh::coarse`]) of the patch `nodes`.
     pub fn reinit(&mut self, nodes: &[[f64; 2]; N_NODES], f: usize) {
+        self.reinit_split(nodes, f, &[]);
+    }
+
+    /// [`Self::reinit`] with the face additionally split at the face parameters `breaks`
+    /// (in `(0, 1)`, the face's two cell edges being `[0, 1/2]` and `[1/2, 1]`): `n_1d` Gauss
+    /// points on every piece, for integrands that jump at known points of the face.
+    pub fn reinit_split(&mut self, nodes: &[[f64; 2]; N_NODES], f: usize, breaks: &[f64]) {
         let (x1, w1) = super::quadrature::gauss_1d(self.n_1d);
+        let mut ends = vec![0.0, 0.5, 1.0];
+        ends.extend(breaks.iter().copied().filter(|&t| t > 0.0 && t < 1.0));
+        ends.sort_by(f64::total_cmp);
+        ends.dedup();
+        let m = x1.len() * (ends.len() - 1);
+        for v in [&mut self.ref_points, &mut self.points, &mut self.normals] {
+            v.resize(m, [0.0; 2]);
+        }
+        self.weights.resize(m, 0.0);
+        self.jxw.resize(m, 0.0);
+        self.values.resize(m, [0.0; N_NODES]);
+        self.grads.resize(m, [[0.0; 2]; N_NODES]);
         let mut k = 0;
-        for half in 0..2 {
+        for piece in ends.windows(2) {
+            let (a, b) = (piece[0], piece[1]);
             for (t, w) in x1.iter().zip(&w1) {
-                let t = 0.5 * (half as f64 + t);
+                // Gauss points on [0, 1] (weights summing to 1) mapped onto [a, b].
+                let t = a + (b - a) * t;
                 let p = match f {
                     0 => [0.0, t],
                     1 => [1.0, t],
@@ -475,7 +496,7 @@ impl FaceValues {
                     _ => [t, 1.0],
                 };
                 self.ref_points[k] = p;
-                self.weights[k] = 0.5 * w;
+                self.weights[k] = (b - a) * w;
                 k += 1;
             }
         }
@@ -573,5 +594,33 @@ mod face_tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn split_face_integrates_a_jump_exactly() {
+        // Face 2 (bottom, y = 0) of the patch [0, 2] x [0, 1]; the integrand x² for x < 0.7,
+        // 5 for x > 0.7: exact with the split at t = 0.35, not without.
+        let mut nodes = [[0.0; 2]; 9];
+        for b in 0..3 {
+            for a in 0..3 {
+                nodes[a + 3 * b] = [a as f64, b as f64 / 2.0];
+            }
+        }
+        let exact = 0.7f64.powi(3) / 3.0 + 5.0 * 1.3;
+        let integral = |fv: &FaceValues| -> f64 {
+            (0..fv.n_points())
+                .map(|q| {
+                    let x = fv.point(q)[0];
+                    fv.jxw(q) * if x < 0.7 { x * x } else { 5.0 }
+                })
+                .sum()
+        };
+        let mut fv = FaceValues::new(FeQ::Q1, 2);
+        fv.reinit_split(&nodes, 2, &[0.35]);
+        assert_eq!(fv.n_points(), 6);
+        assert!((integral(&fv) - exact).abs() < 1e-13, "{}", integral(&fv));
+        fv.reinit(&nodes, 2);
+        assert_eq!(fv.n_points(), 4);
+        assert!((integral(&fv) - exact).abs() > 1e-3);
     }
 }

@@ -719,7 +719,26 @@ pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f6
                 continue;
             }
             let nodes = dofs.patch_points(patch);
-            fv.reinit(&nodes, f);
+            // The base's corners (the bar's edges y = 0.19, 0.21 meeting the circle; `u = 0`
+            // on the circle, so they do not move) split the face: the integrand jumps there
+            // from the fluid stress to the solid's. Measured without the split: the boundary
+            // drag moved by up to 0.2 N/m between 3 and 6 Gauss points per edge.
+            let face_nodes = match f {
+                0 => [0, 3, 6],
+                1 => [2, 5, 8],
+                2 => [0, 1, 2],
+                _ => [6, 7, 8],
+            };
+            let mut breaks = Vec::new();
+            for half in 0..2 {
+                let (a, b) = (nodes[face_nodes[half]], nodes[face_nodes[half + 1]]);
+                for y in [rect.min[1], rect.max[1]] {
+                    if (a[1] - y) * (b[1] - y) < 0.0 && a[0].min(b[0]) >= rect.min[0] {
+                        breaks.push(0.5 * (half as f64 + (y - a[1]) / (b[1] - a[1])));
+                    }
+                }
+            }
+            fv.reinit_split(&nodes, f, &breaks);
             let gn = dofs.patch_nodes(patch);
             for q in 0..fv.n_points() {
                 let (phi, g) = (fv.values(q), fv.grads(q));
