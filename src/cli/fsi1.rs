@@ -61,7 +61,7 @@ pub struct Fsi1Args {
         allow_hyphen_values = true
     )]
     pub gravity: f64,
-    /// Mean inflow velocity Ū in m/s (finite, ≥ 0); the parabolic profile peaks at 1.5 Ū.
+    /// Mean inflow velocity Ū in m/s (finite, > 0, or 0 with --gravity > 0); the parabolic profile peaks at 1.5 Ū.
     #[arg(long, value_name = "M/S", default_value_t = defaults().inflow, allow_hyphen_values = true)]
     pub inflow: f64,
     /// Finite element for all five fields.
@@ -234,6 +234,13 @@ impl BenchmarkCommand for Fsi1Args {
     fn validate(&self) -> eulerfsi::Result<()> {
         let study = self.study();
         study.params.validate()?;
+        // Ū = 0 only with a load on the bar (the bar at rest under its weight).
+        if !(self.inflow > 0.0 || (self.inflow == 0.0 && self.gravity > 0.0)) {
+            return Err(invalid(
+                "inflow",
+                format!("must be > 0 (or 0 with --gravity > 0), got {}", self.inflow),
+            ));
+        }
         positive("alpha-u", self.alpha_u)?;
         positive("alpha-p", self.alpha_p)?;
         positive("deformation-scale", self.deformation_scale)?;
