@@ -93,8 +93,14 @@ struct Args {
     no_geometry_fallback: bool,
     /// Keep the bottom nodes fluid in the affiliation, at this many h outside the reference
     /// ball (`BallParams::wall_film`; 0: off).
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = BallParams::default().wall_film)]
     wall_film: f64,
+    /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).
+    #[arg(long, default_value_t = 1.0)]
+    theta: f64,
+    /// Shifted Crank–Nicolson: θ = 1/2 + k (overrides `--theta`).
+    #[arg(long)]
+    shifted_cn: bool,
     /// Newton iterations per frozen-domain solve.
     #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
     newton_max_iter: usize,
@@ -127,6 +133,11 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton.max_iterations = args.newton_max_iter;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
+                p.theta = if args.shifted_cn {
+                    0.5 + dt
+                } else {
+                    args.theta
+                };
                 let dir = args.out.join(format!("{}h{level}_k{dt}", args.tag));
                 run_one(&p, &dir, &args)?;
             }
@@ -320,16 +331,17 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let _ = writeln!(md, "## Runs\n");
     let _ = writeln!(
         md,
-        "| run | h | k | γ_s | u on bottom | LU | locally modified | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | lagged-geometry steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| run | h | k | θ | γ_s | u on bottom | LU | locally modified | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | lagged-geometry steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in &runs {
         let res = &r.result;
         let _ = writeln!(
             md,
-            "| {} | 2^-{} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} | {} |",
+            "| {} | 2^-{} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} | {} |",
             r.name,
             r.params.refinements,
             r.params.dt,
+            r.params.theta,
             r.params.fsi.gravity,
             if r.params.fix_u_bottom {
                 "u = 0".to_string()

@@ -215,6 +215,19 @@ pub struct FullyEulerian {
     pub closure_masks: Option<Arc<Vec<u32>>>,
     /// If set, the backward-Euler time derivative terms of one step (see [`TimeTerms`]).
     pub time: Option<TimeTerms>,
+    /// θ of the θ-scheme: the weight of the *dynamic* spatial terms at the iterate (1:
+    /// backward Euler, the default). Dynamic: convection, viscous stress and the do-nothing
+    /// correction in the fluid; convection, gravity and the St. Venant–Kirchhoff stress in the
+    /// solid; `(v − w)·∇u − v` in the deformation equation. The time derivatives, the pressure,
+    /// the divergence, the extensions and the LPS stabilization stay fully implicit (weight 1).
+    /// The other `1 − θ` of the dynamic terms is the explicit part, assembled separately at the
+    /// old solution ([`Self::explicit_weight`]).
+    pub theta: f64,
+    /// If set, the kernel evaluates *only* the dynamic terms (see [`Self::theta`]) at its
+    /// coefficients, times this weight (`1 − θ`), without time derivatives and without a
+    /// Jacobian: the explicit part of the θ-scheme, evaluated at the transferred old solution
+    /// on the frozen domain of the step.
+    pub explicit_weight: Option<f64>,
 }
 
 /// The backward-Euler time derivative of one step `t_{n-1} → t_n = t_{n-1} + k` (seed §6.3):
@@ -301,6 +314,8 @@ impl FullyEulerian {
             modified_patches: None,
             closure_masks: None,
             time: None,
+            theta: 1.0,
+            explicit_weight: None,
         }
     }
 
@@ -474,7 +489,13 @@ impl FullyEulerian {
         let (alpha_u, alpha_p, sd) = (prm.alpha_u, prm.alpha_p, prm.deformation_scale);
         let law = self.law();
         let n = out.n;
-        let jac = out.want_matrix && tested.is_none();
+        // θ-scheme: `th` weights the dynamic terms ([`Self::theta`]); in the explicit mode
+        // only they are evaluated ([`Self::explicit_weight`]).
+        let (th, explicit) = match self.explicit_weight {
+            Some(e) => (e, true),
+            None => (self.theta, false),
+        };
+        let jac = out.want_matrix && tested.is_none() && !explicit;
         s.stiffness = [[0.0; N_NODES]; N_NODES];
         // Trial values, and the test tables (the trial functions themselves if not `tested`).
         let cut = kind == PatchAffiliation::Cut;
@@ -528,6 +549,7 @@ impl FullyEulerian {
         let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
         // Backward Euler: 1/k and the old coefficients (zero 1/k: stationary).
         let (inv_k, old) = match &self.time {
+            Some(_) if explicit => (0.0, c),
             Some(t) => (1.0 / t.k, &t.old[ctx.patch][..]),
             None => (0.0, c),
         };
@@ -623,15 +645,18 @@ impl FullyEulerian {
                     for a in 0..2 {
                         let visc: f64 =
                             (0..2).map(|b| (st.gv[a][b] + st.gv[b][a]) * tg[i][b]).sum();
+                        let pres = if explicit { 0.0 } else { st.p };
                         out.vector[a * 9 + i] += w
-                            * (rho_f * (dtv[a] + conv[a]) * tphi[i] + mu_f * visc
-                                - st.p * tg[i][a]);
-                        if extends_u(i) {
+                            * (rho_f * (dtv[a] + th * conv[a]) * tphi[i] + th * mu_f * visc
+                                - pres * tg[i][a]);
+                        if extends_u(i) && !explicit {
                             let lap = st.gu[a][0] * tg[i][0] + st.gu[a][1] * tg[i][1];
                             out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
                         }
                     }
-                    out.vector[P * 9 + i] += w * div * tphi[i];
+                    if !explicit {
+                        out.vector[P * 9 + i] += w * div * tphi[i];
+                    }
                 }
                 for &i in sup {
                     for &j in sup {
@@ -648,11 +673,12 @@ impl FullyEulerian {
                         for a in 0..2 {
                             let row = (a * 9 + i) * n;
                             for cc in 0..2 {
-                                let mut val = rho_f * phi[j] * st.gv[a][cc] * phi[i]
-                                    + mu_f * g[j][a] * g[i][cc];
+                                let mut val = th
+                                    * (rho_f * phi[j] * st.gv[a][cc] * phi[i]
+                                        + mu_f * g[j][a] * g[i][cc]);
                                 if a == cc {
-                                    val +=
-                                        rho_f * (v_grad_j + inv_k * phi[j]) * phi[i] + mu_f * gij;
+                                    val += rho_f * (th * v_grad_j + inv_k * phi[j]) * phi[i]
+                                        + th * mu_f * gij;
                                 }
                                 out.matrix[row + cc * 9 + j] += w * val;
                             }
@@ -683,17 +709,18 @@ impl FullyEulerian {
                 let rho = j_det * rho_s;
                 // Per unit J: inertia and gravity load of component a.
                 let load = [
-                    rho_s * (dtv[0] + conv[0]),
-                    rho_s * (dtv[1] + conv[1] + grav),
+                    rho_s * (dtv[0] + th * conv[0]),
+                    rho_s * (dtv[1] + th * (conv[1] + grav)),
                 ];
                 for &i in tsup {
                     for a in 0..2 {
                         let stress: f64 = (0..2).map(|b| sigma[(a, b)] * tg[i][b]).sum();
-                        out.vector[a * 9 + i] += w * (j_det * load[a] * tphi[i] + stress);
-                        let def = dtu[a] + cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a];
+                        out.vector[a * 9 + i] += w * (j_det * load[a] * tphi[i] + th * stress);
+                        let def =
+                            dtu[a] + th * (cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a]);
                         out.vector[(UX + a) * 9 + i] += w * sd * def * tphi[i];
                     }
-                    if extends_p(i) {
+                    if extends_p(i) && !explicit {
                         let lap_p = st.gp[0] * tg[i][0] + st.gp[1] * tg[i][1];
                         out.vector[P * 9 + i] += w * alpha_p * lap_p;
                     }
@@ -718,14 +745,14 @@ impl FullyEulerian {
                         for a in 0..2 {
                             let row = (a * 9 + i) * n;
                             for cc in 0..2 {
-                                let mut val = rho * phi[j] * st.gv[a][cc] * phi[i];
+                                let mut val = th * rho * phi[j] * st.gv[a][cc] * phi[i];
                                 if a == cc {
-                                    val += rho * (v_grad_j + inv_k * phi[j]) * phi[i];
+                                    val += rho * (th * v_grad_j + inv_k * phi[j]) * phi[i];
                                 }
                                 out.matrix[row + cc * 9 + j] += w * val;
                                 let ds: f64 = (0..2).map(|b| ds_c[cc][(a, b)] * g[i][b]).sum();
                                 out.matrix[row + (UX + cc) * 9 + j] +=
-                                    w * (dj_c[cc] * load[a] * phi[i] + ds);
+                                    w * (dj_c[cc] * load[a] * phi[i] + th * ds);
                             }
                             let row_d = ((UX + a) * 9 + i) * n;
                             for cc in 0..2 {
@@ -733,10 +760,10 @@ impl FullyEulerian {
                                 if a == cc {
                                     val -= phi[j];
                                 }
-                                out.matrix[row_d + cc * 9 + j] += w * sd * val * phi[i];
+                                out.matrix[row_d + cc * 9 + j] += w * sd * th * val * phi[i];
                             }
                             out.matrix[row_d + (UX + a) * 9 + j] +=
-                                w * sd * (v_grad_j + inv_k * phi[j]) * phi[i];
+                                w * sd * (th * v_grad_j + inv_k * phi[j]) * phi[i];
                         }
                         if extends_p(i) {
                             out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
@@ -746,7 +773,7 @@ impl FullyEulerian {
             }
         }
         // LPS of the pressure on the fluid part of the patch (discrete form only).
-        if kind != PatchAffiliation::Solid && tested.is_none() {
+        if kind != PatchAffiliation::Solid && tested.is_none() && !explicit {
             let h = patch_diameter(ctx.nodes);
             let (alpha, dalpha) = lps_coefficient(prm.alpha0, rho_f, prm.nu_f, h, cvx, cvy);
             let sm = fluctuation_stiffness(&s.stiffness);
@@ -792,12 +819,12 @@ impl FullyEulerian {
                     }
                     for a in 0..2 {
                         let t: f64 = (0..2).map(|b| gv[b][a] * nrm[b]).sum();
-                        out.vector[a * 9 + i] -= w * mu_f * t * phi[i];
+                        out.vector[a * 9 + i] -= w * th * mu_f * t * phi[i];
                         if jac {
                             for j in 0..N_NODES {
                                 for cc in 0..2 {
                                     out.matrix[(a * 9 + i) * n + cc * 9 + j] -=
-                                        w * mu_f * g[j][a] * nrm[cc] * phi[i];
+                                        w * th * mu_f * g[j][a] * nrm[cc] * phi[i];
                                 }
                             }
                         }
@@ -1073,8 +1100,10 @@ mod tests {
             for (k, wk) in w.iter_mut().enumerate() {
                 *wk = 0.1 * ((k * 13) % 5) as f64 - 0.2;
             }
-            for frame in [None, Some(w)] {
+            // Backward Euler and the implicit part of a θ-scheme.
+            for (frame, theta) in [(None, 1.0), (Some(w), 1.0), (Some(w), 0.6)] {
                 let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+                kernel.theta = theta;
                 kernel.time = Some(TimeTerms {
                     k: 0.37,
                     old: Arc::new(vec![old]),
@@ -1178,6 +1207,62 @@ mod tests {
         kernel.local_system(&ctx, &mut s1, &mut o1);
         for (a, b) in o0.vector.iter().zip(&o1.vector) {
             assert!((a - b).abs() <= 1e-12 * a.abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn theta_parts_add_up_to_backward_euler() {
+        // θ · (dynamic terms at U) + time terms + implicit terms, plus the explicit part
+        // (1 − θ) · (dynamic terms) at the same U, is the backward-Euler residual at U; on a
+        // fluid, a solid and a cut patch, with an outflow face and a frame velocity.
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        for (x0, y0, ids) in [
+            (0.4, 0.2, [255, 1, 255, 255]),
+            (0.4, 0.5, [255; 4]),
+            (0.4, 0.42, [255; 4]),
+        ] {
+            let nodes = patch(x0, y0);
+            let c = coefficients(&nodes);
+            let mut old = [0.0; 45];
+            for (k, o) in old.iter_mut().enumerate() {
+                *o = c[k] * 0.7 + 0.01 * ((k * 31) % 7) as f64;
+            }
+            let mut w = [0.0; 18];
+            for (k, wk) in w.iter_mut().enumerate() {
+                *wk = 0.1 * ((k * 13) % 5) as f64 - 0.2;
+            }
+            let mut be = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+            be.time = Some(TimeTerms {
+                k: 0.37,
+                old: Arc::new(vec![old]),
+                frame_velocity: Some(Arc::new(vec![w])),
+            });
+            let mut implicit = be.clone();
+            implicit.theta = 0.6;
+            let mut explicit = be.clone();
+            explicit.explicit_weight = Some(0.4);
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&c),
+                face_ids: ids,
+            };
+            let eval = |k: &FullyEulerian| {
+                let mut s = k.scratch();
+                let mut o = LocalSystem::new(N_FIELDS);
+                o.want_matrix = false;
+                k.local_system(&ctx, &mut s, &mut o);
+                o.vector
+            };
+            let (r_be, r_i, r_e) = (eval(&be), eval(&implicit), eval(&explicit));
+            let scale = r_be.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(r_e.iter().any(|v| v.abs() > 1e-6 * scale));
+            for ((a, b), e) in r_be.iter().zip(&r_i).zip(&r_e) {
+                assert!((a - b - e).abs() <= 1e-10 * scale, "{a} vs {b} + {e}");
+            }
         }
     }
 

@@ -233,6 +233,18 @@ pub struct BallParams {
     /// with 0.1 it stays at 0.004). `0` in files written before it existed.
     #[serde(default)]
     pub wall_film: f64,
+    /// θ of the θ-scheme in time (`FullyEulerian::theta`): 1 is backward Euler (the default),
+    /// `1/2 + k` the shifted Crank–Nicolson scheme. The dynamic terms (convection, viscous and
+    /// solid stress, gravity, the deformation equation's `(v − w)·∇u − v`) are weighted `θ` at
+    /// the new state and `1 − θ` at the old state transferred along the IPS map, on the domain
+    /// of the new state; pressure, divergence and the extensions stay implicit. `1` in files
+    /// written before it existed.
+    #[serde(default = "one")]
+    pub theta: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for BallParams {
@@ -276,6 +288,7 @@ impl Default for BallParams {
             multifrontal: true,
             geometry_fallback: true,
             wall_film: 0.5,
+            theta: 1.0,
         }
     }
 }
@@ -376,6 +389,9 @@ impl BallParams {
                 "wall-film",
                 format!("must be finite and >= 0, got {}", self.wall_film),
             );
+        }
+        if !(self.theta >= 0.5 && self.theta <= 1.0) {
+            return bad("theta", format!("must be in [0.5, 1], got {}", self.theta));
         }
         if self.geometry_iterations == 0 {
             return bad("geometry-iterations", "must be >= 1".into());
@@ -650,6 +666,35 @@ pub fn transferred_old(
     x: &[f64],
     k: f64,
 ) -> TimeTerms {
+    let flat = transferred_old_nodal(dofs, locator, x_old, x);
+    let old = FullyEulerian::local_coefficients(dofs, &flat);
+    let nf = dofs.n_fields();
+    let frame: Vec<[f64; 18]> = (0..dofs.n_patches())
+        .map(|p| {
+            let nodes = dofs.patch_nodes(p);
+            let mut w = [0.0; 18];
+            for kk in 0..N_NODES {
+                let n = nodes[kk];
+                w[kk] = (x[n * nf + UX] - x_old[n * nf + UX]) / k;
+                w[9 + kk] = (x[n * nf + UY] - x_old[n * nf + UY]) / k;
+            }
+            w
+        })
+        .collect();
+    TimeTerms {
+        k,
+        old: Arc::new(old),
+        frame_velocity: Some(Arc::new(frame)),
+    }
+}
+
+/// The nodal vector `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}_i)` of [`transferred_old`].
+pub fn transferred_old_nodal(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+) -> Vec<f64> {
     let nf = dofs.n_fields();
     let n_nodes = dofs.n_nodes();
     let nodal: Vec<[f64; N_FIELDS]> = (0..n_nodes)
@@ -672,24 +717,7 @@ pub fn transferred_old(
     for (i, v) in nodal.iter().enumerate() {
         flat[i * nf..i * nf + N_FIELDS].copy_from_slice(v);
     }
-    let old = FullyEulerian::local_coefficients(dofs, &flat);
-    let frame: Vec<[f64; 18]> = (0..dofs.n_patches())
-        .map(|p| {
-            let nodes = dofs.patch_nodes(p);
-            let mut w = [0.0; 18];
-            for kk in 0..N_NODES {
-                let n = nodes[kk];
-                w[kk] = (x[n * nf + UX] - x_old[n * nf + UX]) / k;
-                w[9 + kk] = (x[n * nf + UY] - x_old[n * nf + UY]) / k;
-            }
-            w
-        })
-        .collect();
-    TimeTerms {
-        k,
-        old: Arc::new(old),
-        frame_velocity: Some(Arc::new(frame)),
-    }
+    flat
 }
 
 /// One backward-Euler step as a nonlinear system: the residual at `x` is the kernel's with the
@@ -711,9 +739,21 @@ pub struct StepSystem<'a> {
     /// If set, the transfer is this one (computed from the geometric iterate) instead of the
     /// Newton iterate's: the system is then smooth with an exact Jacobian.
     pub fixed_transfer: Option<TimeTerms>,
+    /// The explicit part of a θ-scheme ([`BallParams::theta`] < 1): `(1 − θ)` times the
+    /// dynamic terms at the transferred old solution on the frozen domain (assembled once per
+    /// geometric iteration), added to the residual.
+    pub explicit: Option<Vec<f64>>,
 }
 
 impl StepSystem<'_> {
+    fn add_explicit(&self, r: &mut [f64]) {
+        if let Some(e) = &self.explicit {
+            for (ri, ei) in r.iter_mut().zip(e) {
+                *ri += ei;
+            }
+        }
+    }
+
     fn kernel_at(&self, x: &[f64]) -> FullyEulerian {
         let mut kernel = self.kernel.clone();
         if let Some(t) = &self.fixed_transfer {
@@ -736,12 +776,14 @@ impl NonlinearSystem for StepSystem<'_> {
         let kernel = self.kernel_at(x);
         self.assembler
             .assemble_vector(&kernel, &self.constraints, Some(x), r, false);
+        self.add_explicit(r);
         Ok(())
     }
     fn jacobian(&self, x: &[f64], a: &mut SparseMatrix, r: &mut [f64]) -> Result<()> {
         let kernel = self.kernel_at(x);
         self.assembler
             .assemble_system(&kernel, &self.constraints, Some(x), a, r, false);
+        self.add_explicit(r);
         Ok(())
     }
     fn update_constraints(&self) -> &AffineConstraints {
@@ -1081,6 +1123,7 @@ impl<'p> Ball<'p> {
             k: self.params.dt,
             constraints: st.cons.homogenized(),
             fixed_transfer: None,
+            explicit: None,
         };
         let mut r = vec![0.0; st.x.len()];
         sys.residual(&st.x, &mut r)?;
@@ -1135,15 +1178,36 @@ impl<'p> Ball<'p> {
             cons.distribute(&mut x);
             let mut kernel = self.kernel();
             kernel.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, &x));
+            let fixed_transfer = (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
+                .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k));
+            let homogenized = cons.homogenized();
+            // θ-scheme: the explicit part at the old solution transferred along the IPS map
+            // of this geometric iterate, on its frozen domain (the transfer as in the
+            // fixed-transfer mode, also with BALL_TRANSFER=newton).
+            let theta = self.params.theta;
+            let explicit = (theta < 1.0).then(|| {
+                let mut ek = kernel.clone();
+                ek.time = Some(
+                    fixed_transfer
+                        .clone()
+                        .unwrap_or_else(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
+                );
+                ek.explicit_weight = Some(1.0 - theta);
+                let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
+                let mut e = vec![0.0; x.len()];
+                assembler.assemble_vector(&ek, &homogenized, Some(&old), &mut e, false);
+                e
+            });
+            kernel.theta = theta;
             let sys = StepSystem {
                 assembler: &assembler,
                 locator: &locator,
                 kernel: &kernel,
                 x_old,
                 k,
-                constraints: cons.homogenized(),
-                fixed_transfer: (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
-                    .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
+                constraints: homogenized,
+                fixed_transfer,
+                explicit,
             };
             let before = x.clone();
             match chord_newton(
