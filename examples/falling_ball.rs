@@ -48,6 +48,10 @@ struct Args {
     /// Gravity γ_s of the solid [default: the calibrated `ball::GAMMA_S`].
     #[arg(long)]
     gravity: Option<f64>,
+    /// Kinematic viscosity ν_f of the fluid [default: the benchmark's 1e-2]; other values are
+    /// diagnostics only (not the benchmark).
+    #[arg(long)]
+    viscosity: Option<f64>,
     /// Final time.
     #[arg(long, default_value_t = 2.0)]
     t_end: f64,
@@ -125,6 +129,9 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.t_end = args.t_end;
                 if let Some(g) = args.gravity {
                     p.fsi.gravity = g;
+                }
+                if let Some(nu) = args.viscosity {
+                    p.fsi.nu_f = nu;
                 }
                 p.newton.verbose = args.verbose;
                 p.fix_u_bottom = args.fix_u_bottom && !args.free_u_bottom;
@@ -331,18 +338,19 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let _ = writeln!(md, "## Runs\n");
     let _ = writeln!(
         md,
-        "| run | h | k | θ | γ_s | u on bottom | LU | locally modified | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | lagged-geometry steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "| run | h | k | θ | γ_s | ν_f | u on bottom | LU | locally modified | unknowns | steps | t reached | s/step | Newton/step (max) | split steps | lagged-geometry steps | status |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in &runs {
         let res = &r.result;
         let _ = writeln!(
             md,
-            "| {} | 2^-{} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} | {} |",
+            "| {} | 2^-{} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.3} | {:.1} | {:.1} ({}) | {} | {} | {} |",
             r.name,
             r.params.refinements,
             r.params.dt,
             r.params.theta,
             r.params.fsi.gravity,
+            r.params.fsi.nu_f,
             if r.params.fix_u_bottom {
                 "u = 0".to_string()
             } else if r.params.wall_film > 0.0 {
