@@ -3,8 +3,8 @@
 //! An elastic disk (radius 0.4, `ρ̂_s = 1e3`, `μ_s = 1e4`, `λ_s = 4e4`) falls under gravity
 //! `γ_s` (solid only) through a viscous fluid (`ρ_f = 1e3`, `ν_f = 1e-2`) in `(-1, 1)²` with a
 //! no-slip bottom and open top and sides, touches the bottom, is compressed and bounces off
-//! (BENCHMARKS §3; seed Tables 6.3, 6.4, Figs. 6.4–6.7). Fully Eulerian, Q1, backward Euler with
-//! the old solution transferred along the IPS map inside Newton's loop
+//! (BENCHMARKS §3; seed Tables 6.3, 6.4, Figs. 6.4–6.7). Fully Eulerian, Q1, backward Euler (or a
+//! θ-scheme, `--theta`, `--shifted-cn`) with the old solution transferred along the IPS map
 //! ([`eulerfsi::problems::ball`]).
 //!
 //! Run (every combination of `--levels` and `--dts`, one after the other):
@@ -74,6 +74,12 @@ struct Args {
     /// Write a VTU file every this many steps (0: none).
     #[arg(long, default_value_t = 10)]
     vtu_every: usize,
+    /// The run whose snapshots the report shows (if absent: the longest run with snapshots).
+    #[arg(long, default_value = "lmwfc0.5_p7_h4_k0.01")]
+    snapshot_run: String,
+    /// The time-series plots show the runs that reached at least this time.
+    #[arg(long, default_value_t = 1.5)]
+    plot_min_t: f64,
     /// Only regenerate plots and the report from the files in `--out`.
     #[arg(long)]
     report_only: bool,
@@ -297,9 +303,11 @@ fn pct(a: f64, b: f64) -> String {
 fn report(args: &Args) -> eulerfsi::Result<()> {
     let runs = load_runs(&args.out)?;
     let table_runs: Vec<&Loaded> = runs.iter().filter(|r| !r.name.starts_with("cal")).collect();
-    // Step 3: plots of the time series (all non-calibration runs in one figure each).
+    // Step 3: plots of the time series (the non-calibration runs past the contact, one figure
+    // per functional).
     let plot_runs: Vec<PlotRun> = table_runs
         .iter()
+        .filter(|r| r.result.t >= args.plot_min_t - 1e-9)
         .map(|r| PlotRun {
             label: format!(
                 "{} (h = 2^-{}, k = {})",
@@ -452,14 +460,24 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
          `J_v = ∫_S v_y` at its first minimum (contact C, seed `t_C ≈ {}`) and its maximum after \
          the bounce (B, seed `t_B ≈ {}`); time and value at the vertex of the parabola through the \
          extreme step and its neighbours (the sampled value in parentheses), the mean velocity \
-         `J_v/J_vol` at the sample, and the deviation from the seed's value on the same h and k.\n\n\
-         | run | t_C | J_v(C) | mean v_y(C) | seed | dev. | t_B | J_v(B) | seed | dev. |\n|---|---|---|---|---|---|---|---|---|---|",
+         `J_v/J_vol` at the sample, and the deviation from the seed's value on the same h and k. \
+         `gap(C)`, `gap(B)`: the gap between ball and bottom at the step nearest to C and B (B is \
+         the largest `J_v` after it turns positive, a bounce-off only if the gap grows; see the \
+         contact table).\n\n\
+         | run | t_C | J_v(C) | mean v_y(C) | seed | dev. | gap(C) | t_B | J_v(B) | seed | dev. | gap(B) |\n|---|---|---|---|---|---|---|---|---|---|---|---|",
         ball::T_CONTACT_SEED,
         ball::T_BOUNCE_SEED
     );
     for r in &runs {
         let res = &r.result;
         let seed = seed_index(&r.params);
+        let gap_at = |t: f64| {
+            r.rows
+                .iter()
+                .min_by(|a, b| (a.t - t).abs().total_cmp(&(b.t - t).abs()))
+                .map(|row| format!("{:.4}", row.gap))
+                .unwrap_or_default()
+        };
         let (c_cell, c_seed, c_dev) = match res.contact {
             Some(c) => {
                 let s = seed.map(|(i, j)| SEED_FALL_VELOCITY[i][j]);
@@ -474,6 +492,8 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
             }
             None => ("not reached | | ".into(), String::new(), String::new()),
         };
+        let c_gap = res.contact.map(|c| gap_at(c.t)).unwrap_or_default();
+        let b_gap = res.bounce.map(|b| gap_at(b.t)).unwrap_or_default();
         let (b_cell, b_seed, b_dev) = match res.bounce {
             Some(b) => {
                 let s = seed.map(|(i, j)| SEED_BOUNCE_VELOCITY[i][j]);
@@ -487,20 +507,27 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
         };
         let _ = writeln!(
             md,
-            "| {} | {c_cell} | {c_seed} | {c_dev} | {b_cell} | {b_seed} | {b_dev} |",
+            "| {} | {c_cell} | {c_seed} | {c_dev} | {c_gap} | {b_cell} | {b_seed} | {b_dev} | {b_gap} |",
             r.name
         );
     }
     let _ = writeln!(
         md,
-        "\n## Contact\n\n| run | smallest gap (t) | smallest volume / π r² (t) | mass error at the end (relative) |\n|---|---|---|---|"
+        "\n## Contact\n\n`largest gap afterwards`: the largest gap after the smallest one (a lift-off shows as a gap growing by cells).\n\n| run | smallest gap (t) | largest gap afterwards (t) | smallest volume / π r² (t) | mass error at the end (relative) |\n|---|---|---|---|---|"
     );
     for r in &runs {
         let res = &r.result;
         let last = r.rows.last().expect("two rows");
+        let after = r
+            .rows
+            .iter()
+            .filter(|row| row.t >= res.min_gap.1)
+            .max_by(|a, b| a.gap.total_cmp(&b.gap))
+            .map(|row| format!("{:.4} ({:.3})", row.gap, row.t))
+            .unwrap_or_default();
         let _ = writeln!(
             md,
-            "| {} | {:.4} ({:.3}) | {:.5} ({:.3}) | {:+.3e} |",
+            "| {} | {:.4} ({:.3}) | {after} | {:.5} ({:.3}) | {:+.3e} |",
             r.name,
             res.min_gap.0,
             res.min_gap.1,
@@ -510,15 +537,23 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
         );
     }
     if !plots.is_empty() {
-        let _ = writeln!(md, "\n## Time series (Figs. 6.6, 6.7 analogues)\n");
+        let _ = writeln!(
+            md,
+            "\n## Time series (Figs. 6.6, 6.7 analogues; the runs that reached t = {})\n",
+            args.plot_min_t
+        );
         for name in &plots {
             let _ = writeln!(md, "![{name}]({})\n", rel(&args.out.join(name)));
         }
     }
-    let snap = table_runs
-        .iter()
-        .filter(|r| args.out.join(&r.name).join("snapshot_t0.000.png").exists())
-        .max_by(|a, b| a.result.t.total_cmp(&b.result.t));
+    let with_snapshots = || {
+        table_runs
+            .iter()
+            .filter(|r| args.out.join(&r.name).join("snapshot_t0.000.png").exists())
+    };
+    let snap = with_snapshots()
+        .find(|r| r.name == args.snapshot_run)
+        .or_else(|| with_snapshots().max_by(|a, b| a.result.t.total_cmp(&b.result.t)));
     if let Some(first) = snap {
         let dir = args.out.join(&first.name);
         let _ = writeln!(

@@ -69,7 +69,7 @@ use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
 use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
 use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
-use crate::ips::modified::{modified_patches, ModifiedPatch};
+use crate::ips::modified::{modified_patches, ModifiedPatch, Triangle};
 use crate::ips::ReferenceSolid;
 use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
 use crate::physics::poisson::TestValues;
@@ -145,19 +145,28 @@ pub fn default_solid_det_min() -> f64 {
 /// mesh, bit `16 + k` likewise for the fluid. Unresolved cut patches mark nothing (their
 /// interface is not a set of element edges), so their nodes keep both terms unless another
 /// patch marks them.
+///
+/// A solid triangle whose frozen deformation folds or nearly folds (`det(I − ∇u)` outside
+/// `[det_min, 1/det_min]`, constant on the P1 triangle) counts as fluid, as the kernel treats its
+/// points. Why: otherwise its vertices lose the extension rows while their solid rows have no
+/// solid points — measured (ball, h = 2^-5, locally modified, wall film, t = 0.93; and h = 2^-4
+/// with u = 0 on the bottom, t = 0.54): an exactly zero `u_x` column of the Jacobian at a node
+/// moved onto the interface above the constrained wall nodes.
 pub fn closure_masks(
     dofs: &crate::fe::DofHandler,
     solid: &dyn ReferenceSolid,
     sampler: &PatchSampler,
     modified: &[Option<ModifiedPatch>],
     u_local: &[[f64; 18]],
+    det_min: f64,
 ) -> Vec<u32> {
     let n_patches = dofs.n_patches();
     let local: Vec<u32> = (0..n_patches)
         .into_par_iter()
         .map(|p| match &modified[p] {
             Some(m) if m.resolved => m.triangles.iter().fold(0u32, |acc, t| {
-                let shift = if t.solid { 0 } else { 16 };
+                let solid_here = t.solid && !triangle_folds(m, t, &u_local[p], det_min);
+                let shift = if solid_here { 0 } else { 16 };
                 t.nodes.iter().fold(acc, |a, &k| a | 1 << (shift + k))
             }),
             Some(_) => 0,
@@ -184,6 +193,31 @@ pub fn closure_masks(
                 })
         })
         .collect()
+}
+
+/// Whether the P1 deformation `u` (`[u_x (9), u_y (9)]`) on triangle `t` of `m` has
+/// `det(I − ∇u)` outside `[det_min, 1/det_min]` (the kernel's folding test).
+fn triangle_folds(m: &ModifiedPatch, t: &Triangle, u: &[f64; 18], det_min: f64) -> bool {
+    let p = t.nodes.map(|k| m.nodes[k]);
+    let det = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+    if det == 0.0 {
+        return true;
+    }
+    let inv = 1.0 / det;
+    let g = [
+        [(p[1][1] - p[2][1]) * inv, (p[2][0] - p[1][0]) * inv],
+        [(p[2][1] - p[0][1]) * inv, (p[0][0] - p[2][0]) * inv],
+        [(p[0][1] - p[1][1]) * inv, (p[1][0] - p[0][0]) * inv],
+    ];
+    let mut gu = [[0.0; 2]; 2];
+    for (j, &k) in t.nodes.iter().enumerate() {
+        for b in 0..2 {
+            gu[0][b] += u[k] * g[j][b];
+            gu[1][b] += u[9 + k] * g[j][b];
+        }
+    }
+    let d = (1.0 - gu[0][0]) * (1.0 - gu[1][1]) - gu[0][1] * gu[1][0];
+    !(d >= det_min && d * det_min <= 1.0)
 }
 
 /// The Fully Eulerian patch kernel.
@@ -329,7 +363,14 @@ impl FullyEulerian {
             .then(|| Arc::new(modified_patches(dofs, self.solid.as_ref(), &u)));
         self.closure_masks = self.modified_patches.as_ref().map(|m| {
             let sampler = PatchSampler::new(self.fe, self.params.cut_depth.max(2));
-            Arc::new(closure_masks(dofs, self.solid.as_ref(), &sampler, m, &u))
+            Arc::new(closure_masks(
+                dofs,
+                self.solid.as_ref(),
+                &sampler,
+                m,
+                &u,
+                self.params.solid_det_min,
+            ))
         });
         self.frozen_affiliation = Some(Arc::new(u));
     }

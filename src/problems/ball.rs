@@ -37,6 +37,15 @@
 //! steps (up to [`BallParams::max_halvings`] times); then the run stops with the error, its
 //! iteration count and residual history.
 //!
+//! With [`BallParams::theta`] `< 1` the step is a θ-scheme instead: the dynamic terms of the
+//! kernel (convection, viscous and solid stress, gravity, the deformation equation's
+//! `(v − w)·∇u − v`) are weighted `θ` at `U^n` and `1 − θ` at the transferred old state `Û^{n−1}`,
+//! the latter assembled once per geometric iteration on its frozen domain
+//! ([`FullyEulerian::explicit_weight`]); time derivatives, pressure, divergence, extensions and
+//! LPS stay implicit. Measured (h = 2^-4, θ = 0.51, locally modified, wall film 0.1 h): the free
+//! fall as with backward Euler to a few per cent, with undamped elastic oscillations; the step at
+//! t = 0.89 (gap 0.09) fails with initial residuals of 1e5 that do not shrink with `k`.
+//!
 //! The Jacobians are factorized by the multifrontal LU under nested dissection
 //! ([`BallParams::multifrontal`], the default; its symbolic analysis is kept while the mesh
 //! stays): on h = 2^-4 it gives the run of the COLAMD LU to all printed digits (gap, volume and
@@ -843,6 +852,9 @@ fn l2(v: &[f64]) -> f64 {
 /// 5 fields fills in), while the Jacobian changes little over a step (the interface moves by
 /// a fraction of a cell).
 ///
+/// With the environment variable `BALL_DEBUG_SINGULAR` set, a failed factorization prints the
+/// node, field and initial point of the zero column the LU names.
+///
 /// Returns `(iterations, final residual)`.
 ///
 /// # Errors
@@ -922,7 +934,29 @@ fn chord_newton(
                 None => new_linear_solver(multifrontal),
             };
             let t_lu = Instant::now();
-            solver.factorize(a)?;
+            if let Err(e) = solver.factorize(a) {
+                if std::env::var("BALL_DEBUG_SINGULAR").is_ok() {
+                    let dofs = sys.assembler.dofs();
+                    let nf = dofs.n_fields();
+                    let msg = e.to_string();
+                    if let Some(col) = msg
+                        .split("column ")
+                        .nth(1)
+                        .and_then(|t| t.split(' ').next())
+                        .and_then(|t| t.parse::<usize>().ok())
+                    {
+                        let node = col / nf;
+                        let p = dofs.node_point(node);
+                        let u = [x[node * nf + UX], x[node * nf + UY]];
+                        eprintln!(
+                            "DEBUG singular column {col}: node {node} at {p:?} field {}, u {u:?}, X = {:?}",
+                            col % nf,
+                            initial_point(p, u)
+                        );
+                    }
+                }
+                return Err(e);
+            }
             if settings.verbose {
                 eprintln!(
                     "  LU ({}): {:.2} s",
