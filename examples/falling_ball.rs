@@ -416,42 +416,60 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
             r.name, res.t, res.mass_error_l2, res.mass_error_l2_rel, res.mass_error_max_rel
         );
     }
-    // The same on the interval all runs with natural data for u and k = 0.01 reached.
-    let group: Vec<&&Loaded> = table_runs
+    // The same per family of runs (the same tag, i.e. the same settings, on several meshes; natural
+    // data for u, k = 0.01) on the interval all runs of the family reached.
+    let family = |r: &Loaded| {
+        let suffix = format!("h{}_k{}", r.params.refinements, r.params.dt);
+        r.name.strip_suffix(&suffix).unwrap_or(&r.name).to_string()
+    };
+    let mut families: Vec<(String, Vec<&Loaded>)> = Vec::new();
+    for r in table_runs
         .iter()
+        .copied()
         .filter(|r| !r.params.fix_u_bottom && (r.params.dt - 0.01).abs() < 1e-12)
-        .collect();
-    if group.len() >= 2 {
-        let t_common = group
-            .iter()
-            .map(|r| r.result.t)
-            .fold(f64::INFINITY, f64::min);
+    {
+        let f = family(r);
+        match families.iter_mut().find(|(name, _)| *name == f) {
+            Some((_, v)) => v.push(r),
+            None => families.push((f, vec![r])),
+        }
+    }
+    families.retain(|(_, v)| v.len() >= 2);
+    if !families.is_empty() {
         let _ = writeln!(
             md,
-            "\nOn the common interval `[0, {t_common:.2}]` of the runs with natural data for `u` and \
-             k = 0.01 (the rate between neighbouring meshes: `log2(e_coarse / e_fine)`):\n\n\
-             | run | h | relative L² mass error on [0, {t_common:.2}] | rate |\n|---|---|---|---|"
+            "\nPer family of runs (the same tag and settings on several meshes, k = 0.01), on the \
+             interval all runs of the family reached (the rate between neighbouring meshes: \
+             `log2(e_coarse / e_fine)`):\n\n\
+             | family | run | h | interval | relative L² mass error | rate |\n|---|---|---|---|---|---|"
         );
-        let mut prev: Option<f64> = None;
-        let mut sorted = group.clone();
-        sorted.sort_by_key(|r| r.params.refinements);
-        for r in sorted {
-            let rows: Vec<StepRow> = r
-                .rows
+        for (name, mut members) in families {
+            members.sort_by_key(|r| r.params.refinements);
+            let t_common = members
                 .iter()
-                .filter(|row| row.t <= t_common + 1e-9)
-                .cloned()
-                .collect();
-            let e = BallResult::from_rows(&r.params, &rows).mass_error_l2_rel;
-            let rate = prev
-                .map(|p| format!("{:.2}", (p / e).log2()))
-                .unwrap_or_default();
-            let _ = writeln!(
-                md,
-                "| {} | 2^-{} | {e:.3e} | {rate} |",
-                r.name, r.params.refinements
-            );
-            prev = Some(e);
+                .map(|r| r.result.t)
+                .fold(f64::INFINITY, f64::min);
+            let mut prev: Option<f64> = None;
+            for r in members {
+                let rows: Vec<StepRow> = r
+                    .rows
+                    .iter()
+                    .filter(|row| row.t <= t_common + 1e-9)
+                    .cloned()
+                    .collect();
+                let e = BallResult::from_rows(&r.params, &rows).mass_error_l2_rel;
+                let rate = prev
+                    .map(|p| format!("{:.2}", (p / e).log2()))
+                    .unwrap_or_default();
+                let _ = writeln!(
+                    md,
+                    "| `{}` | {} | 2^-{} | [0, {t_common:.2}] | {e:.3e} | {rate} |",
+                    if name.is_empty() { "(no tag)" } else { &name },
+                    r.name,
+                    r.params.refinements
+                );
+                prev = Some(e);
+            }
         }
     }
     let _ = writeln!(

@@ -1037,6 +1037,31 @@ mod tests {
     }
 
     #[test]
+    fn folding_test_of_modified_triangles_is_the_kernels() {
+        // u = a (x − x_0): det(I − ∇u) = (1 − a)² on every triangle; the closure masks count a
+        // solid triangle as fluid exactly when the kernel's folding test does.
+        let (_, _, _, [mp, _]) = slab_modified_patch();
+        let det_min = default_solid_det_min();
+        for (a, folds) in [
+            (0.0, false),
+            (0.5, false),
+            (0.6, true),
+            (-1.5, true),
+            (-1.2, false),
+        ] {
+            // Affine in the moved node positions: ∇u = a I on every triangle.
+            let mut u = [0.0; 18];
+            for k in 0..N_NODES {
+                u[k] = a * (mp.nodes[k][0] - 0.4);
+                u[9 + k] = a * (mp.nodes[k][1] - 0.42);
+            }
+            for t in &mp.triangles {
+                assert_eq!(triangle_folds(&mp, t, &u, det_min), folds, "a = {a}");
+            }
+        }
+    }
+
+    #[test]
     fn jacobian_matches_finite_differences_on_locally_modified_patches() {
         let (slab, nodes, c, patches) = slab_modified_patch();
         for m in patches {

@@ -94,8 +94,12 @@
 //!
 //! # γ_s
 //! The seed does not state the gravity of the solid. [`GAMMA_S`] was meant to be fixed once by
-//! matching the first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01`; no run reached
-//! the contact, so it is a provisional estimate from the free-fall phase (see its docs).
+//! matching the first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01`. It is still a
+//! provisional estimate from the free-fall phase (see its docs): the runs now reach the wall, but
+//! the first minimum of `J_v` (the seed's `t_C`) comes 0.17–0.25 above it (t = 0.736 on
+//! h = 2^-5, locally modified), so matching its time would need γ_s ≈ 2.7 and miss the seed's
+//! fall velocity by ≈ 23 %, while γ_s = 4.5 gives that velocity within 1 %
+//! (`docs/results/falling_ball.md`).
 
 use crate::assembly::Assembler;
 use crate::error::{Error, Result};
@@ -130,7 +134,8 @@ pub const T_BOUNCE_SEED: f64 = 1.105;
 
 /// Gravity `γ_s` of the solid (m/s²). **Provisional, not calibrated**: the intended
 /// calibration (the first minimum of `J_v` at `t_C = 0.952` on `h = 2^{-5}`, `k = 0.01`) was not
-/// reached, because no run got to the contact (see `docs/results/falling_ball.md`). The value
+/// done, because that minimum comes well above the wall here (see the module docs and
+/// `docs/results/falling_ball.md`). The value
 /// comes from the free-fall phase of the run with `γ_s = 2` on `h = 2^{-5}`: there
 /// `dv/dt ≈ 0.42 γ_s − 0.85 v` (added mass and a fitted linear drag, mean velocity `v`), and this
 /// law reaches the seed's fall of `0.6 − h ≈ 0.57` at `t = 0.952` for `γ_s ≈ 3.9` (with
