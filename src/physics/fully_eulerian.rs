@@ -149,9 +149,10 @@ pub fn default_solid_det_min() -> f64 {
 /// A solid triangle whose frozen deformation folds or nearly folds (`det(I − ∇u)` outside
 /// `[det_min, 1/det_min]`, constant on the P1 triangle) counts as fluid, as the kernel treats its
 /// points. Why: otherwise its vertices lose the extension rows while their solid rows have no
-/// solid points — measured (ball, h = 2^-5, locally modified, wall film, t = 0.93; and h = 2^-4
-/// with u = 0 on the bottom, t = 0.54): an exactly zero `u_x` column of the Jacobian at a node
-/// moved onto the interface above the constrained wall nodes.
+/// solid points. Measured (ball, h = 2^-5, locally modified, wall film, t = 0.93): an exactly
+/// zero `u_x` column of the Jacobian at a node one row above the constrained wall nodes, gone
+/// with this rule (the mechanism is inferred, not traced point by point); h = 2^-4 with u = 0 on
+/// the bottom had a zero `u_x` column at t = 0.54 and gets to t = 0.62 with it.
 pub fn closure_masks(
     dofs: &crate::fe::DofHandler,
     solid: &dyn ReferenceSolid,
