@@ -69,7 +69,7 @@ use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
 use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
 use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
-use crate::ips::modified::{modified_patches, ModifiedPatch};
+use crate::ips::modified::{modified_patches, ModifiedPatch, Triangle};
 use crate::ips::ReferenceSolid;
 use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
 use crate::physics::poisson::TestValues;
@@ -145,19 +145,29 @@ pub fn default_solid_det_min() -> f64 {
 /// mesh, bit `16 + k` likewise for the fluid. Unresolved cut patches mark nothing (their
 /// interface is not a set of element edges), so their nodes keep both terms unless another
 /// patch marks them.
+///
+/// A solid triangle whose frozen deformation folds or nearly folds (`det(I − ∇u)` outside
+/// `[det_min, 1/det_min]`, constant on the P1 triangle) counts as fluid, as the kernel treats its
+/// points. Why: otherwise its vertices lose the extension rows while their solid rows have no
+/// solid points. Measured (ball, h = 2^-5, locally modified, wall film, t = 0.93): an exactly
+/// zero `u_x` column of the Jacobian at a node one row above the constrained wall nodes, gone
+/// with this rule (the mechanism is inferred, not traced point by point); h = 2^-4 with u = 0 on
+/// the bottom had a zero `u_x` column at t = 0.54 and gets to t = 0.62 with it.
 pub fn closure_masks(
     dofs: &crate::fe::DofHandler,
     solid: &dyn ReferenceSolid,
     sampler: &PatchSampler,
     modified: &[Option<ModifiedPatch>],
     u_local: &[[f64; 18]],
+    det_min: f64,
 ) -> Vec<u32> {
     let n_patches = dofs.n_patches();
     let local: Vec<u32> = (0..n_patches)
         .into_par_iter()
         .map(|p| match &modified[p] {
             Some(m) if m.resolved => m.triangles.iter().fold(0u32, |acc, t| {
-                let shift = if t.solid { 0 } else { 16 };
+                let solid_here = t.solid && !triangle_folds(m, t, &u_local[p], det_min);
+                let shift = if solid_here { 0 } else { 16 };
                 t.nodes.iter().fold(acc, |a, &k| a | 1 << (shift + k))
             }),
             Some(_) => 0,
@@ -184,6 +194,31 @@ pub fn closure_masks(
                 })
         })
         .collect()
+}
+
+/// Whether the P1 deformation `u` (`[u_x (9), u_y (9)]`) on triangle `t` of `m` has
+/// `det(I − ∇u)` outside `[det_min, 1/det_min]` (the kernel's folding test).
+fn triangle_folds(m: &ModifiedPatch, t: &Triangle, u: &[f64; 18], det_min: f64) -> bool {
+    let p = t.nodes.map(|k| m.nodes[k]);
+    let det = (p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]);
+    if det == 0.0 {
+        return true;
+    }
+    let inv = 1.0 / det;
+    let g = [
+        [(p[1][1] - p[2][1]) * inv, (p[2][0] - p[1][0]) * inv],
+        [(p[2][1] - p[0][1]) * inv, (p[0][0] - p[2][0]) * inv],
+        [(p[0][1] - p[1][1]) * inv, (p[1][0] - p[0][0]) * inv],
+    ];
+    let mut gu = [[0.0; 2]; 2];
+    for (j, &k) in t.nodes.iter().enumerate() {
+        for b in 0..2 {
+            gu[0][b] += u[k] * g[j][b];
+            gu[1][b] += u[9 + k] * g[j][b];
+        }
+    }
+    let d = (1.0 - gu[0][0]) * (1.0 - gu[1][1]) - gu[0][1] * gu[1][0];
+    !(d >= det_min && d * det_min <= 1.0)
 }
 
 /// The Fully Eulerian patch kernel.
@@ -215,6 +250,19 @@ pub struct FullyEulerian {
     pub closure_masks: Option<Arc<Vec<u32>>>,
     /// If set, the backward-Euler time derivative terms of one step (see [`TimeTerms`]).
     pub time: Option<TimeTerms>,
+    /// θ of the θ-scheme: the weight of the *dynamic* spatial terms at the iterate (1:
+    /// backward Euler, the default). Dynamic: convection, viscous stress and the do-nothing
+    /// correction in the fluid; convection, gravity and the St. Venant–Kirchhoff stress in the
+    /// solid; `(v − w)·∇u − v` in the deformation equation. The time derivatives, the pressure,
+    /// the divergence, the extensions and the LPS stabilization stay fully implicit (weight 1).
+    /// The other `1 − θ` of the dynamic terms is the explicit part, assembled separately at the
+    /// old solution ([`Self::explicit_weight`]).
+    pub theta: f64,
+    /// If set, the kernel evaluates *only* the dynamic terms (see [`Self::theta`]) at its
+    /// coefficients, times this weight (`1 − θ`), without time derivatives and without a
+    /// Jacobian: the explicit part of the θ-scheme, evaluated at the transferred old solution
+    /// on the frozen domain of the step.
+    pub explicit_weight: Option<f64>,
 }
 
 /// The backward-Euler time derivative of one step `t_{n-1} → t_n = t_{n-1} + k` (seed §6.3):
@@ -301,6 +349,8 @@ impl FullyEulerian {
             modified_patches: None,
             closure_masks: None,
             time: None,
+            theta: 1.0,
+            explicit_weight: None,
         }
     }
 
@@ -314,7 +364,14 @@ impl FullyEulerian {
             .then(|| Arc::new(modified_patches(dofs, self.solid.as_ref(), &u)));
         self.closure_masks = self.modified_patches.as_ref().map(|m| {
             let sampler = PatchSampler::new(self.fe, self.params.cut_depth.max(2));
-            Arc::new(closure_masks(dofs, self.solid.as_ref(), &sampler, m, &u))
+            Arc::new(closure_masks(
+                dofs,
+                self.solid.as_ref(),
+                &sampler,
+                m,
+                &u,
+                self.params.solid_det_min,
+            ))
         });
         self.frozen_affiliation = Some(Arc::new(u));
     }
@@ -474,7 +531,13 @@ impl FullyEulerian {
         let (alpha_u, alpha_p, sd) = (prm.alpha_u, prm.alpha_p, prm.deformation_scale);
         let law = self.law();
         let n = out.n;
-        let jac = out.want_matrix && tested.is_none();
+        // θ-scheme: `th` weights the dynamic terms ([`Self::theta`]); in the explicit mode
+        // only they are evaluated ([`Self::explicit_weight`]).
+        let (th, explicit) = match self.explicit_weight {
+            Some(e) => (e, true),
+            None => (self.theta, false),
+        };
+        let jac = out.want_matrix && tested.is_none() && !explicit;
         s.stiffness = [[0.0; N_NODES]; N_NODES];
         // Trial values, and the test tables (the trial functions themselves if not `tested`).
         let cut = kind == PatchAffiliation::Cut;
@@ -528,6 +591,7 @@ impl FullyEulerian {
         let (cvx, cvy, cp, cux, cuy) = (coef(VX), coef(VY), coef(P), coef(UX), coef(UY));
         // Backward Euler: 1/k and the old coefficients (zero 1/k: stationary).
         let (inv_k, old) = match &self.time {
+            Some(_) if explicit => (0.0, c),
             Some(t) => (1.0 / t.k, &t.old[ctx.patch][..]),
             None => (0.0, c),
         };
@@ -623,15 +687,18 @@ impl FullyEulerian {
                     for a in 0..2 {
                         let visc: f64 =
                             (0..2).map(|b| (st.gv[a][b] + st.gv[b][a]) * tg[i][b]).sum();
+                        let pres = if explicit { 0.0 } else { st.p };
                         out.vector[a * 9 + i] += w
-                            * (rho_f * (dtv[a] + conv[a]) * tphi[i] + mu_f * visc
-                                - st.p * tg[i][a]);
-                        if extends_u(i) {
+                            * (rho_f * (dtv[a] + th * conv[a]) * tphi[i] + th * mu_f * visc
+                                - pres * tg[i][a]);
+                        if extends_u(i) && !explicit {
                             let lap = st.gu[a][0] * tg[i][0] + st.gu[a][1] * tg[i][1];
                             out.vector[(UX + a) * 9 + i] += w * alpha_u * lap;
                         }
                     }
-                    out.vector[P * 9 + i] += w * div * tphi[i];
+                    if !explicit {
+                        out.vector[P * 9 + i] += w * div * tphi[i];
+                    }
                 }
                 for &i in sup {
                     for &j in sup {
@@ -648,11 +715,12 @@ impl FullyEulerian {
                         for a in 0..2 {
                             let row = (a * 9 + i) * n;
                             for cc in 0..2 {
-                                let mut val = rho_f * phi[j] * st.gv[a][cc] * phi[i]
-                                    + mu_f * g[j][a] * g[i][cc];
+                                let mut val = th
+                                    * (rho_f * phi[j] * st.gv[a][cc] * phi[i]
+                                        + mu_f * g[j][a] * g[i][cc]);
                                 if a == cc {
-                                    val +=
-                                        rho_f * (v_grad_j + inv_k * phi[j]) * phi[i] + mu_f * gij;
+                                    val += rho_f * (th * v_grad_j + inv_k * phi[j]) * phi[i]
+                                        + th * mu_f * gij;
                                 }
                                 out.matrix[row + cc * 9 + j] += w * val;
                             }
@@ -683,17 +751,18 @@ impl FullyEulerian {
                 let rho = j_det * rho_s;
                 // Per unit J: inertia and gravity load of component a.
                 let load = [
-                    rho_s * (dtv[0] + conv[0]),
-                    rho_s * (dtv[1] + conv[1] + grav),
+                    rho_s * (dtv[0] + th * conv[0]),
+                    rho_s * (dtv[1] + th * (conv[1] + grav)),
                 ];
                 for &i in tsup {
                     for a in 0..2 {
                         let stress: f64 = (0..2).map(|b| sigma[(a, b)] * tg[i][b]).sum();
-                        out.vector[a * 9 + i] += w * (j_det * load[a] * tphi[i] + stress);
-                        let def = dtu[a] + cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a];
+                        out.vector[a * 9 + i] += w * (j_det * load[a] * tphi[i] + th * stress);
+                        let def =
+                            dtu[a] + th * (cv[0] * st.gu[a][0] + cv[1] * st.gu[a][1] - st.v[a]);
                         out.vector[(UX + a) * 9 + i] += w * sd * def * tphi[i];
                     }
-                    if extends_p(i) {
+                    if extends_p(i) && !explicit {
                         let lap_p = st.gp[0] * tg[i][0] + st.gp[1] * tg[i][1];
                         out.vector[P * 9 + i] += w * alpha_p * lap_p;
                     }
@@ -718,14 +787,14 @@ impl FullyEulerian {
                         for a in 0..2 {
                             let row = (a * 9 + i) * n;
                             for cc in 0..2 {
-                                let mut val = rho * phi[j] * st.gv[a][cc] * phi[i];
+                                let mut val = th * rho * phi[j] * st.gv[a][cc] * phi[i];
                                 if a == cc {
-                                    val += rho * (v_grad_j + inv_k * phi[j]) * phi[i];
+                                    val += rho * (th * v_grad_j + inv_k * phi[j]) * phi[i];
                                 }
                                 out.matrix[row + cc * 9 + j] += w * val;
                                 let ds: f64 = (0..2).map(|b| ds_c[cc][(a, b)] * g[i][b]).sum();
                                 out.matrix[row + (UX + cc) * 9 + j] +=
-                                    w * (dj_c[cc] * load[a] * phi[i] + ds);
+                                    w * (dj_c[cc] * load[a] * phi[i] + th * ds);
                             }
                             let row_d = ((UX + a) * 9 + i) * n;
                             for cc in 0..2 {
@@ -733,10 +802,10 @@ impl FullyEulerian {
                                 if a == cc {
                                     val -= phi[j];
                                 }
-                                out.matrix[row_d + cc * 9 + j] += w * sd * val * phi[i];
+                                out.matrix[row_d + cc * 9 + j] += w * sd * th * val * phi[i];
                             }
                             out.matrix[row_d + (UX + a) * 9 + j] +=
-                                w * sd * (v_grad_j + inv_k * phi[j]) * phi[i];
+                                w * sd * (th * v_grad_j + inv_k * phi[j]) * phi[i];
                         }
                         if extends_p(i) {
                             out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
@@ -746,7 +815,7 @@ impl FullyEulerian {
             }
         }
         // LPS of the pressure on the fluid part of the patch (discrete form only).
-        if kind != PatchAffiliation::Solid && tested.is_none() {
+        if kind != PatchAffiliation::Solid && tested.is_none() && !explicit {
             let h = patch_diameter(ctx.nodes);
             let (alpha, dalpha) = lps_coefficient(prm.alpha0, rho_f, prm.nu_f, h, cvx, cvy);
             let sm = fluctuation_stiffness(&s.stiffness);
@@ -792,12 +861,12 @@ impl FullyEulerian {
                     }
                     for a in 0..2 {
                         let t: f64 = (0..2).map(|b| gv[b][a] * nrm[b]).sum();
-                        out.vector[a * 9 + i] -= w * mu_f * t * phi[i];
+                        out.vector[a * 9 + i] -= w * th * mu_f * t * phi[i];
                         if jac {
                             for j in 0..N_NODES {
                                 for cc in 0..2 {
                                     out.matrix[(a * 9 + i) * n + cc * 9 + j] -=
-                                        w * mu_f * g[j][a] * nrm[cc] * phi[i];
+                                        w * th * mu_f * g[j][a] * nrm[cc] * phi[i];
                                 }
                             }
                         }
@@ -969,6 +1038,31 @@ mod tests {
     }
 
     #[test]
+    fn folding_test_of_modified_triangles_is_the_kernels() {
+        // u = a (x − x_0): det(I − ∇u) = (1 − a)² on every triangle; the closure masks count a
+        // solid triangle as fluid exactly when the kernel's folding test does.
+        let (_, _, _, [mp, _]) = slab_modified_patch();
+        let det_min = default_solid_det_min();
+        for (a, folds) in [
+            (0.0, false),
+            (0.5, false),
+            (0.6, true),
+            (-1.5, true),
+            (-1.2, false),
+        ] {
+            // Affine in the moved node positions: ∇u = a I on every triangle.
+            let mut u = [0.0; 18];
+            for k in 0..N_NODES {
+                u[k] = a * (mp.nodes[k][0] - 0.4);
+                u[9 + k] = a * (mp.nodes[k][1] - 0.42);
+            }
+            for t in &mp.triangles {
+                assert_eq!(triangle_folds(&mp, t, &u, det_min), folds, "a = {a}");
+            }
+        }
+    }
+
+    #[test]
     fn jacobian_matches_finite_differences_on_locally_modified_patches() {
         let (slab, nodes, c, patches) = slab_modified_patch();
         for m in patches {
@@ -1073,8 +1167,10 @@ mod tests {
             for (k, wk) in w.iter_mut().enumerate() {
                 *wk = 0.1 * ((k * 13) % 5) as f64 - 0.2;
             }
-            for frame in [None, Some(w)] {
+            // Backward Euler and the implicit part of a θ-scheme.
+            for (frame, theta) in [(None, 1.0), (Some(w), 1.0), (Some(w), 0.6)] {
                 let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+                kernel.theta = theta;
                 kernel.time = Some(TimeTerms {
                     k: 0.37,
                     old: Arc::new(vec![old]),
@@ -1178,6 +1274,62 @@ mod tests {
         kernel.local_system(&ctx, &mut s1, &mut o1);
         for (a, b) in o0.vector.iter().zip(&o1.vector) {
             assert!((a - b).abs() <= 1e-12 * a.abs().max(1.0));
+        }
+    }
+
+    #[test]
+    fn theta_parts_add_up_to_backward_euler() {
+        // θ · (dynamic terms at U) + time terms + implicit terms, plus the explicit part
+        // (1 − θ) · (dynamic terms) at the same U, is the backward-Euler residual at U; on a
+        // fluid, a solid and a cut patch, with an outflow face and a frame velocity.
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        for (x0, y0, ids) in [
+            (0.4, 0.2, [255, 1, 255, 255]),
+            (0.4, 0.5, [255; 4]),
+            (0.4, 0.42, [255; 4]),
+        ] {
+            let nodes = patch(x0, y0);
+            let c = coefficients(&nodes);
+            let mut old = [0.0; 45];
+            for (k, o) in old.iter_mut().enumerate() {
+                *o = c[k] * 0.7 + 0.01 * ((k * 31) % 7) as f64;
+            }
+            let mut w = [0.0; 18];
+            for (k, wk) in w.iter_mut().enumerate() {
+                *wk = 0.1 * ((k * 13) % 5) as f64 - 0.2;
+            }
+            let mut be = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
+            be.time = Some(TimeTerms {
+                k: 0.37,
+                old: Arc::new(vec![old]),
+                frame_velocity: Some(Arc::new(vec![w])),
+            });
+            let mut implicit = be.clone();
+            implicit.theta = 0.6;
+            let mut explicit = be.clone();
+            explicit.explicit_weight = Some(0.4);
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&c),
+                face_ids: ids,
+            };
+            let eval = |k: &FullyEulerian| {
+                let mut s = k.scratch();
+                let mut o = LocalSystem::new(N_FIELDS);
+                o.want_matrix = false;
+                k.local_system(&ctx, &mut s, &mut o);
+                o.vector
+            };
+            let (r_be, r_i, r_e) = (eval(&be), eval(&implicit), eval(&explicit));
+            let scale = r_be.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(r_e.iter().any(|v| v.abs() > 1e-6 * scale));
+            for ((a, b), e) in r_be.iter().zip(&r_i).zip(&r_e) {
+                assert!((a - b - e).abs() <= 1e-10 * scale, "{a} vs {b} + {e}");
+            }
         }
     }
 

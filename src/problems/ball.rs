@@ -37,6 +37,15 @@
 //! steps (up to [`BallParams::max_halvings`] times); then the run stops with the error, its
 //! iteration count and residual history.
 //!
+//! With [`BallParams::theta`] `< 1` the step is a θ-scheme instead: the dynamic terms of the
+//! kernel (convection, viscous and solid stress, gravity, the deformation equation's
+//! `(v − w)·∇u − v`) are weighted `θ` at `U^n` and `1 − θ` at the transferred old state `Û^{n−1}`,
+//! the latter assembled once per geometric iteration on its frozen domain
+//! ([`FullyEulerian::explicit_weight`]); time derivatives, pressure, divergence, extensions and
+//! LPS stay implicit. Measured (h = 2^-4, θ = 0.51, locally modified, wall film 0.1 h): the free
+//! fall as with backward Euler to a few per cent, with undamped elastic oscillations; the step at
+//! t = 0.89 (gap 0.09) fails with initial residuals of 1e5 that do not shrink with `k`.
+//!
 //! The Jacobians are factorized by the multifrontal LU under nested dissection
 //! ([`BallParams::multifrontal`], the default; its symbolic analysis is kept while the mesh
 //! stays): on h = 2^-4 it gives the run of the COLAMD LU to all printed digits (gap, volume and
@@ -85,8 +94,12 @@
 //!
 //! # γ_s
 //! The seed does not state the gravity of the solid. [`GAMMA_S`] was meant to be fixed once by
-//! matching the first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01`; no run reached
-//! the contact, so it is a provisional estimate from the free-fall phase (see its docs).
+//! matching the first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01`. It is still a
+//! provisional estimate from the free-fall phase (see its docs): the runs now reach the wall, but
+//! the first minimum of `J_v` (the seed's `t_C`) comes 0.17–0.25 above it (t = 0.736 on
+//! h = 2^-5, locally modified), so matching its time would need γ_s ≈ 2.7 and miss the seed's
+//! fall velocity by ≈ 23 %, while γ_s = 4.5 gives that velocity within 1 %
+//! (`docs/results/falling_ball.md`).
 
 use crate::assembly::Assembler;
 use crate::error::{Error, Result};
@@ -121,7 +134,8 @@ pub const T_BOUNCE_SEED: f64 = 1.105;
 
 /// Gravity `γ_s` of the solid (m/s²). **Provisional, not calibrated**: the intended
 /// calibration (the first minimum of `J_v` at `t_C = 0.952` on `h = 2^{-5}`, `k = 0.01`) was not
-/// reached, because no run got to the contact (see `docs/results/falling_ball.md`). The value
+/// done, because that minimum comes well above the wall here (see the module docs and
+/// `docs/results/falling_ball.md`). The value
 /// comes from the free-fall phase of the run with `γ_s = 2` on `h = 2^{-5}`: there
 /// `dv/dt ≈ 0.42 γ_s − 0.85 v` (added mass and a fitted linear drag, mean velocity `v`), and this
 /// law reaches the seed's fall of `0.6 − h ≈ 0.57` at `t = 0.952` for `γ_s ≈ 3.9` (with
@@ -233,6 +247,18 @@ pub struct BallParams {
     /// with 0.1 it stays at 0.004). `0` in files written before it existed.
     #[serde(default)]
     pub wall_film: f64,
+    /// θ of the θ-scheme in time (`FullyEulerian::theta`): 1 is backward Euler (the default),
+    /// `1/2 + k` the shifted Crank–Nicolson scheme. The dynamic terms (convection, viscous and
+    /// solid stress, gravity, the deformation equation's `(v − w)·∇u − v`) are weighted `θ` at
+    /// the new state and `1 − θ` at the old state transferred along the IPS map, on the domain
+    /// of the new state; pressure, divergence and the extensions stay implicit. `1` in files
+    /// written before it existed.
+    #[serde(default = "one")]
+    pub theta: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Default for BallParams {
@@ -276,6 +302,7 @@ impl Default for BallParams {
             multifrontal: true,
             geometry_fallback: true,
             wall_film: 0.5,
+            theta: 1.0,
         }
     }
 }
@@ -376,6 +403,9 @@ impl BallParams {
                 "wall-film",
                 format!("must be finite and >= 0, got {}", self.wall_film),
             );
+        }
+        if !(self.theta >= 0.5 && self.theta <= 1.0) {
+            return bad("theta", format!("must be in [0.5, 1], got {}", self.theta));
         }
         if self.geometry_iterations == 0 {
             return bad("geometry-iterations", "must be >= 1".into());
@@ -650,6 +680,35 @@ pub fn transferred_old(
     x: &[f64],
     k: f64,
 ) -> TimeTerms {
+    let flat = transferred_old_nodal(dofs, locator, x_old, x);
+    let old = FullyEulerian::local_coefficients(dofs, &flat);
+    let nf = dofs.n_fields();
+    let frame: Vec<[f64; 18]> = (0..dofs.n_patches())
+        .map(|p| {
+            let nodes = dofs.patch_nodes(p);
+            let mut w = [0.0; 18];
+            for kk in 0..N_NODES {
+                let n = nodes[kk];
+                w[kk] = (x[n * nf + UX] - x_old[n * nf + UX]) / k;
+                w[9 + kk] = (x[n * nf + UY] - x_old[n * nf + UY]) / k;
+            }
+            w
+        })
+        .collect();
+    TimeTerms {
+        k,
+        old: Arc::new(old),
+        frame_velocity: Some(Arc::new(frame)),
+    }
+}
+
+/// The nodal vector `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}_i)` of [`transferred_old`].
+pub fn transferred_old_nodal(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+) -> Vec<f64> {
     let nf = dofs.n_fields();
     let n_nodes = dofs.n_nodes();
     let nodal: Vec<[f64; N_FIELDS]> = (0..n_nodes)
@@ -672,24 +731,7 @@ pub fn transferred_old(
     for (i, v) in nodal.iter().enumerate() {
         flat[i * nf..i * nf + N_FIELDS].copy_from_slice(v);
     }
-    let old = FullyEulerian::local_coefficients(dofs, &flat);
-    let frame: Vec<[f64; 18]> = (0..dofs.n_patches())
-        .map(|p| {
-            let nodes = dofs.patch_nodes(p);
-            let mut w = [0.0; 18];
-            for kk in 0..N_NODES {
-                let n = nodes[kk];
-                w[kk] = (x[n * nf + UX] - x_old[n * nf + UX]) / k;
-                w[9 + kk] = (x[n * nf + UY] - x_old[n * nf + UY]) / k;
-            }
-            w
-        })
-        .collect();
-    TimeTerms {
-        k,
-        old: Arc::new(old),
-        frame_velocity: Some(Arc::new(frame)),
-    }
+    flat
 }
 
 /// One backward-Euler step as a nonlinear system: the residual at `x` is the kernel's with the
@@ -711,9 +753,21 @@ pub struct StepSystem<'a> {
     /// If set, the transfer is this one (computed from the geometric iterate) instead of the
     /// Newton iterate's: the system is then smooth with an exact Jacobian.
     pub fixed_transfer: Option<TimeTerms>,
+    /// The explicit part of a θ-scheme ([`BallParams::theta`] < 1): `(1 − θ)` times the
+    /// dynamic terms at the transferred old solution on the frozen domain (assembled once per
+    /// geometric iteration), added to the residual.
+    pub explicit: Option<Vec<f64>>,
 }
 
 impl StepSystem<'_> {
+    fn add_explicit(&self, r: &mut [f64]) {
+        if let Some(e) = &self.explicit {
+            for (ri, ei) in r.iter_mut().zip(e) {
+                *ri += ei;
+            }
+        }
+    }
+
     fn kernel_at(&self, x: &[f64]) -> FullyEulerian {
         let mut kernel = self.kernel.clone();
         if let Some(t) = &self.fixed_transfer {
@@ -736,12 +790,14 @@ impl NonlinearSystem for StepSystem<'_> {
         let kernel = self.kernel_at(x);
         self.assembler
             .assemble_vector(&kernel, &self.constraints, Some(x), r, false);
+        self.add_explicit(r);
         Ok(())
     }
     fn jacobian(&self, x: &[f64], a: &mut SparseMatrix, r: &mut [f64]) -> Result<()> {
         let kernel = self.kernel_at(x);
         self.assembler
             .assemble_system(&kernel, &self.constraints, Some(x), a, r, false);
+        self.add_explicit(r);
         Ok(())
     }
     fn update_constraints(&self) -> &AffineConstraints {
@@ -800,6 +856,9 @@ fn l2(v: &[f64]) -> f64 {
 /// Why: the LU factorization costs 10–20 residual evaluations here (the monolithic matrix of
 /// 5 fields fills in), while the Jacobian changes little over a step (the interface moves by
 /// a fraction of a cell).
+///
+/// With the environment variable `BALL_DEBUG_SINGULAR` set, a failed factorization prints the
+/// node, field and initial point of the zero column the LU names.
 ///
 /// Returns `(iterations, final residual)`.
 ///
@@ -880,7 +939,29 @@ fn chord_newton(
                 None => new_linear_solver(multifrontal),
             };
             let t_lu = Instant::now();
-            solver.factorize(a)?;
+            if let Err(e) = solver.factorize(a) {
+                if std::env::var("BALL_DEBUG_SINGULAR").is_ok() {
+                    let dofs = sys.assembler.dofs();
+                    let nf = dofs.n_fields();
+                    let msg = e.to_string();
+                    if let Some(col) = msg
+                        .split("column ")
+                        .nth(1)
+                        .and_then(|t| t.split(' ').next())
+                        .and_then(|t| t.parse::<usize>().ok())
+                    {
+                        let node = col / nf;
+                        let p = dofs.node_point(node);
+                        let u = [x[node * nf + UX], x[node * nf + UY]];
+                        eprintln!(
+                            "DEBUG singular column {col}: node {node} at {p:?} field {}, u {u:?}, X = {:?}",
+                            col % nf,
+                            initial_point(p, u)
+                        );
+                    }
+                }
+                return Err(e);
+            }
             if settings.verbose {
                 eprintln!(
                     "  LU ({}): {:.2} s",
@@ -1081,6 +1162,7 @@ impl<'p> Ball<'p> {
             k: self.params.dt,
             constraints: st.cons.homogenized(),
             fixed_transfer: None,
+            explicit: None,
         };
         let mut r = vec![0.0; st.x.len()];
         sys.residual(&st.x, &mut r)?;
@@ -1135,15 +1217,36 @@ impl<'p> Ball<'p> {
             cons.distribute(&mut x);
             let mut kernel = self.kernel();
             kernel.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, &x));
+            let fixed_transfer = (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
+                .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k));
+            let homogenized = cons.homogenized();
+            // θ-scheme: the explicit part at the old solution transferred along the IPS map
+            // of this geometric iterate, on its frozen domain (the transfer as in the
+            // fixed-transfer mode, also with BALL_TRANSFER=newton).
+            let theta = self.params.theta;
+            let explicit = (theta < 1.0).then(|| {
+                let mut ek = kernel.clone();
+                ek.time = Some(
+                    fixed_transfer
+                        .clone()
+                        .unwrap_or_else(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
+                );
+                ek.explicit_weight = Some(1.0 - theta);
+                let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
+                let mut e = vec![0.0; x.len()];
+                assembler.assemble_vector(&ek, &homogenized, Some(&old), &mut e, false);
+                e
+            });
+            kernel.theta = theta;
             let sys = StepSystem {
                 assembler: &assembler,
                 locator: &locator,
                 kernel: &kernel,
                 x_old,
                 k,
-                constraints: cons.homogenized(),
-                fixed_transfer: (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
-                    .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
+                constraints: homogenized,
+                fixed_transfer,
+                explicit,
             };
             let before = x.clone();
             match chord_newton(
