@@ -1001,6 +1001,11 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
         });
         let mut settings = self.params.newton.clone();
         settings.abs_tol = settings.abs_tol.max(self.newton_tol);
+        // A step needing more iterations is rejected anyway
+        // (`TimeSettings::max_accepted_iterations`): stop its Newton solve there.
+        settings.max_iterations = settings
+            .max_iterations
+            .min(self.params.pseudo_time.settings.max_accepted_iterations);
         let mut direct = match std::env::var("CSM_ORDERING").as_deref() {
             Ok("nd") => DirectSolver::new().with_ordering(Ordering::nested_dissection()),
             Ok("amd") => DirectSolver::new().with_ordering(Ordering::Amd),
