@@ -77,6 +77,10 @@ struct Args {
     /// Harmonic extension weight α_u (default of `CsmParams`).
     #[arg(long)]
     alpha_u: Option<f64>,
+    /// Points whose `J = det(I - ∇u)` (frozen deformation) lies outside
+    /// `[solid_det_min, 1/solid_det_min]` count as fluid (default: `csm::SOLID_DET_MIN`).
+    #[arg(long)]
+    solid_det_min: Option<f64>,
     /// Element: q1 (cells) or q2 (patches).
     #[arg(long, default_value = "q1")]
     element: String,
@@ -123,6 +127,9 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
     }
     if let Some(a) = args.alpha_u {
         p.fsi.alpha_u = a;
+    }
+    if let Some(d) = args.solid_det_min {
+        p.fsi.solid_det_min = d;
     }
     p.newton.verbose = args.verbose;
     let pt = &mut p.pseudo_time;

@@ -94,3 +94,51 @@ fn g2_pseudo_time_reaches_stationary_limit() {
     let before = &r.steps[n - 2].monitor;
     assert!((last[1] - before[1]).abs() <= 1e-3 * last[1].abs());
 }
+
+/// Issue 6, criterion 5: Q2 on patches (`--element q2`), g = 2, the pseudo-time path with the
+/// example's settings (`cargo run --release --example csm1 -- --gravity 2 --levels 2,3
+/// --element q2 --ramp 5`): on the coarse level-2 mesh (h_min = 0.018, 4,310 unknowns) u(A)
+/// is within 10 % of the reference, and refining the interface to level 3 (h_min = 0.0084)
+/// moves both components toward it. Measured (docs/results/csm1.md): level 2
+/// (−6.895, −64.697)e-3, 4.1 % / 2.1 % off; level 3 (−7.113, −65.734)e-3, 1.0 % / 0.55 %.
+#[test]
+fn q2_coarse_mesh_within_ten_percent_and_refinement_approaches_reference() {
+    let (ux_ref, uy_ref) = csm::reference(2.0).unwrap();
+    let run = |level: u8| {
+        let mut p = CsmParams {
+            gravity: 2.0,
+            target_level: level,
+            element: eulerfsi::fe::FeQ::Q2,
+            ..Default::default()
+        };
+        p.pseudo_time.ramp_time = 5.0;
+        p.pseudo_time.remesh_every = 2;
+        let t = std::time::Instant::now();
+        let (r, _) = csm::solve_pseudo_time(&p, &mut |_| {}).expect("pseudo-time csm-1");
+        let err = [
+            (r.ux_a - ux_ref).abs() / ux_ref.abs(),
+            (r.uy_a - uy_ref).abs() / uy_ref.abs(),
+        ];
+        eprintln!(
+            "Q2 level {level}: u(A) = ({:.4e}, {:.4e}), errors {:.2} % / {:.2} %, {} steps, {:.1} s",
+            r.ux_a,
+            r.uy_a,
+            100.0 * err[0],
+            100.0 * err[1],
+            r.steps.len(),
+            t.elapsed().as_secs_f64()
+        );
+        assert!(r.stationary, "level {level}: stationary limit reached");
+        err
+    };
+    let coarse = run(2);
+    assert!(
+        coarse[0] < 0.10 && coarse[1] < 0.10,
+        "coarse mesh within 10 %: {coarse:?}"
+    );
+    let fine = run(3);
+    assert!(
+        fine[0] < coarse[0] && fine[1] < coarse[1],
+        "refinement moves u(A) toward the reference: {coarse:?} -> {fine:?}"
+    );
+}

@@ -239,6 +239,8 @@ impl Default for BallParams {
     fn default() -> Self {
         let mut fsi = csm::CsmParams::default().fsi;
         let mu_s = 1e4;
+        // csm-1's guard (`csm::SOLID_DET_MIN`) is not this benchmark's.
+        fsi.solid_det_min = crate::physics::fully_eulerian::default_solid_det_min();
         fsi.rho_f = 1e3;
         fsi.nu_f = 1e-2;
         fsi.alpha0 = 0.5;

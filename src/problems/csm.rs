@@ -101,6 +101,20 @@ pub fn reference(g: f64) -> Option<(f64, f64)> {
         .map(|r| (r.1, r.2))
 }
 
+/// csm-1's [`FsiParams::solid_det_min`]: a point of the IPS solid counts as solid only if
+/// `J = det(I − ∇u)` of the frozen deformation lies in `[0.8, 1.25]`.
+///
+/// Why (measured, Q2, level 4, g = 2, the step at t = 2.57 s that was rejected five times
+/// with the kernel default 0.2): the largest entries of the step's residual came from
+/// quadrature points of one cut patch at the lower corner of the bar's end that had just
+/// changed from fluid to solid; their frozen deformation was the extension's, with
+/// `∂u_y/∂y ≈ −0.30` and `J = 1.21 … 1.29`, and Newton's first trial steps there reached
+/// `|∇u| ≈ 5` and `|σ_s| ≈ 3e8` Pa. Such a point is not solid material: the bar's strains are
+/// small, so no solid point should change its volume by 20 %. With 0.8 they stay fluid
+/// until the extension has relaxed: the same run has no rejected step (29 steps, 83 s
+/// instead of 74 steps, 982 s) and moves u(A) by 0.2 % (`docs/results/csm1.md`).
+pub const SOLID_DET_MIN: f64 = 0.8;
+
 /// Parameters of a csm-1 run.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct CsmParams {
@@ -219,7 +233,7 @@ impl Default for CsmParams {
                 alpha_p: 1e-6,
                 deformation_scale: mu_s / (0.02 * 0.02),
                 cut_depth: 3,
-                solid_det_min: crate::physics::fully_eulerian::default_solid_det_min(),
+                solid_det_min: SOLID_DET_MIN,
                 locally_modified: false,
             },
             element: FeQ::Q1,

@@ -102,6 +102,8 @@ impl Default for Fsi1Params {
     fn default() -> Self {
         let mut fsi = csm::CsmParams::default().fsi;
         fsi.gravity = 0.0;
+        // csm-1's guard (`csm::SOLID_DET_MIN`) is not this benchmark's.
+        fsi.solid_det_min = crate::physics::fully_eulerian::default_solid_det_min();
         Self {
             fsi,
             inflow: 0.2,
