@@ -1,13 +1,12 @@
 //! csm-1 system checks on small meshes (release build: `cargo test --release --test csm1`).
 //!
-//! g = 2 is reached by the pseudo-time path (`csm::solve_pseudo_time`), but the issue's
-//! "within 10 % on a coarse mesh" is not: level 3 is 19.8 % below the reference, and level 4
-//! did not reach its stationary limit (extension folding near the tip, see
-//! docs/results/csm1.md). So the g = 0.5 test of the
-//! gravity continuation stays for the direction of convergence under refinement (the
-//! interface-adapted refinement moves the tip value toward the g = 2 reference scaled linearly
-//! to the load — an approximation, csm-1 is mildly nonlinear in g), and the g = 2 test pins
-//! the stationary limit of the pseudo-time path on level 3.
+//! Criterion 5 of issue 6 (g = 2 within 10 % on a coarse mesh, refinement toward the
+//! reference) is `q2_coarse_mesh_within_ten_percent_and_refinement_approaches_reference`
+//! (Q2 on patches, levels 2 and 3). The two Q1 tests below are older: Q1 locks in bending
+//! (level 3 is about 20 % below the reference), so the g = 0.5 test of the gravity
+//! continuation checks the direction of convergence under refinement against the g = 2
+//! reference scaled linearly to the load (an approximation, csm-1 is mildly nonlinear in g),
+//! and the g = 2 test pins the stationary limit of the pseudo-time path on level 3.
 use eulerfsi::problems::csm::{self, CsmParams};
 
 fn run(g: f64, level: u8) -> csm::CsmResult {
