@@ -68,6 +68,9 @@ struct Args {
     /// Largest solid motion per time step in smallest cell diameters.
     #[arg(long, default_value_t = 1.0)]
     max_move: f64,
+    /// Largest number of time steps (default of `CsmParams`).
+    #[arg(long)]
+    max_steps: Option<usize>,
     /// Reject (and retry smaller) a step whose Newton solve needs more iterations than this.
     #[arg(long, default_value_t = 15)]
     max_step_iterations: usize,
@@ -140,6 +143,9 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
     pt.remesh_every = args.remesh_every;
     pt.max_move_cells = args.max_move;
     pt.settings.max_accepted_iterations = args.max_step_iterations;
+    if let Some(n) = args.max_steps {
+        pt.settings.max_steps = n;
+    }
     let log_path = format!("{}/csm1_g{g}_l{level}_steps.jsonl", args.out);
     let mut log = std::fs::File::create(&log_path).ok();
     let mut on_step = |s: &eulerfsi::solver::time::StepRecord| {
@@ -247,6 +253,42 @@ fn write(dir: &str, name: &str, text: &str) {
 
 // Fixed prose of docs/results/csm1.md (analysis written by hand; the numbers in the tables
 // come from the records). Emitted verbatim by `report`.
+
+/// This session's folders in table order, with their `--k-max` and `--ramp` (s).
+const GUARD_RUNS: [(&str, &str, &str); 6] = [
+    ("q2_det08_l2", "2", "5"),
+    ("q2_det08", "2", "5"),
+    ("q2_k05_g2_l5", "0.5", "5"),
+    ("q2_k05_g4", "0.5", "5"),
+    ("q2_k05_g4_l5", "0.5", "5"),
+    ("q2_k05_g8", "0.5", "10"),
+];
+
+const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
+of the IPS solid (`x − u(x) ∈ Ŝ`) counts as solid only if `J = det(I − ∇u)` of the frozen
+deformation lies in `[0.8, 1.25]` (`csm::SOLID_DET_MIN`, now csm-1's default; it was the
+kernel's `[0.2, 5]`). Why, measured: the step of the old g = 2 level-4 run that was rejected
+five times (t = 2.57 s) starts with quadrature points of one cut patch at the lower corner of
+the bar's end that have just changed from fluid to solid; their deformation is the
+extension's, `∂u_y/∂y ≈ −0.30`, `J = 1.21 … 1.29`, and Newton's first trial steps give
+`|∇u| ≈ 5`, `|σ_s| ≈ 3e8` Pa there (kernel diagnostics, not kept in the code). The bar's
+strains are small, so such points are extension, not material. A step's Newton solve also
+stops at the 15 iterations after which the step is rejected anyway (it ran to 25).
+
+```
+cargo run --release --example csm1 -- --gravity 2 --levels 2 --element q2 --ramp 5 --solid-det-min 0.8 --out docs/results/csm1/q2_det08_l2
+cargo run --release --example csm1 -- --gravity 2,4 --levels 3,4,5 --element q2 --ramp 5 --solid-det-min 0.8 --out docs/results/csm1/q2_det08
+cargo run --release --example csm1 -- --gravity 8 --levels 3,4,5 --element q2 --ramp 10 --solid-det-min 0.8 --out docs/results/csm1/q2_det08_g8
+cargo test --release --test csm1 q2_coarse     # criterion 5: level 2 within 10 %, level 3 closer (64 s)
+```
+Example defaults otherwise (k0 = 0.05 s, k_max = 2 s, remesh every 2 steps, at most one
+smallest cell of solid motion per step, cut depth 3, band 2). Errors |(|u| − |ref|)/|ref||;
+"tip osc." = max − min of u(A) over the last 6 steps (includes the approach to the limit);
+"steps (rejected)": accepted steps and rejected step sizes; wall clock on 2 cores shared
+with two other heavy runs. Failed runs: u(A) (in parentheses) and unknowns of the last
+accepted step."##;
+
+const GUARD_FINDINGS: &str = r##"TODO"##;
 
 const INTRO_Q2: &str = r##"The same Fully Eulerian system, pseudo-time path and meshes as below, with the biquadratic
 patch element (`--element q2`; same nodes and unknowns as Q1, one Q2 element per patch of four
@@ -390,6 +432,19 @@ struct Stored {
     steps: Vec<Value>,
     /// The residual norm at the start of the failed step (from the failure message).
     start_residual: Option<f64>,
+    /// Stopped by hand: a step log without a row in `csm1.json`.
+    interrupted: bool,
+}
+
+/// Whether `dir` holds step logs of the example.
+fn has_step_logs(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|d| {
+        d.filter_map(|e| e.ok()).any(|e| {
+            let n = e.file_name();
+            let n = n.to_string_lossy();
+            n.starts_with("csm1_g") && n.ends_with("_steps.jsonl")
+        })
+    })
 }
 
 /// A study folder: its runs, from `csm1.json` (this example) or `record.json` (the CLI).
@@ -408,12 +463,16 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
             .unwrap_or_default()
     };
     let example = dir.join("csm1.json");
-    if example.is_file() {
-        let rows = read(&example)?;
+    if example.is_file() || has_step_logs(dir) {
+        let rows = if example.is_file() {
+            read(&example)?
+        } else {
+            Value::Array(Vec::new())
+        };
         let rows = rows
             .as_array()
             .ok_or(format!("{}: not a list", example.display()))?;
-        return Ok(rows
+        let mut stored: Vec<Stored> = rows
             .iter()
             .map(|r| {
                 let g = r["gravity"].as_f64().unwrap_or(f64::NAN);
@@ -427,9 +486,34 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
                         let rest = e.split("residual history [").nth(1)?;
                         rest.split([',', ']']).next()?.trim().parse().ok()
                     }),
+                    interrupted: false,
                 }
             })
-            .collect());
+            .collect();
+        // Step logs without a row: runs stopped by hand (no result, no error).
+        let mut logs: Vec<(f64, u64, String)> = std::fs::read_dir(dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))?
+            .filter_map(|e| {
+                let name = e.ok()?.file_name().into_string().ok()?;
+                let rest = name.strip_prefix("csm1_g")?.strip_suffix("_steps.jsonl")?;
+                let (g, l) = rest.split_once("_l")?;
+                Some((g.parse().ok()?, l.parse().ok()?, name))
+            })
+            .collect();
+        logs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (g, l, name) in logs {
+            if !stored.iter().any(|r| r.gravity == g && r.level == l) {
+                stored.push(Stored {
+                    gravity: g,
+                    level: l,
+                    result: None,
+                    steps: steps(name),
+                    start_residual: None,
+                    interrupted: true,
+                });
+            }
+        }
+        return Ok(stored);
     }
     // The CLI's record: one cycle per gravity with the contract's keys.
     let rec = read(&dir.join("record.json"))?;
@@ -452,6 +536,7 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
                 result: Some(result),
                 steps: steps(format!("csm1_g{g}_steps.jsonl")),
                 start_residual: None,
+                interrupted: false,
             }
         })
         .collect())
@@ -527,9 +612,95 @@ fn report(dir: &Path) -> Result<String, String> {
          [csm1_dwr.md](csm1_dwr.md).\n",
         dir.display()
     );
+    // This session's runs: Q2 with csm-1's J guard (`csm::SOLID_DET_MIN`).
     let _ = writeln!(
         s,
-        "## Q2 on patches (current; `{}/q2_l4/`)\n\n{INTRO_Q2}\n",
+        "## Q2 on patches with the solid J guard (current)\n\n{INTRO_GUARD}\n"
+    );
+    let _ = writeln!(
+        s,
+        "| g | level | k_max / T_ramp [s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | tip osc. u_x / u_y [1e-3] | time [s] | folder |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for (name, k_max, ramp) in GUARD_RUNS {
+        let Ok(runs) = find(name) else {
+            let _ = writeln!(
+                s,
+                "| | | {k_max} / {ramp} | | | | | | | | | | | | `{name}/`: not stored |"
+            );
+            continue;
+        };
+        for run in &runs {
+            let (rx, ry) =
+                eulerfsi::problems::csm::reference(run.gravity).unwrap_or((f64::NAN, f64::NAN));
+            let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
+            let rejected: u64 = run
+                .steps
+                .iter()
+                .map(|st| st["rejected"].as_u64().unwrap_or(0))
+                .sum();
+            let _ = match &run.result {
+                Some(r) => writeln!(
+                    s,
+                    "| {} | {} | {k_max} / {ramp} | {:.4} | {} | {:.3} | {:.3} | {refs} | {:.2} % | {:.2} % | {} ({rejected}) | {} | {:.3} / {:.3} | {:.0} | `{name}/` |",
+                    run.gravity,
+                    run.level,
+                    f(&r["h_min"]),
+                    r["n_dofs"],
+                    1e3 * f(&r["ux_a"]),
+                    1e3 * f(&r["uy_a"]),
+                    dev(f(&r["ux_a"]), rx).abs(),
+                    dev(f(&r["uy_a"]), ry).abs(),
+                    run.steps.len(),
+                    if r["stationary"].as_bool() == Some(true) { "yes" } else { "**no**" },
+                    1e3 * f(&r["tip_oscillation"][0]),
+                    1e3 * f(&r["tip_oscillation"][1]),
+                    f(&r["t_total"]),
+                ),
+                None if run.interrupted => {
+                    let (t, n, dofs, m) = stopped_at(run);
+                    let done: f64 = run.steps.iter().map(|st| f(&st["seconds"])).sum();
+                    let tail = run.steps.len().saturating_sub(6);
+                    let osc = |c: usize| {
+                        let v = run.steps[tail..].iter().map(|st| f(&st["monitor"][c]));
+                        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                            (lo.min(x), hi.max(x))
+                        });
+                        1e3 * (hi - lo)
+                    };
+                    writeln!(
+                        s,
+                        "| {} | {} | {k_max} / {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | {refs} | ({:.2} %) | ({:.2} %) | {n} ({rejected}) | **stopped by hand** at t = {t} (not stationary) | {:.3} / {:.3} | > {done:.0} | `{name}/` |",
+                        run.gravity,
+                        run.level,
+                        1e3 * m[0],
+                        1e3 * m[1],
+                        dev(m[0], rx).abs(),
+                        dev(m[1], ry).abs(),
+                        osc(0),
+                        osc(1),
+                    )
+                }
+                None => {
+                    let (t, n, dofs, m) = stopped_at(run);
+                    let done: f64 = run.steps.iter().map(|st| f(&st["seconds"])).sum();
+                    writeln!(
+                        s,
+                        "| {} | {} | {k_max} / {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | {refs} | | | {n} ({rejected}) | **failed** at t = {t} (step {}) | | > {done:.0} | `{name}/` |",
+                        run.gravity,
+                        run.level,
+                        1e3 * m[0],
+                        1e3 * m[1],
+                        n + 1
+                    )
+                }
+            };
+        }
+    }
+    let _ = writeln!(s, "\n{GUARD_FINDINGS}\n");
+    let _ = writeln!(
+        s,
+        "## Q2 on patches, kernel guard J ∈ [0.2, 5] (previous session; `{}/q2_l4/`)\n\n{INTRO_Q2}\n",
         dir.display()
     );
     let _ = writeln!(
