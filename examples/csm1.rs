@@ -255,13 +255,14 @@ fn write(dir: &str, name: &str, text: &str) {
 // come from the records). Emitted verbatim by `report`.
 
 /// This session's folders in table order, with their `--k-max` and `--ramp` (s).
-const GUARD_RUNS: [(&str, &str, &str); 6] = [
+const GUARD_RUNS: [(&str, &str, &str); 7] = [
     ("q2_det08_l2", "2", "5"),
     ("q2_det08", "2", "5"),
     ("q2_k05_g2_l5", "0.5", "5"),
     ("q2_k05_g4", "0.5", "5"),
-    ("q2_k05_g4_l5", "0.5", "5"),
+    ("q2_k05_gi3_g4_l3", "0.5, 3 geometry iterations", "5"),
     ("q2_k05_g8", "0.5", "10"),
+    ("q2_k05_g8_l5", "0.5", "10"),
 ];
 
 const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
@@ -436,14 +437,19 @@ struct Stored {
     interrupted: bool,
 }
 
+/// `(g, level)` of a step log of the example, `csm1_g{g}_l{level}_steps.jsonl` (the CLI's
+/// logs, `csm1_g{g}_steps.jsonl`, have no level).
+fn step_log_key(name: &str) -> Option<(f64, u64)> {
+    let rest = name.strip_prefix("csm1_g")?.strip_suffix("_steps.jsonl")?;
+    let (g, l) = rest.split_once("_l")?;
+    Some((g.parse().ok()?, l.parse().ok()?))
+}
+
 /// Whether `dir` holds step logs of the example.
 fn has_step_logs(dir: &Path) -> bool {
     std::fs::read_dir(dir).is_ok_and(|d| {
-        d.filter_map(|e| e.ok()).any(|e| {
-            let n = e.file_name();
-            let n = n.to_string_lossy();
-            n.starts_with("csm1_g") && n.ends_with("_steps.jsonl")
-        })
+        d.filter_map(|e| e.ok())
+            .any(|e| step_log_key(&e.file_name().to_string_lossy()).is_some())
     })
 }
 
@@ -495,9 +501,8 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
             .map_err(|e| format!("{}: {e}", dir.display()))?
             .filter_map(|e| {
                 let name = e.ok()?.file_name().into_string().ok()?;
-                let rest = name.strip_prefix("csm1_g")?.strip_suffix("_steps.jsonl")?;
-                let (g, l) = rest.split_once("_l")?;
-                Some((g.parse().ok()?, l.parse().ok()?, name))
+                let (g, l) = step_log_key(&name)?;
+                Some((g, l, name))
             })
             .collect();
         logs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
