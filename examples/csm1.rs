@@ -289,7 +289,51 @@ smallest cell of solid motion per step, cut depth 3, band 2). Errors |(|u| − |
 with two other heavy runs. Failed runs: u(A) (in parentheses) and unknowns of the last
 accepted step."##;
 
-const GUARD_FINDINGS: &str = r##"TODO"##;
+const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (targets: g = 2 u_y 1 % / u_x 2 %, g = 4
+1.5 % / 3 %, g = 8 3 % / 5 %):
+* **Cost.** The guard removes the rejected steps that dominated the old runs: g = 2 level 4
+  in 29 steps and 88 s instead of 74 steps and 982 s (698 s of which were 5 rejected
+  steps), u(A) moves by 0.4 % / 0.2 % ((−7.113, −65.763) → (−7.082, −65.621)e-3). Profile of
+  that run (`--verbose`, 10,750 unknowns, 127 Newton iterations): Jacobian assembly 32 s
+  (0.25 s per iteration, the depth-3 cut rule on the cut patches), LU 35 s (0.27 s),
+  back-substitutions 3 s; the other 13 s are the line-search residuals, remeshing and the tip
+  search. Level 5 (21k unknowns) costs 5–8 s per step. Level 5 now runs through the load ramp
+  (the earlier level-5 run, T_ramp = 10 s, half a cell per step, failed at t = 4.38 s).
+* **g = 2 (criterion 1): met on level 4, not on level 5.** Level 4: 0.72 % / 1.46 %,
+  stationary. Level 5 with k_max = 2 s never becomes stationary: from t ≈ 20 s on it
+  alternates between two states, u(A) = (−6.83, −64.52)e-3 and (−6.92, −64.85)e-3 (a
+  period-2 cycle of the explicit interface: the domain frozen at one state gives the other),
+  1.9–2.4 % / 3.7–5.0 % below the reference, until t_end = 200 s. LEVEL5_K05
+* **g = 4 (criterion 2): not met.** Level 2 happens to lie at 0.31 % / 0.47 %, but level 3 is
+  3.3 % / 6.8 % below (stationary only with 3 geometry iterations per step,
+  `--geometry-iterations 3`, (−23.60, −118.25)e-3; the explicit runs cycle: between
+  u_y = −110e-3 and −120e-3 with k_max = 2 s, by 0.45e-3 around −118.1e-3 with 0.5 s), and level 4
+  (explicit, k_max = 0.5 s) wanders between u_y = −116e-3 and −120e-3 (stopped by hand at
+  step 101, t = 38 s). Level 5 was not run for g = 4.
+* **g = 8 (criterion 3): not met on level 4.** Levels 2, 3, 4 are stationary with the bar on
+  the channel bottom, 21.3 %, 9.3 %, 3.5 % (u_y) and 42 %, 22 %, 11 % (u_x) below the seed's
+  value. The lowest solid node is at y = 0.05, 0.025, 0.0125 m: the bar stops about four
+  cells above the wall at every level (u = 0 on the wall: the extension between the bar and
+  the wall is too steep for solid points), so this error is first order in h (differences
+  23.2e-3 and 11.1e-3 in u_y). LEVEL5_G8
+* **Convergence under halving h (criterion 4): only for g = 8.** g = 2: u_y −64.70, −65.73,
+  −65.62, (−64.5 … −64.9)e-3 on levels 2–5 — not monotone, and the finest mesh is farther
+  from the reference than levels 3 and 4; the level-to-level differences (0.1–1e-3) are of
+  the size of the limit cycles. g = 4: −121.9, −118.3, (−116 … −120)e-3 on levels 2–4, away
+  from the reference. Why the finer meshes deflect less at g = 2, 4 is not found: the guard
+  changes level 4 by 0.2 % only; the level-5 states are cycles, not stationary solutions.
+* **Criterion 5: met** by `tests/csm1.rs`
+  (`q2_coarse_mesh_within_ten_percent_and_refinement_approaches_reference`, 64 s): Q2,
+  g = 2, level 2 (h_min = 0.018) 4.1 % / 2.1 % from the reference, level 3 1.0 % / 0.55 %.
+* **Limit cycles (explicit interface).** Smaller pseudo-time steps shrink them (g = 4
+  level 3: tip amplitude 7e-3 with k_max = 2 s, 0.45e-3 with 0.5 s) but do not remove them;
+  re-freezing the domain at the new iterate within the step (3 geometry iterations) made
+  g = 4 level 3 stationary at 3× the cost per step. Not tried on finer meshes for lack of
+  time.
+* Also measured: α_u = 1e3 instead of 1 (kernel guard [0.2, 5], level 4, g = 2): the bar
+  does not come down (u_y(A) stays between −0.027 and −0.034 while the load reaches g = 2;
+  `q2_l4_alpha_u1e3_stopped/`, stopped by hand). The diagnosis behind the guard:
+  `diag_q2_l4_g2_step12/`."##;
 
 const INTRO_Q2: &str = r##"The same Fully Eulerian system, pseudo-time path and meshes as below, with the biquadratic
 patch element (`--element q2`; same nodes and unknowns as Q1, one Q2 element per patch of four
