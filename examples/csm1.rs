@@ -277,17 +277,21 @@ strains are small, so such points are extension, not material. A step's Newton s
 stops at the 15 iterations after which the step is rejected anyway (it ran to 25).
 
 ```
-cargo run --release --example csm1 -- --gravity 2 --levels 2 --element q2 --ramp 5 --solid-det-min 0.8 --out docs/results/csm1/q2_det08_l2
-cargo run --release --example csm1 -- --gravity 2,4 --levels 3,4,5 --element q2 --ramp 5 --solid-det-min 0.8 --out docs/results/csm1/q2_det08
-cargo run --release --example csm1 -- --gravity 8 --levels 3,4,5 --element q2 --ramp 10 --solid-det-min 0.8 --out docs/results/csm1/q2_det08_g8
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 2 --out docs/results/csm1/q2_det08_l2
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2,4 --levels 3,4,5 --out docs/results/csm1/q2_det08  # stopped by hand in g = 4 level 4 (not kept)
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --gravity 4 --levels 2,3,4 --out docs/results/csm1/q2_k05_g4  # level 4 stopped by hand
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 150 --geometry-iterations 3 --gravity 4 --levels 3 --out docs/results/csm1/q2_k05_gi3_g4_l3
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 2,3,4 --out docs/results/csm1/q2_k05_g8
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 5 --out docs/results/csm1/q2_k05_g8_l5
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 150 --gravity 2 --levels 5 --out docs/results/csm1/q2_k05_g2_l5  # stopped by hand
 cargo test --release --test csm1 q2_coarse     # criterion 5: level 2 within 10 %, level 3 closer (64 s)
 ```
 Example defaults otherwise (k0 = 0.05 s, k_max = 2 s, remesh every 2 steps, at most one
 smallest cell of solid motion per step, cut depth 3, band 2). Errors |(|u| − |ref|)/|ref||;
 "tip osc." = max − min of u(A) over the last 6 steps (includes the approach to the limit);
 "steps (rejected)": accepted steps and rejected step sizes; wall clock on 2 cores shared
-with two other heavy runs. Failed runs: u(A) (in parentheses) and unknowns of the last
-accepted step."##;
+with two other heavy runs. Failed and stopped runs: u(A) (in parentheses), its errors and
+the unknowns of the last accepted step; their time is the sum of the logged steps."##;
 
 const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (targets: g = 2 u_y 1 % / u_x 2 %, g = 4
 1.5 % / 3 %, g = 8 3 % / 5 %):
@@ -303,7 +307,10 @@ const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   stationary. Level 5 with k_max = 2 s never becomes stationary: from t ≈ 20 s on it
   alternates between two states, u(A) = (−6.83, −64.52)e-3 and (−6.92, −64.85)e-3 (a
   period-2 cycle of the explicit interface: the domain frozen at one state gives the other),
-  1.9–2.4 % / 3.7–5.0 % below the reference, until t_end = 200 s. LEVEL5_K05
+  1.9–2.4 % / 3.7–5.0 % below the reference, until t_end = 200 s. The same with
+  k_max = 0.5 s (`q2_k05_g2_l5/`) took the same steps through the load ramp (k < 0.5 s
+  there) and was stopped by hand at t = 5.15 s to leave the cores to g = 8 level 5, before
+  it could show whether smaller steps remove the cycle.
 * **g = 4 (criterion 2): not met.** Level 2 happens to lie at 0.31 % / 0.47 %, but level 3 is
   3.3 % / 6.8 % below (stationary only with 3 geometry iterations per step,
   `--geometry-iterations 3`, (−23.60, −118.25)e-3; the explicit runs cycle: between
