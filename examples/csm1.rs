@@ -317,13 +317,20 @@ const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   u_y = −110e-3 and −120e-3 with k_max = 2 s, by 0.45e-3 around −118.1e-3 with 0.5 s), and level 4
   (explicit, k_max = 0.5 s) wanders between u_y = −116e-3 and −120e-3 (stopped by hand at
   step 101, t = 38 s). Level 5 was not run for g = 4.
-* **g = 8 (criterion 3): not met on level 4.** Levels 2, 3, 4 are stationary with the bar on
+* **g = 8 (criterion 3): u_y met on level 5, u_x not; not met on level 4.** Levels 2, 3, 4 are stationary with the bar on
   the channel bottom, 21.3 %, 9.3 %, 3.5 % (u_y) and 42 %, 22 %, 11 % (u_x) below the seed's
   value. The lowest solid node is at y = 0.05, 0.025, 0.0125 m: the bar stops about four
   cells above the wall at every level (u = 0 on the wall: the extension between the bar and
   the wall is too steep for solid points), so this error is first order in h (differences
-  23.2e-3 and 11.1e-3 in u_y). LEVEL5_G8
-* **Convergence under halving h (criterion 4): only for g = 8.** g = 2: u_y −64.70, −65.73,
+  23.2e-3 and 11.1e-3 in u_y). Level 5 (`q2_k05_g8_l5/`, 22,810 unknowns) ends at the
+  step limit (150, t = 13.4 s) one step short of the stationary test: the last two steps
+  meet it (rate 9e-5 and 7e-5 m/s, u(A) changes by at most 2e-5 per step; three such
+  steps are required), the step before was a remeshing. Its u(A) = (−61.82, −190.82)e-3 is
+  0.80 % (u_y, target 3 %: met) and 7.5 % (u_x, target 5 %: not met) from the seed's value,
+  the lowest solid node at y = 0.0031 m (the gap to the wall halves again); u_y over levels
+  2–5: −151.3, −174.5, −185.6, −190.8e-3 (differences 23.2, 11.1, 5.3e-3: first order), u_x
+  −38.6, −52.4, −59.3, −61.8e-3. Formally not stationary (flag false in the record).
+* **Convergence under halving h (criterion 4): only for g = 8** (four levels, see above). g = 2: u_y −64.70, −65.73,
   −65.62, (−64.5 … −64.9)e-3 on levels 2–5 — not monotone, and the finest mesh is farther
   from the reference than levels 3 and 4; the level-to-level differences (0.1–1e-3) are of
   the size of the limit cycles. g = 4: −121.9, −118.3, (−116 … −120)e-3 on levels 2–4, away
