@@ -68,6 +68,9 @@ struct Args {
     /// Largest solid motion per time step in smallest cell diameters.
     #[arg(long, default_value_t = 1.0)]
     max_move: f64,
+    /// Largest number of time steps (default of `CsmParams`).
+    #[arg(long)]
+    max_steps: Option<usize>,
     /// Reject (and retry smaller) a step whose Newton solve needs more iterations than this.
     #[arg(long, default_value_t = 15)]
     max_step_iterations: usize,
@@ -77,6 +80,10 @@ struct Args {
     /// Harmonic extension weight α_u (default of `CsmParams`).
     #[arg(long)]
     alpha_u: Option<f64>,
+    /// Points whose `J = det(I - ∇u)` (frozen deformation) lies outside
+    /// `[solid_det_min, 1/solid_det_min]` count as fluid (default: `csm::SOLID_DET_MIN`).
+    #[arg(long)]
+    solid_det_min: Option<f64>,
     /// Element: q1 (cells) or q2 (patches).
     #[arg(long, default_value = "q1")]
     element: String,
@@ -124,6 +131,9 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
     if let Some(a) = args.alpha_u {
         p.fsi.alpha_u = a;
     }
+    if let Some(d) = args.solid_det_min {
+        p.fsi.solid_det_min = d;
+    }
     p.newton.verbose = args.verbose;
     let pt = &mut p.pseudo_time;
     pt.ramp_time = args.ramp;
@@ -133,6 +143,9 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
     pt.remesh_every = args.remesh_every;
     pt.max_move_cells = args.max_move;
     pt.settings.max_accepted_iterations = args.max_step_iterations;
+    if let Some(n) = args.max_steps {
+        pt.settings.max_steps = n;
+    }
     let log_path = format!("{}/csm1_g{g}_l{level}_steps.jsonl", args.out);
     let mut log = std::fs::File::create(&log_path).ok();
     let mut on_step = |s: &eulerfsi::solver::time::StepRecord| {
@@ -240,6 +253,101 @@ fn write(dir: &str, name: &str, text: &str) {
 
 // Fixed prose of docs/results/csm1.md (analysis written by hand; the numbers in the tables
 // come from the records). Emitted verbatim by `report`.
+
+/// This session's folders in table order, with their `--k-max` and `--ramp` (s).
+const GUARD_RUNS: [(&str, &str, &str); 7] = [
+    ("q2_det08_l2", "2", "5"),
+    ("q2_det08", "2", "5"),
+    ("q2_k05_g2_l5", "0.5", "5"),
+    ("q2_k05_g4", "0.5", "5"),
+    ("q2_k05_gi3_g4_l3", "0.5, 3 geometry iterations", "5"),
+    ("q2_k05_g8", "0.5", "10"),
+    ("q2_k05_g8_l5", "0.5", "10"),
+];
+
+const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
+of the IPS solid (`x − u(x) ∈ Ŝ`) counts as solid only if `J = det(I − ∇u)` of the frozen
+deformation lies in `[0.8, 1.25]` (`csm::SOLID_DET_MIN`, now csm-1's default; it was the
+kernel's `[0.2, 5]`). Why, measured: the step of the old g = 2 level-4 run that was rejected
+five times (t = 2.57 s) starts with quadrature points of one cut patch at the lower corner of
+the bar's end that have just changed from fluid to solid; their deformation is the
+extension's, `∂u_y/∂y ≈ −0.30`, `J = 1.21 … 1.29`, and Newton's first trial steps give
+`|∇u| ≈ 5`, `|σ_s| ≈ 3e8` Pa there (kernel diagnostics, not kept in the code). The bar's
+strains are small, so such points are extension, not material. A step's Newton solve also
+stops at the 15 iterations after which the step is rejected anyway (it ran to 25).
+
+```
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 2 --out docs/results/csm1/q2_det08_l2
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2,4 --levels 3,4,5 --out docs/results/csm1/q2_det08  # stopped by hand in g = 4 level 4 (not kept)
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --gravity 4 --levels 2,3,4 --out docs/results/csm1/q2_k05_g4  # level 4 stopped by hand
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 150 --geometry-iterations 3 --gravity 4 --levels 3 --out docs/results/csm1/q2_k05_gi3_g4_l3
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 2,3,4 --out docs/results/csm1/q2_k05_g8
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 5 --out docs/results/csm1/q2_k05_g8_l5
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 150 --gravity 2 --levels 5 --out docs/results/csm1/q2_k05_g2_l5  # stopped by hand
+cargo test --release --test csm1 q2_coarse     # criterion 5: level 2 within 10 %, level 3 closer (64 s)
+```
+Example defaults otherwise (k0 = 0.05 s, k_max = 2 s, remesh every 2 steps, at most one
+smallest cell of solid motion per step, cut depth 3, band 2). Errors |(|u| − |ref|)/|ref||;
+"tip osc." = max − min of u(A) over the last 6 steps (includes the approach to the limit);
+"steps (rejected)": accepted steps and rejected step sizes; wall clock on 2 cores shared
+with two other heavy runs. Failed and stopped runs: u(A) (in parentheses), its errors and
+the unknowns of the last accepted step; their time is the sum of the logged steps."##;
+
+const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (targets: g = 2 u_y 1 % / u_x 2 %, g = 4
+1.5 % / 3 %, g = 8 3 % / 5 %):
+* **Cost.** The guard removes the rejected steps that dominated the old runs: g = 2 level 4
+  in 29 steps and 88 s instead of 74 steps and 982 s (698 s of which were 5 rejected
+  steps), u(A) moves by 0.4 % / 0.2 % ((−7.113, −65.763) → (−7.082, −65.621)e-3). Profile of
+  that run (`--verbose`, 10,750 unknowns, 127 Newton iterations): Jacobian assembly 32 s
+  (0.25 s per iteration, the depth-3 cut rule on the cut patches), LU 35 s (0.27 s),
+  back-substitutions 3 s; the other 13 s are the line-search residuals, remeshing and the tip
+  search. Level 5 (21k unknowns) costs 5–8 s per step. Level 5 now runs through the load ramp
+  (the earlier level-5 run, T_ramp = 10 s, half a cell per step, failed at t = 4.38 s).
+* **g = 2 (criterion 1): met on level 4, not on level 5.** Level 4: 0.72 % / 1.46 %,
+  stationary. Level 5 with k_max = 2 s never becomes stationary: from t ≈ 20 s on it
+  alternates between two states, u(A) = (−6.83, −64.52)e-3 and (−6.92, −64.85)e-3 (a
+  period-2 cycle of the explicit interface: the domain frozen at one state gives the other),
+  1.9–2.4 % / 3.7–5.0 % below the reference, until t_end = 200 s. The same with
+  k_max = 0.5 s (`q2_k05_g2_l5/`) took the same steps through the load ramp (k < 0.5 s
+  there) and was stopped by hand at t = 5.15 s to leave the cores to g = 8 level 5, before
+  it could show whether smaller steps remove the cycle.
+* **g = 4 (criterion 2): not met.** Level 2 happens to lie at 0.31 % / 0.47 %, but level 3 is
+  3.3 % / 6.8 % below (stationary only with 3 geometry iterations per step,
+  `--geometry-iterations 3`, (−23.60, −118.25)e-3; the explicit runs cycle: between
+  u_y = −110e-3 and −120e-3 with k_max = 2 s, by 0.45e-3 around −118.1e-3 with 0.5 s), and level 4
+  (explicit, k_max = 0.5 s) wanders between u_y = −116e-3 and −120e-3 (stopped by hand at
+  step 101, t = 38 s). Level 5 was not run for g = 4.
+* **g = 8 (criterion 3): u_y met on level 5, u_x not; not met on level 4.** Levels 2, 3, 4 are stationary with the bar on
+  the channel bottom, 21.3 %, 9.3 %, 3.5 % (u_y) and 42 %, 22 %, 11 % (u_x) below the seed's
+  value. The lowest solid node is at y = 0.05, 0.025, 0.0125 m: the bar stops about four
+  cells above the wall at every level (u = 0 on the wall: the extension between the bar and
+  the wall is too steep for solid points), so this error is first order in h (differences
+  23.2e-3 and 11.1e-3 in u_y). Level 5 (`q2_k05_g8_l5/`, 22,810 unknowns) ends at the
+  step limit (150, t = 13.4 s) one step short of the stationary test: the last two steps
+  meet it (rate 9e-5 and 7e-5 m/s, u(A) changes by at most 2e-5 per step; three such
+  steps are required), the step before was a remeshing. Its u(A) = (−61.82, −190.82)e-3 is
+  0.80 % (u_y, target 3 %: met) and 7.5 % (u_x, target 5 %: not met) from the seed's value,
+  the lowest solid node at y = 0.0031 m (the gap to the wall halves again); u_y over levels
+  2–5: −151.3, −174.5, −185.6, −190.8e-3 (differences 23.2, 11.1, 5.3e-3: first order), u_x
+  −38.6, −52.4, −59.3, −61.8e-3. Formally not stationary (flag false in the record).
+* **Convergence under halving h (criterion 4): only for g = 8** (four levels, see above). g = 2: u_y −64.70, −65.73,
+  −65.62, (−64.5 … −64.9)e-3 on levels 2–5 — not monotone, and the finest mesh is farther
+  from the reference than levels 3 and 4; the level-to-level differences (0.1–1e-3) are of
+  the size of the limit cycles. g = 4: −121.9, −118.3, (−116 … −120)e-3 on levels 2–4, away
+  from the reference. Why the finer meshes deflect less at g = 2, 4 is not found: the guard
+  changes level 4 by 0.2 % only; the level-5 states are cycles, not stationary solutions.
+* **Criterion 5: met** by `tests/csm1.rs`
+  (`q2_coarse_mesh_within_ten_percent_and_refinement_approaches_reference`, 64 s): Q2,
+  g = 2, level 2 (h_min = 0.018) 4.1 % / 2.1 % from the reference, level 3 1.0 % / 0.55 %.
+* **Limit cycles (explicit interface).** Smaller pseudo-time steps shrink them (g = 4
+  level 3: tip amplitude 7e-3 with k_max = 2 s, 0.45e-3 with 0.5 s) but do not remove them;
+  re-freezing the domain at the new iterate within the step (3 geometry iterations) made
+  g = 4 level 3 stationary at 3× the cost per step. Not tried on finer meshes for lack of
+  time.
+* Also measured: α_u = 1e3 instead of 1 (kernel guard [0.2, 5], level 4, g = 2): the bar
+  does not come down (u_y(A) stays between −0.027 and −0.034 while the load reaches g = 2;
+  `q2_l4_alpha_u1e3_stopped/`, stopped by hand). The diagnosis behind the guard:
+  `diag_q2_l4_g2_step12/`."##;
 
 const INTRO_Q2: &str = r##"The same Fully Eulerian system, pseudo-time path and meshes as below, with the biquadratic
 patch element (`--element q2`; same nodes and unknowns as Q1, one Q2 element per patch of four
@@ -383,6 +491,24 @@ struct Stored {
     steps: Vec<Value>,
     /// The residual norm at the start of the failed step (from the failure message).
     start_residual: Option<f64>,
+    /// Stopped by hand: a step log without a row in `csm1.json`.
+    interrupted: bool,
+}
+
+/// `(g, level)` of a step log of the example, `csm1_g{g}_l{level}_steps.jsonl` (the CLI's
+/// logs, `csm1_g{g}_steps.jsonl`, have no level).
+fn step_log_key(name: &str) -> Option<(f64, u64)> {
+    let rest = name.strip_prefix("csm1_g")?.strip_suffix("_steps.jsonl")?;
+    let (g, l) = rest.split_once("_l")?;
+    Some((g.parse().ok()?, l.parse().ok()?))
+}
+
+/// Whether `dir` holds step logs of the example.
+fn has_step_logs(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|d| {
+        d.filter_map(|e| e.ok())
+            .any(|e| step_log_key(&e.file_name().to_string_lossy()).is_some())
+    })
 }
 
 /// A study folder: its runs, from `csm1.json` (this example) or `record.json` (the CLI).
@@ -401,12 +527,16 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
             .unwrap_or_default()
     };
     let example = dir.join("csm1.json");
-    if example.is_file() {
-        let rows = read(&example)?;
+    if example.is_file() || has_step_logs(dir) {
+        let rows = if example.is_file() {
+            read(&example)?
+        } else {
+            Value::Array(Vec::new())
+        };
         let rows = rows
             .as_array()
             .ok_or(format!("{}: not a list", example.display()))?;
-        return Ok(rows
+        let mut stored: Vec<Stored> = rows
             .iter()
             .map(|r| {
                 let g = r["gravity"].as_f64().unwrap_or(f64::NAN);
@@ -420,9 +550,33 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
                         let rest = e.split("residual history [").nth(1)?;
                         rest.split([',', ']']).next()?.trim().parse().ok()
                     }),
+                    interrupted: false,
                 }
             })
-            .collect());
+            .collect();
+        // Step logs without a row: runs stopped by hand (no result, no error).
+        let mut logs: Vec<(f64, u64, String)> = std::fs::read_dir(dir)
+            .map_err(|e| format!("{}: {e}", dir.display()))?
+            .filter_map(|e| {
+                let name = e.ok()?.file_name().into_string().ok()?;
+                let (g, l) = step_log_key(&name)?;
+                Some((g, l, name))
+            })
+            .collect();
+        logs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (g, l, name) in logs {
+            if !stored.iter().any(|r| r.gravity == g && r.level == l) {
+                stored.push(Stored {
+                    gravity: g,
+                    level: l,
+                    result: None,
+                    steps: steps(name),
+                    start_residual: None,
+                    interrupted: true,
+                });
+            }
+        }
+        return Ok(stored);
     }
     // The CLI's record: one cycle per gravity with the contract's keys.
     let rec = read(&dir.join("record.json"))?;
@@ -445,6 +599,7 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
                 result: Some(result),
                 steps: steps(format!("csm1_g{g}_steps.jsonl")),
                 start_residual: None,
+                interrupted: false,
             }
         })
         .collect())
@@ -520,9 +675,95 @@ fn report(dir: &Path) -> Result<String, String> {
          [csm1_dwr.md](csm1_dwr.md).\n",
         dir.display()
     );
+    // This session's runs: Q2 with csm-1's J guard (`csm::SOLID_DET_MIN`).
     let _ = writeln!(
         s,
-        "## Q2 on patches (current; `{}/q2_l4/`)\n\n{INTRO_Q2}\n",
+        "## Q2 on patches with the solid J guard (current)\n\n{INTRO_GUARD}\n"
+    );
+    let _ = writeln!(
+        s,
+        "| g | level | k_max / T_ramp [s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | tip osc. u_x / u_y [1e-3] | time [s] | folder |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    for (name, k_max, ramp) in GUARD_RUNS {
+        let Ok(runs) = find(name) else {
+            let _ = writeln!(
+                s,
+                "| | | {k_max} / {ramp} | | | | | | | | | | | | `{name}/`: not stored |"
+            );
+            continue;
+        };
+        for run in &runs {
+            let (rx, ry) =
+                eulerfsi::problems::csm::reference(run.gravity).unwrap_or((f64::NAN, f64::NAN));
+            let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
+            let rejected: u64 = run
+                .steps
+                .iter()
+                .map(|st| st["rejected"].as_u64().unwrap_or(0))
+                .sum();
+            let _ = match &run.result {
+                Some(r) => writeln!(
+                    s,
+                    "| {} | {} | {k_max} / {ramp} | {:.4} | {} | {:.3} | {:.3} | {refs} | {:.2} % | {:.2} % | {} ({rejected}) | {} | {:.3} / {:.3} | {:.0} | `{name}/` |",
+                    run.gravity,
+                    run.level,
+                    f(&r["h_min"]),
+                    r["n_dofs"],
+                    1e3 * f(&r["ux_a"]),
+                    1e3 * f(&r["uy_a"]),
+                    dev(f(&r["ux_a"]), rx).abs(),
+                    dev(f(&r["uy_a"]), ry).abs(),
+                    run.steps.len(),
+                    if r["stationary"].as_bool() == Some(true) { "yes" } else { "**no**" },
+                    1e3 * f(&r["tip_oscillation"][0]),
+                    1e3 * f(&r["tip_oscillation"][1]),
+                    f(&r["t_total"]),
+                ),
+                None if run.interrupted => {
+                    let (t, n, dofs, m) = stopped_at(run);
+                    let done: f64 = run.steps.iter().map(|st| f(&st["seconds"])).sum();
+                    let tail = run.steps.len().saturating_sub(6);
+                    let osc = |c: usize| {
+                        let v = run.steps[tail..].iter().map(|st| f(&st["monitor"][c]));
+                        let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                            (lo.min(x), hi.max(x))
+                        });
+                        1e3 * (hi - lo)
+                    };
+                    writeln!(
+                        s,
+                        "| {} | {} | {k_max} / {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | {refs} | ({:.2} %) | ({:.2} %) | {n} ({rejected}) | **stopped by hand** at t = {t} (not stationary) | {:.3} / {:.3} | > {done:.0} | `{name}/` |",
+                        run.gravity,
+                        run.level,
+                        1e3 * m[0],
+                        1e3 * m[1],
+                        dev(m[0], rx).abs(),
+                        dev(m[1], ry).abs(),
+                        osc(0),
+                        osc(1),
+                    )
+                }
+                None => {
+                    let (t, n, dofs, m) = stopped_at(run);
+                    let done: f64 = run.steps.iter().map(|st| f(&st["seconds"])).sum();
+                    writeln!(
+                        s,
+                        "| {} | {} | {k_max} / {ramp} | – | {dofs} | ({:.3}) | ({:.3}) | {refs} | | | {n} ({rejected}) | **failed** at t = {t} (step {}) | | > {done:.0} | `{name}/` |",
+                        run.gravity,
+                        run.level,
+                        1e3 * m[0],
+                        1e3 * m[1],
+                        n + 1
+                    )
+                }
+            };
+        }
+    }
+    let _ = writeln!(s, "\n{GUARD_FINDINGS}\n");
+    let _ = writeln!(
+        s,
+        "## Q2 on patches, kernel guard J ∈ [0.2, 5] (previous session; `{}/q2_l4/`)\n\n{INTRO_Q2}\n",
         dir.display()
     );
     let _ = writeln!(
