@@ -694,9 +694,7 @@ fn report(dir: &Path) -> Result<String, String> {
             continue;
         };
         for run in &runs {
-            let (rx, ry) =
-                eulerfsi::problems::csm::reference(run.gravity).unwrap_or((f64::NAN, f64::NAN));
-            let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
+            let ((rx, ry), refs) = reference_cell(run.gravity);
             let rejected: u64 = run
                 .steps
                 .iter()
@@ -772,9 +770,7 @@ fn report(dir: &Path) -> Result<String, String> {
          |---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     let q2_row = |s: &mut String, run: &Stored, element: &str, note: &str| {
-        let (rx, ry) =
-            eulerfsi::problems::csm::reference(run.gravity).unwrap_or((f64::NAN, f64::NAN));
-        let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
+        let ((rx, ry), refs) = reference_cell(run.gravity);
         let _ = match &run.result {
             Some(r) => writeln!(
                 s,
@@ -936,4 +932,11 @@ fn report(dir: &Path) -> Result<String, String> {
     );
     let _ = writeln!(s, "{Q1_NOTES}\n{REACHED}");
     Ok(s)
+}
+
+/// The reference tip values for `gravity` (NaN if there are none) and their table cell
+/// (`u_x / u_y` in 1e-3).
+fn reference_cell(gravity: f64) -> ((f64, f64), String) {
+    let (rx, ry) = eulerfsi::problems::csm::reference(gravity).unwrap_or((f64::NAN, f64::NAN));
+    ((rx, ry), format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry))
 }

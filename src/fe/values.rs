@@ -463,19 +463,25 @@ impl FaceValues {
 
     /// Evaluates on face `f` (numbered as in [`crate::mesh::coarse`]) of the patch `nodes`.
     pub fn reinit(&mut self, nodes: &[[f64; 2]; N_NODES], f: usize) {
-        self.reinit_split(nodes, f, &[]);
+        self.reinit_pieces(nodes, f, &[(0.0, 0.5), (0.5, 1.0)]);
     }
 
     /// [`Self::reinit`] with the face additionally split at the face parameters `breaks`
     /// (in `(0, 1)`, the face's two cell edges being `[0, 1/2]` and `[1/2, 1]`): `n_1d` Gauss
     /// points on every piece, for integrands that jump at known points of the face.
     pub fn reinit_split(&mut self, nodes: &[[f64; 2]; N_NODES], f: usize, breaks: &[f64]) {
-        let (x1, w1) = super::quadrature::gauss_1d(self.n_1d);
         let mut ends = vec![0.0, 0.5, 1.0];
         ends.extend(breaks.iter().copied().filter(|&t| t > 0.0 && t < 1.0));
         ends.sort_by(f64::total_cmp);
         ends.dedup();
-        let m = x1.len() * (ends.len() - 1);
+        let pieces: Vec<(f64, f64)> = ends.windows(2).map(|w| (w[0], w[1])).collect();
+        self.reinit_pieces(nodes, f, &pieces);
+    }
+
+    /// `n_1d` Gauss points on each piece `[a, b]` of the face parameter.
+    fn reinit_pieces(&mut self, nodes: &[[f64; 2]; N_NODES], f: usize, pieces: &[(f64, f64)]) {
+        let (x1, w1) = super::quadrature::gauss_1d(self.n_1d);
+        let m = x1.len() * pieces.len();
         for v in [&mut self.ref_points, &mut self.points, &mut self.normals] {
             v.resize(m, [0.0; 2]);
         }
@@ -484,8 +490,7 @@ impl FaceValues {
         self.values.resize(m, [0.0; N_NODES]);
         self.grads.resize(m, [[0.0; 2]; N_NODES]);
         let mut k = 0;
-        for piece in ends.windows(2) {
-            let (a, b) = (piece[0], piece[1]);
+        for &(a, b) in pieces {
             for (t, w) in x1.iter().zip(&w1) {
                 // Gauss points on [0, 1] (weights summing to 1) mapped onto [a, b].
                 let t = a + (b - a) * t;

@@ -725,12 +725,7 @@ pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f6
             // on the circle, so they do not move) split the face: the integrand jumps there
             // from the fluid stress to the solid's. Measured without the split: the boundary
             // drag moved by up to 0.2 N/m between 3 and 6 Gauss points per edge.
-            let face_nodes = match f {
-                0 => [0, 3, 6],
-                1 => [2, 5, 8],
-                2 => [0, 1, 2],
-                _ => [6, 7, 8],
-            };
+            let face_nodes = crate::fe::element::FACE_NODES[f];
             let mut breaks = Vec::new();
             for half in 0..2 {
                 let (a, b) = (nodes[face_nodes[half]], nodes[face_nodes[half + 1]]);
