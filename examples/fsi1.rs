@@ -20,7 +20,8 @@
 //! `--report-only` rebuilds the plot and the report from the stored records.
 //! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`
 //! (0 skips a study), `--band-width W`, `--interior-level L`,
-//! `--max-dofs N`, `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
+//! `--max-dofs N`, `--max-level L` (`dwr`: no cell refined beyond level L; the interface's
+//! cells stop there and later cycles refine the flow only), `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
 //! preconditioners, [`eulerfsi::solver::lagged`]), `--equilibrate` (scale rows and columns
 //! before the LU, [`eulerfsi::solver::scaled`]), `--locally-modified` (resolve the interface
 //! on cut patches by locally modified patches, [`eulerfsi::ips::modified`]), `--verbose`
@@ -53,6 +54,7 @@ struct Options {
     band_width: f64,
     interior_level: u8,
     max_dofs: usize,
+    max_level: Option<u8>,
     lagged_lu: bool,
     equilibrate: bool,
     locally_modified: bool,
@@ -78,6 +80,7 @@ fn parse() -> Result<Options, String> {
         band_width: 3.0,
         interior_level: 5,
         max_dofs: 400_000,
+        max_level: None,
         lagged_lu: false,
         equilibrate: false,
         locally_modified: false,
@@ -127,6 +130,9 @@ fn parse() -> Result<Options, String> {
             "--gravity" => o.gravity = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--mu-s" => o.mu_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--lambda-s" => o.lambda_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
+            "--max-level" => {
+                o.max_level = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?)
+            }
             "--max-dofs" => o.max_dofs = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--out" => {
                 o.out = PathBuf::from(value(&a)?);
@@ -217,6 +223,7 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             refinement,
             cycles,
             max_dofs: o.max_dofs,
+            max_level: o.max_level,
             first_refinements: first,
             interior_level: interior,
             band: if interior.is_some() {
@@ -352,7 +359,7 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
         let _ = writeln!(
             s,
             "Coarse mesh with {} downstream columns{}, {} global refinement(s) of the bulk, \
-             {}, Q1.\n",
+             {}{}, Q1.\n",
             st["downstream_columns"].as_u64().unwrap_or(22),
             if st["downstream_columns"].as_u64() == Some(21) {
                 " (no mesh line on the tip x = 0.6)"
@@ -364,7 +371,11 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
                 "locally modified patches"
             } else {
                 "cut-cell quadrature on cut patches"
-            }
+            },
+            st["max_level"].as_u64().map_or(String::new(), |l| format!(
+                ", no cell beyond level {l} (`--max-level`: the interface's cells stop there, \
+                 later cycles refine where the estimator marks)"
+            ))
         );
         let _ = writeln!(
             s,
@@ -400,20 +411,34 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
         }
         if rec.cycles.len() >= 3 {
             let last3 = &rec.cycles[rec.cycles.len() - 3..];
+            // Uniform meshes: the order in h_min. Adaptive ones (h_min stops changing once the
+            // interface's cells reach their level): the order in N^{-1/2}, which is the order
+            // in h on uniform meshes.
+            let in_h = last3.windows(2).all(|w| w[1].h_min < 0.9 * w[0].h_min);
             let fit = |k: &str| {
                 let pts: Vec<(f64, f64)> = last3
                     .iter()
                     .map(|c| {
                         let v = c.values.get(k).copied().unwrap_or(f64::NAN);
-                        (c.h_min, ((v - reference::DRAG) / reference::DRAG).abs())
+                        let x = if in_h {
+                            c.h_min
+                        } else {
+                            (c.n_dofs as f64).powf(-0.5)
+                        };
+                        (x, ((v - reference::DRAG) / reference::DRAG).abs())
                     })
                     .collect();
                 fitted_rate(&pts)
             };
             let _ = writeln!(
                 s,
-                "\nFitted order in h_min (last three meshes): residual drag **{:.2}**, \
+                "\nFitted order in {} (last three meshes): residual drag **{:.2}**, \
                  boundary drag **{:.2}**.\n",
+                if in_h {
+                    "h_min"
+                } else {
+                    "N^{-1/2} (N unknowns)"
+                },
                 fit("drag"),
                 fit("drag_boundary")
             );

@@ -829,6 +829,12 @@ pub struct Fsi1Study {
     /// line on the bar's tip `x = 0.6` on every level; 21 moves the lines off it).
     #[serde(default)]
     pub downstream_columns: Option<usize>,
+    /// `Dwr` meshes: no cell is refined beyond this level (`None`: no cap). With a cap the
+    /// cells the interface cuts stop at it, the patches at the cap are left out of the
+    /// marking, and the estimator's marks elsewhere go on, so the cycles after the cap is
+    /// reached refine the flow only.
+    #[serde(default)]
+    pub max_level: Option<u8>,
 }
 
 impl Default for Fsi1Study {
@@ -843,6 +849,7 @@ impl Default for Fsi1Study {
             interior_level: None,
             write_vtu: true,
             downstream_columns: None,
+            max_level: None,
         }
     }
 }
@@ -1063,15 +1070,27 @@ pub fn run_study(
         let c = cycle as u8;
         let mesh = match (study.refinement, &previous) {
             (Fsi1Refinement::Dwr, Some(old)) => {
-                let est = last_estimate
+                let mut est = last_estimate
                     .take()
                     .expect("the DWR cycle computed its estimate");
-                let flags = dwr_flags_with_layer(
+                if let Some(m) = study.max_level {
+                    // Patches at the cap cannot be refined: leave them out of the marking, so
+                    // that the error-balancing threshold is taken among the refinable ones.
+                    for (p, eta) in est.patch.iter_mut().enumerate() {
+                        if old.mesh.cells()[4 * p].level >= m {
+                            *eta = 0.0;
+                        }
+                    }
+                }
+                let mut flags = dwr_flags_with_layer(
                     &old.dofs,
                     &old.x,
                     &est,
                     study.params.fsi.locally_modified,
                 );
+                if let Some(m) = study.max_level {
+                    cap_flags(&old.mesh, &mut flags, m);
+                }
                 old.mesh.refine(&flags)?.0
             }
             _ => match study.refinement {
@@ -1361,6 +1380,13 @@ pub(crate) fn dwr_flags_with_layer(
     flags
 }
 
+/// Clears the refinement flags of the cells of `mesh` at level `max_level` or above.
+fn cap_flags(mesh: &QuadMesh, flags: &mut [bool], max_level: u8) {
+    for (f, c) in flags.iter_mut().zip(mesh.cells()) {
+        *f &= c.level < max_level;
+    }
+}
+
 /// Column sums of the per-iteration phase times.
 fn geometry_phase_times(times: &[[f64; 3]]) -> [f64; 3] {
     times
@@ -1409,5 +1435,23 @@ mod tests {
         assert!(neighbours.iter().all(|&c| with[c]));
         assert!(neighbours.iter().all(|&c| !without[c]));
         assert!(with[0] && without[0], "the marked patch");
+    }
+
+    /// With the level cap, the refined mesh keeps every cell at or below the cap and refines
+    /// the flagged cells below it.
+    #[test]
+    fn capped_flags_never_refine_beyond_the_cap() {
+        let mesh = QuadMesh::new(coarse_mesh(Some(21)).unwrap(), 2).unwrap();
+        // One more level on the first half of the cells: levels 2 and 3.
+        let half: Vec<bool> = (0..mesh.n_active_cells())
+            .map(|c| c < mesh.n_active_cells() / 2)
+            .collect();
+        let mesh = mesh.refine(&half).unwrap().0;
+        assert_eq!(mesh.level_range(), (2, 3));
+        let mut flags = vec![true; mesh.n_active_cells()];
+        cap_flags(&mesh, &mut flags, 3);
+        let refined = mesh.refine(&flags).unwrap().0;
+        assert_eq!(refined.level_range(), (3, 3));
+        assert!(refined.n_active_cells() > mesh.n_active_cells());
     }
 }
