@@ -141,6 +141,27 @@ fn too_large_for_the_memory_in_every_subcommand() {
     refused(&["dfg", "--max-dofs", "50000000"], &["max-dofs"]);
 }
 
+/// `fsi1 --max-level` caps DWR meshes only, above the global refinements.
+#[test]
+fn fsi1_max_level_needs_dwr_and_a_level_above_the_refinements() {
+    refused(
+        &["fsi1", "--max-level", "5"],
+        &["max-level", "adaptive dwr"],
+    );
+    refused(
+        &[
+            "fsi1",
+            "--adaptive",
+            "dwr",
+            "--refinements",
+            "2",
+            "--max-level",
+            "2",
+        ],
+        &["max-level", "got 2"],
+    );
+}
+
 #[test]
 fn odd_config_files_in_every_subcommand() {
     let dir = tempfile::tempdir().unwrap();

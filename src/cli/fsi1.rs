@@ -106,6 +106,11 @@ pub struct Fsi1Args {
     /// does not).
     #[arg(long, value_name = "N", allow_hyphen_values = true)]
     pub downstream_columns: Option<usize>,
+    /// With `--adaptive dwr`: refine no cell beyond this level of the coarse mesh (the cells the
+    /// interface cuts stop there and later cycles refine where the estimator marks; 5 with
+    /// `--refinements 2`: level-6 cells at the bar do not settle, see docs/results/fsi1.md).
+    #[arg(long, value_name = "L", allow_hyphen_values = true)]
+    pub max_level: Option<u8>,
     /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
     /// > 0).
     #[arg(long, value_name = "A", default_value_t = defaults().fsi.alpha_u, allow_hyphen_values = true)]
@@ -211,6 +216,7 @@ impl Fsi1Args {
             interior_level: None,
             write_vtu: !self.no_vtu,
             downstream_columns: self.downstream_columns,
+            max_level: self.max_level,
         }
     }
 
@@ -319,6 +325,17 @@ impl BenchmarkCommand for Fsi1Args {
             LU_BYTES_PER_DOF_FSI,
             "lower --max-dofs or --cycles",
         )?;
+        if let Some(l) = self.max_level {
+            if self.adaptive != Adaptive::Dwr || l <= self.refinements {
+                return Err(invalid(
+                    "max-level",
+                    format!(
+                        "needs `--adaptive dwr` and a level above --refinements ({}), got {l}",
+                        self.refinements
+                    ),
+                ));
+            }
+        }
         if self.downstream_columns == Some(0) {
             return Err(invalid(
                 "downstream-columns",
