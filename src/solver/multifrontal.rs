@@ -32,7 +32,7 @@
 //!   lazily, block column by block column, as in LAPACK's `getrf`; then
 //!   `U₁₂ = L₁₁⁻¹ P A₁₂` (triangular solve) and the Schur complement `S = A₂₂ − L₂₁ U₁₂`
 //!   (one matrix product), which is the front's contribution block.
-//! * **Threads** ([`MultifrontalParams::threads`]; default 1, 0 = the current rayon pool): the
+//! * **Threads** ([`MultifrontalParams::threads`]; default 0 = the current rayon pool, 1 = sequential): the
 //!   assembly tree is cut into the subtrees below `1/(8 · threads)` of the total flops, packed
 //!   into at most `4 · threads` groups of balanced flops that are factorized concurrently
 //!   (sequential dense kernels); the remaining fronts at the top of the tree (DFG: 15 fronts,
@@ -123,9 +123,11 @@ pub struct MultifrontalParams {
     pub relax_factor: usize,
     /// Threads of the numeric factorization: independent subtrees of the assembly tree are
     /// factorized concurrently on the current rayon pool, the top fronts with parallel dense
-    /// kernels. 1 (default): sequential; 0: the current rayon pool's size. The factors are
-    /// the same bit for bit for every value. (Default 1: on the shared 2-core machine of
-    /// `docs/PERFORMANCE.md`, with other jobs on both cores, 2 threads were slower.)
+    /// kernels. 0 (default): the current rayon pool's size (`eulerfsi --threads`, else all
+    /// cores); 1: sequential. The factors are the same bit for bit for every value. (On two
+    /// free cores 2 threads refactorize the DFG level-6 matrix in 18.8 s against 26.0 s with
+    /// one; on a machine whose cores are busy with other jobs they were slower, see
+    /// `docs/PERFORMANCE.md`.)
     pub threads: usize,
     /// With more than one thread: faer's parallel dense kernels for the top fronts (default);
     /// if false they are sequential too (on a machine whose cores are busy with other work
@@ -144,7 +146,7 @@ impl Default for MultifrontalParams {
             always_refine: false,
             relaxed_supernodes: true,
             relax_factor: 1,
-            threads: 1,
+            threads: 0,
             parallel_top_kernels: true,
         }
     }
