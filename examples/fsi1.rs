@@ -20,7 +20,8 @@
 //! `--report-only` rebuilds the plot and the report from the stored records.
 //! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`
 //! (0 skips a study), `--band-width W`, `--interior-level L`,
-//! `--max-dofs N`, `--max-level L` (`dwr`: no cell refined beyond level L; the interface's
+//! `--max-dofs N`, `--doerfler θ` (`dwr`: Dörfler marking of the fraction θ of the estimate
+//! instead of error balancing), `--max-level L` (`dwr`: no cell refined beyond level L; the interface's
 //! cells stop there and later cycles refine the flow only), `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
 //! preconditioners, [`eulerfsi::solver::lagged`]), `--equilibrate` (scale rows and columns
 //! before the LU, [`eulerfsi::solver::scaled`]), `--locally-modified` (resolve the interface
@@ -55,6 +56,7 @@ struct Options {
     interior_level: u8,
     max_dofs: usize,
     max_level: Option<u8>,
+    doerfler: Option<f64>,
     lagged_lu: bool,
     equilibrate: bool,
     locally_modified: bool,
@@ -81,6 +83,7 @@ fn parse() -> Result<Options, String> {
         interior_level: 5,
         max_dofs: 400_000,
         max_level: None,
+        doerfler: None,
         lagged_lu: false,
         equilibrate: false,
         locally_modified: false,
@@ -130,6 +133,13 @@ fn parse() -> Result<Options, String> {
             "--gravity" => o.gravity = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--mu-s" => o.mu_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--lambda-s" => o.lambda_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
+            "--doerfler" => {
+                let t: f64 = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?;
+                if !(t > 0.0 && t <= 1.0) {
+                    return Err(format!("{a}: the fraction must be in (0, 1], got {t}"));
+                }
+                o.doerfler = Some(t)
+            }
             "--max-level" => {
                 o.max_level = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?)
             }
@@ -224,6 +234,9 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             cycles,
             max_dofs: o.max_dofs,
             max_level: o.max_level,
+            marking: o.doerfler.map_or(Fsi1Study::default().marking, |t| {
+                eulerfsi::adapt::marking::Marking::FixedFraction(t)
+            }),
             first_refinements: first,
             interior_level: interior,
             band: if interior.is_some() {
@@ -375,7 +388,11 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
             st["max_level"].as_u64().map_or(String::new(), |l| format!(
                 ", no cell beyond level {l} (`--max-level`: the interface's cells stop there, \
                  later cycles refine where the estimator marks)"
-            ))
+            )) + &match st["marking"]["FixedFraction"].as_f64() {
+                Some(t) if name == "dwr" => format!(", Dörfler marking θ = {t} (`--doerfler`)"),
+                _ if name == "dwr" => ", error-balancing marking".to_string(),
+                _ => String::new(),
+            }
         );
         let _ = writeln!(
             s,

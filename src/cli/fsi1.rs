@@ -217,6 +217,7 @@ impl Fsi1Args {
             write_vtu: !self.no_vtu,
             downstream_columns: self.downstream_columns,
             max_level: self.max_level,
+            ..Fsi1Study::default()
         }
     }
 

@@ -835,6 +835,14 @@ pub struct Fsi1Study {
     /// reached refine the flow only.
     #[serde(default)]
     pub max_level: Option<u8>,
+    /// `Dwr` meshes: the marking strategy of the estimator's patch indicators (default: error
+    /// balancing for order 2).
+    #[serde(default = "default_marking")]
+    pub marking: crate::adapt::marking::Marking,
+}
+
+fn default_marking() -> crate::adapt::marking::Marking {
+    crate::adapt::marking::Marking::ErrorBalancing { order: 2.0 }
 }
 
 impl Default for Fsi1Study {
@@ -850,6 +858,7 @@ impl Default for Fsi1Study {
             write_vtu: true,
             downstream_columns: None,
             max_level: None,
+            marking: default_marking(),
         }
     }
 }
@@ -1082,11 +1091,12 @@ pub fn run_study(
                         }
                     }
                 }
-                let mut flags = dwr_flags_with_layer(
+                let mut flags = dwr_flags_marked(
                     &old.dofs,
                     &old.x,
                     &est,
                     study.params.fsi.locally_modified,
+                    &study.marking,
                 );
                 if let Some(m) = study.max_level {
                     cap_flags(&old.mesh, &mut flags, m);
@@ -1358,9 +1368,20 @@ pub(crate) fn dwr_flags_with_layer(
     est: &DwrEstimate,
     layer: bool,
 ) -> Vec<bool> {
-    use crate::adapt::marking::{cell_flags, Marking};
+    dwr_flags_marked(dofs, x, est, layer, &default_marking())
+}
+
+/// [`dwr_flags_with_layer`] with the patches marked by `marking`.
+pub(crate) fn dwr_flags_marked(
+    dofs: &DofHandler,
+    x: &[f64],
+    est: &DwrEstimate,
+    layer: bool,
+    marking: &crate::adapt::marking::Marking,
+) -> Vec<bool> {
+    use crate::adapt::marking::cell_flags;
     use crate::fe::element::CHILD_NODES;
-    let mut flags = cell_flags(&Marking::ErrorBalancing { order: 2.0 }.mark(&est.patch));
+    let mut flags = cell_flags(&marking.mark(&est.patch));
     let cut = crate::output::pictures::cell_affiliation(dofs, x, &turek_hron_bar(), UX);
     let cell_nodes = |c: usize| CHILD_NODES[c % 4].map(|k| dofs.patch_nodes(c / 4)[k]);
     let mut near = vec![false; dofs.n_nodes()];
