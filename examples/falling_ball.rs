@@ -111,6 +111,14 @@ struct Args {
     /// Shifted Crank–Nicolson: θ = 1/2 + k (overrides `--theta`).
     #[arg(long)]
     shifted_cn: bool,
+    /// θ-scheme: no backward Euler at the points that changed phase
+    /// (`BallParams::theta_flip_implicit = false`, the θ-scheme before session 8).
+    #[arg(long)]
+    no_theta_flip_implicit: bool,
+    /// DIAGNOSTIC, not the benchmark: free slip on the bottom (only v_y = 0;
+    /// `BallParams::bottom_free_slip`). May be switched on when resuming a no-slip checkpoint.
+    #[arg(long)]
+    bottom_free_slip: bool,
     /// Newton iterations per frozen-domain solve.
     #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
     newton_max_iter: usize,
@@ -146,6 +154,8 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton.max_iterations = args.newton_max_iter;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
+                p.bottom_free_slip = args.bottom_free_slip;
+                p.theta_flip_implicit = !args.no_theta_flip_implicit;
                 p.theta = if args.shifted_cn {
                     0.5 + dt
                 } else {

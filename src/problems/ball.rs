@@ -255,6 +255,18 @@ pub struct BallParams {
     /// written before it existed.
     #[serde(default = "one")]
     pub theta: f64,
+    /// DIAGNOSTIC, not the benchmark: free slip on the bottom (only `v_y = 0` there, `v_x`
+    /// natural) instead of no-slip. Tests whether the no-slip wall locks the incompressible
+    /// fluid sliver under the flattened ball (`docs/results/falling_ball.md`, session 8).
+    /// `false` (no-slip) in files written before it existed.
+    #[serde(default)]
+    pub bottom_free_slip: bool,
+    /// θ-scheme (`theta < 1`) only: backward Euler at the quadrature points whose phase at the
+    /// transferred old state differs from the frozen domain's
+    /// ([`FullyEulerian::theta_flip_implicit`]). No effect with backward Euler. `false` in
+    /// files written before it existed.
+    #[serde(default)]
+    pub theta_flip_implicit: bool,
 }
 
 fn one() -> f64 {
@@ -305,6 +317,8 @@ impl Default for BallParams {
             geometry_fallback: true,
             wall_film: 0.5,
             theta: 1.0,
+            bottom_free_slip: false,
+            theta_flip_implicit: true,
         }
     }
 }
@@ -661,9 +675,24 @@ fn yes() -> bool {
 /// Constraints: hanging nodes; `v = 0` and (if `fix_u`) `u = 0` on the bottom (see the module
 /// docs).
 pub fn constraints(dofs: &DofHandler, fix_u: bool) -> AffineConstraints {
+    constraints_with(dofs, fix_u, false)
+}
+
+/// The fields fixed to 0 on the bottom: `v_y`, `v_x` unless `free_slip`
+/// ([`BallParams::bottom_free_slip`], a diagnostic), `u` if `fix_u`.
+pub fn bottom_fields(fix_u: bool, free_slip: bool) -> Vec<usize> {
+    let mut f = if free_slip { vec![VY] } else { vec![VX, VY] };
+    if fix_u {
+        f.extend([UX, UY]);
+    }
+    f
+}
+
+/// [`constraints`] with the bottom's `v_x` left free if `free_slip`
+/// ([`BallParams::bottom_free_slip`]).
+pub fn constraints_with(dofs: &DofHandler, fix_u: bool, free_slip: bool) -> AffineConstraints {
     let mut c = AffineConstraints::hanging_nodes(dofs);
-    let fields: &[usize] = if fix_u { &[VX, VY, UX, UY] } else { &[VX, VY] };
-    for &f in fields {
+    for f in bottom_fields(fix_u, free_slip) {
         c.add_dirichlet(dofs, &[ids::BOTTOM], f, |_| 0.0);
     }
     c.close();
@@ -1078,6 +1107,11 @@ struct Ball<'p> {
     lu: std::cell::RefCell<Option<Factorization>>,
     /// The active bottom nodes of the last [`step_constraints`].
     wall_active: std::cell::RefCell<Vec<usize>>,
+    /// `BALL_DEBUG_THETA=1` only: the explicit part of the last step's first geometric
+    /// iteration (see [`theta_debug`]).
+    theta_debug_last: std::cell::RefCell<Option<(Vec<f64>, Option<Vec<f64>>)>>,
+    /// `BALL_DEBUG_THETA=1` only: the affiliation the last step's kept solve was frozen at.
+    theta_debug_aff: std::cell::RefCell<Option<Vec<f64>>>,
 }
 
 impl<'p> Ball<'p> {
@@ -1096,11 +1130,15 @@ impl<'p> Ball<'p> {
             newton_tol: 0.0,
             lu: std::cell::RefCell::new(None),
             wall_active: std::cell::RefCell::new(Vec::new()),
+            theta_debug_last: std::cell::RefCell::new(None),
+            theta_debug_aff: std::cell::RefCell::new(None),
         })
     }
 
     fn kernel(&self) -> FullyEulerian {
-        FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone())
+        let mut k = FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone());
+        k.theta_flip_implicit = self.params.theta_flip_implicit;
+        k
     }
 
     /// The mesh for the state `x` on (`mesh`, `dofs`).
@@ -1125,7 +1163,11 @@ impl<'p> Ball<'p> {
         from: Option<(&QuadMesh, &DofHandler, &[f64])>,
     ) -> BallState {
         let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
-        let cons = constraints(&dofs, self.params.fix_u_bottom);
+        let cons = constraints_with(
+            &dofs,
+            self.params.fix_u_bottom,
+            self.params.bottom_free_slip,
+        );
         let mut x = match from {
             Some((m, d, x)) => transfer::interpolate(m, d, x, &mesh, &dofs),
             None => vec![0.0; dofs.n_dofs()],
@@ -1201,6 +1243,26 @@ impl<'p> Ball<'p> {
             reason: "no geometric iteration".into(),
             history: Vec::new(),
         });
+        // θ-scheme with `BALL_THETA_EXPLICIT=old_domain` (experiment): the explicit part once
+        // per step, at `U^{n−1}` on its own domain (no transfer), for every geometric iterate.
+        let explicit_old_domain = (self.params.theta < 1.0
+            && std::env::var("BALL_THETA_EXPLICIT").as_deref() == Ok("old_domain"))
+        .then(|| {
+            let (cons0, _) = step_constraints(self.params, &st.dofs, x_old);
+            let mut ek = self.kernel();
+            ek.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, x_old));
+            ek.time = Some(transferred_old(&st.dofs, &locator, x_old, x_old, k));
+            ek.explicit_weight = Some(1.0 - self.params.theta);
+            let mut e = vec![0.0; x_old.len()];
+            assembler.assemble_vector(&ek, &cons0.homogenized(), Some(x_old), &mut e, false);
+            e
+        });
+        // `BALL_THETA_EXPLICIT=own_domain` (experiment): the explicit part on the domain of the
+        // transferred old state `Û^{n−1}` (its own deformation decides the phases).
+        let explicit_own_domain =
+            std::env::var("BALL_THETA_EXPLICIT").as_deref() == Ok("own_domain");
+        // `BALL_DEBUG_THETA` only: the affiliation of the kept geometric iterate.
+        let mut aff_ok: Option<Vec<f64>> = None;
         // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
         // residual), then re-freeze, until the deformation no longer moves.
         for g in 0..self.params.geometry_iterations {
@@ -1218,15 +1280,27 @@ impl<'p> Ball<'p> {
             }
             cons.distribute(&mut x);
             let mut kernel = self.kernel();
-            kernel.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, &x));
+            let aff = wall_affiliation(self.params, &st.dofs, &x);
+            kernel.freeze(&st.dofs, &aff);
             let fixed_transfer = (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton"))
                 .then(|| transferred_old(&st.dofs, &locator, x_old, &x, k));
             let homogenized = cons.homogenized();
+            let debug_theta = std::env::var_os("BALL_DEBUG_THETA").is_some();
             // θ-scheme: the explicit part at the old solution transferred along the IPS map
             // of this geometric iterate, on its frozen domain (the transfer as in the
             // fixed-transfer mode, also with BALL_TRANSFER=newton).
             let theta = self.params.theta;
             let explicit = (theta < 1.0).then(|| {
+                if let Some(e0) = &explicit_old_domain {
+                    // The rows constrained in this geometric iteration carry no residual.
+                    let mut e = e0.clone();
+                    for (d, v) in e.iter_mut().enumerate() {
+                        if homogenized.is_constrained(d) {
+                            *v = 0.0;
+                        }
+                    }
+                    return e;
+                }
                 let mut ek = kernel.clone();
                 ek.time = Some(
                     fixed_transfer
@@ -1235,6 +1309,11 @@ impl<'p> Ball<'p> {
                 );
                 ek.explicit_weight = Some(1.0 - theta);
                 let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
+                if explicit_own_domain {
+                    // Experiment: the phases of the explicit part from the transferred old
+                    // deformation itself instead of the geometric iterate's.
+                    ek.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, &old));
+                }
                 let mut e = vec![0.0; x.len()];
                 assembler.assemble_vector(&ek, &homogenized, Some(&old), &mut e, false);
                 e
@@ -1250,6 +1329,74 @@ impl<'p> Ball<'p> {
                 fixed_transfer,
                 explicit,
             };
+            if let (Some(e), true) = (&sys.explicit, debug_theta) {
+                let mut r = vec![0.0; x.len()];
+                sys.residual(&x, &mut r)?;
+                let implicit: Vec<f64> = r.iter().zip(e).map(|(a, b)| a - b).collect();
+                // The explicit part's pieces: without the solid stress (μ_s = λ_s = 0) and
+                // without the inertia, convection and gravity terms (ρ_s = ρ_f = 0).
+                let piece = |f: &dyn Fn(&mut FsiParams)| {
+                    let mut ek = kernel.clone();
+                    f(&mut ek.params);
+                    ek.time = Some(transferred_old(&st.dofs, &locator, x_old, &x, k));
+                    ek.explicit_weight = Some(1.0 - theta);
+                    let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
+                    let mut v = vec![0.0; x.len()];
+                    assembler.assemble_vector(&ek, &sys.constraints, Some(&old), &mut v, false);
+                    e.iter().zip(&v).map(|(a, b)| a - b).collect::<Vec<f64>>()
+                };
+                let e_stress = piece(&|q| {
+                    q.mu_s = 0.0;
+                    q.lambda_s = 0.0;
+                });
+                let e_inertia = piece(&|q| {
+                    q.rho_s = 0.0;
+                    q.rho_f = 0.0;
+                });
+                let mut vectors: Vec<(&str, &[f64])> = vec![
+                    ("e", e),
+                    ("e_sig", &e_stress),
+                    ("e_rho", &e_inertia),
+                    ("R-e", &implicit),
+                    ("R", &r),
+                ];
+                // At the first geometric iteration (the iterate is U^{n−1}, the transfer the
+                // identity): the explicit part on the domain the previous step's kept Newton
+                // solve was frozen at, `e_lag`, against `e` on the domain of U^{n−1} itself.
+                let lagged_aff = self.theta_debug_aff.borrow().clone();
+                let e_lag = match (g, &lagged_aff) {
+                    (0, Some(aff)) => {
+                        let mut ek = self.kernel();
+                        ek.freeze(&st.dofs, aff);
+                        ek.time = Some(transferred_old(&st.dofs, &locator, x_old, &x, k));
+                        ek.explicit_weight = Some(1.0 - theta);
+                        let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
+                        let mut v = vec![0.0; x.len()];
+                        assembler.assemble_vector(&ek, &sys.constraints, Some(&old), &mut v, false);
+                        Some(v)
+                    }
+                    _ => None,
+                };
+                let diff: Option<Vec<f64>> = e_lag
+                    .as_ref()
+                    .map(|v| e.iter().zip(v).map(|(a, b)| a - b).collect());
+                if let (Some(v), Some(d)) = (&e_lag, &diff) {
+                    vectors.push(("e_lag", v));
+                    vectors.push(("e-elag", d));
+                }
+                let prev = self.theta_debug_last.borrow().clone();
+                let mut pairs: Vec<(&str, &[f64], &[f64])> = Vec::new();
+                if let (0, Some((pe, pl))) = (g, &prev) {
+                    pairs.push(("e vs e_prev", e, pe));
+                    if let (Some(v), Some(q)) = (&e_lag, pl) {
+                        pairs.push(("e_lag vs e_lag_prev", v, q));
+                    }
+                }
+                theta_debug(&st.dofs, &x, g, &vectors, &pairs);
+                if g == 0 {
+                    *self.theta_debug_last.borrow_mut() = Some((e.clone(), e_lag));
+                }
+            }
             let before = x.clone();
             match chord_newton(
                 &sys,
@@ -1267,6 +1414,9 @@ impl<'p> Ball<'p> {
                         eprintln!("  geometry {g}: {i} Newton, max|Δu| = {:.3e} h", change / h);
                     }
                     attempt = Ok((x.clone(), its, res));
+                    if debug_theta {
+                        aff_ok = Some(aff.clone());
+                    }
                     // The new affiliation differs from the frozen one: count it in the LU key
                     // (the Jacobian changes with the frozen domain).
                     if change <= self.params.geometry_tol * h {
@@ -1289,6 +1439,9 @@ impl<'p> Ball<'p> {
             }
         }
         drop(lu);
+        if let (Ok(_), Some(a)) = (&attempt, aff_ok) {
+            *self.theta_debug_aff.borrow_mut() = Some(a);
+        }
         match attempt {
             Ok((x, its, res)) => Ok((x, its, 1, res, lagged)),
             Err(e) if depth > 0 => {
@@ -1306,6 +1459,86 @@ impl<'p> Ball<'p> {
             }
             Err(e) => Err(e),
         }
+    }
+}
+
+/// Diagnostic of the θ-scheme (`BALL_DEBUG_THETA=1`, printed to stderr at the start of every
+/// geometric iteration): the norms of named nodal vectors (the explicit part
+/// `e = (1 − θ) F_dyn(Û^{n−1})`, the implicit part `R − e`, the residual `R`, ...) per field
+/// and per node class at the iterate `x`: `solid` / `fluid` by the initial point `X = x − u`,
+/// `iface` the nodes with `| |X| − r | < 1.5 h` (any phase), `wall` the two node rows next to
+/// the bottom (any phase); and for pairs `(a, b)` the ratio `‖a + b‖ / ‖a − b‖` over the
+/// momentum rows per class (against the previous step's vector: ≪ 1 the vector alternates in
+/// sign from step to step, ≈ 1 it is uncorrelated, ≫ 1 it is smooth in time).
+fn theta_debug(
+    dofs: &DofHandler,
+    x: &[f64],
+    g: usize,
+    vectors: &[(&str, &[f64])],
+    pairs: &[(&str, &[f64], &[f64])],
+) {
+    let nf = dofs.n_fields();
+    let h = (0..dofs.n_nodes())
+        .map(|i| dofs.node_point(i)[1])
+        .filter(|&y| y > -1.0 + 1e-12)
+        .fold(f64::INFINITY, f64::min)
+        + 1.0;
+    const NAMES: [&str; 4] = ["solid", "fluid", "iface", "wall"];
+    let class = |i: usize| {
+        let p = dofs.node_point(i);
+        let big_x = initial_point(p, [x[i * nf + UX], x[i * nf + UY]]);
+        let r = (big_x[0] * big_x[0] + big_x[1] * big_x[1]).sqrt();
+        if p[1] < -1.0 + 1.5 * h {
+            3
+        } else if (r - RADIUS).abs() < 1.5 * h {
+            2
+        } else if r < RADIUS {
+            0
+        } else {
+            1
+        }
+    };
+    let classes: Vec<usize> = (0..dofs.n_nodes()).map(class).collect();
+    for (name, v) in vectors {
+        let mut norms = [[0.0f64; N_FIELDS]; 4];
+        for (i, &c) in classes.iter().enumerate() {
+            for f in 0..nf {
+                norms[c][f] += v[i * nf + f].powi(2);
+            }
+        }
+        let line: Vec<String> = (0..4)
+            .map(|c| {
+                let v: Vec<String> = norms[c]
+                    .iter()
+                    .map(|v| format!("{:.2e}", v.sqrt()))
+                    .collect();
+                format!("{} [{}]", NAMES[c], v.join(" "))
+            })
+            .collect();
+        eprintln!(
+            "  theta g{g} {name:>6} (v_x v_y p u_x u_y): {}",
+            line.join(" | ")
+        );
+    }
+    for (name, a, b) in pairs {
+        let mut sums = [[0.0f64; 2]; 4];
+        for (i, &c) in classes.iter().enumerate() {
+            for f in [VX, VY] {
+                let d = i * nf + f;
+                sums[c][0] += (a[d] + b[d]).powi(2);
+                sums[c][1] += (a[d] - b[d]).powi(2);
+            }
+        }
+        let v: Vec<String> = (0..4)
+            .map(|c| {
+                format!(
+                    "{} {:.3}",
+                    NAMES[c],
+                    (sums[c][0] / sums[c][1].max(1e-300)).sqrt()
+                )
+            })
+            .collect();
+        eprintln!("  theta {name} |a+b|/|a-b| (v rows): {}", v.join(" "));
     }
 }
 
@@ -1364,12 +1597,7 @@ pub fn step_constraints(
     x: &[f64],
 ) -> (AffineConstraints, Vec<usize>) {
     let mut c = AffineConstraints::hanging_nodes(dofs);
-    let fields: &[usize] = if params.fix_u_bottom {
-        &[VX, VY, UX, UY]
-    } else {
-        &[VX, VY]
-    };
-    for &f in fields {
+    for f in bottom_fields(params.fix_u_bottom, params.bottom_free_slip) {
         c.add_dirichlet(dofs, &[ids::BOTTOM], f, |_| 0.0);
     }
     let mut active = Vec::new();
@@ -1659,6 +1887,8 @@ fn read_checkpoint(dir: &Path, params: &BallParams, ball: &Ball) -> Result<Optio
         q.checkpoint_every = 0;
         q.multifrontal = false;
         q.geometry_fallback = false;
+        // A diagnostic that may be switched on at a checkpoint of a no-slip run.
+        q.bottom_free_slip = false;
         q
     };
     if normalized(&meta.params) != normalized(params) {
@@ -2120,6 +2350,46 @@ mod tests {
         };
         assert!(active.contains(&at(0.0)));
         assert!(!active.contains(&at(0.875)));
+    }
+
+    #[test]
+    fn bottom_free_slip_fixes_only_the_normal_velocity_on_the_bottom() {
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let mut p = BallParams::default();
+        p.refinements = 3;
+        p.wall_film = 0.0;
+        let x = vec![0.0; dofs.n_dofs()];
+        for free_slip in [false, true] {
+            p.bottom_free_slip = free_slip;
+            let (c, _) = step_constraints(&p, &dofs, &x);
+            let d = constraints_with(&dofs, false, free_slip);
+            let mut n_bottom = 0;
+            for i in 0..dofs.n_nodes() {
+                let pt = dofs.node_point(i);
+                let bottom = pt[1] < -1.0 + 1e-12;
+                n_bottom += usize::from(bottom);
+                for cons in [&c, &d] {
+                    assert_eq!(cons.is_constrained(i * nf + VY), bottom, "{pt:?}");
+                    assert_eq!(
+                        cons.is_constrained(i * nf + VX),
+                        bottom && !free_slip,
+                        "{pt:?}"
+                    );
+                    assert!(!cons.is_constrained(i * nf + UX) && !cons.is_constrained(i * nf + P));
+                }
+            }
+            assert_eq!(n_bottom, 17);
+            let fixed = if free_slip { 1 } else { 2 };
+            assert_eq!(c.n_constraints(), fixed * n_bottom);
+        }
+        // The default is no-slip, and old parameter files read as no-slip.
+        assert!(!BallParams::default().bottom_free_slip);
+        let mut v = serde_json::to_value(BallParams::default()).unwrap();
+        v.as_object_mut().unwrap().remove("bottom_free_slip");
+        let q: BallParams = serde_json::from_value(v).unwrap();
+        assert!(!q.bottom_free_slip);
     }
 
     #[test]
