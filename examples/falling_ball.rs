@@ -111,10 +111,6 @@ struct Args {
     /// Shifted Crank–Nicolson: θ = 1/2 + k (overrides `--theta`).
     #[arg(long)]
     shifted_cn: bool,
-    /// θ-scheme: no backward Euler at the points that changed phase
-    /// (`BallParams::theta_flip_implicit = false`, the θ-scheme before session 8).
-    #[arg(long)]
-    no_theta_flip_implicit: bool,
     /// DIAGNOSTIC, not the benchmark: free slip on the bottom (only v_y = 0;
     /// `BallParams::bottom_free_slip`). May be switched on when resuming a no-slip checkpoint.
     #[arg(long)]
@@ -155,7 +151,6 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
                 p.bottom_free_slip = args.bottom_free_slip;
-                p.theta_flip_implicit = !args.no_theta_flip_implicit;
                 p.theta = if args.shifted_cn {
                     0.5 + dt
                 } else {

@@ -263,14 +263,6 @@ pub struct FullyEulerian {
     /// Jacobian: the explicit part of the θ-scheme, evaluated at the transferred old solution
     /// on the frozen domain of the step.
     pub explicit_weight: Option<f64>,
-    /// θ-scheme only: a quadrature point whose phase at the old state ([`TimeTerms::old`], by
-    /// its `u`) differs from its phase in the frozen domain is treated by backward Euler (its
-    /// dynamic terms weight 1 in the implicit part, 0 in the explicit part). Why: the old solid
-    /// stress at a point that has just become solid is the St. Venant–Kirchhoff stress of the
-    /// transferred `û` of the cut patch, whose fluid-side nodes carry the extension; measured
-    /// (falling ball, h = 2^-4, θ = 0.51) it jumped to 7.5e3 on re-freezing where the rest of
-    /// the explicit part was 1e2, and the nearly undamped θ-scheme carried it on.
-    pub theta_flip_implicit: bool,
 }
 
 /// The backward-Euler time derivative of one step `t_{n-1} → t_n = t_{n-1} + k` (seed §6.3):
@@ -359,7 +351,6 @@ impl FullyEulerian {
             time: None,
             theta: 1.0,
             explicit_weight: None,
-            theta_flip_implicit: false,
         }
     }
 
@@ -684,25 +675,6 @@ impl FullyEulerian {
                 (_, PatchAffiliation::Cut) | (Some(_), _) => {
                     self.solid.contains(initial_point(fv.point(q), ua_q)) && !folded()
                 }
-            };
-            // θ-scheme: backward Euler at points that changed phase since the old state
-            // ([`Self::theta_flip_implicit`]).
-            let th = match (&self.time, self.theta_flip_implicit) {
-                (Some(t), true) if explicit || th < 1.0 => {
-                    let o = &t.old[ctx.patch];
-                    let mut uo = [0.0; 2];
-                    for &k in sup {
-                        uo[0] += o[UX * 9 + k] * phi[k];
-                        uo[1] += o[UY * 9 + k] * phi[k];
-                    }
-                    let old_solid = self.solid.contains(initial_point(fv.point(q), uo));
-                    match (old_solid != is_solid, explicit) {
-                        (true, true) => continue,
-                        (true, false) => 1.0,
-                        (false, _) => th,
-                    }
-                }
-                _ => th,
             };
             let conv = [
                 cv[0] * st.gv[0][0] + cv[1] * st.gv[0][1],
@@ -1196,15 +1168,9 @@ mod tests {
                 *wk = 0.1 * ((k * 13) % 5) as f64 - 0.2;
             }
             // Backward Euler and the implicit part of a θ-scheme.
-            for (frame, theta, flip) in [
-                (None, 1.0, false),
-                (Some(w), 1.0, false),
-                (Some(w), 0.6, false),
-                (Some(w), 0.6, true),
-            ] {
+            for (frame, theta) in [(None, 1.0), (Some(w), 1.0), (Some(w), 0.6)] {
                 let mut kernel = FullyEulerian::new(FeQ::Q1, params(), Arc::new(slab));
                 kernel.theta = theta;
-                kernel.theta_flip_implicit = flip;
                 kernel.time = Some(TimeTerms {
                     k: 0.37,
                     old: Arc::new(vec![old]),
@@ -1341,6 +1307,10 @@ mod tests {
                 old: Arc::new(vec![old]),
                 frame_velocity: Some(Arc::new(vec![w])),
             });
+            let mut implicit = be.clone();
+            implicit.theta = 0.6;
+            let mut explicit = be.clone();
+            explicit.explicit_weight = Some(0.4);
             let ctx = PatchContext {
                 patch: 0,
                 nodes: &nodes,
@@ -1354,31 +1324,11 @@ mod tests {
                 k.local_system(&ctx, &mut s, &mut o);
                 o.vector
             };
-            let r_be = eval(&be);
+            let (r_be, r_i, r_e) = (eval(&be), eval(&implicit), eval(&explicit));
             let scale = r_be.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            // Also with backward Euler at the points that changed phase: the same sum.
-            let mut parts = Vec::new();
-            for flip in [false, true] {
-                let mut implicit = be.clone();
-                implicit.theta = 0.6;
-                implicit.theta_flip_implicit = flip;
-                let mut explicit = be.clone();
-                explicit.explicit_weight = Some(0.4);
-                explicit.theta_flip_implicit = flip;
-                let (r_i, r_e) = (eval(&implicit), eval(&explicit));
-                assert!(r_e.iter().any(|v| v.abs() > 1e-6 * scale));
-                for ((a, b), e) in r_be.iter().zip(&r_i).zip(&r_e) {
-                    assert!((a - b - e).abs() <= 1e-10 * scale, "{a} vs {b} + {e}");
-                }
-                parts.push(r_e);
-            }
-            // On the cut patch some points changed phase between the old and the new state.
-            if (x0, y0) == (0.4, 0.42) {
-                let d = parts[0]
-                    .iter()
-                    .zip(&parts[1])
-                    .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-                assert!(d > 1e-6 * scale, "no point changed phase: {d}");
+            assert!(r_e.iter().any(|v| v.abs() > 1e-6 * scale));
+            for ((a, b), e) in r_be.iter().zip(&r_i).zip(&r_e) {
+                assert!((a - b - e).abs() <= 1e-10 * scale, "{a} vs {b} + {e}");
             }
         }
     }

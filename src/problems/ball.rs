@@ -261,12 +261,6 @@ pub struct BallParams {
     /// `false` (no-slip) in files written before it existed.
     #[serde(default)]
     pub bottom_free_slip: bool,
-    /// θ-scheme (`theta < 1`) only: backward Euler at the quadrature points whose phase at the
-    /// transferred old state differs from the frozen domain's
-    /// ([`FullyEulerian::theta_flip_implicit`]). No effect with backward Euler. `false` in
-    /// files written before it existed.
-    #[serde(default)]
-    pub theta_flip_implicit: bool,
 }
 
 fn one() -> f64 {
@@ -318,7 +312,6 @@ impl Default for BallParams {
             wall_film: 0.5,
             theta: 1.0,
             bottom_free_slip: false,
-            theta_flip_implicit: true,
         }
     }
 }
@@ -1136,9 +1129,7 @@ impl<'p> Ball<'p> {
     }
 
     fn kernel(&self) -> FullyEulerian {
-        let mut k = FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone());
-        k.theta_flip_implicit = self.params.theta_flip_implicit;
-        k
+        FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone())
     }
 
     /// The mesh for the state `x` on (`mesh`, `dofs`).
@@ -1243,24 +1234,6 @@ impl<'p> Ball<'p> {
             reason: "no geometric iteration".into(),
             history: Vec::new(),
         });
-        // θ-scheme with `BALL_THETA_EXPLICIT=old_domain` (experiment): the explicit part once
-        // per step, at `U^{n−1}` on its own domain (no transfer), for every geometric iterate.
-        let explicit_old_domain = (self.params.theta < 1.0
-            && std::env::var("BALL_THETA_EXPLICIT").as_deref() == Ok("old_domain"))
-        .then(|| {
-            let (cons0, _) = step_constraints(self.params, &st.dofs, x_old);
-            let mut ek = self.kernel();
-            ek.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, x_old));
-            ek.time = Some(transferred_old(&st.dofs, &locator, x_old, x_old, k));
-            ek.explicit_weight = Some(1.0 - self.params.theta);
-            let mut e = vec![0.0; x_old.len()];
-            assembler.assemble_vector(&ek, &cons0.homogenized(), Some(x_old), &mut e, false);
-            e
-        });
-        // `BALL_THETA_EXPLICIT=own_domain` (experiment): the explicit part on the domain of the
-        // transferred old state `Û^{n−1}` (its own deformation decides the phases).
-        let explicit_own_domain =
-            std::env::var("BALL_THETA_EXPLICIT").as_deref() == Ok("own_domain");
         // `BALL_DEBUG_THETA` only: the affiliation of the kept geometric iterate.
         let mut aff_ok: Option<Vec<f64>> = None;
         // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
@@ -1291,16 +1264,6 @@ impl<'p> Ball<'p> {
             // fixed-transfer mode, also with BALL_TRANSFER=newton).
             let theta = self.params.theta;
             let explicit = (theta < 1.0).then(|| {
-                if let Some(e0) = &explicit_old_domain {
-                    // The rows constrained in this geometric iteration carry no residual.
-                    let mut e = e0.clone();
-                    for (d, v) in e.iter_mut().enumerate() {
-                        if homogenized.is_constrained(d) {
-                            *v = 0.0;
-                        }
-                    }
-                    return e;
-                }
                 let mut ek = kernel.clone();
                 ek.time = Some(
                     fixed_transfer
@@ -1309,11 +1272,6 @@ impl<'p> Ball<'p> {
                 );
                 ek.explicit_weight = Some(1.0 - theta);
                 let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
-                if explicit_own_domain {
-                    // Experiment: the phases of the explicit part from the transferred old
-                    // deformation itself instead of the geometric iterate's.
-                    ek.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, &old));
-                }
                 let mut e = vec![0.0; x.len()];
                 assembler.assemble_vector(&ek, &homogenized, Some(&old), &mut e, false);
                 e
