@@ -758,6 +758,72 @@ pub fn transferred_old_nodal(
     flat
 }
 
+/// Experiment (`BALL_THETA_MODIFIED_TRANSFER=1`, θ-scheme explicit part only):
+/// [`transferred_old_nodal`] at the *moved* node positions of the locally modified patches of
+/// the new frozen domain (`new_mod`), with the old solution evaluated by the P1 functions of the
+/// old state's modified patches (`old_mod`) where the point lies in one, by Q1 elsewhere.
+pub fn transferred_old_nodal_modified(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+    new_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+    old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+) -> Vec<f64> {
+    let nf = dofs.n_fields();
+    let n_nodes = dofs.n_nodes();
+    let mut pos: Vec<[f64; 2]> = (0..n_nodes).map(|i| dofs.node_point(i)).collect();
+    for (p, m) in new_mod.iter().enumerate() {
+        if let Some(m) = m {
+            let nodes = dofs.patch_nodes(p);
+            for k in 0..N_NODES {
+                if m.moved[k] {
+                    pos[nodes[k]] = m.nodes[k];
+                }
+            }
+        }
+    }
+    let mut flat = vec![0.0; n_nodes * nf];
+    for i in 0..n_nodes {
+        let p = pos[i];
+        let y = [
+            (p[0] - x[i * nf + UX] + x_old[i * nf + UX]).clamp(-1.0, 1.0),
+            (p[1] - x[i * nf + UY] + x_old[i * nf + UY]).clamp(-1.0, 1.0),
+        ];
+        let out = &mut flat[i * nf..i * nf + N_FIELDS];
+        let Some(loc) = locator.locate(y) else {
+            out.copy_from_slice(&x_old[i * nf..i * nf + N_FIELDS]);
+            continue;
+        };
+        let mut done = false;
+        if let Some(m) = &old_mod[loc.patch] {
+            let nodes = dofs.patch_nodes(loc.patch);
+            for t in &m.triangles {
+                let [a, b, c] = t.nodes.map(|k| m.nodes[k]);
+                let det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]);
+                let l1 = ((y[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (y[1] - a[1])) / det;
+                let l2 = ((b[0] - a[0]) * (y[1] - a[1]) - (y[0] - a[0]) * (b[1] - a[1])) / det;
+                let l0 = 1.0 - l1 - l2;
+                if l0 >= -1e-12 && l1 >= -1e-12 && l2 >= -1e-12 {
+                    for (f, o) in out.iter_mut().enumerate() {
+                        *o = [l0, l1, l2]
+                            .iter()
+                            .zip(t.nodes)
+                            .map(|(l, k)| l * x_old[nodes[k] * nf + f])
+                            .sum();
+                    }
+                    done = true;
+                    break;
+                }
+            }
+        }
+        if !done {
+            locator.evaluate_into(x_old, &loc, out);
+        }
+    }
+    flat
+}
+
 /// One backward-Euler step as a nonlinear system: the residual at `x` is the kernel's with the
 /// old solution transferred along the IPS map of `x` itself (recomputed at every evaluation),
 /// the Jacobian the kernel's with that transfer (and the affiliation) frozen.
@@ -1234,6 +1300,15 @@ impl<'p> Ball<'p> {
             reason: "no geometric iteration".into(),
             history: Vec::new(),
         });
+        // `BALL_THETA_MODIFIED_TRANSFER=1` (experiment): the old state's modified patches.
+        let old_mod = (self.params.theta < 1.0
+            && std::env::var_os("BALL_THETA_MODIFIED_TRANSFER").is_some())
+        .then(|| {
+            let mut ko = self.kernel();
+            ko.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, x_old));
+            ko.modified_patches
+        })
+        .flatten();
         // `BALL_DEBUG_THETA` only: the affiliation of the kept geometric iterate.
         let mut aff_ok: Option<Vec<f64>> = None;
         // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
@@ -1271,7 +1346,12 @@ impl<'p> Ball<'p> {
                         .unwrap_or_else(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
                 );
                 ek.explicit_weight = Some(1.0 - theta);
-                let old = transferred_old_nodal(&st.dofs, &locator, x_old, &x);
+                let old = match (&old_mod, &kernel.modified_patches) {
+                    (Some(om), Some(nm)) => {
+                        transferred_old_nodal_modified(&st.dofs, &locator, x_old, &x, nm, om)
+                    }
+                    _ => transferred_old_nodal(&st.dofs, &locator, x_old, &x),
+                };
                 let mut e = vec![0.0; x.len()];
                 assembler.assemble_vector(&ek, &homogenized, Some(&old), &mut e, false);
                 e
