@@ -2,6 +2,7 @@
 //! `χ_s(x) = [x - u(x) ∈ Ŝ]` (seed Def. 6.6).
 
 pub mod affiliation;
+pub mod branch;
 pub mod modified;
 pub mod reference_solid;
 
