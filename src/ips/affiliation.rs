@@ -49,6 +49,55 @@ pub fn initial_point(x: [f64; 2], u: [f64; 2]) -> [f64; 2] {
     [x[0] - u[0], x[1] - u[1]]
 }
 
+/// At the patch reference point `r` of a patch with nodes `nodes` and nodal deformation
+/// `u = [u_x (9), u_y (9)]`: the point `x`, its initial point `x − u(x)` and
+/// `J = det(I − ∇u(x))`, the quantities of the kernel's solid test (`x − u ∈ Ŝ` and `J` in
+/// `[det_min, 1/det_min]`, see `physics::fully_eulerian`).
+pub fn point_ips_state(
+    fe: FeQ,
+    nodes: &[[f64; 2]; N_NODES],
+    u: &[f64; 18],
+    r: [f64; 2],
+) -> ([f64; 2], [f64; 2], f64) {
+    let (phi, g) = fe.shape(r);
+    let mut x = [0.0; 2];
+    let mut uu = [0.0; 2];
+    // dx/dr and du/dr (rows: components).
+    let mut dx = [[0.0; 2]; 2];
+    let mut du = [[0.0; 2]; 2];
+    for k in 0..N_NODES {
+        for a in 0..2 {
+            x[a] += phi[k] * nodes[k][a];
+            uu[a] += phi[k] * u[9 * a + k];
+            for b in 0..2 {
+                dx[a][b] += nodes[k][a] * g[k][b];
+                du[a][b] += u[9 * a + k] * g[k][b];
+            }
+        }
+    }
+    // ∇u = du · dx⁻¹.
+    let det_x = dx[0][0] * dx[1][1] - dx[0][1] * dx[1][0];
+    let inv = [
+        [dx[1][1] / det_x, -dx[0][1] / det_x],
+        [-dx[1][0] / det_x, dx[0][0] / det_x],
+    ];
+    let mut gu = [[0.0; 2]; 2];
+    for a in 0..2 {
+        for b in 0..2 {
+            gu[a][b] = du[a][0] * inv[0][b] + du[a][1] * inv[1][b];
+        }
+    }
+    let j = (1.0 - gu[0][0]) * (1.0 - gu[1][1]) - gu[0][1] * gu[1][0];
+    (x, initial_point(x, uu), j)
+}
+
+/// Whether `J` passes the kernel's guard `J ∈ [det_min, 1/det_min]` (see
+/// `FsiParams::solid_det_min`).
+#[inline]
+pub fn passes_det_guard(j: f64, det_min: f64) -> bool {
+    j >= det_min && j * det_min <= 1.0
+}
+
 /// `χ_s`: whether the point `x` with deformation `u` is solid.
 #[inline]
 pub fn is_solid(solid: &dyn ReferenceSolid, x: [f64; 2], u: [f64; 2]) -> bool {

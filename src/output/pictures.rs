@@ -7,6 +7,7 @@ use super::plot::{write_mesh_picture, MeshPicture};
 use crate::error::Result;
 use crate::fe::locate::PointLocator;
 use crate::fe::{DofHandler, N_NODES};
+use crate::ips::affiliation::{passes_det_guard, point_ips_state};
 use crate::ips::ReferenceSolid;
 use crate::mesh::QuadMesh;
 use std::path::Path;
@@ -27,6 +28,25 @@ pub fn cell_affiliation(
     solid: &dyn ReferenceSolid,
     ux: usize,
 ) -> Vec<Option<bool>> {
+    cell_affiliation_guarded(dofs, x, solid, ux, None)
+}
+
+/// [`cell_affiliation`] with the kernel's guard: a sample point `x` of initial point
+/// `x − u(x) ∈ Ŝ` counts as solid only if `J = det(I − ∇u)` there lies in
+/// `[det_min, 1/det_min]` (if `det_min` is given; the kernel's [`FsiParams::solid_det_min`]).
+///
+/// Why: the kernel treats points failing the guard as fluid, and a picture without it shows
+/// them as solid (csm-1, g = 8, level 5: a strip of points with `J` between −0.70 and 0.34 beyond the
+/// bar's end drawn as a solid "arm", `docs/results/csm1.md`).
+///
+/// [`FsiParams::solid_det_min`]: crate::physics::fully_eulerian::FsiParams::solid_det_min
+pub fn cell_affiliation_guarded(
+    dofs: &DofHandler,
+    x: &[f64],
+    solid: &dyn ReferenceSolid,
+    ux: usize,
+    det_min: Option<f64>,
+) -> Vec<Option<bool>> {
     let nf = dofs.n_fields();
     let fe = dofs.fe();
     const N: usize = 5;
@@ -36,6 +56,11 @@ pub fn cell_affiliation(
             let (kx, ky) = ((i % 4) & 1, (i % 4) >> 1);
             let nodes = dofs.patch_points(p);
             let gn = dofs.patch_nodes(p);
+            let mut u = [0.0; 18];
+            for k in 0..N_NODES {
+                u[k] = x[gn[k] * nf + ux];
+                u[9 + k] = x[gn[k] * nf + ux + 1];
+            }
             let (mut any_s, mut any_f) = (false, false);
             for b in 0..N {
                 for a in 0..N {
@@ -43,14 +68,8 @@ pub fn cell_affiliation(
                         (kx as f64 + a as f64 / (N - 1) as f64) / 2.0,
                         (ky as f64 + b as f64 / (N - 1) as f64) / 2.0,
                     ];
-                    let (phi, _) = fe.shape(r);
-                    let mut y = [0.0; 2];
-                    for k in 0..N_NODES {
-                        for d in 0..2 {
-                            y[d] += phi[k] * (nodes[k][d] - x[gn[k] * nf + ux + d]);
-                        }
-                    }
-                    if solid.contains(y) {
+                    let (_, y, j) = point_ips_state(fe, &nodes, &u, r);
+                    if solid.contains(y) && det_min.is_none_or(|d| passes_det_guard(j, d)) {
                         any_s = true;
                     } else {
                         any_f = true;
@@ -84,7 +103,13 @@ pub fn affiliation_values(
 }
 
 /// The current position of reference points `X`: `x` with `x - u(x) = X`, by the fixed point
-/// `x ← X + u(x)` (a contraction where `|∇u| < 1`); points that leave the mesh are dropped.
+/// `x ← X + u(x)` (a contraction where `|∇u| < 1`); points that leave the mesh, and points
+/// where 30 iterations do not converge, are dropped.
+///
+/// Why the convergence check: the iteration is not a contraction where the extension is
+/// steep, and the unconverged last iterate was drawn as if it were a boundary point (csm-1,
+/// g = 8, level 4: the bar's upper tip corner `(0.6, 0.21)` was drawn at `(0.554, 0.034)`,
+/// residual `|x − u(x) − X| = 1.4e-3`, instead of at `(0.547, 0.022)`; `docs/results/csm1.md`).
 pub fn deformed_points(
     mesh: &QuadMesh,
     dofs: &DofHandler,
@@ -105,10 +130,14 @@ pub fn deformed_points(
                 let step = (next[0] - y[0]).hypot(next[1] - y[1]);
                 y = next;
                 if step < 1e-12 {
-                    break;
+                    return Some(y);
                 }
             }
-            Some(y)
+            // The residual of the last iterate: accept what is converged to drawing accuracy.
+            let at = loc.locate(y)?;
+            loc.evaluate_into(x, &at, &mut vals);
+            let r = (y[0] - vals[ux] - xr[0]).hypot(y[1] - vals[ux + 1] - xr[1]);
+            (r <= 1e-9).then_some(y)
         })
         .collect()
 }
@@ -165,21 +194,38 @@ pub fn write_affiliation_picture(
     pic: &AffiliationPicture,
     width_px: u32,
 ) -> Result<()> {
-    let cells = cell_quads(dofs);
-    let colors: Vec<[u8; 3]> = cell_affiliation(dofs, x, pic.solid, pic.ux)
-        .into_iter()
-        .map(|a| match a {
-            Some(true) => SOLID,
-            Some(false) => FLUID,
-            None => CUT,
-        })
-        .collect();
     // Straight reference edges bend: sample them at half the smallest cell size.
     let step = 0.5 * mesh.h_min();
     let overlay = pic
         .reference_boundary
         .iter()
         .map(|line| deformed_points(mesh, dofs, x, pic.ux, &densify(line, step)))
+        .collect();
+    let affiliation = cell_affiliation(dofs, x, pic.solid, pic.ux);
+    write_affiliation_picture_with(path, dofs, pic, width_px, &affiliation, overlay)
+}
+
+/// [`write_affiliation_picture`] with the cells' affiliation (as [`cell_affiliation`]) and
+/// the red polylines given (`pic.reference_boundary` is not used).
+///
+/// # Errors
+/// Output errors.
+pub fn write_affiliation_picture_with(
+    path: &Path,
+    dofs: &DofHandler,
+    pic: &AffiliationPicture,
+    width_px: u32,
+    affiliation: &[Option<bool>],
+    overlay: Vec<Vec<[f64; 2]>>,
+) -> Result<()> {
+    let cells = cell_quads(dofs);
+    let colors: Vec<[u8; 3]> = affiliation
+        .iter()
+        .map(|a| match a {
+            Some(true) => SOLID,
+            Some(false) => FLUID,
+            None => CUT,
+        })
         .collect();
     let mp = MeshPicture {
         points: dofs.node_points(),
@@ -240,5 +286,28 @@ mod tests {
         let moved = deformed_points(&mesh, &dofs, &x, 0, &[[0.4, 0.0], [0.0, -0.4]]);
         assert!((moved[0][0] - 0.65).abs() < 1e-12 && moved[0][1].abs() < 1e-12);
         assert!((moved[1][0] - 0.25).abs() < 1e-12 && (moved[1][1] + 0.4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn deformed_points_drops_an_unconverged_fixed_point() {
+        let cm = Arc::new(coarse::rectangle([-1.0, -1.0], [1.0, 1.0], 1, 1).unwrap());
+        let mesh = QuadMesh::new(cm, 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, 2);
+        // u(x) = −x: x − u(x) = 2x = X has the solution x = X / 2, but the fixed point
+        // x ← X − x alternates between X and 0 inside the mesh and is not drawn (it used to
+        // be drawn at its 30th iterate, X); u(x) = −0.5 x (factor −0.5) converges to X / 1.5.
+        let field = |c: f64| {
+            let mut x = vec![0.0; dofs.n_dofs()];
+            for n in 0..dofs.n_nodes() {
+                let p = dofs.node_point(n);
+                x[2 * n] = c * p[0];
+                x[2 * n + 1] = c * p[1];
+            }
+            x
+        };
+        let reference = [[1e-3, 0.0]];
+        assert!(deformed_points(&mesh, &dofs, &field(-1.0), 0, &reference).is_empty());
+        let moved = deformed_points(&mesh, &dofs, &field(-0.5), 0, &reference);
+        assert!((moved[0][0] - 1e-3 / 1.5).abs() < 1e-12, "{moved:?}");
     }
 }
