@@ -165,7 +165,12 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
     match res {
         Ok((r, sol)) => {
             let tag = format!("csm1_g{g}_l{level}");
-            if let Err(e) = csm::write_pictures(std::path::Path::new(&args.out), &tag, &sol) {
+            if let Err(e) = csm::write_pictures_with(
+                std::path::Path::new(&args.out),
+                &tag,
+                &sol,
+                p.fsi.solid_det_min,
+            ) {
                 eprintln!("cannot write the pictures of {tag}: {e}");
             }
             Row {

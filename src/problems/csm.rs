@@ -5,10 +5,12 @@
 //! # Setting
 //! Channel `[0, 2.5] × [0, 0.41]` minus the cylinder of radius 0.05 around (0.2, 0.2); reference
 //! solid `Ŝ` = [`turek_hron_bar`]. Unknowns `(v, p, u)` of [`FullyEulerian`] (Q1 everywhere).
-//! Boundary conditions: `v = 0` on the inflow, the walls and the cylinder, do-nothing at the
-//! outflow; `u = 0` on the whole boundary (Problem 6.7 takes `u ∈ H¹₀(Ω)`), which clamps the bar
-//! to the cylinder and keeps the channel walls fluid (`x - u(x) = x ∉ Ŝ` there), so at `g = 8`
-//! the bar can come down to the bottom wall but not through it.
+//! Boundary conditions ([`constraints`]): `v = 0` on the inflow, the walls and the cylinder,
+//! do-nothing at the outflow; `u = 0` on the cylinder only, which clamps the bar, and
+//! homogeneous Neumann data for the harmonic extension of `u` on the channel's outer boundary
+//! (Problem 6.7 takes `u ∈ H¹₀(Ω)`; the outer Dirichlet condition was dropped in commit
+//! 7bfa9b4). Nothing but the extension keeps the walls fluid: at `g = 8` the bar comes down to
+//! the bottom wall, and `u` there follows the bar (measured: `docs/results/csm1.md`).
 //!
 //! # Pseudo-time path ([`solve_pseudo_time`], the one that reaches g = 2, 4, 8)
 //! The stationary limit of backward-Euler time stepping of the full Problem 6.7 with the time
@@ -50,6 +52,7 @@
 use crate::assembly::{norms, Assembler};
 use crate::error::{Error, Result};
 use crate::fe::{transfer, AffineConstraints, DofHandler, FeQ, N_NODES};
+use crate::ips::branch::MaterialBranch;
 use crate::ips::reference_solid::turek_hron_bar;
 use crate::ips::ReferenceSolid;
 use crate::mesh::{coarse, CoarseMesh, QuadMesh};
@@ -482,6 +485,34 @@ pub fn adapt_to_interface_band(
         }
         mesh = mesh.refine(&flags)?.0;
     }
+}
+
+/// The material branch of the bar for the deformation of the nodal vector `x` on `dofs`
+/// ([`MaterialBranch`]): the motion `φ` on a grid of spacing about `h_min / 2` over the bar's
+/// rectangle right of the cylinder, `[0.25, 0.6] × [0.19, 0.21]`, continued from its clamped
+/// end `X̂_1 = 0.25` (1e-3 from the cylinder, where `u = 0`), `admits` with tolerance
+/// `h_min`. Used for the pictures' outline and tip ([`write_pictures_with`]) and the
+/// diagnostics of `examples/csm1_arm.rs`.
+///
+/// Why `h_min`: on the material branch `|x − φ(x − u(x))|` is the bilinear interpolation error
+/// of `φ` on the grid (measured below 3e-7 on levels 4 and 5 at g = 8), while the second and
+/// third preimages of the fold beyond the bar's end at g = 8, level 5, lie 0.012 … 0.037 from
+/// their material preimage (`docs/results/csm1.md`).
+pub fn material_branch(mesh: &QuadMesh, dofs: &DofHandler, x: &[f64]) -> MaterialBranch {
+    let loc = crate::fe::locate::PointLocator::new(mesh, dofs);
+    let eval = |pt: [f64; 2]| {
+        let at = loc.locate(pt)?;
+        let (ux, gx) = norms::evaluate(dofs, x, UX, &at);
+        let (uy, gy) = norms::evaluate(dofs, x, UY, &at);
+        Some(([ux, uy], [gx, gy]))
+    };
+    let h = mesh.h_min();
+    let (lo, hi) = ([0.25, 0.19], [TIP[0], 0.21]);
+    let n = [
+        ((hi[0] - lo[0]) / (0.5 * h)).ceil() as usize,
+        ((hi[1] - lo[1]) / (0.5 * h)).ceil() as usize,
+    ];
+    MaterialBranch::by_continuation(lo, hi, n, h, &eval)
 }
 
 /// Finds `x_A` with `x_A - u(x_A) = a` by Newton's method (`F = I - ∇u`) and returns
@@ -929,6 +960,7 @@ fn functionals(
 ) -> Result<CsmResult> {
     let solid = turek_hron_bar();
     let (x_a, u_a) = tip_deformation_from(dofs, x, TIP, tip_start)?;
+    let is_solid = solid_nodes(mesh, dofs, x, &solid, params.fsi.solid_det_min);
     let nf = dofs.n_fields();
     let mut max_velocity = 0.0f64;
     let mut lowest_solid_y = f64::INFINITY;
@@ -938,8 +970,7 @@ fn functionals(
         let v = [x[n * nf + VX], x[n * nf + VY]];
         max_velocity = max_velocity.max(v[0].hypot(v[1]));
         let pt = dofs.node_point(n);
-        let u = [x[n * nf + UX], x[n * nf + UY]];
-        if solid.contains([pt[0] - u[0], pt[1] - u[1]]) {
+        if is_solid[n] {
             lowest_solid_y = lowest_solid_y.min(pt[1]);
             max_solid_velocity = max_solid_velocity.max(v[0].hypot(v[1]));
         } else {
@@ -986,6 +1017,33 @@ struct CsmTime<'p> {
 }
 
 impl CsmTime<'_> {
+    /// The largest nodal `max(|Δu_x|, |Δu_y|)` between `a` and `b` over the nodes that are
+    /// solid in both by the kernel's test ([`solid_nodes`]; [`solid_motion`] without the `J`
+    /// guard).
+    fn motion(&self, a: &[f64], b: &[f64]) -> f64 {
+        let (sa, sb) = (self.solid_nodes(a), self.solid_nodes(b));
+        let nf = self.dofs.n_fields();
+        (0..self.dofs.n_nodes())
+            .filter(|&n| sa[n] && sb[n])
+            .map(|n| {
+                (a[n * nf + UX] - b[n * nf + UX])
+                    .abs()
+                    .max((a[n * nf + UY] - b[n * nf + UY]).abs())
+            })
+            .fold(0.0f64, f64::max)
+    }
+
+    /// [`solid_nodes`] of the nodal vector `x` with this run's guard.
+    fn solid_nodes(&self, x: &[f64]) -> Vec<bool> {
+        solid_nodes(
+            &self.mesh,
+            &self.dofs,
+            x,
+            self.solid.as_ref(),
+            self.params.fsi.solid_det_min,
+        )
+    }
+
     fn gravity(&self, t: f64) -> f64 {
         let p = &self.params.pseudo_time;
         if p.ramp_time > 0.0 {
@@ -1084,7 +1142,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
             }
             frozen_at.copy_from_slice(x);
         }
-        let moved = solid_motion(&self.dofs, self.solid.as_ref(), x_old, x);
+        let moved = self.motion(x_old, x);
         let limit = 2.0 * self.params.pseudo_time.max_move_cells * self.h_min;
         if moved > limit {
             return Err(Error::NewtonFailed {
@@ -1100,7 +1158,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
     }
 
     fn max_next_step(&self, k: f64, x_old: &[f64], x: &[f64]) -> f64 {
-        let moved = solid_motion(&self.dofs, self.solid.as_ref(), x_old, x);
+        let moved = self.motion(x_old, x);
         let target = self.params.pseudo_time.max_move_cells * self.h_min;
         if moved > 0.0 {
             k * target / moved
@@ -1110,7 +1168,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
     }
 
     fn change(&self, x_old: &[f64], x: &[f64]) -> f64 {
-        solid_motion(&self.dofs, self.solid.as_ref(), x_old, x)
+        self.motion(x_old, x)
     }
 
     fn monitor(&self, x: &[f64]) -> Vec<f64> {
@@ -1233,6 +1291,47 @@ pub(crate) fn solid_motion(
                 .max((a[n * nf + UY] - b[n * nf + UY]).abs())
         })
         .fold(0.0f64, f64::max)
+}
+
+/// Per node of `dofs`: whether the kernel's solid test passes at the node for the deformation
+/// of `x`: `x − u(x) ∈ Ŝ`, `J = det(I − ∇u)` in `[det_min, 1/det_min]` (∇u from the patch
+/// the point locator finds for the node).
+///
+/// Why not `x − u(x) ∈ Ŝ` alone ([`solid_motion`]): nodes the kernel treats as fluid then
+/// count as solid; at g = 8 on level 5 a strip of nodes beyond the bar's end with
+/// `J ∈ [−0.70, 0.34]` (fluid in the kernel) moves with the extension
+/// (`docs/results/csm1.md`).
+pub fn solid_nodes(
+    mesh: &QuadMesh,
+    dofs: &DofHandler,
+    x: &[f64],
+    solid: &dyn ReferenceSolid,
+    det_min: f64,
+) -> Vec<bool> {
+    use crate::ips::affiliation::{passes_det_guard, point_ips_state};
+    let loc = crate::fe::locate::PointLocator::new(mesh, dofs);
+    let nf = dofs.n_fields();
+    (0..dofs.n_nodes())
+        .map(|n| {
+            let pt = dofs.node_point(n);
+            let r = [pt[0] - x[n * nf + UX], pt[1] - x[n * nf + UY]];
+            if !solid.contains(r) {
+                return false;
+            }
+            let Some(at) = loc.locate(pt) else {
+                return false;
+            };
+            let gn = dofs.patch_nodes(at.patch);
+            let mut u = [0.0; 18];
+            for k in 0..N_NODES {
+                u[k] = x[gn[k] * nf + UX];
+                u[9 + k] = x[gn[k] * nf + UY];
+            }
+            let (_, _, j) =
+                point_ips_state(dofs.fe(), &dofs.patch_points(at.patch), &u, at.reference);
+            passes_det_guard(j, det_min)
+        })
+        .collect()
 }
 
 /// `max_nodes max(|Δu_x|, |Δu_y|)` between two nodal vectors on `dofs`.
@@ -1370,19 +1469,65 @@ pub fn pseudo_time_from(
 
 /// Writes the pictures and the VTU file of a csm-1 solution into `dir`: `{tag}_bar.png` (the
 /// mesh around the bar, solid / fluid / cut cells coloured, the deformed bar boundary in red),
-/// `{tag}_tip.png` (zoom on the tip `x_A`) and `{tag}.vtu` (all fields and the affiliation).
+/// `{tag}_tip.png` (zoom on the current tip `x_A`) and `{tag}.vtu` (all fields and the
+/// affiliation), with csm-1's default guard [`SOLID_DET_MIN`]; see [`write_pictures_with`].
 ///
 /// # Errors
 /// Output errors.
 pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &CsmSolution) -> Result<()> {
+    write_pictures_with(dir, tag, sol, SOLID_DET_MIN)
+}
+
+/// [`write_pictures`] with the kernel's solid test of the run: a sample point (5 × 5 per cell)
+/// is solid if `x − u(x) ∈ Ŝ`, `J = det(I − ∇u)` lies in `[det_min, 1/det_min]`
+/// ([`FsiParams::solid_det_min`]), as in the kernel. The red line is the
+/// material boundary `φ(∂Ŝ)` of [`material_branch`] (the pictures' fixed point `x ← X̂ + u(x)`
+/// where `φ` is unknown, i.e. on the cylinder arc), and the tip zoom is centred at
+/// `x_A = φ(A)` refined by [`tip_deformation_from`].
+///
+/// Why not the fixed point everywhere: it converges to whichever preimage attracts it (or to
+/// none: it stops after 30 iterations), and at g = 8 drew the outline around a second
+/// preimage beyond the bar's end (`docs/results/csm1.md`).
+///
+/// # Errors
+/// Output errors.
+pub fn write_pictures_with(
+    dir: &std::path::Path,
+    tag: &str,
+    sol: &CsmSolution,
+    det_min: f64,
+) -> Result<()> {
     use crate::ips::reference_solid::turek_hron_bar_boundary;
     use crate::output::pictures::{
-        affiliation_values, write_affiliation_picture, AffiliationPicture,
+        cell_affiliation_guarded, deformed_points, densify, write_affiliation_picture_with,
+        AffiliationPicture,
     };
     let bar = turek_hron_bar();
     let boundary = turek_hron_bar_boundary(400);
     let (dofs, x) = (&sol.dofs, &sol.x);
-    let tip = tip_deformation(dofs, x, TIP).map(|r| r.0).unwrap_or(TIP);
+    let branch = material_branch(&sol.mesh, dofs, x);
+    let tip = branch
+        .forward(TIP)
+        .and_then(|start| tip_deformation_from(dofs, x, TIP, start).ok())
+        .or_else(|| tip_deformation(dofs, x, TIP).ok())
+        .map_or(TIP, |r| r.0);
+    let affiliation = cell_affiliation_guarded(dofs, x, &bar, UX, Some(det_min));
+    let step = 0.5 * sol.mesh.h_min();
+    let overlay: Vec<Vec<[f64; 2]>> = boundary
+        .iter()
+        .map(|line| {
+            densify(line, step)
+                .into_iter()
+                .filter_map(|r| {
+                    branch.forward(r).or_else(|| {
+                        deformed_points(&sol.mesh, dofs, x, UX, &[r])
+                            .first()
+                            .copied()
+                    })
+                })
+                .collect()
+        })
+        .collect();
     let n = dofs.n_dofs();
     for (suffix, window) in [
         ("bar", ([0.12, 0.0], [0.68, 0.3])),
@@ -1405,16 +1550,23 @@ pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &CsmSolution) -> Re
             cell_values: None,
             draw_edges: true,
         };
-        write_affiliation_picture(
+        write_affiliation_picture_with(
             &dir.join(format!("{tag}_{suffix}.png")),
-            &sol.mesh,
             dofs,
-            x,
             &pic,
             1600,
+            &affiliation,
+            overlay.clone(),
         )?;
     }
-    let aff = affiliation_values(dofs, x, &bar, UX);
+    let aff: Vec<f64> = affiliation
+        .iter()
+        .map(|a| match a {
+            Some(true) => 1.0,
+            Some(false) => 0.0,
+            None => 0.5,
+        })
+        .collect();
     crate::output::fields::write_solution(
         &dir.join(format!("{tag}.vtu")),
         &sol.mesh,
@@ -1424,4 +1576,103 @@ pub fn write_pictures(dir: &std::path::Path, tag: &str, sol: &CsmSolution) -> Re
         &[("velocity", [VX, VY]), ("deformation", [UX, UY])],
         &[("solid", &aff)],
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::output::pictures::{cell_affiliation, cell_affiliation_guarded};
+
+    /// The channel's level-2 mesh with a deformation at rest on the bar and an "island" in
+    /// the fluid around the node `c` nearest to (1.5, 0.2): `ψ(x) = x − u(x) = X̂_0 + s (x − c)`
+    /// for `|x − c| < 0.1` (blended to `u = 0` at 0.2), `X̂_0 = (0.4, 0.2)` a point of the bar.
+    /// So every island point with `|x − c| < 0.01 / s` is a second preimage of a bar point,
+    /// with `J = det(I − ∇u) = s²`.
+    fn island(s: f64) -> (QuadMesh, DofHandler, Vec<f64>, [f64; 2]) {
+        let mesh = QuadMesh::new(coarse_mesh(), 2).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q2, N_FIELDS);
+        let nf = dofs.n_fields();
+        let x0 = [0.4, 0.2];
+        let c = (0..dofs.n_nodes())
+            .map(|n| dofs.node_point(n))
+            .min_by(|a, b| {
+                let d = |p: &[f64; 2]| (p[0] - 1.5).hypot(p[1] - 0.2);
+                d(a).total_cmp(&d(b))
+            })
+            .unwrap();
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for n in 0..dofs.n_nodes() {
+            let p = dofs.node_point(n);
+            let r = (p[0] - c[0]).hypot(p[1] - c[1]);
+            let b = ((0.2 - r) / 0.1).clamp(0.0, 1.0);
+            for a in 0..2 {
+                x[n * nf + UX + a] = (p[a] - x0[a] - s * (p[a] - c[a])) * b;
+            }
+        }
+        (mesh, dofs, x, c)
+    }
+
+    /// Whether any vertex of cell `i` lies within `r` of `c`.
+    fn near(mesh: &QuadMesh, i: usize, c: [f64; 2], r: f64) -> bool {
+        mesh.cell_vertices(i)
+            .iter()
+            .any(|p| (p[0] - c[0]).hypot(p[1] - c[1]) < r)
+    }
+
+    #[test]
+    fn the_guard_keeps_a_compressed_second_preimage_fluid_in_pictures_and_nodes() {
+        // s = 0.5: J = 0.25 < SOLID_DET_MIN in the island.
+        let (mesh, dofs, x, c) = island(0.5);
+        let bar = turek_hron_bar();
+        let plain = cell_affiliation(&dofs, &x, &bar, UX);
+        let guarded = cell_affiliation_guarded(&dofs, &x, &bar, UX, Some(SOLID_DET_MIN));
+        let mut n_island = 0;
+        for i in 0..plain.len() {
+            if near(&mesh, i, c, 0.05) {
+                n_island += usize::from(plain[i] != Some(false));
+                assert_eq!(guarded[i], Some(false), "cell {i}");
+            } else if !near(&mesh, i, c, 0.25) {
+                assert_eq!(plain[i], guarded[i], "cell {i}");
+            }
+        }
+        assert!(n_island > 0, "the plain test sees no island");
+        // The nodes: c is IPS-solid (ψ(c) = X̂_0) but not solid by the kernel's test; the
+        // bar's nodes are.
+        let nodes = solid_nodes(&mesh, &dofs, &x, &bar, SOLID_DET_MIN);
+        let nf = dofs.n_fields();
+        for n in 0..dofs.n_nodes() {
+            let p = dofs.node_point(n);
+            let r = [p[0] - x[n * nf + UX], p[1] - x[n * nf + UY]];
+            if (p[0] - c[0]).hypot(p[1] - c[1]) < 0.08 {
+                assert!(!nodes[n], "island node {p:?}");
+                if (p[0] - c[0]).hypot(p[1] - c[1]) < 1e-12 {
+                    assert!(bar.contains(r));
+                }
+            } else if p[0] < 1.0 {
+                assert_eq!(nodes[n], bar.contains(r), "node {p:?}");
+            }
+        }
+        assert!(nodes.iter().any(|&s| s));
+    }
+
+    #[test]
+    fn material_branch_rejects_an_undeformed_second_preimage() {
+        // s = 1: the island is a translated copy of the bar's neighbourhood of X̂_0, J = 1,
+        // which the guard cannot reject; the material branch (continued from the clamp, where
+        // u = 0) maps X̂_0 to itself, 1.1 away from c.
+        let (mesh, dofs, x, c) = island(1.0);
+        let branch = material_branch(&mesh, &dofs, &x);
+        assert_eq!(branch.n_unknown(), 0);
+        let x0 = [0.4, 0.2];
+        let phi = branch.forward(x0).unwrap();
+        assert!(
+            (phi[0] - x0[0]).abs() + (phi[1] - x0[1]).abs() < 1e-12,
+            "{phi:?}"
+        );
+        assert!(branch.admits(x0, x0));
+        assert!(!branch.admits(c, x0));
+        let bar = turek_hron_bar();
+        let guarded = cell_affiliation_guarded(&dofs, &x, &bar, UX, Some(SOLID_DET_MIN));
+        assert!((0..guarded.len()).any(|i| near(&mesh, i, c, 0.05) && guarded[i] != Some(false)));
+    }
 }
