@@ -260,7 +260,7 @@ fn write(dir: &str, name: &str, text: &str) {
 // come from the records). Emitted verbatim by `report`.
 
 /// This session's folders in table order, with their `--k-max` and `--ramp` (s).
-const GUARD_RUNS: [(&str, &str, &str); 7] = [
+const GUARD_RUNS: [(&str, &str, &str); 10] = [
     ("q2_det08_l2", "2", "5"),
     ("q2_det08", "2", "5"),
     ("q2_k05_g2_l5", "0.5", "5"),
@@ -268,6 +268,9 @@ const GUARD_RUNS: [(&str, &str, &str); 7] = [
     ("q2_k05_gi3_g4_l3", "0.5, 3 geometry iterations", "5"),
     ("q2_k05_g8", "0.5", "10"),
     ("q2_k05_g8_l5", "0.5", "10"),
+    ("csm8_g2_l3", "2, guarded motion test", "5"),
+    ("csm8_g8_l4", "0.5, guarded motion test", "10"),
+    ("csm8_g8_l5", "0.5, guarded motion test", "10"),
 ];
 
 const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
@@ -290,6 +293,10 @@ cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 5 --out docs/results/csm1/q2_k05_g8_l5
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 150 --gravity 2 --levels 5 --out docs/results/csm1/q2_k05_g2_l5  # stopped by hand
 cargo test --release --test csm1 q2_coarse     # criterion 5: level 2 within 10 %, level 3 closer (64 s)
+# branch csm8, code of commit 0c16f1d (binary built from its working tree before the commit; the later edits removed an unused option): the motion test and the pictures with the J guard (section "The arm" below)
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 3 --out docs/results/csm1/csm8_g2_l3
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 4 --out docs/results/csm1/csm8_g8_l4
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 150 --gravity 8 --levels 5 --out docs/results/csm1/csm8_g8_l5
 ```
 Example defaults otherwise (k0 = 0.05 s, k_max = 2 s, remesh every 2 steps, at most one
 smallest cell of solid motion per step, cut depth 3, band 2). Errors |(|u| − |ref|)/|ref||;
@@ -325,9 +332,13 @@ const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
 * **g = 8 (criterion 3): u_y met on level 5, u_x not; not met on level 4.** Levels 2, 3, 4 are stationary with the bar on
   the channel bottom, 21.3 %, 9.3 %, 3.5 % (u_y) and 42 %, 22 %, 11 % (u_x) below the seed's
   value. The lowest solid node is at y = 0.05, 0.025, 0.0125 m: the bar stops about four
-  cells above the wall at every level (u = 0 on the wall: the extension between the bar and
-  the wall is too steep for solid points), so this error is first order in h (differences
-  23.2e-3 and 11.1e-3 in u_y). Level 5 (`q2_k05_g8_l5/`, 22,810 unknowns) ends at the
+  cells above the wall at every level, so this error is first order in h (differences
+  23.2e-3 and 11.1e-3 in u_y). Not because of a wall condition (an earlier version of this
+  page said u = 0 on the wall; `csm::constraints` sets u = 0 on the cylinder only, and on
+  the wall under the bar's end u follows the bar: u = (−63.0, −183.7)e-3 at (0.54, 0) on
+  level 4, where J = det(I − ∇u) = 0.56); what the section "The arm" below measured: on
+  level 5 the material's lower tip corner φ(0.6, 0.19) = (0.5325, 0.0013) has J = 0.70,
+  below the guard's 0.8, so the guard treats the bar's corner at the wall as fluid. Level 5 (`q2_k05_g8_l5/`, 22,810 unknowns) ends at the
   step limit (150, t = 13.4 s) one step short of the stationary test: the last two steps
   meet it (rate 9e-5 and 7e-5 m/s, u(A) changes by at most 2e-5 per step; three such
   steps are required), the step before was a remeshing. Its u(A) = (−61.82, −190.82)e-3 is
@@ -353,6 +364,62 @@ const GUARD_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   does not come down (u_y(A) stays between −0.027 and −0.034 while the load reaches g = 2;
   `q2_l4_alpha_u1e3_stopped/`, stopped by hand). The diagnosis behind the guard:
   `diag_q2_l4_g2_step12/`."##;
+
+const ARM: &str = r##"## The arm beyond the bar's end at g = 8 (branch csm8, commit 0c16f1d)
+
+The g = 8 level-5 picture of `q2_k05_g8_l5/` shows solid cells rising up-right from the
+contact point to (0.56, 0.05), outlined in red; on level 4 (`q2_k05_g8/`) only the red line.
+Measured with `examples/csm1_arm.rs` (it repeats the run, stores the final state and samples
+it; `cargo run --release --example csm1_arm -- --level 5 --gravity 8 --dump <file>`, the
+same u(A) as the stored runs to all digits printed: (−59.268, −185.561)e-3 on level 4,
+(−61.821, −190.817)e-3 on level 5). The material motion φ was computed by continuation from
+the clamp (`ips::branch::MaterialBranch`: Newton for `x − u(x) = X̂` on a grid of spacing
+h_min / 2 over the bar, each solve started from its neighbour's solution; every point on
+level 4, all but the upper tip corner (0.6, 0.21) on level 5).
+
+* **Level 4: only the picture.** No sample point (2 mm grid over [0.48, 0.62] × [0, 0.09])
+  beyond the bar's end has `x − u(x) ∈ Ŝ`; the reference points near the tip have one
+  preimage each (Newton from 1271 starts), all on the material branch. The red line was the
+  picture's fixed point `x ← X̂ + u(x)` (30 iterations, no convergence test) for the upper
+  tip corner (0.6, 0.21): it ended at (0.554, 0.034) with residual |x − u(x) − X̂| = 1.4e-3,
+  while φ(0.6, 0.21) = (0.5469, 0.0223).
+* **Level 5: a fold of the extension, fluid in the computation.** 69 sample points beyond
+  the bar's end (x ≈ 0.54 … 0.56, y ≈ 0.018 … 0.052) have `x − u(x) ∈ Ŝ`, all in the
+  upper tip corner of Ŝ, `X̂ ∈ [0.590, 0.600] × [0.204, 0.210]`, with
+  `J = det(I − ∇u) ∈ [−0.70, 0.34]` (J changes sign: ψ = id − u folds): 13 of the 14 such `X̂`
+  tried have three preimages (the arm point, the material one in the bar, 0.012 … 0.037
+  away, and a third between them, on the fold's middle sheet; the 14th, J = 0.002, lies on
+  the fold line and has two); e.g. the arm point (0.5560, 0.0520), J = 0.34, and the
+  material preimage (0.5429, 0.0178) of the same `X̂` = (0.5985, 0.2098). So the arm is not the bar's end folding: it is the harmonic
+  extension folding over the bar's upper tip corner, a second (and third) preimage of it,
+  which seed Remark 6.5 excludes. No point there passes the J guard, so the kernel
+  (`FullyEulerian`, J ∈ [0.8, 1.25]) already treats all of it as **fluid**; the picture drew
+  it as solid because its affiliation (5 × 5 points per cell) tested `x − u(x) ∈ Ŝ` only, and
+  the red line followed the fixed point to the arm (the only preimage it found for the corner
+  (0.6, 0.21) is the arm's end (0.558, 0.054), J = 0.37). The solid and cut cells of the
+  picture form one edge-connected component, so a flood fill from the clamp would not have
+  removed it; no sample point passing the guard is off the material branch, so rejecting
+  non-material preimages in the kernel (written on this branch, removed without a run)
+  would change nothing in these final states.
+* **What still saw the arm:** the pseudo-time path's motion measure and stationary test
+  (`csm::solid_motion`: nodes with `x − u(x) ∈ Ŝ` in both states, i.e. the arm's nodes,
+  which move with the extension) and the reported lowest solid node / solid velocity.
+* **Changed (branch csm8):** (1) the motion and stationary test and `lowest_solid_y` use the
+  kernel's solid test at the nodes, `x − u(x) ∈ Ŝ` and J in the guard (`csm::solid_nodes`);
+  (2) the pictures' affiliation applies the run's J guard
+  (`pictures::cell_affiliation_guarded`), the red line is the material boundary φ(∂Ŝ) by
+  continuation (the fixed point only on the cylinder arc, and `deformed_points` now drops
+  points whose fixed point does not converge), and the `_tip.png` zoom is centred at the
+  current tip x_A instead of the reference tip (0.6, 0.2), which at g = 8 showed empty
+  fluid. g = 2 level 3 is unchanged to all digits (`csm8_g2_l3/`: (−7.113, −65.734)e-3, 22
+  steps); g = 8 level 4 moves by 0.45 % (u_x) and 0.06 % (u_y) (a different step sequence,
+  63 steps as before, 11,130 unknowns instead of 11,250; `csm8_g8_l4/`). Level 5 (`csm8_g8_l5/`): u(A) =
+  (−62.513, −192.024)e-3, 6.50 % (u_x, target 5 %: not met) and 0.17 % (u_y) from the seed's
+  value, but **not stationary**: the step limit (150) stopped it at t = 11.06 s (the old run:
+  t = 13.39 s), rate 9.2e-3 m/s against the test's 1e-3, u_y(A) still changing by up to
+  0.15e-3 per step, 12 rejected step sizes (old run: 6), 1376 s. Its pictures show no arm,
+  by the guard; whether its extension folds beyond the bar's end as well was not measured
+  (the example does not store the state; `csm1_arm --dump` does)."##;
 
 const INTRO_Q2: &str = r##"The same Fully Eulerian system, pseudo-time path and meshes as below, with the biquadratic
 patch element (`--element q2`; same nodes and unknowns as Q1, one Q2 element per patch of four
@@ -763,7 +830,7 @@ fn report(dir: &Path) -> Result<String, String> {
             };
         }
     }
-    let _ = writeln!(s, "\n{GUARD_FINDINGS}\n");
+    let _ = writeln!(s, "\n{GUARD_FINDINGS}\n\n{ARM}\n");
     let _ = writeln!(
         s,
         "## Q2 on patches, kernel guard J ∈ [0.2, 5] (previous session; `{}/q2_l4/`)\n\n{INTRO_Q2}\n",
