@@ -417,9 +417,14 @@ level 4, all but the upper tip corner (0.6, 0.21) on level 5).
   (−62.513, −192.024)e-3, 6.50 % (u_x, target 5 %: not met) and 0.17 % (u_y) from the seed's
   value, but **not stationary**: the step limit (150) stopped it at t = 11.06 s (the old run:
   t = 13.39 s), rate 9.2e-3 m/s against the test's 1e-3, u_y(A) still changing by up to
-  0.15e-3 per step, 12 rejected step sizes (old run: 6), 1376 s. Its pictures show no arm,
-  by the guard; whether its extension folds beyond the bar's end as well was not measured
-  (the example does not store the state; `csm1_arm --dump` does)."##;
+  0.15e-3 per step, 12 rejected step sizes (old run: 6), 1376 s. Its pictures show no arm, by the
+  guard, but the fold is still there: `csm1_arm --level 5 --gravity 8` repeats the run (the
+  same u(A) to all digits, 1030 s) and finds 78 sample points beyond the bar's end with
+  `x − u(x)` in the upper tip corner of Ŝ and J ∈ [−0.94, 0.37], all fluid in the kernel,
+  none passing the guard off the material branch; the corner (0.6, 0.21) now has three
+  preimages: the material one (0.5437, 0.0158), J = 1.00, one on the middle sheet, J = −0.65,
+  and the arm's end (0.5581, 0.0544), J = 0.37. The material lower tip corner φ(0.6, 0.19) =
+  (0.5313, 0.0001) (J = 0.89) touches the wall."##;
 
 const INTRO_Q2: &str = r##"The same Fully Eulerian system, pseudo-time path and meshes as below, with the biquadratic
 patch element (`--element q2`; same nodes and unknowns as Q1, one Q2 element per patch of four
