@@ -780,15 +780,10 @@ fn report(dir: &Path) -> Result<String, String> {
             let _ = match &run.result {
                 Some(r) => writeln!(
                     s,
-                    "| {} | {} | {k_max} / {ramp} | {:.4} | {} | {:.3} | {:.3} | {refs} | {:.2} % | {:.2} % | {} ({rejected}) | {} | {:.3} / {:.3} | {:.0} | `{name}/` |",
+                    "| {} | {} | {k_max} / {ramp} | {} | {} ({rejected}) | {} | {:.3} / {:.3} | {:.0} | `{name}/` |",
                     run.gravity,
                     run.level,
-                    f(&r["h_min"]),
-                    r["n_dofs"],
-                    1e3 * f(&r["ux_a"]),
-                    1e3 * f(&r["uy_a"]),
-                    dev(f(&r["ux_a"]), rx).abs(),
-                    dev(f(&r["uy_a"]), ry).abs(),
+                    result_cells(run.gravity, r),
                     run.steps.len(),
                     if r["stationary"].as_bool() == Some(true) { "yes" } else { "**no**" },
                     1e3 * f(&r["tip_oscillation"][0]),
@@ -847,21 +842,20 @@ fn report(dir: &Path) -> Result<String, String> {
          |---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     let q2_row = |s: &mut String, run: &Stored, element: &str, note: &str| {
-        let ((rx, ry), refs) = reference_cell(run.gravity);
+        let (_, refs) = reference_cell(run.gravity);
         let _ = match &run.result {
             Some(r) => writeln!(
                 s,
-                "| {} | {element} | {} | {:.4} | {} | {:.3} | {:.3} | {refs} | {:.2} % | {:.2} % | {} | {} | {:.0}{note} |",
+                "| {} | {element} | {} | {} | {} | {} | {:.0}{note} |",
                 run.gravity,
                 run.level,
-                f(&r["h_min"]),
-                r["n_dofs"],
-                1e3 * f(&r["ux_a"]),
-                1e3 * f(&r["uy_a"]),
-                dev(f(&r["ux_a"]), rx).abs(),
-                dev(f(&r["uy_a"]), ry).abs(),
+                result_cells(run.gravity, r),
                 run.steps.len(),
-                if r["stationary"].as_bool() == Some(true) { "yes" } else { "no" },
+                if r["stationary"].as_bool() == Some(true) {
+                    "yes"
+                } else {
+                    "no"
+                },
                 f(&r["t_total"]),
             ),
             None => {
@@ -1009,6 +1003,21 @@ fn report(dir: &Path) -> Result<String, String> {
     );
     let _ = writeln!(s, "{Q1_NOTES}\n{REACHED}");
     Ok(s)
+}
+
+/// The table cells `h_min | unknowns | u_x(A) | u_y(A) | references | err u_x | err u_y` of a
+/// finished run's result `r` (tip values in 1e-3, errors in %).
+fn result_cells(gravity: f64, r: &Value) -> String {
+    let ((rx, ry), refs) = reference_cell(gravity);
+    format!(
+        "{:.4} | {} | {:.3} | {:.3} | {refs} | {:.2} % | {:.2} %",
+        f(&r["h_min"]),
+        r["n_dofs"],
+        1e3 * f(&r["ux_a"]),
+        1e3 * f(&r["uy_a"]),
+        dev(f(&r["ux_a"]), rx).abs(),
+        dev(f(&r["uy_a"]), ry).abs(),
+    )
 }
 
 /// The reference tip values for `gravity` (NaN if there are none) and their table cell

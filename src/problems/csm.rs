@@ -547,7 +547,8 @@ pub fn tip_deformation_from(
 }
 
 /// Newton's method for `x − u(x) = a` (`F = I − ∇u`) from `start`, with `eval(x)` giving
-/// `u(x)` and `∇u(x)` (rows: components), `None` outside the mesh. Returns `(x, u(x))`.
+/// `u(x)` and `∇u(x)` (rows: components), `None` outside the mesh. Returns `(x, u(x))`
+/// ([`crate::ips::branch::preimage`]).
 ///
 /// # Errors
 /// If an iterate leaves the mesh, `I − ∇u` is singular, or no convergence in 50 steps.
@@ -556,26 +557,7 @@ pub fn initial_point_preimage(
     start: [f64; 2],
     eval: impl Fn([f64; 2]) -> Option<([f64; 2], [[f64; 2]; 2])>,
 ) -> Result<([f64; 2], [f64; 2])> {
-    let fail = |reason: String| Error::InvalidParameter {
-        name: "tip point".into(),
-        reason,
-    };
-    let mut pt = start;
-    for _ in 0..50 {
-        let (u, gu) = eval(pt).ok_or_else(|| fail(format!("{pt:?} is outside the mesh")))?;
-        let r = [pt[0] - u[0] - a[0], pt[1] - u[1] - a[1]];
-        if r[0].abs() + r[1].abs() < 1e-13 {
-            return Ok((pt, u));
-        }
-        let f = [[1.0 - gu[0][0], -gu[0][1]], [-gu[1][0], 1.0 - gu[1][1]]];
-        let det = f[0][0] * f[1][1] - f[0][1] * f[1][0];
-        if !(det.abs() > 1e-12) {
-            return Err(fail(format!("singular I - ∇u at {pt:?}")));
-        }
-        pt[0] -= (f[1][1] * r[0] - f[0][1] * r[1]) / det;
-        pt[1] -= (-f[1][0] * r[0] + f[0][0] * r[1]) / det;
-    }
-    Err(fail("no convergence in 50 iterations".into()))
+    crate::ips::branch::preimage(a, start, &eval)
 }
 
 /// One Newton solve of the continuation or adaptation.
