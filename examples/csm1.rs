@@ -90,6 +90,10 @@ struct Args {
     /// Width of the refined band around the interface (target cell diameters).
     #[arg(long, default_value_t = 2.0)]
     band: f64,
+    /// Nested iteration over `--levels` (per gravity): each level after the first starts
+    /// from the previous level's final state with the full load (`csm::continue_on_level`).
+    #[arg(long)]
+    nested: bool,
     /// Only regenerate the page `--doc` from the runs stored in `--results`.
     #[arg(long)]
     report_only: bool,
@@ -110,8 +114,14 @@ struct Row {
     error: Option<String>,
 }
 
-/// Runs one configuration.
-fn run(g: f64, level: u8, args: &Args) -> Row {
+/// Runs one configuration, from `prev` (state and tip position of a coarser level) if given;
+/// returns the final state too.
+fn run(
+    g: f64,
+    level: u8,
+    args: &Args,
+    prev: Option<&(csm::CsmSolution, [f64; 2])>,
+) -> (Row, Option<(csm::CsmSolution, [f64; 2])>) {
     let mut p = CsmParams {
         gravity: g,
         target_level: level,
@@ -157,7 +167,9 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
             let _ = writeln!(f, "{line}");
         }
     };
-    let res = if args.method == "continuation" {
+    let res = if let Some((sol, tip)) = prev {
+        csm::continue_on_level(&p, sol, *tip, &mut on_step)
+    } else if args.method == "continuation" {
         csm::solve(&p)
     } else {
         csm::solve_pseudo_time(&p, &mut on_step)
@@ -173,19 +185,26 @@ fn run(g: f64, level: u8, args: &Args) -> Row {
             ) {
                 eprintln!("cannot write the pictures of {tag}: {e}");
             }
+            let x_a = r.x_a;
+            (
+                Row {
+                    gravity: g,
+                    level,
+                    result: Some(r),
+                    error: None,
+                },
+                Some((sol, x_a)),
+            )
+        }
+        Err(e) => (
             Row {
                 gravity: g,
                 level,
-                result: Some(r),
-                error: None,
-            }
-        }
-        Err(e) => Row {
-            gravity: g,
-            level,
-            result: None,
-            error: Some(e.to_string().chars().take(3000).collect()),
-        },
+                result: None,
+                error: Some(e.to_string().chars().take(3000).collect()),
+            },
+            None,
+        ),
     }
 }
 
@@ -212,9 +231,17 @@ fn main() {
     let mut md = String::from(
         "| g | level | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x | ref u_y | err u_x | err u_y | steps / solves | stationary | tip osc. u_y [1e-3] | max abs v | lowest solid y | time [s] |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
+    if args.nested && args.method == "continuation" {
+        eprintln!("error: --nested needs the pseudo-time method");
+        std::process::exit(2);
+    }
     for &g in &args.gravity {
+        let mut prev = None;
         for &l in &args.levels {
-            let row = run(g, l, &args);
+            let (row, state) = run(g, l, &args, prev.as_ref());
+            if args.nested {
+                prev = state;
+            }
             let (rx, ry) = csm::reference(g).unwrap_or((f64::NAN, f64::NAN));
             let line = match (&row.result, &row.error) {
                 (Some(r), _) => format!(

@@ -1373,6 +1373,57 @@ pub fn solve_pseudo_time(
     pseudo_time_from(params, start, TIP, true, on_step)
 }
 
+/// Nested iteration over the levels: the state `prev` (a loaded solution, e.g. the
+/// stationary limit on a coarser target level) is transferred to the mesh rebuilt around its
+/// interface at `params.target_level` ([`adapt_to_interface`]), and the pseudo-time path of
+/// [`solve_pseudo_time`] continues from it with the full load (no ramp), the tip search
+/// started at `tip_start` (the previous `x_A`). The finer level then starts next to its
+/// limit instead of from the resting bar: on level 5 the ramped path from rest takes 150–300
+/// steps (`docs/results/csm1.md`).
+///
+/// # Errors
+/// As [`solve_pseudo_time`]; `prev` on a different element than `params.element`.
+pub fn continue_on_level(
+    params: &CsmParams,
+    prev: &CsmSolution,
+    tip_start: [f64; 2],
+    on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
+) -> Result<(CsmResult, CsmSolution)> {
+    params.validate()?;
+    if prev.dofs.fe() != params.element {
+        return Err(Error::InvalidParameter {
+            name: "element".into(),
+            reason: format!(
+                "the previous state uses {:?}, the parameters {:?}",
+                prev.dofs.fe(),
+                params.element
+            ),
+        });
+    }
+    let solid = turek_hron_bar();
+    let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
+    let mesh = adapt_to_interface(
+        &base,
+        &prev.mesh,
+        &prev.dofs,
+        &prev.x,
+        &solid,
+        params.target_level,
+        params.band,
+    )?;
+    let dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
+    let x = transfer::interpolate(&prev.mesh, &prev.dofs, &prev.x, &mesh, &dofs);
+    let mut loaded = params.clone();
+    loaded.pseudo_time.ramp_time = 0.0;
+    pseudo_time_from(
+        &loaded,
+        CsmSolution { mesh, dofs, x },
+        tip_start,
+        true,
+        on_step,
+    )
+}
+
 /// The pseudo-time path of [`solve_pseudo_time`] from the state `start` (on its mesh), the
 /// tip search started at `tip_start`; with `remesh = false` the mesh is kept (the meshes of
 /// the adaptive DWR loop, [`crate::problems::csm_dwr`]) and [`CsmResult::mesh_converged`] is
