@@ -213,6 +213,8 @@ impl Default for PseudoTime {
                 monitor_tol: 5e-3,
                 monitor_floor: 1e-4,
                 settled_steps: 3,
+                // Raised to `k_max` by the path ([`pseudo_time_from`]).
+                settle_min_k: 0.0,
             },
         }
     }
@@ -1472,8 +1474,10 @@ pub fn pseudo_time_from(
         mesh_converged: false,
         remesh,
     };
-    let report =
-        crate::solver::time::run(&mut problem, &mut x, &params.pseudo_time.settings, on_step)?;
+    // The path settles only at its largest step (`TimeSettings::settle_min_k`).
+    let mut settings = params.pseudo_time.settings.clone();
+    settings.settle_min_k = settings.settle_min_k.max(settings.k_max);
+    let report = crate::solver::time::run(&mut problem, &mut x, &settings, on_step)?;
     let tip = problem.tip.get();
     let mut result = functionals(params, &problem.mesh, &problem.dofs, &x, tip)?;
     result.mesh_converged = problem.mesh_converged;

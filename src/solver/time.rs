@@ -22,7 +22,16 @@
 //! The run is *stationary* when, for [`TimeSettings::settled_steps`] consecutive steps, the
 //! data no longer change ([`TimeProblem::data_changing`]), the rate is at most
 //! [`TimeSettings::stationary_tol`], every monitor changed by at most
-//! [`TimeSettings::monitor_tol`], and the discretization was not replaced.
+//! [`TimeSettings::monitor_tol`], the step was at least [`TimeSettings::settle_min_k`] long,
+//! and the discretization was not replaced.
+//!
+//! Why the step length: near the limit a backward-Euler step of length `k` moves an
+//! undamped mode of frequency `ω` with error `δ` by about `k²ω²δ` (for `kω ≪ 1`), so both
+//! the rate (`≈ kω²δ`) and the monitors' change vanish with `k` and short steps look settled
+//! however far the state is from its limit. Measured (csm-1, g = 2, level 4, started from the
+//! level-3 limit with `k0` = 0.05 s): "stationary" after 3 steps at u_y(A) = −65.780e-3, while
+//! the limit reached with 2 s steps is −65.999e-3. Pseudo-time paths therefore settle only at
+//! their largest step.
 //!
 //! Only backward Euler is implemented: for pseudo-time stepping to a steady state its strong
 //! damping of oscillations (amplification `|1/(1 + iωk)|` for an undamped mode `ω`) is what is
@@ -102,6 +111,10 @@ pub struct TimeSettings {
     pub monitor_floor: f64,
     /// ... for this many consecutive steps.
     pub settled_steps: usize,
+    /// ... each at least this long (a shorter step never counts as settled; see the module
+    /// documentation). 0: any step.
+    #[serde(default)]
+    pub settle_min_k: f64,
 }
 
 impl Default for TimeSettings {
@@ -120,6 +133,7 @@ impl Default for TimeSettings {
             monitor_tol: 1e-4,
             monitor_floor: 1e-6,
             settled_steps: 3,
+            settle_min_k: 0.0,
         }
     }
 }
@@ -254,7 +268,13 @@ pub fn run(
         t_step = std::time::Instant::now();
         rejected_here = 0;
         report.t = t;
-        if !problem.data_changing(t) && rate <= settings.stationary_tol && monitor_ok && !remeshed {
+        let long_enough = k_step >= settings.settle_min_k * (1.0 - 1e-9);
+        if !problem.data_changing(t)
+            && rate <= settings.stationary_tol
+            && monitor_ok
+            && long_enough
+            && !remeshed
+        {
             settled += 1;
         } else {
             settled = 0;
@@ -353,6 +373,39 @@ mod tests {
         let exact = 3.0 / (p.omega * p.omega);
         assert!((x[0] - exact).abs() < 1e-7 * exact, "{} vs {exact}", x[0]);
         assert!(rep.steps.iter().all(|s| s.k <= 0.3));
+    }
+
+    /// Started next to its limit with short steps, the rate and monitor test alone stops at
+    /// the start; with `settle_min_k = k_max` the run goes on to the limit.
+    #[test]
+    fn short_steps_do_not_count_as_settled_with_a_minimum_step() {
+        let run_with = |settle_min_k: f64| {
+            let mut p = Oscillator {
+                omega: 2.0 * std::f64::consts::PI,
+                c: 0.0,
+                f: 3.0,
+                fail_above: f64::INFINITY,
+                slow_above: f64::INFINITY,
+            };
+            let exact = 3.0 / (p.omega * p.omega);
+            let mut x = vec![exact * (1.0 - 1e-3), 0.0];
+            let s = TimeSettings {
+                k0: 1e-4,
+                k_max: 2.0,
+                grow: 1.5,
+                stationary_tol: 1e-5,
+                monitor_tol: 1e-5,
+                settle_min_k,
+                ..Default::default()
+            };
+            let rep = run(&mut p, &mut x, &s, &mut |_| {}).unwrap();
+            assert!(rep.stationary);
+            ((x[0] - exact).abs() / exact, rep.steps.len())
+        };
+        let (early, n_early) = run_with(0.0);
+        let (limit, n_limit) = run_with(2.0);
+        assert!(early > 5e-4, "stops near the start: error {early:e} after {n_early} steps");
+        assert!(limit < 1e-6, "reaches the limit: error {limit:e} after {n_limit} steps");
     }
 
     #[test]
