@@ -77,9 +77,11 @@ struct Args {
     /// Fluid viscosity ν_f (diagnostics; default of `CsmParams`).
     #[arg(long)]
     nu_f: Option<f64>,
-    /// Harmonic extension weight α_u (default of `CsmParams`).
-    #[arg(long)]
-    alpha_u: Option<f64>,
+    /// Harmonic extension weight α_u (default of `CsmParams`); a comma separated list gives
+    /// one value per entry of `--levels` (the last repeats), e.g. `--levels 4,4,5
+    /// --alpha-u 0.1,0.01 --nested`: a continuation in α_u on level 4, then level 5.
+    #[arg(long, value_delimiter = ',')]
+    alpha_u: Vec<f64>,
     /// Points whose `J = det(I - ∇u)` (frozen deformation) lies outside
     /// `[solid_det_min, 1/solid_det_min]` count as fluid (default: `csm::SOLID_DET_MIN`).
     #[arg(long)]
@@ -110,6 +112,10 @@ struct Args {
 struct Row {
     gravity: f64,
     level: u8,
+    /// The extension weight of this run.
+    alpha_u: f64,
+    /// The step log's file name.
+    log: String,
     result: Option<CsmResult>,
     error: Option<String>,
 }
@@ -119,6 +125,8 @@ struct Row {
 fn run(
     g: f64,
     level: u8,
+    alpha_u: Option<f64>,
+    log_name: &str,
     args: &Args,
     prev: Option<&(csm::CsmSolution, [f64; 2])>,
 ) -> (Row, Option<(csm::CsmSolution, [f64; 2])>) {
@@ -138,7 +146,7 @@ fn run(
     if let Some(nu) = args.nu_f {
         p.fsi.nu_f = nu;
     }
-    if let Some(a) = args.alpha_u {
+    if let Some(a) = alpha_u {
         p.fsi.alpha_u = a;
     }
     if let Some(d) = args.solid_det_min {
@@ -156,7 +164,7 @@ fn run(
     if let Some(n) = args.max_steps {
         pt.settings.max_steps = n;
     }
-    let log_path = format!("{}/csm1_g{g}_l{level}_steps.jsonl", args.out);
+    let log_path = format!("{}/{log_name}", args.out);
     let mut log = std::fs::File::create(&log_path).ok();
     let mut on_step = |s: &eulerfsi::solver::time::StepRecord| {
         let line = serde_json::to_string(s).expect("serializable");
@@ -176,7 +184,7 @@ fn run(
     };
     match res {
         Ok((r, sol)) => {
-            let tag = format!("csm1_g{g}_l{level}");
+            let tag = log_name.trim_end_matches("_steps.jsonl");
             if let Err(e) = csm::write_pictures_with(
                 std::path::Path::new(&args.out),
                 &tag,
@@ -190,6 +198,8 @@ fn run(
                 Row {
                     gravity: g,
                     level,
+                    alpha_u: p.fsi.alpha_u,
+                    log: log_name.into(),
                     result: Some(r),
                     error: None,
                 },
@@ -200,6 +210,8 @@ fn run(
             Row {
                 gravity: g,
                 level,
+                alpha_u: p.fsi.alpha_u,
+                log: log_name.into(),
                 result: None,
                 error: Some(e.to_string().chars().take(3000).collect()),
             },
@@ -237,8 +249,16 @@ fn main() {
     }
     for &g in &args.gravity {
         let mut prev = None;
-        for &l in &args.levels {
-            let (row, state) = run(g, l, &args, prev.as_ref());
+        for (i, &l) in args.levels.iter().enumerate() {
+            let alpha_u = args.alpha_u.get(i).or(args.alpha_u.last()).copied();
+            // A level repeated within one gravity (a continuation in α_u) gets its own log.
+            let repeat = args.levels[..i].iter().filter(|&&m| m == l).count();
+            let log_name = if repeat == 0 {
+                format!("csm1_g{g}_l{l}_steps.jsonl")
+            } else {
+                format!("csm1_g{g}_l{l}_{}_steps.jsonl", repeat + 1)
+            };
+            let (row, state) = run(g, l, alpha_u, &log_name, &args, prev.as_ref());
             if args.nested {
                 prev = state;
             }
@@ -286,6 +306,79 @@ fn write(dir: &str, name: &str, text: &str) {
 // Fixed prose of docs/results/csm1.md (analysis written by hand; the numbers in the tables
 // come from the records). Emitted verbatim by `report`.
 
+/// The runs with the small extension weight: folder, `--alpha-u`, `--k-max` / `--ramp` (s).
+const SMALL_ALPHA_RUNS: [(&str, &str, &str); 5] = [
+    ("s9_g2_nested", "1e-2", "2 / 5"),
+    ("s9_g2_nested_au0.1", "0.1", "2 / 5"),
+    ("s9_g4_nested", "1e-2", "0.5 / 5"),
+    ("s9_g4_nested_au0.1", "0.1", "0.5 / 5"),
+    ("s9_g8_cont", "", "0.5 / 10"),
+];
+
+/// The g = 2, level 4 runs from rest that isolate the extension weight and the viscosity:
+/// folder, `--alpha-u`, `--nu-f`.
+const SENSITIVITY_RUNS: [(&str, &str, &str); 4] = [
+    ("q2_det08", "1", "1e-3"),
+    ("s9_g2_l4_au1e-2", "1e-2", "1e-3"),
+    ("s9_g2_l4_au1e-3", "1e-3", "1e-3"),
+    ("s9_g2_l4_au1e-4", "1e-4", "1e-3"),
+];
+
+/// Rows of the tables with the extension weight: finished runs with their largest nodal
+/// velocity and lowest solid node, failed runs where they stopped. `only` keeps the runs of
+/// one `(gravity, level)`.
+fn alpha_rows(
+    s: &mut String,
+    dir: &Path,
+    runs: &[(&str, &str, &str)],
+    only: Option<(f64, u64)>,
+) -> Result<(), String> {
+    for (name, a_default, b) in runs {
+        for run in load(&dir.join(name))? {
+            let a = run
+                .alpha_u
+                .map_or(a_default.to_string(), |v| format!("{v:e}"));
+            if only.is_some_and(|(g, l)| run.gravity != g || run.level != l) {
+                continue;
+            }
+            let rejected: u64 = run
+                .steps
+                .iter()
+                .map(|st| st["rejected"].as_u64().unwrap_or(0))
+                .sum();
+            let _ = match &run.result {
+                Some(r) => writeln!(
+                    s,
+                    "| {} | {} | {a} | {b} | {} | {} ({rejected}) | {} | {:.1e} | {:.4} | {:.0} | `{name}/` |",
+                    run.gravity,
+                    run.level,
+                    result_cells(run.gravity, r),
+                    run.steps.len(),
+                    if r["stationary"].as_bool() == Some(true) { "yes" } else { "**no**" },
+                    f(&r["max_velocity"]),
+                    f(&r["lowest_solid_y"]),
+                    f(&r["t_total"]),
+                ),
+                None => {
+                    let (t, n, dofs, m) = stopped_at(&run);
+                    let (_, refs) = reference_cell(run.gravity);
+                    let done: f64 = run.steps.iter().map(|st| f(&st["seconds"])).sum();
+                    writeln!(
+                        s,
+                        "| {} | {} | {a} | {b} | – | {dofs} | ({:.3}) | ({:.3}) | {refs} | | | {n} ({rejected}) | **failed** at t = {t} (step {}) | | | > {done:.0} | `{name}/` |",
+                        run.gravity,
+                        run.level,
+                        1e3 * m[0],
+                        1e3 * m[1],
+                        n + 1
+                    )
+                }
+            };
+        }
+    }
+    Ok(())
+}
+
 /// This session's folders in table order, with their `--k-max` and `--ramp` (s).
 const GUARD_RUNS: [(&str, &str, &str); 10] = [
     ("q2_det08_l2", "2", "5"),
@@ -299,6 +392,81 @@ const GUARD_RUNS: [(&str, &str, &str); 10] = [
     ("csm8_g8_l4", "0.5, guarded motion test", "10"),
     ("csm8_g8_l5", "0.5, guarded motion test", "10"),
 ];
+
+const INTRO_ALPHA: &str = r##"The Q2 patch element, J guard and pseudo-time path of the next section, with three changes
+(commits of session 9):
+* **the extension weight α_u = 1e-2** (`CsmParams::default`, was 1): the cause of the
+  steady "spurious" flow next to the bar, and of most of the tip error on the finer meshes
+  (mechanism and the α_u study below the tables);
+* **nested levels** (`--nested`, `csm::continue_on_level`): every level after the first
+  starts from the previous level's stationary state, transferred to the mesh rebuilt around
+  its interface, with the full load (no ramp) — 9–13 steps instead of 30–300 from rest;
+* **the stationary test settles only at the largest step** (`TimeSettings::settle_min_k`,
+  raised to `k_max` by the path): short backward-Euler steps near the limit move the state
+  by `≈ k²ω²δ` and looked stationary — the first nested level-4 run stopped after 3 steps at
+  u_y(A) = −65.780e-3, 0.2 mm from its limit −65.999e-3.
+
+```
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g2_nested
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g2_nested_au0.1
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g4_nested
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g4_nested_au0.1
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,4,5,6 --alpha-u 0.1,0.01 --nested --out docs/results/csm1/s9_g8_cont
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 4 --alpha-u 1e-2 --out docs/results/csm1/s9_g2_l4_au1e-2   # likewise 1e-3, 1e-4
+```
+(`--alpha-u 1e-2` is the default now; written out for the record.) Wall clock with one or
+two other runs on the 2 cores. "max abs v": the largest nodal velocity of the stationary
+state (exactly 0 for the continuous problem: the fluid is at rest)."##;
+
+const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (targets: g = 2 u_y 1 % / u_x 2 %, g = 4
+1.5 % / 3 %, g = 8 3 % / 5 %; errors against BENCHMARKS §2.1):
+* **g = 2 (criterion 1): met on every level, stationary.** Finest (level 5, h_min 0.0020):
+  (−7.156, −65.956)e-3, 0.43 % / 0.22 %. Levels 3 / 4 / 5: u_y = −65.779 / −65.999 / −65.956,
+  u_x = −7.122 / −7.166 / −7.156 (criterion 4: the changes fall from 0.22e-3 to 0.04e-3 in
+  u_y). The seed's Eulerian values at the same h_min: −64.70 / −66.07 (h 0.004 / 0.002).
+* **g = 4 (criterion 2): met on every level, stationary** — the explicit-interface cycles of
+  the α_u = 1 runs (u_y wandering between −116e-3 and −120e-3 on level 4) are gone. Finest
+  (level 5): (−25.352, −122.376)e-3, 0.09 % / 0.06 % from Wick's ALE values; levels 3 / 4 / 5:
+  u_y = −122.395 / −122.084 / −122.376, u_x = −25.391 / −25.236 / −25.352 (changes 0.31e-3,
+  then 0.29e-3 in u_y: bounded, not yet decreasing — the values lie within 0.3 % of each
+  other, and between Wick's (−25.33, −122.30) and the Lagrangian P3 values (−25.456,
+  −122.614)). The seed's Eulerian values: −121.25 / −122.16.
+* **α_u = 0.1 against 1e-2** (same paths): g = 2 level 5 −65.748 against −65.956 (0.53 % /
+  0.22 %), g = 4 level 5 −121.878 against −122.376; on levels 3 and 4 the two agree to
+  0.1–0.2 %. The larger α_u drifts away from the reference as h falls — the signature of
+  the consistency error below (its velocity grows like 1/h): max |v| 0.013 / 0.024 /
+  0.026 m/s (g = 2, levels 3 / 4 / 5) against 0.011 / 0.0056 / 0.011 with 1e-2.
+* **g = 8 (criterion 3): not met on level 4; the finer levels did not run through** (see
+  the table: the level-5 state could not be reached from the level-4 one at α_u = 1e-2 or
+  0.1 — the step from a two-cell to a one-cell film under the bar is a large move, and the
+  nested start has no ramp). On level 4 α_u does not matter (α_u 0.1 → 0.01 moves u(A) by
+  0.002e-3 / 0.03e-3; max |v| 0.041 → 0.011 m/s): g = 8's u_x error is the contact film, not
+  the extension. The α_u = 1 runs of the next section stay the best g = 8 values: level 5
+  from rest (−62.543, −191.998)e-3, 6.45 % / 0.18 %."##;
+
+const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
+patch has one pair of deformation rows, and in a cut patch they carry both terms:
+`s_d (v·∇u − v, ψ_k)_S + α_u (∇u, ∇ψ_k)_F`. In the stationary state `∇u` has a kink at the
+interface the discrete `u` cannot follow, so the extension part is not zero, and the row can
+only be satisfied by a velocity `v ≈ −(α_u/s_d) M_S⁻¹ (∇u, ∇ψ)_F` with `M_S` the mass matrix of
+the solid part — large at the nodes whose functions barely touch the solid. These nodal
+velocities drive the steady flow next to the bar that every earlier run showed (max |v| grew
+with refinement, 0.038 / 0.068 / 0.079 m/s on levels 3 / 4 / 5 at g = 2), and the flow's
+traction bends the bar back. The table: α_u 1 → 1e-2 lowers max |v| by 12× and moves u(A)
+by 0.6 % onto the reference. Smaller α_u breaks the path (1e-3 and 1e-4 fail at the same
+state, t = 2.77 s, u_y(A) ≈ −0.035: the lower corner of the bar's end crosses a mesh row, a
+step after remeshing starts at ‖R‖ ≈ 1e8 in the momentum rows there): the fluid nodes' `u`
+is then decided by the deformation equation on solid slivers, extrapolated across the patch.
+g = 8 on level 4 also failed with α_u = 1e-2 from rest (t = 4.39 s) and with 3e-2 (t =
+1.96 s, the same corner at u_y(A) ≈ −0.037), so the table's g = 8 run starts at α_u = 0.1 and
+continues at 1e-2 on the same level (`--levels 4,4,… --alpha-u 0.1,0.01`).
+Tried and dropped (the code is not kept): rows by the phase of the node (a solid node's
+`ψ_k` tests the deformation equation only, a fluid node's the extension only, over the whole
+patch) — the bar then does not bend at all (u(A) ≈ 0, max |v| 0.29 / 1.3 m/s on levels 3 /
+4): without the deformation equation in the fluid nodes' rows nothing ties their velocity to
+the solid's motion, the solid next to the interface flows with the fluid, and its weight is
+carried by a steady flow. The deformation equation has to be tested with every function
+that sees the solid."##;
 
 const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
 of the IPS solid (`x − u(x) ∈ Ŝ`) counts as solid only if `J = det(I − ∇u)` of the frozen
@@ -589,6 +757,8 @@ const REACHED: &str = r##"## What is reached, what is not
 struct Stored {
     gravity: f64,
     level: u64,
+    /// The extension weight, if the record has it.
+    alpha_u: Option<f64>,
     /// `CsmResult` as JSON (None: the run failed).
     result: Option<Value>,
     /// The step log: one JSON object per accepted step.
@@ -648,8 +818,13 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
                 Stored {
                     gravity: g,
                     level: l,
+                    alpha_u: r["alpha_u"].as_f64(),
                     result: Some(r["result"].clone()).filter(|v| v.is_object()),
-                    steps: steps(format!("csm1_g{g}_l{l}_steps.jsonl")),
+                    steps: steps(
+                        r["log"]
+                            .as_str()
+                            .map_or(format!("csm1_g{g}_l{l}_steps.jsonl"), String::from),
+                    ),
                     start_residual: r["error"].as_str().and_then(|e| {
                         let rest = e.split("residual history [").nth(1)?;
                         rest.split([',', ']']).next()?.trim().parse().ok()
@@ -673,6 +848,7 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
                 stored.push(Stored {
                     gravity: g,
                     level: l,
+                    alpha_u: None,
                     result: None,
                     steps: steps(name),
                     start_residual: None,
@@ -700,6 +876,7 @@ fn load(dir: &Path) -> Result<Vec<Stored>, String> {
             Stored {
                 gravity: g,
                 level,
+                alpha_u: None,
                 result: Some(result),
                 steps: steps(format!("csm1_g{g}_steps.jsonl")),
                 start_residual: None,
@@ -779,10 +956,28 @@ fn report(dir: &Path) -> Result<String, String> {
          [csm1_dwr.md](csm1_dwr.md).\n",
         dir.display()
     );
-    // This session's runs: Q2 with csm-1's J guard (`csm::SOLID_DET_MIN`).
     let _ = writeln!(
         s,
-        "## Q2 on patches with the solid J guard (current)\n\n{INTRO_GUARD}\n"
+        "## The extension weight α_u = 1e-2 and nested levels (current)\n\n{INTRO_ALPHA}\n"
+    );
+    let _ = writeln!(
+        s,
+        "| g | level | α_u | k_max / T_ramp [s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | max abs v [m/s] | lowest solid y | time [s] | folder |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    alpha_rows(&mut s, dir, &SMALL_ALPHA_RUNS, None)?;
+    let _ = writeln!(s, "\n{ALPHA_FINDINGS}\n");
+    let _ = writeln!(
+        s,
+        "| g | level | α_u | ν_f [m²/s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | max abs v [m/s] | lowest solid y | time [s] | folder |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    alpha_rows(&mut s, dir, &SENSITIVITY_RUNS, Some((2.0, 4)))?;
+    let _ = writeln!(s, "\n{ALPHA_MECHANISM}\n");
+    // Session 8's runs: Q2 with csm-1's J guard (`csm::SOLID_DET_MIN`), α_u = 1.
+    let _ = writeln!(
+        s,
+        "## Q2 on patches with the solid J guard, α_u = 1 (previous)\n\n{INTRO_GUARD}\n"
     );
     let _ = writeln!(
         s,

@@ -28,9 +28,10 @@ fn moderate_load_converges_and_refinement_approaches_reference() {
     let fine = run(g, 4);
     for r in [&coarse, &fine] {
         assert!(r.uy_a < 0.0 && r.ux_a < 0.0, "bends down and left: {r:?}");
-        // The exact discrete state has v = 0; measured max |v| = 6.2e-3 m/s (level 3), 2.0e-2 (level 4), left by the
-        // extension terms on cut patches and the accepted flip-flop of a few quadrature points
-        // (docs/results/csm1.md). Guard against it growing.
+        // The continuous state has v = 0; the discrete one keeps a steady flow driven by the
+        // extension terms of the cut patches' deformation rows (docs/results/csm1.md):
+        // max |v| = 6.2e-3 m/s (level 3), 2.0e-2 (level 4) with α_u = 1 (not re-measured with
+        // the default 1e-2). Guard against it growing.
         assert!(r.max_velocity < 5e-2, "|v| = {}", r.max_velocity);
         assert!(r.solves.iter().all(|s| s.converged || s.u_tip[0].is_nan()));
     }
@@ -53,8 +54,9 @@ fn moderate_load_converges_and_refinement_approaches_reference() {
 
 /// Issue 6: g = 2 is reached by implicit pseudo-time stepping (backward Euler, domain frozen
 /// at the old step, mesh following the interface) on the coarse level-3 mesh, and the
-/// stationary limit is found. Measured: u(A) = (-4.56, -53.05)e-3, 19.8 % below the reference
-/// in u_y (Q1 on a bar about 3 cells thick; see docs/results/csm1.md). 17 s alone, 79 s with
+/// stationary limit is found. Measured: u(A) = (-4.588, -53.218)e-3, 19.5 % below the reference
+/// in u_y (Q1 on a bar about 3 cells thick; see docs/results/csm1.md); with α_u = 1 (the
+/// default before session 9) it was (-4.56, -53.05)e-3. 17 s alone, 79 s with
 /// two other runs on the 2 cores.
 #[test]
 fn g2_pseudo_time_reaches_stationary_limit() {
@@ -98,8 +100,14 @@ fn g2_pseudo_time_reaches_stationary_limit() {
 /// example's settings (`cargo run --release --example csm1 -- --gravity 2 --levels 2,3
 /// --element q2 --ramp 5`): on the coarse level-2 mesh (h_min = 0.018, 4,310 unknowns) u(A)
 /// is within 10 % of the reference, and refining the interface to level 3 (h_min = 0.0084)
-/// moves both components toward it. Measured (docs/results/csm1.md): level 2
-/// (−6.895, −64.697)e-3, 4.1 % / 2.1 % off; level 3 (−7.113, −65.734)e-3, 1.0 % / 0.55 %.
+/// moves both components toward it. Measured (α_u = 1e-2, the default): level 2
+/// (−7.015, −65.230)e-3, 2.4 % / 1.3 % off; level 3 (−7.122, −65.779)e-3, 0.91 % / 0.49 %
+/// (with α_u = 1: 4.1 % / 2.1 % and 1.0 % / 0.55 %, docs/results/csm1.md).
+///
+/// The stationary state of the continuous problem has v = 0; the discrete one keeps a steady
+/// flow next to the bar driven by the extension term of the cut patches' deformation rows
+/// (`csm::CsmParams::default`, `docs/results/csm1.md`): max |v| on level 3 was 0.038 m/s with
+/// α_u = 1 and is 0.011 m/s with 1e-2. The test fails if it comes back.
 #[test]
 fn q2_coarse_mesh_within_ten_percent_and_refinement_approaches_reference() {
     let (ux_ref, uy_ref) = csm::reference(2.0).unwrap();
@@ -128,14 +136,18 @@ fn q2_coarse_mesh_within_ten_percent_and_refinement_approaches_reference() {
             t.elapsed().as_secs_f64()
         );
         assert!(r.stationary, "level {level}: stationary limit reached");
-        err
+        (err, r.max_velocity)
     };
-    let coarse = run(2);
+    let (coarse, _) = run(2);
     assert!(
         coarse[0] < 0.10 && coarse[1] < 0.10,
         "coarse mesh within 10 %: {coarse:?}"
     );
-    let fine = run(3);
+    let (fine, v_fine) = run(3);
+    assert!(
+        v_fine < 0.02,
+        "steady flow next to the bar: max |v| = {v_fine} m/s"
+    );
     assert!(
         fine[0] < coarse[0] && fine[1] < coarse[1],
         "refinement moves u(A) toward the reference: {coarse:?} -> {fine:?}"

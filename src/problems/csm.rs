@@ -234,7 +234,16 @@ impl Default for CsmParams {
                 mu_s,
                 lambda_s: 2e6,
                 gravity: 2.0,
-                alpha_u: 1.0,
+                // Small against the deformation equation's weight s_d |S ∩ supp ψ| on the cut
+                // patches: a node shares one deformation row between both terms, and the
+                // stationary state has a velocity ~ α_u / (s_d |S ∩ supp ψ|) at the nodes whose
+                // functions barely touch the solid, which drives a steady flow next to the bar.
+                // Measured (Q2, g = 2, level 4 from rest): α_u = 1: max |v| 0.068 m/s, u(A)
+                // (−7.082, −65.621)e-3; 1e-2: 5.6e-3 m/s, (−7.167, −65.999)e-3; 1e-3 and 1e-4:
+                // the path fails at t = 2.77 s (the fluid nodes' deformation is then left to the
+                // deformation equation on solid slivers, and a step after remeshing starts with
+                // a stress of 1e8 there). `docs/results/csm1.md`.
+                alpha_u: 1e-2,
                 alpha_p: 1e-6,
                 deformation_scale: mu_s / (0.02 * 0.02),
                 cut_depth: 3,

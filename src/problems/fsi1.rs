@@ -104,6 +104,11 @@ impl Default for Fsi1Params {
         fsi.gravity = 0.0;
         // csm-1's guard (`csm::SOLID_DET_MIN`) is not this benchmark's.
         fsi.solid_det_min = crate::physics::fully_eulerian::default_solid_det_min();
+        // Nor its extension weight: the fsi-1 records were computed with α_u = 1; with the
+        // locally modified patches the results do not depend on it (α_u = 1e-2 gives the same
+        // drag, lift and u(A) to all printed digits on the first two uniform meshes: the
+        // interface nodes carry no extension rows there, `FullyEulerian::closure_masks`).
+        fsi.alpha_u = 1.0;
         Self {
             fsi,
             inflow: 0.2,

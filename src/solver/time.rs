@@ -404,8 +404,14 @@ mod tests {
         };
         let (early, n_early) = run_with(0.0);
         let (limit, n_limit) = run_with(2.0);
-        assert!(early > 5e-4, "stops near the start: error {early:e} after {n_early} steps");
-        assert!(limit < 1e-6, "reaches the limit: error {limit:e} after {n_limit} steps");
+        assert!(
+            early > 5e-4,
+            "stops near the start: error {early:e} after {n_early} steps"
+        );
+        assert!(
+            limit < 1e-6,
+            "reaches the limit: error {limit:e} after {n_limit} steps"
+        );
     }
 
     #[test]
