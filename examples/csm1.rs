@@ -86,6 +86,10 @@ struct Args {
     /// `[solid_det_min, 1/solid_det_min]` count as fluid (default: `csm::SOLID_DET_MIN`).
     #[arg(long)]
     solid_det_min: Option<f64>,
+    /// Points whose Green–Lagrange strain (frozen deformation) exceeds this in Frobenius norm
+    /// count as fluid (`FsiParams::solid_strain_max`; default of `CsmParams`).
+    #[arg(long)]
+    solid_strain_max: Option<f64>,
     /// Element: q1 (cells) or q2 (patches).
     #[arg(long, default_value = "q1")]
     element: String,
@@ -151,6 +155,9 @@ fn run(
     }
     if let Some(d) = args.solid_det_min {
         p.fsi.solid_det_min = d;
+    }
+    if let Some(e) = args.solid_strain_max {
+        p.fsi.solid_strain_max = e;
     }
     p.newton.verbose = args.verbose;
     let pt = &mut p.pseudo_time;

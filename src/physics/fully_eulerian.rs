@@ -124,6 +124,14 @@ pub struct FsiParams {
     /// affiliation (see [`FullyEulerian`], "Quadrature"); 0 keeps only the fold test `J > 0`.
     #[serde(default = "default_solid_det_min")]
     pub solid_det_min: f64,
+    /// ... and only if the Green–Lagrange strain `E = (FᵀF − I)/2`, `F = (I − ∇u)^{-1}`, of that
+    /// deformation has Frobenius norm at most this (0: no limit). Like the J guard, a rule
+    /// that extension points with an unphysical deformation are not material: csm-1's bar
+    /// strains by a few per cent, while the steps that broke the path with small α_u started
+    /// with solid points whose stress (3e10 Pa, `docs/results/csm1.md`) needs `|∇u|` of
+    /// order 100 at J within the guard.
+    #[serde(default)]
+    pub solid_strain_max: f64,
     /// Resolve the interface on the cut patches by locally modified patches
     /// ([`crate::ips::modified`]: P1 on eight triangles whose edges follow the interface) in
     /// the frozen-domain problems ([`FullyEulerian::freeze`]); patches the modification cannot
@@ -137,6 +145,26 @@ pub struct FsiParams {
 /// tens of per cent at contact (the ball).
 pub fn default_solid_det_min() -> f64 {
     0.2
+}
+
+/// Frobenius norm of the Green–Lagrange strain `E = (FᵀF − I)/2` of the Eulerian deformation
+/// gradient `gu = ∇u` (`F = (I − ∇u)^{-1}`, seed (6.5)); infinite if `I − ∇u` is singular.
+pub fn green_strain_norm(gu: &[[f64; 2]; 2]) -> f64 {
+    let (a, b, c, d) = (1.0 - gu[0][0], -gu[0][1], -gu[1][0], 1.0 - gu[1][1]);
+    let det = a * d - b * c;
+    if det == 0.0 {
+        return f64::INFINITY;
+    }
+    // F = (I − ∇u)^{-1} = [[d, −b], [−c, a]] / det.
+    let f = [[d / det, -b / det], [-c / det, a / det]];
+    let mut e = [[0.0; 2]; 2];
+    for i in 0..2 {
+        for j in 0..2 {
+            let cij: f64 = (0..2).map(|k| f[k][i] * f[k][j]).sum();
+            e[i][j] = 0.5 * (cij - if i == j { 1.0 } else { 0.0 });
+        }
+    }
+    (e[0][0] * e[0][0] + 2.0 * e[0][1] * e[0][1] + e[1][1] * e[1][1]).sqrt()
 }
 
 /// Per-patch node masks of the closures of the discrete phases (see
@@ -664,7 +692,10 @@ impl FullyEulerian {
                     }
                 }
                 let det = (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0];
-                !(det >= prm.solid_det_min && det * prm.solid_det_min <= 1.0)
+                if !(det >= prm.solid_det_min && det * prm.solid_det_min <= 1.0) {
+                    return true;
+                }
+                prm.solid_strain_max > 0.0 && green_strain_norm(&gua) > prm.solid_strain_max
             };
             let is_solid = match (modified, kind) {
                 (Some(m), _) if m.resolved => {
@@ -935,6 +966,7 @@ mod tests {
             deformation_scale: 7.0,
             cut_depth: 2,
             solid_det_min: default_solid_det_min(),
+            solid_strain_max: 0.0,
             locally_modified: false,
         }
     }
@@ -1015,6 +1047,65 @@ mod tests {
         check(&kernel, &patch(0.4, 0.5), [255; 4], PatchAffiliation::Solid);
         // Cut by the lower edge of the slab.
         check(&kernel, &patch(0.4, 0.42), [255; 4], PatchAffiliation::Cut);
+    }
+
+    /// The strain of the solid strain guard: zero for a rigid rotation (∇u = I − Rᵀ), the
+    /// uniaxial value for a stretch, infinite for a singular `I − ∇u`.
+    #[test]
+    fn green_strain_norm_of_rotation_stretch_and_fold() {
+        let (c, s) = (0.7f64.cos(), 0.7f64.sin());
+        let rot = [[1.0 - c, -s], [s, 1.0 - c]]; // I − Rᵀ with R = [[c, −s], [s, c]]
+        assert!(green_strain_norm(&rot) < 1e-14);
+        // F = diag(1.2, 1): I − ∇u = diag(1/1.2, 1).
+        let stretch = [[1.0 - 1.0 / 1.2, 0.0], [0.0, 0.0]];
+        let e = 0.5 * (1.2f64 * 1.2 - 1.0);
+        assert!((green_strain_norm(&stretch) - e).abs() < 1e-14);
+        assert!(green_strain_norm(&[[1.0, 0.0], [0.0, 0.0]]).is_infinite());
+    }
+
+    /// With a strain limit, the points of a cut patch strained beyond it are fluid: the
+    /// deformation rows then carry the extension alone (they do not depend on `v`), while
+    /// without the limit, or with a loose one, the deformation equation is there.
+    #[test]
+    fn strain_guard_turns_overstrained_points_fluid() {
+        let slab = Rectangle {
+            min: [0.0, 0.5],
+            max: [2.0, 1.0],
+        };
+        let nodes = patch(0.4, 0.42);
+        let c = coefficients(&nodes);
+        // The coefficients' deformation gradient is about (0.05, −0.08): strain ≈ 0.05.
+        let residual = |strain_max: f64, v_shift: f64| {
+            let mut p = params();
+            p.solid_strain_max = strain_max;
+            let k = FullyEulerian::new(FeQ::Q1, p, Arc::new(slab));
+            let mut cc = c.clone();
+            for x in &mut cc[..18] {
+                *x += v_shift;
+            }
+            let mut s = k.scratch();
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&cc),
+                face_ids: [255; 4],
+            };
+            let mut out = LocalSystem::new(N_FIELDS);
+            out.want_matrix = false;
+            k.local_system_with_affiliation(&ctx, &mut s, &mut out, Some(&c[UX * 9..]));
+            out.vector[UX * 9..].to_vec()
+        };
+        let free = residual(0.0, 0.0);
+        assert_eq!(residual(1.0, 0.0), free, "a loose limit changes nothing");
+        assert!(
+            residual(0.0, 0.1) != free,
+            "the deformation equation sees v"
+        );
+        assert_eq!(
+            residual(1e-3, 0.1),
+            residual(1e-3, 0.0),
+            "overstrained points are fluid: no v in the deformation rows"
+        );
     }
 
     /// The element Jacobian of a locally modified patch (P1 on its triangles, resolved and
