@@ -322,13 +322,14 @@ const SMALL_ALPHA_RUNS: [(&str, &str, &str); 5] = [
     ("s9_g8_cont", "", "0.5 / 10"),
 ];
 
-/// The g = 2, level 4 runs from rest that isolate the extension weight and the viscosity:
-/// folder, `--alpha-u`, `--nu-f`.
-const SENSITIVITY_RUNS: [(&str, &str, &str); 4] = [
-    ("q2_det08", "1", "1e-3"),
-    ("s9_g2_l4_au1e-2", "1e-2", "1e-3"),
-    ("s9_g2_l4_au1e-3", "1e-3", "1e-3"),
-    ("s9_g2_l4_au1e-4", "1e-4", "1e-3"),
+/// The g = 2, level 4 runs from rest that isolate the extension weight: folder,
+/// `--alpha-u`, `--solid-strain-max`.
+const SENSITIVITY_RUNS: [(&str, &str, &str); 5] = [
+    ("q2_det08", "1", "–"),
+    ("s9_g2_l4_au1e-2", "1e-2", "–"),
+    ("s9_g2_l4_au1e-3", "1e-3", "–"),
+    ("s9_g2_l4_au1e-4", "1e-4", "–"),
+    ("s9_g2_l4_au1e-3_e025", "1e-3", "0.25"),
 ];
 
 /// Rows of the tables with the extension weight: finished runs with their largest nodal
@@ -461,7 +462,7 @@ velocities drive the steady flow next to the bar that every earlier run showed (
 with refinement, 0.038 / 0.068 / 0.079 m/s on levels 3 / 4 / 5 at g = 2), and the flow's
 traction bends the bar back. The table: α_u 1 → 1e-2 lowers max |v| by 12× and moves u(A)
 by 0.6 % onto the reference. Smaller α_u breaks the path (1e-3 and 1e-4 fail at the same
-state, t = 2.77 s, u_y(A) ≈ −0.035: the lower corner of the bar's end crosses a mesh row, a
+state, t = 2.77 s, u_y(A) ≈ −0.032 … −0.035: the lower corner of the bar's end crosses a mesh row, a
 step after remeshing starts at ‖R‖ ≈ 1e8 in the momentum rows there): the fluid nodes' `u`
 is then decided by the deformation equation on solid slivers, extrapolated across the patch.
 g = 8 on level 4 also failed with α_u = 1e-2 from rest (t = 4.39 s) and with 3e-2 (t =
@@ -473,7 +474,17 @@ patch) — the bar then does not bend at all (u(A) ≈ 0, max |v| 0.29 / 1.3 m/s
 4): without the deformation equation in the fluid nodes' rows nothing ties their velocity to
 the solid's motion, the solid next to the interface flows with the fluid, and its weight is
 carried by a steady flow. The deformation equation has to be tested with every function
-that sees the solid."##;
+that sees the solid.
+
+**A strain guard** (`--solid-strain-max E`, `FsiParams::solid_strain_max`, off by default):
+the failing steps at small α_u start with solid points whose stress (≈ 3e10 Pa from the
+residual 8.6e7 N/m of a row with h = 0.003) needs `|∇u|` of order 100 while `J` is inside
+the guard, i.e. extension points with an absurd shear. Counting points whose Green–Lagrange
+strain exceeds 0.25 as fluid (the bar strains by a few per cent) lets g = 2 level 4 run with
+α_u = 1e-3: (−7.172, −66.015)e-3, 0.20 % / 0.13 %, max |v| 1.8e-3 m/s (table, last row) — 0.016e-3
+from the α_u = 1e-2 value, so 1e-2 is converged in α_u to 0.03 % here. It does not rescue
+g = 8 at α_u = 1e-2 from rest: that run failed at t = 7.82 s instead of 4.39 s, after the tip
+value had jumped by 25e-3 at a remeshing (`s9_g8_l4_au1e-2_e025/`). Not made the default."##;
 
 const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
 of the IPS solid (`x − u(x) ∈ Ŝ`) counts as solid only if `J = det(I − ∇u)` of the frozen
@@ -976,7 +987,7 @@ fn report(dir: &Path) -> Result<String, String> {
     let _ = writeln!(s, "\n{ALPHA_FINDINGS}\n");
     let _ = writeln!(
         s,
-        "| g | level | α_u | ν_f [m²/s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | max abs v [m/s] | lowest solid y | time [s] | folder |\n\
+        "| g | level | α_u | strain guard | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | max abs v [m/s] | lowest solid y | time [s] | folder |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     alpha_rows(&mut s, dir, &SENSITIVITY_RUNS, Some((2.0, 4)))?;
