@@ -349,11 +349,7 @@ fn alpha_rows(
             if only.is_some_and(|(g, l)| run.gravity != g || run.level != l) {
                 continue;
             }
-            let rejected: u64 = run
-                .steps
-                .iter()
-                .map(|st| st["rejected"].as_u64().unwrap_or(0))
-                .sum();
+            let rejected = run.rejected();
             let _ = match &run.result {
                 Some(r) => writeln!(
                     s,
@@ -362,7 +358,7 @@ fn alpha_rows(
                     run.level,
                     result_cells(run.gravity, r),
                     run.steps.len(),
-                    if r["stationary"].as_bool() == Some(true) { "yes" } else { "**no**" },
+                    stationary_cell(r),
                     f(&r["max_velocity"]),
                     f(&r["lowest_solid_y"]),
                     f(&r["t_total"]),
@@ -771,6 +767,25 @@ const REACHED: &str = r##"## What is reached, what is not
   ball (not implemented; the kernel's `TimeTerms` takes per-patch old coefficients, so a
   transferred old solution can be passed in without changing the kernel)."##;
 
+/// "yes" / "**no**": whether the run's result met the stationary test.
+fn stationary_cell(r: &Value) -> &'static str {
+    if r["stationary"].as_bool() == Some(true) {
+        "yes"
+    } else {
+        "**no**"
+    }
+}
+
+impl Stored {
+    /// Rejected step sizes over the whole run.
+    fn rejected(&self) -> u64 {
+        self.steps
+            .iter()
+            .map(|st| st["rejected"].as_u64().unwrap_or(0))
+            .sum()
+    }
+}
+
 /// One stored run of one gravity, read back from its folder.
 struct Stored {
     gravity: f64,
@@ -1012,11 +1027,7 @@ fn report(dir: &Path) -> Result<String, String> {
         };
         for run in &runs {
             let ((rx, ry), refs) = reference_cell(run.gravity);
-            let rejected: u64 = run
-                .steps
-                .iter()
-                .map(|st| st["rejected"].as_u64().unwrap_or(0))
-                .sum();
+            let rejected = run.rejected();
             let _ = match &run.result {
                 Some(r) => writeln!(
                     s,
@@ -1025,7 +1036,7 @@ fn report(dir: &Path) -> Result<String, String> {
                     run.level,
                     result_cells(run.gravity, r),
                     run.steps.len(),
-                    if r["stationary"].as_bool() == Some(true) { "yes" } else { "**no**" },
+                    stationary_cell(r),
                     1e3 * f(&r["tip_oscillation"][0]),
                     1e3 * f(&r["tip_oscillation"][1]),
                     f(&r["t_total"]),
