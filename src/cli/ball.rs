@@ -473,7 +473,6 @@ mod tests {
             fix_u_bottom: false,
             colamd_lu: false,
             locally_modified: false,
-            solid_strain_max: 0.0,
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
             resume: false,
