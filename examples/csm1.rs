@@ -314,12 +314,13 @@ fn write(dir: &str, name: &str, text: &str) {
 // come from the records). Emitted verbatim by `report`.
 
 /// The runs with the small extension weight: folder, `--alpha-u`, `--k-max` / `--ramp` (s).
-const SMALL_ALPHA_RUNS: [(&str, &str, &str); 5] = [
+const SMALL_ALPHA_RUNS: [(&str, &str, &str); 6] = [
     ("s9_g2_nested", "1e-2", "2 / 5"),
     ("s9_g2_nested_au0.1", "0.1", "2 / 5"),
     ("s9_g4_nested", "1e-2", "0.5 / 5"),
     ("s9_g4_nested_au0.1", "0.1", "0.5 / 5"),
     ("s9_g8_cont", "", "0.5 / 10"),
+    ("s9_g8_au1_nested", "1", "0.5 / 10"),
 ];
 
 /// The g = 2, level 4 runs from rest that isolate the extension weight: folder,
@@ -345,7 +346,7 @@ fn alpha_rows(
         for run in load(&dir.join(name))? {
             let a = run
                 .alpha_u
-                .map_or(a_default.to_string(), |v| format!("{v:e}"));
+                .map_or(a_default.to_string(), |v| format!("{v}"));
             if only.is_some_and(|(g, l)| run.gravity != g || run.level != l) {
                 continue;
             }
@@ -440,13 +441,25 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   0.1–0.2 %. The larger α_u drifts away from the reference as h falls — the signature of
   the consistency error below (its velocity grows like 1/h): max |v| 0.013 / 0.024 /
   0.026 m/s (g = 2, levels 3 / 4 / 5) against 0.011 / 0.0056 / 0.011 with 1e-2.
-* **g = 8 (criterion 3): not met on level 4; the finer levels did not run through** (see
-  the table: the level-5 state could not be reached from the level-4 one at α_u = 1e-2 or
-  0.1 — the step from a two-cell to a one-cell film under the bar is a large move, and the
-  nested start has no ramp). On level 4 α_u does not matter (α_u 0.1 → 0.01 moves u(A) by
-  0.002e-3 / 0.03e-3; max |v| 0.041 → 0.011 m/s): g = 8's u_x error is the contact film, not
-  the extension. The α_u = 1 runs of the next section stay the best g = 8 values: level 5
-  from rest (−62.543, −191.998)e-3, 6.45 % / 0.18 %."##;
+* **g = 8 (criterion 3): not met.** With α_u = 1e-2 the finer levels did not run through
+  (the level-5 state could not be reached from the level-4 one at α_u = 1e-2 or 0.1 — the
+  step from a two-cell to a one-cell film under the bar is a large move, and the nested start
+  has no ramp). On level 4 α_u does not matter (0.1 → 0.01 moves u(A) by 0.002e-3 / 0.03e-3;
+  max |v| 0.041 → 0.011 m/s): g = 8's u_x error is the contact, not the extension. With
+  α_u = 1, nested 4 → 5 → 6 (`s9_g8_au1_nested/`, last rows of the table): level 6
+  (h_min 0.0010, 54,310 unknowns, 619 s) ends at (−63.085, −191.379)e-3, 5.64 % / 0.50 % —
+  u_y within its 3 %, u_x not within 5 %; the test called it stationary, but u_x was still
+  moving by 0.05e-3 per 0.5 s step *away* from the reference (−63.63 at t = 4.2 s, −63.09 at
+  10.2 s; 8e-4 relative per step passes `monitor_tol` 5e-3). The tip zoom
+  (`csm1_g8_l6_tip.png`) shows the bar standing on its lower end corner at x ≈ 0.531.
+* **The g = 8 stationary state depends on the path.** Level 5, α_u = 1: from rest with
+  T_ramp = 10 s (`s8_g8_l5_300/`, session 8) (−62.543, −191.998)e-3; from the level-4 state
+  (`s9_g8_au1_nested/`) (−62.028, −189.594)e-3 — both stationary, 1.3 % apart in u_y. Why:
+  the walls are no-slip, so the solid points in the patches next to the bottom are pinned
+  through `v = 0` at the wall nodes and the deformation equation: the bar sticks where it
+  touches down (the extension of `u` has Neumann data on the walls; nothing else represents
+  the contact). The seed's reference comes from its own load path. A bottom that does not
+  hold the solid (free slip for it) or a contact model would make the limit unique."##;
 
 const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
 patch has one pair of deformation rows, and in a cut patch they carry both terms:
