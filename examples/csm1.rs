@@ -90,6 +90,9 @@ struct Args {
     /// count as fluid (`FsiParams::solid_strain_max`; default of `CsmParams`).
     #[arg(long)]
     solid_strain_max: Option<f64>,
+    /// Free slip on the bottom wall (`CsmParams::bottom_free_slip`, a contact diagnostic).
+    #[arg(long)]
+    bottom_free_slip: bool,
     /// Element: q1 (cells) or q2 (patches).
     #[arg(long, default_value = "q1")]
     element: String,
@@ -156,6 +159,7 @@ fn run(
     if let Some(d) = args.solid_det_min {
         p.fsi.solid_det_min = d;
     }
+    p.bottom_free_slip = args.bottom_free_slip;
     if let Some(e) = args.solid_strain_max {
         p.fsi.solid_strain_max = e;
     }

@@ -152,6 +152,11 @@ pub struct CsmParams {
     /// as a GMRES preconditioner ([`LaggedSolver`]); `None`: factorize every Newton matrix.
     #[serde(default)]
     pub lagged_lu: Option<LaggedSettings>,
+    /// Free slip (`v_x` free, `v_y = 0`) on the bottom wall instead of no-slip, in the
+    /// pseudo-time path only: a diagnostic of the g = 8 contact, where the no-slip wall holds
+    /// the bar's points next to it (through the deformation equation) where it touches down.
+    #[serde(default)]
+    pub bottom_free_slip: bool,
 }
 
 /// Settings of the pseudo-time path to the stationary limit ([`solve_pseudo_time`]).
@@ -268,6 +273,7 @@ impl Default for CsmParams {
             },
             pseudo_time: PseudoTime::default(),
             lagged_lu: None,
+            bottom_free_slip: false,
         }
     }
 }
@@ -347,10 +353,21 @@ pub fn coarse_mesh() -> Arc<CoarseMesh> {
 /// Constraints: hanging nodes; `v = 0` on inflow, walls and cylinder; `u = 0` on the cylinder
 /// only (homogeneous Neumann data for the harmonic extension elsewhere, see the module docs).
 pub fn constraints(dofs: &DofHandler) -> AffineConstraints {
+    constraints_with(dofs, false)
+}
+
+/// [`constraints`], with `bottom_free_slip` only `v_y = 0` on the bottom wall (`v_x` free): a
+/// diagnostic of the contact at g = 8 ([`CsmParams::bottom_free_slip`]).
+pub fn constraints_with(dofs: &DofHandler, bottom_free_slip: bool) -> AffineConstraints {
     use ids::*;
     let mut c = AffineConstraints::hanging_nodes(dofs);
     for f in [VX, VY] {
-        c.add_dirichlet(dofs, &[INFLOW, BOTTOM, TOP, CYLINDER], f, |_| 0.0);
+        let walls: &[u8] = if bottom_free_slip && f == VX {
+            &[INFLOW, TOP, CYLINDER]
+        } else {
+            &[INFLOW, BOTTOM, TOP, CYLINDER]
+        };
+        c.add_dirichlet(dofs, walls, f, |_| 0.0);
     }
     for f in [UX, UY] {
         c.add_dirichlet(dofs, &[CYLINDER], f, |_| 0.0);
@@ -1199,7 +1216,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
         }
         let new_dofs = DofHandler::new(&new_mesh, self.params.element, N_FIELDS);
         let mut xn = transfer::interpolate(&self.mesh, &self.dofs, x, &new_mesh, &new_dofs);
-        let cons = constraints(&new_dofs);
+        let cons = constraints_with(&new_dofs, self.params.bottom_free_slip);
         cons.distribute(&mut xn);
         self.h_min = new_mesh.h_min();
         self.mesh = new_mesh;
@@ -1456,7 +1473,7 @@ pub fn pseudo_time_from(
     let solid: Arc<dyn ReferenceSolid> = Arc::new(turek_hron_bar());
     let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
     let CsmSolution { mesh, dofs, mut x } = start;
-    let cons = constraints(&dofs);
+    let cons = constraints_with(&dofs, params.bottom_free_slip);
     cons.distribute(&mut x);
     // The load scale of the Newton tolerance: the residual of the resting bar at full gravity.
     let newton_tol = {
