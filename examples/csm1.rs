@@ -327,6 +327,13 @@ const SMALL_ALPHA_RUNS: [(&str, &str, &str); 6] = [
     ("s9_g8_au1_nested", "1", "0.5 / 10"),
 ];
 
+/// g = 8 with the free-slip bottom (`--bottom-free-slip`): folder, `--alpha-u`,
+/// `--k-max` / `--ramp` (s).
+const FREE_SLIP_RUNS: [(&str, &str, &str); 2] = [
+    ("s9_g8_fs_nested", "1", "0.5 / 10"),
+    ("s9_g8_fs_l5_rest", "1", "0.5 / 10"),
+];
+
 /// The g = 2, level 4 runs from rest that isolate the extension weight: folder,
 /// `--alpha-u`, `--solid-strain-max`.
 const SENSITIVITY_RUNS: [(&str, &str, &str); 5] = [
@@ -462,8 +469,35 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   the walls are no-slip, so the solid points in the patches next to the bottom are pinned
   through `v = 0` at the wall nodes and the deformation equation: the bar sticks where it
   touches down (the extension of `u` has Neumann data on the walls; nothing else represents
-  the contact). The seed's reference comes from its own load path. A bottom that does not
-  hold the solid (free slip for it) or a contact model would make the limit unique."##;
+  the contact). The seed's reference comes from its own load path. A free-slip bottom (below)
+  lets the bar slide but does not make the limit unique either."##;
+
+const FREE_SLIP: &str = r##"**g = 8 with a free-slip bottom** (`--bottom-free-slip`, `CsmParams::bottom_free_slip`:
+`v_y = 0` and `v_x` free on the bottom wall, a diagnostic). The fluid is at rest in csm-1, so
+the wall condition of the fluid does not enter the continuous stationary state; what it changes
+is the contact: the solid's points next to the wall may slide.
+```
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6 --nested --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s9_g8_fs_nested
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 5 --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s9_g8_fs_l5_rest
+```"##;
+
+const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with the free-slip bottom**: level 6 (nested,
+  55,520 unknowns) (−66.644, −192.050)e-3, 0.32 % / 0.16 %; level 5 from rest
+  (−67.142, −193.874)e-3, 0.43 % / 0.79 % beyond the reference; level 5 nested
+  (−65.123, −190.192)e-3, 2.59 % / 1.12 %; level 4 4.84 % / 2.02 %. With the no-slip bottom
+  the same paths give 5.64 % / 0.50 % (level 6) and 7.2–6.5 % in u_x on level 5: held where it
+  first touches, the bar's end cannot slide out to its equilibrium.
+* **But the values are not converged in h, and the path still matters.** The nested levels
+  4 / 5 / 6 change u_x by −1.50e-3 and −1.52e-3, u_y by −1.72e-3 and −1.86e-3: no decrease —
+  the film between the bar and the wall is one cell thick on every level (lowest solid node
+  y = 0.0063 / 0.0031 / 0.0016), so the bar sinks by about a cell per level and the deflection
+  grows with it; the seed's value lies between our levels 6 and 7 by this trend, not at a
+  limit. From rest, level 5 overshoots during the ramp onto the wall row (lowest solid node
+  y = 0) and settles 1.9e-3 (u_x) / 3.7e-3 (u_y) deeper than the nested level 5. Contact is
+  what csm-1 at g = 8 tests, and this discretization has no contact model (the wall acts only
+  through the film of extension points that the J guard keeps fluid); the seed's reference is
+  as path- and film-dependent. α_u = 1 in these runs because α_u = 1e-2 breaks the g = 8 path
+  at the bar's end corner (above)."##;
 
 const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
 patch has one pair of deformation rows, and in a cut patch they carry both terms:
@@ -1017,6 +1051,14 @@ fn report(dir: &Path) -> Result<String, String> {
     );
     alpha_rows(&mut s, dir, &SMALL_ALPHA_RUNS, None)?;
     let _ = writeln!(s, "\n{ALPHA_FINDINGS}\n");
+    let _ = writeln!(s, "{FREE_SLIP}\n");
+    let _ = writeln!(
+        s,
+        "| g | level | α_u | k_max / T_ramp [s] | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | max abs v [m/s] | lowest solid y | time [s] | folder |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
+    alpha_rows(&mut s, dir, &FREE_SLIP_RUNS, None)?;
+    let _ = writeln!(s, "\n{FREE_SLIP_FINDINGS}\n");
     let _ = writeln!(
         s,
         "| g | level | α_u | strain guard | h_min | unknowns | u_x(A) [1e-3] | u_y(A) [1e-3] | ref u_x / u_y | err u_x | err u_y | steps (rejected) | stationary | max abs v [m/s] | lowest solid y | time [s] | folder |\n\
