@@ -1647,6 +1647,37 @@ mod tests {
     use super::*;
     use crate::output::pictures::{cell_affiliation, cell_affiliation_guarded};
 
+    /// The free-slip bottom frees `v_x` on the bottom wall's nodes that are not also on
+    /// another Dirichlet boundary (the inflow corner keeps `v_x = 0`), and changes nothing else.
+    #[test]
+    fn bottom_free_slip_frees_only_the_tangential_velocity_on_the_bottom() {
+        let mesh = QuadMesh::new(coarse_mesh(), 2).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q2, N_FIELDS);
+        let nf = dofs.n_fields();
+        let (no_slip, free) = (
+            constraints_with(&dofs, false),
+            constraints_with(&dofs, true),
+        );
+        let mut freed = 0;
+        for i in 0..dofs.n_nodes() {
+            let pt = dofs.node_point(i);
+            for f in 0..N_FIELDS {
+                let (a, b) = (
+                    no_slip.is_constrained(i * nf + f),
+                    free.is_constrained(i * nf + f),
+                );
+                let inner_bottom = pt[1].abs() < 1e-12 && pt[0] > 1e-12;
+                if f == VX && inner_bottom {
+                    assert!(a && !b, "v_x at {pt:?}");
+                    freed += 1;
+                } else {
+                    assert_eq!(a, b, "field {f} at {pt:?}");
+                }
+            }
+        }
+        assert!(freed > 10, "{freed} bottom nodes");
+    }
+
     /// The channel's level-2 mesh with a deformation at rest on the bar and an "island" in
     /// the fluid around the node `c` nearest to (1.5, 0.2): `ψ(x) = x − u(x) = X̂_0 + s (x − c)`
     /// for `|x − c| < 0.1` (blended to `u = 0` at 0.2), `X̂_0 = (0.4, 0.2)` a point of the bar.
