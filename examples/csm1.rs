@@ -423,9 +423,9 @@ const INTRO_ALPHA: &str = r##"The Q2 patch element, J guard and pseudo-time path
   u_y(A) = −65.780e-3, 0.2 mm from its limit −65.999e-3.
 
 ```
-cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g2_nested
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5,6 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g2_nested
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g2_nested_au0.1
-cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g4_nested
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g4_nested
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g4_nested_au0.1
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,4,5,6 --alpha-u 0.1,0.01 --nested --out docs/results/csm1/s9_g8_cont
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 4 --alpha-u 1e-2 --out docs/results/csm1/s9_g2_l4_au1e-2   # likewise 1e-3, 1e-4
@@ -436,17 +436,21 @@ state (exactly 0 for the continuous problem: the fluid is at rest)."##;
 
 const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (targets: g = 2 u_y 1 % / u_x 2 %, g = 4
 1.5 % / 3 %, g = 8 3 % / 5 %; errors against BENCHMARKS §2.1):
-* **g = 2 (criterion 1): met on every level, stationary.** Finest (level 5, h_min 0.0020):
-  (−7.156, −65.956)e-3, 0.43 % / 0.22 %. Levels 3 / 4 / 5: u_y = −65.779 / −65.999 / −65.956,
-  u_x = −7.122 / −7.166 / −7.156 (criterion 4: the changes fall from 0.22e-3 to 0.04e-3 in
-  u_y). The seed's Eulerian values at the same h_min: −64.70 / −66.07 (h 0.004 / 0.002).
+* **g = 2 (criterion 1): met on every level, stationary.** Level 5 (h_min 0.0020):
+  (−7.156, −65.956)e-3, 0.43 % / 0.22 %; level 6 (h_min 0.0010, 49,220 unknowns):
+  (−7.138, −65.878)e-3, 0.68 % / 0.34 %. Levels 3 / 4 / 5 / 6: u_y = −65.779 / −65.999 /
+  −65.956 / −65.878, u_x = −7.122 / −7.166 / −7.156 / −7.138 (criterion 4: changes 0.22e-3,
+  0.04e-3, 0.08e-3 in u_y — the last one away from the reference, with max |v| up from
+  0.011 to 0.019 m/s: the consistency error grows like α_u/h, see the mechanism below, so a
+  fixed α_u shows on fine enough meshes; α_u ∝ h would keep it shrinking, not tried). The
+  seed's Eulerian values: −64.70 / −66.07 (h 0.004 / 0.002).
 * **g = 4 (criterion 2): met on every level, stationary** — the explicit-interface cycles of
-  the α_u = 1 runs (u_y wandering between −116e-3 and −120e-3 on level 4) are gone. Finest
-  (level 5): (−25.352, −122.376)e-3, 0.09 % / 0.06 % from Wick's ALE values; levels 3 / 4 / 5:
-  u_y = −122.395 / −122.084 / −122.376, u_x = −25.391 / −25.236 / −25.352 (changes 0.31e-3,
-  then 0.29e-3 in u_y: bounded, not yet decreasing — the values lie within 0.3 % of each
-  other, and between Wick's (−25.33, −122.30) and the Lagrangian P3 values (−25.456,
-  −122.614)). The seed's Eulerian values: −121.25 / −122.16.
+  the α_u = 1 runs (u_y wandering between −116e-3 and −120e-3 on level 4) are gone. Level 5:
+  (−25.352, −122.376)e-3, 0.09 % / 0.06 % from Wick's ALE values; level 6 (50,630 unknowns):
+  (−25.285, −122.226)e-3, 0.18 % / 0.06 %. Levels 3 / 4 / 5 / 6: u_y = −122.395 / −122.084 /
+  −122.376 / −122.226, u_x = −25.391 / −25.236 / −25.352 / −25.285 (changes 0.31e-3, 0.29e-3,
+  0.15e-3 in u_y, alternating around ≈ −122.25e-3, between Wick's (−25.33, −122.30) and the
+  Lagrangian P3 values (−25.456, −122.614)). The seed's Eulerian values: −121.25 / −122.16.
 * **α_u = 0.1 against 1e-2** (same paths): g = 2 level 5 −65.748 against −65.956 (0.53 % /
   0.22 %), g = 4 level 5 −121.878 against −122.376; on levels 3 and 4 the two agree to
   0.1–0.2 %. The larger α_u drifts away from the reference as h falls — the signature of
