@@ -318,11 +318,13 @@ fn write(dir: &str, name: &str, text: &str) {
 // come from the records). Emitted verbatim by `report`.
 
 /// The runs with the small extension weight: folder, `--alpha-u`, `--k-max` / `--ramp` (s).
-const SMALL_ALPHA_RUNS: [(&str, &str, &str); 6] = [
+const SMALL_ALPHA_RUNS: [(&str, &str, &str); 8] = [
     ("s9_g2_nested", "1e-2", "2 / 5"),
+    ("s9_g2_nested_auh", "", "2 / 5, strain guard 0.25"),
     ("s9_g2_nested_au0.1", "0.1", "2 / 5"),
     ("s9_g4_nested", "1e-2", "0.5 / 5"),
     ("s9_g4_nested_au0.1", "0.1", "0.5 / 5"),
+    ("s9_g4_nested_auh", "", "0.5 / 5, strain guard 0.25"),
     ("s9_g8_cont", "", "0.5 / 10"),
     ("s9_g8_au1_nested", "1", "0.5 / 10"),
 ];
@@ -451,6 +453,17 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   −122.376 / −122.226, u_x = −25.391 / −25.236 / −25.352 / −25.285 (changes 0.31e-3, 0.29e-3,
   0.15e-3 in u_y, alternating around ≈ −122.25e-3, between Wick's (−25.33, −122.30) and the
   Lagrangian P3 values (−25.456, −122.614)). The seed's Eulerian values: −121.25 / −122.16.
+* **α_u ∝ h** (`--levels 3,4,5,6 --alpha-u 1e-2,1e-2,5e-3,2.5e-3 --solid-strain-max 0.25`,
+  folders `s9_g2_nested_auh/`, `s9_g4_nested_auh/`; the strain guard because α_u below 1e-2
+  breaks the path without it, see the mechanism): the consistency velocity ~ α_u/h then stops
+  growing (g = 2 level 6: max |v| 6.8e-3 against 0.019 m/s) and the levels converge: g = 2
+  u_y = −65.999 / −65.969 / −65.959 on levels 4 / 5 / 6 (changes 0.030e-3, 0.010e-3: a factor
+  3 per halving), level 6 (−7.156, −65.959)e-3, 0.43 % / 0.21 %. **The same recipe at g = 4 goes wrong on
+  level 3 already**, where α_u is the default 1e-2 and only the strain guard differs: a
+  "stationary" bar at (−12.687, −96.258)e-3, 21 % short, with a curled end
+  (`s9_g4_nested_auh/csm1_g4_l3_bar.png`; the guard turns points of the bar fluid somewhere
+  on the load path — not analysed). So the strain guard is not safe, and the α_u ∝ h result
+  holds for g = 2 only; the default stays α_u = 1e-2 without the guard.
 * **α_u = 0.1 against 1e-2** (same paths): g = 2 level 5 −65.748 against −65.956 (0.53 % /
   0.22 %), g = 4 level 5 −121.878 against −122.376; on levels 3 and 4 the two agree to
   0.1–0.2 %. The larger α_u drifts away from the reference as h falls — the signature of
@@ -535,7 +548,8 @@ strain exceeds 0.25 as fluid (the bar strains by a few per cent) lets g = 2 leve
 α_u = 1e-3: (−7.172, −66.015)e-3, 0.20 % / 0.13 %, max |v| 1.8e-3 m/s (table, last row) — 0.016e-3
 from the α_u = 1e-2 value, so 1e-2 is converged in α_u to 0.03 % here. It does not rescue
 g = 8 at α_u = 1e-2 from rest: that run failed at t = 7.82 s instead of 4.39 s, after the tip
-value had jumped by 25e-3 at a remeshing (`s9_g8_l4_au1e-2_e025/`). Not made the default."##;
+value had jumped by 25e-3 at a remeshing (`s9_g8_l4_au1e-2_e025/`), and at g = 4 it spoils the result on level 3 (21 % short,
+`s9_g4_nested_auh/`, above). Not made the default."##;
 
 const INTRO_GUARD: &str = r##"The Q2 patch element and pseudo-time path of the section below, with one change: a point
 of the IPS solid (`x − u(x) ∈ Ŝ`) counts as solid only if `J = det(I − ∇u)` of the frozen

@@ -129,7 +129,9 @@ pub struct FsiParams {
     /// that extension points with an unphysical deformation are not material: csm-1's bar
     /// strains by a few per cent, while the steps that broke the path with small α_u started
     /// with solid points whose stress (3e10 Pa, `docs/results/csm1.md`) needs `|∇u|` of
-    /// order 100 at J within the guard.
+    /// order 100 at J within the guard. A diagnostic, not safe: with 0.25 it let g = 2 run at
+    /// α_u = 1e-3, but it spoiled g = 4 on level 3 (a stationary bar 21 % short of the
+    /// reference; `docs/results/csm1.md`).
     #[serde(default)]
     pub solid_strain_max: f64,
     /// Resolve the interface on the cut patches by locally modified patches
