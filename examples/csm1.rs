@@ -100,7 +100,8 @@ struct Args {
     #[arg(long, default_value_t = 2.0)]
     band: f64,
     /// Nested iteration over `--levels` (per gravity): each level after the first starts
-    /// from the previous level's final state with the full load (`csm::continue_on_level`).
+    /// from the previous level's final state with the full load (`csm::continue_on_level`);
+    /// after a failed level the next one starts from rest.
     #[arg(long)]
     nested: bool,
     /// Only regenerate the page `--doc` from the runs stored in `--results`.

@@ -1387,19 +1387,33 @@ pub fn solve_pseudo_time(
     on_step: &mut dyn FnMut(&crate::solver::time::StepRecord),
 ) -> Result<(CsmResult, CsmSolution)> {
     params.validate()?;
-    let solid = turek_hron_bar();
     let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
     let base_dofs = DofHandler::new(&base, params.element, N_FIELDS);
-    let zero = vec![0.0; base_dofs.n_dofs()];
-    let (tl, band) = (params.target_level, params.band);
-    let mesh = adapt_to_interface(&base, &base, &base_dofs, &zero, &solid, tl, band)?;
-    let dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
-    let start = CsmSolution {
-        x: vec![0.0; dofs.n_dofs()],
-        mesh,
-        dofs,
+    let rest = CsmSolution {
+        x: vec![0.0; base_dofs.n_dofs()],
+        mesh: base,
+        dofs: base_dofs,
     };
+    let start = on_target_level(params, &rest)?;
     pseudo_time_from(params, start, TIP, true, on_step)
+}
+
+/// The state `prev` transferred to the mesh built from the coarse mesh around its interface
+/// at `params.target_level` ([`adapt_to_interface`]).
+fn on_target_level(params: &CsmParams, prev: &CsmSolution) -> Result<CsmSolution> {
+    let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
+    let mesh = adapt_to_interface(
+        &base,
+        &prev.mesh,
+        &prev.dofs,
+        &prev.x,
+        &turek_hron_bar(),
+        params.target_level,
+        params.band,
+    )?;
+    let dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
+    let x = transfer::interpolate(&prev.mesh, &prev.dofs, &prev.x, &mesh, &dofs);
+    Ok(CsmSolution { mesh, dofs, x })
 }
 
 /// Nested iteration over the levels: the state `prev` (a loaded solution, e.g. the
@@ -1429,28 +1443,10 @@ pub fn continue_on_level(
             ),
         });
     }
-    let solid = turek_hron_bar();
-    let base = QuadMesh::new(coarse_mesh(), params.n_global)?;
-    let mesh = adapt_to_interface(
-        &base,
-        &prev.mesh,
-        &prev.dofs,
-        &prev.x,
-        &solid,
-        params.target_level,
-        params.band,
-    )?;
-    let dofs = DofHandler::new(&mesh, params.element, N_FIELDS);
-    let x = transfer::interpolate(&prev.mesh, &prev.dofs, &prev.x, &mesh, &dofs);
+    let start = on_target_level(params, prev)?;
     let mut loaded = params.clone();
     loaded.pseudo_time.ramp_time = 0.0;
-    pseudo_time_from(
-        &loaded,
-        CsmSolution { mesh, dofs, x },
-        tip_start,
-        true,
-        on_step,
-    )
+    pseudo_time_from(&loaded, start, tip_start, true, on_step)
 }
 
 /// The pseudo-time path of [`solve_pseudo_time`] from the state `start` (on its mesh), the
