@@ -25,7 +25,10 @@
 //! cells stop there and later cycles refine the flow only), `--out DIR`, `--lagged-lu` (reuse LU factorizations as GMRES
 //! preconditioners, [`eulerfsi::solver::lagged`]), `--equilibrate` (scale rows and columns
 //! before the LU, [`eulerfsi::solver::scaled`]), `--locally-modified` (resolve the interface
-//! on cut patches by locally modified patches, [`eulerfsi::ips::modified`]), `--verbose`
+//! on cut patches by locally modified patches, [`eulerfsi::ips::modified`]), `--fixed-root`
+//! (with it: the cylinder's nodes stay where they are, so the root patches put fluid
+//! triangles between bar and cylinder; the default slides the crossed circle edges'
+//! midpoints onto the base's corners, `FsiParams::sliding_ids`), `--verbose`
 //! (Newton and geometry iterations on stderr), `--multifrontal` (the multifrontal LU,
 //! [`eulerfsi::solver::multifrontal`]), `--downstream-columns N` (coarse columns
 //! between the cylinder's box and the outflow; the default 22 puts a mesh line on the bar's
@@ -60,6 +63,7 @@ struct Options {
     lagged_lu: bool,
     equilibrate: bool,
     locally_modified: bool,
+    fixed_root: bool,
     multifrontal: bool,
     verbose: bool,
     downstream_columns: Option<usize>,
@@ -87,6 +91,7 @@ fn parse() -> Result<Options, String> {
         lagged_lu: false,
         equilibrate: false,
         locally_modified: false,
+        fixed_root: false,
         multifrontal: false,
         verbose: false,
         downstream_columns: None,
@@ -107,6 +112,7 @@ fn parse() -> Result<Options, String> {
             "--lagged-lu" => o.lagged_lu = true,
             "--equilibrate" => o.equilibrate = true,
             "--locally-modified" => o.locally_modified = true,
+            "--fixed-root" => o.fixed_root = true,
             "--multifrontal" => o.multifrontal = true,
             "--verbose" => o.verbose = true,
             "--first-refinements" => {
@@ -251,6 +257,9 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         }
         study.params.equilibrate = o.equilibrate;
         study.params.fsi.locally_modified = o.locally_modified;
+        if o.fixed_root {
+            study.params.fsi.sliding_ids.clear();
+        }
         study.params.multifrontal = o.multifrontal;
         study.params.newton.verbose = o.verbose;
         study.downstream_columns = o.downstream_columns;
@@ -361,9 +370,12 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
              move onto the interface and the patch is split into eight P1 triangles, each in one \
              phase; the frozen geometry of the geometric fixed point is then continuous in the \
              deformation. The DWR estimator tests the same discrete functions on the same \
-             triangles. \"of which base\": the solid part of the boundary drag, the bar's stress \
-             on its base on the circle, where the bar's re-entrant corners make the stress \
-             singular.\n"
+             triangles; at the bar's root the crossed cylinder edges' midpoints slide along the \
+             circle onto the base's corners (records with `sliding_ids` = [4]; `--fixed-root` leaves \
+             them in place). \"of which base\": the solid part of the boundary drag, the bar's \
+             stress on its base on the circle: the small difference of the bending stresses of \
+             the base's two halves, which the P1 bar resolves poorly on these meshes (the bar's \
+             weight alone: base force 72 % off at h_min 0.002, `fsi1_analysis.md`).\n"
         );
     }
     for (name, rec) in records {

@@ -101,6 +101,11 @@ pub struct Fsi1Args {
     /// lines off the bar's tip.
     #[arg(long)]
     pub locally_modified: bool,
+    /// With `--locally-modified`: keep the cylinder's nodes in place at the bar's root (the
+    /// root patches then put fluid triangles between bar and cylinder). The default slides the
+    /// crossed circle edges' midpoints onto the base's corners.
+    #[arg(long)]
+    pub fixed_root: bool,
     /// Columns of the coarse mesh between the cylinder's box and the outflow (>= 1; default
     /// 22 columns of 0.1 m, which put a mesh line on the bar's tip x = 0.6 on every level; 21
     /// does not).
@@ -189,6 +194,9 @@ impl Fsi1Args {
         f.alpha0 = self.alpha0;
         f.cut_depth = self.cut_depth;
         f.locally_modified = self.locally_modified;
+        if self.fixed_root {
+            f.sliding_ids.clear();
+        }
         params.inflow = self.inflow;
         params.element = self.element.into();
         params.newton = NewtonSettings {

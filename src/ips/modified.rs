@@ -40,7 +40,7 @@
 //! computes it from the edge alone (canonical orientation, bitwise equal from both sides) and
 //! drops a modification whose moved node is not moved identically by every patch containing it.
 
-use crate::fe::element::{FeQ, CHILD_NODES, N_NODES};
+use crate::fe::element::{FeQ, CHILD_NODES, FACE_NODES, N_NODES};
 use crate::fe::DofHandler;
 use crate::ips::affiliation::initial_point;
 use crate::ips::ReferenceSolid;
@@ -106,6 +106,40 @@ fn triangle_area(p: [[f64; 2]; 3]) -> f64 {
     0.5 * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]))
 }
 
+/// The boundary curve through a patch edge's vertex `a`, midpoint `m` and other vertex `b`, as
+/// the map `s ↦ x(s)` from `a` (`s = 0`) to `m` (`s = 1`): the arc of the circle through the
+/// three points (the cylinder's nodes lie on it), or the straight segment if they are
+/// collinear.
+fn boundary_curve(a: [f64; 2], m: [f64; 2], b: [f64; 2]) -> impl Fn(f64) -> [f64; 2] {
+    let (d1, d2) = ([m[0] - a[0], m[1] - a[1]], [b[0] - a[0], b[1] - a[1]]);
+    let cross = d1[0] * d2[1] - d1[1] * d2[0];
+    let scale = (d2[0] * d2[0] + d2[1] * d2[1]).max(f64::MIN_POSITIVE);
+    // Circumcentre relative to `a`.
+    let circle = (cross.abs() > 1e-10 * scale).then(|| {
+        let (n1, n2) = (d1[0] * d1[0] + d1[1] * d1[1], d2[0] * d2[0] + d2[1] * d2[1]);
+        let c = [
+            a[0] + (d2[1] * n1 - d1[1] * n2) / (2.0 * cross),
+            a[1] + (d1[0] * n2 - d2[0] * n1) / (2.0 * cross),
+        ];
+        let r = (a[0] - c[0]).hypot(a[1] - c[1]);
+        let ta = (a[1] - c[1]).atan2(a[0] - c[0]);
+        let mut dt = (m[1] - c[1]).atan2(m[0] - c[0]) - ta;
+        if dt > std::f64::consts::PI {
+            dt -= 2.0 * std::f64::consts::PI;
+        } else if dt < -std::f64::consts::PI {
+            dt += 2.0 * std::f64::consts::PI;
+        }
+        (c, r, ta, dt)
+    });
+    move |s: f64| match circle {
+        Some((c, r, ta, dt)) => {
+            let t = ta + s * dt;
+            [c[0] + r * t.cos(), c[1] + r * t.sin()]
+        }
+        None => [a[0] + s * d1[0], a[1] + s * d1[1]],
+    }
+}
+
 /// Largest interior angle (radians) of a triangle.
 fn max_angle(p: [[f64; 2]; 3]) -> f64 {
     let mut m = 0.0f64;
@@ -124,12 +158,38 @@ struct Local<'a> {
     nodes: &'a [[f64; 2]; N_NODES],
     /// `[u_x (9), u_y (9)]`.
     u: &'a [f64],
+    /// Patch edges (bottom, right, top, left) on a domain boundary whose midpoint may slide
+    /// along it ([`modify_patch`]).
+    sliding: [bool; 4],
+    /// Distance below which a boundary point counts as on `∂Ŝ` (a fraction of the patch size).
+    closed_tol: f64,
 }
 
 impl Local<'_> {
+    /// `χ_s` of the initial point `x0` of a point at reference coordinates `r`: on a sliding
+    /// boundary edge the closure of `Ŝ` decides (the bar's base on the cylinder is on `∂Ŝ`:
+    /// the reference solid is the rectangle minus the disk, so the open set would make the
+    /// whole circle fluid), elsewhere `Ŝ` itself.
+    fn phase(&self, r: [f64; 2], x0: [f64; 2]) -> bool {
+        let on_sliding = (0..4).any(|e| {
+            self.sliding[e]
+                && match e {
+                    0 => r[1] == 0.0,
+                    1 => r[0] == 1.0,
+                    2 => r[1] == 1.0,
+                    _ => r[0] == 0.0,
+                }
+        });
+        if on_sliding {
+            self.solid.signed_distance(x0) <= self.closed_tol
+        } else {
+            self.solid.contains(x0)
+        }
+    }
+
     fn node_solid(&self, k: usize) -> bool {
-        self.solid
-            .contains(initial_point(self.nodes[k], [self.u[k], self.u[9 + k]]))
+        let x0 = initial_point(self.nodes[k], [self.u[k], self.u[9 + k]]);
+        self.phase(reference(k), x0)
     }
 
     /// Position and `χ_s` at reference point `r` (unmodified Q1 interpolation).
@@ -143,7 +203,52 @@ impl Local<'_> {
             u[0] += self.u[k] * val[k];
             u[1] += self.u[9 + k] * val[k];
         }
-        (x, self.solid.contains(initial_point(x, u)))
+        (x, self.phase(r, initial_point(x, u)))
+    }
+
+    /// The crossing on the boundary sub-edge between the vertex `vertex` and the midpoint
+    /// `mid` of a sliding patch edge (phases differ), on the circle through the edge's
+    /// three nodes (a straight line if they are collinear): the nodes lie on the domain's
+    /// boundary, so the moved midpoint stays on it. Kept [`MIN_FRACTION`] of the sub-edge's
+    /// parameter away from the vertex. Returns the physical point and its reference
+    /// coordinates (on the reference sub-edge, at the same parameter).
+    fn boundary_crossing(&self, vertex: usize, mid: usize) -> ([f64; 2], [f64; 2]) {
+        let far = {
+            // The edge's other vertex: the loop neighbours of the midpoint.
+            let i = LOOP.iter().position(|&k| k == mid).unwrap_or(0);
+            let (a, b) = (LOOP[(i + 7) % 8], LOOP[(i + 1) % 8]);
+            if a == vertex {
+                b
+            } else {
+                a
+            }
+        };
+        let (xv, xm, xf) = (self.nodes[vertex], self.nodes[mid], self.nodes[far]);
+        let curve = boundary_curve(xv, xm, xf);
+        let (uv, um) = (
+            [self.u[vertex], self.u[9 + vertex]],
+            [self.u[mid], self.u[9 + mid]],
+        );
+        let (rv, rm) = (reference(vertex), reference(mid));
+        let at = |s: f64| {
+            let x = curve(s);
+            let u = [uv[0] + s * (um[0] - uv[0]), uv[1] + s * (um[1] - uv[1])];
+            let r = [rv[0] + s * (rm[0] - rv[0]), rv[1] + s * (rm[1] - rv[1])];
+            (x, r, self.phase(r, initial_point(x, u)))
+        };
+        let s0 = at(0.0).2;
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..BISECTION_STEPS {
+            let m = 0.5 * (lo + hi);
+            if at(m).2 == s0 {
+                lo = m;
+            } else {
+                hi = m;
+            }
+        }
+        let s = (0.5 * (lo + hi)).clamp(MIN_FRACTION, 1.0);
+        let (x, r, _) = at(s);
+        (x, r)
     }
 
     /// The crossing on the cell edge between local nodes `a` and `b` (phases differ), kept
@@ -254,14 +359,27 @@ impl Local<'_> {
 /// in one of the configurations of the [module documentation](self).
 ///
 /// `nodes` are the nine node positions, `u = [u_x (9), u_y (9)]` the deformation that decides
-/// the affiliation, `fixed[k]` forbids moving node `k` (domain boundary nodes).
+/// the affiliation, `fixed[k]` forbids moving node `k` (domain boundary nodes) unless
+/// `sliding[k]`: the midpoint of a patch edge on a boundary along which it may slide (the
+/// cylinder under the bar's root in fsi-1, where `u = v = 0`, so the Dirichlet values do not
+/// change with the position). On a sliding edge the phase is that of the closure of `Ŝ` (the
+/// base of the bar lies on `∂Ŝ`), and the crossing is located on the circle through the edge's
+/// three nodes, so the moved midpoint stays on the boundary.
 pub fn modify_patch(
     solid: &dyn ReferenceSolid,
     nodes: &[[f64; 2]; N_NODES],
     u: &[f64],
     fixed: &[bool; N_NODES],
+    sliding: &[bool; N_NODES],
 ) -> Option<ModifiedPatch> {
-    let loc = Local { solid, nodes, u };
+    let size = (nodes[8][0] - nodes[0][0]).hypot(nodes[8][1] - nodes[0][1]);
+    let loc = Local {
+        solid,
+        nodes,
+        u,
+        sliding: EDGE_MID.map(|k| sliding[k]),
+        closed_tol: 1e-9 * size,
+    };
     let phase: [bool; N_NODES] = std::array::from_fn(|k| loc.node_solid(k));
     if phase.iter().all(|&p| p == phase[0]) {
         return None;
@@ -283,12 +401,16 @@ pub fn modify_patch(
     for &i in &changes {
         let e = i / 2;
         let mid = EDGE_MID[e];
-        if fixed[mid] {
+        if fixed[mid] && !sliding[mid] {
             return None;
         }
         let (a, b) = (LOOP[i], LOOP[(i + 1) % 8]);
         let vertex = if a == mid { b } else { a };
-        let (x, r) = loc.edge_crossing(a, b, vertex);
+        let (x, r) = if sliding[mid] {
+            loc.boundary_crossing(vertex, mid)
+        } else {
+            loc.edge_crossing(a, b, vertex)
+        };
         pos[mid] = x;
         refs[mid] = r;
         moved[mid] = true;
@@ -466,10 +588,15 @@ fn conforming_patch(
 /// conforming. A resolved patch is dropped (repeatedly, until nothing conflicts) if a node it
 /// moves is moved elsewhere by another patch, is a vertex or centre of another patch (hanging
 /// node situations), or lies on a patch with hanging nodes.
+///
+/// The midpoints of patch faces with a boundary id in `sliding_ids` may slide along the
+/// boundary ([`modify_patch`]); the ids must be boundaries where every Dirichlet value is zero
+/// (the positions of the Dirichlet nodes do not enter the constraints).
 pub fn modified_patches(
     dofs: &DofHandler,
     solid: &dyn ReferenceSolid,
     u_local: &[[f64; 18]],
+    sliding_ids: &[u8],
 ) -> Vec<Option<ModifiedPatch>> {
     let n_nodes = dofs.n_nodes();
     let mut hanging = vec![false; n_nodes];
@@ -488,7 +615,13 @@ pub fn modified_patches(
                 return None;
             }
             let fixed = dofs.patch_nodes(p).map(|n| boundary[n]);
-            modify_patch(solid, &dofs.patch_points(p), &u_local[p], &fixed)
+            let mut sliding = [false; N_NODES];
+            for (f, id) in dofs.patch_face_ids(p).into_iter().enumerate() {
+                if sliding_ids.contains(&id) {
+                    sliding[FACE_NODES[f][1]] = true;
+                }
+            }
+            modify_patch(solid, &dofs.patch_points(p), &u_local[p], &fixed, &sliding)
         })
         .collect();
     // Every patch touching a node some resolved patch moves.
@@ -633,13 +766,15 @@ mod tests {
         let fixed = [false; N_NODES];
         // Horizontal edge y = 0.37: opposite edges.
         let half = rect([-1.0, -1.0], [2.0, 0.37]);
-        let m = modify_patch(&half, &nodes, &u, &fixed).expect("opposite configuration");
+        let m = modify_patch(&half, &nodes, &u, &fixed, &[false; N_NODES])
+            .expect("opposite configuration");
         check_partition(&m, 1.0);
         assert!((m.solid_area() - 0.37).abs() < 1e-12, "{}", m.solid_area());
         assert!(m.moved[3] && m.moved[5] && m.moved[4]);
         // A small corner cut off by a straight line (centre stays).
         let small = HalfPlane(0.25);
-        let m = modify_patch(&small, &nodes, &u, &fixed).expect("corner configuration");
+        let m = modify_patch(&small, &nodes, &u, &fixed, &[false; N_NODES])
+            .expect("corner configuration");
         check_partition(&m, 1.0);
         assert!(!m.moved[4]);
         assert!(
@@ -649,7 +784,8 @@ mod tests {
         );
         // A rectangle's corner in the patch: the centre moves onto it, resolved exactly.
         let corner = rect([0.8, 0.7], [2.0, 2.0]);
-        let m = modify_patch(&corner, &nodes, &u, &fixed).expect("corner configuration");
+        let m = modify_patch(&corner, &nodes, &u, &fixed, &[false; N_NODES])
+            .expect("corner configuration");
         check_partition(&m, 1.0);
         assert!(m.moved[4]);
         assert!(
@@ -659,7 +795,8 @@ mod tests {
         );
         // A large corner, the interface a straight line through the patch near the centre.
         let diag = HalfPlane(0.9);
-        let m = modify_patch(&diag, &nodes, &u, &fixed).expect("corner with centre moved");
+        let m = modify_patch(&diag, &nodes, &u, &fixed, &[false; N_NODES])
+            .expect("corner with centre moved");
         check_partition(&m, 1.0);
         assert!(m.moved[4]);
         let exact = 0.5 * 0.9 * 0.9;
@@ -680,8 +817,14 @@ mod tests {
         for (fx, fy) in [(0.3, 0.4), (0.7, 0.2), (0.8, 0.9), (0.25, 0.6)] {
             let (x0, y0) = (0.6 - fx * 2.0 * h, 0.21 - fy * 2.0 * h);
             let nodes = unit_patch(x0, y0, 2.0 * h);
-            let m = modify_patch(&bar, &nodes, &[0.0; 18], &[false; N_NODES])
-                .unwrap_or_else(|| panic!("corner at ({fx}, {fy}) of the patch"));
+            let m = modify_patch(
+                &bar,
+                &nodes,
+                &[0.0; 18],
+                &[false; N_NODES],
+                &[false; N_NODES],
+            )
+            .unwrap_or_else(|| panic!("corner at ({fx}, {fy}) of the patch"));
             check_partition(&m, 4.0 * h * h);
             assert!(m.moved[4]);
             assert!((m.nodes[4][0] - 0.6).abs() < 1e-14 && (m.nodes[4][1] - 0.21).abs() < 1e-14);
@@ -704,7 +847,14 @@ mod tests {
         for y0 in [0.2, 0.1875] {
             let nodes: [[f64; 2]; 9] =
                 std::array::from_fn(|k| [x0 + (k % 3) as f64 * hx, y0 + (k / 3) as f64 * hy]);
-            let m = modify_patch(&bar, &nodes, &[0.0; 18], &[false; N_NODES]).unwrap();
+            let m = modify_patch(
+                &bar,
+                &nodes,
+                &[0.0; 18],
+                &[false; N_NODES],
+                &[false; N_NODES],
+            )
+            .unwrap();
             check_partition(&m, 4.0 * hx * hy);
             let exact = (0.6 - x0) * if y0 == 0.2 { 0.01 } else { 2.0 * hy - 0.0025 };
             assert!(
@@ -723,7 +873,7 @@ mod tests {
         let mut u = [0.0; 18];
         u[9..].iter_mut().for_each(|v| *v = 0.25);
         let half = rect([-1.0, -1.0], [2.0, 0.3]);
-        let m = modify_patch(&half, &nodes, &u, &[false; N_NODES]).unwrap();
+        let m = modify_patch(&half, &nodes, &u, &[false; N_NODES], &[false; N_NODES]).unwrap();
         assert!((m.solid_area() - 0.55).abs() < 1e-12, "{}", m.solid_area());
     }
 
@@ -734,16 +884,61 @@ mod tests {
         let nodes = unit_patch(0.0, 0.0, 1.0);
         let u = [0.0; 18];
         let low = rect([-1.0, -1.0], [2.0, 1e-6]);
-        if let Some(m) = modify_patch(&low, &nodes, &u, &[false; N_NODES]) {
+        if let Some(m) = modify_patch(&low, &nodes, &u, &[false; N_NODES], &[false; N_NODES]) {
             check_partition(&m, 1.0);
             assert!(m.nodes[3][1] >= MIN_FRACTION * 0.5 - 1e-15);
         }
         let half = rect([-1.0, -1.0], [2.0, 0.37]);
         let mut fixed = [false; N_NODES];
         fixed[3] = true;
-        assert!(modify_patch(&half, &nodes, &u, &fixed).is_none());
+        assert!(modify_patch(&half, &nodes, &u, &fixed, &[false; N_NODES]).is_none());
         // A thin strip entering and leaving through the bottom edge.
         let strip = rect([0.4, -1.0], [0.6, 0.3]);
-        assert!(modify_patch(&strip, &nodes, &u, &[false; N_NODES]).is_none());
+        assert!(modify_patch(&strip, &nodes, &u, &[false; N_NODES], &[false; N_NODES]).is_none());
+    }
+
+    /// The bar's root on the cylinder: the crossed circle edge's midpoint slides along the
+    /// circle onto the base's corner `(x_l, 0.21)` (the closure of `Ŝ` decides on the circle),
+    /// the solid triangles lie below the bar's edge.
+    #[test]
+    fn a_sliding_midpoint_lands_on_the_bar_root_corner() {
+        let bar = crate::ips::reference_solid::turek_hron_bar();
+        let (c, r0) = ([0.2, 0.2], 0.05);
+        let theta_c = (0.01f64 / r0).asin();
+        let xl = [c[0] + r0 * theta_c.cos(), 0.21];
+        let (h, dt) = (0.002, 1f64.to_radians());
+        for shift in [0.3, 0.5, 0.8] {
+            let t0 = theta_c - (2.0 - shift) * dt;
+            // Ring patch: ξ = node % 3 outwards from the circle, η = node / 3 counterclockwise.
+            let nodes: [[f64; 2]; N_NODES] = std::array::from_fn(|k| {
+                let (r, t) = (r0 + (k % 3) as f64 * h, t0 + (k / 3) as f64 * dt);
+                [c[0] + r * t.cos(), c[1] + r * t.sin()]
+            });
+            let mut fixed = [false; N_NODES];
+            for k in [0, 3, 6] {
+                fixed[k] = true;
+            }
+            let mut sliding = [false; N_NODES];
+            sliding[3] = true;
+            let u = [0.0; 18];
+            // Without sliding the circle's nodes stay (and count as fluid: the open set).
+            assert!(modify_patch(&bar, &nodes, &u, &fixed, &[false; N_NODES])
+                .is_none_or(|m| !m.moved[3]));
+            let m = modify_patch(&bar, &nodes, &u, &fixed, &sliding)
+                .unwrap_or_else(|| panic!("root patch, shift {shift}"));
+            assert!(m.resolved && m.moved[3]);
+            let d = (m.nodes[3][0] - xl[0]).hypot(m.nodes[3][1] - xl[1]);
+            // To the closed-set tolerance (1e-9 of the patch size).
+            assert!(
+                d < 1e-8 * h,
+                "moved midpoint {:?} is {d} from the corner",
+                m.nodes[3]
+            );
+            for t in &m.triangles {
+                let ys = t.nodes.map(|k| m.nodes[k][1]);
+                let centroid_y = (ys[0] + ys[1] + ys[2]) / 3.0;
+                assert_eq!(t.solid, centroid_y < 0.21, "triangle {:?}", t.nodes);
+            }
+        }
     }
 }

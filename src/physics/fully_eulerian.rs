@@ -140,6 +140,12 @@ pub struct FsiParams {
     /// handle keep the subdivided cut rule.
     #[serde(default)]
     pub locally_modified: bool,
+    /// Boundary ids along which the locally modified patches may slide a crossed edge's
+    /// midpoint ([`crate::ips::modified::modified_patches`]): boundaries the interface meets
+    /// and where every Dirichlet value is zero (fsi-1: the cylinder, the bar's root). Empty:
+    /// patches with a crossed boundary edge keep the cut rule.
+    #[serde(default)]
+    pub sliding_ids: Vec<u8>,
 }
 
 /// Default of [`FsiParams::solid_det_min`]: a volume change by a factor 5 either way. The
@@ -390,8 +396,14 @@ impl FullyEulerian {
     /// (Q1 only: the modification replaces the bilinear cells by linear triangles).
     pub fn freeze(&mut self, dofs: &crate::fe::DofHandler, x: &[f64]) {
         let u = Self::local_deformations(dofs, x);
-        self.modified_patches = (self.params.locally_modified && self.fe == FeQ::Q1)
-            .then(|| Arc::new(modified_patches(dofs, self.solid.as_ref(), &u)));
+        self.modified_patches = (self.params.locally_modified && self.fe == FeQ::Q1).then(|| {
+            Arc::new(modified_patches(
+                dofs,
+                self.solid.as_ref(),
+                &u,
+                &self.params.sliding_ids,
+            ))
+        });
         self.closure_masks = self.modified_patches.as_ref().map(|m| {
             let sampler = PatchSampler::new(self.fe, self.params.cut_depth.max(2));
             Arc::new(closure_masks(
@@ -970,6 +982,7 @@ mod tests {
             solid_det_min: default_solid_det_min(),
             solid_strain_max: 0.0,
             locally_modified: false,
+            sliding_ids: Vec::new(),
         }
     }
 
@@ -1122,8 +1135,14 @@ mod tests {
         };
         let nodes = patch(0.4, 0.42);
         let c = coefficients(&nodes);
-        let mp = crate::ips::modified::modify_patch(&slab, &nodes, &c[UX * 9..], &[false; 9])
-            .expect("the slab's edge crosses the patch between opposite edges");
+        let mp = crate::ips::modified::modify_patch(
+            &slab,
+            &nodes,
+            &c[UX * 9..],
+            &[false; 9],
+            &[false; 9],
+        )
+        .expect("the slab's edge crosses the patch between opposite edges");
         assert!(mp.resolved && mp.moved[4]);
         let mut unresolved = mp.clone();
         unresolved.resolved = false;

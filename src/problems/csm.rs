@@ -254,6 +254,7 @@ impl Default for CsmParams {
                 cut_depth: 3,
                 solid_det_min: SOLID_DET_MIN,
                 locally_modified: false,
+                sliding_ids: Vec::new(),
                 solid_strain_max: 0.0,
             },
             element: FeQ::Q1,

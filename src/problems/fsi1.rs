@@ -109,6 +109,11 @@ impl Default for Fsi1Params {
         // drag, lift and u(A) to all printed digits on the first two uniform meshes: the
         // interface nodes carry no extension rows there, `FullyEulerian::closure_masks`).
         fsi.alpha_u = 1.0;
+        // The bar's root: with locally modified patches the crossed cylinder edges' midpoints
+        // slide onto the base's corners (`u = v = 0` there). Without it the circle's nodes count
+        // as fluid (`Ŝ` is open, the base lies on its boundary) and the root patches put a row
+        // of fluid triangles between the bar and the cylinder.
+        fsi.sliding_ids = vec![ids::CYLINDER];
         Self {
             fsi,
             inflow: 0.2,
@@ -277,7 +282,12 @@ pub fn solve(
     // The residual of the discrete problem the last solve satisfied: the affiliation (and the
     // locally modified patches) frozen at the state that solve started from.
     let (drag, lift) = residual_forces(&dofs, &assembler, &frozen, &x);
-    let [fluid, base] = boundary_force_parts(&dofs, &x, &params.fsi);
+    let [fluid, base] = boundary_force_parts(
+        &dofs,
+        &x,
+        &params.fsi,
+        frozen.modified_patches.as_deref().map(|v| v.as_slice()),
+    );
     let (drag_boundary, lift_boundary) = (fluid[0] + base[0], fluid[1] + base[1]);
     let (_, u_a) = tip_deformation(&dofs, &x, &frozen, TIP)?;
     drop(assembler);
@@ -511,7 +521,12 @@ fn solve_geometric_fixed_point(
             });
             let pt = dofs.node_point(at);
             let (_, lift) = residual_forces(dofs, assembler, &frozen, x);
-            let base = boundary_force_parts(dofs, x, &kernel.params)[1];
+            let base = boundary_force_parts(
+                dofs,
+                x,
+                &kernel.params,
+                frozen.modified_patches.as_deref().map(|v| v.as_slice()),
+            )[1];
             eprintln!(
                 "  geometry iteration {}: {} Newton steps, max|du| = {change:.3e}, u_y(A) = \
                  {tip:.6e}, lift {lift:.5}, base force ({:.5}, {:.5}), largest change of u \
@@ -702,14 +717,23 @@ pub fn residual_forces(
 /// point `x - u(x)` lies in the bar's rectangle (the circle itself is the boundary of `Ŝ`, so
 /// the rectangle decides).
 pub fn boundary_forces(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> (f64, f64) {
-    let [fluid, base] = boundary_force_parts(dofs, x, p);
+    let [fluid, base] = boundary_force_parts(dofs, x, p, None);
     (fluid[0] + base[0], fluid[1] + base[1])
 }
 
 /// The two parts of [`boundary_forces`]: `[fluid, base]`, the fluid stress over the wetted
 /// circle and the solid stress over the bar's base, each `[drag, lift]` (N/m). The base part
 /// carries the stress singularities of the bar's re-entrant corners at the cylinder.
-pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f64; 2]; 2] {
+///
+/// With `mods` (the locally modified patches of the solve, [`FullyEulerian::modified_patches`])
+/// a modified patch's circle faces are integrated with the element of the solve: along the
+/// edges of its triangles (moved nodes, P1 values, the triangle's constant gradients).
+pub fn boundary_force_parts(
+    dofs: &DofHandler,
+    x: &[f64],
+    p: &FsiParams,
+    mods: Option<&[Option<ModifiedPatch>]>,
+) -> [[f64; 2]; 2] {
     let nf = dofs.n_fields();
     let mu = p.rho_f * p.nu_f;
     let svk = SvkEulerian {
@@ -719,10 +743,102 @@ pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f6
     let rect = TUREK_HRON_BAR_RECTANGLE;
     let mut fv = FaceValues::new(dofs.fe(), dofs.fe().degree() + 2);
     let mut force = [[0.0; 2]; 2];
+    // `-σ n w` at the circle point `xq` with `u`, `∇u`, `∇v`, `p` there, and the part it
+    // belongs to: the solid's stress where the initial point lies in the bar's rectangle, else
+    // the fluid's.
+    let traction = |xq: [f64; 2],
+                    u: [f64; 2],
+                    gu: [[f64; 2]; 2],
+                    gv: [[f64; 2]; 2],
+                    pr: f64,
+                    n: [f64; 2],
+                    w: f64|
+     -> (usize, [f64; 2]) {
+        let x0 = [xq[0] - u[0], xq[1] - u[1]];
+        let solid = x0[0] > rect.min[0]
+            && x0[0] < rect.max[0]
+            && x0[1] > rect.min[1]
+            && x0[1] < rect.max[1];
+        let sigma: [[f64; 2]; 2] = if solid {
+            let s = svk.stress(&Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]));
+            [[s[(0, 0)], s[(0, 1)]], [s[(1, 0)], s[(1, 1)]]]
+        } else {
+            let mut s = [[0.0; 2]; 2];
+            for a in 0..2 {
+                for b in 0..2 {
+                    s[a][b] = mu * (gv[a][b] + gv[b][a]) - if a == b { pr } else { 0.0 };
+                }
+            }
+            s
+        };
+        let t = std::array::from_fn(|a| -(sigma[a][0] * n[0] + sigma[a][1] * n[1]) * w);
+        (usize::from(solid), t)
+    };
+    let add = |force: &mut [[f64; 2]; 2], (part, t): (usize, [f64; 2])| {
+        force[part][0] += t[0];
+        force[part][1] += t[1];
+    };
     for patch in 0..dofs.n_patches() {
         let fids = dofs.patch_face_ids(patch);
+        let gn = dofs.patch_nodes(patch);
         for f in 0..4 {
             if fids[f] != ids::CYLINDER {
+                continue;
+            }
+            let face_nodes = crate::fe::element::FACE_NODES[f];
+            if let Some(m) = mods.and_then(|m| m[patch].as_ref()) {
+                // The face's two cell edges, each an edge of one triangle; the moved midpoint
+                // of a resolved root patch is the base's corner, so no edge is split.
+                for half in 0..2 {
+                    let (ka, kb) = (face_nodes[half], face_nodes[half + 1]);
+                    let Some(t) = m
+                        .triangles
+                        .iter()
+                        .find(|t| t.nodes.contains(&ka) && t.nodes.contains(&kb))
+                    else {
+                        continue;
+                    };
+                    let pt = t.nodes.map(|k| m.nodes[k]);
+                    let det = (pt[1][0] - pt[0][0]) * (pt[2][1] - pt[0][1])
+                        - (pt[2][0] - pt[0][0]) * (pt[1][1] - pt[0][1]);
+                    let mut gv = [[0.0; 2]; 2];
+                    let mut gu = [[0.0; 2]; 2];
+                    for i in 0..3 {
+                        let (b, c) = (pt[(i + 1) % 3], pt[(i + 2) % 3]);
+                        let g = [(b[1] - c[1]) / det, (c[0] - b[0]) / det];
+                        let node = gn[t.nodes[i]];
+                        for a in 0..2 {
+                            for d in 0..2 {
+                                gv[a][d] += x[node * nf + VX + a] * g[d];
+                                gu[a][d] += x[node * nf + UX + a] * g[d];
+                            }
+                        }
+                    }
+                    let (pa, pb) = (m.nodes[ka], m.nodes[kb]);
+                    let e = [pb[0] - pa[0], pb[1] - pa[1]];
+                    let len = e[0].hypot(e[1]);
+                    let mut n = [e[1] / len, -e[0] / len];
+                    // Outward: away from the triangle's third vertex.
+                    let third = pt[t
+                        .nodes
+                        .iter()
+                        .position(|&k| k != ka && k != kb)
+                        .unwrap_or(0)];
+                    if n[0] * (third[0] - pa[0]) + n[1] * (third[1] - pa[1]) > 0.0 {
+                        n = [-n[0], -n[1]];
+                    }
+                    let (qs, qw) = crate::fe::quadrature::gauss_1d(dofs.fe().degree() + 2);
+                    for (&s, &w) in qs.iter().zip(&qw) {
+                        let val = |field: usize| {
+                            (1.0 - s) * x[gn[ka] * nf + field] + s * x[gn[kb] * nf + field]
+                        };
+                        let xq = [pa[0] + s * e[0], pa[1] + s * e[1]];
+                        add(
+                            &mut force,
+                            traction(xq, [val(UX), val(UY)], gu, gv, val(P), n, len * w),
+                        );
+                    }
+                }
                 continue;
             }
             let nodes = dofs.patch_points(patch);
@@ -730,7 +846,6 @@ pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f6
             // on the circle, so they do not move) split the face: the integrand jumps there
             // from the fluid stress to the solid's. Measured without the split: the boundary
             // drag moved by up to 0.2 N/m between 3 and 6 Gauss points per edge.
-            let face_nodes = crate::fe::element::FACE_NODES[f];
             let mut breaks = Vec::new();
             for half in 0..2 {
                 let (a, b) = (nodes[face_nodes[half]], nodes[face_nodes[half + 1]]);
@@ -741,7 +856,6 @@ pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f6
                 }
             }
             fv.reinit_split(&nodes, f, &breaks);
-            let gn = dofs.patch_nodes(patch);
             for q in 0..fv.n_points() {
                 let (phi, g) = (fv.values(q), fv.grads(q));
                 let mut gv = [[0.0; 2]; 2];
@@ -760,29 +874,10 @@ pub fn boundary_force_parts(dofs: &DofHandler, x: &[f64], p: &FsiParams) -> [[f6
                     }
                     pr += x[gn[k] * nf + P] * phi[k];
                 }
-                let xq = fv.point(q);
-                let x0 = [xq[0] - u[0], xq[1] - u[1]];
-                let solid = x0[0] > rect.min[0]
-                    && x0[0] < rect.max[0]
-                    && x0[1] > rect.min[1]
-                    && x0[1] < rect.max[1];
-                let sigma: [[f64; 2]; 2] = if solid {
-                    let s = svk.stress(&Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]));
-                    [[s[(0, 0)], s[(0, 1)]], [s[(1, 0)], s[(1, 1)]]]
-                } else {
-                    let mut s = [[0.0; 2]; 2];
-                    for a in 0..2 {
-                        for b in 0..2 {
-                            s[a][b] = mu * (gv[a][b] + gv[b][a]) - if a == b { pr } else { 0.0 };
-                        }
-                    }
-                    s
-                };
-                let n = fv.normal(q);
-                let part = &mut force[usize::from(solid)];
-                for a in 0..2 {
-                    part[a] -= (sigma[a][0] * n[0] + sigma[a][1] * n[1]) * fv.jxw(q);
-                }
+                add(
+                    &mut force,
+                    traction(fv.point(q), u, gu, gv, pr, fv.normal(q), fv.jxw(q)),
+                );
             }
         }
     }
@@ -1461,6 +1556,63 @@ mod tests {
         assert!(neighbours.iter().all(|&c| with[c]));
         assert!(neighbours.iter().all(|&c| !without[c]));
         assert!(with[0] && without[0], "the marked patch");
+    }
+
+    /// The boundary forces on the locally modified root patches: the base's corners are nodes
+    /// (the cylinder's crossed edges slide onto them), so a constant pressure and a linear
+    /// shear, integrated exactly by the P1 and Q1 face rules, give the closed-polygon values:
+    /// over the wetted circle `∫ n ds = (|base|, 0)` with `|base| = 0.02` (the base's chord
+    /// between its corners), `-σ n = p n − μ a (n_y, n_x)` for `p = 1`, `v = (0, a x)`; the
+    /// solid part is zero with `u = 0`. (The affiliation, and so the modification, depends
+    /// on `u` only.)
+    #[test]
+    fn boundary_forces_on_the_modified_root_patches_are_exact_for_linear_fields() {
+        let mesh = QuadMesh::new(coarse_mesh(Some(21)).unwrap(), 4).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let mut params = Fsi1Params::default().fsi;
+        params.locally_modified = true;
+        let (mu, a) = (params.rho_f * params.nu_f, 0.7);
+        let nf = dofs.n_fields();
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for n in 0..dofs.n_nodes() {
+            x[n * nf + P] = 1.0;
+            x[n * nf + VY] = a * dofs.node_point(n)[0];
+        }
+        let mut kernel = FullyEulerian::new(FeQ::Q1, params.clone(), Arc::new(turek_hron_bar()));
+        kernel.freeze(&dofs, &x);
+        let mods = kernel.modified_patches.clone().unwrap();
+        // The nodal values of a moved node belong to its moved position.
+        for (p, m) in mods.iter().enumerate() {
+            let Some(m) = m else { continue };
+            for k in (0..N_NODES).filter(|&k| m.moved[k]) {
+                x[dofs.patch_nodes(p)[k] * nf + VY] = a * m.nodes[k][0];
+            }
+        }
+        // Root patches whose cylinder face's midpoint moved onto a corner of the base.
+        let xl = 0.2 + (0.05f64.powi(2) - 0.01f64.powi(2)).sqrt();
+        let mut roots = 0;
+        for (p, m) in mods.iter().enumerate() {
+            let Some(m) = m else { continue };
+            for (f, id) in dofs.patch_face_ids(p).into_iter().enumerate() {
+                let mid = crate::fe::element::FACE_NODES[f][1];
+                if id == ids::CYLINDER && m.moved[mid] {
+                    let c = m.nodes[mid];
+                    let d = (c[0] - xl).abs() + (c[1] - 0.19).abs().min((c[1] - 0.21).abs());
+                    assert!(
+                        d < 1e-10,
+                        "moved cylinder node {c:?} is not a corner of the base"
+                    );
+                    roots += 1;
+                }
+            }
+        }
+        assert_eq!(roots, 2, "both root patches resolved");
+        let [fluid, base] = boundary_force_parts(&dofs, &x, &params, Some(&mods));
+        assert!(
+            (fluid[0] - 0.02).abs() < 1e-10 && (fluid[1] + 0.02 * mu * a).abs() < 1e-10,
+            "fluid part {fluid:?}"
+        );
+        assert!(base[0].abs() < 1e-14 && base[1].abs() < 1e-14, "{base:?}");
     }
 
     /// With the level cap, the refined mesh keeps every cell at or below the cap and refines
