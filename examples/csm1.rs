@@ -319,12 +319,14 @@ fn write(dir: &str, name: &str, text: &str) {
 // come from the records). Emitted verbatim by `report`.
 
 /// The runs with the small extension weight: folder, `--alpha-u`, `--k-max` / `--ramp` (s).
-const SMALL_ALPHA_RUNS: [(&str, &str, &str); 8] = [
+const SMALL_ALPHA_RUNS: [(&str, &str, &str); 10] = [
     ("s9_g2_nested", "1e-2", "2 / 5"),
+    ("s10_g2_nested_auh", "", "2 / 5"),
     ("s9_g2_nested_auh", "", "2 / 5, strain guard 0.25"),
     ("s9_g2_nested_au0.1", "0.1", "2 / 5"),
     ("s9_g4_nested", "1e-2", "0.5 / 5"),
     ("s9_g4_nested_au0.1", "0.1", "0.5 / 5"),
+    ("s10_g4_nested_auh", "", "0.5 / 5"),
     ("s9_g4_nested_auh", "", "0.5 / 5, strain guard 0.25"),
     ("s9_g8_cont", "", "0.5 / 10"),
     ("s9_g8_au1_nested", "1", "0.5 / 10"),
@@ -429,6 +431,8 @@ const INTRO_ALPHA: &str = r##"The Q2 patch element, J guard and pseudo-time path
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5,6 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g2_nested
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g2_nested_au0.1
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g4_nested
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5,6 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3 --out docs/results/csm1/s10_g2_nested_auh
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3 --out docs/results/csm1/s10_g4_nested_auh
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g4_nested_au0.1
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,4,5,6 --alpha-u 0.1,0.01 --nested --out docs/results/csm1/s9_g8_cont
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 4 --alpha-u 1e-2 --out docs/results/csm1/s9_g2_l4_au1e-2   # likewise 1e-3, 1e-4
@@ -445,7 +449,7 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   −65.956 / −65.878, u_x = −7.122 / −7.166 / −7.156 / −7.138 (criterion 4: changes 0.22e-3,
   0.04e-3, 0.08e-3 in u_y — the last one away from the reference, with max |v| up from
   0.011 to 0.019 m/s: the consistency error grows like α_u/h, see the mechanism below, so a
-  fixed α_u shows on fine enough meshes; α_u ∝ h would keep it shrinking, not tried). The
+  fixed α_u shows on fine enough meshes; with α_u ∝ h it shrinks, next bullet but one). The
   seed's Eulerian values: −64.70 / −66.07 (h 0.004 / 0.002).
 * **g = 4 (criterion 2): met on every level, stationary** — the explicit-interface cycles of
   the α_u = 1 runs (u_y wandering between −116e-3 and −120e-3 on level 4) are gone. Level 5:
@@ -454,17 +458,24 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   −122.376 / −122.226, u_x = −25.391 / −25.236 / −25.352 / −25.285 (changes 0.31e-3, 0.29e-3,
   0.15e-3 in u_y, alternating around ≈ −122.25e-3, between Wick's (−25.33, −122.30) and the
   Lagrangian P3 values (−25.456, −122.614)). The seed's Eulerian values: −121.25 / −122.16.
-* **α_u ∝ h** (`--levels 3,4,5,6 --alpha-u 1e-2,1e-2,5e-3,2.5e-3 --solid-strain-max 0.25`,
-  folders `s9_g2_nested_auh/`, `s9_g4_nested_auh/`; the strain guard because α_u below 1e-2
-  breaks the path without it, see the mechanism): the consistency velocity ~ α_u/h then stops
-  growing (g = 2 level 6: max |v| 6.8e-3 against 0.019 m/s) and the levels converge: g = 2
-  u_y = −65.999 / −65.969 / −65.959 on levels 4 / 5 / 6 (changes 0.030e-3, 0.010e-3: a factor
-  3 per halving), level 6 (−7.156, −65.959)e-3, 0.43 % / 0.21 %. **The same recipe at g = 4 goes wrong on
-  level 3 already**, where α_u is the default 1e-2 and only the strain guard differs: a
-  "stationary" bar at (−12.687, −96.258)e-3, 21 % short, with a curled end
-  (`s9_g4_nested_auh/csm1_g4_l3_bar.png`; the guard turns points of the bar fluid somewhere
-  on the load path — not analysed). So the strain guard is not safe, and the α_u ∝ h result
-  holds for g = 2 only; the default stays α_u = 1e-2 without the guard.
+* **α_u ∝ h from level 4 on, no guard (criterion 4; session 10)** (`--levels 3,4,5,6 --alpha-u
+  1e-2,1e-2,5e-3,2.5e-3`, folders `s10_g2_nested_auh/`, `s10_g4_nested_auh/`, about 6 and 5 min):
+  the consistency velocity ~ α_u/h stops growing (g = 2 level 6: max |v| 6.8e-3 against
+  0.019 m/s with the fixed 1e-2) and the levels converge for both loads. g = 2: u_y = −65.999 /
+  −65.976 / −65.961 on levels 4 / 5 / 6 (changes 0.023e-3, 0.015e-3), u_x = −7.166 / −7.160 /
+  −7.156; level 6 (−7.156, −65.961)e-3, 0.43 % / 0.21 %. g = 4: u_y = −122.084 / −122.502 /
+  −122.522 (changes 0.42e-3, 0.020e-3), u_x = −25.236 / −25.407 / −25.413; level 6
+  (−25.413, −122.522)e-3, 0.33 % / 0.18 % beyond Wick's values, between them and the
+  Lagrangian P3 values (−25.456, −122.614). The changes shrink, but not at one rate (g = 2:
+  factor 1.5, g = 4: factor 21 — level 4 still has the fixed 1e-2), so no order is fitted. The
+  nested start from the previous level's state needs no strain guard at α_u = 5e-3 and 2.5e-3
+  (the from-rest paths broke at 1e-3, the mechanism below). The same schedule with the strain
+  guard 0.25 (session 9, `s9_g2_nested_auh/`, `s9_g4_nested_auh/`) gives g = 2 −65.969 / −65.959
+  on levels 5 / 6, but **spoils g = 4 on level 3 already**, where α_u is the default 1e-2 and
+  only the guard differs: a "stationary" bar at (−12.687, −96.258)e-3, 21 % short, with a
+  curled end (`s9_g4_nested_auh/csm1_g4_l3_bar.png`; the guard turns points of the bar fluid
+  somewhere on the load path — not analysed). So the strain guard is not safe; the α_u ∝ h
+  rows above do without it.
 * **α_u = 0.1 against 1e-2** (same paths): g = 2 level 5 −65.748 against −65.956 (0.53 % /
   0.22 %), g = 4 level 5 −121.878 against −122.376; on levels 3 and 4 the two agree to
   0.1–0.2 %. The larger α_u drifts away from the reference as h falls — the signature of
