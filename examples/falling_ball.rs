@@ -115,6 +115,18 @@ struct Args {
     /// `BallParams::bottom_free_slip`). May be switched on when resuming a no-slip checkpoint.
     #[arg(long)]
     bottom_free_slip: bool,
+    /// Also plot the time series of only these runs (folder names, comma separated) into
+    /// `--out/COMPARE_DIR` (`--compare-dir`, default `compare`), to see two or three runs
+    /// without the others.
+    #[arg(long, value_delimiter = ',')]
+    compare: Vec<String>,
+    /// Subfolder of `--out` for the `--compare` plots.
+    #[arg(long, default_value = "compare")]
+    compare_dir: String,
+    /// DIAGNOSTIC, not the benchmark: a neo-Hookean ball instead of St. Venant–Kirchhoff
+    /// (`FsiParams::solid_model`; same Lamé parameters, no limit point under compression).
+    #[arg(long)]
+    neo_hooke: bool,
     /// Newton iterations per frozen-domain solve.
     #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
     newton_max_iter: usize,
@@ -151,6 +163,9 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
                 p.bottom_free_slip = args.bottom_free_slip;
+                if args.neo_hooke {
+                    p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;
+                }
                 p.theta = if args.shifted_cn {
                     0.5 + dt
                 } else {
@@ -327,6 +342,32 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     } else {
         ball::write_plots(&args.out, &plot_runs)?
     };
+    if !args.compare.is_empty() {
+        let chosen: Vec<PlotRun> = args
+            .compare
+            .iter()
+            .filter_map(|name| {
+                let r = runs.iter().find(|r| &r.name == name);
+                if r.is_none() {
+                    eprintln!("--compare: no run `{name}` in {}", args.out.display());
+                }
+                r
+            })
+            .map(|r| PlotRun {
+                label: format!(
+                    "{} (h = 2^-{}, k = {})",
+                    r.name, r.params.refinements, r.params.dt
+                ),
+                rows: &r.rows,
+                result: &r.result,
+            })
+            .collect();
+        let dir = args.out.join(&args.compare_dir);
+        std::fs::create_dir_all(&dir).map_err(|e| eulerfsi::Error::io(&dir, e))?;
+        for f in ball::write_plots(&dir, &chosen)? {
+            eprintln!("wrote {}", dir.join(f).display());
+        }
+    }
     // Step 4: the tables.
     let mut md = String::new();
     let rel = |p: &Path| {

@@ -24,7 +24,7 @@
 //! solution, see [`TimeTerms`]); its Jacobian is exact as well.
 //!
 //! $\sigma_f = \rho_f\nu_f(\nabla v + \nabla v^T) - pI$, $\sigma_s$ the Eulerian St. Venant–Kirchhoff
-//! stress of Lemma 6.1 ([`SvkEulerian`]), gravity $f = -g e_y$ on the solid only (csm-1, (6.13)).
+//! stress of Lemma 6.1 ([`crate::physics::solid_law::SvkEulerian`]), gravity $f = -g e_y$ on the solid only (csm-1, (6.13)).
 //! $s_{\mathcal F}$ is the LPS pressure stabilization of [`super::navier_stokes`] with the patch
 //! stiffness integrated over the fluid part of the patch only. The do-nothing correction is the
 //! one of the Navier–Stokes kernel (outflow faces are fluid).
@@ -33,7 +33,7 @@
 //! The exact derivative of the element residual *with the domain affiliation frozen*: the
 //! shape derivatives of Theorem 6.11 are neglected (Remark 6.12, DESIGN §2.4). The derivatives of
 //! $J$ and $\sigma_s$ are those of Lemma 6.9 ([`jacobian_det_derivative`],
-//! [`SvkEulerian::stress_and_tangent`]); the LPS coefficient's dependence on $v$ is included.
+//! [`crate::physics::solid_law::SvkEulerian::stress_and_tangent`]); the LPS coefficient's dependence on $v$ is included.
 //! For testing, [`FullyEulerian::local_system_with_affiliation`] takes the deformation that
 //! decides $\chi_s$ separately from the iterate, so finite differences of the residual can be
 //! taken with the affiliation frozen.
@@ -73,7 +73,7 @@ use crate::ips::modified::{modified_patches, ModifiedPatch, Triangle};
 use crate::ips::ReferenceSolid;
 use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
 use crate::physics::poisson::TestValues;
-use crate::physics::solid_law::{jacobian_det, jacobian_det_derivative, SvkEulerian};
+use crate::physics::solid_law::{jacobian_det, jacobian_det_derivative, SolidLaw, SolidModel};
 use nalgebra::Matrix2;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -146,6 +146,10 @@ pub struct FsiParams {
     /// patches with a crossed boundary edge keep the cut rule.
     #[serde(default)]
     pub sliding_ids: Vec<u8>,
+    /// The solid's constitutive law (default St. Venant–Kirchhoff, Lemma 6.1; neo-Hooke is a
+    /// diagnostic, [`crate::physics::solid_law::NeoHookeEulerian`]).
+    #[serde(default)]
+    pub solid_model: SolidModel,
 }
 
 /// Default of [`FsiParams::solid_det_min`]: a volume change by a factor 5 either way. The
@@ -454,8 +458,12 @@ impl FullyEulerian {
     }
 
     /// The solid law.
-    pub fn law(&self) -> SvkEulerian {
-        SvkEulerian::new(self.params.mu_s, self.params.lambda_s)
+    pub fn law(&self) -> SolidLaw {
+        SolidLaw::new(
+            self.params.solid_model,
+            self.params.mu_s,
+            self.params.lambda_s,
+        )
     }
 
     /// Classifies a patch by the deformation part of its local coefficients.
@@ -983,6 +991,7 @@ mod tests {
             solid_strain_max: 0.0,
             locally_modified: false,
             sliding_ids: Vec::new(),
+            solid_model: SolidModel::default(),
         }
     }
 

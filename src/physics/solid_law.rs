@@ -263,6 +263,109 @@ impl SvkEulerian {
     }
 }
 
+/// A compressible neo-Hookean material in Eulerian coordinates, with the notation of the
+/// module docs ($\mathbf F = I - \nabla\mathbf u$, $A = \mathbf F^{-1} = \hat{\mathbf F}$,
+/// $J = \det\mathbf F = \hat J^{-1}$):
+/// $$\sigma_s = \hat J^{-1}\left(\mu(\hat{\mathbf F}\hat{\mathbf F}^T - I)
+///   + \lambda\ln\hat J\, I\right) = J\left(\mu(AA^T - I) - \lambda\ln J\, I\right).$$
+/// Its linearization at $\nabla\mathbf u = 0$ is that of [`SvkEulerian`] (the same Lamé
+/// parameters), but the stress grows without bound under compression ($\hat J \to 0$), where
+/// St. Venant–Kirchhoff has a limit point (uniaxial stretch $1/\sqrt3$). Not the seed's law: a
+/// diagnostic for the falling ball (`FsiParams::solid_model`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeoHookeEulerian {
+    /// Shear modulus $\mu_s$.
+    pub mu: f64,
+    /// First Lamé parameter $\lambda_s$.
+    pub lambda: f64,
+}
+
+impl NeoHookeEulerian {
+    /// Cauchy stress at `grad_u`; `NaN` entries if $\mathbf F$ is singular or $J \le 0$.
+    pub fn stress(&self, grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+        let f = deformation_gradient(grad_u);
+        let j = det2(&f);
+        let a = inverse2(&f);
+        j * (self.mu * (a * a.transpose() - Matrix2::identity())
+            - Matrix2::identity() * (self.lambda * j.ln()))
+    }
+
+    /// The stress and its derivatives `tangent[k][l]` $= \partial\sigma_s/\partial(\nabla\mathbf u)_{kl}$:
+    /// with $W$ the direction, $dJ = -J\operatorname{tr}(AW)$, $dA = AWA$, so
+    /// $d\sigma_s = -\operatorname{tr}(AW)\sigma_s + J\left(\mu(AWAA^T + AA^TW^TA^T)
+    /// + \lambda\operatorname{tr}(AW) I\right)$.
+    pub fn stress_and_tangent(
+        &self,
+        grad_u: &Matrix2<f64>,
+    ) -> (Matrix2<f64>, [[Matrix2<f64>; 2]; 2]) {
+        let f = deformation_gradient(grad_u);
+        let j = det2(&f);
+        let a = inverse2(&f);
+        let sigma = j
+            * (self.mu * (a * a.transpose() - Matrix2::identity())
+                - Matrix2::identity() * (self.lambda * j.ln()));
+        let d = |k: usize, l: usize| {
+            let mut w = Matrix2::zeros();
+            w[(k, l)] = 1.0;
+            let b = a * w;
+            let da = b * a;
+            -b.trace() * sigma
+                + j * (self.mu * (da * a.transpose() + a * da.transpose())
+                    + Matrix2::identity() * (self.lambda * b.trace()))
+        };
+        (sigma, [[d(0, 0), d(0, 1)], [d(1, 0), d(1, 1)]])
+    }
+}
+
+/// Which constitutive law the solid follows ([`SolidLaw`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SolidModel {
+    /// St. Venant–Kirchhoff (Lemma 6.1, the seed's law; [`SvkEulerian`]).
+    #[default]
+    StVenantKirchhoff,
+    /// Compressible neo-Hookean ([`NeoHookeEulerian`]), a diagnostic.
+    NeoHooke,
+}
+
+/// The solid's law with its parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SolidLaw {
+    /// St. Venant–Kirchhoff.
+    Svk(SvkEulerian),
+    /// Neo-Hookean.
+    NeoHooke(NeoHookeEulerian),
+}
+
+impl SolidLaw {
+    /// The law of `model` with Lamé parameters `mu`, `lambda`.
+    pub fn new(model: SolidModel, mu: f64, lambda: f64) -> Self {
+        match model {
+            SolidModel::StVenantKirchhoff => Self::Svk(SvkEulerian::new(mu, lambda)),
+            SolidModel::NeoHooke => Self::NeoHooke(NeoHookeEulerian { mu, lambda }),
+        }
+    }
+
+    /// Cauchy stress at `grad_u`.
+    pub fn stress(&self, grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+        match self {
+            Self::Svk(l) => l.stress(grad_u),
+            Self::NeoHooke(l) => l.stress(grad_u),
+        }
+    }
+
+    /// Cauchy stress and its derivatives with respect to the entries of `grad_u`.
+    pub fn stress_and_tangent(
+        &self,
+        grad_u: &Matrix2<f64>,
+    ) -> (Matrix2<f64>, [[Matrix2<f64>; 2]; 2]) {
+        match self {
+            Self::Svk(l) => l.stress_and_tangent(grad_u),
+            Self::NeoHooke(l) => l.stress_and_tangent(grad_u),
+        }
+    }
+}
+
 /// Determinant of a 2x2 matrix, written out (no LU).
 #[inline]
 fn det2(m: &Matrix2<f64>) -> f64 {
@@ -518,5 +621,44 @@ mod tests {
         assert_eq!(jacobian_det_derivative(&singular), Matrix2::zeros());
         let ok = Matrix2::new(0.1, 0.0, 0.0, 0.1);
         assert_eq!(material().try_stress(&ok), Some(material().stress(&ok)));
+    }
+
+    /// Neo-Hooke: the tangent matches central differences of the stress, and for a small
+    /// deformation gradient the stress is St. Venant–Kirchhoff's to second order.
+    #[test]
+    fn neo_hooke_tangent_and_small_strain_limit() {
+        let nh = NeoHookeEulerian {
+            mu: 1e4,
+            lambda: 4e4,
+        };
+        let g = Matrix2::new(0.12, -0.07, 0.05, -0.2);
+        let (sigma, tangent) = nh.stress_and_tangent(&g);
+        assert!((sigma - nh.stress(&g)).norm() < 1e-12 * sigma.norm());
+        let eps = 1e-6;
+        for k in 0..2 {
+            for l in 0..2 {
+                let mut e = Matrix2::zeros();
+                e[(k, l)] = eps;
+                let fd = (nh.stress(&(g + e)) - nh.stress(&(g - e))) / (2.0 * eps);
+                assert!(
+                    (fd - tangent[k][l]).norm() < 1e-6 * tangent[k][l].norm().max(1.0),
+                    "({k}, {l}): {fd} vs {}",
+                    tangent[k][l]
+                );
+            }
+        }
+        let svk = SvkEulerian::new(1e4, 4e4);
+        for t in [1e-2, 1e-3] {
+            let small = g * t;
+            let diff = (nh.stress(&small) - svk.stress(&small)).norm() / svk.stress(&small).norm();
+            assert!(diff < 10.0 * t, "t = {t}: relative difference {diff}");
+        }
+        // Compression: uniaxial stretch 0.5 (past SVK's limit point 1/√3), F̂_yy = 0.5 means
+        // ∇u_yy = 1 − 1/0.5 = −1. Neo-Hooke's σ_yy keeps growing in magnitude, SVK's does not.
+        let uni = |s: f64| Matrix2::new(0.0, 0.0, 0.0, 1.0 - 1.0 / s);
+        let (n1, n2) = (nh.stress(&uni(0.6))[(1, 1)], nh.stress(&uni(0.5))[(1, 1)]);
+        let (s1, s2) = (svk.stress(&uni(0.6))[(1, 1)], svk.stress(&uni(0.5))[(1, 1)]);
+        assert!(n2 < n1 && n1 < 0.0, "neo-Hooke {n1} {n2}");
+        assert!(s2 > s1, "SVK past its limit point: {s1} {s2}");
     }
 }

@@ -113,7 +113,7 @@ use crate::mesh::{coarse, QuadMesh};
 use crate::physics::fully_eulerian::{
     FsiParams, FullyEulerian, TimeTerms, N_FIELDS, P, UX, UY, VX, VY,
 };
-use crate::physics::solid_law::{jacobian_det, SvkEulerian};
+use crate::physics::solid_law::{jacobian_det, SolidLaw};
 use crate::problems::csm;
 use crate::solver::direct::DirectSolver;
 use crate::solver::newton::{NewtonSettings, NonlinearSystem};
@@ -1714,7 +1714,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     let xa = wall_affiliation(params, dofs, x);
     let solid = falling_ball();
     let fsi = &params.fsi;
-    let law = SvkEulerian::new(fsi.mu_s, fsi.lambda_s);
+    let law = SolidLaw::new(fsi.solid_model, fsi.mu_s, fsi.lambda_s);
     let nf = dofs.n_fields();
     let depth = fsi.cut_depth;
     // Per patch: mass, volume, ∫v_y, ∫σ:σ, wall stress.

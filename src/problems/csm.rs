@@ -255,6 +255,7 @@ impl Default for CsmParams {
                 solid_det_min: SOLID_DET_MIN,
                 locally_modified: false,
                 sliding_ids: Vec::new(),
+                solid_model: Default::default(),
                 solid_strain_max: 0.0,
             },
             element: FeQ::Q1,

@@ -28,7 +28,7 @@ use crate::ips::ReferenceSolid;
 use crate::mesh::coarse::{self, CoarseMesh};
 use crate::mesh::QuadMesh;
 use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, P, UX, UY, VX, VY};
-use crate::physics::solid_law::SvkEulerian;
+use crate::physics::solid_law::SolidLaw;
 use crate::solver::direct::{DirectSolver, LinearSolver};
 use crate::solver::lagged::{LaggedSettings, LaggedSolver, LaggedStats};
 use crate::solver::multifrontal::MultifrontalSolver;
@@ -736,10 +736,7 @@ pub fn boundary_force_parts(
 ) -> [[f64; 2]; 2] {
     let nf = dofs.n_fields();
     let mu = p.rho_f * p.nu_f;
-    let svk = SvkEulerian {
-        mu: p.mu_s,
-        lambda: p.lambda_s,
-    };
+    let svk = SolidLaw::new(p.solid_model, p.mu_s, p.lambda_s);
     let rect = TUREK_HRON_BAR_RECTANGLE;
     let mut fv = FaceValues::new(dofs.fe(), dofs.fe().degree() + 2);
     let mut force = [[0.0; 2]; 2];
