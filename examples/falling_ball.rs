@@ -319,6 +319,18 @@ fn pct(a: f64, b: f64) -> String {
     format!("{:+.1} %", 100.0 * (a - b) / b.abs())
 }
 
+/// A run's time series for the plots, labelled with its folder, h and k.
+fn plot_run(r: &Loaded) -> PlotRun<'_> {
+    PlotRun {
+        label: format!(
+            "{} (h = 2^-{}, k = {})",
+            r.name, r.params.refinements, r.params.dt
+        ),
+        rows: &r.rows,
+        result: &r.result,
+    }
+}
+
 /// Steps 3 and 4: plots and the report, from the files only.
 fn report(args: &Args) -> eulerfsi::Result<()> {
     let runs = load_runs(&args.out)?;
@@ -328,14 +340,7 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let plot_runs: Vec<PlotRun> = table_runs
         .iter()
         .filter(|r| r.result.t >= args.plot_min_t - 1e-9)
-        .map(|r| PlotRun {
-            label: format!(
-                "{} (h = 2^-{}, k = {})",
-                r.name, r.params.refinements, r.params.dt
-            ),
-            rows: &r.rows,
-            result: &r.result,
-        })
+        .map(|r| plot_run(r))
         .collect();
     let plots = if plot_runs.is_empty() {
         Vec::new()
@@ -353,14 +358,7 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
                 }
                 r
             })
-            .map(|r| PlotRun {
-                label: format!(
-                    "{} (h = 2^-{}, k = {})",
-                    r.name, r.params.refinements, r.params.dt
-                ),
-                rows: &r.rows,
-                result: &r.result,
-            })
+            .map(plot_run)
             .collect();
         let dir = args.out.join(&args.compare_dir);
         std::fs::create_dir_all(&dir).map_err(|e| eulerfsi::Error::io(&dir, e))?;

@@ -727,6 +727,15 @@ mod tests {
         }
     }
 
+    /// [`modify_patch`] with no fixed and no sliding node.
+    fn modify_free(
+        solid: &dyn ReferenceSolid,
+        nodes: &[[f64; 2]; N_NODES],
+        u: &[f64],
+    ) -> Option<ModifiedPatch> {
+        modify_patch(solid, nodes, u, &[false; N_NODES], &[false; N_NODES])
+    }
+
     fn rect(min: [f64; 2], max: [f64; 2]) -> Rectangle {
         Rectangle { min, max }
     }
@@ -817,14 +826,8 @@ mod tests {
         for (fx, fy) in [(0.3, 0.4), (0.7, 0.2), (0.8, 0.9), (0.25, 0.6)] {
             let (x0, y0) = (0.6 - fx * 2.0 * h, 0.21 - fy * 2.0 * h);
             let nodes = unit_patch(x0, y0, 2.0 * h);
-            let m = modify_patch(
-                &bar,
-                &nodes,
-                &[0.0; 18],
-                &[false; N_NODES],
-                &[false; N_NODES],
-            )
-            .unwrap_or_else(|| panic!("corner at ({fx}, {fy}) of the patch"));
+            let m = modify_free(&bar, &nodes, &[0.0; 18])
+                .unwrap_or_else(|| panic!("corner at ({fx}, {fy}) of the patch"));
             check_partition(&m, 4.0 * h * h);
             assert!(m.moved[4]);
             assert!((m.nodes[4][0] - 0.6).abs() < 1e-14 && (m.nodes[4][1] - 0.21).abs() < 1e-14);
@@ -847,14 +850,7 @@ mod tests {
         for y0 in [0.2, 0.1875] {
             let nodes: [[f64; 2]; 9] =
                 std::array::from_fn(|k| [x0 + (k % 3) as f64 * hx, y0 + (k / 3) as f64 * hy]);
-            let m = modify_patch(
-                &bar,
-                &nodes,
-                &[0.0; 18],
-                &[false; N_NODES],
-                &[false; N_NODES],
-            )
-            .unwrap();
+            let m = modify_free(&bar, &nodes, &[0.0; 18]).unwrap();
             check_partition(&m, 4.0 * hx * hy);
             let exact = (0.6 - x0) * if y0 == 0.2 { 0.01 } else { 2.0 * hy - 0.0025 };
             assert!(
@@ -873,7 +869,7 @@ mod tests {
         let mut u = [0.0; 18];
         u[9..].iter_mut().for_each(|v| *v = 0.25);
         let half = rect([-1.0, -1.0], [2.0, 0.3]);
-        let m = modify_patch(&half, &nodes, &u, &[false; N_NODES], &[false; N_NODES]).unwrap();
+        let m = modify_free(&half, &nodes, &u).unwrap();
         assert!((m.solid_area() - 0.55).abs() < 1e-12, "{}", m.solid_area());
     }
 
@@ -884,7 +880,7 @@ mod tests {
         let nodes = unit_patch(0.0, 0.0, 1.0);
         let u = [0.0; 18];
         let low = rect([-1.0, -1.0], [2.0, 1e-6]);
-        if let Some(m) = modify_patch(&low, &nodes, &u, &[false; N_NODES], &[false; N_NODES]) {
+        if let Some(m) = modify_free(&low, &nodes, &u) {
             check_partition(&m, 1.0);
             assert!(m.nodes[3][1] >= MIN_FRACTION * 0.5 - 1e-15);
         }
@@ -894,7 +890,7 @@ mod tests {
         assert!(modify_patch(&half, &nodes, &u, &fixed, &[false; N_NODES]).is_none());
         // A thin strip entering and leaving through the bottom edge.
         let strip = rect([0.4, -1.0], [0.6, 0.3]);
-        assert!(modify_patch(&strip, &nodes, &u, &[false; N_NODES], &[false; N_NODES]).is_none());
+        assert!(modify_free(&strip, &nodes, &u).is_none());
     }
 
     /// The bar's root on the cylinder: the crossed circle edge's midpoint slides along the
