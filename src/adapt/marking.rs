@@ -80,7 +80,7 @@ pub fn cell_flags(patch_flags: &[bool]) -> Vec<bool> {
 }
 
 /// Patches whose indicator is below `fraction` of the mean patch indicator: candidates for
-/// coarsening (see [`crate::mesh::QuadMesh::coarsen`]).
+/// coarsening (see [`crate::mesh::QuadMesh::adapt`]).
 pub fn coarsen_candidates(eta: &[f64], fraction: f64) -> Vec<bool> {
     let mean = eta.iter().map(|v| v.abs()).sum::<f64>() / eta.len().max(1) as f64;
     eta.iter().map(|v| v.abs() < fraction * mean).collect()

@@ -31,10 +31,14 @@
 //! that decides the affiliation interpolated by the unmodified Q1 functions (the frozen state
 //! of the geometric fixed point). A crossing is kept at least [`MIN_FRACTION`] of a cell edge
 //! away from the vertices, so no triangle degenerates (this moves the discrete interface by at
-//! most that fraction of a cell where it passes close to a vertex). Every other case — more
-//! crossings, two on one edge, a crossed edge on the domain boundary, hanging nodes, a
-//! triangle that would be inverted or would contain points of both phases — keeps the
-//! unmodified patch and its subdivided cut rule ([`super::affiliation::cut_quadrature`]).
+//! most that fraction of a cell where it passes close to a vertex). A crossed edge on the
+//! domain boundary is modified only where the boundary is marked sliding (the cylinder under
+//! the bar's root in fsi-1, `FsiParams::sliding_ids`): its midpoint slides along the circle
+//! through the edge's three nodes, and the phase there is that of the closure of `Ŝ` (the
+//! base lies on `∂Ŝ`). Every other case — more crossings, two on one edge, a crossed edge on
+//! another boundary, hanging nodes, a triangle that would be inverted or would contain points
+//! of both phases — keeps the unmodified patch and its subdivided cut rule
+//! ([`super::affiliation::cut_quadrature`]).
 //!
 //! Neighbouring patches share the moved midpoint of their common edge: [`modified_patches`]
 //! computes it from the edge alone (canonical orientation, bitwise equal from both sides) and

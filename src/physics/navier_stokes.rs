@@ -495,7 +495,7 @@ pub struct NsTestScratch {
     face_test: FaceValues,
     stiffness: [[f64; N_NODES]; N_NODES],
     /// Evaluate the continuous form (without LPS) on the patch map with curved boundary faces
-    /// bent ([`bent_jacobian`]); default `true`. With `false` it is evaluated on the bilinear
+    /// bent (`bent_jacobian`); default `true`. With `false` it is evaluated on the bilinear
     /// cells of the discrete domain.
     pub curved_boundaries: bool,
 }
@@ -539,7 +539,7 @@ impl NavierStokes {
     ///
     /// Without `with_lps` it is the *continuous* form `R(U_h)(ψ)`, evaluated on the exact
     /// domain up to `O(h³)`: patches with a face on a curved boundary use the bent map of
-    /// [`bent_jacobian`] (unless [`NsTestScratch::curved_boundaries`] is off). The Q1 solution
+    /// `bent_jacobian` (unless [`NsTestScratch::curved_boundaries`] is off). The Q1 solution
     /// is transported with the map (it still vanishes on the bent no-slip face), so the
     /// DWR estimate `-R(U_h)(I^{(2)}_{2h} z_h) + R_h(U_h)(z_h)` also contains the error of the
     /// polygonal boundary approximation (see [`crate::adapt::estimator`]). The DWR estimator

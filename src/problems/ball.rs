@@ -31,7 +31,7 @@
 //! converged state solves the implicit scheme; its derivative is left out of the Jacobian
 //! (the affiliation is frozen there as well). The neglected derivative nearly cancels:
 //! `∂/∂u [ (v − v^{n−1}∘T^{-1})/k + (v − w)·∇v ] = (∇v^{n−1} − ∇v)·δu/k = O(k)`.
-//! Newton: Deuflhard's natural monotonicity test ([`newton::solve_natural`]) in the scaled norm
+//! Newton: Deuflhard's natural monotonicity test ([`crate::solver::newton::solve_natural`]) in the scaled norm
 //! of `v` and `u`, stopping at `‖R‖ ≤ load_rel_tol · ‖R_load‖` (`R_load`: the residual of the
 //! resting ball under gravity). A step whose Newton iteration fails is repeated as two half
 //! steps (up to [`BallParams::max_halvings`] times); then the run stops with the error, its

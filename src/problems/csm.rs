@@ -1310,7 +1310,7 @@ pub(crate) fn solid_motion(
 /// of `x`: `x − u(x) ∈ Ŝ`, `J = det(I − ∇u)` in `[det_min, 1/det_min]` (∇u from the patch
 /// the point locator finds for the node).
 ///
-/// Why not `x − u(x) ∈ Ŝ` alone ([`solid_motion`]): nodes the kernel treats as fluid then
+/// Why not `x − u(x) ∈ Ŝ` alone (`solid_motion`): nodes the kernel treats as fluid then
 /// count as solid; at g = 8 on level 5 a strip of nodes beyond the bar's end with
 /// `J ∈ [−0.70, 0.34]` (fluid in the kernel) moves with the extension
 /// (`docs/results/csm1.md`).

@@ -22,10 +22,10 @@
 //!    patch ([`crate::adapt::estimator::jacobian_dual_estimate`], the same kernel and code as
 //!    the fsi-1 drag estimate, [`fsi1::drag_estimate`]).
 //! 3. Mark as fsi-1's DWR: error balancing on the patch values plus every cut cell
-//!    ([`fsi1::dwr_flags`]); refine (no coarsening), transfer the solution (exact: the old
+//!    (`fsi1::dwr_flags`); refine (no coarsening), transfer the solution (exact: the old
 //!    Q1 function is in the new space), and go to the stationary limit on the new, fixed mesh
 //!    by the pseudo-time path from the transferred state (full gravity, half the motion per
-//!    step; a stationary Newton solve from there fails, see [`solve_on_mesh`]).
+//!    step; a stationary Newton solve from there fails, see `solve_on_mesh`).
 //!    [`CsmRefinement::Interface`] instead refines to one more interface level (for the
 //!    comparison in `docs/results/csm1_dwr.md`, by the same solver path).
 //! 4. Before each estimate: the geometric fixed point from the pseudo-time limit ([`settle`]),
@@ -276,7 +276,7 @@ pub struct CsmDwrSettings {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CsmRefinement {
-    /// The DWR marking ([`fsi1::dwr_flags`]).
+    /// The DWR marking (`fsi1::dwr_flags`).
     #[default]
     Dwr,
     /// For comparison, by the same solver path: the interface mesh of one more level
@@ -649,7 +649,7 @@ pub fn settle(
 pub const SETTLE_MAX_FP: usize = 15;
 
 /// The fraction of [`csm::PseudoTime::max_move_cells`] used on the refined meshes
-/// ([`solve_on_mesh`]).
+/// (`solve_on_mesh`).
 pub const REFINED_MESH_MOVE: f64 = 0.5;
 
 #[cfg(test)]
