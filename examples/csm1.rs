@@ -334,8 +334,9 @@ const SMALL_ALPHA_RUNS: [(&str, &str, &str); 10] = [
 
 /// g = 8 with the free-slip bottom (`--bottom-free-slip`): folder, `--alpha-u`,
 /// `--k-max` / `--ramp` (s).
-const FREE_SLIP_RUNS: [(&str, &str, &str); 2] = [
+const FREE_SLIP_RUNS: [(&str, &str, &str); 3] = [
     ("s9_g8_fs_nested", "1", "0.5 / 10"),
+    ("s10_g8_fs_nested_auh", "", "0.5 / 10"),
     ("s9_g8_fs_l5_rest", "1", "0.5 / 10"),
 ];
 
@@ -508,6 +509,7 @@ is the contact: the solid's points next to the wall may slide.
 ```
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6 --nested --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s9_g8_fs_nested
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 5 --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s9_g8_fs_l5_rest
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6 --nested --alpha-u 1,0.5,0.25 --bottom-free-slip --out docs/results/csm1/s10_g8_fs_nested_auh
 ```"##;
 
 const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with the free-slip bottom**: level 6 (nested,
@@ -526,7 +528,11 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   what csm-1 at g = 8 tests, and this discretization has no contact model (the wall acts only
   through the film of extension points that the J guard keeps fluid); the seed's reference is
   as path- and film-dependent. α_u = 1 in these runs because α_u = 1e-2 breaks the g = 8 path
-  at the bar's end corner (above)."##;
+  at the bar's end corner (above).
+* **α_u ∝ h does not change this** (session 10, `s10_g8_fs_nested_auh/`, α_u = 1 / 0.5 / 0.25
+  on levels 4 / 5 / 6, 12 min): (−63.622, −188.473), (−64.876, −189.861), (−66.452,
+  −191.828)e-3, level 6 0.61 % / 0.27 %; the increments grow (u_x 1.25e-3 then 1.58e-3, u_y
+  1.39e-3 then 1.97e-3), so the g = 8 drift is the contact's, not the extension's."##;
 
 const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
 patch has one pair of deformation rows, and in a cut patch they carry both terms:
