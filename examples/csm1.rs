@@ -432,8 +432,8 @@ const INTRO_ALPHA: &str = r##"The Q2 patch element, J guard and pseudo-time path
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5,6 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g2_nested
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g2_nested_au0.1
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6 --nested --alpha-u 1e-2 --out docs/results/csm1/s9_g4_nested
-cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5,6 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3 --out docs/results/csm1/s10_g2_nested_auh
-cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3 --out docs/results/csm1/s10_g4_nested_auh
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --max-steps 300 --gravity 2 --levels 3,4,5,6,7 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3,1.25e-3 --out docs/results/csm1/s10_g2_nested_auh
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6,7 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3,1.25e-3 --out docs/results/csm1/s10_g4_nested_auh
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g4_nested_au0.1
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,4,5,6 --alpha-u 0.1,0.01 --nested --out docs/results/csm1/s9_g8_cont
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 4 --alpha-u 1e-2 --out docs/results/csm1/s9_g2_l4_au1e-2   # likewise 1e-3, 1e-4
@@ -459,16 +459,19 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   −122.376 / −122.226, u_x = −25.391 / −25.236 / −25.352 / −25.285 (changes 0.31e-3, 0.29e-3,
   0.15e-3 in u_y, alternating around ≈ −122.25e-3, between Wick's (−25.33, −122.30) and the
   Lagrangian P3 values (−25.456, −122.614)). The seed's Eulerian values: −121.25 / −122.16.
-* **α_u ∝ h from level 4 on, no guard (criterion 4; session 10)** (`--levels 3,4,5,6 --alpha-u
-  1e-2,1e-2,5e-3,2.5e-3`, folders `s10_g2_nested_auh/`, `s10_g4_nested_auh/`, about 6 and 5 min):
-  the consistency velocity ~ α_u/h stops growing (g = 2 level 6: max |v| 6.8e-3 against
-  0.019 m/s with the fixed 1e-2) and the levels converge for both loads. g = 2: u_y = −65.999 /
-  −65.976 / −65.961 on levels 4 / 5 / 6 (changes 0.023e-3, 0.015e-3), u_x = −7.166 / −7.160 /
-  −7.156; level 6 (−7.156, −65.961)e-3, 0.43 % / 0.21 %. g = 4: u_y = −122.084 / −122.502 /
-  −122.522 (changes 0.42e-3, 0.020e-3), u_x = −25.236 / −25.407 / −25.413; level 6
-  (−25.413, −122.522)e-3, 0.33 % / 0.18 % beyond Wick's values, between them and the
-  Lagrangian P3 values (−25.456, −122.614). The changes shrink, but not at one rate (g = 2:
-  factor 1.5, g = 4: factor 21 — level 4 still has the fixed 1e-2), so no order is fitted. The
+* **α_u ∝ h from level 4 on, no guard (criterion 4; session 10)** (`--levels 3,4,5,6,7
+  --alpha-u 1e-2,1e-2,5e-3,2.5e-3,1.25e-3`, folders `s10_g2_nested_auh/`, `s10_g4_nested_auh/`,
+  about 20 min each with the two side by side; level 7: h_min 0.0005, 132,670 / 137,580
+  unknowns, 15 / 9 steps of ≈ 80 s): the consistency velocity ~ α_u/h stops growing (g = 2
+  level 6: max |v| 6.8e-3 against 0.019 m/s with the fixed 1e-2). g = 2: u_y = −65.999 /
+  −65.976 / −65.961 / −66.005 on levels 4 / 5 / 6 / 7, u_x = −7.166 / −7.160 / −7.156 /
+  −7.166; level 7 (−7.166, −66.005)e-3, 0.29 % / 0.14 %. g = 4: u_y = −122.084 / −122.502 /
+  −122.522 / −122.434, u_x = −25.236 / −25.407 / −25.413 / −25.376; level 7 (−25.376,
+  −122.434)e-3, 0.18 % / 0.11 % beyond Wick's values — but its monitor still moved by
+  0.008e-3 per step when the stationary test (5e-3 relative per step) stopped it, towards the
+  reference. So the levels stay within 0.2 % (g = 2) and 0.35 % (g = 4) of each other and of
+  the references, the changes shrink from level 3 to 6, and level 7 moves back by 0.04e-3 /
+  0.09e-3: bounded, **not a clean convergence rate**; no order is fitted. The
   nested start from the previous level's state needs no strain guard at α_u = 5e-3 and 2.5e-3
   (the from-rest paths broke at 1e-3, the mechanism below). The same schedule with the strain
   guard 0.25 (session 9, `s9_g2_nested_auh/`, `s9_g4_nested_auh/`) gives g = 2 −65.969 / −65.959
