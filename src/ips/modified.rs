@@ -144,6 +144,31 @@ fn boundary_curve(a: [f64; 2], m: [f64; 2], b: [f64; 2]) -> impl Fn(f64) -> [f64
     }
 }
 
+/// Gradients of the three barycentric coordinates of the triangle `p` (the P1 functions of a
+/// modified patch's triangle; constant on it).
+pub fn barycentric_gradients(p: [[f64; 2]; 3]) -> [[f64; 2]; 3] {
+    let det = 2.0 * triangle_area(p);
+    std::array::from_fn(|i| {
+        let (b, c) = (p[(i + 1) % 3], p[(i + 2) % 3]);
+        [(b[1] - c[1]) / det, (c[0] - b[0]) / det]
+    })
+}
+
+/// The crossing parameter in `[0, 1]` of a phase change along a path, by bisection:
+/// `same(t)` tells whether the point at `t` has the phase of the start.
+fn bisect(same: impl Fn(f64) -> bool) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..BISECTION_STEPS {
+        let mid = 0.5 * (lo + hi);
+        if same(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Largest interior angle (radians) of a triangle.
 fn max_angle(p: [[f64; 2]; 3]) -> f64 {
     let mut m = 0.0f64;
@@ -241,16 +266,7 @@ impl Local<'_> {
             (x, r, self.phase(r, initial_point(x, u)))
         };
         let s0 = at(0.0).2;
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..BISECTION_STEPS {
-            let m = 0.5 * (lo + hi);
-            if at(m).2 == s0 {
-                lo = m;
-            } else {
-                hi = m;
-            }
-        }
-        let s = (0.5 * (lo + hi)).clamp(MIN_FRACTION, 1.0);
+        let s = bisect(|t| at(t).2 == s0).clamp(MIN_FRACTION, 1.0);
         let (x, r, _) = at(s);
         (x, r)
     }
@@ -274,16 +290,7 @@ impl Local<'_> {
             self.solid.contains(initial_point(x, u))
         };
         let s0 = solid_at(0.0);
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..BISECTION_STEPS {
-            let mid = 0.5 * (lo + hi);
-            if solid_at(mid) == s0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let mut s = 0.5 * (lo + hi);
+        let mut s = bisect(|t| solid_at(t) == s0);
         if vertex == p {
             s = s.max(MIN_FRACTION);
         } else {
@@ -346,16 +353,7 @@ impl Local<'_> {
         if self.at(to).1 == s0 {
             return None;
         }
-        let (mut lo, mut hi) = (0.0, 1.0);
-        for _ in 0..BISECTION_STEPS {
-            let mid = 0.5 * (lo + hi);
-            if self.at(point(mid)).1 == s0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        Some(0.5 * (lo + hi))
+        Some(bisect(|t| self.at(point(t)).1 == s0))
     }
 }
 

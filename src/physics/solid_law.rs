@@ -281,13 +281,20 @@ pub struct NeoHookeEulerian {
 }
 
 impl NeoHookeEulerian {
-    /// Cauchy stress at `grad_u`; `NaN` entries if $\mathbf F$ is singular or $J \le 0$.
-    pub fn stress(&self, grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+    /// `(A, J, σ_s)` at `grad_u`.
+    fn state(&self, grad_u: &Matrix2<f64>) -> (Matrix2<f64>, f64, Matrix2<f64>) {
         let f = deformation_gradient(grad_u);
         let j = det2(&f);
         let a = inverse2(&f);
-        j * (self.mu * (a * a.transpose() - Matrix2::identity())
-            - Matrix2::identity() * (self.lambda * j.ln()))
+        let sigma = j
+            * (self.mu * (a * a.transpose() - Matrix2::identity())
+                - Matrix2::identity() * (self.lambda * j.ln()));
+        (a, j, sigma)
+    }
+
+    /// Cauchy stress at `grad_u`; `NaN` entries if $\mathbf F$ is singular or $J \le 0$.
+    pub fn stress(&self, grad_u: &Matrix2<f64>) -> Matrix2<f64> {
+        self.state(grad_u).2
     }
 
     /// The stress and its derivatives `tangent[k][l]` $= \partial\sigma_s/\partial(\nabla\mathbf u)_{kl}$:
@@ -298,12 +305,7 @@ impl NeoHookeEulerian {
         &self,
         grad_u: &Matrix2<f64>,
     ) -> (Matrix2<f64>, [[Matrix2<f64>; 2]; 2]) {
-        let f = deformation_gradient(grad_u);
-        let j = det2(&f);
-        let a = inverse2(&f);
-        let sigma = j
-            * (self.mu * (a * a.transpose() - Matrix2::identity())
-                - Matrix2::identity() * (self.lambda * j.ln()));
+        let (a, j, sigma) = self.state(grad_u);
         let d = |k: usize, l: usize| {
             let mut w = Matrix2::zeros();
             w[(k, l)] = 1.0;

@@ -351,10 +351,7 @@ pub fn tip_deformation(
                 ((b[0] - pt[0]) * (c[1] - pt[1]) - (c[0] - pt[0]) * (b[1] - pt[1])) / det
             };
             let l = [lam(0), lam(1), lam(2)];
-            let grads = std::array::from_fn(|i| {
-                let (b, c) = (p[(i + 1) % 3], p[(i + 2) % 3]);
-                [(b[1] - c[1]) / det, (c[0] - b[0]) / det]
-            });
+            let grads = crate::ips::modified::barycentric_gradients(p);
             let worst = l[0].min(l[1]).min(l[2]);
             if best.as_ref().is_none_or(|b| worst > b.0) {
                 best = Some((worst, t.nodes, l, grads));
@@ -739,6 +736,8 @@ pub fn boundary_force_parts(
     let svk = SolidLaw::new(p.solid_model, p.mu_s, p.lambda_s);
     let rect = TUREK_HRON_BAR_RECTANGLE;
     let mut fv = FaceValues::new(dofs.fe(), dofs.fe().degree() + 2);
+    // The same Gauss rule along a modified patch's triangle edges.
+    let edge_rule = crate::fe::quadrature::gauss_1d(dofs.fe().degree() + 2);
     let mut force = [[0.0; 2]; 2];
     // `-σ n w` at the circle point `xq` with `u`, `∇u`, `∇v`, `p` there, and the part it
     // belongs to: the solid's stress where the initial point lies in the bar's rectangle, else
@@ -796,13 +795,10 @@ pub fn boundary_force_parts(
                         continue;
                     };
                     let pt = t.nodes.map(|k| m.nodes[k]);
-                    let det = (pt[1][0] - pt[0][0]) * (pt[2][1] - pt[0][1])
-                        - (pt[2][0] - pt[0][0]) * (pt[1][1] - pt[0][1]);
+                    let grads = crate::ips::modified::barycentric_gradients(pt);
                     let mut gv = [[0.0; 2]; 2];
                     let mut gu = [[0.0; 2]; 2];
-                    for i in 0..3 {
-                        let (b, c) = (pt[(i + 1) % 3], pt[(i + 2) % 3]);
-                        let g = [(b[1] - c[1]) / det, (c[0] - b[0]) / det];
+                    for (i, g) in grads.iter().enumerate() {
                         let node = gn[t.nodes[i]];
                         for a in 0..2 {
                             for d in 0..2 {
@@ -824,8 +820,7 @@ pub fn boundary_force_parts(
                     if n[0] * (third[0] - pa[0]) + n[1] * (third[1] - pa[1]) > 0.0 {
                         n = [-n[0], -n[1]];
                     }
-                    let (qs, qw) = crate::fe::quadrature::gauss_1d(dofs.fe().degree() + 2);
-                    for (&s, &w) in qs.iter().zip(&qw) {
+                    for (&s, &w) in edge_rule.0.iter().zip(&edge_rule.1) {
                         let val = |field: usize| {
                             (1.0 - s) * x[gn[ka] * nf + field] + s * x[gn[kb] * nf + field]
                         };
