@@ -348,18 +348,19 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
         ball::write_plots(&args.out, &plot_runs)?
     };
     if !args.compare.is_empty() {
-        let chosen: Vec<PlotRun> = args
+        let chosen = args
             .compare
             .iter()
-            .filter_map(|name| {
-                let r = runs.iter().find(|r| &r.name == name);
-                if r.is_none() {
-                    eprintln!("--compare: no run `{name}` in {}", args.out.display());
-                }
-                r
+            .map(|name| {
+                runs.iter()
+                    .find(|r| &r.name == name)
+                    .map(plot_run)
+                    .ok_or_else(|| eulerfsi::Error::InvalidParameter {
+                        name: "compare".into(),
+                        reason: format!("no run `{name}` in {}", args.out.display()),
+                    })
             })
-            .map(plot_run)
-            .collect();
+            .collect::<eulerfsi::Result<Vec<PlotRun>>>()?;
         let dir = args.out.join(&args.compare_dir);
         std::fs::create_dir_all(&dir).map_err(|e| eulerfsi::Error::io(&dir, e))?;
         for f in ball::write_plots(&dir, &chosen)? {
