@@ -75,7 +75,7 @@ struct Args {
     #[arg(long, default_value_t = 10)]
     vtu_every: usize,
     /// The run whose snapshots the report shows (if absent: the longest run with snapshots).
-    #[arg(long, default_value = "lmwfc0.5_p7_h4_k0.01")]
+    #[arg(long, default_value = "lmwfc0.5_g4.8_s11_h5_k0.01")]
     snapshot_run: String,
     /// The time-series plots show the runs that reached at least this time.
     #[arg(long, default_value_t = 1.5)]
@@ -95,9 +95,14 @@ struct Args {
     /// faer's LU (COLAMD) of the equilibrated matrix instead of the multifrontal LU (default).
     #[arg(long)]
     colamd_lu: bool,
-    /// Locally modified finite elements on the interface patches (`FsiParams::locally_modified`).
-    #[arg(long)]
+    /// Locally modified finite elements on the interface patches (`FsiParams::locally_modified`):
+    /// the default; the flag is accepted for the old command lines of the records.
+    #[arg(long, conflicts_with = "cut_rule")]
     locally_modified: bool,
+    /// The cut-cell quadrature on interface patches instead of the locally modified patches
+    /// (γ_s is not calibrated for it).
+    #[arg(long)]
+    cut_rule: bool,
     /// Fail a step whose re-frozen Newton solve fails (no `BallParams::geometry_fallback`).
     #[arg(long)]
     no_geometry_fallback: bool,
@@ -158,7 +163,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton.verbose = args.verbose;
                 p.fix_u_bottom = args.fix_u_bottom && !args.free_u_bottom;
                 p.multifrontal = !args.colamd_lu;
-                p.fsi.locally_modified = args.locally_modified;
+                p.fsi.locally_modified = args.locally_modified || !args.cut_rule;
                 p.newton.max_iterations = args.newton_max_iter;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
@@ -520,14 +525,17 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     let _ = writeln!(
         md,
         "\n## Table 6.4 analogue: fall and bounce-off velocity\n\n\
-         `J_v = ∫_S v_y` at its first minimum (contact C, seed `t_C ≈ {}`) and its maximum after \
+         `first contact`: the first time the ball enters the last layer of cells (gap < h, \
+         interpolated; the seed's `t_C ≈ {}`, which `ball::GAMMA_S` is calibrated to on h = 2^-5, \
+         k = 0.01). `J_v = ∫_S v_y` at its first minimum (the largest fall velocity C; in the seed \
+         at the first contact, here earlier) and its maximum after \
          the bounce (B, seed `t_B ≈ {}`); time and value at the vertex of the parabola through the \
          extreme step and its neighbours (the sampled value in parentheses), the mean velocity \
          `J_v/J_vol` at the sample, and the deviation from the seed's value on the same h and k. \
          `gap(C)`, `gap(B)`: the gap between ball and bottom at the step nearest to C and B (B is \
          the largest `J_v` after it turns positive, a bounce-off only if the gap grows; see the \
          contact table).\n\n\
-         | run | t_C | J_v(C) | mean v_y(C) | seed | dev. | gap(C) | t_B | J_v(B) | seed | dev. | gap(B) |\n|---|---|---|---|---|---|---|---|---|---|---|---|",
+         | run | γ_s | first contact | dev. | t(C) | J_v(C) | mean v_y(C) | seed | dev. | gap(C) | t_B | J_v(B) | seed | dev. | gap(B) |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ball::T_CONTACT_SEED,
         ball::T_BOUNCE_SEED
     );
@@ -568,10 +576,14 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
             }
             None => ("not reached | ".into(), String::new(), String::new()),
         };
+        let (fc, fc_dev) = match res.first_contact {
+            Some(t) => (format!("{t:.4}"), pct(t, ball::T_CONTACT_SEED)),
+            None => ("not reached".into(), String::new()),
+        };
         let _ = writeln!(
             md,
-            "| {} | {c_cell} | {c_seed} | {c_dev} | {c_gap} | {b_cell} | {b_seed} | {b_dev} | {b_gap} |",
-            r.name
+            "| {} | {} | {fc} | {fc_dev} | {c_cell} | {c_seed} | {c_dev} | {c_gap} | {b_cell} | {b_seed} | {b_dev} | {b_gap} |",
+            r.name, r.params.fsi.gravity
         );
     }
     let _ = writeln!(

@@ -1,13 +1,14 @@
 //! Falling ball: a short coarse run (release build: `cargo test --release --test ball`).
 //!
 //! h = 2^-3 (16 × 16 cells, the ball 3.2 cells in radius), k = 0.02, the first 0.3 s of the
-//! free fall. What is checked, and why the bounds are what they are (all measured on this
+//! free fall, with the defaults (locally modified interface patches, `γ_s = ball::GAMMA_S`). What is checked, and why the bounds are what they are (all measured on this
 //! configuration, see docs/results/falling_ball.md):
 //!
 //! 1. The ball falls: `J_v < 0` and decreasing at every step, the gap to the bottom decreasing.
 //! 2. Mass: `max_t |J_mass − ρ̂_s π r²| / (ρ̂_s π r²)` stays below 0.5 %. On this mesh the ball
 //!    is resolved by a few cells; the mass error comes from the Q1 representation of `x − u(x)`
-//!    and the cut quadrature: measured 1.5e-3, so the bound is about 3× the measured value.
+//!    and the interface patches: measured 2.9e-3 (1.5e-3 with the cut-cell quadrature), so the
+//!    bound is 1.7× the measured value.
 //! 3. Early acceleration. A rigid cylinder accelerated from rest in an unbounded inviscid fluid
 //!    has the added mass `ρ_f V`, so with `ρ_f = ρ̂_s` and gravity on the solid only its
 //!    acceleration is `γ_s/2`; the bottom wall raises the added mass (`C_a > 1`), the open top
@@ -15,10 +16,11 @@
 //!    (`c_p = ((λ+2μ)/ρ)^{½} ≈ 7.7 m/s`) its interior falls nearly freely before the surface
 //!    pressure reaches it, so the mean acceleration starts near `γ_s` and relaxes towards the
 //!    rigid value; drag is small at these speeds. Measured mean acceleration of `J_v/J_vol`
-//!    over `[0.1, 0.3]`: 0.281 γ_s here (`C_a = γ_s/a − 1 = 2.6`; the coarse mesh adds
-//!    numerical drag), 0.38 γ_s on h = 2^-5, k = 0.01 (`C_a ≈ 1.6`). Checked: `a/γ_s` in
-//!    `[1/(1 + 3.5), 1/(1 + 1)]`, i.e. at least the unbounded rigid added mass and at most
-//!    3.5; and the first step faster than that (the elastic start; measured 0.77 γ_s).
+//!    over `[0.1, 0.3]`: 0.334 γ_s here (`C_a = γ_s/a − 1 = 2.0`; 0.281 γ_s with the cut-cell
+//!    quadrature: the coarse mesh adds numerical drag), 0.38 γ_s on h = 2^-5, k = 0.01
+//!    (`C_a ≈ 1.6`). Checked: `a/γ_s` in `[1/(1 + 3.5), 1/(1 + 1)]`, i.e. at least the unbounded
+//!    rigid added mass and at most 3.5; and the first step faster than that (the elastic start;
+//!    measured 0.68 γ_s).
 use eulerfsi::problems::ball::{self, BallParams};
 
 #[test]

@@ -128,9 +128,14 @@ pub struct BallArgs {
     #[arg(long)]
     pub colamd_lu: bool,
     /// Locally modified finite elements on the interface patches (`ips::modified`: the nodes
-    /// slide onto the interface, P1 on eight triangles) in the frozen-domain Newton problems.
-    #[arg(long)]
+    /// slide onto the interface, P1 on eight triangles) in the frozen-domain Newton problems:
+    /// the default (the calibration of γ_s uses them); the flag is accepted for old command lines.
+    #[arg(long, conflicts_with = "cut_rule")]
     pub locally_modified: bool,
+    /// The cut-cell quadrature on interface patches instead of the locally modified patches
+    /// (γ_s is not calibrated for it: the ball reaches the last cell layer about 0.1 s earlier).
+    #[arg(long)]
+    pub cut_rule: bool,
     /// Fail a step whose re-frozen Newton solve fails instead of keeping the previous
     /// geometric iterate's converged solution (`BallParams::geometry_fallback`).
     #[arg(long)]
@@ -209,7 +214,7 @@ impl BallArgs {
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
         p.multifrontal = !self.colamd_lu;
-        p.fsi.locally_modified = self.locally_modified;
+        p.fsi.locally_modified = self.locally_modified || !self.cut_rule;
         p.geometry_fallback = !self.no_geometry_fallback;
         p.wall_film = self.wall_film;
         p
@@ -473,6 +478,7 @@ mod tests {
             fix_u_bottom: false,
             colamd_lu: false,
             locally_modified: false,
+            cut_rule: false,
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
             resume: false,

@@ -93,13 +93,16 @@
 //! * `cut_depth = 3`: cut patches integrated on `h/8` sub-squares.
 //!
 //! # γ_s
-//! The seed does not state the gravity of the solid. [`GAMMA_S`] was meant to be fixed once by
-//! matching the first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01`. It is still a
-//! provisional estimate from the free-fall phase (see its docs): the runs now reach the wall, but
-//! the first minimum of `J_v` (the seed's `t_C`) comes 0.17–0.25 above it (t = 0.736 on
-//! h = 2^-5, locally modified), so matching its time would need γ_s ≈ 2.7 and miss the seed's
-//! fall velocity by ≈ 23 %, while γ_s = 4.5 gives that velocity within 1 %
-//! (`docs/results/falling_ball.md`).
+//! The seed does not state the gravity of the solid. [`GAMMA_S`] = 4.8 is fixed once by
+//! matching the seed's first-contact time `t_C ≈ 0.952` on `h = 2^{-5}`, `k = 0.01` with the
+//! defaults (locally modified patches, wall film 0.5 h, St. Venant–Kirchhoff). "First contact" is
+//! taken as the seed's Fig. 6.5 shows it: the ball enters the last layer of cells, i.e. the
+//! first time the [`gap`] falls below `h` (linear interpolation between steps). Measured
+//! (runs `cal_lm_g*_h5_k0.01`): γ_s = 4.8 → 0.9509, γ_s = 5.0 → 0.9239, γ_s = 4.5 → 0.99 (an
+//! earlier code version). The first minimum of `J_v` is a different event here: it comes at
+//! t = 0.72, 0.17 above the wall (the fluid pushed out of the narrowing gap decelerates the ball
+//! before the last layer); matching *its* time would need γ_s ≈ 2.7. Everything else in
+//! `docs/results/falling_ball.md` is a prediction.
 
 use crate::assembly::Assembler;
 use crate::error::{Error, Result};
@@ -132,16 +135,10 @@ pub const T_CONTACT_SEED: f64 = 0.952;
 /// The time of the largest bounce-off velocity in the seed (`t_B`).
 pub const T_BOUNCE_SEED: f64 = 1.105;
 
-/// Gravity `γ_s` of the solid (m/s²). **Provisional, not calibrated**: the intended
-/// calibration (the first minimum of `J_v` at `t_C = 0.952` on `h = 2^{-5}`, `k = 0.01`) was not
-/// done, because that minimum comes well above the wall here (see the module docs and
-/// `docs/results/falling_ball.md`). The value
-/// comes from the free-fall phase of the run with `γ_s = 2` on `h = 2^{-5}`: there
-/// `dv/dt ≈ 0.42 γ_s − 0.85 v` (added mass and a fitted linear drag, mean velocity `v`), and this
-/// law reaches the seed's fall of `0.6 − h ≈ 0.57` at `t = 0.952` for `γ_s ≈ 3.9` (with
-/// `J_v ≈ −0.53` there, near the seed's −0.4977); rounded up to 4.5 for the drag growing faster
-/// than linearly. Measured with it on `h = 2^{-5}`: `J_v` levels off at −0.46 from `t ≈ 0.6`.
-pub const GAMMA_S: f64 = 4.5;
+/// Gravity `γ_s` of the solid (m/s²), calibrated by the first-contact time (module docs, "γ_s"):
+/// with the default [`BallParams`] on `h = 2^{-5}`, `k = 0.01` the ball enters the last layer
+/// of cells (gap `< h`) at t = 0.9509 (seed: `t_C ≈ 0.952`).
+pub const GAMMA_S: f64 = 4.8;
 
 /// Boundary ids of the container.
 pub mod ids {
@@ -285,6 +282,8 @@ impl Default for BallParams {
         fsi.alpha_p = 1e-4;
         fsi.deformation_scale = mu_s / (RADIUS * RADIUS);
         fsi.cut_depth = 3;
+        // The calibration of `GAMMA_S` and the contact runs use the locally modified patches.
+        fsi.locally_modified = true;
         Self {
             fsi,
             refinements: 5,
@@ -298,7 +297,7 @@ impl Default for BallParams {
             newton: NewtonSettings {
                 abs_tol: 0.0,
                 rel_tol: 1e-12,
-                max_iterations: 30,
+                max_iterations: 60,
                 max_backtracks: 8,
                 verbose: false,
             },
@@ -507,6 +506,17 @@ pub struct Extremum {
     pub vy_mean: f64,
 }
 
+/// The first time the gap between ball and bottom falls below `h`, i.e. the ball enters the
+/// last layer of cells (linear interpolation between the two steps around it; `None` if it
+/// does not). This is the seed's "first contact" (Fig. 6.5: "the time where the structure
+/// enters the last layer of elements"), which [`GAMMA_S`] is calibrated to.
+pub fn first_contact_time(rows: &[StepRow], h: f64) -> Option<f64> {
+    rows.windows(2).find_map(|w| {
+        (w[0].gap >= h && w[1].gap < h)
+            .then(|| w[0].t + (w[1].t - w[0].t) * (w[0].gap - h) / (w[0].gap - w[1].gap))
+    })
+}
+
 /// Summary of a run.
 #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct BallResult {
@@ -530,8 +540,13 @@ pub struct BallResult {
     pub mass_error_l2_rel: f64,
     /// `max |J_mass − ρ̂_s π r²| / (ρ̂_s π r²)`.
     pub mass_error_max_rel: f64,
-    /// First contact: the first minimum of `J_v`.
+    /// The largest fall velocity: the first minimum of `J_v` (the seed's `t_C`, which there is
+    /// also the first contact; here it comes well above the wall, see [`GAMMA_S`]).
     pub contact: Option<Extremum>,
+    /// First contact: the first time the ball enters the last layer of cells
+    /// ([`first_contact_time`]); [`GAMMA_S`] is calibrated by it.
+    #[serde(default)]
+    pub first_contact: Option<f64>,
     /// Largest `J_v` after the first contact, before the ball falls again.
     pub bounce: Option<Extremum>,
     /// Smallest gap and its time.
@@ -585,6 +600,7 @@ impl BallResult {
                 .map(|r| r.mass_error.abs() / exact)
                 .fold(0.0, f64::max),
             contact,
+            first_contact: first_contact_time(rows, params.h()),
             bounce,
             min_gap,
             min_volume_rel,
@@ -910,6 +926,9 @@ pub struct Factorization {
     k: f64,
     generation: usize,
     valid: bool,
+    /// The factors are faer's LU after the multifrontal LU failed on this matrix
+    /// ([`factorize_with_fallback`]); the next Jacobian goes back to the multifrontal LU.
+    fallback: bool,
 }
 
 impl Factorization {
@@ -930,6 +949,35 @@ fn new_linear_solver(multifrontal: bool) -> Box<dyn crate::solver::direct::Linea
         Box::new(crate::solver::multifrontal::MultifrontalSolver::new())
     } else {
         Box::new(ScaledSolver::new(DirectSolver::new()))
+    }
+}
+
+/// Factorizes `a` with `solver`; if that is the multifrontal LU and it fails (static pivoting
+/// with iterative refinement has no delayed pivots, so a nearly singular front at the contact can
+/// defeat it: measured once, γ_s = 5 on h = 2^-5 at t = 0.99, refined residual 1.7e-10 against
+/// the bound 1e-10), factorizes `a` again with faer's LU (COLAMD, partial pivoting) of the
+/// equilibrated matrix and returns that solver instead. Returns the solver and whether it is
+/// the fallback. The first error is returned if the fallback fails too.
+fn factorize_with_fallback(
+    mut solver: Box<dyn crate::solver::direct::LinearSolver>,
+    a: &SparseMatrix,
+    multifrontal: bool,
+) -> Result<(Box<dyn crate::solver::direct::LinearSolver>, bool)> {
+    match solver.factorize(a) {
+        Ok(()) => Ok((solver, false)),
+        Err(e) if multifrontal => {
+            let mut alt = new_linear_solver(false);
+            match alt.factorize(a) {
+                Ok(()) => {
+                    eprintln!(
+                        "ball: the multifrontal LU failed ({e}); factorized with faer's LU instead"
+                    );
+                    Ok((alt, true))
+                }
+                Err(_) => Err(e),
+            }
+        }
+        Err(e) => Err(e),
     }
 }
 
@@ -1024,34 +1072,37 @@ fn chord_newton(
         if !Factorization::is_valid(lu) {
             let a = matrix.get_or_insert_with(|| sys.new_matrix());
             sys.jacobian(x, a, &mut r)?;
-            let mut solver = match lu.take() {
-                Some(f) => f.solver,
-                None => new_linear_solver(multifrontal),
+            let solver = match lu.take() {
+                Some(f) if !f.fallback => f.solver,
+                _ => new_linear_solver(multifrontal),
             };
             let t_lu = Instant::now();
-            if let Err(e) = solver.factorize(a) {
-                if std::env::var("BALL_DEBUG_SINGULAR").is_ok() {
-                    let dofs = sys.assembler.dofs();
-                    let nf = dofs.n_fields();
-                    let msg = e.to_string();
-                    if let Some(col) = msg
-                        .split("column ")
-                        .nth(1)
-                        .and_then(|t| t.split(' ').next())
-                        .and_then(|t| t.parse::<usize>().ok())
-                    {
-                        let node = col / nf;
-                        let p = dofs.node_point(node);
-                        let u = [x[node * nf + UX], x[node * nf + UY]];
-                        eprintln!(
-                            "DEBUG singular column {col}: node {node} at {p:?} field {}, u {u:?}, X = {:?}",
-                            col % nf,
-                            initial_point(p, u)
-                        );
+            let (solver, fallback) = match factorize_with_fallback(solver, a, multifrontal) {
+                Ok(s) => s,
+                Err(e) => {
+                    if std::env::var("BALL_DEBUG_SINGULAR").is_ok() {
+                        let dofs = sys.assembler.dofs();
+                        let nf = dofs.n_fields();
+                        let msg = e.to_string();
+                        if let Some(col) = msg
+                            .split("column ")
+                            .nth(1)
+                            .and_then(|t| t.split(' ').next())
+                            .and_then(|t| t.parse::<usize>().ok())
+                        {
+                            let node = col / nf;
+                            let p = dofs.node_point(node);
+                            let u = [x[node * nf + UX], x[node * nf + UY]];
+                            eprintln!(
+                                "DEBUG singular column {col}: node {node} at {p:?} field {}, u {u:?}, X = {:?}",
+                                col % nf,
+                                initial_point(p, u)
+                            );
+                        }
                     }
+                    return Err(e);
                 }
-                return Err(e);
-            }
+            };
             if settings.verbose {
                 eprintln!(
                     "  LU ({}): {:.2} s",
@@ -1064,13 +1115,38 @@ fn chord_newton(
                 k: key.0,
                 generation: key.1,
                 valid: true,
+                fallback,
             });
             fresh = true;
             n_lu += 1;
         }
         let f = lu.as_ref().expect("factorized above");
         let mut dx: Vec<f64> = r.iter().map(|v| -v).collect();
-        f.solver.solve_in_place(&mut dx)?;
+        if let Err(e) = f.solver.solve_in_place(&mut dx) {
+            if !multifrontal || f.fallback {
+                return Err(e);
+            }
+            // The multifrontal solve's iterative refinement failed: faer's LU of the Jacobian
+            // at the current iterate (`factorize_with_fallback`).
+            let a = matrix.get_or_insert_with(|| sys.new_matrix());
+            sys.jacobian(x, a, &mut r)?;
+            let mut alt = new_linear_solver(false);
+            if alt.factorize(a).is_err() {
+                return Err(e);
+            }
+            eprintln!("ball: a multifrontal solve failed ({e}); refactorized with faer's LU");
+            dx = r.iter().map(|v| -v).collect();
+            alt.solve_in_place(&mut dx)?;
+            *lu = Some(Factorization {
+                solver: alt,
+                k: key.0,
+                generation: key.1,
+                valid: true,
+                fallback: true,
+            });
+            fresh = true;
+            n_lu += 1;
+        }
         sys.update_constraints().distribute(&mut dx);
         let mut lambda = 1.0f64;
         let mut accepted = None;
@@ -2335,6 +2411,32 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn first_contact_is_the_interpolated_entry_into_the_last_cell_layer() {
+        let row = |t: f64, gap: f64| StepRow {
+            t,
+            gap,
+            ..Default::default()
+        };
+        let h = 0.5f64.powi(5);
+        // The gap falls through h between t = 0.95 and 0.96, dips further and rises again
+        // above h (a noisy interface): the first crossing counts.
+        let rows = [
+            row(0.94, 0.05),
+            row(0.95, 0.04),
+            row(0.96, 0.02),
+            row(0.97, 0.04),
+            row(0.98, 0.01),
+        ];
+        let t = first_contact_time(&rows, h).unwrap();
+        assert!((t - (0.95 + 0.01 * (0.04 - h) / 0.02)).abs() < 1e-12, "{t}");
+        assert_eq!(first_contact_time(&rows[..2], h), None);
+        let p = BallParams::default();
+        let mut all = vec![row(0.0, 0.6)];
+        all.extend_from_slice(&rows);
+        assert_eq!(BallResult::from_rows(&p, &all).first_contact, Some(t));
+    }
 
     #[test]
     fn wall_film_keeps_the_bottom_nodes_outside_the_reference_ball() {
