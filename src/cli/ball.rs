@@ -40,7 +40,9 @@ pub enum Adaptive {
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
 #[command(
     after_help = "Seed reference (Table 6.4, h = 2^-5, k = 0.01): first contact at \
-    t_C ≈ 0.952 with J_v = -0.4977, bounce-off maximum J_v = 0.320 at t_B ≈ 1.105."
+    t_C ≈ 0.952 with J_v = -0.4977, bounce-off maximum J_v = 0.320 at t_B ≈ 1.105. γ_s is \
+    calibrated by the first contact (the ball entering the last cell layer); the largest fall \
+    velocity comes earlier here, 0.17 above the wall."
 )]
 pub struct BallArgs {
     /// Fluid density ρ_f in kg/m³ (finite, > 0).
@@ -355,6 +357,9 @@ fn cycle_record(r: &BallResult) -> CycleRecord {
     values.insert("mass_error_l2_rel".into(), r.mass_error_l2_rel);
     values.insert("min_gap".into(), r.min_gap.0);
     values.insert("min_volume_rel".into(), r.min_volume_rel.0);
+    if let Some(t) = r.first_contact {
+        values.insert("t_first_contact".into(), t);
+    }
     if let Some(c) = r.contact {
         values.insert("t_contact".into(), c.t);
         values.insert("jv_contact".into(), c.jv);
@@ -396,10 +401,19 @@ fn summary(r: &BallResult, ctx: &RunContext, vtu: bool) -> String {
         v.map(|v| format!("{v:.4}"))
             .unwrap_or_else(|| "not reached".into())
     };
-    let rows: [(&str, Option<f64>, f64); 4] = [
-        ("t_C", r.contact.map(|e| e.t), ball::T_CONTACT_SEED),
+    let rows: [(&str, Option<f64>, f64); 5] = [
         (
-            "J_v at contact",
+            "first contact t_C (gap < h)",
+            r.first_contact,
+            ball::T_CONTACT_SEED,
+        ),
+        (
+            "t of largest fall velocity",
+            r.contact.map(|e| e.t),
+            ball::T_CONTACT_SEED,
+        ),
+        (
+            "J_v largest fall velocity",
             r.contact.map(|e| e.jv),
             ball::SEED_FALL_VELOCITY[0][0],
         ),
