@@ -954,8 +954,9 @@ fn new_linear_solver(multifrontal: bool) -> Box<dyn crate::solver::direct::Linea
 
 /// Factorizes `a` with `solver`; if that is the multifrontal LU and it fails (static pivoting
 /// with iterative refinement has no delayed pivots, so a nearly singular front at the contact can
-/// defeat it: measured once, γ_s = 5 on h = 2^-5 at t = 0.99, refined residual 1.7e-10 against
-/// the bound 1e-10), factorizes `a` again with faer's LU (COLAMD, partial pivoting) of the
+/// defeat it: measured in three runs near the wall, γ_s = 5 on h = 2^-5 at t = 0.99, k = 0.005 at
+/// t = 0.905, h = 2^-6 at t = 0.68, refined residuals 1.7e-10 … 3.2e-10 against the bound 1e-10),
+/// factorizes `a` again with faer's LU (COLAMD, partial pivoting) of the
 /// equilibrated matrix and returns that solver instead. Returns the solver and whether it is
 /// the fallback. The first error is returned if the fallback fails too.
 fn factorize_with_fallback(
