@@ -135,6 +135,9 @@ struct Args {
     /// Newton iterations per frozen-domain solve.
     #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
     newton_max_iter: usize,
+    /// How often a failed step may be split into two half steps (`BallParams::max_halvings`).
+    #[arg(long, default_value_t = BallParams::default().max_halvings)]
+    max_halvings: u32,
 }
 
 fn main() {
@@ -165,6 +168,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.multifrontal = !args.colamd_lu;
                 p.fsi.locally_modified = args.locally_modified || !args.cut_rule;
                 p.newton.max_iterations = args.newton_max_iter;
+                p.max_halvings = args.max_halvings;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
                 p.bottom_free_slip = args.bottom_free_slip;
