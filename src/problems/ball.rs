@@ -1042,6 +1042,8 @@ fn chord_newton(
         );
     }
     let mut fresh = false;
+    // A multifrontal solve failed: factorize the next Jacobian with faer's LU.
+    let mut faer_next = false;
     let mut n_lu = 0usize;
     let fail = |history: &[f64], its: usize, reason: String| Error::NewtonFailed {
         iterations: its,
@@ -1073,13 +1075,14 @@ fn chord_newton(
         if !Factorization::is_valid(lu) {
             let a = matrix.get_or_insert_with(|| sys.new_matrix());
             sys.jacobian(x, a, &mut r)?;
+            let use_multifrontal = multifrontal && !std::mem::take(&mut faer_next);
             let solver = match lu.take() {
-                Some(f) if !f.fallback => f.solver,
-                _ => new_linear_solver(multifrontal),
+                Some(f) if !f.fallback && use_multifrontal => f.solver,
+                _ => new_linear_solver(use_multifrontal),
             };
             let t_lu = Instant::now();
-            let (solver, fallback) = match factorize_with_fallback(solver, a, multifrontal) {
-                Ok(s) => s,
+            let (solver, fallback) = match factorize_with_fallback(solver, a, use_multifrontal) {
+                Ok((s, fallback)) => (s, fallback || (multifrontal && !use_multifrontal)),
                 Err(e) => {
                     if std::env::var("BALL_DEBUG_SINGULAR").is_ok() {
                         let dofs = sys.assembler.dofs();
@@ -1128,25 +1131,11 @@ fn chord_newton(
                 return Err(e);
             }
             // The multifrontal solve's iterative refinement failed: faer's LU of the Jacobian
-            // at the current iterate (`factorize_with_fallback`).
-            let a = matrix.get_or_insert_with(|| sys.new_matrix());
-            sys.jacobian(x, a, &mut r)?;
-            let mut alt = new_linear_solver(false);
-            if alt.factorize(a).is_err() {
-                return Err(e);
-            }
-            eprintln!("ball: a multifrontal solve failed ({e}); refactorized with faer's LU");
-            dx = r.iter().map(|v| -v).collect();
-            alt.solve_in_place(&mut dx)?;
-            *lu = Some(Factorization {
-                solver: alt,
-                k: key.0,
-                generation: key.1,
-                valid: true,
-                fallback: true,
-            });
-            fresh = true;
-            n_lu += 1;
+            // at the current iterate (`factorize_with_fallback`), then the same iteration again.
+            eprintln!("ball: a multifrontal solve failed ({e}); refactorizing with faer's LU");
+            faer_next = true;
+            Factorization::invalidate(lu);
+            continue;
         }
         sys.update_constraints().distribute(&mut dx);
         let mut lambda = 1.0f64;
