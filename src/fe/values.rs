@@ -278,6 +278,18 @@ pub fn map_point(fe: FeQ, nodes: &[[f64; 2]; N_NODES], p: [f64; 2]) -> [f64; 2] 
 /// isoparametric map. Returns `None` if it does not converge or the point lies outside the
 /// patch (with a small tolerance).
 pub fn inverse_map(fe: FeQ, nodes: &[[f64; 2]; N_NODES], x: [f64; 2]) -> Option<[f64; 2]> {
+    inverse_map_within(fe, nodes, x, 0.0).map(|p| [p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0)])
+}
+
+/// The reference point of `x` like [`inverse_map`], but also for points up to `margin` (in
+/// reference coordinates) outside the cell, by the map's extension; the point is returned
+/// unclamped. `None` if `x` lies farther outside or the Newton iteration fails.
+pub fn inverse_map_within(
+    fe: FeQ,
+    nodes: &[[f64; 2]; N_NODES],
+    x: [f64; 2],
+    margin: f64,
+) -> Option<[f64; 2]> {
     let mut p = [0.5, 0.5];
     for _ in 0..30 {
         let (v, g) = fe.shape(p);
@@ -303,7 +315,7 @@ pub fn inverse_map(fe: FeQ, nodes: &[[f64; 2]; N_NODES], x: [f64; 2]) -> Option<
             break;
         }
     }
-    let tol = 1e-10;
+    let tol = 1e-10 + margin;
     let inside = p.iter().all(|&c| (-tol..=1.0 + tol).contains(&c));
     if !inside {
         return None;
@@ -313,8 +325,7 @@ pub fn inverse_map(fe: FeQ, nodes: &[[f64; 2]; N_NODES], x: [f64; 2]) -> Option<
         .iter()
         .fold(0.0f64, |m, n| m.max(n[0].abs()).max(n[1].abs()))
         .max(1.0);
-    ((y[0] - x[0]).abs() + (y[1] - x[1]).abs() < 1e-9 * scale)
-        .then_some([p[0].clamp(0.0, 1.0), p[1].clamp(0.0, 1.0)])
+    ((y[0] - x[0]).abs() + (y[1] - x[1]).abs() < 1e-9 * scale).then_some(p)
 }
 
 #[cfg(test)]

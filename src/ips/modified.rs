@@ -309,11 +309,19 @@ impl Local<'_> {
     fn corner_in_patch(&self) -> Option<Option<([f64; 2], [f64; 2])>> {
         let mut found = None;
         for c in self.solid.corners() {
-            // x = ĉ + u(x), started at ĉ; u varies little over a patch.
+            // x = ĉ + u(x), started at ĉ; u varies little over a patch. The iterates may lie
+            // outside the patch — ĉ itself does when the deformation has carried the corner
+            // across a patch edge — so they are located by the map's extension (up to a patch
+            // width outside, `u` taken at the nearest point of the patch), and only the last
+            // one has to lie in the patch. (With the iteration confined to the patch, a corner
+            // that had moved into another patch than ĉ's was found by neither: measured on
+            // fsi-1 level 6, where the bar's lower tip corner crosses the patch-vertex row
+            // y = 0.190625 and the frozen solves alternated between the resolved corner and
+            // the corner cut off along the patch diagonal, u_y(A) 7.1e-4 and 2.1e-4.)
             let mut x = c;
             let mut r = None;
             for _ in 0..8 {
-                r = crate::fe::values::inverse_map(FeQ::Q1, self.nodes, x);
+                r = crate::fe::values::inverse_map_within(FeQ::Q1, self.nodes, x, 1.0);
                 let Some(rr) = r else { break };
                 let (val, _) = FeQ::Q1.shape([rr[0].clamp(0.0, 1.0), rr[1].clamp(0.0, 1.0)]);
                 let mut u = [0.0; 2];
@@ -324,7 +332,7 @@ impl Local<'_> {
                 x = [c[0] + u[0], c[1] + u[1]];
             }
             let Some(r) = r else { continue };
-            if !r.iter().all(|&t| (0.0..=1.0).contains(&t)) {
+            if !r.iter().all(|&t| (-1e-10..=1.0 + 1e-10).contains(&t)) {
                 continue;
             }
             if found.is_some() {
@@ -839,6 +847,42 @@ mod tests {
                 "{} vs {exact}",
                 m.solid_area()
             );
+        }
+    }
+
+    /// The deformation carries the bar's tip corner across a patch edge: the reference corner
+    /// (0.6, 0.19) lies below the patch, its current position `ĉ + u` inside. The patch must
+    /// find it there (centre on the corner, the solid part resolved exactly), and the patch
+    /// below, which holds `ĉ` but not the corner, must not.
+    #[test]
+    fn a_corner_carried_into_the_patch_by_the_deformation_is_found() {
+        let bar = crate::ips::reference_solid::turek_hron_bar();
+        let h = 0.0015625;
+        let (x0, y0) = (0.6 - 1.3 * h, 0.190625);
+        let nodes = unit_patch(x0, y0, 2.0 * h);
+        for d in [0.1 * h, 0.3 * h, 0.6 * h] {
+            // u = (0, 0.625 h + d): the corner at y = 0.19 + 0.625 h + d = y0 + d.
+            let mut u = [0.0; 18];
+            u[9..].iter_mut().for_each(|v| *v = 0.4 * h + d);
+            let m = modify_free(&bar, &nodes, &u).unwrap_or_else(|| panic!("d = {d}"));
+            check_partition(&m, 4.0 * h * h);
+            assert!(m.moved[4], "d = {d}");
+            let corner = [0.6, y0 + d];
+            assert!(
+                (m.nodes[4][0] - corner[0]).abs() < 1e-12
+                    && (m.nodes[4][1] - corner[1]).abs() < 1e-12,
+                "d = {d}: centre at {:?}, corner at {corner:?}",
+                m.nodes[4]
+            );
+            let exact = (0.6 - x0) * (y0 + 2.0 * h - corner[1]);
+            assert!(
+                (m.solid_area() - exact).abs() < 1e-9 * h * h,
+                "d = {d}: {} vs {exact}",
+                m.solid_area()
+            );
+            // The patch below: all nine nodes fluid, no modification.
+            let below = unit_patch(x0, y0 - 2.0 * h, 2.0 * h);
+            assert!(modify_free(&bar, &below, &u).is_none());
         }
     }
 
