@@ -318,6 +318,47 @@ impl SubGraph {
     }
 }
 
+/// Orders a disconnected `g` into `out`: its connected components one after the other (in the
+/// order of their smallest vertex), each dissected on its own. Why not the reached component
+/// against the rest, recursively: that recursed once per component, and a graph with
+/// thousands of components (the fifth DWR mesh of fsi-1, 2.5e5 unknowns) overflowed the stack
+/// of a rayon worker.
+fn dissect_components(g: &SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
+    let n = g.len();
+    let mut component = vec![u32::MAX; n];
+    let mut local = vec![u32::MAX; n];
+    let mut queue: Vec<u32> = Vec::new();
+    let mut rest: &mut [u32] = out;
+    for start in 0..n {
+        if component[start] != u32::MAX {
+            continue;
+        }
+        component[start] = start as u32;
+        queue.clear();
+        queue.push(start as u32);
+        let mut head = 0;
+        while head < queue.len() {
+            let v = queue[head] as usize;
+            head += 1;
+            for &u in g.nbrs(v) {
+                if component[u as usize] == u32::MAX {
+                    component[u as usize] = start as u32;
+                    queue.push(u);
+                }
+            }
+        }
+        let (o, r) = std::mem::take(&mut rest).split_at_mut(queue.len());
+        rest = r;
+        if queue.len() == 1 {
+            o[0] = g.ids[start];
+        } else {
+            queue.sort_unstable();
+            dissect(g.induced(&queue, &mut local), o, params);
+        }
+    }
+    debug_assert!(rest.is_empty());
+}
+
 /// Parallel recursion threshold (nodes).
 const PAR_THRESHOLD: usize = 20_000;
 
@@ -336,7 +377,11 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
     // level while the eccentricity grows.
     let mut root = 0usize;
     let mut n_levels = g.bfs(root, &mut level, &mut order);
-    if order.len() == n {
+    if order.len() < n {
+        dissect_components(&g, out, params);
+        return;
+    }
+    {
         for _ in 0..4 {
             let last = level[*order.last().unwrap() as usize];
             let cand = order
@@ -361,15 +406,7 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
     }
     let _ = root;
     let mut local = vec![u32::MAX; n];
-    let (first, second, sep): (Vec<u32>, Vec<u32>, Vec<u32>) = if order.len() < n {
-        // Disconnected: the reached component against the rest.
-        let mut a: Vec<u32> = order.clone();
-        a.sort_unstable();
-        let b: Vec<u32> = (0..n as u32)
-            .filter(|&v| level[v as usize] == u32::MAX)
-            .collect();
-        (a, b, Vec::new())
-    } else {
+    let (first, second, sep): (Vec<u32>, Vec<u32>, Vec<u32>) = {
         let mut count = vec![0usize; n_levels];
         for &l in &level {
             count[l as usize] += 1;
@@ -527,5 +564,31 @@ mod tests {
         assert_eq!(s, vec![0, 1, 2, 3, 4]);
         let (_, e) = nested_dissection(0, &[0], &[], params);
         assert!(e.is_empty());
+    }
+
+    /// A graph of many components (a grid and 200,000 isolated nodes, as constrained rows
+    /// give) is ordered component by component: a permutation, computed on a thread with a
+    /// 256 KiB stack (splitting off one component per recursion level overflowed it).
+    #[test]
+    fn many_components_do_not_recurse_per_component() {
+        let (m, isolated) = (30, 200_000);
+        let (n_grid, mut rp, mut ci) = grid_pattern(m, 1);
+        for v in n_grid..n_grid + isolated {
+            ci.push(v);
+            rp.push(ci.len());
+        }
+        let n = n_grid + isolated;
+        let graph = NodeGraph::from_csr(n, &rp, &ci);
+        let order = std::thread::Builder::new()
+            .stack_size(256 << 10)
+            .spawn(move || nested_dissection_nodes(&graph, NestedDissectionParams::default()))
+            .unwrap()
+            .join()
+            .expect("no stack overflow");
+        let mut sorted = order.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, (0..n).collect::<Vec<_>>());
+        // The grid's component comes first (its smallest node is 0).
+        assert!(order[..n_grid].iter().all(|&v| v < n_grid));
     }
 }
