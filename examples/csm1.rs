@@ -334,8 +334,9 @@ const SMALL_ALPHA_RUNS: [(&str, &str, &str); 10] = [
 
 /// g = 8 with the free-slip bottom (`--bottom-free-slip`): folder, `--alpha-u`,
 /// `--k-max` / `--ramp` (s).
-const FREE_SLIP_RUNS: [(&str, &str, &str); 3] = [
+const FREE_SLIP_RUNS: [(&str, &str, &str); 4] = [
     ("s9_g8_fs_nested", "1", "0.5 / 10"),
+    ("s12_g8_fs_nested_l7", "1", "0.5 / 10"),
     ("s10_g8_fs_nested_auh", "", "0.5 / 10"),
     ("s9_g8_fs_l5_rest", "1", "0.5 / 10"),
 ];
@@ -513,6 +514,7 @@ is the contact: the solid's points next to the wall may slide.
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6 --nested --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s9_g8_fs_nested
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 5 --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s9_g8_fs_l5_rest
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6 --nested --alpha-u 1,0.5,0.25 --bottom-free-slip --out docs/results/csm1/s10_g8_fs_nested_auh
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6,7 --nested --alpha-u 1 --bottom-free-slip --out docs/results/csm1/s12_g8_fs_nested_l7
 ```"##;
 
 const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with the free-slip bottom**: level 6 (nested,
@@ -521,7 +523,7 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   (−65.123, −190.192)e-3, 2.59 % / 1.12 %; level 4 4.84 % / 2.02 %. With the no-slip bottom
   the same paths give 5.64 % / 0.50 % (level 6) and 7.2–6.5 % in u_x on level 5: held where it
   first touches, the bar's end cannot slide out to its equilibrium.
-* **But the values are not converged in h, and the path still matters.** The nested levels
+* **But on levels 4–6 the values are not converged in h, and the path still matters.** The nested levels
   4 / 5 / 6 change u_x by −1.50e-3 and −1.52e-3, u_y by −1.72e-3 and −1.86e-3: no decrease —
   the film between the bar and the wall is one cell thick on every level (lowest solid node
   y = 0.0063 / 0.0031 / 0.0016), so the bar sinks by about a cell per level and the deflection
@@ -532,6 +534,15 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   through the film of extension points that the J guard keeps fluid); the seed's reference is
   as path- and film-dependent. α_u = 1 in these runs because α_u = 1e-2 breaks the g = 8 path
   at the bar's end corner (above).
+* **Level 7 (session 12, `s12_g8_fs_nested_l7/`: the same nested path 4 → 5 → 6 → 7, levels
+  4–6 reproduced to every printed digit; level 7 h_min 0.0005, 152,220 unknowns, 13 steps,
+  826 s):** (−67.096, −192.600)e-3, 0.36 % / 0.13 % *beyond* the reference. The increment
+  from level 6 is −0.452e-3 in u_x and −0.550e-3 in u_y, 3.4× smaller than the two before it
+  (−1.50, −1.52 / −1.72, −1.86): the first sign of convergence at g = 8, one increment only,
+  so no order is claimed. Aitken's extrapolation of levels 5–7 (ratio 0.30 in both
+  components) gives (−67.29, −192.83)e-3, 0.6 % / 0.25 % beyond the seed's values and below
+  the wall-free Lagrangian bound (−72.09, −198.56)e-3. The lowest solid node is still
+  1.5 h_min above the wall (y = 0.0008): the film keeps shrinking with the mesh.
 * **α_u ∝ h does not change this** (session 10, `s10_g8_fs_nested_auh/`, α_u = 1 / 0.5 / 0.25
   on levels 4 / 5 / 6, 12 min): (−63.622, −188.473), (−64.876, −189.861), (−66.452,
   −191.828)e-3, level 6 0.61 % / 0.27 %; the increments grow (u_x 1.25e-3 then 1.58e-3, u_y
