@@ -14,11 +14,15 @@
 //!    obstacle's boundary is refined to the target level, its interior to `--interior-level`
 //!    (default 5), and each mesh follows the previous solution's deformed interface: cut cells
 //!    down to level 8 within the unknowns the machine can factorize.
+//! 5. `graded` (`--graded-cycles N`, default 0): the first `interface` mesh refined uniformly
+//!    `0 … N−1` times — every cell halves per cycle, the obstacle band stays one level finer
+//!    than the bulk.
 //!
 //! Run: `cargo run --release --example fsi1` (about 30 minutes on 2 cores; the largest uniform
 //! mesh has ~550k unknowns) or `-- --quick` (three small meshes per study, a minute).
 //! `--report-only` rebuilds the plot and the report from the stored records.
-//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`
+//! Options: `--uniform-cycles N`, `--interface-cycles N`, `--dwr-cycles N`, `--band-cycles N`,
+//! `--graded-cycles N`
 //! (0 skips a study), `--band-width W`, `--interior-level L`,
 //! `--max-dofs N`, `--doerfler θ` (`dwr`: Dörfler marking of the fraction θ of the estimate
 //! instead of error balancing), `--max-level L` (`dwr`: no cell refined beyond level L; the interface's
@@ -55,6 +59,8 @@ struct Options {
     interface_cycles: usize,
     dwr_cycles: usize,
     band_cycles: usize,
+    /// Meshes of the graded study (the first interface mesh refined uniformly).
+    graded_cycles: usize,
     band_width: f64,
     interior_level: u8,
     max_dofs: usize,
@@ -83,6 +89,7 @@ fn parse() -> Result<Options, String> {
         interface_cycles: 5,
         dwr_cycles: 8,
         band_cycles: 6,
+        graded_cycles: 0,
         band_width: 3.0,
         interior_level: 5,
         max_dofs: 400_000,
@@ -130,6 +137,9 @@ fn parse() -> Result<Options, String> {
             "--dwr-cycles" => o.dwr_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--band-cycles" => {
                 o.band_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
+            }
+            "--graded-cycles" => {
+                o.graded_cycles = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?
             }
             "--band-width" => o.band_width = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?,
             "--interior-level" => {
@@ -208,6 +218,13 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
             None,
         ),
         ("dwr", Fsi1Refinement::Dwr, o.dwr_cycles, first, None),
+        (
+            "graded",
+            Fsi1Refinement::Graded,
+            o.graded_cycles,
+            first,
+            None,
+        ),
         (
             "band",
             Fsi1Refinement::Interface,
@@ -403,6 +420,10 @@ fn report(records: &[(String, RunRecord)], out: &Path) -> String {
             )) + &match st["marking"]["FixedFraction"].as_f64() {
                 Some(t) if name == "dwr" => format!(", Dörfler marking θ = {t} (`--doerfler`)"),
                 _ if name == "dwr" => ", error-balancing marking".to_string(),
+                _ if name == "graded" => ", a band of 2 cells around cylinder and bar one level \
+                     finer (the first interface mesh), then every cell refined once per cycle \
+                     (`--graded-cycles`: a uniform refinement of a graded mesh)"
+                    .to_string(),
                 _ => String::new(),
             }
         );

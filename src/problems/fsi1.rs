@@ -886,6 +886,11 @@ pub enum Fsi1Refinement {
     /// `band` target-cell diameters of the obstacle (cylinder ∪ bar) refined to level
     /// `first_refinements + 1 + c` ([`obstacle_mesh`]).
     Interface,
+    /// Cycle `c`: the `Interface` mesh of cycle 0 (obstacle band one level finer than the
+    /// bulk) refined uniformly `c` times: a graded mesh whose every cell halves per cycle, so
+    /// that `h_min` at the obstacle is a level finer than the uniform family's at the same
+    /// bulk resolution.
+    Graded,
     /// Cycle 0: the `Interface` mesh of level `first_refinements + 1`; then the patches marked
     /// by the DWR estimator of the residual drag ([`drag_estimate`], error-balancing marking)
     /// together with every cell the interface cuts (the interface indicator: the O(h)
@@ -1228,6 +1233,23 @@ pub fn run_study(
                     study.first_refinements + 1,
                     None,
                 )?,
+                Fsi1Refinement::Graded => {
+                    if estimated_dofs(study.first_refinements + c) > study.max_dofs {
+                        break;
+                    }
+                    let mut m = obstacle_band_mesh_on(
+                        coarse.clone(),
+                        study.first_refinements,
+                        study.first_refinements + 1,
+                        study.band,
+                        study.first_refinements + 1,
+                        None,
+                    )?;
+                    for _ in 0..c {
+                        m = m.refine(&vec![true; m.n_active_cells()])?.0;
+                    }
+                    m
+                }
             },
         };
         if cycle > 0 && mesh.n_active_cells() * N_FIELDS > study.max_dofs {
