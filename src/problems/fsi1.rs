@@ -1172,6 +1172,17 @@ pub fn run_study(
     let mut results = Vec::new();
     let mut previous: Option<Fsi1Solution> = None;
     let mut last_estimate: Option<DwrEstimate> = None;
+    // The `Interface` mesh of cycle 0: the first mesh of the `Dwr` and `Graded` studies.
+    let first_interface_mesh = || {
+        obstacle_band_mesh_on(
+            coarse.clone(),
+            study.first_refinements,
+            study.first_refinements + 1,
+            study.band,
+            study.first_refinements + 1,
+            None,
+        )
+    };
     for cycle in 0..study.cycles {
         let c = cycle as u8;
         let mesh = match (study.refinement, &previous) {
@@ -1225,26 +1236,12 @@ pub fn run_study(
                         previous.as_ref(),
                     )?,
                 },
-                Fsi1Refinement::Dwr => obstacle_band_mesh_on(
-                    coarse.clone(),
-                    study.first_refinements,
-                    study.first_refinements + 1,
-                    study.band,
-                    study.first_refinements + 1,
-                    None,
-                )?,
+                Fsi1Refinement::Dwr => first_interface_mesh()?,
                 Fsi1Refinement::Graded => {
                     if estimated_dofs(study.first_refinements + c) > study.max_dofs {
                         break;
                     }
-                    let mut m = obstacle_band_mesh_on(
-                        coarse.clone(),
-                        study.first_refinements,
-                        study.first_refinements + 1,
-                        study.band,
-                        study.first_refinements + 1,
-                        None,
-                    )?;
+                    let mut m = first_interface_mesh()?;
                     for _ in 0..c {
                         m = m.refine(&vec![true; m.n_active_cells()])?.0;
                     }

@@ -300,6 +300,12 @@ impl SubGraph {
     /// `order` receives the reached vertices in BFS order.
     fn bfs(&self, root: usize, level: &mut [u32], order: &mut Vec<u32>) -> usize {
         level.fill(u32::MAX);
+        self.bfs_unvisited(root, level, order)
+    }
+
+    /// [`Self::bfs`] without resetting `level`: only vertices with `level == u32::MAX` are
+    /// visited (all of `root`'s component, if no vertex of it was visited before).
+    fn bfs_unvisited(&self, root: usize, level: &mut [u32], order: &mut Vec<u32>) -> usize {
         order.clear();
         level[root] = 0;
         order.push(root as u32);
@@ -325,28 +331,15 @@ impl SubGraph {
 /// of a rayon worker.
 fn dissect_components(g: &SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
     let n = g.len();
-    let mut component = vec![u32::MAX; n];
+    let mut level = vec![u32::MAX; n];
     let mut local = vec![u32::MAX; n];
     let mut queue: Vec<u32> = Vec::new();
     let mut rest: &mut [u32] = out;
     for start in 0..n {
-        if component[start] != u32::MAX {
+        if level[start] != u32::MAX {
             continue;
         }
-        component[start] = start as u32;
-        queue.clear();
-        queue.push(start as u32);
-        let mut head = 0;
-        while head < queue.len() {
-            let v = queue[head] as usize;
-            head += 1;
-            for &u in g.nbrs(v) {
-                if component[u as usize] == u32::MAX {
-                    component[u as usize] = start as u32;
-                    queue.push(u);
-                }
-            }
-        }
+        g.bfs_unvisited(start, &mut level, &mut queue);
         let (o, r) = std::mem::take(&mut rest).split_at_mut(queue.len());
         rest = r;
         if queue.len() == 1 {
