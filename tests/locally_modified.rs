@@ -69,3 +69,45 @@ fn the_multifrontal_lu_gives_the_same_fsi1_solution() {
         assert!(rel < 1e-7, "value {k}: {:?} vs {:?}", out[1], out[0]);
     }
 }
+
+/// The bar's tip corner carried by the deflection across a patch-vertex row (y = 0.190625 on
+/// level 6) stays resolved: the geometric fixed point settles on every obstacle level 3–6 and
+/// the tip deflection grows monotonically towards the solid's limit. Before the fix in
+/// `ips::modified` (the corner found by neither patch, cut off along a patch diagonal) level 6
+/// alternated between u_y(A) ≈ 2.1e-4 and 7.1e-4 in this case and failed after 30 geometry
+/// iterations. Ū = 0.1 and a bar half as stiff: the same crossing as fsi-1's, at a tenth of
+/// its cost (`docs/results/fsi1_analysis.md`).
+#[test]
+fn the_tip_corner_crossing_a_patch_vertex_row_settles() {
+    let mut study = fsi1::Fsi1Study {
+        refinement: fsi1::Fsi1Refinement::Interface,
+        first_refinements: 2,
+        cycles: 4,
+        max_dofs: 400_000,
+        write_vtu: false,
+        downstream_columns: Some(21),
+        ..Default::default()
+    };
+    study.params.lagged_lu = Some(Default::default());
+    study.params.multifrontal = true;
+    study.params.fsi.locally_modified = true;
+    study.params.inflow = 0.1;
+    study.params.fsi.mu_s = 2.5e5;
+    study.params.fsi.lambda_s = 1e6;
+    let (results, _) = fsi1::run_study(&study, None, &mut |_| {}).expect("all four levels settle");
+    let uy: Vec<f64> = results.iter().map(|r| r.uy_a).collect();
+    eprintln!(
+        "u_y(A) on obstacle levels 3-6: {uy:?}, geometry iterations {:?}",
+        results.iter().map(|r| r.geometry.len()).collect::<Vec<_>>()
+    );
+    assert_eq!(results.len(), 4);
+    // The corner crosses the row: the deflection exceeds its distance from the bar's edge.
+    assert!(uy[3] > 0.190625 - 0.19, "{uy:?}");
+    for w in uy.windows(2) {
+        assert!(w[1] > w[0], "monotone towards the limit: {uy:?}");
+    }
+    assert!(
+        (uy[3] - uy[2]).abs() < (uy[2] - uy[1]).abs(),
+        "the increments shrink: {uy:?}"
+    );
+}
