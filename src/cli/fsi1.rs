@@ -417,12 +417,22 @@ impl BenchmarkCommand for Fsi1Args {
                 if !ctx.quiet && !done.is_empty() {
                     print!("{}", self.summary(&done, &ctx.output));
                 }
-                let note = format!(
+                let mut note = format!(
                     "stopped in cycle {}; {} holds the parameters and the cycle(s) finished \
                      before",
                     done.len(),
                     ctx.output.join(RECORD_FILE).display()
                 );
+                if self.inflow == 0.0 && self.gravity > 0.0 {
+                    // Measured: `--inflow 0 --gravity 2` fails in cycle 0 (25 Newton
+                    // iterations, residual 4.21 -> 3.93): the stationary Newton from rest
+                    // does not reach the bent bar; csm1 follows a pseudo-time path to it.
+                    note.push_str(
+                        "; with the fluid at rest and gravity on the bar, `eulerfsi csm1` \
+                         (pseudo-time path to the stationary state) is the solver for large \
+                         loads",
+                    );
+                }
                 Err(CliError::Run {
                     error,
                     note: Some(note),
