@@ -861,7 +861,7 @@ mod tests {
         let (x0, y0) = (0.6 - 1.3 * h, 0.190625);
         let nodes = unit_patch(x0, y0, 2.0 * h);
         for d in [0.1 * h, 0.3 * h, 0.6 * h] {
-            // u = (0, 0.625 h + d): the corner at y = 0.19 + 0.625 h + d = y0 + d.
+            // u = (0, 0.4 h + d): the corner at y = 0.19 + 0.4 h + d = y0 + d (0.4 h = 0.625 mm).
             let mut u = [0.0; 18];
             u[9..].iter_mut().for_each(|v| *v = 0.4 * h + d);
             let m = modify_free(&bar, &nodes, &u).unwrap_or_else(|| panic!("d = {d}"));
