@@ -319,7 +319,7 @@ fn write(dir: &str, name: &str, text: &str) {
 // come from the records). Emitted verbatim by `report`.
 
 /// The runs with the small extension weight: folder, `--alpha-u`, `--k-max` / `--ramp` (s).
-const SMALL_ALPHA_RUNS: [(&str, &str, &str); 10] = [
+const SMALL_ALPHA_RUNS: [(&str, &str, &str); 11] = [
     ("s9_g2_nested", "1e-2", "2 / 5"),
     ("s10_g2_nested_auh", "", "2 / 5"),
     ("s9_g2_nested_auh", "", "2 / 5, strain guard 0.25"),
@@ -330,6 +330,7 @@ const SMALL_ALPHA_RUNS: [(&str, &str, &str); 10] = [
     ("s9_g4_nested_auh", "", "0.5 / 5, strain guard 0.25"),
     ("s9_g8_cont", "", "0.5 / 10"),
     ("s9_g8_au1_nested", "1", "0.5 / 10"),
+    ("s12_g8_au1_nested_l7", "1", "0.5 / 10"),
 ];
 
 /// g = 8 with the free-slip bottom (`--bottom-free-slip`): folder, `--alpha-u`,
@@ -437,6 +438,7 @@ cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5,6,7 --nested --alpha-u 1e-2,1e-2,5e-3,2.5e-3,1.25e-3 --out docs/results/csm1/s10_g4_nested_auh
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --k-max 0.5 --max-steps 300 --gravity 4 --levels 3,4,5 --nested --alpha-u 1e-1 --out docs/results/csm1/s9_g4_nested_au0.1
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,4,5,6 --alpha-u 0.1,0.01 --nested --out docs/results/csm1/s9_g8_cont
+cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5 --max-steps 300 --gravity 8 --levels 4,5,6,7 --nested --alpha-u 1 --out docs/results/csm1/s12_g8_au1_nested_l7
 cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 5 --gravity 2 --levels 4 --alpha-u 1e-2 --out docs/results/csm1/s9_g2_l4_au1e-2   # likewise 1e-3, 1e-4
 ```
 (`--alpha-u 1e-2` is the default now; written out for the record.) Wall clock with one or
@@ -497,6 +499,12 @@ const ALPHA_FINDINGS: &str = r##"What the table shows, by the issue's criteria (
   moving by 0.05e-3 per 0.5 s step *away* from the reference (−63.63 at t = 4.2 s, −63.09 at
   10.2 s; 8e-4 relative per step passes `monitor_tol` 5e-3). The tip zoom
   (`csm1_g8_l6_tip.png`) shows the bar standing on its lower end corner at x ≈ 0.531.
+  Level 7 on the same path (session 12, `s12_g8_au1_nested_l7/`, levels 4–6 reproduced to
+  every printed digit; h_min 0.0005, 149,160 unknowns, 29 steps, 1,768 s):
+  (−63.385, −192.128)e-3, **5.19 %** / 0.12 % — u_x still just outside its 5 %, and again
+  still moving away from the reference when the test stopped it (0.004e-3 per step). The
+  increments from level 5 shrink: u_x −1.057e-3 then −0.300e-3, u_y −1.785e-3 then
+  −0.749e-3 (ratios 3.5 and 2.4).
 * **The g = 8 stationary state depends on the path.** Level 5, α_u = 1: from rest with
   T_ramp = 10 s (`s8_g8_l5_300/`, session 8) (−62.543, −191.998)e-3; from the level-4 state
   (`s9_g8_au1_nested/`) (−62.028, −189.594)e-3 — both stationary, 1.3 % apart in u_y. Why:
