@@ -1211,6 +1211,10 @@ pub fn run_study(
                 }
                 old.mesh.refine(&flags)?.0
             }
+            // Every cell of the previous mesh once more.
+            (Fsi1Refinement::Graded, Some(old)) => {
+                old.mesh.refine(&vec![true; old.mesh.n_active_cells()])?.0
+            }
             _ => match study.refinement {
                 Fsi1Refinement::Uniform => {
                     if estimated_dofs(study.first_refinements + c) > study.max_dofs {
@@ -1237,16 +1241,7 @@ pub fn run_study(
                     )?,
                 },
                 Fsi1Refinement::Dwr => first_interface_mesh()?,
-                Fsi1Refinement::Graded => {
-                    if estimated_dofs(study.first_refinements + c) > study.max_dofs {
-                        break;
-                    }
-                    let mut m = first_interface_mesh()?;
-                    for _ in 0..c {
-                        m = m.refine(&vec![true; m.n_active_cells()])?.0;
-                    }
-                    m
-                }
+                Fsi1Refinement::Graded => first_interface_mesh()?,
             },
         };
         if cycle > 0 && mesh.n_active_cells() * N_FIELDS > study.max_dofs {
