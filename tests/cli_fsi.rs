@@ -1,6 +1,7 @@
 //! `eulerfsi fsi1` and `eulerfsi csm1` as their users meet them: help, validation errors (exit
 //! code 2, the option named, no panic) and a small fsi1 run whose record carries the contract's
-//! keys. The fsi1 run uses the coarsest Turek–Hron mesh (2410 unknowns, about a second).
+//! keys. The fsi1 run uses the coarsest Turek–Hron mesh (2320 unknowns with the default 21
+//! downstream columns, about a second).
 
 mod common;
 use common::{assert_fails, run, run_in};
@@ -26,6 +27,13 @@ fn help_explains_the_fsi_options_with_units() {
                 "--cut-depth",
                 "--alpha-u",
                 "--geometry-tol",
+                "--cut-rule",
+                "--fixed-root",
+                "--downstream-columns",
+                "[default: 21]",
+                "--no-lagged-lu",
+                "--colamd-lu",
+                "Defaults: three uniform meshes",
                 "KG/M3",
                 "PA",
                 "14.2940",
@@ -78,6 +86,37 @@ fn bad_fsi_and_csm_input_is_named() {
         &run(&["fsi1", "--refinements", "6", "--max-dofs", "1000"]),
         2,
         &["max-dofs"],
+    );
+    assert_fails(
+        &run(&["fsi1", "--downstream-columns", "0"]),
+        2,
+        &["downstream-columns"],
+    );
+    // The fixed root is a placement of the locally modified patches' nodes; the old switches of
+    // the defaults do not combine with their opt-outs.
+    for (a, b) in [
+        ("--fixed-root", "--cut-rule"),
+        ("--locally-modified", "--cut-rule"),
+        ("--lagged-lu", "--no-lagged-lu"),
+        ("--multifrontal", "--colamd-lu"),
+    ] {
+        assert_fails(&run(&["fsi1", a, b]), 2, &[a, b]);
+    }
+    for flag in ["--fixed-root", "--locally-modified"] {
+        assert_fails(
+            &run(&["fsi1", flag, "--element", "q2"]),
+            2,
+            &[&flag[2..], "q1"],
+        );
+    }
+    // A config file cannot combine them either.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("fsi1.toml");
+    std::fs::write(&cfg, "fixed-root = true\ncut-rule = true\n").unwrap();
+    assert_fails(
+        &run(&["--config", cfg.to_str().unwrap(), "fsi1"]),
+        2,
+        &["fixed-root", "cut-rule"],
     );
     assert_fails(&run(&["csm1", "--gravity", "-2"]), 2, &["gravity"]);
     assert_fails(&run(&["csm1", "--level", "20"]), 2, &["level"]);
@@ -249,11 +288,20 @@ fn tiny_fsi1_run_writes_the_record_and_pictures() {
     let rec: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
     assert_eq!(rec["benchmark"], "fsi1");
-    assert_eq!(rec["parameters"]["mu-s"].as_f64(), Some(5e5));
+    let p = &rec["parameters"];
+    assert_eq!(p["mu-s"].as_f64(), Some(5e5));
+    // The defaults: locally modified patches, 21 downstream columns (no mesh line on the bar's
+    // tip), the multifrontal LU reused over Newton steps.
+    assert_eq!(p["locally-modified"], true);
+    assert_eq!(p["cut-rule"], false);
+    assert_eq!(p["downstream-columns"], 21);
+    assert_eq!(p["lagged-lu"], true);
+    assert_eq!(p["multifrontal"], true);
     let cycles = rec["cycles"].as_array().unwrap();
     assert_eq!(cycles.len(), 1);
     let c = &cycles[0];
-    assert_eq!(c["n_dofs"].as_u64(), Some(2410));
+    assert_eq!(c["n_dofs"].as_u64(), Some(2320));
+    assert!(c["values"]["factorizations"].as_f64().is_some(), "{c}");
     for key in [
         "drag",
         "lift",
@@ -279,6 +327,52 @@ fn tiny_fsi1_run_writes_the_record_and_pictures() {
     }
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("drag residual") && text.contains("record.json"));
+}
+
+/// `--cut-rule` switches back to the cut-cell rule (another solution on the same mesh), the
+/// record says so, and `--downstream-columns 22` gives the library's coarse mesh with a line on
+/// the bar's tip (2410 unknowns on the first mesh).
+#[test]
+fn fsi1_cut_rule_and_22_columns_switch_the_defaults_off() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut drags = Vec::new();
+    for (name, extra, n_dofs) in [
+        ("modified", &[][..], 2320),
+        ("cut", &["--cut-rule"][..], 2320),
+        (
+            "cut22",
+            &["--cut-rule", "--downstream-columns", "22"][..],
+            2410,
+        ),
+    ] {
+        let out = dir.path().join(name);
+        let mut args = vec![
+            "--output",
+            out.to_str().unwrap(),
+            "fsi1",
+            "--refinements",
+            "1",
+            "--cycles",
+            "1",
+            "--no-vtu",
+        ];
+        args.extend(extra);
+        let o = run_in(dir.path(), &args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let rec: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap())
+                .unwrap();
+        let p = &rec["parameters"];
+        let cut = !extra.is_empty();
+        assert_eq!(p["cut-rule"], cut, "{name}");
+        assert_eq!(p["locally-modified"], !cut, "{name}");
+        let c = &rec["cycles"][0];
+        assert_eq!(c["n_dofs"].as_u64(), Some(n_dofs), "{name}");
+        drags.push(c["values"]["drag"].as_f64().unwrap());
+    }
+    let differ = |a: f64, b: f64| (a - b).abs() > 1e-3 * a.abs();
+    assert!(differ(drags[0], drags[1]), "{drags:?}");
+    assert!(differ(drags[1], drags[2]), "{drags:?}");
 }
 
 #[test]
@@ -350,6 +444,7 @@ fn fsi1_newton_failure_prints_history_and_keeps_the_record() {
 fn lagged_lu_gives_the_same_fsi1_solution_with_fewer_factorizations() {
     let dir = tempfile::tempdir().unwrap();
     let mut records = Vec::new();
+    // `--no-lagged-lu` against the default (the lagged LU).
     for lagged in [false, true] {
         let out = dir.path().join(format!("lagged_{lagged}"));
         let mut args = vec![
@@ -362,8 +457,8 @@ fn lagged_lu_gives_the_same_fsi1_solution_with_fewer_factorizations() {
             "2",
             "--no-vtu",
         ];
-        if lagged {
-            args.push("--lagged-lu");
+        if !lagged {
+            args.push("--no-lagged-lu");
         }
         let o = run_in(dir.path(), &args);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

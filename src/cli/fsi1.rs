@@ -2,6 +2,14 @@
 //! formulation (seed §6.6.2, Table 6.2), on a sequence of uniform or obstacle-refined meshes,
 //! through [`eulerfsi::problems::fsi1::run_study`].
 //!
+//! Defaults (what `docs/results/fsi1_modified.md` shows works): locally modified patches on the
+//! patches the interface cuts (`--cut-rule` for the cut-cell rule), a coarse mesh with 21
+//! downstream columns whose vertical lines miss the bar's tip (the library's default mesh has
+//! 22), and the multifrontal LU reused over Newton steps (`--colamd-lu`, `--no-lagged-lu`):
+//! the default three meshes in 7 s and 0.3 GB instead of 22 s and 1.0 GB with faer's LU
+//! factorized every step (measured, same values to 1e-12). The library's
+//! [`Fsi1Study::default`] and the `fsi1` example keep their own defaults.
+//!
 //! Output in the directory of `--output`: `record.json` (every option used and one cycle per
 //! mesh with `drag`, `lift`, `drag_boundary`, `lift_boundary`, `ux_a`, `uy_a`; rewritten after
 //! each mesh), `fsi1_NN.vtu` per mesh (unless `--no-vtu`), `fsi1_convergence.png` (drag error
@@ -33,7 +41,12 @@ use super::{
 #[derive(Clone, Debug, PartialEq, clap::Args, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case", deny_unknown_fields)]
 #[command(
-    after_help = "Reference values (Turek & Hron 2006; BENCHMARKS §2.2), for the \
+    after_help = "Defaults: three uniform meshes from --refinements 1 on the coarse mesh with \
+    21 downstream columns (no mesh line through the bar's tip), locally modified patches on \
+    the patches the interface cuts (--cut-rule: the cut-cell rule), the multifrontal LU \
+    (--colamd-lu: faer's LU) reused over Newton steps (--no-lagged-lu: a new factorization \
+    per step).\n\n\
+    Reference values (Turek & Hron 2006; BENCHMARKS §2.2), for the \
     default parameters:\n  drag = 14.2940 N/m, lift = 0.7638 N/m, u_x(A) = 2.27e-5 m, \
     u_y(A) = 8.209e-4 m"
 )]
@@ -93,24 +106,31 @@ pub struct Fsi1Args {
     /// 2^k × 2^k sub-squares with Gauss points on each (0 to 6).
     #[arg(long, value_name = "K", default_value_t = defaults().fsi.cut_depth, allow_hyphen_values = true)]
     pub cut_depth: u32,
-    /// Resolve the interface by locally modified patches: on a patch the interface crosses,
-    /// nodes move onto the interface and the element is P1 on eight triangles that follow it
-    /// (needs `--element q1`; patches it cannot handle keep the cut-cell quadrature). Use
-    /// `--refinements 2` or more: with `--refinements 1` patches span the bar's thickness and
-    /// the first frozen Newton solve fails (measured); `--downstream-columns 21` keeps mesh
-    /// lines off the bar's tip.
+    /// Integrate cut patches with the subdivided cut-cell rule instead of locally modified
+    /// patches. Default (Q1): locally modified patches — on a patch the interface crosses, nodes
+    /// move onto the interface and the element is P1 on eight triangles that follow it (patches
+    /// it cannot handle keep the cut-cell rule); with them the drag converges (+0.044 % at 517k
+    /// unknowns) where the cut-cell rule stalls at +2.3 % (docs/results/fsi1_modified.md).
+    /// `--element q2` always uses the cut-cell rule (the modified patches carry P1). With
+    /// `--refinements 1` the first mesh's patches span the bar's thickness (u_y(A) 79 % off).
     #[arg(long)]
+    pub cut_rule: bool,
+    /// Locally modified patches on cut patches: the default (with `--element q1`); accepted for
+    /// old command lines, cannot be combined with `--cut-rule`.
+    #[arg(long, conflicts_with = "cut_rule")]
     pub locally_modified: bool,
-    /// With `--locally-modified`: keep the cylinder's nodes in place at the bar's root (the
-    /// root patches then put fluid triangles between bar and cylinder). The default slides the
-    /// crossed circle edges' midpoints onto the base's corners.
-    #[arg(long)]
+    /// Keep the cylinder's nodes in place at the bar's root (the root patches then put fluid
+    /// triangles between bar and cylinder). The default slides the crossed circle edges'
+    /// midpoints onto the base's corners. Only with locally modified patches (not with
+    /// `--cut-rule` or `--element q2`).
+    #[arg(long, conflicts_with = "cut_rule")]
     pub fixed_root: bool,
-    /// Columns of the coarse mesh between the cylinder's box and the outflow (>= 1; default
-    /// 22 columns of 0.1 m, which put a mesh line on the bar's tip x = 0.6 on every level; 21
-    /// does not).
-    #[arg(long, value_name = "N", allow_hyphen_values = true)]
-    pub downstream_columns: Option<usize>,
+    /// Columns of the coarse mesh between the cylinder's box and the outflow (>= 1). The
+    /// default 21 keeps the vertical mesh lines off the bar's tip x = 0.6 on every level, so
+    /// that no mesh is aligned with the bar (its long edges y = 0.19, 0.21 are no mesh lines
+    /// either); 22 columns of 0.1 m, the channel's natural spacing, put a line on the tip.
+    #[arg(long, value_name = "N", default_value_t = DOWNSTREAM_COLUMNS, allow_hyphen_values = true)]
+    pub downstream_columns: usize,
     /// With `--adaptive dwr`: refine no cell beyond this level of the coarse mesh (the cells the
     /// interface cuts stop there and later cycles refine where the estimator marks; 5 with
     /// `--refinements 2`: level-6 cells at the bar do not settle, see docs/results/fsi1.md).
@@ -159,14 +179,24 @@ pub struct Fsi1Args {
     /// Maximum number of frozen-domain solves per mesh (>= 1).
     #[arg(long, value_name = "N", default_value_t = defaults().max_geometry_iterations, allow_hyphen_values = true)]
     pub max_geometry_iter: usize,
-    /// Reuse LU factorizations over Newton steps and frozen-domain solves: GMRES on the new
-    /// matrix preconditioned by the old factors, a new factorization only when GMRES needs
-    /// too many iterations (same solution to the Newton tolerance, far fewer factorizations).
+    /// Factorize every Newton matrix afresh instead of the default lagged LU (LU
+    /// factorizations reused over Newton steps and frozen-domain solves: GMRES on the new
+    /// matrix preconditioned by the old factors, a new factorization only when GMRES needs too
+    /// many iterations; same solution to the Newton tolerance, far fewer factorizations).
     #[arg(long)]
+    pub no_lagged_lu: bool,
+    /// The lagged LU: the default; accepted for old command lines, cannot be combined with
+    /// `--no-lagged-lu`.
+    #[arg(long, conflicts_with = "no_lagged_lu")]
     pub lagged_lu: bool,
-    /// Factorize with the multifrontal LU under nested dissection (2.6–5× less peak memory
-    /// than the default LU, same solution; the memory check above still assumes the default).
+    /// Factorize with faer's LU (COLAMD ordering) instead of the default multifrontal LU under
+    /// nested dissection (same solution; the multifrontal LU needs 2.6–5× less peak memory;
+    /// the memory check of --max-dofs assumes faer's LU either way).
     #[arg(long)]
+    pub colamd_lu: bool,
+    /// The multifrontal LU: the default; accepted for old command lines, cannot be combined
+    /// with `--colamd-lu`.
+    #[arg(long, conflicts_with = "colamd_lu")]
     pub multifrontal: bool,
     /// Do not write a VTU file of each solution.
     #[arg(long)]
@@ -176,6 +206,10 @@ pub struct Fsi1Args {
 fn defaults() -> Fsi1Params {
     Fsi1Params::default()
 }
+
+/// Default of `--downstream-columns`: 21 columns, so that no vertical mesh line passes through
+/// the bar's tip x = 0.6 (the library's default coarse mesh has 22, one line on the tip).
+pub const DOWNSTREAM_COLUMNS: usize = 21;
 
 impl Fsi1Args {
     /// The library's study for these options.
@@ -193,7 +227,7 @@ impl Fsi1Args {
         f.deformation_scale = self.deformation_scale;
         f.alpha0 = self.alpha0;
         f.cut_depth = self.cut_depth;
-        f.locally_modified = self.locally_modified;
+        f.locally_modified = self.uses_locally_modified();
         if self.fixed_root {
             f.sliding_ids.clear();
         }
@@ -208,8 +242,8 @@ impl Fsi1Args {
         };
         params.geometry_tol = self.geometry_tol;
         params.max_geometry_iterations = self.max_geometry_iter;
-        params.lagged_lu = self.lagged_lu.then(Default::default);
-        params.multifrontal = self.multifrontal;
+        params.lagged_lu = (!self.no_lagged_lu).then(Default::default);
+        params.multifrontal = !self.colamd_lu;
         Fsi1Study {
             params,
             refinement: match self.adaptive {
@@ -223,9 +257,26 @@ impl Fsi1Args {
             band: self.band,
             interior_level: None,
             write_vtu: !self.no_vtu,
-            downstream_columns: self.downstream_columns,
+            downstream_columns: Some(self.downstream_columns),
             max_level: self.max_level,
             ..Fsi1Study::default()
+        }
+    }
+
+    /// Whether cut patches are resolved by locally modified patches: the default, Q1 only.
+    pub fn uses_locally_modified(&self) -> bool {
+        !self.cut_rule && self.element == Element::Q1
+    }
+
+    /// The options as used, for the record: the old switches `--locally-modified`,
+    /// `--lagged-lu` and `--multifrontal` say whether the run used what they name (the
+    /// defaults), so the record states it and is still a valid config file.
+    pub fn used(&self) -> Self {
+        Self {
+            locally_modified: self.uses_locally_modified(),
+            lagged_lu: !self.no_lagged_lu,
+            multifrontal: !self.colamd_lu,
+            ..self.clone()
         }
     }
 
@@ -345,16 +396,50 @@ impl BenchmarkCommand for Fsi1Args {
                 ));
             }
         }
-        if self.downstream_columns == Some(0) {
+        if self.downstream_columns == 0 {
             return Err(invalid(
                 "downstream-columns",
                 "must be at least 1, got 0".into(),
             ));
         }
+        // The command line refuses these pairs itself (clap); a config file can still set them.
+        for (set, name, other_set, other) in [
+            (
+                self.locally_modified,
+                "locally-modified",
+                self.cut_rule,
+                "cut-rule",
+            ),
+            (self.fixed_root, "fixed-root", self.cut_rule, "cut-rule"),
+            (
+                self.lagged_lu,
+                "lagged-lu",
+                self.no_lagged_lu,
+                "no-lagged-lu",
+            ),
+            (
+                self.multifrontal,
+                "multifrontal",
+                self.colamd_lu,
+                "colamd-lu",
+            ),
+        ] {
+            if set && other_set {
+                return Err(invalid(name, format!("cannot be combined with `{other}`")));
+            }
+        }
         if self.locally_modified && self.element != Element::Q1 {
             return Err(invalid(
                 "locally-modified",
                 "needs `--element q1` (the modified patches carry P1 on triangles)".into(),
+            ));
+        }
+        if self.fixed_root && self.element != Element::Q1 {
+            return Err(invalid(
+                "fixed-root",
+                "needs the locally modified patches, i.e. `--element q1` (the modified patches \
+                 carry P1 on triangles)"
+                    .into(),
             ));
         }
         match self.adaptive {
@@ -371,7 +456,8 @@ impl BenchmarkCommand for Fsi1Args {
     fn run(&self, ctx: &RunContext) -> Result<(), CliError> {
         let started = std::time::Instant::now();
         let study = self.study();
-        let mut writer = RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(self))?;
+        let mut writer =
+            RecordWriter::create(&ctx.output, Self::NAME, ctx.parameters(&self.used()))?;
         let progress = Progress::new(ctx.quiet, self.cycles);
         progress.working_on("cycle 0".into());
         let mut done: Vec<Fsi1Result> = Vec::new();
