@@ -39,7 +39,9 @@
 //! tip, 21 does not), `--first-refinements N` (global refinements of the bulk; default 2),
 //! `--inflow U` (mean inflow `Ū`, default 0.2) and `--gravity g` (on the solid, default 0:
 //! with `--inflow 0` a csm-like test of the solid's discretization on the fsi-1 meshes),
-//! `--mu-s`, `--lambda-s` (Lamé parameters of the bar, default 5e5, 2e6).
+//! `--mu-s`, `--lambda-s` (Lamé parameters of the bar, default 5e5, 2e6), `--newton-abs-tol T`
+//! (absolute residual at which a frozen-domain Newton solve stops; default 1e-10 — a much
+//! stiffer bar needs more, its residual stagnates at a few 1e-9 for μ_s = 5e7).
 //! Writes `DIR/{uniform,interface}/record.json` (+ VTU per mesh), `DIR/fsi1_convergence.png`,
 //! pictures of the finest solutions, and `DIR/../fsi1.md` (default DIR `docs/results/fsi1`;
 //! quick: `output/fsi1_quick`).
@@ -78,6 +80,7 @@ struct Options {
     gravity: Option<f64>,
     mu_s: Option<f64>,
     lambda_s: Option<f64>,
+    newton_abs_tol: Option<f64>,
     out: PathBuf,
 }
 
@@ -107,6 +110,7 @@ fn parse() -> Result<Options, String> {
         gravity: None,
         mu_s: None,
         lambda_s: None,
+        newton_abs_tol: None,
         out: PathBuf::from("docs/results/fsi1"),
     };
     let mut out_given = false;
@@ -149,6 +153,13 @@ fn parse() -> Result<Options, String> {
             "--gravity" => o.gravity = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--mu-s" => o.mu_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
             "--lambda-s" => o.lambda_s = Some(value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?),
+            "--newton-abs-tol" => {
+                let t: f64 = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?;
+                if !(t.is_finite() && t > 0.0) {
+                    return Err(format!("{a}: must be finite and > 0, got {t}"));
+                }
+                o.newton_abs_tol = Some(t)
+            }
             "--doerfler" => {
                 let t: f64 = value(&a)?.parse().map_err(|e| format!("{a}: {e}"))?;
                 if !(t > 0.0 && t <= 1.0) {
@@ -291,6 +302,9 @@ fn run(o: &Options) -> eulerfsi::Result<()> {
         }
         if let Some(l) = o.lambda_s {
             study.params.fsi.lambda_s = l;
+        }
+        if let Some(t) = o.newton_abs_tol {
+            study.params.newton.abs_tol = t;
         }
         let mut params = serde_json::Map::new();
         params.insert("study".into(), serde_json::to_value(&study).unwrap());
