@@ -391,6 +391,57 @@ pub fn channel_with_hole_columns(
     )
 }
 
+/// A channel `[0, length] × [0, height]` with a square hole `[c − a/2, c + a/2]²` of side
+/// `a = side` (boundary id 4), on a tensor grid of spacing `a/2` whose lines pass through the
+/// square's edges: the obstacle is fitted, with four corners of interior angle `3π/2` in the
+/// fluid (the corner type of the fsi-1 bar's tip). The last row and column absorb the rest of
+/// the channel (between `a/4` and `3a/4` wide).
+///
+/// Boundary ids: 0 inflow (x = 0), 1 outflow (x = length), 2 bottom, 3 top, 4 the square.
+///
+/// # Errors
+/// If the square does not fit into the channel at least one grid cell away from its walls, or
+/// its edges do not lie on multiples of `a/2`.
+pub fn channel_with_square_hole(
+    length: f64,
+    height: f64,
+    center: [f64; 2],
+    side: f64,
+) -> Result<CoarseMesh> {
+    let s = side / 2.0;
+    let bad = |reason: &str| Error::InvalidParameter {
+        name: "channel".into(),
+        reason: reason.into(),
+    };
+    if !(side.is_finite() && side > 0.0) {
+        return Err(bad("the square's side must be finite and positive"));
+    }
+    let lines = |extent: f64, lo: f64| -> Result<Vec<f64>> {
+        let k0 = lo / s;
+        if (k0 - k0.round()).abs() > 1e-9 || k0.round() < 1.0 || lo + side + s > extent + 1e-12 {
+            return Err(bad(
+                "the square must lie one grid cell (side/2) inside the channel, its edges on multiples of side/2",
+            ));
+        }
+        let n = (extent / s - 0.5).round().max(1.0) as usize;
+        let mut v: Vec<f64> = (0..n).map(|k| k as f64 * s).collect();
+        v.push(extent);
+        Ok(v)
+    };
+    let xs = lines(length, center[0] - s)?;
+    let ys = lines(height, center[1] - s)?;
+    let inside = |a: f64, b: f64, lo: f64| a >= lo - 1e-12 && b <= lo + side + 1e-12;
+    let mut holes = Vec::new();
+    for j in 0..ys.len() - 1 {
+        for i in 0..xs.len() - 1 {
+            if inside(xs[i], xs[i + 1], center[0] - s) && inside(ys[j], ys[j + 1], center[1] - s) {
+                holes.push((i, j));
+            }
+        }
+    }
+    grid(&xs, &ys, &holes, |_, _| None, [0.0, 0.0], [length, height])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -414,6 +465,30 @@ mod tests {
         // The map is continuous across a shared arc-free edge and hits the circle on arc faces.
         let p = m.map_point(m.n_cells() - 1, 0.0, 0.5);
         assert!(((p[0] - 0.2).hypot(p[1] - 0.2) - 0.05).abs() < 1e-14);
+    }
+
+    #[test]
+    fn square_hole_is_fitted_with_id_4_and_four_cells_removed() {
+        let m = channel_with_square_hole(2.2, 0.41, [0.2, 0.2], 0.1).unwrap();
+        // 44 columns of 0.05; rows 0, 0.05, …, 0.35, 0.41 (the last one 0.06 high).
+        assert_eq!(m.n_cells(), 44 * 8 - 4);
+        let (mut len, mut n) = (0.0, 0);
+        for c in 0..m.n_cells() {
+            for f in 0..4 {
+                if m.boundary_id(c, f) == 4 {
+                    let (a, b) = (m.face_point(c, f, 0.0), m.face_point(c, f, 1.0));
+                    len += (b[0] - a[0]).hypot(b[1] - a[1]);
+                    n += 1;
+                    let mid = m.face_point(c, f, 0.5);
+                    let d = (mid[0] - 0.2).abs().max((mid[1] - 0.2).abs());
+                    assert!((d - 0.05).abs() < 1e-14, "face off the square: {mid:?}");
+                }
+            }
+        }
+        assert_eq!(n, 8);
+        assert!((len - 0.4).abs() < 1e-14);
+        assert!(channel_with_square_hole(2.2, 0.41, [0.2, 0.2], 0.07).is_err());
+        assert!(channel_with_square_hole(2.2, 0.41, [0.05, 0.2], 0.1).is_err());
     }
 
     #[test]

@@ -416,6 +416,26 @@ pub fn pressure_difference(dofs: &DofHandler, x: &[f64]) -> Result<f64> {
     Ok(at([0.15, 0.2])? - at([0.25, 0.2])?)
 }
 
+/// The Stokes corner exponent of a no-slip corner of interior angle `ω ∈ [5π/4, 7π/4]`: the
+/// smallest root `λ ∈ (1/2, 1)` of `sin(λω) + λ sin ω = 0` (Williams 1952), found by bisection.
+/// Near the corner the velocity behaves like `r^λ`; for `ω = 3π/2` (the fluid around a
+/// square's corner, or the fsi-1 bar's tip) `λ ≈ 0.5445`, and a functional like the drag
+/// converges on uniform meshes at best like `h^{2λ}` (`examples/square_cylinder.rs`).
+pub fn stokes_corner_exponent(omega: f64) -> f64 {
+    let f = |l: f64| (l * omega).sin() + l * omega.sin();
+    // f(1/2) > 0 > f(1 − ε) on this range of ω.
+    let (mut a, mut b) = (0.5, 1.0 - 1e-12);
+    for _ in 0..200 {
+        let m = 0.5 * (a + b);
+        if f(m) > 0.0 {
+            a = m;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
 /// Helper for callers that only need the FE type of a run.
 pub fn element_name(fe: FeQ) -> &'static str {
     match fe {
@@ -469,7 +489,15 @@ pub fn estimated_dofs(refinements: u8) -> usize {
 /// # Errors
 /// Invalid levels.
 pub fn graded_mesh(level: u8, radii: &[f64]) -> Result<QuadMesh> {
-    let mut mesh = QuadMesh::new(coarse_mesh(), level)?;
+    graded_mesh_on(coarse_mesh(), level, radii)
+}
+
+/// [`graded_mesh`] on the coarse mesh `coarse`.
+///
+/// # Errors
+/// Invalid levels.
+pub fn graded_mesh_on(coarse: Arc<CoarseMesh>, level: u8, radii: &[f64]) -> Result<QuadMesh> {
+    let mut mesh = QuadMesh::new(coarse, level)?;
     for &r in radii {
         let flags: Vec<bool> = (0..mesh.n_active_cells())
             .map(|i| {
@@ -527,8 +555,40 @@ pub fn cycle_record(cycle: usize, r: &DfgResult) -> crate::output::record::Cycle
 /// failures, output errors.
 pub fn run_study(
     study: &DfgStudy,
+    writer: Option<&mut crate::output::record::RecordWriter>,
+    observer: &mut dyn FnMut(&DfgResult),
+) -> Result<Vec<DfgResult>> {
+    run_study_with(study, writer, observer, &estimated_dofs, &|level| {
+        graded_mesh(level, &study.cylinder_radii)
+    })
+}
+
+/// [`run_study`] on the channel `coarse` instead of the DFG mesh (e.g.
+/// [`coarse::channel_with_square_hole`]): the same equations, boundary data (ids 0–4 as in
+/// [`ids`]) and functionals, the obstacle being boundary id 4; `cylinder_radii` refine around
+/// [`CENTER`] as in [`graded_mesh`].
+///
+/// # Errors
+/// As [`run_study`].
+pub fn run_study_on(
+    coarse: Arc<CoarseMesh>,
+    study: &DfgStudy,
+    writer: Option<&mut crate::output::record::RecordWriter>,
+    observer: &mut dyn FnMut(&DfgResult),
+) -> Result<Vec<DfgResult>> {
+    let n = coarse.n_cells();
+    let estimate = move |r: u8| 3 * ((n << (2 * r as usize)) + (n << r as usize));
+    run_study_with(study, writer, observer, &estimate, &|level| {
+        graded_mesh_on(coarse.clone(), level, &study.cylinder_radii)
+    })
+}
+
+fn run_study_with(
+    study: &DfgStudy,
     mut writer: Option<&mut crate::output::record::RecordWriter>,
     observer: &mut dyn FnMut(&DfgResult),
+    estimated_dofs: &dyn Fn(u8) -> usize,
+    graded_mesh: &dyn Fn(u8) -> Result<QuadMesh>,
 ) -> Result<Vec<DfgResult>> {
     study.params.validate()?;
     if study.first_refinements == 0 || study.first_refinements > 12 {
@@ -558,7 +618,7 @@ pub fn run_study(
             break;
         }
         crate::perf::reset_peak_memory();
-        let mesh = graded_mesh(level, &study.cylinder_radii)?;
+        let mesh = graded_mesh(level)?;
         if cycle > 0 && mesh.n_active_cells() * 3 > study.max_dofs {
             break;
         }
@@ -670,5 +730,22 @@ pub fn kernel(params: &DfgParams, fe: FeQ) -> NavierStokes {
             delta0: params.delta0,
             outflow_ids: vec![ids::OUTFLOW],
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::stokes_corner_exponent;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn stokes_corner_exponent_of_the_three_half_pi_corner() {
+        // The known value for the L-shaped corner (Dauge 1989): λ = 0.5444837…
+        let l = stokes_corner_exponent(1.5 * PI);
+        assert!((l - 0.544_483_7).abs() < 1e-7, "λ = {l}");
+        assert!(((l * 1.5 * PI).sin() - l).abs() < 1e-12);
+        // A sharper corner is more singular.
+        assert!(stokes_corner_exponent(1.75 * PI) < l);
+        assert!(stokes_corner_exponent(1.25 * PI) > l);
     }
 }
