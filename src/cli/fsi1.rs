@@ -549,7 +549,8 @@ impl Fsi1Args {
             "drag residual",
             "drag boundary",
             "lift residual",
-            "u_y(A) [m]",
+            "u_x(A) [mm]",
+            "u_y(A) [mm]",
             "time",
         ]);
         for (c, res) in results.iter().enumerate() {
@@ -561,7 +562,8 @@ impl Fsi1Args {
                 with_error(res.drag, r(reference::DRAG)),
                 with_error(res.drag_boundary, r(reference::DRAG)),
                 with_error(res.lift, r(reference::LIFT)),
-                with_error(res.uy_a, r(reference::UY_A)),
+                with_error(1e3 * res.ux_a, r(1e3 * reference::UX_A)),
+                with_error(1e3 * res.uy_a, r(1e3 * reference::UY_A)),
                 seconds(res.t_total),
             ]);
         }
