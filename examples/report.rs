@@ -424,6 +424,10 @@ fn index_page() -> String {
      (this page: `-- --index`). Without `--report-only` each example reruns its study \
      (minutes to hours; see the head of each example).\n\n\
      Other pages: [results/refinement_study.md](results/refinement_study.md) (DWR and gradient \
-     refinement on DFG), [PERFORMANCE.md](PERFORMANCE.md) (setup, assembly, LU).\n"
+     refinement on DFG), [results/square_cylinder.md](results/square_cylinder.md) (the residual \
+     drag around a fitted square's corners, `--example square_cylinder`), \
+     [results/fsi1_offsets.md](results/fsi1_offsets.md) (fsi-1 uniform meshes averaged over the \
+     tip's cut position, `--example fsi1_offsets`), [PERFORMANCE.md](PERFORMANCE.md) (setup, \
+     assembly, LU).\n"
         .to_string()
 }
