@@ -554,7 +554,19 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
 * **α_u ∝ h does not change this** (session 10, `s10_g8_fs_nested_auh/`, α_u = 1 / 0.5 / 0.25
   on levels 4 / 5 / 6, 12 min): (−63.622, −188.473), (−64.876, −189.861), (−66.452,
   −191.828)e-3, level 6 0.61 % / 0.27 %; the increments grow (u_x 1.25e-3 then 1.58e-3, u_y
-  1.39e-3 then 1.97e-3), so the g = 8 drift is the contact's, not the extension's."##;
+  1.39e-3 then 1.97e-3), so the g = 8 drift is the contact's, not the extension's.
+* **Nor the fluid's viscosity at the benchmark's ν_f = 1e-3** (session 13; the fluid is at rest
+  in csm-1, so ν_f must not matter in the limit; records `s13_*`, the commands of the table with
+  `--nu-f`). No-slip bottom, level 4 from rest: ν_f = 1e-4 (−59.492, −185.155)e-3 against
+  (−59.534, −185.442)e-3 at 1e-3 — the stationary state no longer depends on ν_f below the
+  benchmark's value. ν_f = 1e-2 (nested 4 → 5): (−49.889, −169.374) and (−53.502,
+  −174.651)e-3: ten times the viscosity holds the sticking bar 15–16e-3 higher (its end
+  standing 0.025 / 0.019 above the wall instead of 0.0125 / 0.0031), while the free-slip bar
+  at ν_f = 1e-2 reaches almost the same level-5 state (−65.121, −190.271)e-3 as at 1e-3
+  (−65.123, −190.192)e-3 — the wall friction of the no-slip contact acts through the fluid in
+  the film. At g = 2 (nested 3 → 4, α_u = 1e-2) level 4 gives u_y(A) −65.941, −65.999,
+  −66.020, −66.005e-3 for ν_f = 1e-2, 1e-3, 1e-4, 1e-5: below 1e-3 the changes are ≤ 0.02e-3,
+  so the 0.15 % offset of g = 2 is not the fluid's either."##;
 
 const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
 patch has one pair of deformation rows, and in a cut patch they carry both terms:
