@@ -132,8 +132,10 @@ pub struct Fsi1Args {
     #[arg(long, value_name = "N", default_value_t = DOWNSTREAM_COLUMNS, allow_hyphen_values = true)]
     pub downstream_columns: usize,
     /// With `--adaptive dwr`: refine no cell beyond this level of the coarse mesh (the cells the
-    /// interface cuts stop there and later cycles refine where the estimator marks; 5 with
-    /// `--refinements 2`: level-6 cells at the bar do not settle, see docs/results/fsi1.md).
+    /// interface cuts stop there and later cycles refine where the estimator marks). 5 with
+    /// `--refinements 2` gives the best drag per unknown (+0.074 % at 139,280 unknowns); without
+    /// a cap the interface goes to levels 6 and 7 (+0.065 % at 276,560, lift and u(A) closer;
+    /// docs/results/fsi1_dwr_uncapped.md).
     #[arg(long, value_name = "L", allow_hyphen_values = true)]
     pub max_level: Option<u8>,
     /// Weight α_u of the harmonic extension of the deformation into the fluid (dimensionless,
