@@ -483,3 +483,103 @@ fn lagged_lu_gives_the_same_fsi1_solution_with_fewer_factorizations() {
         assert!(f < newton, "{f} factorizations for {newton} Newton steps");
     }
 }
+
+/// `fsi1 --adaptive graded`: the first `interface` mesh refined uniformly per cycle, on the
+/// cheapest setting (`--refinements 1`: 4390 and 16,620 unknowns, about 4 s). Every cell splits
+/// in four, so the cells grow by exactly 4, the unknowns by a little less and h_min about
+/// halves (not exactly: the cells on the cylinder are curved). A machine of 2 GB
+/// (`EULERFSI_MEMORY`) holds the study: the memory check counts the graded meshes (17,560
+/// unknowns at most, 1.1 GB), not --max-dofs (200,000: 12 GB).
+#[test]
+fn fsi1_graded_refines_the_first_interface_mesh_uniformly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("graded");
+    let o = assert_cmd::Command::cargo_bin("eulerfsi")
+        .unwrap()
+        .current_dir(dir.path())
+        .env("EULERFSI_MEMORY", "2e9")
+        .args([
+            "--output",
+            out.to_str().unwrap(),
+            "fsi1",
+            "--adaptive",
+            "graded",
+            "--refinements",
+            "1",
+            "--cycles",
+            "2",
+            "--no-vtu",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rec: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    assert_eq!(rec["parameters"]["adaptive"], "graded");
+    let cycles = rec["cycles"].as_array().unwrap();
+    assert_eq!(cycles.len(), 2);
+    let get = |c: &Value, k: &str| c[k].as_f64().unwrap();
+    let (c0, c1) = (&cycles[0], &cycles[1]);
+    // Cycle 0 is the first `interface` mesh: --refinements 1, the band at level 2.
+    assert_eq!(c0["n_dofs"].as_u64(), Some(4390), "{c0}");
+    assert_eq!(
+        c1["n_cells"].as_u64().unwrap(),
+        4 * c0["n_cells"].as_u64().unwrap()
+    );
+    let dofs = get(c1, "n_dofs") / get(c0, "n_dofs");
+    assert!(dofs > 3.5 && dofs < 4.0, "unknowns grew by {dofs}");
+    let h = get(c1, "h_min") / get(c0, "h_min");
+    assert!((h - 0.5).abs() < 0.05, "h_min shrank by {h}");
+    let err = |c: &Value| (c["values"]["drag"].as_f64().unwrap() / 14.2940 - 1.0).abs();
+    for c in cycles {
+        assert!(err(c) < 0.05, "residual drag {}", c["values"]["drag"]);
+    }
+    assert!(err(c1) < err(c0), "{} then {}", c0["values"], c1["values"]);
+}
+
+/// `graded` is fsi1's: dfg refuses it on the command line and in a config file; fsi1 takes it
+/// from a config file too, and counts the graded meshes' unknowns before it starts (the first
+/// mesh with --refinements 2 has 12,860, above the uniform estimate of 10,800).
+#[test]
+fn graded_is_fsi1_only_and_its_unknowns_are_checked_up_front() {
+    assert_fails(
+        &run(&["dfg", "--adaptive", "graded"]),
+        2,
+        &["--adaptive", "graded"],
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("graded.toml");
+    std::fs::write(
+        &cfg,
+        "adaptive = \"graded\"\nrefinements = 2\nmax-dofs = 12000\n",
+    )
+    .unwrap();
+    let cfg = cfg.to_str().unwrap();
+    assert_fails(&run(&["--config", cfg, "dfg"]), 2, &["adaptive", "graded"]);
+    let needles = ["max-dofs", "first mesh of `--adaptive graded`", "12860"];
+    assert_fails(&run(&["--config", cfg, "fsi1"]), 2, &needles);
+    assert_fails(
+        &run(&[
+            "fsi1",
+            "--adaptive",
+            "graded",
+            "--refinements",
+            "2",
+            "--max-dofs",
+            "12000",
+        ]),
+        2,
+        &needles,
+    );
+    // A machine of 4 GB: the graded meshes up to 194,960 unknowns (bound 205,760) do not fit.
+    let o = assert_cmd::Command::cargo_bin("eulerfsi")
+        .unwrap()
+        .current_dir(dir.path())
+        .env("EULERFSI_MEMORY", "4e9")
+        .args(["fsi1", "--adaptive", "graded", "--refinements", "2"])
+        .timeout(std::time::Duration::from_secs(30))
+        .output()
+        .unwrap();
+    assert_fails(&o, 2, &["max-dofs", "2.058e5", "GB"]);
+    assert!(!dir.path().join("output").exists());
+}

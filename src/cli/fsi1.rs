@@ -1,6 +1,6 @@
 //! `eulerfsi fsi1`: the stationary Turek–Hron fsi-1 benchmark in the Fully Eulerian
-//! formulation (seed §6.6.2, Table 6.2), on a sequence of uniform or obstacle-refined meshes,
-//! through [`eulerfsi::problems::fsi1::run_study`].
+//! formulation (seed §6.6.2, Table 6.2), on a sequence of uniform, obstacle-refined, graded or
+//! DWR-adapted meshes (`--adaptive`), through [`eulerfsi::problems::fsi1::run_study`].
 //!
 //! Defaults (what `docs/results/fsi1_modified.md` shows works): locally modified patches on the
 //! patches the interface cuts (`--cut-rule` for the cut-cell rule), a coarse mesh with 21
@@ -19,13 +19,52 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use clap::ValueEnum;
+use eulerfsi::fe::DofHandler;
 use eulerfsi::output::record::{RecordWriter, RECORD_FILE};
+use eulerfsi::physics::fully_eulerian::N_FIELDS;
 use eulerfsi::problems::fsi1::{
     self, reference, Fsi1Params, Fsi1Refinement, Fsi1Result, Fsi1Study,
 };
 use eulerfsi::solver::newton::NewtonSettings;
 
-use super::dfg::{Adaptive, Element};
+use super::dfg::Element;
+
+/// The mesh sequences of `eulerfsi fsi1 --adaptive` (the library's [`Fsi1Refinement`]). Not
+/// dfg's `--adaptive` enum: dfg has no solid and runs `uniform` and `dwr` only (`graded` is
+/// refused there by clap, naming the option), and each value's help here says what fsi1 does. The record and config-file names are those of dfg's
+/// enum for the values both have (`uniform`, `interface`, `dwr`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Fsi1Adaptive {
+    /// One more uniform refinement of the coarse mesh per cycle (the seed's Table 6.2).
+    Uniform,
+    /// --refinements uniform refinements, then the cylinder, the bar and a band of --band cells
+    /// around them refined to one more level per cycle (the bulk stays at --refinements).
+    Interface,
+    /// From the first `interface` mesh: the patches the DWR estimator of the residual drag
+    /// marks (error balancing) and every cell the interface cuts; records `estimate` and
+    /// `effectivity`; Q1 only.
+    Dwr,
+    /// The first `interface` mesh (--refinements uniform refinements, a band of --band cells
+    /// around cylinder and bar one level finer) refined uniformly once per cycle: every cell
+    /// splits in four, so h_min at the bar stays one level finer than the uniform family's at
+    /// the same bulk resolution. docs/results/fsi1_graded.md (--refinements 2): residual drag
+    /// +0.053 % at 194,960 unknowns and +0.024 % at 772,640; under the --max-dofs cap of
+    /// 400,000 the CLI reaches the 194,960 mesh with `--refinements 2 --cycles 3`.
+    Graded,
+}
+
+impl From<Fsi1Adaptive> for Fsi1Refinement {
+    fn from(a: Fsi1Adaptive) -> Self {
+        match a {
+            Fsi1Adaptive::Uniform => Fsi1Refinement::Uniform,
+            Fsi1Adaptive::Interface => Fsi1Refinement::Interface,
+            Fsi1Adaptive::Dwr => Fsi1Refinement::Dwr,
+            Fsi1Adaptive::Graded => Fsi1Refinement::Graded,
+        }
+    }
+}
 
 /// Largest `--max-dofs` accepted: the direct LU of the five-field system on the 550k-unknown
 /// uniform mesh was killed at 23.7 GB on this 24 GB machine (measured), 136k unknowns fit.
@@ -91,15 +130,13 @@ pub struct Fsi1Args {
     /// memory at about 60 KB per unknown).
     #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().max_dofs, allow_hyphen_values = true)]
     pub max_dofs: usize,
-    /// Mesh sequence: `uniform` (one more uniform refinement per cycle), `interface`
-    /// (--refinements uniform refinements, then the cylinder, the bar and a band around them
-    /// refined to one more level per cycle) or `dwr` (from the first `interface` mesh: the
-    /// patches the DWR estimator of the residual drag marks, error balancing, and every cell
-    /// the interface cuts; records `estimate` and `effectivity`; Q1 only).
-    #[arg(long, value_enum, value_name = "STRATEGY", default_value_t = Adaptive::Uniform)]
-    pub adaptive: Adaptive,
-    /// Width of the refined band around cylinder and bar for `--adaptive interface`, in cell
-    /// diameters of the finest level (>= 0).
+    /// Mesh sequence, one mesh per cycle: `uniform`, `interface` (cylinder and bar refined one
+    /// level further per cycle), `dwr` (goal-oriented for the residual drag) or `graded` (the
+    /// first `interface` mesh refined uniformly per cycle).
+    #[arg(long, value_enum, value_name = "STRATEGY", default_value_t = Fsi1Adaptive::Uniform)]
+    pub adaptive: Fsi1Adaptive,
+    /// Width of the refined band around cylinder and bar for `--adaptive interface` and the
+    /// first mesh of `graded` and `dwr`, in cell diameters of the band's level (>= 0).
     #[arg(long, value_name = "CELLS", default_value_t = Fsi1Study::default().band, allow_hyphen_values = true)]
     pub band: f64,
     /// Depth k of the cut-cell quadrature: cells cut by the interface are split into
@@ -209,6 +246,14 @@ fn defaults() -> Fsi1Params {
     Fsi1Params::default()
 }
 
+/// The unknowns of the `--adaptive graded` study ([`Fsi1Args::graded_meshes`]).
+struct GradedMeshes {
+    /// Unknowns of cycle 0, counted.
+    first_dofs: usize,
+    /// Upper bound on the unknowns of the last cycle that runs.
+    largest_dofs: usize,
+}
+
 /// Default of `--downstream-columns`: 21 columns, so that no vertical mesh line passes through
 /// the bar's tip x = 0.6 (the library's default coarse mesh has 22, one line on the tip).
 pub const DOWNSTREAM_COLUMNS: usize = 21;
@@ -248,11 +293,7 @@ impl Fsi1Args {
         params.multifrontal = !self.colamd_lu;
         Fsi1Study {
             params,
-            refinement: match self.adaptive {
-                Adaptive::Interface => Fsi1Refinement::Interface,
-                Adaptive::Dwr => Fsi1Refinement::Dwr,
-                Adaptive::Uniform => Fsi1Refinement::Uniform,
-            },
+            refinement: self.adaptive.into(),
             first_refinements: self.refinements,
             cycles: self.cycles,
             max_dofs: self.max_dofs,
@@ -280,6 +321,43 @@ impl Fsi1Args {
             multifrontal: !self.colamd_lu,
             ..self.clone()
         }
+    }
+
+    /// `--adaptive graded`: the unknowns of the first mesh, counted on the library's own cycle-0
+    /// mesh (the first `interface` mesh, as [`fsi1::run_study`] builds it), and a bound on the
+    /// unknowns of the largest mesh the study solves.
+    ///
+    /// Cycle `c` splits every cell of cycle `c - 1` in four, so it has exactly `4^c` times the
+    /// cells of cycle 0, and `run_study` stops before a cycle `c > 0` with more than
+    /// `max_dofs / N_FIELDS` cells: which cycles run follows from the first mesh. Each uniform
+    /// refinement multiplies the unknowns by less than 4 (measured 3.66 to 3.96 for
+    /// --refinements 1 to 3, --band 0 to 50, 1 to 40 downstream columns; 12,860, 49,640,
+    /// 194,960, 772,640 for --refinements 2), so `4^c` times the first mesh's unknowns bounds
+    /// cycle `c` (12,860 · 16 = 205,760 for the 194,960 mesh). Q1 and Q2 have the same nodes
+    /// (Q2 on patches).
+    fn graded_meshes(&self) -> eulerfsi::Result<GradedMeshes> {
+        let r = self.refinements;
+        let coarse = fsi1::coarse_mesh(Some(self.downstream_columns))?;
+        let mesh = fsi1::obstacle_band_mesh_on(coarse, r, r + 1, self.band, r + 1, None)?;
+        let first_dofs = DofHandler::new(&mesh, self.element.into(), N_FIELDS).n_dofs();
+        let cells = mesh.n_active_cells();
+        // 4^c times `n`, `None` on overflow.
+        let times_4_pow = |n: usize, c: usize| {
+            u32::try_from(c)
+                .ok()
+                .and_then(|c| 4usize.checked_pow(c))
+                .and_then(|p| p.checked_mul(n))
+        };
+        let mut last = 0;
+        while last + 1 < self.cycles
+            && times_4_pow(cells * N_FIELDS, last + 1).is_some_and(|n| n <= self.max_dofs)
+        {
+            last += 1;
+        }
+        Ok(GradedMeshes {
+            first_dofs,
+            largest_dofs: times_4_pow(first_dofs, last).unwrap_or(usize::MAX),
+        })
     }
 
     /// Whether the parameters are the benchmark's, so that the reference values apply.
@@ -351,6 +429,12 @@ impl BenchmarkCommand for Fsi1Args {
             ));
         }
         non_negative("band", self.band)?;
+        if self.downstream_columns == 0 {
+            return Err(invalid(
+                "downstream-columns",
+                "must be at least 1, got 0".into(),
+            ));
+        }
         if self.max_dofs > MAX_DOFS_FSI {
             return Err(invalid(
                 "max-dofs",
@@ -374,9 +458,24 @@ impl BenchmarkCommand for Fsi1Args {
         }
         // The largest system: the study stops before a mesh above --max-dofs.
         let largest = match self.adaptive {
-            Adaptive::Uniform => {
+            Fsi1Adaptive::Uniform => {
                 let last = (self.refinements as usize + self.cycles - 1).min(12) as u8;
                 fsi1::estimated_dofs(last).min(self.max_dofs)
+            }
+            Fsi1Adaptive::Graded => {
+                let graded = self.graded_meshes()?;
+                if graded.first_dofs > self.max_dofs {
+                    return Err(invalid(
+                        "max-dofs",
+                        format!(
+                            "the first mesh of `--adaptive graded` (--refinements {}, a band of \
+                             {} cells one level finer) has {} unknowns, more than --max-dofs \
+                             {}; lower --refinements or --band, or raise --max-dofs",
+                            self.refinements, self.band, graded.first_dofs, self.max_dofs
+                        ),
+                    ));
+                }
+                graded.largest_dofs
             }
             _ => self.max_dofs,
         };
@@ -388,7 +487,7 @@ impl BenchmarkCommand for Fsi1Args {
             "lower --max-dofs or --cycles",
         )?;
         if let Some(l) = self.max_level {
-            if self.adaptive != Adaptive::Dwr || l <= self.refinements {
+            if self.adaptive != Fsi1Adaptive::Dwr || l <= self.refinements {
                 return Err(invalid(
                     "max-level",
                     format!(
@@ -397,12 +496,6 @@ impl BenchmarkCommand for Fsi1Args {
                     ),
                 ));
             }
-        }
-        if self.downstream_columns == 0 {
-            return Err(invalid(
-                "downstream-columns",
-                "must be at least 1, got 0".into(),
-            ));
         }
         // The command line refuses these pairs itself (clap); a config file can still set them.
         for (set, name, other_set, other) in [
@@ -445,7 +538,7 @@ impl BenchmarkCommand for Fsi1Args {
             ));
         }
         match self.adaptive {
-            Adaptive::Dwr if self.element != Element::Q1 => Err(invalid(
+            Fsi1Adaptive::Dwr if self.element != Element::Q1 => Err(invalid(
                 "adaptive",
                 "`dwr` needs `--element q1` (the weights interpolate the Q1 dual into Q2 on \
                  patches)"
