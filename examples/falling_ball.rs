@@ -110,6 +110,14 @@ struct Args {
     /// ball (`BallParams::wall_film`; 0: off).
     #[arg(long, default_value_t = BallParams::default().wall_film)]
     wall_film: f64,
+    /// Subdivision depth of the solid functionals' quadrature (mass, volume, J_v; not the
+    /// equations: `BallParams::functional_depth`).
+    #[arg(long, default_value_t = BallParams::default().functional_depth)]
+    functional_depth: u32,
+    /// Evaluate the solid functionals on the resolved modified patches' solid triangles
+    /// (`BallParams::functionals_on_modified`).
+    #[arg(long)]
+    functionals_on_modified: bool,
     /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).
     #[arg(long, default_value_t = 1.0)]
     theta: f64,
@@ -171,6 +179,8 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.max_halvings = args.max_halvings;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.wall_film = args.wall_film;
+                p.functional_depth = args.functional_depth;
+                p.functionals_on_modified = args.functionals_on_modified;
                 p.bottom_free_slip = args.bottom_free_slip;
                 if args.neo_hooke {
                     p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;

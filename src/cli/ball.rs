@@ -146,6 +146,16 @@ pub struct BallArgs {
     /// constrained where the ball is in the last cell layer (`BallParams::wall_film`; 0: off).
     #[arg(long, value_name = "DELTA", default_value_t = BallParams::default().wall_film)]
     pub wall_film: f64,
+    /// Subdivision depth d of the quadrature of the solid functionals (mass, volume, J_v, solid
+    /// stress): cut patches on h/2^d sub-squares (0 to 6). Only the evaluation, not the
+    /// equations; the mass error at t = 0 is this rule's area error of the disk.
+    #[arg(long, value_name = "D", default_value_t = BallParams::default().functional_depth, allow_hyphen_values = true)]
+    pub functional_depth: u32,
+    /// Evaluate the solid functionals on the discretization's own solid: the solid P1 triangles
+    /// of the resolved locally modified patches (their mass error is the chords' O(h²), one
+    /// sign), the point test with --functional-depth elsewhere.
+    #[arg(long)]
+    pub functionals_on_modified: bool,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -219,6 +229,8 @@ impl BallArgs {
         p.fsi.locally_modified = self.locally_modified || !self.cut_rule;
         p.geometry_fallback = !self.no_geometry_fallback;
         p.wall_film = self.wall_film;
+        p.functional_depth = self.functional_depth;
+        p.functionals_on_modified = self.functionals_on_modified;
         p
     }
 }
@@ -495,6 +507,8 @@ mod tests {
             cut_rule: false,
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
+            functional_depth: BallParams::default().functional_depth,
+            functionals_on_modified: false,
             resume: false,
             vtu_every: 10,
         };

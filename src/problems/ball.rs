@@ -258,10 +258,33 @@ pub struct BallParams {
     /// `false` (no-slip) in files written before it existed.
     #[serde(default)]
     pub bottom_free_slip: bool,
+    /// Subdivision depth of the quadrature of the solid functionals ([`functionals`]: mass,
+    /// volume, `J_v`, `(σ:σ)^{1/2}`): cut patches integrated on `h/2^d` sub-squares with the
+    /// point test `x − u(x) ∈ Ŝ`. It does not enter the equations (the kernel keeps
+    /// [`FsiParams::cut_depth`]), only how accurately the functionals of the discrete solution
+    /// are evaluated: the disk's area error of this rule at `t = 0` is 1.5e-3, −1.8e-4, 2.1e-4,
+    /// 4.6e-5 for `h = 2^-3 … 2^-6` with `d = 3` (exactly the measured initial mass errors), its
+    /// RMS over centre offsets falls like `(h/2^d)²`. `3` (the kernel's depth) in files written
+    /// before it existed.
+    #[serde(default = "three")]
+    pub functional_depth: u32,
+    /// Evaluate the solid functionals on the discretization's own solid: on every resolved
+    /// locally modified patch ([`crate::ips::modified::ModifiedPatch`]) over its solid P1
+    /// triangles (`J = det(I − ∇u)` of the P1 deformation at the moved nodes), elsewhere as
+    /// before. On such a triangle `J|T|` is the area of its image under `x ↦ x − u(x)`, so the
+    /// mass is `ρ̂_s` times the area of a polygon whose interface vertices lie on `∂Ŝ`: its error
+    /// is the chords' (one sign, O(h²)), not the scatter of a point test. `false` (the point
+    /// test on every patch) in files written before it existed.
+    #[serde(default)]
+    pub functionals_on_modified: bool,
 }
 
 fn one() -> f64 {
     1.0
+}
+
+fn three() -> u32 {
+    3
 }
 
 impl Default for BallParams {
@@ -311,6 +334,8 @@ impl Default for BallParams {
             wall_film: 0.5,
             theta: 1.0,
             bottom_free_slip: false,
+            functional_depth: 3,
+            functionals_on_modified: false,
         }
     }
 }
@@ -399,6 +424,12 @@ impl BallParams {
         }
         if f.cut_depth > 6 {
             return bad("cut-depth", format!("must be <= 6, got {}", f.cut_depth));
+        }
+        if self.functional_depth > 6 {
+            return bad(
+                "functional-depth",
+                format!("must be <= 6, got {}", self.functional_depth),
+            );
         }
         if self.max_halvings > 10 {
             return bad(
@@ -1782,7 +1813,17 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     let fsi = &params.fsi;
     let law = SolidLaw::new(fsi.solid_model, fsi.mu_s, fsi.lambda_s);
     let nf = dofs.n_fields();
-    let depth = fsi.cut_depth;
+    let depth = params.functional_depth;
+    // The discretization's own solid on resolved modified patches (see
+    // `BallParams::functionals_on_modified`).
+    let modified = (params.functionals_on_modified && fsi.locally_modified).then(|| {
+        crate::ips::modified::modified_patches(
+            dofs,
+            &solid,
+            &FullyEulerian::local_deformations(dofs, &xa),
+            &fsi.sliding_ids,
+        )
+    });
     // Per patch: mass, volume, ∫v_y, ∫σ:σ, wall stress.
     let per_patch: Vec<[f64; 5]> = (0..dofs.n_patches())
         .into_par_iter()
@@ -1833,6 +1874,39 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                         }
                         out[4] += w * snn;
                     }
+                }
+                if let Some(m) = modified
+                    .as_ref()
+                    .and_then(|m| m[p].as_ref())
+                    .filter(|m| m.resolved)
+                {
+                    for t in m.triangles.iter().filter(|t| t.solid) {
+                        let pts = t.nodes.map(|k| m.nodes[k]);
+                        let area = 0.5
+                            * ((pts[1][0] - pts[0][0]) * (pts[2][1] - pts[0][1])
+                                - (pts[2][0] - pts[0][0]) * (pts[1][1] - pts[0][1]));
+                        let grads = crate::ips::modified::barycentric_gradients(pts);
+                        let mut gu = [[0.0; 2]; 2];
+                        let mut vy = 0.0;
+                        for (l, &k) in t.nodes.iter().enumerate() {
+                            for a in 0..2 {
+                                gu[a][0] += c(UX + a, k) * grads[l][0];
+                                gu[a][1] += c(UX + a, k) * grads[l][1];
+                            }
+                            vy += c(VY, k) / 3.0;
+                        }
+                        let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
+                        let j = jacobian_det(&gm);
+                        if !(j > 0.0) {
+                            continue;
+                        }
+                        let sigma = law.stress(&gm);
+                        out[0] += area * j * fsi.rho_s;
+                        out[1] += area;
+                        out[2] += area * vy;
+                        out[3] += area * sigma.component_mul(&sigma).sum();
+                    }
+                    return out;
                 }
                 let kind = sampler.classify(&solid, &nodes, &u18);
                 if kind == PatchAffiliation::Fluid {
@@ -2426,6 +2500,33 @@ mod tests {
         let mut all = vec![row(0.0, 0.6)];
         all.extend_from_slice(&rows);
         assert_eq!(BallResult::from_rows(&p, &all).first_contact, Some(t));
+    }
+
+    #[test]
+    fn the_modified_patches_mass_is_an_inscribed_polygon_converging_at_order_two() {
+        // At rest `J = 1`: the mass error is the error of the discrete solid's area.
+        let rel = |level: u8, on_modified: bool, depth: u32| {
+            let mut p = BallParams::default();
+            p.refinements = level;
+            p.functionals_on_modified = on_modified;
+            p.functional_depth = depth;
+            let mesh = QuadMesh::new(coarse_mesh(), level).unwrap();
+            let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+            let x = vec![0.0; dofs.n_dofs()];
+            functionals(&p, &dofs, &x).mass_error / exact_mass(&p)
+        };
+        // On the resolved patches the solid is bounded by chords between points of the circle:
+        // below the exact mass on every mesh, and at order ≈ 2 (measured 2.24, 2.35).
+        let e: Vec<f64> = (4..=6).map(|l| rel(l, true, 3)).collect();
+        assert!(e.iter().all(|&v| v < 0.0), "{e:?}");
+        for w in e.windows(2) {
+            assert!((w[0] / w[1]).log2() > 1.8, "{e:?}");
+        }
+        // The point test's error is its rule's: depth d + 2 on level L uses the sub-squares and
+        // points of depth d on level L + 2.
+        let (a, b) = (rel(3, false, 5), rel(5, false, 3));
+        assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-3), "{a} vs {b}");
+        assert!((rel(3, false, 3) - a).abs() > 1e-4);
     }
 
     #[test]
