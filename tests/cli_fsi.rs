@@ -79,7 +79,17 @@ fn bad_fsi_and_csm_input_is_named() {
         2,
         &["adaptive"],
     );
-    assert_fails(&run(&["fsi1", "--max-dofs", "500000"]), 2, &["max-dofs"]);
+    // The cap follows the LU: 1e6 with the multifrontal LU (the default), 4e5 with faer's.
+    assert_fails(
+        &run(&["fsi1", "--max-dofs", "1500000"]),
+        2,
+        &["max-dofs", "multifrontal"],
+    );
+    assert_fails(
+        &run(&["fsi1", "--colamd-lu", "--max-dofs", "500000"]),
+        2,
+        &["max-dofs", "colamd-lu"],
+    );
     assert_fails(&run(&["fsi1", "--refinements", "0"]), 2, &["refinements"]);
     assert_fails(&run(&["fsi1", "--cut-depth", "9"]), 2, &["cut-depth"]);
     assert_fails(

@@ -126,18 +126,24 @@ fn odd_numerical_options_in_every_subcommand() {
 #[test]
 fn too_large_for_the_memory_in_every_subcommand() {
     // A machine of 1 GB: dfg with 6 meshes (up to 1.2M unknowns, 9 GB; the default 4 meshes
-    // up to 75k would fit), the default fsi1 study (up to 170k unknowns, 10 GB) and the
+    // up to 75k would fit), fsi1 with four meshes (130k unknowns, 2.6 GB with the multifrontal
+    // LU; the default three, 34k, fit), the default fsi1 with faer's LU (34k, 2 GB) and the
     // default ball (h = 2^-5, 21k unknowns, 1.3 GB) do not fit; the default csm1 (level 4,
     // 11k unknowns, 0.6 GB) does not fit in 0.1 GB.
     let small = [("EULERFSI_MEMORY", "1e9")];
     refused_env(&small, &["dfg", "--cycles", "6"], &["max-dofs", "GB"]);
-    refused_env(&small, &["fsi1"], &["max-dofs", "GB"]);
+    refused_env(&small, &["fsi1", "--cycles", "4"], &["max-dofs", "GB"]);
+    refused_env(&small, &["fsi1", "--colamd-lu"], &["max-dofs", "GB"]);
     refused_env(&small, &["ball"], &["refinements", "GB"]);
     refused_env(&[("EULERFSI_MEMORY", "1e8")], &["csm1"], &["level", "GB"]);
     // whatever the machine: meshes of millions of unknowns of the five-field system
     refused(&["csm1", "--level", "12"], &["level", "GB"]);
     refused(&["ball", "--refinements", "9"], &["refinements", "GB"]);
-    refused(&["fsi1", "--max-dofs", "500000"], &["max-dofs"]);
+    refused(&["fsi1", "--max-dofs", "1500000"], &["max-dofs"]);
+    refused(
+        &["fsi1", "--colamd-lu", "--max-dofs", "500000"],
+        &["max-dofs"],
+    );
     refused(&["dfg", "--max-dofs", "50000000"], &["max-dofs"]);
 }
 

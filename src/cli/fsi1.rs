@@ -66,14 +66,19 @@ impl From<Fsi1Adaptive> for Fsi1Refinement {
     }
 }
 
-/// Largest `--max-dofs` accepted: the direct LU of the five-field system on the 550k-unknown
-/// uniform mesh was killed at 23.7 GB on this 24 GB machine (measured), 136k unknowns fit.
+/// Largest `--max-dofs` accepted with `--colamd-lu`: faer's LU of the five-field system on the
+/// 550k-unknown uniform mesh was killed at 23.7 GB on a 24 GB machine (measured), 136k unknowns
+/// fit.
 pub const MAX_DOFS_FSI: usize = 400_000;
+/// Largest `--max-dofs` accepted with the multifrontal LU (the default): 20 KB per unknown
+/// ([`super::LU_BYTES_PER_DOF_FSI_MULTIFRONTAL`]) fill 20 GB; the 772,640-unknown graded mesh
+/// ran in 9.5 GB (measured). The machine's own memory is checked as well.
+pub const MAX_DOFS_FSI_MULTIFRONTAL: usize = 1_000_000;
 use super::progress::Progress;
 use super::summary::{seconds, with_error, Table};
 use super::{
     check_memory, invalid, non_negative, positive, BenchmarkCommand, CliError, RunContext,
-    LU_BYTES_PER_DOF_FSI, MAX_CYCLES,
+    LU_BYTES_PER_DOF_FSI, LU_BYTES_PER_DOF_FSI_MULTIFRONTAL, MAX_CYCLES,
 };
 
 /// Options of `eulerfsi fsi1`. The field names are the long flags and the config-file keys.
@@ -125,9 +130,9 @@ pub struct Fsi1Args {
     /// Number of meshes (1 to 100); the study stops before a mesh larger than --max-dofs.
     #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().cycles, allow_hyphen_values = true)]
     pub cycles: usize,
-    /// Largest number of unknowns of a mesh (at most 400000, what a direct LU of the
-    /// five-field system holds in 24 GB; the largest mesh must also fit in this machine's
-    /// memory at about 60 KB per unknown).
+    /// Largest number of unknowns of a mesh (at most 1000000 with the multifrontal LU, the
+    /// default, 400000 with `--colamd-lu`: what each holds in 24 GB; the largest mesh must also
+    /// fit in this machine's memory at about 20 KB per unknown, 60 KB with `--colamd-lu`).
     #[arg(long, value_name = "N", default_value_t = Fsi1Study::default().max_dofs, allow_hyphen_values = true)]
     pub max_dofs: usize,
     /// Mesh sequence, one mesh per cycle: `uniform`, `interface` (cylinder and bar refined one
@@ -230,7 +235,7 @@ pub struct Fsi1Args {
     pub lagged_lu: bool,
     /// Factorize with faer's LU (COLAMD ordering) instead of the default multifrontal LU under
     /// nested dissection (same solution; the multifrontal LU needs 2.6–5× less peak memory;
-    /// the memory check of --max-dofs assumes faer's LU either way).
+    /// the memory check and the cap of --max-dofs follow the LU chosen).
     #[arg(long)]
     pub colamd_lu: bool,
     /// The multifrontal LU: the default; accepted for old command lines, cannot be combined
@@ -435,12 +440,17 @@ impl BenchmarkCommand for Fsi1Args {
                 "must be at least 1, got 0".into(),
             ));
         }
-        if self.max_dofs > MAX_DOFS_FSI {
+        let (cap, lu) = if self.colamd_lu {
+            (MAX_DOFS_FSI, "faer's LU (--colamd-lu)")
+        } else {
+            (MAX_DOFS_FSI_MULTIFRONTAL, "the multifrontal LU")
+        };
+        if self.max_dofs > cap {
             return Err(invalid(
                 "max-dofs",
                 format!(
-                    "{} is more than a direct LU factorization of the five-field system can \
-                     hold in 24 GB; at most {MAX_DOFS_FSI}",
+                    "{} is more than {lu} of the five-field system can hold in 24 GB; at most \
+                     {cap}",
                     self.max_dofs
                 ),
             ));
@@ -483,7 +493,11 @@ impl BenchmarkCommand for Fsi1Args {
             "max-dofs",
             "the largest mesh of the study",
             largest as f64,
-            LU_BYTES_PER_DOF_FSI,
+            if self.colamd_lu {
+                LU_BYTES_PER_DOF_FSI
+            } else {
+                LU_BYTES_PER_DOF_FSI_MULTIFRONTAL
+            },
             "lower --max-dofs or --cycles",
         )?;
         if let Some(l) = self.max_level {

@@ -354,6 +354,11 @@ pub const LU_BYTES_PER_DOF_FLUID: f64 = 8.0e3;
 /// 550k unknowns was killed at 23.7 GB on a 24 GB machine, 136k unknowns fit; 60 KB per unknown
 /// puts the limit at 400k on 24 GB.
 pub const LU_BYTES_PER_DOF_FSI: f64 = 6.0e4;
+/// Bytes per unknown of the five-field FSI systems with the multifrontal LU under nested
+/// dissection: measured peaks (whole process) of fsi-1 runs 8.9 KB per unknown at 33,280
+/// unknowns (295 MB), 10.7 KB at 517,120 (5.5 GB), 10.8 KB at 599,680, 12.3 KB at 772,640
+/// (9.5 GB, graded mesh); 20 KB leaves a margin of 1.6.
+pub const LU_BYTES_PER_DOF_FSI_MULTIFRONTAL: f64 = 2.0e4;
 
 /// Environment variable that overrides the machine's memory (in bytes) for the check of
 /// [`check_memory`] (for tests and for running on a share of a larger machine).
