@@ -51,7 +51,7 @@ pub enum Fsi1Adaptive {
     /// splits in four, so h_min at the bar stays one level finer than the uniform family's at
     /// the same bulk resolution. docs/results/fsi1_graded.md (--refinements 2): residual drag
     /// +0.053 % at 194,960 unknowns and +0.024 % at 772,640: `--refinements 2 --cycles 3`
-    /// (63 s, 2.1 GB), with `--cycles 4 --max-dofs 800000` the 772,640 mesh (9.5 GB).
+    /// (63 s, 2.1 GB), with `--cycles 4 --max-dofs 1000000` the 772,640 mesh (9.5 GB).
     Graded,
 }
 
