@@ -83,7 +83,7 @@ fn main() -> eulerfsi::Result<()> {
     for case in &cases {
         if report_only {
             let rec = RunRecord::read(&dir.join(case.name).join("record.json"))?;
-            all.push((case.label.to_string(), from_record(&rec)));
+            all.push((case.label.to_string(), dfg::results_from_record(&rec)));
             continue;
         }
         // Step 2: solve the sequence; the record is rewritten after every mesh.
@@ -149,27 +149,6 @@ fn main() -> eulerfsi::Result<()> {
 }
 
 /// The plotted quantities of each mesh, as stored in a record.
-fn from_record(rec: &RunRecord) -> Vec<DfgResult> {
-    rec.cycles
-        .iter()
-        .map(|c| {
-            let v = |k: &str| c.values.get(k).copied().unwrap_or(f64::NAN);
-            DfgResult {
-                n_dofs: c.n_dofs,
-                n_cells: c.n_cells,
-                h_min: c.h_min,
-                drag: v("drag"),
-                lift: v("lift"),
-                drag_boundary: v("drag_boundary"),
-                lift_boundary: v("lift_boundary"),
-                dp: v("dp"),
-                t_total: c.times.get("total").copied().unwrap_or(f64::NAN),
-                ..Default::default()
-            }
-        })
-        .collect()
-}
-
 /// The markdown page, generated from the JSON records alone.
 fn results_page(dir: &Path, cases: &[Case]) -> eulerfsi::Result<String> {
     let mut s = String::new();

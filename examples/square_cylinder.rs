@@ -54,27 +54,6 @@ struct Args {
     report_only: bool,
 }
 
-fn from_record(rec: &RunRecord) -> Vec<DfgResult> {
-    rec.cycles
-        .iter()
-        .map(|c| {
-            let v = |k: &str| c.values.get(k).copied().unwrap_or(f64::NAN);
-            DfgResult {
-                n_dofs: c.n_dofs,
-                n_cells: c.n_cells,
-                h_min: c.h_min,
-                drag: v("drag"),
-                lift: v("lift"),
-                drag_boundary: v("drag_boundary"),
-                lift_boundary: v("lift_boundary"),
-                dp: v("dp"),
-                t_total: c.times.get("total").copied().unwrap_or(f64::NAN),
-                ..Default::default()
-            }
-        })
-        .collect()
-}
-
 /// `(h_k, |c_k − c_{k+1}|)` for consecutive meshes, with `h_k` the coarser mesh's `h_min`.
 fn differences(results: &[DfgResult], f: impl Fn(&DfgResult) -> f64) -> Vec<(f64, f64)> {
     results
@@ -190,7 +169,7 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
         args.side,
     )?);
     let square = if args.report_only {
-        from_record(&RunRecord::read(&square_dir.join("record.json"))?)
+        dfg::results_from_record(&RunRecord::read(&square_dir.join("record.json"))?)
     } else {
         let study = DfgStudy {
             params: DfgParams {
@@ -235,7 +214,7 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
     };
     // The circle: the stored DFG 2D-1 record (same kernel, Q1 uniform, levels 1–6).
     let circle_record = PathBuf::from("docs/results/dfg_2d1/q1_uniform/record.json");
-    let circle = from_record(&RunRecord::read(&circle_record)?);
+    let circle = dfg::results_from_record(&RunRecord::read(&circle_record)?);
     let studies: [(&str, &[DfgResult]); 2] = [("circle", &circle), ("square", &square)];
     plot(&studies, lambda, &args.out.join("self_convergence.png"))?;
     let mut s = String::new();

@@ -1824,6 +1824,21 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
             &fsi.sliding_ids,
         )
     });
+    // One quadrature point (weight `w`, `∇u`, `v_y`) of the solid functionals; with an initial
+    // point it counts only if that lies in `Ŝ`. Inverted points (`J ≤ 0`) are not solid.
+    let add_solid_point =
+        |out: &mut [f64; 5], w: f64, gu: [[f64; 2]; 2], vy: f64, big_x: Option<[f64; 2]>| {
+            let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
+            let j = jacobian_det(&gm);
+            if !(j > 0.0) || big_x.is_some_and(|p| !solid.contains(p)) {
+                return;
+            }
+            let sigma = law.stress(&gm);
+            out[0] += w * j * fsi.rho_s;
+            out[1] += w;
+            out[2] += w * vy;
+            out[3] += w * sigma.component_mul(&sigma).sum();
+        };
     // Per patch: mass, volume, ∫v_y, ∫σ:σ, wall stress.
     let per_patch: Vec<[f64; 5]> = (0..dofs.n_patches())
         .into_par_iter()
@@ -1895,16 +1910,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                             }
                             vy += c(VY, k) / 3.0;
                         }
-                        let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
-                        let j = jacobian_det(&gm);
-                        if !(j > 0.0) {
-                            continue;
-                        }
-                        let sigma = law.stress(&gm);
-                        out[0] += area * j * fsi.rho_s;
-                        out[1] += area;
-                        out[2] += area * vy;
-                        out[3] += area * sigma.component_mul(&sigma).sum();
+                        add_solid_point(&mut out, area, gu, vy, None);
                     }
                     return out;
                 }
@@ -1932,16 +1938,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                         }
                         vy += c(VY, k) * phi[k];
                     }
-                    let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
-                    let j = jacobian_det(&gm);
-                    if !(j > 0.0) || !solid.contains(initial_point(fv.point(q), ua)) {
-                        continue;
-                    }
-                    let sigma = law.stress(&gm);
-                    out[0] += w * j * fsi.rho_s;
-                    out[1] += w;
-                    out[2] += w * vy;
-                    out[3] += w * sigma.component_mul(&sigma).sum();
+                    add_solid_point(&mut out, w, gu, vy, Some(initial_point(fv.point(q), ua)));
                 }
                 out
             },

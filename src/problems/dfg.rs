@@ -511,6 +511,29 @@ pub fn graded_mesh_on(coarse: Arc<CoarseMesh>, level: u8, radii: &[f64]) -> Resu
     Ok(mesh)
 }
 
+/// The results of a stored record ([`cycle_record`]'s keys; missing values NaN), for reports
+/// rebuilt without solving.
+pub fn results_from_record(rec: &crate::output::record::RunRecord) -> Vec<DfgResult> {
+    rec.cycles
+        .iter()
+        .map(|c| {
+            let v = |k: &str| c.values.get(k).copied().unwrap_or(f64::NAN);
+            DfgResult {
+                n_dofs: c.n_dofs,
+                n_cells: c.n_cells,
+                h_min: c.h_min,
+                drag: v("drag"),
+                lift: v("lift"),
+                drag_boundary: v("drag_boundary"),
+                lift_boundary: v("lift_boundary"),
+                dp: v("dp"),
+                t_total: c.times.get("total").copied().unwrap_or(f64::NAN),
+                ..Default::default()
+            }
+        })
+        .collect()
+}
+
 /// The record entry of one solved mesh.
 pub fn cycle_record(cycle: usize, r: &DfgResult) -> crate::output::record::CycleRecord {
     use crate::output::record::{keys, CycleRecord};
