@@ -15,8 +15,11 @@
 //! hour on 2 cores, 5.5 GB peak), `-- --columns 21,23 --cycles 3` for fewer, `-- --report-only`
 //! to rebuild the page from the stored records. Writes `DIR/c<N>/record.json` per family
 //! (after every mesh), `DIR/offsets_drag.png` and `DIR/../fsi1_offsets.md` (default DIR
-//! `docs/results/fsi1_offsets`). Options: `--mu-s`, `--lambda-s` (the bar's Lamé parameters)
-//! and `--newton-abs-tol` (needed for a much stiffer bar).
+//! `docs/results/fsi1_offsets`). Options: `--graded` (the graded family of `examples/fsi1
+//! --graded-cycles` instead: h_min at the bar one level finer, up to ~0.9M unknowns, 6–14 min
+//! and ~10 GB per family; default DIR `docs/results/fsi1_offsets_graded`), `--mu-s`,
+//! `--lambda-s` (the bar's Lamé parameters) and `--newton-abs-tol` (needed for a much stiffer
+//! bar).
 
 use clap::Parser;
 use eulerfsi::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
@@ -193,7 +196,7 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
     let mut mean_drag = Vec::new();
     for (name, pick, reference) in quantities {
         let _ = writeln!(s, "## {name}\n");
-        let mut head = String::from("| level | h_min |");
+        let mut head = String::from("| bulk level | h_min |");
         let mut rule = String::from("|---|---|");
         for (c, _) in &families {
             let _ = write!(head, " {c} columns |");

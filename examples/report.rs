@@ -427,7 +427,8 @@ fn index_page() -> String {
      refinement on DFG), [results/square_cylinder.md](results/square_cylinder.md) (the residual \
      drag around a fitted square's corners, `--example square_cylinder`), \
      [results/fsi1_offsets.md](results/fsi1_offsets.md) (fsi-1 uniform meshes averaged over the \
-     tip's cut position, `--example fsi1_offsets`), [PERFORMANCE.md](PERFORMANCE.md) (setup, \
+     tip's cut position, `--example fsi1_offsets`; graded: \
+     [results/fsi1_offsets_graded.md](results/fsi1_offsets_graded.md)), [PERFORMANCE.md](PERFORMANCE.md) (setup, \
      assembly, LU).\n"
         .to_string()
 }
