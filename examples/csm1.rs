@@ -71,6 +71,11 @@ struct Args {
     /// Largest number of time steps (default of `CsmParams`).
     #[arg(long)]
     max_steps: Option<usize>,
+    /// Stationary only when every monitored tip value changed by at most this, relative, per
+    /// step (default of `CsmParams`: 5e-3, loose enough for the flip-flop of single quadrature
+    /// points at g = 2, 4; the g = 8 states creep below it).
+    #[arg(long)]
+    monitor_tol: Option<f64>,
     /// Reject (and retry smaller) a step whose Newton solve needs more iterations than this.
     #[arg(long, default_value_t = 15)]
     max_step_iterations: usize,
@@ -175,6 +180,9 @@ fn run(
     pt.settings.max_accepted_iterations = args.max_step_iterations;
     if let Some(n) = args.max_steps {
         pt.settings.max_steps = n;
+    }
+    if let Some(t) = args.monitor_tol {
+        pt.settings.monitor_tol = t;
     }
     let log_path = format!("{}/{log_name}", args.out);
     let mut log = std::fs::File::create(&log_path).ok();
