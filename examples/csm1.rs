@@ -574,7 +574,24 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   (−65.123, −190.192)e-3 — the wall friction of the no-slip contact acts through the fluid in
   the film. At g = 2 (nested 3 → 4, α_u = 1e-2) level 4 gives u_y(A) −65.941, −65.999,
   −66.020, −66.005e-3 for ν_f = 1e-2, 1e-3, 1e-4, 1e-5: below 1e-3 the changes are ≤ 0.02e-3,
-  so the 0.15 % offset of g = 2 is not the fluid's either."##;
+  so the 0.15 % offset of g = 2 is not the fluid's either.
+* **The g = 8 states above are not stationary: the stationary test is too loose for them**
+  (session 13, `--monitor-tol 1e-4` instead of the default 5e-3 per step, otherwise the commands
+  of the table, `--max-steps 200`; records `s13_g8_fs_mtol1e-4_nested/`,
+  `s13_g8_mtol1e-4_nested/`). Free-slip bottom: level 4 settles after 76 steps at
+  (−63.769, −188.568)e-3 (the loose test stopped at (−63.622, −188.473)e-3), level 5 after 86
+  steps (t = 41 s) at (−66.303, −191.562)e-3, **0.83 % / 0.41 %** from the seed's values (loose:
+  (−65.123, −190.192)e-3, 2.59 % / 1.12 %) — the loose test had stopped level 5 1.2e-3 short in
+  u_x while it crept by 0.03–0.06e-3 per step. No-slip bottom: level 4 never settles — after the
+  loose test's stop at t = 13 s (−59.534e-3) u_x keeps creeping *away* from the reference,
+  −59.1, −58.4, −57.8, −57.4e-3 at t = 16, 24, 40, 60 s, u_y wandering between −182.7 and
+  −186.4e-3, until the 200 steps end at t = 63.8 s (−57.798, −182.700)e-3 (with step
+  reductions at the end); level 5, started from there, reaches (−63.030, −192.647)e-3 at
+  t = 7.5 s, still moving by 0.006e-3 per step (stopped by hand). So with the benchmark's
+  no-slip bottom this discretization has no stationary g = 8 state on these meshes — the tip,
+  held by the wall's `v = 0`, slides on —, and every no-slip value of the table is where the
+  loose test happened to stop; with free slip the states settle, and the level-4/5 values above
+  replace the table's as the stationary ones."##;
 
 const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
 patch has one pair of deformation rows, and in a cut patch they carry both terms:
