@@ -582,7 +582,11 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   (−63.769, −188.568)e-3 (the loose test stopped at (−63.622, −188.473)e-3), level 5 after 86
   steps (t = 41 s) at (−66.303, −191.562)e-3, **0.83 % / 0.41 %** from the seed's values (loose:
   (−65.123, −190.192)e-3, 2.59 % / 1.12 %) — the loose test had stopped level 5 1.2e-3 short in
-  u_x while it crept by 0.03–0.06e-3 per step. No-slip bottom: level 4 never settles — after the
+  u_x while it crept by 0.03–0.06e-3 per step —, and level 6 after 55 steps (430 s) at
+  **(−66.980, −192.438)e-3, 0.18 % / 0.05 % beyond** the seed's. Increments from level 4: u_x
+  −2.534e-3 then −0.677e-3 (ratio 3.7), u_y −2.994e-3 then −0.876e-3 (ratio 3.4): with the tight
+  test the free-slip values converge as h_min is halved (Aitken: (−67.23, −192.81)e-3, 0.6 % /
+  0.2 % beyond the seed; one ratio each, no order claimed). No-slip bottom: level 4 never settles — after the
   loose test's stop at t = 13 s (−59.534e-3) u_x keeps creeping *away* from the reference,
   −59.1, −58.4, −57.8, −57.4e-3 at t = 16, 24, 40, 60 s, u_y wandering between −182.7 and
   −186.4e-3, until the 200 steps end at t = 63.8 s (−57.798, −182.700)e-3 (with step
