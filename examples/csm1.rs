@@ -585,7 +585,7 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   u_x while it crept by 0.03–0.06e-3 per step —, and level 6 after 55 steps (430 s) at
   **(−66.980, −192.438)e-3, 0.18 % / 0.05 % beyond** the seed's. Increments from level 4: u_x
   −2.534e-3 then −0.677e-3 (ratio 3.7), u_y −2.994e-3 then −0.876e-3 (ratio 3.4): with the tight
-  test the free-slip values converge as h_min is halved (Aitken: (−67.23, −192.81)e-3, 0.6 % /
+  test the free-slip values converge as h_min is halved (Aitken: (−67.23, −192.80)e-3, 0.6 % /
   0.2 % beyond the seed; one ratio each, no order claimed). No-slip bottom: level 4 never settles — after the
   loose test's stop at t = 13 s (−59.534e-3) u_x keeps creeping *away* from the reference,
   −59.1, −58.4, −57.8, −57.4e-3 at t = 16, 24, 40, 60 s, u_y wandering between −182.7 and
