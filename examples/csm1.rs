@@ -595,7 +595,12 @@ const FREE_SLIP_FINDINGS: &str = r##"* **Criterion 3's numbers are reached with 
   no-slip bottom this discretization has no stationary g = 8 state on these meshes — the tip,
   held by the wall's `v = 0`, slides on —, and every no-slip value of the table is where the
   loose test happened to stop; with free slip the states settle, and the level-4/5 values above
-  replace the table's as the stationary ones."##;
+  replace the table's as the stationary ones. At g = 2 and 4 the loose test is not what limits:
+  with `--monitor-tol 2e-4` (nested 3 → 4; records `s13_g2_mtol2e-4_nested/`,
+  `s13_g4_mtol2e-4_nested/`) level 4 ends at u_y(A) −65.995e-3 (g = 2; the quadrature-point
+  flip-flop keeps it from passing the tight test within 108 steps, the value does not move) and
+  −122.061e-3 (g = 4, stationary after 16 steps), against −65.999 and −122.084e-3 with the loose
+  test — the 0.15 % offset of g = 2 is not the test's either."##;
 
 const ALPHA_MECHANISM: &str = r##"**The mechanism (measured with the runs above; g = 2, level 4 from rest).** A node of a cut
 patch has one pair of deformation rows, and in a cut patch they carry both terms:
