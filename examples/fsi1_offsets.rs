@@ -25,7 +25,7 @@ use clap::Parser;
 use eulerfsi::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
 use eulerfsi::output::record::{keys, RecordWriter, RunRecord};
 use eulerfsi::problems::fsi1::{self, reference, Fsi1Refinement, Fsi1Study};
-use eulerfsi::problems::poisson::fitted_rate;
+use eulerfsi::problems::poisson::{consecutive_differences, fitted_rate, neighbour_rates};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -206,32 +206,35 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
             s,
             "{head} mean | spread (max − min) | mean − reference | difference of means to next |\n{rule}---|---|---|---|"
         );
-        let mut means = Vec::new();
-        for l in 0..levels {
-            let vals: Vec<f64> = families.iter().map(|(_, r)| pick(&r[l])).collect();
-            let mean = vals.iter().sum::<f64>() / vals.len() as f64;
-            let spread = vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
-                - vals.iter().cloned().fold(f64::INFINITY, f64::min);
-            let h = families[0].1[l].h_min;
-            means.push((h, mean, spread));
+        let fmt = |v: f64| {
+            if reference.abs() < 1e-2 {
+                format!("{v:.5e}")
+            } else {
+                format!("{v:.6}")
+            }
+        };
+        // Per level: the families' values, then (h_min, mean, spread).
+        let values: Vec<Vec<f64>> = (0..levels)
+            .map(|l| families.iter().map(|(_, r)| pick(&r[l])).collect())
+            .collect();
+        let means: Vec<(f64, f64, f64)> = values
+            .iter()
+            .enumerate()
+            .map(|(l, vals)| {
+                let mean = vals.iter().sum::<f64>() / vals.len() as f64;
+                let spread = vals.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                    - vals.iter().cloned().fold(f64::INFINITY, f64::min);
+                (families[0].1[l].h_min, mean, spread)
+            })
+            .collect();
+        for (l, (vals, &(h, mean, spread))) in values.iter().zip(&means).enumerate() {
             let _ = write!(s, "| {} | {h:.5} |", l + 2);
-            let fmt = |v: f64| {
-                if reference.abs() < 1e-2 {
-                    format!("{v:.5e}")
-                } else {
-                    format!("{v:.6}")
-                }
-            };
-            for v in &vals {
+            for v in vals {
                 let _ = write!(s, " {} |", fmt(*v));
             }
-            let next = if l + 1 < levels {
-                let m1 = families.iter().map(|(_, r)| pick(&r[l + 1])).sum::<f64>()
-                    / families.len() as f64;
-                format!("{:.3e}", (mean - m1).abs())
-            } else {
-                "–".into()
-            };
+            let next = means
+                .get(l + 1)
+                .map_or("–".into(), |m1| format!("{:.3e}", (mean - m1.1).abs()));
             let _ = writeln!(
                 s,
                 " **{}** | {spread:.2e} | {:+.3e} ({:+.3} %) | {next} |",
@@ -244,13 +247,12 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
             .iter()
             .map(|&(h, m, _)| (h, (m - reference).abs()))
             .collect();
-        let diffs: Vec<(f64, f64)> = means
-            .windows(2)
-            .map(|w| (w[0].0, (w[0].1 - w[1].1).abs()))
-            .collect();
+        let diffs =
+            consecutive_differences(&means.iter().map(|&(h, m, _)| (h, m)).collect::<Vec<_>>());
         let rate = |p: &[(f64, f64)]| -> Vec<String> {
-            p.windows(2)
-                .map(|w| format!("{:.2}", (w[0].1 / w[1].1).ln() / (w[0].0 / w[1].0).ln()))
+            neighbour_rates(p)
+                .iter()
+                .map(|r| format!("{r:.2}"))
                 .collect()
         };
         let last3 = |p: &[(f64, f64)]| fitted_rate(&p[p.len().saturating_sub(3)..]);
@@ -331,16 +333,11 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
     };
     write_line_plot(&out.join("offsets_drag.png"), &plot, (1000, 720))?;
     // Self-convergence: differences of consecutive values, per family and of the mean.
-    let diff = |v: &[(f64, f64)]| -> Vec<(f64, f64)> {
-        v.windows(2)
-            .map(|w| (w[0].0, (w[0].1 - w[1].1).abs()))
-            .collect()
-    };
     let mut series: Vec<Series> = families
         .iter()
         .map(|(c, r)| Series {
             label: format!("{c} columns"),
-            points: diff(
+            points: consecutive_differences(
                 &r.iter()
                     .take(levels)
                     .map(|x| (x.h_min, x.drag))
@@ -351,7 +348,7 @@ fn run(args: &Args) -> eulerfsi::Result<()> {
         .collect();
     series.push(Series {
         label: "mean over the families".into(),
-        points: diff(
+        points: consecutive_differences(
             &mean_drag
                 .iter()
                 .map(|&(h, m, _)| (h, m))

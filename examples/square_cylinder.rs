@@ -28,7 +28,7 @@ use eulerfsi::mesh::coarse;
 use eulerfsi::output::plot::{write_line_plot, LinePlot, Series, SeriesStyle};
 use eulerfsi::output::record::{RecordWriter, RunRecord};
 use eulerfsi::problems::dfg::{self, DfgParams, DfgResult, DfgStudy};
-use eulerfsi::problems::poisson::fitted_rate;
+use eulerfsi::problems::poisson::{consecutive_differences, fitted_rate, neighbour_rates};
 use eulerfsi::solver::mg_solver::LinearSolverKind;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -56,17 +56,7 @@ struct Args {
 
 /// `(h_k, |c_k − c_{k+1}|)` for consecutive meshes, with `h_k` the coarser mesh's `h_min`.
 fn differences(results: &[DfgResult], f: impl Fn(&DfgResult) -> f64) -> Vec<(f64, f64)> {
-    results
-        .windows(2)
-        .map(|w| (w[0].h_min, (f(&w[0]) - f(&w[1])).abs()))
-        .collect()
-}
-
-/// Order between neighbouring differences, `log(d_k / d_{k+1}) / log(h_k / h_{k+1})`.
-fn rates(d: &[(f64, f64)]) -> Vec<f64> {
-    d.windows(2)
-        .map(|w| (w[0].1 / w[1].1).ln() / (w[0].0 / w[1].0).ln())
-        .collect()
+    consecutive_differences(&results.iter().map(|r| (r.h_min, f(r))).collect::<Vec<_>>())
 }
 
 /// Least-squares order over the last three differences (all if fewer).
@@ -77,7 +67,7 @@ fn fit(d: &[(f64, f64)]) -> f64 {
 fn table(s: &mut String, label: &str, results: &[DfgResult]) {
     let dr = differences(results, |r| r.drag);
     let db = differences(results, |r| r.drag_boundary);
-    let (rr, rb) = (rates(&dr), rates(&db));
+    let (rr, rb) = (neighbour_rates(&dr), neighbour_rates(&db));
     let _ = writeln!(s, "### {label}\n");
     let _ = writeln!(
         s,

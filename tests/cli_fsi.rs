@@ -7,6 +7,23 @@ mod common;
 use common::{assert_fails, run, run_in};
 use serde_json::Value;
 
+/// `--output OUT fsi1 --refinements 1 --cycles CYCLES --no-vtu` and `extra`: a cheap fsi1 run
+/// on the coarsest mesh.
+fn small_fsi1<'a>(out: &'a str, cycles: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![
+        "--output",
+        out,
+        "fsi1",
+        "--refinements",
+        "1",
+        "--cycles",
+        cycles,
+        "--no-vtu",
+    ];
+    args.extend_from_slice(extra);
+    args
+}
+
 #[test]
 fn help_explains_the_fsi_options_with_units() {
     for (sub, flags) in [
@@ -356,18 +373,7 @@ fn fsi1_cut_rule_and_22_columns_switch_the_defaults_off() {
         ),
     ] {
         let out = dir.path().join(name);
-        let mut args = vec![
-            "--output",
-            out.to_str().unwrap(),
-            "fsi1",
-            "--refinements",
-            "1",
-            "--cycles",
-            "1",
-            "--no-vtu",
-        ];
-        args.extend(extra);
-        let o = run_in(dir.path(), &args);
+        let o = run_in(dir.path(), &small_fsi1(out.to_str().unwrap(), "1", extra));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let rec: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap())
@@ -391,18 +397,7 @@ fn fsi1_dwr_cycles_record_estimate_and_effectivity() {
     let out = dir.path().join("dwr");
     let o = run_in(
         dir.path(),
-        &[
-            "--output",
-            out.to_str().unwrap(),
-            "fsi1",
-            "--refinements",
-            "1",
-            "--cycles",
-            "2",
-            "--adaptive",
-            "dwr",
-            "--no-vtu",
-        ],
+        &small_fsi1(out.to_str().unwrap(), "2", &["--adaptive", "dwr"]),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rec: Value =
@@ -457,20 +452,8 @@ fn lagged_lu_gives_the_same_fsi1_solution_with_fewer_factorizations() {
     // `--no-lagged-lu` against the default (the lagged LU).
     for lagged in [false, true] {
         let out = dir.path().join(format!("lagged_{lagged}"));
-        let mut args = vec![
-            "--output",
-            out.to_str().unwrap(),
-            "fsi1",
-            "--refinements",
-            "1",
-            "--cycles",
-            "2",
-            "--no-vtu",
-        ];
-        if !lagged {
-            args.push("--no-lagged-lu");
-        }
-        let o = run_in(dir.path(), &args);
+        let extra: &[&str] = if lagged { &[] } else { &["--no-lagged-lu"] };
+        let o = run_in(dir.path(), &small_fsi1(out.to_str().unwrap(), "2", extra));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let rec: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap())
@@ -508,18 +491,11 @@ fn fsi1_graded_refines_the_first_interface_mesh_uniformly() {
         .unwrap()
         .current_dir(dir.path())
         .env("EULERFSI_MEMORY", "2e9")
-        .args([
-            "--output",
+        .args(small_fsi1(
             out.to_str().unwrap(),
-            "fsi1",
-            "--adaptive",
-            "graded",
-            "--refinements",
-            "1",
-            "--cycles",
             "2",
-            "--no-vtu",
-        ])
+            &["--adaptive", "graded"],
+        ))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

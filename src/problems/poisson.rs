@@ -103,6 +103,24 @@ pub fn solve(mesh: &QuadMesh, fe: FeQ) -> Result<(PoissonRun, DofHandler, Vec<f6
     Ok((run, dofs, b))
 }
 
+/// `(x_k, |y_k − y_{k+1}|)` for neighbouring points `(x_k, y_k)` of a mesh sequence (`x` the
+/// coarser mesh's size): the differences of a self-convergence study.
+pub fn consecutive_differences(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
+    points
+        .windows(2)
+        .map(|w| (w[0].0, (w[0].1 - w[1].1).abs()))
+        .collect()
+}
+
+/// The slope between neighbouring points in log-log, `log(y_k / y_{k+1}) / log(x_k / x_{k+1})`:
+/// the observed order of errors (or differences) `y` against mesh sizes `x`.
+pub fn neighbour_rates(points: &[(f64, f64)]) -> Vec<f64> {
+    points
+        .windows(2)
+        .map(|w| (w[0].1 / w[1].1).ln() / (w[0].0 / w[1].0).ln())
+        .collect()
+}
+
 /// Least-squares slope of `log y` against `log x` over the given points.
 pub fn fitted_rate(points: &[(f64, f64)]) -> f64 {
     let n = points.len() as f64;
@@ -112,4 +130,27 @@ pub fn fitted_rate(points: &[(f64, f64)]) -> f64 {
     let sxy: f64 = lx.iter().zip(&ly).map(|(x, y)| (x - mx) * (y - my)).sum();
     let sxx: f64 = lx.iter().map(|x| (x - mx).powi(2)).sum();
     sxy / sxx
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{consecutive_differences, fitted_rate, neighbour_rates};
+
+    #[test]
+    fn rates_of_a_power_law_are_its_exponent() {
+        // c_k = 1 + h_k², h halved each time: differences 3/4 h², rates 2.
+        let pts: Vec<(f64, f64)> = (0..5)
+            .map(|k| {
+                let h = 0.5f64.powi(k);
+                (h, 1.0 + h * h)
+            })
+            .collect();
+        let d = consecutive_differences(&pts);
+        assert_eq!(d.len(), 4);
+        assert!((d[0].1 - 0.75).abs() < 1e-15 && d[0].0 == 1.0);
+        for r in neighbour_rates(&d) {
+            assert!((r - 2.0).abs() < 1e-12, "{r}");
+        }
+        assert!((fitted_rate(&d) - 2.0).abs() < 1e-12);
+    }
 }
