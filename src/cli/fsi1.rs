@@ -341,9 +341,7 @@ impl Fsi1Args {
     /// cycle `c` (12,860 · 16 = 205,760 for the 194,960 mesh). Q1 and Q2 have the same nodes
     /// (Q2 on patches).
     fn graded_meshes(&self) -> eulerfsi::Result<GradedMeshes> {
-        let r = self.refinements;
-        let coarse = fsi1::coarse_mesh(Some(self.downstream_columns))?;
-        let mesh = fsi1::obstacle_band_mesh_on(coarse, r, r + 1, self.band, r + 1, None)?;
+        let mesh = fsi1::first_interface_mesh(&self.study())?;
         let first_dofs = DofHandler::new(&mesh, self.element.into(), N_FIELDS).n_dofs();
         let cells = mesh.n_active_cells();
         // 4^c times `n`, `None` on overflow.

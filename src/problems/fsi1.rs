@@ -1066,6 +1066,26 @@ pub fn obstacle_band_mesh_on(
     )
 }
 
+/// The `Interface` mesh of cycle 0 — the first mesh of the `Dwr` and `Graded` studies:
+/// `first_refinements` uniform refinements, the obstacle's band of `band` cells one level finer.
+///
+/// # Errors
+/// Invalid refinements or downstream columns.
+pub fn first_interface_mesh(study: &Fsi1Study) -> Result<QuadMesh> {
+    first_interface_mesh_on(coarse_mesh(study.downstream_columns)?, study)
+}
+
+fn first_interface_mesh_on(coarse: Arc<CoarseMesh>, study: &Fsi1Study) -> Result<QuadMesh> {
+    obstacle_band_mesh_on(
+        coarse,
+        study.first_refinements,
+        study.first_refinements + 1,
+        study.band,
+        study.first_refinements + 1,
+        None,
+    )
+}
+
 /// The record entry of one solved mesh.
 pub fn cycle_record(cycle: usize, r: &Fsi1Result) -> crate::output::record::CycleRecord {
     use crate::output::record::{keys, CycleRecord};
@@ -1172,17 +1192,7 @@ pub fn run_study(
     let mut results = Vec::new();
     let mut previous: Option<Fsi1Solution> = None;
     let mut last_estimate: Option<DwrEstimate> = None;
-    // The `Interface` mesh of cycle 0: the first mesh of the `Dwr` and `Graded` studies.
-    let first_interface_mesh = || {
-        obstacle_band_mesh_on(
-            coarse.clone(),
-            study.first_refinements,
-            study.first_refinements + 1,
-            study.band,
-            study.first_refinements + 1,
-            None,
-        )
-    };
+    let first_interface_mesh = || first_interface_mesh_on(coarse.clone(), study);
     for cycle in 0..study.cycles {
         let c = cycle as u8;
         let mesh = match (study.refinement, &previous) {
