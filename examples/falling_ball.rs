@@ -118,6 +118,10 @@ struct Args {
     /// (`BallParams::functionals_on_modified`).
     #[arg(long)]
     functionals_on_modified: bool,
+    /// Transfer the old solution at the modified patches' own (moved) nodes
+    /// (`BallParams::moved_node_transfer`).
+    #[arg(long)]
+    moved_node_transfer: bool,
     /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).
     #[arg(long, default_value_t = 1.0)]
     theta: f64,
@@ -181,6 +185,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.wall_film = args.wall_film;
                 p.functional_depth = args.functional_depth;
                 p.functionals_on_modified = args.functionals_on_modified;
+                p.moved_node_transfer = args.moved_node_transfer;
                 p.bottom_free_slip = args.bottom_free_slip;
                 if args.neo_hooke {
                     p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;

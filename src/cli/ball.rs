@@ -156,6 +156,10 @@ pub struct BallArgs {
     /// sign), the point test with --functional-depth elsewhere.
     #[arg(long)]
     pub functionals_on_modified: bool,
+    /// Transfer the old solution at the locally modified patches' own (moved) nodes, the old
+    /// state evaluated by its own P1/Q1 functions (`BallParams::moved_node_transfer`).
+    #[arg(long)]
+    pub moved_node_transfer: bool,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -231,6 +235,7 @@ impl BallArgs {
         p.wall_film = self.wall_film;
         p.functional_depth = self.functional_depth;
         p.functionals_on_modified = self.functionals_on_modified;
+        p.moved_node_transfer = self.moved_node_transfer;
         p
     }
 }
@@ -509,6 +514,7 @@ mod tests {
             wall_film: BallParams::default().wall_film,
             functional_depth: BallParams::default().functional_depth,
             functionals_on_modified: false,
+            moved_node_transfer: false,
             resume: false,
             vtu_every: 10,
         };

@@ -277,6 +277,18 @@ pub struct BallParams {
     /// test on every patch) in files written before it existed.
     #[serde(default)]
     pub functionals_on_modified: bool,
+    /// The old solution's transfer at the nodes of the locally modified patches
+    /// ([`transferred_old_modified`]): each node at its position `x_i` in the new frozen domain
+    /// (moved onto the interface on resolved patches), the old state evaluated by its own
+    /// functions (P1 on its modified patches, Q1 elsewhere), `Û_i = U^{n−1}(x_i − u^n_i +
+    /// u^{n−1}(x_i))` and the frame velocity `(u^n_i − u^{n−1}(x_i))/k`. `false` (the default):
+    /// [`transferred_old`], the nodes taken at their unmoved positions and the old state by Q1
+    /// of its nodal values, which shifts the deformation by up to half a cell per step where
+    /// `∇u` is large (measured: the contact's loss of the triangles' material,
+    /// `docs/results/falling_ball.md`). Applies to the time derivative and, with θ < 1, to the
+    /// explicit part. `false` in files written before it existed.
+    #[serde(default)]
+    pub moved_node_transfer: bool,
 }
 
 fn one() -> f64 {
@@ -336,6 +348,7 @@ impl Default for BallParams {
             bottom_free_slip: false,
             functional_depth: 3,
             functionals_on_modified: false,
+            moved_node_transfer: false,
         }
     }
 }
@@ -785,11 +798,11 @@ fn time_terms_from_nodal(
     }
 }
 
-/// Experiment (`BALL_MODIFIED_TRANSFER=1`, the time derivative of every scheme):
-/// [`transferred_old`] with the nodal values of [`transferred_old_nodal_modified`] — at the moved
-/// node positions of the new frozen domain's modified patches (`new_mod`), the old solution
-/// evaluated by the P1 functions of the old state's modified patches (`old_mod`) — instead of
-/// the Q1 values at the unmoved nodes.
+/// The transfer of [`BallParams::moved_node_transfer`]: [`transferred_old`] on the locally
+/// modified patches' own nodes — each node at its position in the new frozen domain (moved
+/// onto the interface on `new_mod`'s resolved patches), the old solution evaluated by the old
+/// state's own functions (P1 on `old_mod`'s patches, Q1 elsewhere) both for `u^{n−1}(x_i)` in
+/// the IPS map and at the transferred point ([`transferred_old_modified_parts`]).
 pub fn transferred_old_modified(
     dofs: &DofHandler,
     locator: &PointLocator,
@@ -799,8 +812,9 @@ pub fn transferred_old_modified(
     new_mod: &[Option<crate::ips::modified::ModifiedPatch>],
     old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
 ) -> TimeTerms {
-    let flat = transferred_old_nodal_modified(dofs, locator, x_old, x, new_mod, old_mod);
-    time_terms_from_nodal(dofs, &flat, x_old, x, k)
+    let (flat, old_at_nodes) =
+        transferred_old_modified_parts(dofs, locator, x_old, x, new_mod, old_mod);
+    time_terms_from_nodal(dofs, &flat, &old_at_nodes, x, k)
 }
 
 /// The nodal vector `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}_i)` of [`transferred_old`].
@@ -835,10 +849,8 @@ pub fn transferred_old_nodal(
     flat
 }
 
-/// Experiment (`BALL_THETA_MODIFIED_TRANSFER=1`, θ-scheme explicit part only):
-/// [`transferred_old_nodal`] at the *moved* node positions of the locally modified patches of
-/// the new frozen domain (`new_mod`), with the old solution evaluated by the P1 functions of the
-/// old state's modified patches (`old_mod`) where the point lies in one, by Q1 elsewhere.
+/// The nodal vector `Û` of [`transferred_old_modified`] (the θ-scheme's explicit part with
+/// [`BallParams::moved_node_transfer`]).
 pub fn transferred_old_nodal_modified(
     dofs: &DofHandler,
     locator: &PointLocator,
@@ -847,6 +859,61 @@ pub fn transferred_old_nodal_modified(
     new_mod: &[Option<crate::ips::modified::ModifiedPatch>],
     old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
 ) -> Vec<f64> {
+    transferred_old_modified_parts(dofs, locator, x_old, x, new_mod, old_mod).0
+}
+
+/// The old solution `U^{n−1}` evaluated at the point `y` as the old state represents it: by the
+/// P1 functions of the old state's modified patch (`old_mod`) if `y` lies in one of its
+/// triangles, by Q1 otherwise; `None` outside the mesh.
+fn old_value_at(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+    y: [f64; 2],
+    out: &mut [f64],
+) -> bool {
+    let nf = dofs.n_fields();
+    let Some(loc) = locator.locate(y) else {
+        return false;
+    };
+    if let Some(m) = &old_mod[loc.patch] {
+        let nodes = dofs.patch_nodes(loc.patch);
+        for t in &m.triangles {
+            let [a, b, c] = t.nodes.map(|k| m.nodes[k]);
+            let det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]);
+            let l1 = ((y[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (y[1] - a[1])) / det;
+            let l2 = ((b[0] - a[0]) * (y[1] - a[1]) - (y[0] - a[0]) * (b[1] - a[1])) / det;
+            let l0 = 1.0 - l1 - l2;
+            if l0 >= -1e-12 && l1 >= -1e-12 && l2 >= -1e-12 {
+                for (f, o) in out.iter_mut().enumerate() {
+                    *o = [l0, l1, l2]
+                        .iter()
+                        .zip(t.nodes)
+                        .map(|(l, k)| l * x_old[nodes[k] * nf + f])
+                        .sum();
+                }
+                return true;
+            }
+        }
+    }
+    locator.evaluate_into(x_old, &loc, out);
+    true
+}
+
+/// [`transferred_old_nodal_modified`] and the old solution at the node positions themselves:
+/// `(Û, U^{n−1}(x_i))` with `x_i` the node's position in the new frozen domain (moved onto the
+/// interface on `new_mod`'s patches) and `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}(x_i))`, every
+/// old value evaluated by [`old_value_at`] (the old state's own functions), so that the
+/// transfer and the frame velocity `(u^n_i − u^{n−1}(x_i))/k` refer to the same point.
+fn transferred_old_modified_parts(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+    new_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+    old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+) -> (Vec<f64>, Vec<f64>) {
     let nf = dofs.n_fields();
     let n_nodes = dofs.n_nodes();
     let mut pos: Vec<[f64; 2]> = (0..n_nodes).map(|i| dofs.node_point(i)).collect();
@@ -861,44 +928,23 @@ pub fn transferred_old_nodal_modified(
         }
     }
     let mut flat = vec![0.0; n_nodes * nf];
+    let mut at_node = x_old.to_vec();
     for i in 0..n_nodes {
         let p = pos[i];
+        let here = &mut at_node[i * nf..i * nf + N_FIELDS];
+        if !old_value_at(dofs, locator, x_old, old_mod, p, here) {
+            here.copy_from_slice(&x_old[i * nf..i * nf + N_FIELDS]);
+        }
         let y = [
-            (p[0] - x[i * nf + UX] + x_old[i * nf + UX]).clamp(-1.0, 1.0),
-            (p[1] - x[i * nf + UY] + x_old[i * nf + UY]).clamp(-1.0, 1.0),
+            (p[0] - x[i * nf + UX] + here[UX]).clamp(-1.0, 1.0),
+            (p[1] - x[i * nf + UY] + here[UY]).clamp(-1.0, 1.0),
         ];
         let out = &mut flat[i * nf..i * nf + N_FIELDS];
-        let Some(loc) = locator.locate(y) else {
+        if !old_value_at(dofs, locator, x_old, old_mod, y, out) {
             out.copy_from_slice(&x_old[i * nf..i * nf + N_FIELDS]);
-            continue;
-        };
-        let mut done = false;
-        if let Some(m) = &old_mod[loc.patch] {
-            let nodes = dofs.patch_nodes(loc.patch);
-            for t in &m.triangles {
-                let [a, b, c] = t.nodes.map(|k| m.nodes[k]);
-                let det = (b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]);
-                let l1 = ((y[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (y[1] - a[1])) / det;
-                let l2 = ((b[0] - a[0]) * (y[1] - a[1]) - (y[0] - a[0]) * (b[1] - a[1])) / det;
-                let l0 = 1.0 - l1 - l2;
-                if l0 >= -1e-12 && l1 >= -1e-12 && l2 >= -1e-12 {
-                    for (f, o) in out.iter_mut().enumerate() {
-                        *o = [l0, l1, l2]
-                            .iter()
-                            .zip(t.nodes)
-                            .map(|(l, k)| l * x_old[nodes[k] * nf + f])
-                            .sum();
-                    }
-                    done = true;
-                    break;
-                }
-            }
-        }
-        if !done {
-            locator.evaluate_into(x_old, &loc, out);
         }
     }
-    flat
+    (flat, at_node)
 }
 
 /// One backward-Euler step as a nonlinear system: the residual at `x` is the kernel's with the
@@ -1427,13 +1473,9 @@ impl<'p> Ball<'p> {
             reason: "no geometric iteration".into(),
             history: Vec::new(),
         });
-        // `BALL_THETA_MODIFIED_TRANSFER=1` (experiment, the θ-scheme's explicit part) or
-        // `BALL_MODIFIED_TRANSFER=1` (experiment, the time derivative and, with θ < 1, the
-        // explicit part): the old state's modified patches.
-        let modified_transfer = std::env::var_os("BALL_MODIFIED_TRANSFER").is_some();
-        let old_mod = ((self.params.theta < 1.0
-            && std::env::var_os("BALL_THETA_MODIFIED_TRANSFER").is_some())
-            || modified_transfer)
+        // BallParams::moved_node_transfer: the old state's modified patches.
+        let modified_transfer = self.params.moved_node_transfer;
+        let old_mod = modified_transfer
             .then(|| {
                 let mut ko = self.kernel();
                 ko.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, x_old));
@@ -2565,6 +2607,87 @@ mod tests {
         let (a, b) = (rel(3, false, 5), rel(5, false, 3));
         assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-3), "{a} vs {b}");
         assert!((rel(3, false, 3) - a).abs() > 1e-4);
+    }
+
+    #[test]
+    fn moved_node_transfer_is_exact_for_affine_fields_at_the_moved_nodes() {
+        // An affine old state `U^{n−1}(x) = A x + b` (all five fields; P1 and Q1 reproduce it)
+        // and `u^n = u^{n−1} + c`: the IPS map sends every node `x_i` to `x_i − c`, so
+        // `Û_i = U^{n−1}(x_i − c)` and `w_i = c/k` exactly — at the moved nodes' own positions.
+        // The unmoved-node transfer evaluates at the unmoved position instead: its error at the
+        // moved nodes is `A` times the shift of the node.
+        let p = BallParams::default();
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let mut kernel = FullyEulerian::new(FeQ::Q1, p.fsi.clone(), Arc::new(falling_ball()));
+        kernel.freeze(&dofs, &vec![0.0; dofs.n_dofs()]);
+        let patches = kernel
+            .modified_patches
+            .clone()
+            .expect("locally modified patches");
+        let affine = |f: usize, y: [f64; 2]| 0.01 * (f as f64 + 1.0) * (y[0] - 2.0 * y[1]) + 0.003;
+        // The nodal values of the affine field: at the moved positions on resolved patches.
+        let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
+        for (pi, m) in patches.iter().enumerate() {
+            if let Some(m) = m {
+                for (kk, &i) in dofs.patch_nodes(pi).iter().enumerate() {
+                    pos[i] = m.nodes[kk];
+                }
+            }
+        }
+        let mut x_old = vec![0.0; dofs.n_dofs()];
+        for i in 0..dofs.n_nodes() {
+            for f in 0..N_FIELDS {
+                x_old[i * nf + f] = affine(f, pos[i]);
+            }
+        }
+        let c = [0.004, -0.011];
+        let mut x = x_old.clone();
+        for i in 0..dofs.n_nodes() {
+            x[i * nf + UX] += c[0];
+            x[i * nf + UY] += c[1];
+        }
+        let locator = PointLocator::new(&mesh, &dofs);
+        let k = 0.01;
+        let (flat, at_nodes) =
+            transferred_old_modified_parts(&dofs, &locator, &x_old, &x, &patches, &patches);
+        let default = transferred_old_nodal(&dofs, &locator, &x_old, &x);
+        let mut moved = 0;
+        let mut default_err = 0.0f64;
+        for (pi, m) in patches.iter().enumerate() {
+            let Some(m) = m else { continue };
+            let nodes = dofs.patch_nodes(pi);
+            for kk in 0..N_NODES {
+                let (i, pos) = (nodes[kk], m.nodes[kk]);
+                let y = [pos[0] - c[0], pos[1] - c[1]];
+                for f in 0..N_FIELDS {
+                    assert!(
+                        (flat[i * nf + f] - affine(f, y)).abs() < 1e-12,
+                        "node {i} field {f} pos {pos:?} moved {} point {:?} got {} want {} at {}",
+                        m.moved[kk],
+                        dofs.node_point(i),
+                        flat[i * nf + f],
+                        affine(f, y),
+                        at_nodes[i * nf + f]
+                    );
+                    assert!((at_nodes[i * nf + f] - affine(f, pos)).abs() < 1e-12);
+                }
+                if m.moved[kk] {
+                    moved += 1;
+                    default_err = default_err.max((default[i * nf + UY] - affine(UY, y)).abs());
+                }
+            }
+        }
+        assert!(moved > 0);
+        // The unmoved-node transfer at the moved nodes: off by |A|·shift (1e-4 … 1e-3 here).
+        assert!(default_err > 1e-5, "{default_err}");
+        let tt = transferred_old_modified(&dofs, &locator, &x_old, &x, k, &patches, &patches);
+        for w in tt.frame_velocity.unwrap().iter() {
+            for kk in 0..N_NODES {
+                assert!((w[kk] - c[0] / k).abs() < 1e-9 && (w[9 + kk] - c[1] / k).abs() < 1e-9);
+            }
+        }
     }
 
     #[test]
