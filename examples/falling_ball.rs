@@ -103,6 +103,9 @@ struct Args {
     /// (γ_s is not calibrated for it).
     #[arg(long)]
     cut_rule: bool,
+    /// Geometric iterations per step (re-freezing the domain; `BallParams::geometry_iterations`).
+    #[arg(long, default_value_t = BallParams::default().geometry_iterations)]
+    geometry_iterations: usize,
     /// Fail a step whose re-frozen Newton solve fails (no `BallParams::geometry_fallback`).
     #[arg(long)]
     no_geometry_fallback: bool,
@@ -182,6 +185,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton.max_iterations = args.newton_max_iter;
                 p.max_halvings = args.max_halvings;
                 p.geometry_fallback = !args.no_geometry_fallback;
+                p.geometry_iterations = args.geometry_iterations;
                 p.wall_film = args.wall_film;
                 p.functional_depth = args.functional_depth;
                 p.functionals_on_modified = args.functionals_on_modified;
@@ -355,6 +359,22 @@ fn plot_run(r: &Loaded) -> PlotRun<'_> {
     }
 }
 
+/// Whether a run has the benchmark's configuration (the defaults, with the calibrated γ_s;
+/// any mesh level, step size and end time; the functionals' evaluation options do not change
+/// the trajectory): the runs the main plots show. Diagnostics and variants are shown with
+/// `--compare`.
+fn is_benchmark_configuration(p: &BallParams) -> bool {
+    let d = BallParams::default();
+    p.fsi == d.fsi
+        && p.mesh == d.mesh
+        && p.wall_film == d.wall_film
+        && p.theta == d.theta
+        && p.fix_u_bottom == d.fix_u_bottom
+        && p.bottom_free_slip == d.bottom_free_slip
+        && p.moved_node_transfer == d.moved_node_transfer
+        && p.geometry_fallback == d.geometry_fallback
+}
+
 /// Steps 3 and 4: plots and the report, from the files only.
 fn report(args: &Args) -> eulerfsi::Result<()> {
     let runs = load_runs(&args.out)?;
@@ -363,7 +383,7 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     // per functional).
     let plot_runs: Vec<PlotRun> = table_runs
         .iter()
-        .filter(|r| r.result.t >= args.plot_min_t - 1e-9)
+        .filter(|r| r.result.t >= args.plot_min_t - 1e-9 && is_benchmark_configuration(&r.params))
         .map(|r| plot_run(r))
         .collect();
     let plots = if plot_runs.is_empty() {
@@ -633,7 +653,7 @@ fn report(args: &Args) -> eulerfsi::Result<()> {
     if !plots.is_empty() {
         let _ = writeln!(
             md,
-            "\n## Time series (Figs. 6.6, 6.7 analogues; the runs that reached t = {})\n",
+            "\n## Time series (Figs. 6.6, 6.7 analogues; the runs of the benchmark configuration that reached t = {}; other runs: `--compare`)\n",
             args.plot_min_t
         );
         for name in &plots {
