@@ -16,7 +16,8 @@
 //! `--threads N` sets the dense kernels' parallelism of faer's LU (default 1 = `Par::Seq`), and
 //! the threads of the multifrontal LU (`MultifrontalParams::threads`: concurrent subtrees,
 //! parallel dense kernels at the top of the tree); both factorizations run in a rayon pool of
-//! that size (`--top-seq`: sequential dense kernels at the top of the tree too). `--refactor N`
+//! that size (`--top-seq`: sequential dense kernels at the top of the tree too; `--nd-bfs-only`:
+//! nested dissection without the median-index split). `--refactor N`
 //! refactorizes N times and reports the fastest.
 //!
 //! Run one ordering per process (clean memory peaks):
@@ -83,6 +84,9 @@ pub struct Config {
     pub refactorizations: usize,
     /// Multifrontal: sequential dense kernels at the top of the tree too (`--top-seq`).
     pub top_seq: bool,
+    /// Nested dissection with BFS level-set separators only (`--nd-bfs-only`; default: also
+    /// the median-index split, `NestedDissectionParams::index_split`).
+    pub nd_bfs_only: bool,
 }
 
 /// One measurement.
@@ -287,6 +291,7 @@ pub fn run(config: &Config) -> Record {
             always_refine: config.ordering.ends_with("-refine"),
             threads: config.threads.max(1),
             parallel_top_kernels: !config.top_seq,
+            index_split: !config.nd_bfs_only,
             ..Default::default()
         });
         s.analyze(&a).expect("symbolic analysis");
@@ -356,6 +361,7 @@ pub fn run(config: &Config) -> Record {
             let params = NestedDissectionParams {
                 leaf_size,
                 separator_width,
+                index_split: !config.nd_bfs_only,
             };
             let (_, perm) = nested_dissection(p.n_rows(), p.row_ptr(), p.col_idx(), params);
             let view = faer::sparse::SymbolicSparseColMatRef::new_checked(
@@ -493,6 +499,7 @@ fn main() {
             .and_then(|v| v.parse().ok())
             .unwrap_or(1),
         top_seq: args.iter().any(|a| a == "--top-seq"),
+        nd_bfs_only: args.iter().any(|a| a == "--nd-bfs-only"),
     };
     if args.iter().any(|a| a == "--all") {
         // COLAMD first: the others compare with its stored solution.

@@ -568,6 +568,7 @@ fn permuted_symbolic(
             let params = NestedDissectionParams {
                 leaf_size,
                 separator_width,
+                ..Default::default()
             };
             let (graph, perm) = ordering::nested_dissection(n, p.row_ptr(), p.col_idx(), params);
             (perm.fwd, perm.inv, Some(graph))

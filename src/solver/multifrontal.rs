@@ -106,6 +106,9 @@ pub struct MultifrontalParams {
     pub leaf_size: usize,
     /// Nested dissection: BFS levels per separator.
     pub separator_width: usize,
+    /// Nested dissection: also try the median-index split
+    /// ([`NestedDissectionParams::index_split`]; default `true`).
+    pub index_split: bool,
     /// Panel width below which the recursive dense partial LU of a front works column by
     /// column.
     pub block_size: usize,
@@ -146,6 +149,7 @@ impl Default for MultifrontalParams {
         Self {
             leaf_size: nd.leaf_size,
             separator_width: nd.separator_width,
+            index_split: nd.index_split,
             block_size: 8,
             max_refinement_steps: 10,
             always_refine: false,
@@ -1317,6 +1321,7 @@ fn analyse(p: &SparsityPattern, params: &MultifrontalParams) -> Result<Symbolic>
     let nd = NestedDissectionParams {
         leaf_size: params.leaf_size,
         separator_width: params.separator_width,
+        index_split: params.index_split,
     };
     let (_, perm) = ordering::nested_dissection(n, rp, ci, nd);
     let view = SymbolicSparseColMatRef::new_checked(n, n, rp, None, ci);

@@ -25,6 +25,15 @@
 //!   an LU with partial pivoting (George–Ng). Each subgraph is ordered before its separator;
 //!   the separator is ordered last. A disconnected subgraph is split into its components with
 //!   an empty separator.
+//! * **Index split** ([`NestedDissectionParams::index_split`], the default): the split at the
+//!   median node index is the second candidate at every level, and the cheaper separator (by
+//!   `|S| / (|A| |B|)`) is kept. This crate numbers nodes in the cells' Morton order, so the
+//!   index halves are the halves of a space-filling curve, a geometric bisection without
+//!   coordinates. Why: on locally refined meshes graph distance is short through coarse
+//!   cells, so a BFS level set runs *along* a band of fine cells (the fsi-1 interface meshes:
+//!   a front of order 41,565 on ≈ 4e5 unknowns); the curve cuts the band across. Measured
+//!   (`solver_benchmark --ordering mf`, predicted factor entries, BFS only → both): DFG level 4
+//!   34.2 → 26.2 M, level 5 172.7 → 124.1 M, fsi-1 level 4 106.7 → 82.4 M (flops −43 … −48 %).
 //! * Leaves (at most `leaf_size` nodes, or no usable level structure) keep their original
 //!   relative order, which for this crate's meshes is the cells' Morton order.
 //! * The recursion runs the two halves in parallel (rayon) above a size threshold; every
@@ -41,6 +50,10 @@ pub struct NestedDissectionParams {
     /// Number of consecutive BFS levels forming a separator (1 separates the graph of `A`, 2
     /// also the graph of `AᵀA`). Values below 1 are treated as 1.
     pub separator_width: usize,
+    /// Also try the split at the median node index (a space-filling-curve bisection for this
+    /// crate's Morton-numbered meshes) and keep the cheaper of the two separators (the
+    /// default); `false`: BFS level sets only.
+    pub index_split: bool,
 }
 
 impl Default for NestedDissectionParams {
@@ -48,6 +61,7 @@ impl Default for NestedDissectionParams {
         Self {
             leaf_size: 64,
             separator_width: 1,
+            index_split: true,
         }
     }
 }
@@ -399,13 +413,13 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
     }
     let _ = root;
     let mut local = vec![u32::MAX; n];
-    let (first, second, sep): (Vec<u32>, Vec<u32>, Vec<u32>) = {
+    // Candidate 1: `width` consecutive BFS levels `s..s + width`; both sides non-empty and
+    // balanced (the smaller at least n/5); cost |S| / (|A| |B|) (small and balanced).
+    let bfs_best: Option<(f64, usize)> = {
         let mut count = vec![0usize; n_levels];
         for &l in &level {
             count[l as usize] += 1;
         }
-        // Best separator start `s`: levels s..s+width; both sides non-empty; minimize
-        // |S| / (|A| |B|) (small and balanced).
         let mut best: Option<(f64, usize)> = None;
         let mut below = 0usize;
         for s in 0..n_levels {
@@ -421,19 +435,62 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
             }
             below += count[s];
         }
-        let Some((_, s)) = best else {
+        best
+    };
+    // Candidate 2: the split at the median vertex index. This crate numbers the nodes in the
+    // cells' Morton order, so the index halves are the halves of a space-filling curve: a
+    // geometric bisection, which on locally refined meshes cuts a band of fine cells across
+    // instead of along (a BFS level set runs along such a band: graph distance through the
+    // coarse cells is short). Separator: the vertices of the lower half with a neighbour in the
+    // upper half, and with `width ≥ 2` also those of the upper half with one in the lower.
+    let index_split: Option<(f64, Vec<bool>)> = if !params.index_split {
+        None
+    } else {
+        let m = n / 2;
+        let mut in_sep = vec![false; n];
+        for v in 0..n {
+            let lower = v < m;
+            if (lower || width >= 2) && g.nbrs(v).iter().any(|&u| ((u as usize) < m) != lower) {
+                in_sep[v] = true;
+            }
+        }
+        let sep_lo = in_sep[..m].iter().filter(|&&b| b).count();
+        let sep_hi = in_sep[m..].iter().filter(|&&b| b).count();
+        let (a, b) = (m - sep_lo, n - m - sep_hi);
+        (a > 0 && b > 0 && a.min(b) * 5 >= n)
+            .then(|| ((sep_lo + sep_hi) as f64 / (a as f64 * b as f64), in_sep))
+    };
+    // The cheaper candidate (the BFS levels on a tie).
+    let use_bfs = match (&bfs_best, &index_split) {
+        (None, None) => {
             out.copy_from_slice(&g.ids);
             return;
-        };
-        let (s, e) = (s as u32, (s + width) as u32);
-        let pick = |f: &dyn Fn(u32) -> bool| -> Vec<u32> {
-            (0..n as u32).filter(|&v| f(level[v as usize])).collect()
-        };
-        (
-            pick(&|l| l < s),
-            pick(&|l| l >= e),
-            pick(&|l| l >= s && l < e),
-        )
+        }
+        (Some((cb, _)), Some((ci, _))) => cb <= ci,
+        (Some(_), None) => true,
+        (None, Some(_)) => false,
+    };
+    let pick = |f: &dyn Fn(usize) -> bool| -> Vec<u32> {
+        (0..n).filter(|&v| f(v)).map(|v| v as u32).collect()
+    };
+    let (first, second, sep): (Vec<u32>, Vec<u32>, Vec<u32>) = match (bfs_best, index_split) {
+        (Some((_, s)), _) if use_bfs => {
+            let (s, e) = (s as u32, (s + width) as u32);
+            (
+                pick(&|v| level[v] < s),
+                pick(&|v| level[v] >= e),
+                pick(&|v| level[v] >= s && level[v] < e),
+            )
+        }
+        (_, Some((_, in_sep))) => {
+            let m = n / 2;
+            (
+                pick(&|v| v < m && !in_sep[v]),
+                pick(&|v| v >= m && !in_sep[v]),
+                pick(&|v| in_sep[v]),
+            )
+        }
+        _ => unreachable!("use_bfs is false only with an index split"),
     };
     let ga = g.induced(&first, &mut local);
     let gb = g.induced(&second, &mut local);
@@ -501,10 +558,11 @@ mod tests {
 
     #[test]
     fn nested_dissection_is_a_deterministic_blocked_permutation() {
-        for width in [1, 2] {
+        for (width, index_split) in [(1, false), (2, false), (1, true), (2, true)] {
             let params = NestedDissectionParams {
                 leaf_size: 8,
                 separator_width: width,
+                index_split,
             };
             let (n, rp, ci) = grid_pattern(150, 3);
             let (g, p) = nested_dissection(n, &rp, &ci, params);
@@ -536,6 +594,79 @@ mod tests {
         }
     }
 
+    /// Entries of the Cholesky factor `L` (diagonal included) of the node graph eliminated in
+    /// the order `perm[new] = old` (Liu's row-subtree count on the elimination tree).
+    fn cholesky_entries(g: &NodeGraph, perm: &[usize]) -> usize {
+        let n = perm.len();
+        let mut inv = vec![0usize; n];
+        for (new, &old) in perm.iter().enumerate() {
+            inv[old] = new;
+        }
+        let (mut parent, mut mark) = (vec![usize::MAX; n], vec![usize::MAX; n]);
+        let mut count = n;
+        for i in 0..n {
+            mark[i] = i;
+            let old = perm[i];
+            for &u in &g.adj[g.xadj[old]..g.xadj[old + 1]] {
+                let mut j = inv[u as usize];
+                if j >= i {
+                    continue;
+                }
+                while mark[j] != i {
+                    mark[j] = i;
+                    count += 1;
+                    if parent[j] == usize::MAX {
+                        parent[j] = i;
+                        break;
+                    }
+                    j = parent[j];
+                }
+            }
+        }
+        count
+    }
+
+    #[test]
+    fn index_split_cuts_a_refined_band_across() {
+        // The unit square (level 3) with a band of cells around a circle refined to level 8:
+        // most nodes sit in the band, where BFS level sets (graph distance is short through
+        // the coarse cells) run along the band. The median-index split of the Morton-numbered
+        // nodes cuts it across. Measured (11,893 nodes): Cholesky entries 1.49e6 (BFS only) against
+        // 4.84e5.
+        use crate::fe::{DofHandler, FeQ};
+        use crate::mesh::QuadMesh;
+        let mut mesh = QuadMesh::new(crate::problems::ball::coarse_mesh(), 3).unwrap();
+        for _ in 3..8 {
+            let flags: Vec<bool> = (0..mesh.n_active_cells())
+                .map(|c| {
+                    let v = mesh.cell_vertices(c);
+                    let m = [
+                        0.25 * v.iter().map(|p| p[0]).sum::<f64>(),
+                        0.25 * v.iter().map(|p| p[1]).sum::<f64>(),
+                    ];
+                    ((m[0] * m[0] + m[1] * m[1]).sqrt() - 0.4).abs() < 1.5 * mesh.cell_diameter(c)
+                })
+                .collect();
+            mesh = mesh.refine(&flags).unwrap().0;
+        }
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, 1);
+        let pattern = dofs.sparsity_pattern();
+        let graph = NodeGraph::from_csr(pattern.n_rows(), pattern.row_ptr(), pattern.col_idx());
+        let fill = |index_split| {
+            let params = NestedDissectionParams {
+                index_split,
+                ..Default::default()
+            };
+            cholesky_entries(&graph, &nested_dissection_nodes(&graph, params))
+        };
+        let (bfs, both) = (fill(false), fill(true));
+        eprintln!(
+            "{} nodes: Cholesky entries {bfs} (BFS only), {both} (with index split)",
+            graph.n_nodes()
+        );
+        assert!((both as f64) < 0.5 * bfs as f64, "{bfs} {both}");
+    }
+
     #[test]
     fn disconnected_and_tiny_graphs() {
         // Two disjoint 2x2 blocks plus an isolated row.
@@ -549,6 +680,7 @@ mod tests {
         let params = NestedDissectionParams {
             leaf_size: 1,
             separator_width: 1,
+            ..Default::default()
         };
         let (g, p) = nested_dissection(5, &rp, &ci, params);
         assert_eq!(g.n_nodes(), 3);
