@@ -849,22 +849,9 @@ pub fn transferred_old_nodal(
     flat
 }
 
-/// The nodal vector `Û` of [`transferred_old_modified`] (the θ-scheme's explicit part with
-/// [`BallParams::moved_node_transfer`]).
-pub fn transferred_old_nodal_modified(
-    dofs: &DofHandler,
-    locator: &PointLocator,
-    x_old: &[f64],
-    x: &[f64],
-    new_mod: &[Option<crate::ips::modified::ModifiedPatch>],
-    old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
-) -> Vec<f64> {
-    transferred_old_modified_parts(dofs, locator, x_old, x, new_mod, old_mod).0
-}
-
 /// The old solution `U^{n−1}` evaluated at the point `y` as the old state represents it: by the
 /// P1 functions of the old state's modified patch (`old_mod`) if `y` lies in one of its
-/// triangles, by Q1 otherwise; `None` outside the mesh.
+/// triangles, by Q1 otherwise; `false` (and `out` untouched) outside the mesh.
 fn old_value_at(
     dofs: &DofHandler,
     locator: &PointLocator,
@@ -901,8 +888,8 @@ fn old_value_at(
     true
 }
 
-/// [`transferred_old_nodal_modified`] and the old solution at the node positions themselves:
-/// `(Û, U^{n−1}(x_i))` with `x_i` the node's position in the new frozen domain (moved onto the
+/// The nodal vector `Û` of [`transferred_old_modified`] and the old solution at the node
+/// positions themselves: `(Û, U^{n−1}(x_i))` with `x_i` the node's position in the new frozen domain (moved onto the
 /// interface on `new_mod`'s patches) and `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}(x_i))`, every
 /// old value evaluated by [`old_value_at`] (the old state's own functions), so that the
 /// transfer and the frame velocity `(u^n_i − u^{n−1}(x_i))/k` refer to the same point.
@@ -1528,7 +1515,7 @@ impl<'p> Ball<'p> {
                 ek.explicit_weight = Some(1.0 - theta);
                 let old = match (&old_mod, &kernel.modified_patches) {
                     (Some(om), Some(nm)) => {
-                        transferred_old_nodal_modified(&st.dofs, &locator, x_old, &x, nm, om)
+                        transferred_old_modified_parts(&st.dofs, &locator, x_old, &x, nm, om).0
                     }
                     _ => transferred_old_nodal(&st.dofs, &locator, x_old, &x),
                 };
