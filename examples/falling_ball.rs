@@ -125,6 +125,10 @@ struct Args {
     /// (`BallParams::moved_node_transfer`).
     #[arg(long)]
     moved_node_transfer: bool,
+    /// The transfer recomputed at every Newton iterate with its derivative in the Jacobian
+    /// (`BallParams::newton_transfer`).
+    #[arg(long)]
+    newton_transfer: bool,
     /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).
     #[arg(long, default_value_t = 1.0)]
     theta: f64,
@@ -190,6 +194,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.functional_depth = args.functional_depth;
                 p.functionals_on_modified = args.functionals_on_modified;
                 p.moved_node_transfer = args.moved_node_transfer;
+                p.newton_transfer = args.newton_transfer;
                 p.bottom_free_slip = args.bottom_free_slip;
                 if args.neo_hooke {
                     p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;
@@ -372,6 +377,7 @@ fn is_benchmark_configuration(p: &BallParams) -> bool {
         && p.fix_u_bottom == d.fix_u_bottom
         && p.bottom_free_slip == d.bottom_free_slip
         && p.moved_node_transfer == d.moved_node_transfer
+        && p.newton_transfer == d.newton_transfer
         && p.geometry_fallback == d.geometry_fallback
 }
 

@@ -160,6 +160,10 @@ pub struct BallArgs {
     /// state evaluated by its own P1/Q1 functions (`BallParams::moved_node_transfer`).
     #[arg(long)]
     pub moved_node_transfer: bool,
+    /// Recompute the old solution's transfer at every Newton iterate, with its derivative in
+    /// the Jacobian (`BallParams::newton_transfer`).
+    #[arg(long)]
+    pub newton_transfer: bool,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -236,6 +240,7 @@ impl BallArgs {
         p.functional_depth = self.functional_depth;
         p.functionals_on_modified = self.functionals_on_modified;
         p.moved_node_transfer = self.moved_node_transfer;
+        p.newton_transfer = self.newton_transfer;
         p
     }
 }
@@ -515,6 +520,7 @@ mod tests {
             functional_depth: BallParams::default().functional_depth,
             functionals_on_modified: false,
             moved_node_transfer: false,
+            newton_transfer: false,
             resume: false,
             vtu_every: 10,
         };

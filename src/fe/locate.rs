@@ -135,6 +135,43 @@ impl<'a> PointLocator<'a> {
     }
 }
 
+impl PointLocator<'_> {
+    /// Physical gradients of all fields of `x` at a located point, into `out` (`out[f]` the
+    /// gradient of field `f`; on Q1 patches the gradient of the cell containing the point).
+    pub fn gradient_into(&self, x: &[f64], at: &PointLocation, out: &mut [[f64; 2]]) {
+        let nf = self.dofs.n_fields();
+        let (_, dv) = self.dofs.fe().shape(at.reference);
+        let pts = self.dofs.patch_points(at.patch);
+        let nodes = self.dofs.patch_nodes(at.patch);
+        // Map Jacobian J[r][c] = ∂x_r/∂ξ_c and its inverse transpose.
+        let mut j = [[0.0; 2]; 2];
+        for k in 0..9 {
+            for r in 0..2 {
+                for c in 0..2 {
+                    j[r][c] += pts[k][r] * dv[k][c];
+                }
+            }
+        }
+        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+        let inv_t = [
+            [j[1][1] / det, -j[1][0] / det],
+            [-j[0][1] / det, j[0][0] / det],
+        ];
+        for (f, o) in out.iter_mut().enumerate().take(nf) {
+            let mut gr = [0.0; 2];
+            for k in 0..9 {
+                let xv = x[nodes[k] * nf + f];
+                gr[0] += xv * dv[k][0];
+                gr[1] += xv * dv[k][1];
+            }
+            *o = [
+                inv_t[0][0] * gr[0] + inv_t[0][1] * gr[1],
+                inv_t[1][0] * gr[0] + inv_t[1][1] * gr[1],
+            ];
+        }
+    }
+}
+
 /// Inverts the exact map of root `r` at `x` by Newton's method with a finite-difference
 /// Jacobian (the map is smooth); `None` if it does not converge.
 fn invert_root(cm: &crate::mesh::CoarseMesh, r: usize, x: [f64; 2]) -> Option<[f64; 2]> {

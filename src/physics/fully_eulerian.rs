@@ -333,6 +333,12 @@ pub struct TimeTerms {
     pub old: Arc<Vec<[f64; 45]>>,
     /// Per-patch nodal frame velocity `[w_x (9), w_y (9)]` of the transfer (see above).
     pub frame_velocity: Option<Arc<Vec<[f64; 18]>>>,
+    /// If set, the transfer is a function of the state (`Û_i = U^{n-1}(x_i − u^n_i + u^{n-1}_i)`,
+    /// `w_i = (u^n_i − u^{n-1}_i)/k`, both node-local) and the Jacobian includes its
+    /// derivative: per patch and local coefficient `field * 9 + node`, `∂Û/∂(u^n_x, u^n_y)` of
+    /// that node (`−∇U^{n-1}` at the transferred point); `∂w/∂u^n = I/k`. `None`: the transfer
+    /// and the frame velocity are data (their dependence on `u^n` is left out).
+    pub old_derivative: Option<Arc<Vec<[[f64; 2]; 45]>>>,
 }
 
 /// All nine local nodes (support of a Q2 test function table).
@@ -650,6 +656,12 @@ impl FullyEulerian {
             .as_ref()
             .and_then(|t| t.frame_velocity.as_ref())
             .map(|w| &w[ctx.patch]);
+        // The transfer's derivative (TimeTerms::old_derivative), implicit steps only.
+        let dold = match &self.time {
+            Some(t) if !explicit => t.old_derivative.as_ref().map(|d| &d[ctx.patch]),
+            _ => None,
+        };
+        let fw = if frame.is_some() { 1.0 } else { 0.0 };
         for q in 0..fv.n_points() {
             let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
             let sup = fv.support(q);
@@ -786,6 +798,21 @@ impl FullyEulerian {
                         }
                     }
                 }
+                // The transfer's dependence on u^n: ∂(v − v̂)/k and the frame velocity's
+                // −(∂w·∇)v, w = (u^n − u^{n-1})/k (TimeTerms::old_derivative).
+                if let Some(dd) = dold {
+                    for &i in sup {
+                        for &j in sup {
+                            for a in 0..2 {
+                                for cc in 0..2 {
+                                    let t = dd[a * 9 + j][cc] + th * fw * st.gv[a][cc];
+                                    out.matrix[(a * 9 + i) * n + (UX + cc) * 9 + j] -=
+                                        w * rho_f * inv_k * t * phi[j] * phi[i];
+                                }
+                            }
+                        }
+                    }
+                }
             } else {
                 // Solid: Eulerian St. Venant–Kirchhoff, gravity, pressure extension and the
                 // deformation equation.
@@ -862,6 +889,25 @@ impl FullyEulerian {
                         }
                         if extends_p(i) {
                             out.matrix[(P * 9 + i) * n + P * 9 + j] += w * alpha_p * gij;
+                        }
+                    }
+                }
+                // The transfer's dependence on u^n (see the fluid branch), in the momentum
+                // (weight J ρ̂_s) and the deformation equation (weight s_d).
+                if let Some(dd) = dold {
+                    for &i in sup {
+                        for &j in sup {
+                            for a in 0..2 {
+                                for cc in 0..2 {
+                                    let col = (UX + cc) * 9 + j;
+                                    let tv = dd[a * 9 + j][cc] + th * fw * st.gv[a][cc];
+                                    out.matrix[(a * 9 + i) * n + col] -=
+                                        w * rho * inv_k * tv * phi[j] * phi[i];
+                                    let tu = dd[(UX + a) * 9 + j][cc] + th * fw * st.gu[a][cc];
+                                    out.matrix[((UX + a) * 9 + i) * n + col] -=
+                                        w * sd * inv_k * tu * phi[j] * phi[i];
+                                }
+                            }
                         }
                     }
                 }
@@ -1296,6 +1342,7 @@ mod tests {
                     k: 0.37,
                     old: Arc::new(vec![old]),
                     frame_velocity: frame.map(|w| Arc::new(vec![w])),
+                    old_derivative: None,
                 });
                 check(&kernel, &nodes, ids, expect);
             }
@@ -1380,6 +1427,7 @@ mod tests {
             k: 0.1,
             old: Arc::new(vec![old]),
             frame_velocity: None,
+            old_derivative: None,
         });
         let ctx = PatchContext {
             patch: 0,
@@ -1427,6 +1475,7 @@ mod tests {
                 k: 0.37,
                 old: Arc::new(vec![old]),
                 frame_velocity: Some(Arc::new(vec![w])),
+                old_derivative: None,
             });
             let mut implicit = be.clone();
             implicit.theta = 0.6;

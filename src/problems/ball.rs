@@ -289,6 +289,16 @@ pub struct BallParams {
     /// explicit part. `false` in files written before it existed.
     #[serde(default)]
     pub moved_node_transfer: bool,
+    /// The transfer as a function of the Newton iterate, with its derivative in the Jacobian
+    /// ([`transfer_derivative`], [`TimeTerms::old_derivative`]): each frozen-domain solve is
+    /// then Newton's method for the step with the IPS map implicit. `false` (the default): the
+    /// transfer is computed once per geometric iteration from its iterate and held fixed —
+    /// a fixed-point iteration on the transfer whose gain is of the size of the change of
+    /// `∇u` per step (measured at the contact: the geometric iteration plateaus at 0.1–0.2 h).
+    /// Only with the default (unmoved-node) transfer. `false` in files written before it
+    /// existed.
+    #[serde(default)]
+    pub newton_transfer: bool,
 }
 
 fn one() -> f64 {
@@ -349,6 +359,7 @@ impl Default for BallParams {
             functional_depth: 3,
             functionals_on_modified: false,
             moved_node_transfer: false,
+            newton_transfer: false,
         }
     }
 }
@@ -795,7 +806,54 @@ fn time_terms_from_nodal(
         k,
         old: Arc::new(old),
         frame_velocity: Some(Arc::new(frame)),
+        old_derivative: None,
     }
+}
+
+/// `∂Û/∂u^n` of [`transferred_old`] per patch and local coefficient `field * 9 + node`
+/// ([`TimeTerms::old_derivative`]): `Û_i = U^{n−1}(y_i)`, `y_i = x_i − u^n_i + u^{n−1}_i`,
+/// so `∂Û_i/∂u^n_i = −∇U^{n−1}(y_i)` (zero in a direction in which `y_i` was clamped to `Ω̄`
+/// or outside the mesh).
+pub fn transfer_derivative(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+) -> Vec<[[f64; 2]; 45]> {
+    let nf = dofs.n_fields();
+    let nodal: Vec<[[f64; 2]; N_FIELDS]> = (0..dofs.n_nodes())
+        .into_par_iter()
+        .map(|i| {
+            let p = dofs.node_point(i);
+            let raw = [
+                p[0] - x[i * nf + UX] + x_old[i * nf + UX],
+                p[1] - x[i * nf + UY] + x_old[i * nf + UY],
+            ];
+            let y = raw.map(|c| c.clamp(-1.0, 1.0));
+            let mut g = [[0.0; 2]; N_FIELDS];
+            if let Some(loc) = locator.locate(y) {
+                locator.gradient_into(x_old, &loc, &mut g);
+            }
+            for gf in g.iter_mut() {
+                for d in 0..2 {
+                    gf[d] = if raw[d] == y[d] { -gf[d] } else { 0.0 };
+                }
+            }
+            g
+        })
+        .collect();
+    (0..dofs.n_patches())
+        .map(|p| {
+            let nodes = dofs.patch_nodes(p);
+            let mut d = [[0.0; 2]; 45];
+            for f in 0..N_FIELDS {
+                for k in 0..N_NODES {
+                    d[f * 9 + k] = nodal[nodes[k]][f];
+                }
+            }
+            d
+        })
+        .collect()
 }
 
 /// The transfer of [`BallParams::moved_node_transfer`]: [`transferred_old`] on the locally
@@ -968,33 +1026,39 @@ impl StepSystem<'_> {
         }
     }
 
-    fn kernel_at(&self, x: &[f64]) -> FullyEulerian {
+    /// The kernel with the time terms at `x`: the fixed transfer, or the one of `x` itself
+    /// (with its derivative for a Jacobian, `with_derivative`).
+    fn kernel_at(&self, x: &[f64], with_derivative: bool) -> FullyEulerian {
         let mut kernel = self.kernel.clone();
         if let Some(t) = &self.fixed_transfer {
             kernel.time = Some(t.clone());
             return kernel;
         }
-        kernel.time = Some(transferred_old(
-            self.assembler.dofs(),
-            self.locator,
-            self.x_old,
-            x,
-            self.k,
-        ));
+        let dofs = self.assembler.dofs();
+        let mut t = transferred_old(dofs, self.locator, self.x_old, x, self.k);
+        if with_derivative {
+            t.old_derivative = Some(Arc::new(transfer_derivative(
+                dofs,
+                self.locator,
+                self.x_old,
+                x,
+            )));
+        }
+        kernel.time = Some(t);
         kernel
     }
 }
 
 impl NonlinearSystem for StepSystem<'_> {
     fn residual(&self, x: &[f64], r: &mut [f64]) -> Result<()> {
-        let kernel = self.kernel_at(x);
+        let kernel = self.kernel_at(x, false);
         self.assembler
             .assemble_vector(&kernel, &self.constraints, Some(x), r, false);
         self.add_explicit(r);
         Ok(())
     }
     fn jacobian(&self, x: &[f64], a: &mut SparseMatrix, r: &mut [f64]) -> Result<()> {
-        let kernel = self.kernel_at(x);
+        let kernel = self.kernel_at(x, true);
         self.assembler
             .assemble_system(&kernel, &self.constraints, Some(x), a, r, false);
         self.add_explicit(r);
@@ -1490,20 +1554,19 @@ impl<'p> Ball<'p> {
             let mut kernel = self.kernel();
             let aff = wall_affiliation(self.params, &st.dofs, &x);
             kernel.freeze(&st.dofs, &aff);
-            let fixed_transfer =
-                (std::env::var("BALL_TRANSFER").as_deref() != Ok("newton")).then(|| {
-                    match (&old_mod, &kernel.modified_patches, modified_transfer) {
-                        (Some(om), Some(nm), true) => {
-                            transferred_old_modified(&st.dofs, &locator, x_old, &x, k, nm, om)
-                        }
-                        _ => transferred_old(&st.dofs, &locator, x_old, &x, k),
+            let fixed_transfer = (!self.params.newton_transfer).then(|| {
+                match (&old_mod, &kernel.modified_patches, modified_transfer) {
+                    (Some(om), Some(nm), true) => {
+                        transferred_old_modified(&st.dofs, &locator, x_old, &x, k, nm, om)
                     }
-                });
+                    _ => transferred_old(&st.dofs, &locator, x_old, &x, k),
+                }
+            });
             let homogenized = cons.homogenized();
             let debug_theta = std::env::var_os("BALL_DEBUG_THETA").is_some();
             // θ-scheme: the explicit part at the old solution transferred along the IPS map
             // of this geometric iterate, on its frozen domain (the transfer as in the
-            // fixed-transfer mode, also with BALL_TRANSFER=newton).
+            // fixed-transfer mode, also with BallParams::newton_transfer).
             let theta = self.params.theta;
             let explicit = (theta < 1.0).then(|| {
                 let mut ek = kernel.clone();
@@ -2674,6 +2737,102 @@ mod tests {
             for kk in 0..N_NODES {
                 assert!((w[kk] - c[0] / k).abs() < 1e-9 && (w[9 + kk] - c[1] / k).abs() < 1e-9);
             }
+        }
+    }
+
+    #[test]
+    fn newton_transfer_jacobian_matches_finite_differences() {
+        // A smooth old state (all fields, deformation of a few per cent) and a perturbed new
+        // one on h = 2^-3, the domain frozen at the new state: the step system with the
+        // transfer recomputed at the iterate (BallParams::newton_transfer) has the Jacobian
+        // J = ∂R/∂U including the transfer's derivative. Checked along random directions
+        // against central differences of the residual; without the derivative the same check
+        // is off by a multiple (the old, lagged Jacobian).
+        let p = BallParams::default();
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let smooth = |f: usize, q: [f64; 2]| {
+            let a = [0.05, -0.08, 30.0, 0.03, -0.06][f];
+            a * ((1.3 + f as f64) * q[0] + 0.7).sin() * (1.1 * q[1] - 0.4 * f as f64).cos()
+        };
+        let mut x_old = vec![0.0; dofs.n_dofs()];
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for i in 0..dofs.n_nodes() {
+            let q = dofs.node_point(i);
+            for f in 0..N_FIELDS {
+                x_old[i * nf + f] = smooth(f, q);
+                x[i * nf + f] =
+                    smooth(f, q) * 1.1 + 0.02 * smooth((f + 1) % N_FIELDS, [q[1], q[0]]);
+            }
+        }
+        let cons = constraints(&dofs, false);
+        cons.distribute(&mut x);
+        let mut kernel = FullyEulerian::new(FeQ::Q1, p.fsi.clone(), Arc::new(falling_ball()));
+        kernel.freeze(&dofs, &x);
+        let assembler = Assembler::new(&dofs);
+        let locator = PointLocator::new(&mesh, &dofs);
+        let sys = StepSystem {
+            assembler: &assembler,
+            locator: &locator,
+            kernel: &kernel,
+            x_old: &x_old,
+            k: 0.01,
+            constraints: cons.homogenized(),
+            fixed_transfer: None,
+            explicit: None,
+        };
+        let n = x.len();
+        let mut a = sys.new_matrix();
+        let mut r = vec![0.0; n];
+        sys.jacobian(&x, &mut a, &mut r).unwrap();
+        // The same Jacobian without the transfer's derivative.
+        let mut a0 = sys.new_matrix();
+        let mut k0 = kernel.clone();
+        k0.time = Some(transferred_old(&dofs, &locator, &x_old, &x, 0.01));
+        assembler.assemble_system(&k0, &sys.constraints, Some(&x), &mut a0, &mut r, false);
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        for _ in 0..3 {
+            let mut d: Vec<f64> = (0..n).map(|_| rnd()).collect();
+            // Only the deformation: the transfer depends on u.
+            for i in 0..dofs.n_nodes() {
+                for f in [VX, VY, P] {
+                    d[i * nf + f] = 0.0;
+                }
+            }
+            sys.constraints.set_zero(&mut d);
+            let eps = 1e-7;
+            let shifted = |s: f64| {
+                let xs: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + s * eps * b).collect();
+                let mut rs = vec![0.0; n];
+                sys.residual(&xs, &mut rs).unwrap();
+                rs
+            };
+            let (rp, rm) = (shifted(1.0), shifted(-1.0));
+            let fd: Vec<f64> = rp
+                .iter()
+                .zip(&rm)
+                .map(|(a, b)| (a - b) / (2.0 * eps))
+                .collect();
+            let (mut jd, mut jd0) = (vec![0.0; n], vec![0.0; n]);
+            a.matvec_into(&d, &mut jd);
+            a0.matvec_into(&d, &mut jd0);
+            let norm = |v: &[f64]| v.iter().map(|t| t * t).sum::<f64>().sqrt();
+            let err = |v: &[f64]| {
+                norm(&v.iter().zip(&fd).map(|(a, b)| a - b).collect::<Vec<_>>()) / norm(&fd)
+            };
+            let (e, e0) = (err(&jd), err(&jd0));
+            eprintln!(
+                "relative error of J d: {e:.3e} with the transfer's derivative, {e0:.3e} without"
+            );
+            assert!(e < 1e-5, "{e}");
+            assert!(e0 > 100.0 * e, "{e0} {e}");
         }
     }
 

@@ -1112,6 +1112,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
             k,
             old: Arc::new(FullyEulerian::local_coefficients(&self.dofs, x_old)),
             frame_velocity: None,
+            old_derivative: None,
         });
         let mut settings = self.params.newton.clone();
         settings.abs_tol = settings.abs_tol.max(self.newton_tol);
