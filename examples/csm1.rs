@@ -451,12 +451,12 @@ const OFFSET_FAMILIES: [(f64, &[(&str, usize)]); 2] = [
     (
         2.0,
         &[
-            ("s14_g2_auh_c19", 19),
-            ("s14_g2_auh_c20", 20),
-            ("s14_g2_auh_c21", 21),
-            ("s10_g2_nested_auh", 22),
-            ("s14_g2_auh_c23", 23),
-            ("s14_g2_auh_c25", 25),
+            ("s15_g2_auh_l7_c19", 19),
+            ("s15_g2_auh_l7_c20", 20),
+            ("s15_g2_auh_l7_c21", 21),
+            ("s15_g2_auh_l7_c22", 22),
+            ("s15_g2_auh_l7_c23", 23),
+            ("s15_g2_auh_l7_c25", 25),
         ],
     ),
     (
@@ -730,6 +730,29 @@ What the g = 4 families show:
 * Criterion 2 (1.5 % / 3 %) holds on every level of every family that ran; criterion 4 at
   g = 4: the mean over the cut positions settles from level 5 to 6 within its own scatter
   (no rate can be fitted to two changes of which the last is below the noise)."##;
+
+const OFFSET_LEVEL7: &str = r##"**Session 15: the g = 2 families carried to level 7.** The same commands with
+`--levels 3,4,5,6,7 --alpha-u 1e-2,1e-2,5e-3,2.5e-3,1.25e-3` (α_u ∝ h continued), the 22-column
+family included (`--downstream-columns 22`), into `docs/results/csm1/s15_g2_auh_l7_cC/` — the
+g = 2 table above is now these runs. Levels 3–6 repeat the session-14 (and s10) values to the
+printed digits, with the nested dissection's new separators (`docs/PERFORMANCE.md`), including
+the two orbits. Level 7 (h_min 0.0005, 122,140–132,670 unknowns, 13–15 steps each, 10–15 min
+per family with other runs on the cores): u_y(A) −66.017, −65.967, −66.016, −66.005, −66.009,
+−66.033e-3 on 19–25 columns, **mean −66.008e-3, 0.14 % short of the reference** (level 6:
+−65.988, 0.17 %), spread 0.066 (level 6: 0.048); u_x(A) mean −7.167e-3 (0.28 % short; level 6
+−7.162). The mean moves by −0.020e-3 from level 6 to 7 after −0.083 from 5 to 6 (level 5's mean
+from four families): toward the reference and shrinking, but each change is of the size of the
+scatter's standard error (≈ 0.03e-3 over six families), so criterion 4 still has no rate at
+g = 2; all six level-7 states pass the stationary test (criterion 1 on every one).
+* The pressure "difference across the bar" of session 14 does not hold up as the cause of the
+  0.17 %: on the 19-column family the same script gives 0.016 / 0.056 / 0.016 Pa on levels
+  4 / 6 / 7 (not 0.1), and the difference between the fluid nodes k rows below and above the
+  bar changes sign with k (level 7, k = 1…6: −0.028, −0.038, −0.023, +0.007, +0.032, +0.024 Pa;
+  level 4: +0.015, −0.018, +0.023, +0.027, +0.039, +0.038; a temporary script,
+  `/tmp`-only) — interface-local pressure oscillations of ±0.03 Pa, ≤ 0.08 % of the bar's
+  weight per unit length. The fsi-1 known-load control measures the pressure just outside the
+  bar's free edges as exactly 0 on its interface meshes (`fsi1_analysis.md`, session 15). So
+  the 0.17 % offset at g = 2 has no measured cause."##;
 
 const FREE_SLIP_TIGHT_FINDINGS: &str = r##"The free-slip g = 8 path of session 13 with the tight stationary test carried to level 7
 (`cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5
@@ -1470,6 +1493,7 @@ fn report(dir: &Path) -> Result<String, String> {
         offset_tables(&mut s, dir, *g, families);
     }
     let _ = writeln!(s, "{OFFSET_FINDINGS}\n");
+    let _ = writeln!(s, "{OFFSET_LEVEL7}\n");
     let _ = writeln!(s, "{ALPHA_TABLE_HEAD}");
     alpha_rows(&mut s, dir, &FREE_SLIP_TIGHT_RUNS, None)?;
     let _ = writeln!(s, "\n{FREE_SLIP_TIGHT_FINDINGS}\n");
