@@ -33,7 +33,7 @@
 //!   cells, so a BFS level set runs *along* a band of fine cells (the fsi-1 interface meshes:
 //!   a front of order 41,565 on ≈ 4e5 unknowns); the curve cuts the band across. Measured
 //!   (`solver_benchmark --ordering mf`, predicted factor entries, BFS only → both): DFG level 4
-//!   34.2 → 26.2 M, level 5 172.7 → 124.1 M, fsi-1 level 4 106.7 → 82.4 M (flops −43 … −48 %).
+//!   34.2 → 26.2 M, level 5 172.7 → 124.1 M, fsi-1 level 4 106.7 → 82.4 M (flops −42 … −48 %).
 //! * Leaves (at most `leaf_size` nodes, or no usable level structure) keep their original
 //!   relative order, which for this crate's meshes is the cells' Morton order.
 //! * The recursion runs the two halves in parallel (rayon) above a size threshold; every
