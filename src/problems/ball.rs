@@ -535,6 +535,13 @@ pub struct StepRow {
     /// ([`BallParams::geometry_fallback`]; 0 in files written before it existed).
     #[serde(default)]
     pub lagged_geometry: usize,
+    /// Sub-steps accepted when the geometric iteration ran out
+    /// ([`BallParams::geometry_iterations`]) with the solid still moving by more than
+    /// [`BallParams::geometry_tol`] `· h` in the last re-freeze: solved on a domain that is not
+    /// their own (measured at the contact: 0.1–0.2 h per re-freeze, `falling_ball.md`,
+    /// session 15). 0 in files written before it existed.
+    #[serde(default)]
+    pub geometry_unconverged: usize,
     /// Final residual norm.
     pub residual: f64,
     /// Unknowns.
@@ -1496,7 +1503,7 @@ impl<'p> Ball<'p> {
 
     /// One step `t → t + k` from `x_old` with predictor `guess`; on failure two half steps,
     /// up to `depth` times nested. Returns `(U^n, Newton iterations, sub-steps, residual,
-    /// sub-steps kept on a lagged domain)`.
+    /// sub-steps kept on a lagged domain, sub-steps whose geometric iteration ran out)`.
     fn step(
         &self,
         st: &BallState,
@@ -1504,7 +1511,7 @@ impl<'p> Ball<'p> {
         guess: Vec<f64>,
         k: f64,
         depth: u32,
-    ) -> Result<(Vec<f64>, usize, usize, f64, usize)> {
+    ) -> Result<(Vec<f64>, usize, usize, f64, usize, usize)> {
         let assembler = Assembler::new(&st.dofs);
         let locator = PointLocator::new(&st.mesh, &st.dofs);
         let mut x = guess;
@@ -1519,6 +1526,7 @@ impl<'p> Ball<'p> {
         let h = self.params.h();
         let mut its = 0;
         let mut lagged = 0;
+        let mut unconverged = 0;
         let mut attempt = Err(Error::NewtonFailed {
             iterations: 0,
             reason: "no geometric iteration".into(),
@@ -1690,6 +1698,9 @@ impl<'p> Ball<'p> {
                     if change <= self.params.geometry_tol * h {
                         break;
                     }
+                    if g + 1 == self.params.geometry_iterations {
+                        unconverged = 1;
+                    }
                 }
                 Err(e) => {
                     if g > 0 && self.params.geometry_fallback && attempt.is_ok() {
@@ -1711,19 +1722,20 @@ impl<'p> Ball<'p> {
             *self.theta_debug_aff.borrow_mut() = Some(a);
         }
         match attempt {
-            Ok((x, its, res)) => Ok((x, its, 1, res, lagged)),
+            Ok((x, its, res)) => Ok((x, its, 1, res, lagged, unconverged)),
             Err(e) if depth > 0 => {
                 if self.params.newton.verbose {
                     eprintln!("  step k = {k:.3e} failed ({e}); two half steps");
                 }
                 let half = 0.5 * k;
-                let (x1, i1, s1, _, l1) = self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
+                let (x1, i1, s1, _, l1, u1) =
+                    self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
                 let mut guess = x1.clone();
                 for (g, o) in guess.iter_mut().zip(x_old) {
                     *g += *g - o;
                 }
-                let (x2, i2, s2, r2, l2) = self.step(st, &x1, guess, half, depth - 1)?;
-                Ok((x2, i1 + i2, s1 + s2, r2, l1 + l2))
+                let (x2, i2, s2, r2, l2, u2) = self.step(st, &x1, guess, half, depth - 1)?;
+                Ok((x2, i1 + i2, s1 + s2, r2, l1 + l2, u1 + u2))
             }
             Err(e) => Err(e),
         }
@@ -2323,7 +2335,7 @@ pub fn run(
             None => st.x.clone(),
         };
         let solved = ball.step(&st, &st.x, guess, k, params.max_halvings);
-        let (x_new, its, subs, res, lagged) = match solved {
+        let (x_new, its, subs, res, lagged, unconverged) = match solved {
             Ok(s) => s,
             Err(e) => {
                 error = Some(format!(
@@ -2345,6 +2357,7 @@ pub fn run(
         row.newton_iterations = its;
         row.substeps = subs;
         row.lagged_geometry = lagged;
+        row.geometry_unconverged = unconverged;
         row.residual = res;
         row.n_cells = st.mesh.n_active_cells();
         if params.mesh == MeshMode::Interface && st.step.is_multiple_of(params.remesh_every) {
