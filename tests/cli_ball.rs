@@ -3,10 +3,8 @@
 //! written, and the validation errors (exit code 2, the option named, nothing written, no
 //! panic). The runs use the coarsest meshes and two or three time steps (about a second each).
 
-use std::path::Path;
-
 mod common;
-use common::{assert_fails, run_in, stderr, stdout};
+use common::{assert_fails, read_json, run_in, stderr, stdout};
 use serde_json::Value;
 
 /// A bad input is refused with exit code 2 before anything is written.
@@ -17,11 +15,6 @@ fn assert_refused(args: &[&str], needles: &[&str]) {
         !dir.path().join("output").exists(),
         "{args:?} wrote output before refusing"
     );
-}
-
-fn read_json(path: &Path) -> Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
 }
 
 /// Three steps of the ball on the h = 2^-3 mesh.

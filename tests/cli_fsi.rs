@@ -4,7 +4,7 @@
 //! downstream columns, about a second).
 
 mod common;
-use common::{assert_fails, run, run_in, stderr};
+use common::{assert_fails, read_json, run, run_in, stderr};
 use serde_json::Value;
 
 /// `--output OUT fsi1 --refinements 1 --cycles CYCLES --no-vtu` and `extra`: a cheap fsi1 run
@@ -272,8 +272,7 @@ fn csm1_dwr_cycles_record_estimate_and_effectivity() {
         ],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rec: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let rec: Value = read_json(&out.join("record.json"));
     assert_eq!(rec["benchmark"], "csm1");
     let cycles = rec["cycles"].as_array().unwrap();
     assert_eq!(cycles.len(), 2);
@@ -312,8 +311,7 @@ fn tiny_fsi1_run_writes_the_record_and_pictures() {
         ],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rec: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let rec: Value = read_json(&out.join("record.json"));
     assert_eq!(rec["benchmark"], "fsi1");
     let p = &rec["parameters"];
     assert_eq!(p["mu-s"].as_f64(), Some(5e5));
@@ -375,9 +373,7 @@ fn fsi1_cut_rule_and_22_columns_switch_the_defaults_off() {
         let out = dir.path().join(name);
         let o = run_in(dir.path(), &small_fsi1(out.to_str().unwrap(), "1", extra));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let rec: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap())
-                .unwrap();
+        let rec: Value = read_json(&out.join("record.json"));
         let p = &rec["parameters"];
         let cut = !extra.is_empty();
         assert_eq!(p["cut-rule"], cut, "{name}");
@@ -400,8 +396,7 @@ fn fsi1_dwr_cycles_record_estimate_and_effectivity() {
         &small_fsi1(out.to_str().unwrap(), "2", &["--adaptive", "dwr"]),
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rec: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let rec: Value = read_json(&out.join("record.json"));
     let cycles = rec["cycles"].as_array().unwrap();
     assert_eq!(cycles.len(), 2);
     let n: Vec<u64> = cycles
@@ -438,8 +433,7 @@ fn fsi1_newton_failure_prints_history_and_keeps_the_record() {
         ],
     );
     assert_fails(&o, 1, &["Newton", "residual history", "record.json"]);
-    let rec: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let rec: Value = read_json(&out.join("record.json"));
     assert_eq!(rec["benchmark"], "fsi1");
     assert_eq!(rec["parameters"]["newton-max-iter"], 1);
     assert_eq!(rec["cycles"].as_array().unwrap().len(), 0);
@@ -455,9 +449,7 @@ fn lagged_lu_gives_the_same_fsi1_solution_with_fewer_factorizations() {
         let extra: &[&str] = if lagged { &[] } else { &["--no-lagged-lu"] };
         let o = run_in(dir.path(), &small_fsi1(out.to_str().unwrap(), "2", extra));
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let rec: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap())
-                .unwrap();
+        let rec: Value = read_json(&out.join("record.json"));
         records.push(rec["cycles"].as_array().unwrap().clone());
     }
     for (direct, lagged) in records[0].iter().zip(&records[1]) {
@@ -499,8 +491,7 @@ fn fsi1_graded_refines_the_first_interface_mesh_uniformly() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let rec: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let rec: Value = read_json(&out.join("record.json"));
     assert_eq!(rec["parameters"]["adaptive"], "graded");
     let cycles = rec["cycles"].as_array().unwrap();
     assert_eq!(cycles.len(), 2);
@@ -580,8 +571,7 @@ fn fsi1_says_when_max_dofs_leaves_cycles_out() {
         &small_fsi1(out.to_str().unwrap(), "3", &["--max-dofs", "5000"]),
     );
     assert!(o.status.success(), "{}", stderr(&o));
-    let rec: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("record.json")).unwrap()).unwrap();
+    let rec: Value = read_json(&out.join("record.json"));
     let ran = rec["cycles"].as_array().unwrap().len();
     assert!(ran < 3, "the cap left no cycle out: {ran}");
     assert!(

@@ -133,9 +133,7 @@ impl<'a> PointLocator<'a> {
             *o = (0..9).map(|k| v[k] * x[nodes[k] * nf + f]).sum();
         }
     }
-}
 
-impl PointLocator<'_> {
     /// Physical gradients of all fields of `x` at a located point, into `out` (`out[f]` the
     /// gradient of field `f`; on Q1 patches the gradient of the cell containing the point).
     pub fn gradient_into(&self, x: &[f64], at: &PointLocation, out: &mut [[f64; 2]]) {

@@ -290,7 +290,7 @@ pub struct BallParams {
     #[serde(default)]
     pub moved_node_transfer: bool,
     /// The transfer as a function of the Newton iterate, with its derivative in the Jacobian
-    /// ([`transfer_derivative`], [`TimeTerms::old_derivative`]): each frozen-domain solve is
+    /// ([`transferred_old_with_derivative`], [`TimeTerms::old_derivative`]): each frozen-domain solve is
     /// then Newton's method for the step with the IPS map implicit. `false` (the default): the
     /// transfer is computed once per geometric iteration from its iterate and held fixed —
     /// a fixed-point iteration on the transfer whose gain is of the size of the change of
@@ -817,50 +817,34 @@ fn time_terms_from_nodal(
     }
 }
 
-/// `∂Û/∂u^n` of [`transferred_old`] per patch and local coefficient `field * 9 + node`
-/// ([`TimeTerms::old_derivative`]): `Û_i = U^{n−1}(y_i)`, `y_i = x_i − u^n_i + u^{n−1}_i`,
-/// so `∂Û_i/∂u^n_i = −∇U^{n−1}(y_i)` (zero in a direction in which `y_i` was clamped to `Ω̄`
-/// or outside the mesh).
-pub fn transfer_derivative(
+/// [`transferred_old`] with its derivative ([`TimeTerms::old_derivative`], for
+/// [`BallParams::newton_transfer`]'s Jacobian): per patch and local coefficient
+/// `field * 9 + node`, `∂Û_i/∂u^n_i = −∇U^{n−1}(y_i)` at the node's transferred point (zero in
+/// a direction in which `y_i` was clamped to `Ω̄`, or outside the mesh).
+pub fn transferred_old_with_derivative(
     dofs: &DofHandler,
     locator: &PointLocator,
     x_old: &[f64],
     x: &[f64],
-) -> Vec<[[f64; 2]; 45]> {
-    let nf = dofs.n_fields();
-    let nodal: Vec<[[f64; 2]; N_FIELDS]> = (0..dofs.n_nodes())
-        .into_par_iter()
-        .map(|i| {
-            let p = dofs.node_point(i);
-            let raw = [
-                p[0] - x[i * nf + UX] + x_old[i * nf + UX],
-                p[1] - x[i * nf + UY] + x_old[i * nf + UY],
-            ];
-            let y = raw.map(|c| c.clamp(-1.0, 1.0));
-            let mut g = [[0.0; 2]; N_FIELDS];
-            if let Some(loc) = locator.locate(y) {
-                locator.gradient_into(x_old, &loc, &mut g);
-            }
-            for gf in g.iter_mut() {
-                for d in 0..2 {
-                    gf[d] = if raw[d] == y[d] { -gf[d] } else { 0.0 };
-                }
-            }
-            g
-        })
-        .collect();
-    (0..dofs.n_patches())
+    k: f64,
+) -> TimeTerms {
+    let (flat, grads) = transfer_nodes(dofs, locator, x_old, x, true);
+    let grads = grads.expect("gradients requested");
+    let mut t = time_terms_from_nodal(dofs, &flat, x_old, x, k);
+    let per_patch = (0..dofs.n_patches())
         .map(|p| {
             let nodes = dofs.patch_nodes(p);
             let mut d = [[0.0; 2]; 45];
             for f in 0..N_FIELDS {
-                for k in 0..N_NODES {
-                    d[f * 9 + k] = nodal[nodes[k]][f];
+                for kk in 0..N_NODES {
+                    d[f * 9 + kk] = grads[nodes[kk]][f];
                 }
             }
             d
         })
-        .collect()
+        .collect();
+    t.old_derivative = Some(Arc::new(per_patch));
+    t
 }
 
 /// The transfer of [`BallParams::moved_node_transfer`]: [`transferred_old`] on the locally
@@ -889,29 +873,55 @@ pub fn transferred_old_nodal(
     x_old: &[f64],
     x: &[f64],
 ) -> Vec<f64> {
+    transfer_nodes(dofs, locator, x_old, x, false).0
+}
+
+/// `Û_i = U^{n−1}(y_i)`, `y_i = x_i − u^n_i + u^{n−1}_i` clamped to `Ω̄` (the old nodal values
+/// where `y_i` is outside the mesh), and with `grads` also `∂Û_i/∂u^n_i = −∇U^{n−1}(y_i)` per
+/// field (zero in a clamped direction): one point location per node for both.
+fn transfer_nodes(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+    grads: bool,
+) -> (Vec<f64>, Option<Vec<[[f64; 2]; N_FIELDS]>>) {
     let nf = dofs.n_fields();
     let n_nodes = dofs.n_nodes();
-    let nodal: Vec<[f64; N_FIELDS]> = (0..n_nodes)
+    let nodal: Vec<([f64; N_FIELDS], [[f64; 2]; N_FIELDS])> = (0..n_nodes)
         .into_par_iter()
         .map(|i| {
             let p = dofs.node_point(i);
-            let y = [
-                (p[0] - x[i * nf + UX] + x_old[i * nf + UX]).clamp(-1.0, 1.0),
-                (p[1] - x[i * nf + UY] + x_old[i * nf + UY]).clamp(-1.0, 1.0),
+            let raw = [
+                p[0] - x[i * nf + UX] + x_old[i * nf + UX],
+                p[1] - x[i * nf + UY] + x_old[i * nf + UY],
             ];
+            let y = raw.map(|c| c.clamp(-1.0, 1.0));
             let mut out = [0.0; N_FIELDS];
+            let mut g = [[0.0; 2]; N_FIELDS];
             match locator.locate(y) {
-                Some(loc) => locator.evaluate_into(x_old, &loc, &mut out),
+                Some(loc) => {
+                    locator.evaluate_into(x_old, &loc, &mut out);
+                    if grads {
+                        locator.gradient_into(x_old, &loc, &mut g);
+                        for gf in g.iter_mut() {
+                            for d in 0..2 {
+                                gf[d] = if raw[d] == y[d] { -gf[d] } else { 0.0 };
+                            }
+                        }
+                    }
+                }
                 None => out.copy_from_slice(&x_old[i * nf..i * nf + N_FIELDS]),
             }
-            out
+            (out, g)
         })
         .collect();
     let mut flat = vec![0.0; n_nodes * nf];
-    for (i, v) in nodal.iter().enumerate() {
+    for (i, (v, _)) in nodal.iter().enumerate() {
         flat[i * nf..i * nf + N_FIELDS].copy_from_slice(v);
     }
-    flat
+    let g = grads.then(|| nodal.into_iter().map(|(_, g)| g).collect());
+    (flat, g)
 }
 
 /// The old solution `U^{n−1}` evaluated at the point `y` as the old state represents it: by the
@@ -1042,16 +1052,11 @@ impl StepSystem<'_> {
             return kernel;
         }
         let dofs = self.assembler.dofs();
-        let mut t = transferred_old(dofs, self.locator, self.x_old, x, self.k);
-        if with_derivative {
-            t.old_derivative = Some(Arc::new(transfer_derivative(
-                dofs,
-                self.locator,
-                self.x_old,
-                x,
-            )));
-        }
-        kernel.time = Some(t);
+        kernel.time = Some(if with_derivative {
+            transferred_old_with_derivative(dofs, self.locator, self.x_old, x, self.k)
+        } else {
+            transferred_old(dofs, self.locator, self.x_old, x, self.k)
+        });
         kernel
     }
 }
@@ -1533,8 +1538,9 @@ impl<'p> Ball<'p> {
             history: Vec::new(),
         });
         // BallParams::moved_node_transfer: the old state's modified patches.
-        let modified_transfer = self.params.moved_node_transfer;
-        let old_mod = modified_transfer
+        let old_mod = self
+            .params
+            .moved_node_transfer
             .then(|| {
                 let mut ko = self.kernel();
                 ko.freeze(&st.dofs, &wall_affiliation(self.params, &st.dofs, x_old));
@@ -1562,14 +1568,21 @@ impl<'p> Ball<'p> {
             let mut kernel = self.kernel();
             let aff = wall_affiliation(self.params, &st.dofs, &x);
             kernel.freeze(&st.dofs, &aff);
-            let fixed_transfer = (!self.params.newton_transfer).then(|| {
-                match (&old_mod, &kernel.modified_patches, modified_transfer) {
-                    (Some(om), Some(nm), true) => {
-                        transferred_old_modified(&st.dofs, &locator, x_old, &x, k, nm, om)
-                    }
-                    _ => transferred_old(&st.dofs, &locator, x_old, &x, k),
+            // The old solution transferred along the IPS map of this geometric iterate (nodal
+            // values and the old state at the nodes for the frame velocity), once: the fixed
+            // transfer and the θ-scheme's explicit part use it.
+            let (old_nodal, old_at_nodes) = match (&old_mod, &kernel.modified_patches) {
+                (Some(om), Some(nm)) => {
+                    transferred_old_modified_parts(&st.dofs, &locator, x_old, &x, nm, om)
                 }
-            });
+                _ => (
+                    transferred_old_nodal(&st.dofs, &locator, x_old, &x),
+                    x_old.to_vec(),
+                ),
+            };
+            let iterate_transfer =
+                || time_terms_from_nodal(&st.dofs, &old_nodal, &old_at_nodes, &x, k);
+            let fixed_transfer = (!self.params.newton_transfer).then(iterate_transfer);
             let homogenized = cons.homogenized();
             let debug_theta = std::env::var_os("BALL_DEBUG_THETA").is_some();
             // θ-scheme: the explicit part at the old solution transferred along the IPS map
@@ -1578,20 +1591,10 @@ impl<'p> Ball<'p> {
             let theta = self.params.theta;
             let explicit = (theta < 1.0).then(|| {
                 let mut ek = kernel.clone();
-                ek.time = Some(
-                    fixed_transfer
-                        .clone()
-                        .unwrap_or_else(|| transferred_old(&st.dofs, &locator, x_old, &x, k)),
-                );
+                ek.time = Some(fixed_transfer.clone().unwrap_or_else(iterate_transfer));
                 ek.explicit_weight = Some(1.0 - theta);
-                let old = match (&old_mod, &kernel.modified_patches) {
-                    (Some(om), Some(nm)) => {
-                        transferred_old_modified_parts(&st.dofs, &locator, x_old, &x, nm, om).0
-                    }
-                    _ => transferred_old_nodal(&st.dofs, &locator, x_old, &x),
-                };
                 let mut e = vec![0.0; x.len()];
-                assembler.assemble_vector(&ek, &homogenized, Some(&old), &mut e, false);
+                assembler.assemble_vector(&ek, &homogenized, Some(&old_nodal), &mut e, false);
                 e
             });
             kernel.theta = theta;

@@ -461,28 +461,19 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
             .then(|| ((sep_lo + sep_hi) as f64 / (a as f64 * b as f64), in_sep))
     };
     // The cheaper candidate (the BFS levels on a tie).
-    let use_bfs = match (&bfs_best, &index_split) {
+    let use_index = match (&bfs_best, &index_split) {
         (None, None) => {
             out.copy_from_slice(&g.ids);
             return;
         }
-        (Some((cb, _)), Some((ci, _))) => cb <= ci,
-        (Some(_), None) => true,
-        (None, Some(_)) => false,
+        (Some((cb, _)), Some((ci, _))) => ci < cb,
+        (bfs, _) => bfs.is_none(),
     };
     let pick = |f: &dyn Fn(usize) -> bool| -> Vec<u32> {
         (0..n).filter(|&v| f(v)).map(|v| v as u32).collect()
     };
-    let (first, second, sep): (Vec<u32>, Vec<u32>, Vec<u32>) = match (bfs_best, index_split) {
-        (Some((_, s)), _) if use_bfs => {
-            let (s, e) = (s as u32, (s + width) as u32);
-            (
-                pick(&|v| level[v] < s),
-                pick(&|v| level[v] >= e),
-                pick(&|v| level[v] >= s && level[v] < e),
-            )
-        }
-        (_, Some((_, in_sep))) => {
+    let (first, second, sep): (Vec<u32>, Vec<u32>, Vec<u32>) = match (use_index, index_split) {
+        (true, Some((_, in_sep))) => {
             let m = n / 2;
             (
                 pick(&|v| v < m && !in_sep[v]),
@@ -490,7 +481,15 @@ fn dissect(g: SubGraph, out: &mut [u32], params: &NestedDissectionParams) {
                 pick(&|v| in_sep[v]),
             )
         }
-        _ => unreachable!("use_bfs is false only with an index split"),
+        _ => {
+            let s = bfs_best.map_or(0, |(_, s)| s) as u32;
+            let e = s + width as u32;
+            (
+                pick(&|v| level[v] < s),
+                pick(&|v| level[v] >= e),
+                pick(&|v| level[v] >= s && level[v] < e),
+            )
+        }
     };
     let ga = g.induced(&first, &mut local);
     let gb = g.induced(&second, &mut local);

@@ -41,3 +41,9 @@ pub fn assert_fails(o: &Output, code: i32, needles: &[&str]) {
     assert!(!err.contains("panicked"), "stderr: {err}");
     assert!(!err.contains("RUST_BACKTRACE"), "stderr: {err}");
 }
+
+/// The JSON file at `path` (a run's `record.json`, ...), with the path in the panic message.
+pub fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
