@@ -304,10 +304,11 @@ pub fn run(config: &Config) -> Record {
             s.predicted_flops()
         );
         if let Some(limit) = config.max_factor_mib {
-            assert!(
-                entries as f64 * 8.0 / 1048576.0 <= limit,
-                "factors would exceed --max-factor-mib {limit}"
-            );
+            if entries as f64 * 8.0 / 1048576.0 > limit {
+                // The prediction was what was asked for: stop before the numeric phase.
+                eprintln!("solver_benchmark: the factors would exceed --max-factor-mib {limit}; stopping after the analysis");
+                std::process::exit(3);
+            }
         }
         Solver::Multifrontal(s.with_parallelism(par))
     } else {
