@@ -129,6 +129,14 @@ struct Args {
     /// (`BallParams::newton_transfer`).
     #[arg(long)]
     newton_transfer: bool,
+    /// The domain re-frozen at every Newton iterate with the moved nodes' shape derivative in
+    /// the Jacobian (`BallParams::newton_geometry`).
+    #[arg(long)]
+    newton_geometry: bool,
+    /// The transfer linearized at each geometric iterate, its derivative in the Jacobian
+    /// (`BallParams::linearized_transfer`).
+    #[arg(long)]
+    linearized_transfer: bool,
     /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).
     #[arg(long, default_value_t = 1.0)]
     theta: f64,
@@ -195,6 +203,8 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.functionals_on_modified = args.functionals_on_modified;
                 p.moved_node_transfer = args.moved_node_transfer;
                 p.newton_transfer = args.newton_transfer;
+                p.newton_geometry = args.newton_geometry;
+                p.linearized_transfer = args.linearized_transfer;
                 p.bottom_free_slip = args.bottom_free_slip;
                 if args.neo_hooke {
                     p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;
@@ -378,6 +388,8 @@ fn is_benchmark_configuration(p: &BallParams) -> bool {
         && p.bottom_free_slip == d.bottom_free_slip
         && p.moved_node_transfer == d.moved_node_transfer
         && p.newton_transfer == d.newton_transfer
+        && p.newton_geometry == d.newton_geometry
+        && p.linearized_transfer == d.linearized_transfer
         && p.geometry_fallback == d.geometry_fallback
 }
 

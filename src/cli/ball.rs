@@ -164,6 +164,14 @@ pub struct BallArgs {
     /// the Jacobian (`BallParams::newton_transfer`).
     #[arg(long)]
     pub newton_transfer: bool,
+    /// Re-freeze the domain at every Newton iterate, with the shape derivative of the moved
+    /// nodes in the Jacobian (`BallParams::newton_geometry`).
+    #[arg(long)]
+    pub newton_geometry: bool,
+    /// The transfer linearized at each geometric iterate, its derivative in the Jacobian
+    /// (`BallParams::linearized_transfer`).
+    #[arg(long)]
+    pub linearized_transfer: bool,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -241,6 +249,8 @@ impl BallArgs {
         p.functionals_on_modified = self.functionals_on_modified;
         p.moved_node_transfer = self.moved_node_transfer;
         p.newton_transfer = self.newton_transfer;
+        p.newton_geometry = self.newton_geometry;
+        p.linearized_transfer = self.linearized_transfer;
         p
     }
 }
@@ -521,6 +531,8 @@ mod tests {
             functionals_on_modified: false,
             moved_node_transfer: false,
             newton_transfer: false,
+            newton_geometry: false,
+            linearized_transfer: false,
             resume: false,
             vtu_every: 10,
         };

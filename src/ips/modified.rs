@@ -348,6 +348,36 @@ impl Local<'_> {
         Some(found)
     }
 
+    /// The centre node moved to parameter `t` of the reference path `from → to` (kept half
+    /// [`MIN_FRACTION`] from its ends): physical point and reference coordinates.
+    fn move_centre(&self, t: f64, from: [f64; 2], to: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+        let t = t.clamp(0.5 * MIN_FRACTION, 1.0 - 0.5 * MIN_FRACTION);
+        let r = [
+            from[0] + t * (to[0] - from[0]),
+            from[1] + t * (to[1] - from[1]),
+        ];
+        (self.at(r).0, r)
+    }
+
+    /// The crossing on the patch edge whose midpoint is `mid`, if the interface crosses the
+    /// edge once (on one of its two halves): the moved midpoint's physical point and reference
+    /// coordinates, as [`modify_patch`] computes it (on the boundary curve if `sliding`).
+    fn midpoint_crossing(&self, mid: usize, sliding: bool) -> Option<([f64; 2], [f64; 2])> {
+        let i = LOOP.iter().position(|&l| l == mid)?;
+        let (a, b) = (LOOP[(i + 7) % 8], LOOP[(i + 1) % 8]);
+        let (pa, pm, pb) = (self.node_solid(a), self.node_solid(mid), self.node_solid(b));
+        let vertex = match (pa != pm, pm != pb) {
+            (true, false) => a,
+            (false, true) => b,
+            _ => return None,
+        };
+        Some(if sliding {
+            self.boundary_crossing(vertex, mid)
+        } else {
+            self.edge_crossing(mid, vertex, vertex)
+        })
+    }
+
     /// The crossing of `χ_s` on the straight reference path `from → to` as a path parameter,
     /// or `None` if both ends are in the same phase.
     fn path_crossing(&self, from: [f64; 2], to: [f64; 2]) -> Option<f64> {
@@ -428,14 +458,6 @@ pub fn modify_patch(
     // The centre and the forced diagonals: `forced[cell] = Some(d)` with `d` the pair of
     // opposite cell nodes the split must use.
     let mut forced: [Option<(usize, usize)>; 4] = [None; 4];
-    let move_centre = |t: f64, from: [f64; 2], to: [f64; 2]| {
-        let t = t.clamp(0.5 * MIN_FRACTION, 1.0 - 0.5 * MIN_FRACTION);
-        let r = [
-            from[0] + t * (to[0] - from[0]),
-            from[1] + t * (to[1] - from[1]),
-        ];
-        (loc.at(r).0, r)
-    };
     // A corner of the reference solid whose current position lies in the patch (at most
     // one, away from the patch boundary): only the corner configuration can take it.
     let solid_corner = loc.corner_in_patch()?;
@@ -449,7 +471,7 @@ pub fn modify_patch(
             reference(EDGE_MID[(e1 + 3) % 4]),
         );
         let t = loc.path_crossing(from, to)?;
-        let (x, r) = move_centre(t, from, to);
+        let (x, r) = loc.move_centre(t, from, to);
         pos[4] = x;
         refs[4] = r;
         moved[4] = true;
@@ -469,7 +491,7 @@ pub fn modify_patch(
             moved[4] = true;
             forced[cell] = Some((corner, 4));
         } else if t >= 0.3 {
-            let (x, r) = move_centre(t, from, to);
+            let (x, r) = loc.move_centre(t, from, to);
             pos[4] = x;
             refs[4] = r;
             moved[4] = true;
@@ -516,6 +538,104 @@ pub fn modify_patch(
         triangles: triangles.try_into().ok()?,
         resolved: true,
     })
+}
+
+/// The modified patch `m` of a patch (`nodes`, `sliding` as in [`modify_patch`]) re-shaped
+/// for the deformation `u`: its configuration (which nodes move and how, the triangles and
+/// their phases) kept, its moved nodes onto the interface of `u` — each moved midpoint onto
+/// the crossing of its patch edge, a moved centre onto the crossing of its path (the line
+/// between the other two midpoints, or the diagonal from the cut-off corner) or onto the
+/// solid's corner — computed as [`modify_patch`] computes them, so that at the deformation
+/// the patch was modified for the positions are the same to the bit, and a midpoint shared
+/// with a neighbour moves identically in both. `None` if the configuration cannot be kept (an
+/// edge not crossed once, a path not crossed, a triangle degenerate or inverted).
+///
+/// The positions are continuous in `u` (the thresholds of [`modify_patch`]'s choices — the
+/// centre moved or not, the diagonal of each cell — are not re-evaluated), so the residual on
+/// the patch is a smooth function of its 18 deformation coefficients: the shape derivative
+/// of the Jacobian (`FullyEulerian::shape_derivative`) differentiates it.
+pub fn reshape_patch(
+    solid: &dyn ReferenceSolid,
+    nodes: &[[f64; 2]; N_NODES],
+    u: &[f64],
+    sliding: &[bool; N_NODES],
+    m: &ModifiedPatch,
+) -> Option<ModifiedPatch> {
+    let size = (nodes[8][0] - nodes[0][0]).hypot(nodes[8][1] - nodes[0][1]);
+    let loc = Local {
+        solid,
+        nodes,
+        u,
+        sliding: EDGE_MID.map(|k| sliding[k]),
+        closed_tol: 1e-9 * size,
+    };
+    let mut pos = m.nodes;
+    let mut edges = Vec::with_capacity(2);
+    for (e, &mid) in EDGE_MID.iter().enumerate() {
+        if m.moved[mid] {
+            pos[mid] = loc.midpoint_crossing(mid, sliding[mid])?.0;
+            edges.push(e);
+        }
+    }
+    if m.moved[4] {
+        // Only resolved patches move their centre.
+        let &[e1, e2] = edges.as_slice() else {
+            return None;
+        };
+        let solid_corner = loc.corner_in_patch()?;
+        pos[4] = if (e1 + 2) % 4 == e2 {
+            let (from, to) = (
+                reference(EDGE_MID[(e1 + 1) % 4]),
+                reference(EDGE_MID[(e1 + 3) % 4]),
+            );
+            loc.move_centre(loc.path_crossing(from, to)?, from, to).0
+        } else {
+            let e = if (e1 + 1) % 4 == e2 { e1 } else { e2 };
+            let corner = CORNER[e];
+            match solid_corner {
+                Some((x, _)) => x,
+                None => {
+                    let (from, to) = (reference(corner), reference(8 - corner));
+                    loc.move_centre(loc.path_crossing(from, to)?, from, to).0
+                }
+            }
+        };
+    }
+    for t in &m.triangles {
+        let [a, b, _, d] = CHILD_NODES[t.cell];
+        let cell_area = triangle_area([nodes[a], nodes[b], nodes[d]]).abs();
+        if !(triangle_area(t.nodes.map(|k| pos[k])) > 1e-9 * cell_area) {
+            return None;
+        }
+    }
+    Some(ModifiedPatch { nodes: pos, ..*m })
+}
+
+/// The node flags [`modify_patch`] takes for patch `p` of `dofs`: `fixed` (domain boundary
+/// nodes) and `sliding` (midpoints of faces with a boundary id in `sliding_ids`).
+pub fn patch_flags(
+    dofs: &DofHandler,
+    boundary: &[bool],
+    p: usize,
+    sliding_ids: &[u8],
+) -> ([bool; N_NODES], [bool; N_NODES]) {
+    let fixed = dofs.patch_nodes(p).map(|n| boundary[n]);
+    let mut sliding = [false; N_NODES];
+    for (f, id) in dofs.patch_face_ids(p).into_iter().enumerate() {
+        if sliding_ids.contains(&id) {
+            sliding[FACE_NODES[f][1]] = true;
+        }
+    }
+    (fixed, sliding)
+}
+
+/// Per node of `dofs`, whether it lies on the domain boundary.
+pub fn boundary_node_mask(dofs: &DofHandler) -> Vec<bool> {
+    let mut boundary = vec![false; dofs.n_nodes()];
+    for &(n, _) in dofs.boundary_nodes() {
+        boundary[n] = true;
+    }
+    boundary
 }
 
 /// Two counterclockwise triangles per cell of the patch with node positions `pos`, along the
@@ -613,10 +733,7 @@ pub fn modified_patches(
     for h in dofs.hanging_nodes() {
         hanging[h.node] = true;
     }
-    let mut boundary = vec![false; n_nodes];
-    for &(n, _) in dofs.boundary_nodes() {
-        boundary[n] = true;
-    }
+    let boundary = boundary_node_mask(dofs);
     let has_hanging = |p: usize| dofs.patch_nodes(p).iter().any(|&n| hanging[n]);
     let mut resolved: Vec<Option<ModifiedPatch>> = (0..dofs.n_patches())
         .into_par_iter()
@@ -624,13 +741,7 @@ pub fn modified_patches(
             if has_hanging(p) {
                 return None;
             }
-            let fixed = dofs.patch_nodes(p).map(|n| boundary[n]);
-            let mut sliding = [false; N_NODES];
-            for (f, id) in dofs.patch_face_ids(p).into_iter().enumerate() {
-                if sliding_ids.contains(&id) {
-                    sliding[FACE_NODES[f][1]] = true;
-                }
-            }
+            let (fixed, sliding) = patch_flags(dofs, &boundary, p, sliding_ids);
             modify_patch(solid, &dofs.patch_points(p), &u_local[p], &fixed, &sliding)
         })
         .collect();

@@ -69,7 +69,9 @@ use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
 use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
 use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
-use crate::ips::modified::{modified_patches, ModifiedPatch, Triangle};
+use crate::ips::modified::{
+    boundary_node_mask, modified_patches, patch_flags, reshape_patch, ModifiedPatch, Triangle,
+};
 use crate::ips::ReferenceSolid;
 use crate::physics::navier_stokes::{fluctuation_stiffness, lps_coefficient, patch_diameter};
 use crate::physics::poisson::TestValues;
@@ -303,7 +305,27 @@ pub struct FullyEulerian {
     /// Jacobian: the explicit part of the θ-scheme, evaluated at the transferred old solution
     /// on the frozen domain of the step.
     pub explicit_weight: Option<f64>,
+    /// Differentiate the Jacobian also through the positions of the moved nodes of the locally
+    /// modified patches (the *shape derivative*): the node positions of a patch are functions
+    /// of its 18 deformation coefficients (the interface of `x − u(x) ∈ Ŝ` on its edges and
+    /// its diagonal, [`crate::ips::modified`]), and so is the residual on its triangles. Taken
+    /// by central differences of the patch residual over re-shaped geometries
+    /// ([`reshape_patch`], same configuration), added to the columns of `u`; skipped for a
+    /// column whose perturbation changes the configuration and for unresolved patches the
+    /// interface crosses (their quadrature points decide the phase). With the domain
+    /// re-frozen at every evaluation (the residual of the iterate's own geometry), the
+    /// Jacobian is then that residual's derivative: Newton on the geometric fixed point itself.
+    /// Set [`Self::freeze`]'s flags with it (`false` by default).
+    pub shape_derivative: bool,
+    /// Per patch the `fixed` / `sliding` node flags [`reshape_patch`] needs, set by
+    /// [`Self::freeze`] with [`Self::shape_derivative`] for every modified patch, and by
+    /// [`Self::reshape`] for those whose geometry follows the iterate (`None`: no shape
+    /// derivative on that patch).
+    pub patch_flags: Option<Arc<Vec<Option<PatchFlags>>>>,
 }
+
+/// The `fixed` and `sliding` node flags of [`crate::ips::modified::modify_patch`] for one patch.
+pub type PatchFlags = ([bool; N_NODES], [bool; N_NODES]);
 
 /// The backward-Euler time derivative of one step `t_{n-1} → t_n = t_{n-1} + k` (seed §6.3):
 /// momentum `(ρ (v - v̂^{n-1})/k, φ)` with `ρ = ρ_f` in `F`, `J ρ̂_s` in `S`, and the
@@ -397,6 +419,8 @@ impl FullyEulerian {
             time: None,
             theta: 1.0,
             explicit_weight: None,
+            shape_derivative: false,
+            patch_flags: None,
         }
     }
 
@@ -425,7 +449,173 @@ impl FullyEulerian {
                 self.params.solid_det_min,
             ))
         });
+        self.patch_flags = match (&self.modified_patches, self.shape_derivative) {
+            (Some(m), true) => {
+                let boundary = boundary_node_mask(dofs);
+                Some(Arc::new(
+                    (0..dofs.n_patches())
+                        .map(|p| {
+                            m[p].as_ref()
+                                .map(|_| patch_flags(dofs, &boundary, p, &self.params.sliding_ids))
+                        })
+                        .collect(),
+                ))
+            }
+            _ => None,
+        };
         self.frozen_affiliation = Some(Arc::new(u));
+    }
+
+    /// Moves the moved nodes of the frozen locally modified patches onto the interface of the
+    /// deformation of `x` ([`reshape_patch`]), keeping every patch's configuration (which
+    /// patches are modified, which nodes move, the triangles and their phases, the closure
+    /// masks) from [`Self::freeze`]: the residual is then a smooth function of `x` whose
+    /// derivative [`Self::shape_derivative`] gives. A patch whose configuration would change
+    /// keeps its frozen geometry (and no shape derivative); a later freeze takes the new
+    /// configuration. The affiliation of the modified patches becomes `x`'s, that of the
+    /// others (the cut rule's points) stays frozen. No-op without modified patches. Returns
+    /// the number of modified patches that kept their frozen geometry.
+    pub fn reshape(&mut self, dofs: &crate::fe::DofHandler, x: &[f64]) -> usize {
+        let (Some(mods), Some(frozen)) = (&self.modified_patches, &self.frozen_affiliation) else {
+            return 0;
+        };
+        let boundary = boundary_node_mask(dofs);
+        let nf = dofs.n_fields();
+        let reshaped: Vec<_> = (0..dofs.n_patches())
+            .into_par_iter()
+            .map(|p| {
+                let m = mods[p].as_ref()?;
+                let nodes = dofs.patch_nodes(p);
+                let mut u = [0.0; 18];
+                for k in 0..N_NODES {
+                    u[k] = x[nodes[k] * nf + UX];
+                    u[9 + k] = x[nodes[k] * nf + UY];
+                }
+                let flags = patch_flags(dofs, &boundary, p, &self.params.sliding_ids);
+                let r = reshape_patch(self.solid.as_ref(), &dofs.patch_points(p), &u, &flags.1, m)?;
+                Some((r, u, flags))
+            })
+            .collect();
+        let mut new_mods = mods.as_ref().clone();
+        let mut new_frozen = frozen.as_ref().clone();
+        let mut flags = vec![None; dofs.n_patches()];
+        let mut kept = 0;
+        for (p, r) in reshaped.into_iter().enumerate() {
+            match r {
+                Some((m, u, f)) => {
+                    new_mods[p] = Some(m);
+                    new_frozen[p] = u;
+                    flags[p] = Some(f);
+                }
+                None => kept += usize::from(mods[p].is_some()),
+            }
+        }
+        self.modified_patches = Some(Arc::new(new_mods));
+        self.frozen_affiliation = Some(Arc::new(new_frozen));
+        self.patch_flags = self.shape_derivative.then(|| Arc::new(flags));
+        kept
+    }
+
+    /// [`Self::freeze`] at `x`, but keeping the frozen configuration of the modified patches
+    /// (re-shaped to `x`, [`Self::reshape`]) if the fresh one crosses the same patch edges:
+    /// the same patches modified, resolved or conforming, with the same moved midpoints; only
+    /// the soft choices may differ (whether a centre moves, the diagonals). A hysteresis for
+    /// the geometric iteration: without it, a state near such a threshold can alternate
+    /// between two configurations, each solve landing in the other's domain (measured at the
+    /// ball's contact: the same `max|Δu|` = 0.022, 0.029, 0.059 h repeated in every geometric
+    /// iteration of a step). Returns whether the configuration was kept.
+    pub fn refreeze_keeping(&mut self, dofs: &crate::fe::DofHandler, x: &[f64]) -> bool {
+        let mut fresh = self.clone();
+        fresh.freeze(dofs, x);
+        let same_edges = match (&self.modified_patches, &fresh.modified_patches) {
+            (Some(a), Some(b)) => a.iter().zip(b.iter()).all(|(p, q)| match (p, q) {
+                (None, None) => true,
+                (Some(p), Some(q)) => {
+                    p.resolved == q.resolved
+                        && (0..N_NODES).all(|k| k == 4 || p.moved[k] == q.moved[k])
+                }
+                _ => false,
+            }),
+            _ => false,
+        };
+        if !same_edges {
+            *self = fresh;
+            return false;
+        }
+        let mut kept = self.clone();
+        // The affiliation of every patch from `x` (the modified ones' again by the reshape).
+        kept.frozen_affiliation = fresh.frozen_affiliation.clone();
+        if kept.reshape(dofs, x) > 0 {
+            *self = fresh;
+            return false;
+        }
+        let u = kept.frozen_affiliation.as_ref().expect("set above");
+        let sampler = PatchSampler::new(kept.fe, kept.params.cut_depth.max(2));
+        kept.closure_masks = kept.modified_patches.as_ref().map(|m| {
+            Arc::new(closure_masks(
+                dofs,
+                kept.solid.as_ref(),
+                &sampler,
+                m,
+                u,
+                kept.params.solid_det_min,
+            ))
+        });
+        *self = kept;
+        true
+    }
+
+    /// Adds the shape derivative ([`Self::shape_derivative`]) of the patch in `ctx` to the
+    /// matrix of `out` (filled by [`Self::evaluate`] for the frozen geometry).
+    fn add_shape_derivative(&self, ctx: &PatchContext, s: &mut FsiScratch, out: &mut LocalSystem) {
+        let (Some(mods), Some(flags), Some(frozen)) = (
+            &self.modified_patches,
+            &self.patch_flags,
+            &self.frozen_affiliation,
+        ) else {
+            return;
+        };
+        let (Some(m), Some((_, sliding))) = (mods[ctx.patch].as_ref(), &flags[ctx.patch]) else {
+            return;
+        };
+        let ua = frozen[ctx.patch];
+        if !m.resolved
+            && s.sampler.classify(self.solid.as_ref(), ctx.nodes, &ua) == PatchAffiliation::Cut
+        {
+            return;
+        }
+        let size = (ctx.nodes[8][0] - ctx.nodes[0][0]).hypot(ctx.nodes[8][1] - ctx.nodes[0][1]);
+        let eps = 1e-7 * size;
+        let n = out.n;
+        let mut loc = LocalSystem {
+            n,
+            matrix: Vec::new(),
+            vector: vec![0.0; n],
+            want_matrix: false,
+        };
+        let mut plus = vec![0.0; n];
+        for j in 0..18 {
+            let mut shifted = |sign: f64, r: &mut Vec<f64>| {
+                let mut up = ua;
+                up[j] += sign * eps;
+                let mp = reshape_patch(self.solid.as_ref(), ctx.nodes, &up, sliding, m)?;
+                loc.vector.iter_mut().for_each(|v| *v = 0.0);
+                self.evaluate(ctx, s, &mut loc, None, None, Some(&mp));
+                r.copy_from_slice(&loc.vector);
+                Some(())
+            };
+            if shifted(1.0, &mut plus).is_none() {
+                continue;
+            }
+            let mut minus = vec![0.0; n];
+            if shifted(-1.0, &mut minus).is_none() {
+                continue;
+            }
+            let dof = if j < 9 { UX * 9 + j } else { UY * 9 + j - 9 };
+            for i in 0..n {
+                out.matrix[i * n + dof] += (plus[i] - minus[i]) / (2.0 * eps);
+            }
+        }
     }
 
     /// Per-patch local coefficients `field * 9 + node` of the nodal vector `x` on `dofs`
@@ -492,7 +682,7 @@ impl FullyEulerian {
         out: &mut LocalSystem,
         affiliation_u: Option<&[f64]>,
     ) {
-        self.evaluate(ctx, s, out, affiliation_u, None);
+        self.evaluate(ctx, s, out, affiliation_u, None, None);
     }
 
     /// Scratch for [`Self::residual_tested_q2_into`].
@@ -550,13 +740,15 @@ impl FullyEulerian {
             },
         );
         loc.vector.iter_mut().for_each(|v| *v = 0.0);
-        self.evaluate(ctx, s, &mut loc, None, Some(t));
+        self.evaluate(ctx, s, &mut loc, None, Some(t), None);
         out[..loc.vector.len()].copy_from_slice(&loc.vector);
         t.local = loc;
     }
 
     /// The element residual (and Jacobian if `out.want_matrix`), tested with the trial
-    /// functions, or, with `tested`, the residual tested with Q2 (no matrix, no LPS).
+    /// functions, or, with `tested`, the residual tested with Q2 (no matrix, no LPS);
+    /// `geometry` replaces the patch's locally modified geometry (the shape derivative's
+    /// perturbed patches).
     fn evaluate(
         &self,
         ctx: &PatchContext,
@@ -564,6 +756,7 @@ impl FullyEulerian {
         out: &mut LocalSystem,
         affiliation_u: Option<&[f64]>,
         mut tested: Option<&mut FsiTestScratch>,
+        geometry: Option<&ModifiedPatch>,
     ) {
         let c = ctx
             .solution
@@ -573,10 +766,11 @@ impl FullyEulerian {
         // A locally modified patch: P1 on its triangles, each in one phase (the Q2-tested
         // form too: the trial function is the discrete one, the tests `ψ̂_k ∘ Φ⁻¹` on the
         // triangles, [`TestValues::reinit_points`]).
-        let modified = self
-            .modified_patches
-            .as_ref()
-            .and_then(|m| m[ctx.patch].as_ref());
+        let modified = geometry.or_else(|| {
+            self.modified_patches
+                .as_ref()
+                .and_then(|m| m[ctx.patch].as_ref())
+        });
         let kind = match modified {
             Some(_) => PatchAffiliation::Cut,
             None => s.sampler.classify(self.solid.as_ref(), ctx.nodes, ua),
@@ -993,6 +1187,9 @@ impl PatchKernel for FullyEulerian {
 
     fn local_system(&self, ctx: &PatchContext, s: &mut FsiScratch, out: &mut LocalSystem) {
         self.local_system_with_affiliation(ctx, s, out, None);
+        if out.want_matrix && self.shape_derivative && self.explicit_weight.is_none() {
+            self.add_shape_derivative(ctx, s, out);
+        }
     }
 }
 

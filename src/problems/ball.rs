@@ -299,6 +299,38 @@ pub struct BallParams {
     /// existed.
     #[serde(default)]
     pub newton_transfer: bool,
+    /// The moved nodes of the locally modified patches follow the Newton iterate, with their
+    /// shape derivative in the Jacobian (`FullyEulerian::reshape`,
+    /// `FullyEulerian::shape_derivative`): the residual of an iterate is that of its own
+    /// interface positions, the configuration of the patches (which are modified, which nodes
+    /// move, the triangles and phases) stays that of the geometric iterate, so the residual is
+    /// smooth within a Newton solve and the geometric iteration handles only the changes of
+    /// configuration. Why: with the positions frozen too, the fixed-point iteration on them
+    /// plateaus at the contact (session 15, `docs/results/falling_ball.md`); the frozen-domain
+    /// Jacobian misses a part of the size of the rest (measured: `J d` off by 22–38 % on
+    /// h = 2^-4 without the shape derivative, 1e-9 with it). Re-freezing the whole domain at every
+    /// iterate instead makes the residual jump with the configuration (tried: Newton stalls in
+    /// the free fall at t = 0.07). With [`Self::newton_transfer`] the transfer is implicit as
+    /// well, and a Newton solve that stalls on its kinks is continued with the transfer
+    /// linearized at its last iterate ([`Self::linearized_transfer`]); otherwise the transfer
+    /// stays the geometric iterate's. From the second geometric iteration on, the previous
+    /// configuration is kept while it fits (`FullyEulerian::refreeze_keeping`: without it the
+    /// iteration alternated between two configurations at the contact). The θ-scheme's
+    /// explicit part stays on the geometric iterate's domain. `false` in files written before
+    /// it existed.
+    #[serde(default)]
+    pub newton_geometry: bool,
+    /// The transfer linearized at the geometric iterate `x*` ([`linearized_transfer`]):
+    /// `Û(x) = Û(x*) + ∂Û/∂u^n (x*) (u(x) − u(x*))` and the frame velocity `(u^n − u^{n−1})/k`
+    /// at the iterate, with that derivative in the Jacobian. Why: the exact transfer of
+    /// [`Self::newton_transfer`] evaluates the old Q1 state at points moving with the iterate,
+    /// so the residual kinks wherever a point crosses an old cell edge (measured at the contact
+    /// on h = 2^-4: slope jumps of ≈ 800 per unit Newton step against ‖R‖ ≈ 6, where Newton's
+    /// line search stalls); the linearized one is smooth within a Newton solve, exact at `x*`,
+    /// and the geometric iteration re-linearizes. Overrides [`Self::newton_transfer`]; only with
+    /// the default (unmoved-node) transfer. `false` in files written before it existed.
+    #[serde(default)]
+    pub linearized_transfer: bool,
 }
 
 fn one() -> f64 {
@@ -360,6 +392,8 @@ impl Default for BallParams {
             functionals_on_modified: false,
             moved_node_transfer: false,
             newton_transfer: false,
+            newton_geometry: false,
+            linearized_transfer: false,
         }
     }
 }
@@ -481,6 +515,20 @@ impl BallParams {
         }
         if self.newton.max_iterations == 0 {
             return bad("newton-max-iterations", "must be >= 1".into());
+        }
+        if self.moved_node_transfer && (self.newton_transfer || self.linearized_transfer) {
+            return bad(
+                "moved-node-transfer",
+                "the Newton and the linearized transfer are the unmoved-node transfer; \
+                 choose one"
+                    .into(),
+            );
+        }
+        if self.newton_geometry && !f.locally_modified {
+            return bad(
+                "newton-geometry",
+                "needs the locally modified patches (their moved nodes follow the iterate)".into(),
+            );
         }
         let allowed = [ids::LEFT, ids::RIGHT, ids::TOP];
         if f.outflow_ids.iter().any(|i| !allowed.contains(i)) {
@@ -817,6 +865,43 @@ fn time_terms_from_nodal(
     }
 }
 
+/// The transfer `t` (with its derivative, [`transferred_old_with_derivative`] at the state
+/// whose local deformations are `u_star`) continued linearly to the state `x`:
+/// `Û = Û* + ∂Û/∂u^n (u − u*)` per node and the frame velocity `w = w* + (u − u*)/k`, the
+/// derivative kept ([`BallParams::linearized_transfer`]).
+pub fn linearized_transfer(
+    t: &TimeTerms,
+    dofs: &DofHandler,
+    u_star: &[[f64; 18]],
+    x: &[f64],
+) -> TimeTerms {
+    let d = t
+        .old_derivative
+        .as_ref()
+        .expect("a transfer with its derivative");
+    let u = FullyEulerian::local_deformations(dofs, x);
+    let mut old = t.old.as_ref().clone();
+    let mut frame = t.frame_velocity.as_ref().map(|w| w.as_ref().clone());
+    for p in 0..old.len() {
+        let du: [f64; 18] = std::array::from_fn(|j| u[p][j] - u_star[p][j]);
+        for c in 0..45 {
+            let kk = c % 9;
+            old[p][c] += d[p][c][0] * du[kk] + d[p][c][1] * du[9 + kk];
+        }
+        if let Some(w) = frame.as_mut() {
+            for j in 0..18 {
+                w[p][j] += du[j] / t.k;
+            }
+        }
+    }
+    TimeTerms {
+        k: t.k,
+        old: Arc::new(old),
+        frame_velocity: frame.map(Arc::new),
+        old_derivative: t.old_derivative.clone(),
+    }
+}
+
 /// [`transferred_old`] with its derivative ([`TimeTerms::old_derivative`], for
 /// [`BallParams::newton_transfer`]'s Jacobian): per patch and local coefficient
 /// `field * 9 + node`, `∂Û_i/∂u^n_i = −∇U^{n−1}(y_i)` at the node's transferred point (zero in
@@ -1032,6 +1117,14 @@ pub struct StepSystem<'a> {
     /// dynamic terms at the transferred old solution on the frozen domain (assembled once per
     /// geometric iteration), added to the residual.
     pub explicit: Option<Vec<f64>>,
+    /// If set ([`BallParams::linearized_transfer`]), [`Self::fixed_transfer`] (with its
+    /// derivative) is continued linearly from the state with these local deformations to the
+    /// iterate ([`linearized_transfer`]).
+    pub linearized_at: Option<Arc<Vec<[f64; 18]>>>,
+    /// If set ([`BallParams::newton_geometry`]), the kernel's modified patches are re-shaped
+    /// at every evaluated iterate (`FullyEulerian::reshape` of its wall affiliation with these
+    /// parameters; the configuration stays the frozen one).
+    pub refreeze: Option<&'a BallParams>,
 }
 
 impl StepSystem<'_> {
@@ -1047,8 +1140,15 @@ impl StepSystem<'_> {
     /// (with its derivative for a Jacobian, `with_derivative`).
     fn kernel_at(&self, x: &[f64], with_derivative: bool) -> FullyEulerian {
         let mut kernel = self.kernel.clone();
+        if let Some(params) = self.refreeze {
+            let dofs = self.assembler.dofs();
+            kernel.reshape(dofs, &wall_affiliation(params, dofs, x));
+        }
         if let Some(t) = &self.fixed_transfer {
-            kernel.time = Some(t.clone());
+            kernel.time = Some(match &self.linearized_at {
+                Some(u_star) => linearized_transfer(t, self.assembler.dofs(), u_star, x),
+                None => t.clone(),
+            });
             return kernel;
         }
         let dofs = self.assembler.dofs();
@@ -1431,7 +1531,9 @@ impl<'p> Ball<'p> {
     }
 
     fn kernel(&self) -> FullyEulerian {
-        FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone())
+        let mut k = FullyEulerian::new(FeQ::Q1, self.params.fsi.clone(), self.solid.clone());
+        k.shape_derivative = self.params.newton_geometry;
+        k
     }
 
     /// The mesh for the state `x` on (`mesh`, `dofs`).
@@ -1500,6 +1602,8 @@ impl<'p> Ball<'p> {
             constraints: st.cons.homogenized(),
             fixed_transfer: None,
             explicit: None,
+            linearized_at: None,
+            refreeze: None,
         };
         let mut r = vec![0.0; st.x.len()];
         sys.residual(&st.x, &mut r)?;
@@ -1549,6 +1653,8 @@ impl<'p> Ball<'p> {
             .flatten();
         // `BALL_DEBUG_THETA` only: the affiliation of the kept geometric iterate.
         let mut aff_ok: Option<Vec<f64>> = None;
+        // The frozen kernel of the last geometric iterate.
+        let mut last_kernel: Option<FullyEulerian> = None;
         // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
         // residual), then re-freeze, until the deformation no longer moves.
         for g in 0..self.params.geometry_iterations {
@@ -1565,9 +1671,27 @@ impl<'p> Ball<'p> {
                 }
             }
             cons.distribute(&mut x);
-            let mut kernel = self.kernel();
             let aff = wall_affiliation(self.params, &st.dofs, &x);
-            kernel.freeze(&st.dofs, &aff);
+            // BallParams::newton_geometry: the previous geometric iterate's configuration
+            // kept while it fits (FullyEulerian::refreeze_keeping).
+            let kernel_prev = last_kernel.take();
+            let mut kernel = match kernel_prev {
+                Some(mut kp) if self.params.newton_geometry => {
+                    let kept = kp.refreeze_keeping(&st.dofs, &aff);
+                    if self.params.newton.verbose {
+                        eprintln!(
+                            "  configuration {}",
+                            if kept { "kept" } else { "re-chosen" }
+                        );
+                    }
+                    kp
+                }
+                _ => {
+                    let mut k = self.kernel();
+                    k.freeze(&st.dofs, &aff);
+                    k
+                }
+            };
             // The old solution transferred along the IPS map of this geometric iterate (nodal
             // values and the old state at the nodes for the frame velocity), once: the fixed
             // transfer and the θ-scheme's explicit part use it.
@@ -1582,7 +1706,14 @@ impl<'p> Ball<'p> {
             };
             let iterate_transfer =
                 || time_terms_from_nodal(&st.dofs, &old_nodal, &old_at_nodes, &x, k);
-            let fixed_transfer = (!self.params.newton_transfer).then(iterate_transfer);
+            let linearized = self.params.linearized_transfer;
+            let fixed_transfer = if linearized {
+                Some(transferred_old_with_derivative(
+                    &st.dofs, &locator, x_old, &x, k,
+                ))
+            } else {
+                (!self.params.newton_transfer).then(iterate_transfer)
+            };
             let homogenized = cons.homogenized();
             let debug_theta = std::env::var_os("BALL_DEBUG_THETA").is_some();
             // θ-scheme: the explicit part at the old solution transferred along the IPS map
@@ -1598,6 +1729,9 @@ impl<'p> Ball<'p> {
                 e
             });
             kernel.theta = theta;
+            if self.params.newton_geometry {
+                last_kernel = Some(kernel.clone());
+            }
             let sys = StepSystem {
                 assembler: &assembler,
                 locator: &locator,
@@ -1607,6 +1741,9 @@ impl<'p> Ball<'p> {
                 constraints: homogenized,
                 fixed_transfer,
                 explicit,
+                linearized_at: linearized
+                    .then(|| Arc::new(FullyEulerian::local_deformations(&st.dofs, &x))),
+                refreeze: self.params.newton_geometry.then_some(self.params),
             };
             if let (Some(e), true) = (&sys.explicit, debug_theta) {
                 let mut r = vec![0.0; x.len()];
@@ -1677,15 +1814,45 @@ impl<'p> Ball<'p> {
                 }
             }
             let before = x.clone();
-            match chord_newton(
-                &sys,
-                &mut x,
-                &mut lu,
-                (k, st.generation),
-                &self.params.newton,
-                self.newton_tol,
-                self.params.multifrontal,
+            let solve = |sys: &StepSystem, x: &mut Vec<f64>, lu: &mut Option<Factorization>| {
+                chord_newton(
+                    sys,
+                    x,
+                    lu,
+                    (k, st.generation),
+                    &self.params.newton,
+                    self.newton_tol,
+                    self.params.multifrontal,
+                )
+            };
+            let mut solved = solve(&sys, &mut x, &mut lu);
+            if let (Err(Error::NewtonFailed { iterations, .. }), true) = (
+                &solved,
+                self.params.newton_transfer && !linearized && self.params.newton_geometry,
             ) {
+                // The exact transfer kinks where a transferred point crosses an old cell edge
+                // (BallParams::linearized_transfer): from the last iterate, the transfer
+                // linearized there, a smooth problem close to its solution.
+                let done = *iterations;
+                if self.params.newton.verbose {
+                    eprintln!(
+                        "  Newton stalled after {done} iterations; the transfer linearized there"
+                    );
+                }
+                let sys_lin = StepSystem {
+                    constraints: sys.constraints.clone(),
+                    fixed_transfer: Some(transferred_old_with_derivative(
+                        &st.dofs, &locator, x_old, &x, k,
+                    )),
+                    explicit: sys.explicit.clone(),
+                    linearized_at: Some(Arc::new(FullyEulerian::local_deformations(&st.dofs, &x))),
+                    ..sys
+                };
+                Factorization::invalidate(&mut lu);
+                solved = solve(&sys_lin, &mut x, &mut lu).map(|(i, res)| (i + done, res));
+                Factorization::invalidate(&mut lu);
+            }
+            match solved {
                 Ok((i, res)) => {
                     its += i;
                     let change = solid_motion(&st.dofs, self.solid.as_ref(), &before, &x);
@@ -2756,17 +2923,9 @@ mod tests {
         }
     }
 
-    #[test]
-    fn newton_transfer_jacobian_matches_finite_differences() {
-        // A smooth old state (all fields, deformation of a few per cent) and a perturbed new
-        // one on h = 2^-3, the domain frozen at the new state: the step system with the
-        // transfer recomputed at the iterate (BallParams::newton_transfer) has the Jacobian
-        // J = ∂R/∂U including the transfer's derivative. Checked along random directions
-        // against central differences of the residual; without the derivative the same check
-        // is off by a multiple (the old, lagged Jacobian).
-        let p = BallParams::default();
-        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
-        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+    /// A smooth old state (all fields, deformation of a few per cent) and a perturbed new one
+    /// on `dofs`, the new one with the homogeneous constraints distributed.
+    fn smooth_step_states(dofs: &DofHandler) -> (Vec<f64>, Vec<f64>) {
         let nf = dofs.n_fields();
         let smooth = |f: usize, q: [f64; 2]| {
             let a = [0.05, -0.08, 30.0, 0.03, -0.06][f];
@@ -2782,8 +2941,68 @@ mod tests {
                     smooth(f, q) * 1.1 + 0.02 * smooth((f + 1) % N_FIELDS, [q[1], q[0]]);
             }
         }
-        let cons = constraints(&dofs, false);
-        cons.distribute(&mut x);
+        constraints(dofs, false).distribute(&mut x);
+        (x_old, x)
+    }
+
+    /// `‖J d − (R(x + εd) − R(x − εd))/2ε‖ / ‖…‖` of each matrix `J` of `mats` for three random
+    /// directions `d` in the deformation only (the transfer and the geometry depend on `u`).
+    fn jacobian_errors(sys: &StepSystem, x: &[f64], mats: &[&SparseMatrix]) -> Vec<Vec<f64>> {
+        let dofs = sys.assembler.dofs();
+        let (n, nf) = (x.len(), dofs.n_fields());
+        let mut seed = 7u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
+        };
+        let norm = |v: &[f64]| v.iter().map(|t| t * t).sum::<f64>().sqrt();
+        (0..3)
+            .map(|_| {
+                let mut d: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                for i in 0..dofs.n_nodes() {
+                    for f in [VX, VY, P] {
+                        d[i * nf + f] = 0.0;
+                    }
+                }
+                sys.constraints.set_zero(&mut d);
+                let eps = 1e-7;
+                let shifted = |s: f64| {
+                    let xs: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + s * eps * b).collect();
+                    let mut rs = vec![0.0; n];
+                    sys.residual(&xs, &mut rs).unwrap();
+                    rs
+                };
+                let (rp, rm) = (shifted(1.0), shifted(-1.0));
+                let fd: Vec<f64> = rp
+                    .iter()
+                    .zip(&rm)
+                    .map(|(a, b)| (a - b) / (2.0 * eps))
+                    .collect();
+                mats.iter()
+                    .map(|a| {
+                        let mut jd = vec![0.0; n];
+                        a.matvec_into(&d, &mut jd);
+                        let diff: Vec<f64> = jd.iter().zip(&fd).map(|(a, b)| a - b).collect();
+                        norm(&diff) / norm(&fd)
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn newton_transfer_jacobian_matches_finite_differences() {
+        // The smooth states on h = 2^-3, the domain frozen at the new state: the step system
+        // with the transfer recomputed at the iterate (BallParams::newton_transfer) has the
+        // Jacobian J = ∂R/∂U including the transfer's derivative. Checked along random
+        // directions against central differences of the residual; without the derivative the
+        // same check is off by a multiple (the old, lagged Jacobian).
+        let p = BallParams::default();
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let (x_old, x) = smooth_step_states(&dofs);
         let mut kernel = FullyEulerian::new(FeQ::Q1, p.fsi.clone(), Arc::new(falling_ball()));
         kernel.freeze(&dofs, &x);
         let assembler = Assembler::new(&dofs);
@@ -2794,61 +3013,148 @@ mod tests {
             kernel: &kernel,
             x_old: &x_old,
             k: 0.01,
-            constraints: cons.homogenized(),
+            constraints: constraints(&dofs, false).homogenized(),
             fixed_transfer: None,
             explicit: None,
+            linearized_at: None,
+            refreeze: None,
         };
-        let n = x.len();
         let mut a = sys.new_matrix();
-        let mut r = vec![0.0; n];
+        let mut r = vec![0.0; x.len()];
         sys.jacobian(&x, &mut a, &mut r).unwrap();
         // The same Jacobian without the transfer's derivative.
         let mut a0 = sys.new_matrix();
         let mut k0 = kernel.clone();
         k0.time = Some(transferred_old(&dofs, &locator, &x_old, &x, 0.01));
         assembler.assemble_system(&k0, &sys.constraints, Some(&x), &mut a0, &mut r, false);
-        let mut seed = 7u64;
-        let mut rnd = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            ((seed >> 11) as f64 / (1u64 << 53) as f64) - 0.5
-        };
-        for _ in 0..3 {
-            let mut d: Vec<f64> = (0..n).map(|_| rnd()).collect();
-            // Only the deformation: the transfer depends on u.
-            for i in 0..dofs.n_nodes() {
-                for f in [VX, VY, P] {
-                    d[i * nf + f] = 0.0;
+        for e in jacobian_errors(&sys, &x, &[&a, &a0]) {
+            eprintln!(
+                "relative error of J d: {:.3e} with the transfer's derivative, {:.3e} without",
+                e[0], e[1]
+            );
+            assert!(e[0] < 1e-5, "{}", e[0]);
+            assert!(e[1] > 100.0 * e[0], "{} {}", e[1], e[0]);
+        }
+    }
+
+    #[test]
+    fn linearized_transfer_is_the_transfer_to_second_order() {
+        // Continued linearly from x* (BallParams::linearized_transfer), the transfer equals the
+        // exact one at x* and differs from it at x* + s d by O(s²) (halving s quarters the
+        // difference), while the fixed transfer differs by O(s). The shifts are small enough
+        // that no transferred point crosses an edge of the old mesh (where the exact transfer
+        // kinks: at s = 1e-4 some do, and the maximum difference is then O(s) there too).
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let (x_old, x) = smooth_step_states(&dofs);
+        let locator = PointLocator::new(&mesh, &dofs);
+        let k = 0.01;
+        let t = transferred_old_with_derivative(&dofs, &locator, &x_old, &x, k);
+        let u_star = FullyEulerian::local_deformations(&dofs, &x);
+        let diff = |a: &TimeTerms, b: &TimeTerms| {
+            let mut m = 0.0f64;
+            for (pa, pb) in a.old.iter().zip(b.old.iter()) {
+                for c in 0..45 {
+                    m = m.max((pa[c] - pb[c]).abs());
                 }
             }
-            sys.constraints.set_zero(&mut d);
-            let eps = 1e-7;
-            let shifted = |s: f64| {
-                let xs: Vec<f64> = x.iter().zip(&d).map(|(a, b)| a + s * eps * b).collect();
-                let mut rs = vec![0.0; n];
-                sys.residual(&xs, &mut rs).unwrap();
-                rs
-            };
-            let (rp, rm) = (shifted(1.0), shifted(-1.0));
-            let fd: Vec<f64> = rp
-                .iter()
-                .zip(&rm)
-                .map(|(a, b)| (a - b) / (2.0 * eps))
-                .collect();
-            let (mut jd, mut jd0) = (vec![0.0; n], vec![0.0; n]);
-            a.matvec_into(&d, &mut jd);
-            a0.matvec_into(&d, &mut jd0);
-            let norm = |v: &[f64]| v.iter().map(|t| t * t).sum::<f64>().sqrt();
-            let err = |v: &[f64]| {
-                norm(&v.iter().zip(&fd).map(|(a, b)| a - b).collect::<Vec<_>>()) / norm(&fd)
-            };
-            let (e, e0) = (err(&jd), err(&jd0));
-            eprintln!(
-                "relative error of J d: {e:.3e} with the transfer's derivative, {e0:.3e} without"
+            let (wa, wb) = (
+                a.frame_velocity.as_ref().unwrap(),
+                b.frame_velocity.as_ref().unwrap(),
             );
-            assert!(e < 1e-5, "{e}");
-            assert!(e0 > 100.0 * e, "{e0} {e}");
+            for (pa, pb) in wa.iter().zip(wb.iter()) {
+                for j in 0..18 {
+                    m = m.max((pa[j] - pb[j]).abs() * k);
+                }
+            }
+            m
+        };
+        assert_eq!(diff(&linearized_transfer(&t, &dofs, &u_star, &x), &t), 0.0);
+        let nf = dofs.n_fields();
+        let errors: Vec<(f64, f64)> = [1e-6, 5e-7]
+            .iter()
+            .map(|&s| {
+                let mut xs = x.clone();
+                for i in 0..dofs.n_nodes() {
+                    let q = dofs.node_point(i);
+                    xs[i * nf + UX] += s * (3.0 * q[1]).sin();
+                    xs[i * nf + UY] += s * (2.0 * q[0]).cos();
+                }
+                let exact = transferred_old(&dofs, &locator, &x_old, &xs, k);
+                let lin = linearized_transfer(&t, &dofs, &u_star, &xs);
+                let fixed = TimeTerms {
+                    frame_velocity: exact.frame_velocity.clone(),
+                    ..t.clone()
+                };
+                (diff(&lin, &exact), diff(&fixed, &exact))
+            })
+            .collect();
+        eprintln!("linearized / fixed transfer errors at s, s/2: {errors:?}");
+        let (lin_ratio, fixed_ratio) = (errors[0].0 / errors[1].0, errors[0].1 / errors[1].1);
+        assert!((3.5..4.5).contains(&lin_ratio), "{lin_ratio}");
+        assert!((1.8..2.2).contains(&fixed_ratio), "{fixed_ratio}");
+        assert!(errors[0].0 < 1e-2 * errors[0].1);
+    }
+
+    #[test]
+    fn shape_derivative_makes_the_refrozen_jacobian_exact() {
+        // The smooth states on h = 2^-4 with the modified patches re-shaped at every
+        // evaluation (BallParams::newton_geometry) and the transfer in Newton: the residual of
+        // an iterate is that of its own interface positions. With the moved nodes' shape
+        // derivative J d matches central differences of that residual; without it (the
+        // frozen-domain Jacobian) it is off by the geometry's part.
+        let mut p = BallParams::default();
+        p.refinements = 4;
+        p.newton_geometry = true;
+        let mesh = QuadMesh::new(coarse_mesh(), 4).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let (x_old, x) = smooth_step_states(&dofs);
+        let mut kernel = FullyEulerian::new(FeQ::Q1, p.fsi.clone(), Arc::new(falling_ball()));
+        kernel.shape_derivative = true;
+        kernel.freeze(&dofs, &wall_affiliation(&p, &dofs, &x));
+        let assembler = Assembler::new(&dofs);
+        let locator = PointLocator::new(&mesh, &dofs);
+        let sys = StepSystem {
+            assembler: &assembler,
+            locator: &locator,
+            kernel: &kernel,
+            x_old: &x_old,
+            k: 0.01,
+            constraints: constraints(&dofs, false).homogenized(),
+            fixed_transfer: None,
+            explicit: None,
+            linearized_at: None,
+            refreeze: Some(&p),
+        };
+        let mut a = sys.new_matrix();
+        let mut r = vec![0.0; x.len()];
+        sys.jacobian(&x, &mut a, &mut r).unwrap();
+        let mut k0 = kernel.clone();
+        k0.shape_derivative = false;
+        let sys0 = StepSystem {
+            kernel: &k0,
+            constraints: sys.constraints.clone(),
+            ..sys
+        };
+        let mut a0 = sys0.new_matrix();
+        sys0.jacobian(&x, &mut a0, &mut r).unwrap();
+        let m = kernel.modified_patches.as_ref().unwrap();
+        // Re-shaped at the frozen state itself, every patch keeps its geometry to the bit (the
+        // next geometric iteration then starts converged).
+        let mut same = kernel.clone();
+        same.reshape(&dofs, &wall_affiliation(&p, &dofs, &x));
+        assert_eq!(same.modified_patches.as_deref(), Some(m.as_ref()));
+        let live = same.patch_flags.as_ref().unwrap().iter().flatten().count();
+        assert_eq!(live, m.iter().flatten().count());
+        let resolved = m.iter().flatten().filter(|m| m.resolved).count();
+        assert!(resolved > 10, "{resolved} resolved patches");
+        for e in jacobian_errors(&sys0, &x, &[&a, &a0]) {
+            eprintln!(
+                "relative error of J d: {:.3e} with the shape derivative, {:.3e} without ({resolved} resolved patches)",
+                e[0], e[1]
+            );
+            assert!(e[0] < 1e-4, "{}", e[0]);
+            assert!(e[1] > 100.0 * e[0], "{} {}", e[1], e[0]);
         }
     }
 
