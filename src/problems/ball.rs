@@ -315,7 +315,8 @@ pub struct BallParams {
     /// linearized at its last iterate ([`Self::linearized_transfer`]); otherwise the transfer
     /// stays the geometric iterate's. From the second geometric iteration on, the previous
     /// configuration is kept while it fits (`FullyEulerian::refreeze_keeping`: without it the
-    /// iteration alternated between two configurations at the contact). The θ-scheme's
+    /// iteration alternated between two configurations at the contact), and the wall film's
+    /// constraint is linearized at the iterate instead of held ([`step_constraints`]). The θ-scheme's
     /// explicit part stays on the geometric iterate's domain. `false` in files written before
     /// it existed.
     #[serde(default)]
@@ -2040,7 +2041,12 @@ pub const WALL_BAND: f64 = 2.0;
 /// in the reference configuration, and `∇u` across the last layer measures how far the solid is
 /// pushed into it (the solid stress resists; with natural data `u` copies the solid's there and
 /// the solid passes into the wall without resistance: measured on h = 2^-4, volume −30 % and
-/// mass −2 … −30 % after t = 1.3). Returns the constraints and the active nodes.
+/// mass −2 … −30 % after t = 1.3). With [`BallParams::newton_geometry`] the constraint is
+/// `u_i = g(u_a)` linearized at `x` (`u_i = g(u_a*) + ∂g/∂u_a (u_a − u_a*)`), so that within a
+/// Newton solve the wall node follows the node above instead of keeping the geometric
+/// iterate's value (measured from rest on h = 2^-4, `docs/results/falling_ball/notes.md`:
+/// to t = 1.09 with it, to t = 1.01 with the held value). Returns the constraints and the
+/// active nodes.
 pub fn step_constraints(
     params: &BallParams,
     dofs: &DofHandler,
@@ -2091,8 +2097,29 @@ pub fn step_constraints(
             };
             // Continuous in X_p: X_p itself (u copied from the node above) outside r_min.
             let r = norm.max(r_min);
-            c.add_line(i * nf + UX, Vec::new(), p[0] - r * dir[0]);
-            c.add_line(i * nf + UY, Vec::new(), p[1] - r * dir[1]);
+            let value = [p[0] - r * dir[0], p[1] - r * dir[1]];
+            if params.newton_geometry {
+                // u_i = g(u_a) linearized at the iterate, G = ∂u_i/∂u_a: identity outside
+                // r_min, the tangential projection scaled by r_min/|X_p| inside.
+                let g = if norm >= r_min {
+                    [[1.0, 0.0], [0.0, 1.0]]
+                } else {
+                    let s = r_min / norm;
+                    [
+                        [s * (1.0 - dir[0] * dir[0]), -s * dir[0] * dir[1]],
+                        [-s * dir[0] * dir[1], s * (1.0 - dir[1] * dir[1])],
+                    ]
+                };
+                let ua = [x[a * nf + UX], x[a * nf + UY]];
+                for (row, f) in [UX, UY].into_iter().enumerate() {
+                    let c0 = value[row] - g[row][0] * ua[0] - g[row][1] * ua[1];
+                    let entries = vec![(a * nf + UX, g[row][0]), (a * nf + UY, g[row][1])];
+                    c.add_line(i * nf + f, entries, c0);
+                }
+            } else {
+                c.add_line(i * nf + UX, Vec::new(), value[0]);
+                c.add_line(i * nf + UY, Vec::new(), value[1]);
+            }
             active.push(i);
         }
     }
@@ -3210,6 +3237,38 @@ mod tests {
         };
         assert!(active.contains(&at(0.0)));
         assert!(!active.contains(&at(0.875)));
+        // BallParams::newton_geometry: the constraint linearized at x, u_i = g(u_a) to first
+        // order. At x itself it gives the held values; perturbing the nodes above moves the
+        // wall nodes as g does, to O(s²) (a second-order remainder: quartered when s halves).
+        let mut q = p.clone();
+        q.newton_geometry = true;
+        let (cl, active_l) = step_constraints(&q, &dofs, &x);
+        assert_eq!(active_l, active);
+        let mut yl = x.clone();
+        cl.distribute(&mut yl);
+        assert!(y.iter().zip(&yl).all(|(a, b)| (a - b).abs() < 1e-14));
+        let errors: Vec<f64> = [1e-3, 5e-4]
+            .iter()
+            .map(|&s| {
+                let mut xs = x.clone();
+                for i in 0..dofs.n_nodes() {
+                    let pt = dofs.node_point(i);
+                    xs[i * nf + UX] += s * (5.0 * pt[0]).sin();
+                    xs[i * nf + UY] += s * (3.0 * pt[0]).cos();
+                }
+                let (held, _) = step_constraints(&p, &dofs, &xs);
+                let (mut exact, mut lin) = (xs.clone(), xs.clone());
+                held.distribute(&mut exact);
+                cl.distribute(&mut lin);
+                active
+                    .iter()
+                    .flat_map(|&i| [i * nf + UX, i * nf + UY])
+                    .map(|d| (exact[d] - lin[d]).abs())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let ratio = errors[0] / errors[1];
+        assert!((3.5..4.5).contains(&ratio), "{errors:?}");
     }
 
     #[test]
