@@ -194,7 +194,24 @@ struct Local<'a> {
     closed_tol: f64,
 }
 
-impl Local<'_> {
+impl<'a> Local<'a> {
+    /// The data of one patch (`sliding` per node, as [`modify_patch`] takes it).
+    fn new(
+        solid: &'a dyn ReferenceSolid,
+        nodes: &'a [[f64; 2]; N_NODES],
+        u: &'a [f64],
+        sliding: &[bool; N_NODES],
+    ) -> Self {
+        let size = (nodes[8][0] - nodes[0][0]).hypot(nodes[8][1] - nodes[0][1]);
+        Local {
+            solid,
+            nodes,
+            u,
+            sliding: EDGE_MID.map(|k| sliding[k]),
+            closed_tol: 1e-9 * size,
+        }
+    }
+
     /// `χ_s` of the initial point `x0` of a point at reference coordinates `r`: on a sliding
     /// boundary edge the closure of `Ŝ` decides (the bar's base on the cylinder is on `∂Ŝ`:
     /// the reference solid is the rectangle minus the disk, so the open set would make the
@@ -412,14 +429,7 @@ pub fn modify_patch(
     fixed: &[bool; N_NODES],
     sliding: &[bool; N_NODES],
 ) -> Option<ModifiedPatch> {
-    let size = (nodes[8][0] - nodes[0][0]).hypot(nodes[8][1] - nodes[0][1]);
-    let loc = Local {
-        solid,
-        nodes,
-        u,
-        sliding: EDGE_MID.map(|k| sliding[k]),
-        closed_tol: 1e-9 * size,
-    };
+    let loc = Local::new(solid, nodes, u, sliding);
     let phase: [bool; N_NODES] = std::array::from_fn(|k| loc.node_solid(k));
     if phase.iter().all(|&p| p == phase[0]) {
         return None;
@@ -561,14 +571,7 @@ pub fn reshape_patch(
     sliding: &[bool; N_NODES],
     m: &ModifiedPatch,
 ) -> Option<ModifiedPatch> {
-    let size = (nodes[8][0] - nodes[0][0]).hypot(nodes[8][1] - nodes[0][1]);
-    let loc = Local {
-        solid,
-        nodes,
-        u,
-        sliding: EDGE_MID.map(|k| sliding[k]),
-        closed_tol: 1e-9 * size,
-    };
+    let loc = Local::new(solid, nodes, u, sliding);
     let mut pos = m.nodes;
     let mut edges = Vec::with_capacity(2);
     for (e, &mid) in EDGE_MID.iter().enumerate() {

@@ -3019,6 +3019,26 @@ mod tests {
             .collect()
     }
 
+    /// [`jacobian_errors`] of the exact Jacobian `a` below `tol` and of the lagged one `a0`
+    /// (without `what`) above a hundred times that error, for each direction.
+    fn assert_exact_against_lagged(
+        sys: &StepSystem,
+        x: &[f64],
+        a: &SparseMatrix,
+        a0: &SparseMatrix,
+        tol: f64,
+        what: &str,
+    ) {
+        for e in jacobian_errors(sys, x, &[a, a0]) {
+            eprintln!(
+                "relative error of J d: {:.3e} with {what}, {:.3e} without",
+                e[0], e[1]
+            );
+            assert!(e[0] < tol, "{}", e[0]);
+            assert!(e[1] > 100.0 * e[0], "{} {}", e[1], e[0]);
+        }
+    }
+
     #[test]
     fn newton_transfer_jacobian_matches_finite_differences() {
         // The smooth states on h = 2^-3, the domain frozen at the new state: the step system
@@ -3054,14 +3074,7 @@ mod tests {
         let mut k0 = kernel.clone();
         k0.time = Some(transferred_old(&dofs, &locator, &x_old, &x, 0.01));
         assembler.assemble_system(&k0, &sys.constraints, Some(&x), &mut a0, &mut r, false);
-        for e in jacobian_errors(&sys, &x, &[&a, &a0]) {
-            eprintln!(
-                "relative error of J d: {:.3e} with the transfer's derivative, {:.3e} without",
-                e[0], e[1]
-            );
-            assert!(e[0] < 1e-5, "{}", e[0]);
-            assert!(e[1] > 100.0 * e[0], "{} {}", e[1], e[0]);
-        }
+        assert_exact_against_lagged(&sys, &x, &a, &a0, 1e-5, "the transfer's derivative");
     }
 
     #[test]
@@ -3175,14 +3188,7 @@ mod tests {
         assert_eq!(live, m.iter().flatten().count());
         let resolved = m.iter().flatten().filter(|m| m.resolved).count();
         assert!(resolved > 10, "{resolved} resolved patches");
-        for e in jacobian_errors(&sys0, &x, &[&a, &a0]) {
-            eprintln!(
-                "relative error of J d: {:.3e} with the shape derivative, {:.3e} without ({resolved} resolved patches)",
-                e[0], e[1]
-            );
-            assert!(e[0] < 1e-4, "{}", e[0]);
-            assert!(e[1] > 100.0 * e[0], "{} {}", e[1], e[0]);
-        }
+        assert_exact_against_lagged(&sys0, &x, &a, &a0, 1e-4, "the shape derivative");
     }
 
     #[test]
