@@ -752,7 +752,27 @@ g = 2; all six level-7 states pass the stationary test (criterion 1 on every one
   `/tmp`-only) — interface-local pressure oscillations of ±0.03 Pa, ≤ 0.08 % of the bar's
   weight per unit length. The fsi-1 known-load control measures the pressure just outside the
   bar's free edges as exactly 0 on its interface meshes (`fsi1_analysis.md`, session 15). So
-  the 0.17 % offset at g = 2 has no measured cause."##;
+  the 0.17 % offset at g = 2 has no measured cause.
+
+**Session 16: two g = 4 families carried to level 7** (the same command with `--gravity 4`,
+`--downstream-columns 19` and `20`, one thread each, into
+`docs/results/csm1/s16_g4_auh_l7_cC/`; the g = 4 table above keeps the session-14 runs).
+Levels 3–6 do *not* repeat session 14 to the printed digits at g = 4 (unlike g = 2): u_y(A)
+−122.498, −122.411, −122.358, −122.433e-3 against −122.351, −122.452, −122.367, −122.510 on
+the 19-column family, −122.380, −122.269, −122.433, −122.543 against −122.265, −122.237,
+−122.498, −122.582 on the 20-column one — differences of 0.03–0.15e-3 (≤ 0.12 %), all states
+stationary. The pseudo-time path lands on stationary states that differ by up to the
+cut-position scatter; what changed it at round-off — the session-15 separators or the one
+thread (session 14: two) — was not separated. The thread-count test
+(`results_do_not_depend_on_the_thread_count`) covers short runs only; a g = 4 path is
+sensitive enough to show such differences. Level 7 (h_min 0.0005,
+125,890 / 129,850 unknowns, 13 steps, 9 / 7 min): **u_y(A) −122.528 and −122.531e-3, u_x(A)
+−25.418 and −25.419e-3** — the two cut positions agree to 0.003e-3 where they differed by
+0.11e-3 on level 6: 0.19 % / 0.35 % beyond the ALE reference (−122.30, −25.33), 0.07 % /
+0.15 % short of the Lagrangian P3 values (−122.614, −25.456). Criterion 2 holds on both;
+criterion 4 at g = 4: two families are not a mean over the cut positions, so no rate is
+claimed, but level 7 is the first level on which two cut positions give the same value to
+three digits of the last place."##;
 
 const FREE_SLIP_TIGHT_FINDINGS: &str = r##"The free-slip g = 8 path of session 13 with the tight stationary test carried to level 7
 (`cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5
