@@ -762,10 +762,11 @@ Levels 3–6 do *not* repeat session 14 to the printed digits at g = 4 (unlike g
 the 19-column family, −122.380, −122.269, −122.433, −122.543 against −122.265, −122.237,
 −122.498, −122.582 on the 20-column one — differences of 0.03–0.15e-3 (≤ 0.12 %), all states
 stationary. The pseudo-time path lands on stationary states that differ by up to the
-cut-position scatter; what changed it at round-off — the session-15 separators or the one
-thread (session 14: two) — was not separated. The thread-count test
-(`results_do_not_depend_on_the_thread_count`) covers short runs only; a g = 4 path is
-sensitive enough to show such differences. Level 7 (h_min 0.0005,
+cut-position scatter. Not the thread count: level 3 of the 19-column family with one and
+with two threads gives the same state (u_y(A) −122.498e-3 both); so a change of the code since
+session 14 changed the path at round-off — most likely the session-15 separators of the
+multifrontal LU (other orderings, other round-off) — and the g = 4 path is sensitive enough to
+carry that to 0.1 %. Level 7 (h_min 0.0005,
 125,890 / 129,850 unknowns, 13 steps, 9 / 7 min): **u_y(A) −122.528 and −122.531e-3, u_x(A)
 −25.418 and −25.419e-3** — the two cut positions agree to 0.003e-3 where they differed by
 0.11e-3 on level 6: 0.19 % / 0.35 % beyond the ALE reference (−122.30, −25.33), 0.07 % /
