@@ -137,6 +137,10 @@ struct Args {
     /// (`BallParams::linearized_transfer`).
     #[arg(long)]
     linearized_transfer: bool,
+    /// Points of the IPS solid compressed or stretched beyond the guard stay solid with the
+    /// stress clamped onto it (`FsiParams::fold_clamp`) instead of switching to fluid.
+    #[arg(long)]
+    fold_clamp: bool,
     /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).
     #[arg(long, default_value_t = 1.0)]
     theta: f64,
@@ -205,6 +209,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton_transfer = args.newton_transfer;
                 p.newton_geometry = args.newton_geometry;
                 p.linearized_transfer = args.linearized_transfer;
+                p.fsi.fold_clamp = args.fold_clamp;
                 p.bottom_free_slip = args.bottom_free_slip;
                 if args.neo_hooke {
                     p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;

@@ -172,6 +172,10 @@ pub struct BallArgs {
     /// (`BallParams::linearized_transfer`).
     #[arg(long)]
     pub linearized_transfer: bool,
+    /// Keep points of the IPS solid beyond the `J` guard solid with the stress clamped onto it
+    /// (`FsiParams::fold_clamp`) instead of switching them to fluid.
+    #[arg(long)]
+    pub fold_clamp: bool,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -251,6 +255,7 @@ impl BallArgs {
         p.newton_transfer = self.newton_transfer;
         p.newton_geometry = self.newton_geometry;
         p.linearized_transfer = self.linearized_transfer;
+        p.fsi.fold_clamp = self.fold_clamp;
         p
     }
 }
@@ -533,6 +538,7 @@ mod tests {
             newton_transfer: false,
             newton_geometry: false,
             linearized_transfer: false,
+            fold_clamp: false,
             resume: false,
             vtu_every: 10,
         };

@@ -152,6 +152,28 @@ pub struct FsiParams {
     /// diagnostic, [`crate::physics::solid_law::NeoHookeEulerian`]).
     #[serde(default)]
     pub solid_model: SolidModel,
+    /// How points of the IPS solid with `J = det(I − ∇u)` outside
+    /// `[solid_det_min, 1/solid_det_min]` are treated. `false` (default): they are fluid, a
+    /// switch of the residual at the guard. `true`: they stay solid and the stress is that of
+    /// the deformation gradient scaled back onto the guard
+    /// ([`SolidLaw::clamped_stress_and_tangent`], continuous at the bound, evaluated at the
+    /// iterate); only `J ≤ 0` of the affiliation's deformation makes a point fluid. For
+    /// contact, where the compressed solid's triangles pass the guard within a Newton solve
+    /// (`docs/results/falling_ball/notes.md`, session 16: a zero pressure row at t = 1.10).
+    #[serde(default)]
+    pub fold_clamp: bool,
+}
+
+impl FsiParams {
+    /// The guard of the affiliation's fold test: [`Self::solid_det_min`], or 0 (only `J ≤ 0`
+    /// is fluid) with [`Self::fold_clamp`].
+    pub fn affiliation_det_min(&self) -> f64 {
+        if self.fold_clamp {
+            0.0
+        } else {
+            self.solid_det_min
+        }
+    }
 }
 
 /// Default of [`FsiParams::solid_det_min`]: a volume change by a factor 5 either way. The
@@ -446,7 +468,7 @@ impl FullyEulerian {
                 &sampler,
                 m,
                 &u,
-                self.params.solid_det_min,
+                self.params.affiliation_det_min(),
             ))
         });
         self.patch_flags = match (&self.modified_patches, self.shape_derivative) {
@@ -558,7 +580,7 @@ impl FullyEulerian {
                 &sampler,
                 m,
                 u,
-                kept.params.solid_det_min,
+                kept.params.affiliation_det_min(),
             ))
         });
         *self = kept;
@@ -920,7 +942,8 @@ impl FullyEulerian {
                     }
                 }
                 let det = (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0];
-                if !(det >= prm.solid_det_min && det * prm.solid_det_min <= 1.0) {
+                let det_min = prm.affiliation_det_min();
+                if !(det >= det_min && det * det_min <= 1.0) {
                     return true;
                 }
                 prm.solid_strain_max > 0.0 && green_strain_norm(&gua) > prm.solid_strain_max
@@ -1017,10 +1040,15 @@ impl FullyEulerian {
                     // search rejects the step.
                     out.vector[0] = f64::NAN;
                 }
-                let (sigma, tangent) = if jac {
-                    law.stress_and_tangent(&gu)
+                let clamp = if prm.fold_clamp {
+                    prm.solid_det_min
                 } else {
-                    (law.stress(&gu), [[Matrix2::zeros(); 2]; 2])
+                    0.0
+                };
+                let (sigma, tangent) = if jac {
+                    law.clamped_stress_and_tangent(&gu, clamp)
+                } else {
+                    (law.clamped_stress(&gu, clamp), [[Matrix2::zeros(); 2]; 2])
                 };
                 let rho = j_det * rho_s;
                 // Per unit J: inertia and gravity load of component a.
@@ -1235,6 +1263,7 @@ mod tests {
             locally_modified: false,
             sliding_ids: Vec::new(),
             solid_model: SolidModel::default(),
+            fold_clamp: false,
         }
     }
 
@@ -1314,6 +1343,62 @@ mod tests {
         check(&kernel, &patch(0.4, 0.5), [255; 4], PatchAffiliation::Solid);
         // Cut by the lower edge of the slab.
         check(&kernel, &patch(0.4, 0.42), [255; 4], PatchAffiliation::Cut);
+    }
+
+    /// With [`FsiParams::fold_clamp`] a solid patch compressed beyond the guard
+    /// (`det(I − ∇u) ≈ 6.3 > 1/0.2`) keeps its solid rows with the clamped stress, and the
+    /// element Jacobian (with the clamp's chain rule) matches central differences; without the
+    /// clamp the same points are fluid.
+    #[test]
+    fn fold_clamp_keeps_compressed_points_solid_with_an_exact_jacobian() {
+        let block = Rectangle {
+            min: [0.0, 0.0],
+            max: [5.0, 5.0],
+        };
+        let nodes = patch(0.4, 0.5);
+        let mut c = coefficients(&nodes);
+        for k in 0..9 {
+            c[UX * 9 + k] = -1.5 * nodes[k][0] + 0.01 * nodes[k][1];
+            c[UY * 9 + k] = -1.52 * nodes[k][1] - 0.02 * nodes[k][0];
+        }
+        let residual = |fold_clamp: bool| {
+            let kernel = FullyEulerian::new(
+                FeQ::Q1,
+                FsiParams {
+                    fold_clamp,
+                    ..params()
+                },
+                Arc::new(block.clone()),
+            );
+            let frozen = Frozen {
+                kernel: &kernel,
+                u: c[UX * 9..].to_vec(),
+            };
+            let mut s = kernel.scratch();
+            let ctx = PatchContext {
+                patch: 0,
+                nodes: &nodes,
+                solution: Some(&c),
+                face_ids: [255; 4],
+            };
+            assert_eq!(kernel.classify(&s, &ctx), PatchAffiliation::Solid);
+            let err = check_jacobian(&frozen, N_FIELDS, &nodes, [255; 4], &c);
+            assert!(
+                err < 1e-7,
+                "fold_clamp {fold_clamp}: relative Jacobian error {err:e}"
+            );
+            let mut out = LocalSystem::new(N_FIELDS);
+            out.want_matrix = false;
+            kernel.local_system_with_affiliation(&ctx, &mut s, &mut out, Some(&c[UX * 9..]));
+            out.vector
+        };
+        let (clamped, switched) = (residual(true), residual(false));
+        // The deformation rows: the solid's deformation equation with the clamp, the
+        // harmonic extension without it.
+        let diff: f64 = (UX * 9..N_FIELDS * 9)
+            .map(|r| (clamped[r] - switched[r]).abs())
+            .sum();
+        assert!(diff > 1e-3, "deformation rows differ by {diff:e}");
     }
 
     /// The strain of the solid strain guard: zero for a rigid rotation (∇u = I − Rᵀ), the

@@ -368,6 +368,77 @@ impl SolidLaw {
     }
 }
 
+impl SolidLaw {
+    /// The stress and tangent of the *clamped* law: where `J = det(I − ∇u)` lies outside
+    /// `[det_min, 1/det_min]` (and `J > 0`), the law is evaluated at
+    /// `∇u' = I − s F`, `F = I − ∇u`, `s = (J_b/J)^{1/2}` with `J_b` the violated bound, so that
+    /// `det(I − ∇u') = J_b`: the deformation gradient scaled isotropically back onto the guard.
+    /// Inside the guard (and for `J ≤ 0`, `det_min ≤ 0`) this is [`Self::stress_and_tangent`].
+    /// Continuous in `∇u` (at the bound `s = 1`), so a Newton iterate that compresses a point
+    /// beyond the guard sees a bounded stress instead of a switch of the point to fluid
+    /// ([`crate::physics::fully_eulerian::FsiParams::fold_clamp`]).
+    ///
+    /// Tangent by the chain rule: `δ∇u' = s(δ∇u − ½ tr(F⁻¹ δ∇u) F)`, so
+    /// `C'_{cb} = s(C_{cb} − ½ (F⁻¹)_{bc} Σ_{ef} C_{ef} F_{ef})` with `C` the tangent at `∇u'`.
+    pub fn clamped_stress_and_tangent(
+        &self,
+        grad_u: &Matrix2<f64>,
+        det_min: f64,
+    ) -> (Matrix2<f64>, [[Matrix2<f64>; 2]; 2]) {
+        let Some((g, s, f)) = clamp_gradient(grad_u, det_min) else {
+            return self.stress_and_tangent(grad_u);
+        };
+        let (sigma, c) = self.stress_and_tangent(&g);
+        let f_inv = inverse2(&f);
+        let mut cf = Matrix2::zeros();
+        for e in 0..2 {
+            for ff in 0..2 {
+                cf += c[e][ff] * f[(e, ff)];
+            }
+        }
+        let mut t = c;
+        for (cc, row) in t.iter_mut().enumerate() {
+            for (b, entry) in row.iter_mut().enumerate() {
+                *entry = s * (c[cc][b] - 0.5 * f_inv[(b, cc)] * cf);
+            }
+        }
+        (sigma, t)
+    }
+
+    /// The stress of the clamped law ([`Self::clamped_stress_and_tangent`]).
+    pub fn clamped_stress(&self, grad_u: &Matrix2<f64>, det_min: f64) -> Matrix2<f64> {
+        match clamp_gradient(grad_u, det_min) {
+            Some((g, ..)) => self.stress(&g),
+            None => self.stress(grad_u),
+        }
+    }
+}
+
+/// `(∇u', s, F)` of [`SolidLaw::clamped_stress_and_tangent`] if `J = det F`, `F = I − ∇u`, is
+/// positive and outside `[det_min, 1/det_min]`; `None` otherwise.
+fn clamp_gradient(
+    grad_u: &Matrix2<f64>,
+    det_min: f64,
+) -> Option<(Matrix2<f64>, f64, Matrix2<f64>)> {
+    if det_min <= 0.0 {
+        return None;
+    }
+    let f = Matrix2::identity() - grad_u;
+    let j = det2(&f);
+    if !(j > 0.0) {
+        return None;
+    }
+    let bound = if j < det_min {
+        det_min
+    } else if j * det_min > 1.0 {
+        1.0 / det_min
+    } else {
+        return None;
+    };
+    let s = (bound / j).sqrt();
+    Some((Matrix2::identity() - s * f, s, f))
+}
+
 /// Determinant of a 2x2 matrix, written out (no LU).
 #[inline]
 fn det2(m: &Matrix2<f64>) -> f64 {
@@ -529,6 +600,61 @@ mod tests {
                 }
             }
             assert!(rel_err(&contracted, &m.stress_derivative(&g, &w)) < 1e-13);
+        }
+    }
+
+    #[test]
+    fn clamped_law_is_continuous_and_its_tangent_matches_central_differences() {
+        let det_min = 0.2;
+        let h = 1e-6;
+        for law in [
+            SolidLaw::new(SolidModel::StVenantKirchhoff, 1e4, 4e4),
+            SolidLaw::new(SolidModel::NeoHooke, 1e4, 4e4),
+        ] {
+            let mut rng = Lcg(17);
+            // Compressed beyond the guard (J = 8), stretched beyond it (J = 0.1), inside.
+            for (base, expect_clamped) in [
+                (Matrix2::new(-1.5, 0.3, 0.2, -2.0), true),
+                (Matrix2::new(0.6, 0.1, -0.05, 0.8), true),
+                (Matrix2::new(0.1, 0.05, -0.02, -0.2), false),
+            ] {
+                let g = base + rng.matrix(0.05);
+                assert_eq!(clamp_gradient(&g, det_min).is_some(), expect_clamped, "{g}");
+                let (sigma, c) = law.clamped_stress_and_tangent(&g, det_min);
+                assert_eq!(sigma, law.clamped_stress(&g, det_min));
+                let (mut err2, mut norm2) = (0.0, 0.0);
+                for k in 0..2 {
+                    for l in 0..2 {
+                        let mut e = Matrix2::zeros();
+                        e[(k, l)] = h;
+                        let fd = (law.clamped_stress(&(g + e), det_min)
+                            - law.clamped_stress(&(g - e), det_min))
+                            / (2.0 * h);
+                        err2 += (fd - c[k][l]).norm_squared();
+                        norm2 += c[k][l].norm_squared();
+                    }
+                }
+                let rel = (err2 / norm2).sqrt();
+                assert!(rel < 1e-6, "clamped tangent relative error {rel:e} at {g}");
+            }
+            // Continuous at the bound: just outside the guard the stress is the bound's.
+            let f = Matrix2::new(2.0, 0.3, -0.1, 2.5);
+            let at_bound = f * (5.0f64 / f.determinant()).sqrt();
+            let g = Matrix2::identity() - at_bound;
+            for eps in [1e-3, 1e-6] {
+                let outside = Matrix2::identity() - at_bound * (1.0 + eps);
+                let jump = (law.clamped_stress(&outside, det_min) - law.stress(&g)).norm();
+                assert!(
+                    jump < 1e-9 * law.stress(&g).norm().max(1.0),
+                    "eps {eps}: {jump:e}"
+                );
+                let inside = Matrix2::identity() - at_bound * (1.0 - eps);
+                let d = (law.clamped_stress(&inside, det_min) - law.stress(&g)).norm();
+                assert!(
+                    d > 0.0 && d < 1e3 * eps * law.stress(&g).norm(),
+                    "eps {eps}: {d:e}"
+                );
+            }
         }
     }
 

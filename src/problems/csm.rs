@@ -264,6 +264,7 @@ impl Default for CsmParams {
                 sliding_ids: Vec::new(),
                 solid_model: Default::default(),
                 solid_strain_max: 0.0,
+                fold_clamp: false,
             },
             element: FeQ::Q1,
             n_global: 1,
