@@ -154,12 +154,14 @@ pub struct FsiParams {
     pub solid_model: SolidModel,
     /// How points of the IPS solid with `J = det(I − ∇u)` outside
     /// `[solid_det_min, 1/solid_det_min]` are treated. `false` (default): they are fluid, a
-    /// switch of the residual at the guard. `true`: they stay solid and the stress is that of
-    /// the deformation gradient scaled back onto the guard
-    /// ([`SolidLaw::clamped_stress_and_tangent`], continuous at the bound, evaluated at the
-    /// iterate); only `J ≤ 0` of the affiliation's deformation makes a point fluid. For
-    /// contact, where the compressed solid's triangles pass the guard within a Newton solve
-    /// (`docs/results/falling_ball/notes.md`, session 16: a zero pressure row at t = 1.10).
+    /// switch of the residual at the guard. `true`: they stay solid, and the stress of every
+    /// solid point is evaluated with the principal stretches of `I − ∇u` clamped to
+    /// `[solid_det_min^{1/2}, solid_det_min^{-1/2}]` ([`SolidLaw::clamped_stress_and_tangent`],
+    /// continuous, at the iterate; so the evaluated `J` stays in the guard); only `J ≤ 0` of the
+    /// affiliation's deformation makes a point fluid. For contact, where the compressed
+    /// solid's triangles pass the guard within a Newton solve (`docs/results/falling_ball/notes.md`,
+    /// sessions 16–17: a zero pressure row at t = 1.10 on h = 2^-4, sliver triangles with a
+    /// stress of 4.8e8 Pa on h = 2^-5).
     #[serde(default)]
     pub fold_clamp: bool,
 }
@@ -1346,7 +1348,7 @@ mod tests {
     }
 
     /// With [`FsiParams::fold_clamp`] a solid patch compressed beyond the guard
-    /// (`det(I − ∇u) ≈ 6.3 > 1/0.2`) keeps its solid rows with the clamped stress, and the
+    /// (`det(I − ∇u) ≈ 6 > 1/0.2`, stretch 4 in x) keeps its solid rows with the clamped stress, and the
     /// element Jacobian (with the clamp's chain rule) matches central differences; without the
     /// clamp the same points are fluid.
     #[test]
@@ -1358,8 +1360,8 @@ mod tests {
         let nodes = patch(0.4, 0.5);
         let mut c = coefficients(&nodes);
         for k in 0..9 {
-            c[UX * 9 + k] = -1.5 * nodes[k][0] + 0.01 * nodes[k][1];
-            c[UY * 9 + k] = -1.52 * nodes[k][1] - 0.02 * nodes[k][0];
+            c[UX * 9 + k] = -3.0 * nodes[k][0] + 0.01 * nodes[k][1];
+            c[UY * 9 + k] = -0.5 * nodes[k][1] - 0.02 * nodes[k][0];
         }
         let residual = |fold_clamp: bool| {
             let kernel = FullyEulerian::new(

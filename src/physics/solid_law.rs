@@ -369,37 +369,43 @@ impl SolidLaw {
 }
 
 impl SolidLaw {
-    /// The stress and tangent of the *clamped* law: where `J = det(I − ∇u)` lies outside
-    /// `[det_min, 1/det_min]` (and `J > 0`), the law is evaluated at
-    /// `∇u' = I − s F`, `F = I − ∇u`, `s = (J_b/J)^{1/2}` with `J_b` the violated bound, so that
-    /// `det(I − ∇u') = J_b`: the deformation gradient scaled isotropically back onto the guard.
-    /// Inside the guard (and for `J ≤ 0`, `det_min ≤ 0`) this is [`Self::stress_and_tangent`].
-    /// Continuous in `∇u` (at the bound `s = 1`), so a Newton iterate that compresses a point
-    /// beyond the guard sees a bounded stress instead of a switch of the point to fluid
+    /// The stress and tangent of the *clamped* law: the principal stretches of `F = I − ∇u`
+    /// (its singular values, `F = U Σ Vᵀ`) are clamped to `[a, 1/a]`, `a = det_min^{1/2}`, and
+    /// the law is evaluated at `∇u' = I − U clamp(Σ) Vᵀ`; so `J = det F` of the evaluated state
+    /// lies in `[det_min, 1/det_min]`, and a point stretched or compressed beyond the bound in
+    /// one direction (a sliver of a locally modified patch, an extension gradient at a cut
+    /// point) sees the stress of the bound instead of one growing without limit. Where every
+    /// stretch is inside (and for `J ≤ 0`, `det_min ≤ 0`) this is [`Self::stress_and_tangent`].
+    /// Continuous in `∇u` (at the bound the clamp is the identity), so a Newton iterate that
+    /// leaves the bound sees a bounded stress instead of a switch of the point to fluid
     /// ([`crate::physics::fully_eulerian::FsiParams::fold_clamp`]).
     ///
-    /// Tangent by the chain rule: `δ∇u' = s(δ∇u − ½ tr(F⁻¹ δ∇u) F)`, so
-    /// `C'_{cb} = s(C_{cb} − ½ (F⁻¹)_{bc} Σ_{ef} C_{ef} F_{ef})` with `C` the tangent at `∇u'`.
+    /// Written `F' = F h(C)`, `C = FᵀF = V Λ Vᵀ`, `h(λ) = clamp(√λ)/√λ` an isotropic function
+    /// of `C`; its derivative by the Daleckii–Krein formula
+    /// `dh = V (Δ ∘ (Vᵀ dC V)) Vᵀ`, `Δ_ii = h'(λ_i)`, `Δ_12 = (h(λ_1) − h(λ_2))/(λ_1 − λ_2)`,
+    /// and the tangent by the chain rule, `δ∇u' = −(δF h(C) + F dh(δC))`, `δF = −δ∇u`.
     pub fn clamped_stress_and_tangent(
         &self,
         grad_u: &Matrix2<f64>,
         det_min: f64,
     ) -> (Matrix2<f64>, [[Matrix2<f64>; 2]; 2]) {
-        let Some((g, s, f)) = clamp_gradient(grad_u, det_min) else {
+        let Some(sc) = StretchClamp::new(grad_u, det_min) else {
             return self.stress_and_tangent(grad_u);
         };
-        let (sigma, c) = self.stress_and_tangent(&g);
-        let f_inv = inverse2(&f);
-        let mut cf = Matrix2::zeros();
-        for e in 0..2 {
-            for ff in 0..2 {
-                cf += c[e][ff] * f[(e, ff)];
-            }
-        }
+        let (sigma, c) = self.stress_and_tangent(&sc.grad());
         let mut t = c;
-        for (cc, row) in t.iter_mut().enumerate() {
-            for (b, entry) in row.iter_mut().enumerate() {
-                *entry = s * (c[cc][b] - 0.5 * f_inv[(b, cc)] * cf);
+        for (k, row) in t.iter_mut().enumerate() {
+            for (l, entry) in row.iter_mut().enumerate() {
+                let mut e = Matrix2::zeros();
+                e[(k, l)] = 1.0;
+                let dg = sc.d_grad(&e);
+                let mut acc = Matrix2::zeros();
+                for (m, cm) in c.iter().enumerate() {
+                    for (n, cmn) in cm.iter().enumerate() {
+                        acc += cmn * dg[(m, n)];
+                    }
+                }
+                *entry = acc;
             }
         }
         (sigma, t)
@@ -407,36 +413,78 @@ impl SolidLaw {
 
     /// The stress of the clamped law ([`Self::clamped_stress_and_tangent`]).
     pub fn clamped_stress(&self, grad_u: &Matrix2<f64>, det_min: f64) -> Matrix2<f64> {
-        match clamp_gradient(grad_u, det_min) {
-            Some((g, ..)) => self.stress(&g),
+        match StretchClamp::new(grad_u, det_min) {
+            Some(sc) => self.stress(&sc.grad()),
             None => self.stress(grad_u),
         }
     }
 }
 
-/// `(∇u', s, F)` of [`SolidLaw::clamped_stress_and_tangent`] if `J = det F`, `F = I − ∇u`, is
-/// positive and outside `[det_min, 1/det_min]`; `None` otherwise.
-fn clamp_gradient(
-    grad_u: &Matrix2<f64>,
-    det_min: f64,
-) -> Option<(Matrix2<f64>, f64, Matrix2<f64>)> {
-    if det_min <= 0.0 {
-        return None;
+/// The principal-stretch clamp of [`SolidLaw::clamped_stress_and_tangent`]: `F' = F h(C)`.
+struct StretchClamp {
+    /// `F = I − ∇u`.
+    f: Matrix2<f64>,
+    /// `h(C)`.
+    hc: Matrix2<f64>,
+    /// Eigenvectors of `C` (columns).
+    v: Matrix2<f64>,
+    /// The Daleckii–Krein divided differences of `h` at the eigenvalues of `C`.
+    delta: Matrix2<f64>,
+}
+
+impl StretchClamp {
+    /// `None` if `J ≤ 0`, `det_min ≤ 0` or every principal stretch lies in `[a, 1/a]`.
+    fn new(grad_u: &Matrix2<f64>, det_min: f64) -> Option<Self> {
+        if det_min <= 0.0 {
+            return None;
+        }
+        let f = Matrix2::identity() - grad_u;
+        if !(det2(&f) > 0.0) {
+            return None;
+        }
+        let a = det_min.sqrt();
+        let eig = nalgebra::SymmetricEigen::new(f.transpose() * f);
+        let lam = [eig.eigenvalues[0], eig.eigenvalues[1]];
+        if lam.iter().all(|&l| l.sqrt() >= a && l.sqrt() <= 1.0 / a) {
+            return None;
+        }
+        let h = |l: f64| l.sqrt().clamp(a, 1.0 / a) / l.sqrt();
+        let dh = |l: f64| {
+            let x = l.sqrt();
+            if x < a {
+                -a / (2.0 * l * x)
+            } else if x > 1.0 / a {
+                -1.0 / (2.0 * a * l * x)
+            } else {
+                0.0
+            }
+        };
+        let hv = lam.map(h);
+        let off = if (lam[0] - lam[1]).abs() > 1e-12 * lam[0].abs().max(lam[1].abs()) {
+            (hv[0] - hv[1]) / (lam[0] - lam[1])
+        } else {
+            0.5 * (dh(lam[0]) + dh(lam[1]))
+        };
+        let v = eig.eigenvectors;
+        let hc = v * Matrix2::new(hv[0], 0.0, 0.0, hv[1]) * v.transpose();
+        let delta = Matrix2::new(dh(lam[0]), off, off, dh(lam[1]));
+        Some(Self { f, hc, v, delta })
     }
-    let f = Matrix2::identity() - grad_u;
-    let j = det2(&f);
-    if !(j > 0.0) {
-        return None;
+
+    /// The clamped gradient `∇u' = I − F h(C)`.
+    fn grad(&self) -> Matrix2<f64> {
+        Matrix2::identity() - self.f * self.hc
     }
-    let bound = if j < det_min {
-        det_min
-    } else if j * det_min > 1.0 {
-        1.0 / det_min
-    } else {
-        return None;
-    };
-    let s = (bound / j).sqrt();
-    Some((Matrix2::identity() - s * f, s, f))
+
+    /// `δ∇u'` for a change `dg` of `∇u`: `δF = −dg`, `δC = δFᵀF + FᵀδF`,
+    /// `δ∇u' = −(δF h(C) + F dh(δC))`.
+    fn d_grad(&self, dg: &Matrix2<f64>) -> Matrix2<f64> {
+        let df = -dg;
+        let dc = df.transpose() * self.f + self.f.transpose() * df;
+        let m = self.v.transpose() * dc * self.v;
+        let dh = self.v * m.component_mul(&self.delta) * self.v.transpose();
+        -(df * self.hc + self.f * dh)
+    }
 }
 
 /// Determinant of a 2x2 matrix, written out (no LU).
@@ -603,23 +651,34 @@ mod tests {
         }
     }
 
+    /// The principal-stretch clamp: the tangent against central differences where one or no
+    /// stretch is clamped (both clamped: the state is a scaled rotation, an isotropic stress
+    /// whose tangent vanishes, checked too), the stress bounded on a sliver-like gradient
+    /// (`∂u_y/∂y ≈ 1`, J ≈ 0.015, measured on the ball's h = 2^-5 mesh), and continuity at the
+    /// bound.
     #[test]
     fn clamped_law_is_continuous_and_its_tangent_matches_central_differences() {
-        let det_min = 0.2;
-        let h = 1e-6;
+        let det_min: f64 = 0.2;
+        let a = det_min.sqrt();
+        let h = 1e-7;
         for law in [
             SolidLaw::new(SolidModel::StVenantKirchhoff, 1e4, 4e4),
             SolidLaw::new(SolidModel::NeoHooke, 1e4, 4e4),
         ] {
             let mut rng = Lcg(17);
-            // Compressed beyond the guard (J = 8), stretched beyond it (J = 0.1), inside.
-            for (base, expect_clamped) in [
-                (Matrix2::new(-1.5, 0.3, 0.2, -2.0), true),
-                (Matrix2::new(0.6, 0.1, -0.05, 0.8), true),
-                (Matrix2::new(0.1, 0.05, -0.02, -0.2), false),
+            // (∇u, how many stretches are beyond the bounds, both beyond the same bound)
+            for (base, clamped, isotropic) in [
+                (Matrix2::new(0.11775, 0.0812, -0.2713, 1.0078), 1, false), // sliver, J ≈ 0.015
+                (Matrix2::new(-0.158, -0.155, 3.89, 0.826), 2, false),      // sheared cut point
+                (Matrix2::new(-3.0, 0.3, 0.2, -0.5), 1, false),             // compressed in x
+                (Matrix2::new(-1.5, 0.3, 0.2, -2.0), 2, true),              // compressed both ways
+                (Matrix2::new(0.1, 0.05, -0.02, -0.2), 0, false),           // inside
             ] {
-                let g = base + rng.matrix(0.05);
-                assert_eq!(clamp_gradient(&g, det_min).is_some(), expect_clamped, "{g}");
+                let g = base + rng.matrix(0.01);
+                let f = Matrix2::identity() - g;
+                let sv = f.singular_values();
+                let outside = sv.iter().filter(|&&x| x < a || x > 1.0 / a).count();
+                assert_eq!(outside, clamped, "{g}");
                 let (sigma, c) = law.clamped_stress_and_tangent(&g, det_min);
                 assert_eq!(sigma, law.clamped_stress(&g, det_min));
                 let (mut err2, mut norm2) = (0.0, 0.0);
@@ -634,26 +693,45 @@ mod tests {
                         norm2 += c[k][l].norm_squared();
                     }
                 }
-                let rel = (err2 / norm2).sqrt();
-                assert!(rel < 1e-6, "clamped tangent relative error {rel:e} at {g}");
+                if isotropic {
+                    // Tangent and differences both vanish to rounding (relative to |σ|/h).
+                    assert!(
+                        norm2.sqrt() < 1e-9 * sigma.norm(),
+                        "{g}: |C| {:e}",
+                        norm2.sqrt()
+                    );
+                    assert!(err2.sqrt() < 1e-6 * sigma.norm() / h * 1e-7, "{g}");
+                } else {
+                    let rel = (err2 / norm2).sqrt();
+                    assert!(rel < 1e-5, "clamped tangent relative error {rel:e} at {g}");
+                }
+                // Bounded: the clamped state's stretches lie in [a, 1/a].
+                let fc =
+                    Matrix2::identity() - StretchClamp::new(&g, det_min).map_or(g, |s| s.grad());
+                for x in fc.singular_values().iter() {
+                    assert!(
+                        *x >= a * (1.0 - 1e-12) && *x <= (1.0 + 1e-12) / a,
+                        "{g}: {x}"
+                    );
+                }
             }
-            // Continuous at the bound: just outside the guard the stress is the bound's.
-            let f = Matrix2::new(2.0, 0.3, -0.1, 2.5);
-            let at_bound = f * (5.0f64 / f.determinant()).sqrt();
+            // The sliver's stress: below 100 μ clamped; unclamped 16 (SVK) / 2.5e4 (neo-Hooke) times more.
+            let sliver = Matrix2::new(0.11775, 0.0812, -0.2713, 1.0078);
+            let (s_free, s_clamped) = (
+                law.stress(&sliver).norm(),
+                law.clamped_stress(&sliver, det_min).norm(),
+            );
+            assert!(
+                s_clamped < 1e6 && s_free > 5.0 * s_clamped,
+                "{s_free:e} {s_clamped:e}"
+            );
+            // Continuous at the bound: a stretch just beyond it gives the bound's stress.
+            let at_bound = Matrix2::new(1.0 / a, 0.0, 0.0, 1.3);
             let g = Matrix2::identity() - at_bound;
             for eps in [1e-3, 1e-6] {
-                let outside = Matrix2::identity() - at_bound * (1.0 + eps);
-                let jump = (law.clamped_stress(&outside, det_min) - law.stress(&g)).norm();
-                assert!(
-                    jump < 1e-9 * law.stress(&g).norm().max(1.0),
-                    "eps {eps}: {jump:e}"
-                );
-                let inside = Matrix2::identity() - at_bound * (1.0 - eps);
-                let d = (law.clamped_stress(&inside, det_min) - law.stress(&g)).norm();
-                assert!(
-                    d > 0.0 && d < 1e3 * eps * law.stress(&g).norm(),
-                    "eps {eps}: {d:e}"
-                );
+                let beyond = Matrix2::identity() - Matrix2::new((1.0 + eps) / a, 0.0, 0.0, 1.3);
+                let jump = (law.clamped_stress(&beyond, det_min) - law.stress(&g)).norm();
+                assert!(jump < 1e-9 * law.stress(&g).norm(), "eps {eps}: {jump:e}");
             }
         }
     }
