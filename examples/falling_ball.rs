@@ -137,8 +137,9 @@ struct Args {
     /// (`BallParams::linearized_transfer`).
     #[arg(long)]
     linearized_transfer: bool,
-    /// Points of the IPS solid compressed or stretched beyond the guard stay solid with the
-    /// stress clamped onto it (`FsiParams::fold_clamp`) instead of switching to fluid.
+    /// Points of the IPS solid beyond the `J` guard stay solid, every solid point's stress
+    /// evaluated with its principal stretches clamped to the guard's square roots
+    /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
     #[arg(long)]
     fold_clamp: bool,
     /// θ of the θ-scheme (`BallParams::theta`; 1: backward Euler).

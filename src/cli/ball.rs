@@ -172,8 +172,9 @@ pub struct BallArgs {
     /// (`BallParams::linearized_transfer`).
     #[arg(long)]
     pub linearized_transfer: bool,
-    /// Keep points of the IPS solid beyond the `J` guard solid with the stress clamped onto it
-    /// (`FsiParams::fold_clamp`) instead of switching them to fluid.
+    /// Keep points of the IPS solid beyond the `J` guard solid, every solid point's stress
+    /// evaluated with its principal stretches clamped to the guard's square roots
+    /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
     #[arg(long)]
     pub fold_clamp: bool,
     /// Continue from the checkpoint in the output directory (same options required).
