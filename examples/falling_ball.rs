@@ -138,7 +138,7 @@ struct Args {
     #[arg(long)]
     linearized_transfer: bool,
     /// Points of the IPS solid beyond the `J` guard stay solid, every solid point's stress
-    /// evaluated with its principal stretches clamped to the guard's square roots
+    /// evaluated with its principal stretches saturated smoothly inside the guard's square roots
     /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
     #[arg(long)]
     fold_clamp: bool,

@@ -173,7 +173,7 @@ pub struct BallArgs {
     #[arg(long)]
     pub linearized_transfer: bool,
     /// Keep points of the IPS solid beyond the `J` guard solid, every solid point's stress
-    /// evaluated with its principal stretches clamped to the guard's square roots
+    /// evaluated with its principal stretches saturated smoothly inside the guard's square roots
     /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
     #[arg(long)]
     pub fold_clamp: bool,

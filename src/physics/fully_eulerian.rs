@@ -155,9 +155,10 @@ pub struct FsiParams {
     /// How points of the IPS solid with `J = det(I − ∇u)` outside
     /// `[solid_det_min, 1/solid_det_min]` are treated. `false` (default): they are fluid, a
     /// switch of the residual at the guard. `true`: they stay solid, and the stress of every
-    /// solid point is evaluated with the principal stretches of `I − ∇u` clamped to
-    /// `[solid_det_min^{1/2}, solid_det_min^{-1/2}]` ([`SolidLaw::clamped_stress_and_tangent`],
-    /// continuous, at the iterate; so the evaluated `J` stays in the guard); only `J ≤ 0` of the
+    /// solid point is evaluated with the principal stretches of `I − ∇u` saturated smoothly
+    /// (C¹, unchanged within `[d^{1/4}, d^{-1/4}]`, bounded by `[d^{1/2}, d^{-1/2}]`,
+    /// `d = solid_det_min`; [`SolidLaw::clamped_stress_and_tangent`], at the iterate; so the
+    /// evaluated `J` stays in the guard); only `J ≤ 0` of the
     /// affiliation's deformation makes a point fluid. For contact, where the compressed
     /// solid's triangles pass the guard within a Newton solve (`docs/results/falling_ball/notes.md`,
     /// sessions 16–17: a zero pressure row at t = 1.10 on h = 2^-4, sliver triangles with a

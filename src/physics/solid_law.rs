@@ -369,19 +369,21 @@ impl SolidLaw {
 }
 
 impl SolidLaw {
-    /// The stress and tangent of the *clamped* law: the principal stretches of `F = I − ∇u`
-    /// (its singular values, `F = U Σ Vᵀ`) are clamped to `[a, 1/a]`, `a = det_min^{1/2}`, and
-    /// the law is evaluated at `∇u' = I − U clamp(Σ) Vᵀ`; so `J = det F` of the evaluated state
-    /// lies in `[det_min, 1/det_min]`, and a point stretched or compressed beyond the bound in
-    /// one direction (a sliver of a locally modified patch, an extension gradient at a cut
-    /// point) sees the stress of the bound instead of one growing without limit. Where every
-    /// stretch is inside (and for `J ≤ 0`, `det_min ≤ 0`) this is [`Self::stress_and_tangent`].
-    /// Continuous in `∇u` (at the bound the clamp is the identity), so a Newton iterate that
-    /// leaves the bound sees a bounded stress instead of a switch of the point to fluid
-    /// ([`crate::physics::fully_eulerian::FsiParams::fold_clamp`]).
+    /// The stress and tangent of the *clamped* law: each principal stretch `σ` of
+    /// `F = I − ∇u` (its singular values, `F = U Σ Vᵀ`) is saturated in `ℓ = ln σ`,
+    /// `sat(ℓ) = ℓ` for `|ℓ| ≤ ℓ₁` and `sign(ℓ)(L − (L − ℓ₁) e^{−(|ℓ| − ℓ₁)/(L − ℓ₁)})` beyond
+    /// (C¹, tending to `±L`), `L = ½ ln(1/det_min)`, `ℓ₁ = L/2`, and the law is evaluated at
+    /// `∇u' = I − U e^{sat(ln Σ)} Vᵀ`. With `det_min = 0.2` the law is unchanged for stretches in
+    /// `[0.67, 1.50]`, and every evaluated stretch lies in `(0.447, 2.236)`, so `J` of the
+    /// evaluated state lies in the guard `(det_min, 1/det_min)`: a point stretched or
+    /// compressed without limit in one direction (a sliver of a locally modified patch, an
+    /// extension gradient at a cut point) sees a bounded stress instead of one growing without
+    /// limit, and a Newton iterate that leaves the guard sees a smooth law instead of a switch
+    /// of the point to fluid ([`crate::physics::fully_eulerian::FsiParams::fold_clamp`]). For
+    /// `J ≤ 0` or `det_min ≤ 0` this is [`Self::stress_and_tangent`].
     ///
-    /// Written `F' = F h(C)`, `C = FᵀF = V Λ Vᵀ`, `h(λ) = clamp(√λ)/√λ` an isotropic function
-    /// of `C`; its derivative by the Daleckii–Krein formula
+    /// Written `F' = F h(C)`, `C = FᵀF = V Λ Vᵀ`, `h(λ) = e^{sat(ℓ) − ℓ}`, `ℓ = ½ ln λ`, an
+    /// isotropic function of `C`; its derivative by the Daleckii–Krein formula
     /// `dh = V (Δ ∘ (Vᵀ dC V)) Vᵀ`, `Δ_ii = h'(λ_i)`, `Δ_12 = (h(λ_1) − h(λ_2))/(λ_1 − λ_2)`,
     /// and the tangent by the chain rule, `δ∇u' = −(δF h(C) + F dh(δC))`, `δF = −δ∇u`.
     pub fn clamped_stress_and_tangent(
@@ -420,7 +422,7 @@ impl SolidLaw {
     }
 }
 
-/// The principal-stretch clamp of [`SolidLaw::clamped_stress_and_tangent`]: `F' = F h(C)`.
+/// The principal-stretch saturation of [`SolidLaw::clamped_stress_and_tangent`]: `F' = F h(C)`.
 struct StretchClamp {
     /// `F = I − ∇u`.
     f: Matrix2<f64>,
@@ -433,7 +435,8 @@ struct StretchClamp {
 }
 
 impl StretchClamp {
-    /// `None` if `J ≤ 0`, `det_min ≤ 0` or every principal stretch lies in `[a, 1/a]`.
+    /// `None` if `J ≤ 0`, `det_min ≤ 0` or every principal stretch `σ` has
+    /// `|ln σ| ≤ ½ |ln a|` (the law unchanged).
     fn new(grad_u: &Matrix2<f64>, det_min: f64) -> Option<Self> {
         if det_min <= 0.0 {
             return None;
@@ -445,29 +448,33 @@ impl StretchClamp {
         let a = det_min.sqrt();
         let eig = nalgebra::SymmetricEigen::new(f.transpose() * f);
         let lam = [eig.eigenvalues[0], eig.eigenvalues[1]];
-        if lam.iter().all(|&l| l.sqrt() >= a && l.sqrt() <= 1.0 / a) {
+        let big_l = -a.ln();
+        let l1 = 0.5 * big_l;
+        if lam.iter().all(|&l| (0.5 * l.ln()).abs() <= l1) {
             return None;
         }
-        let h = |l: f64| l.sqrt().clamp(a, 1.0 / a) / l.sqrt();
-        let dh = |l: f64| {
-            let x = l.sqrt();
-            if x < a {
-                -a / (2.0 * l * x)
-            } else if x > 1.0 / a {
-                -1.0 / (2.0 * a * l * x)
-            } else {
-                0.0
+        let w = big_l - l1;
+        // h(λ) = exp(sat(ℓ) − ℓ), ℓ = ½ ln λ, and h'(λ) = h (sat'(ℓ) − 1)/(2λ).
+        let h_and_slope = |l: f64| {
+            let el = 0.5 * l.ln();
+            if el.abs() <= l1 {
+                return (1.0, 0.0);
             }
+            let e = (-(el.abs() - l1) / w).exp();
+            let sat = el.signum() * (big_l - w * e);
+            let hv = (sat - el).exp();
+            (hv, hv * (e - 1.0) / (2.0 * l))
         };
-        let hv = lam.map(h);
+        let (h0, d0) = h_and_slope(lam[0]);
+        let (h1, d1) = h_and_slope(lam[1]);
         let off = if (lam[0] - lam[1]).abs() > 1e-12 * lam[0].abs().max(lam[1].abs()) {
-            (hv[0] - hv[1]) / (lam[0] - lam[1])
+            (h0 - h1) / (lam[0] - lam[1])
         } else {
-            0.5 * (dh(lam[0]) + dh(lam[1]))
+            0.5 * (d0 + d1)
         };
         let v = eig.eigenvectors;
-        let hc = v * Matrix2::new(hv[0], 0.0, 0.0, hv[1]) * v.transpose();
-        let delta = Matrix2::new(dh(lam[0]), off, off, dh(lam[1]));
+        let hc = v * Matrix2::new(h0, 0.0, 0.0, h1) * v.transpose();
+        let delta = Matrix2::new(d0, off, off, d1);
         Some(Self { f, hc, v, delta })
     }
 
@@ -651,71 +658,62 @@ mod tests {
         }
     }
 
-    /// The principal-stretch clamp: the tangent against central differences where one or no
-    /// stretch is clamped (both clamped: the state is a scaled rotation, an isotropic stress
-    /// whose tangent vanishes, checked too), the stress bounded on a sliver-like gradient
-    /// (`∂u_y/∂y ≈ 1`, J ≈ 0.015, measured on the ball's h = 2^-5 mesh), and continuity at the
-    /// bound.
+    /// The principal-stretch saturation: the tangent against central differences where one,
+    /// both or no stretch is saturated, the evaluated stretches within the bounds, the stress
+    /// bounded on a sliver-like gradient (`∂u_y/∂y ≈ 1`, J ≈ 0.015, measured on the ball's
+    /// h = 2^-5 mesh), the law unchanged inside the onset and C¹ across it.
     #[test]
     fn clamped_law_is_continuous_and_its_tangent_matches_central_differences() {
         let det_min: f64 = 0.2;
         let a = det_min.sqrt();
+        let onset = (0.5 * (1.0 / a).ln()).exp(); // 1.495
         let h = 1e-7;
+        let tangent_error = |law: &SolidLaw, g: &Matrix2<f64>| {
+            let (sigma, c) = law.clamped_stress_and_tangent(g, det_min);
+            assert_eq!(sigma, law.clamped_stress(g, det_min));
+            let (mut err2, mut norm2) = (0.0, 0.0);
+            for k in 0..2 {
+                for l in 0..2 {
+                    let mut e = Matrix2::zeros();
+                    e[(k, l)] = h;
+                    let fd = (law.clamped_stress(&(g + e), det_min)
+                        - law.clamped_stress(&(g - e), det_min))
+                        / (2.0 * h);
+                    err2 += (fd - c[k][l]).norm_squared();
+                    norm2 += c[k][l].norm_squared();
+                }
+            }
+            (err2 / norm2).sqrt()
+        };
         for law in [
             SolidLaw::new(SolidModel::StVenantKirchhoff, 1e4, 4e4),
             SolidLaw::new(SolidModel::NeoHooke, 1e4, 4e4),
         ] {
             let mut rng = Lcg(17);
-            // (∇u, how many stretches are beyond the bounds, both beyond the same bound)
-            for (base, clamped, isotropic) in [
-                (Matrix2::new(0.11775, 0.0812, -0.2713, 1.0078), 1, false), // sliver, J ≈ 0.015
-                (Matrix2::new(-0.158, -0.155, 3.89, 0.826), 2, false),      // sheared cut point
-                (Matrix2::new(-3.0, 0.3, 0.2, -0.5), 1, false),             // compressed in x
-                (Matrix2::new(-1.5, 0.3, 0.2, -2.0), 2, true),              // compressed both ways
-                (Matrix2::new(0.1, 0.05, -0.02, -0.2), 0, false),           // inside
+            // (∇u, how many stretches are beyond the onset)
+            for (base, saturated) in [
+                (Matrix2::new(0.11775, 0.0812, -0.2713, 1.0078), 1), // sliver, J ≈ 0.015
+                (Matrix2::new(-0.158, -0.155, 3.89, 0.826), 2),      // sheared cut point
+                (Matrix2::new(-3.0, 0.3, 0.2, -0.5), 1),             // compressed in x
+                (Matrix2::new(-1.5, 0.3, 0.2, -2.0), 2),             // compressed both ways
+                (Matrix2::new(0.1, 0.05, -0.02, -0.2), 0),           // inside
             ] {
                 let g = base + rng.matrix(0.01);
-                let f = Matrix2::identity() - g;
-                let sv = f.singular_values();
-                let outside = sv.iter().filter(|&&x| x < a || x > 1.0 / a).count();
-                assert_eq!(outside, clamped, "{g}");
-                let (sigma, c) = law.clamped_stress_and_tangent(&g, det_min);
-                assert_eq!(sigma, law.clamped_stress(&g, det_min));
-                let (mut err2, mut norm2) = (0.0, 0.0);
-                for k in 0..2 {
-                    for l in 0..2 {
-                        let mut e = Matrix2::zeros();
-                        e[(k, l)] = h;
-                        let fd = (law.clamped_stress(&(g + e), det_min)
-                            - law.clamped_stress(&(g - e), det_min))
-                            / (2.0 * h);
-                        err2 += (fd - c[k][l]).norm_squared();
-                        norm2 += c[k][l].norm_squared();
-                    }
+                let sv = (Matrix2::identity() - g).singular_values();
+                let beyond = sv.iter().filter(|&&x| x < 1.0 / onset || x > onset).count();
+                assert_eq!(beyond, saturated, "{g}");
+                let rel = tangent_error(&law, &g);
+                assert!(rel < 1e-5, "clamped tangent relative error {rel:e} at {g}");
+                let fc = StretchClamp::new(&g, det_min).map_or(g, |s| s.grad());
+                for x in (Matrix2::identity() - fc).singular_values().iter() {
+                    assert!(*x > a && *x < 1.0 / a, "{g}: {x}");
                 }
-                if isotropic {
-                    // Tangent and differences both vanish to rounding (relative to |σ|/h).
-                    assert!(
-                        norm2.sqrt() < 1e-9 * sigma.norm(),
-                        "{g}: |C| {:e}",
-                        norm2.sqrt()
-                    );
-                    assert!(err2.sqrt() < 1e-6 * sigma.norm() / h * 1e-7, "{g}");
-                } else {
-                    let rel = (err2 / norm2).sqrt();
-                    assert!(rel < 1e-5, "clamped tangent relative error {rel:e} at {g}");
-                }
-                // Bounded: the clamped state's stretches lie in [a, 1/a].
-                let fc =
-                    Matrix2::identity() - StretchClamp::new(&g, det_min).map_or(g, |s| s.grad());
-                for x in fc.singular_values().iter() {
-                    assert!(
-                        *x >= a * (1.0 - 1e-12) && *x <= (1.0 + 1e-12) / a,
-                        "{g}: {x}"
-                    );
+                if saturated == 0 {
+                    assert_eq!(law.clamped_stress(&g, det_min), law.stress(&g));
                 }
             }
-            // The sliver's stress: below 100 μ clamped; unclamped 16 (SVK) / 2.5e4 (neo-Hooke) times more.
+            // The sliver's stress: below 100 μ saturated; unclamped 16 (SVK) / 2.5e4
+            // (neo-Hooke) times more with the hard bound.
             let sliver = Matrix2::new(0.11775, 0.0812, -0.2713, 1.0078);
             let (s_free, s_clamped) = (
                 law.stress(&sliver).norm(),
@@ -725,13 +723,16 @@ mod tests {
                 s_clamped < 1e6 && s_free > 5.0 * s_clamped,
                 "{s_free:e} {s_clamped:e}"
             );
-            // Continuous at the bound: a stretch just beyond it gives the bound's stress.
-            let at_bound = Matrix2::new(1.0 / a, 0.0, 0.0, 1.3);
-            let g = Matrix2::identity() - at_bound;
-            for eps in [1e-3, 1e-6] {
-                let beyond = Matrix2::identity() - Matrix2::new((1.0 + eps) / a, 0.0, 0.0, 1.3);
-                let jump = (law.clamped_stress(&beyond, det_min) - law.stress(&g)).norm();
-                assert!(jump < 1e-9 * law.stress(&g).norm(), "eps {eps}: {jump:e}");
+            // C¹ at the onset: stress and tangent agree just inside and just beyond it.
+            let at = |x: f64| Matrix2::identity() - Matrix2::new(x, 0.0, 0.0, 1.1);
+            let (s_in, c_in) = law.clamped_stress_and_tangent(&at(onset * (1.0 - 1e-9)), det_min);
+            let (s_out, c_out) = law.clamped_stress_and_tangent(&at(onset * (1.0 + 1e-9)), det_min);
+            assert!((s_in - s_out).norm() < 1e-6 * s_in.norm());
+            for k in 0..2 {
+                for l in 0..2 {
+                    let d = (c_in[k][l] - c_out[k][l]).norm();
+                    assert!(d < 1e-6 * c_in[k][l].norm().max(1.0), "tangent jump {d:e}");
+                }
             }
         }
     }
