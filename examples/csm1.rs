@@ -720,9 +720,10 @@ What the g = 4 families show:
   0.52–0.60; after a failed level the next one starts from rest, so none is nested). The
   pseudo-time path with the cut-cell rule is not robust against where the cuts fall; the
   other five families reach level 6.
-* **The mean converges; single families do not**: u_y(A) −122.308, −122.152, −122.538,
-  −122.521e-3 on levels 3–6 (spread 0.28, 0.51, 0.34, 0.15), the last change +0.017e-3, ten
-  times below the scatter; u_x(A) −25.357, −25.264, −25.424, −25.414e-3. Level 6: 0.18 % /
+* **The mean converges; single families do not** (session 14's runs, levels 3–6; the table
+  above now holds the level-7 runs of sessions 16–17, see below): u_y(A) −122.308, −122.152,
+  −122.538, −122.521e-3 on levels 3–6 (spread 0.28, 0.51, 0.34, 0.15), the last change
+  +0.017e-3, ten times below the scatter; u_x(A) −25.357, −25.264, −25.424, −25.414e-3. Level 6: 0.18 % /
   0.33 % beyond Wick's ALE values (−25.33, −122.30), 0.08 % / 0.16 % short of the Lagrangian
   P3 values (−25.456, −122.614), which are converged to four digits. So at g = 4 as at g = 2
   the converged Eulerian value lies a little short of the Lagrangian one — the direction of
@@ -756,7 +757,7 @@ g = 2; all six level-7 states pass the stationary test (criterion 1 on every one
 
 **Session 16: two g = 4 families carried to level 7** (the same command with `--gravity 4`,
 `--downstream-columns 19` and `20`, one thread each, into
-`docs/results/csm1/s16_g4_auh_l7_cC/`; the g = 4 table above keeps the session-14 runs).
+`docs/results/csm1/s16_g4_auh_l7_cC/`).
 Levels 3–6 do *not* repeat session 14 to the printed digits at g = 4 (unlike g = 2): u_y(A)
 −122.498, −122.411, −122.358, −122.433e-3 against −122.351, −122.452, −122.367, −122.510 on
 the 19-column family, −122.380, −122.269, −122.433, −122.543 against −122.265, −122.237,
@@ -773,7 +774,22 @@ carry that to 0.1 %. Level 7 (h_min 0.0005,
 0.15 % short of the Lagrangian P3 values (−122.614, −25.456). Criterion 2 holds on both;
 criterion 4 at g = 4: two families are not a mean over the cut positions, so no rate is
 claimed, but level 7 is the first level on which two cut positions give the same value to
-three digits of the last place."##;
+three digits of the last place.
+
+**Session 17: the other g = 4 families to level 7** (the same command, `--downstream-columns 22`,
+`23`, `25`, one thread each, into `docs/results/csm1/s17_g4_auh_l7_cC/`; the g = 4 tables above
+now read these with session 16's 19/20-column runs and session 14's failed 21-column one).
+Levels 3–6 of the 22-, 23- and 25-column families repeat session 14 to the printed digits (only
+the 19/20-column paths moved, see above). Level 7 (137,580–148,190 unknowns, 9–13 steps,
+18–21 min each with other runs on the cores): u_y(A) −122.434, −122.539, −122.576e-3 — so the
+agreement of the 19/20-column values on level 7 (−122.528 / −122.531) was a coincidence of two
+cut positions: over five families the level-7 spread is 0.142e-3 (level 6: 0.129). The mean
+over the five: **u_y(A) −122.523, −122.497, −122.521e-3 on levels 5, 6, 7** (u_x(A) −25.417,
+−25.404, −25.415e-3): from level 5 on it moves by 0.02–0.03e-3, below the standard error of a
+five-family mean (≈ 0.03e-3), and stays 0.18 % (u_y) / 0.33 % (u_x) beyond Wick's ALE values
+and 0.08 % / 0.16 % short of the Lagrangian P3 values. Criterion 2 holds on every level-7
+state; criterion 4 at g = 4: bounded and settled within the cut-position scatter from
+h_min 0.002 to 0.0005, no rate."##;
 
 const FREE_SLIP_TIGHT_FINDINGS: &str = r##"The free-slip g = 8 path of session 13 with the tight stationary test carried to level 7
 (`cargo run --release --example csm1 -- --element q2 --solid-det-min 0.8 --ramp 10 --k-max 0.5
