@@ -68,7 +68,9 @@
 use crate::assembly::{LocalSystem, PatchContext, PatchKernel};
 use crate::fe::values::FaceValues;
 use crate::fe::{FeQ, FeValues, Quadrature, N_NODES};
-use crate::ips::affiliation::{cut_quadrature, initial_point, PatchAffiliation, PatchSampler};
+use crate::ips::affiliation::{
+    cut_quadrature, initial_point, passes_det_guard, PatchAffiliation, PatchSampler,
+};
 use crate::ips::modified::{
     boundary_node_mask, modified_patches, patch_flags, reshape_patch, ModifiedPatch, Triangle,
 };
@@ -285,7 +287,7 @@ fn triangle_folds(m: &ModifiedPatch, t: &Triangle, u: &[f64; 18], det_min: f64) 
         }
     }
     let d = (1.0 - gu[0][0]) * (1.0 - gu[1][1]) - gu[0][1] * gu[1][0];
-    !(d >= det_min && d * det_min <= 1.0)
+    !passes_det_guard(d, det_min)
 }
 
 /// The Fully Eulerian patch kernel.
@@ -945,8 +947,7 @@ impl FullyEulerian {
                     }
                 }
                 let det = (1.0 - gua[0][0]) * (1.0 - gua[1][1]) - gua[0][1] * gua[1][0];
-                let det_min = prm.affiliation_det_min();
-                if !(det >= det_min && det * det_min <= 1.0) {
+                if !passes_det_guard(det, prm.affiliation_det_min()) {
                     return true;
                 }
                 prm.solid_strain_max > 0.0 && green_strain_norm(&gua) > prm.solid_strain_max

@@ -366,9 +366,7 @@ impl SolidLaw {
             Self::NeoHooke(l) => l.stress_and_tangent(grad_u),
         }
     }
-}
 
-impl SolidLaw {
     /// The stress and tangent of the *clamped* law: each principal stretch `σ` of
     /// `F = I − ∇u` (its singular values, `F = U Σ Vᵀ`) is saturated in `ℓ = ln σ`,
     /// `sat(ℓ) = ℓ` for `|ℓ| ≤ ℓ₁` and `sign(ℓ)(L − (L − ℓ₁) e^{−(|ℓ| − ℓ₁)/(L − ℓ₁)})` beyond

@@ -2952,6 +2952,30 @@ mod tests {
 
     /// A smooth old state (all fields, deformation of a few per cent) and a perturbed new one
     /// on `dofs`, the new one with the homogeneous constraints distributed.
+    /// The step system of the Jacobian tests: k = 0.01, homogenized free-bottom constraints,
+    /// the transfer recomputed at the iterate, `refreeze` as given.
+    fn test_step_system<'a>(
+        assembler: &'a Assembler<'a>,
+        locator: &'a PointLocator<'a>,
+        kernel: &'a FullyEulerian,
+        x_old: &'a [f64],
+        dofs: &DofHandler,
+        refreeze: Option<&'a BallParams>,
+    ) -> StepSystem<'a> {
+        StepSystem {
+            assembler,
+            locator,
+            kernel,
+            x_old,
+            k: 0.01,
+            constraints: constraints(dofs, false).homogenized(),
+            fixed_transfer: None,
+            explicit: None,
+            linearized_at: None,
+            refreeze,
+        }
+    }
+
     fn smooth_step_states(dofs: &DofHandler) -> (Vec<f64>, Vec<f64>) {
         let nf = dofs.n_fields();
         let smooth = |f: usize, q: [f64; 2]| {
@@ -3054,18 +3078,7 @@ mod tests {
         kernel.freeze(&dofs, &x);
         let assembler = Assembler::new(&dofs);
         let locator = PointLocator::new(&mesh, &dofs);
-        let sys = StepSystem {
-            assembler: &assembler,
-            locator: &locator,
-            kernel: &kernel,
-            x_old: &x_old,
-            k: 0.01,
-            constraints: constraints(&dofs, false).homogenized(),
-            fixed_transfer: None,
-            explicit: None,
-            linearized_at: None,
-            refreeze: None,
-        };
+        let sys = test_step_system(&assembler, &locator, &kernel, &x_old, &dofs, None);
         let mut a = sys.new_matrix();
         let mut r = vec![0.0; x.len()];
         sys.jacobian(&x, &mut a, &mut r).unwrap();
@@ -3154,18 +3167,7 @@ mod tests {
         kernel.freeze(&dofs, &wall_affiliation(&p, &dofs, &x));
         let assembler = Assembler::new(&dofs);
         let locator = PointLocator::new(&mesh, &dofs);
-        let sys = StepSystem {
-            assembler: &assembler,
-            locator: &locator,
-            kernel: &kernel,
-            x_old: &x_old,
-            k: 0.01,
-            constraints: constraints(&dofs, false).homogenized(),
-            fixed_transfer: None,
-            explicit: None,
-            linearized_at: None,
-            refreeze: Some(&p),
-        };
+        let sys = test_step_system(&assembler, &locator, &kernel, &x_old, &dofs, Some(&p));
         let mut a = sys.new_matrix();
         let mut r = vec![0.0; x.len()];
         sys.jacobian(&x, &mut a, &mut r).unwrap();
