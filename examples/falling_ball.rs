@@ -137,6 +137,10 @@ struct Args {
     /// (`BallParams::linearized_transfer`).
     #[arg(long)]
     linearized_transfer: bool,
+    /// Start each step's Newton solve from the linear extrapolation `2 Uⁿ⁻¹ − Uⁿ⁻²`
+    /// (`BallParams::linear_predictor`).
+    #[arg(long)]
+    linear_predictor: bool,
     /// Points of the IPS solid beyond the `J` guard stay solid, every solid point's stress
     /// evaluated with its principal stretches saturated smoothly inside the guard's square roots
     /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
@@ -210,6 +214,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton_transfer = args.newton_transfer;
                 p.newton_geometry = args.newton_geometry;
                 p.linearized_transfer = args.linearized_transfer;
+                p.linear_predictor = args.linear_predictor;
                 p.fsi.fold_clamp = args.fold_clamp;
                 p.bottom_free_slip = args.bottom_free_slip;
                 if args.neo_hooke {
@@ -396,6 +401,7 @@ fn is_benchmark_configuration(p: &BallParams) -> bool {
         && p.newton_transfer == d.newton_transfer
         && p.newton_geometry == d.newton_geometry
         && p.linearized_transfer == d.linearized_transfer
+        && p.linear_predictor == d.linear_predictor
         && p.geometry_fallback == d.geometry_fallback
 }
 

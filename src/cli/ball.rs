@@ -172,6 +172,10 @@ pub struct BallArgs {
     /// (`BallParams::linearized_transfer`).
     #[arg(long)]
     pub linearized_transfer: bool,
+    /// Start each step's Newton solve from the linear extrapolation `2 Uⁿ⁻¹ − Uⁿ⁻²`
+    /// (`BallParams::linear_predictor`).
+    #[arg(long)]
+    pub linear_predictor: bool,
     /// Keep points of the IPS solid beyond the `J` guard solid, every solid point's stress
     /// evaluated with its principal stretches saturated smoothly inside the guard's square roots
     /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
@@ -256,6 +260,7 @@ impl BallArgs {
         p.newton_transfer = self.newton_transfer;
         p.newton_geometry = self.newton_geometry;
         p.linearized_transfer = self.linearized_transfer;
+        p.linear_predictor = self.linear_predictor;
         p.fsi.fold_clamp = self.fold_clamp;
         p
     }
@@ -539,6 +544,7 @@ mod tests {
             newton_transfer: false,
             newton_geometry: false,
             linearized_transfer: false,
+            linear_predictor: false,
             fold_clamp: false,
             resume: false,
             vtu_every: 10,

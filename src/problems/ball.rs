@@ -332,6 +332,12 @@ pub struct BallParams {
     /// the default (unmoved-node) transfer. `false` in files written before it existed.
     #[serde(default)]
     pub linearized_transfer: bool,
+    /// The first Newton iterate of a step: `2 Uⁿ⁻¹ − Uⁿ⁻²` (linear extrapolation in time)
+    /// instead of `Uⁿ⁻¹`. Off by default (the calibration and the records use `Uⁿ⁻¹`); the
+    /// extrapolated guess of a phase-changing node can start Newton further away. `false` in
+    /// files written before it existed.
+    #[serde(default)]
+    pub linear_predictor: bool,
 }
 
 fn one() -> f64 {
@@ -395,6 +401,7 @@ impl Default for BallParams {
             newton_transfer: false,
             newton_geometry: false,
             linearized_transfer: false,
+            linear_predictor: false,
         }
     }
 }
@@ -1257,6 +1264,45 @@ fn l2(v: &[f64]) -> f64 {
     v.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
 
+/// Adds to a linear solver error that names a zero column (`"… column N …"`) the node, field,
+/// position, deformation `u` and initial point `x − u` of that column, so that a singular
+/// Jacobian says where it is singular. Other errors are returned unchanged.
+fn locate_singular_column(e: Error, dofs: &DofHandler, x: &[f64]) -> Error {
+    let Error::LinearSolver { solver, reason } = e else {
+        return e;
+    };
+    let Some(col) = reason
+        .split("column ")
+        .nth(1)
+        .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|t| t.parse::<usize>().ok())
+    else {
+        return Error::LinearSolver { solver, reason };
+    };
+    let nf = dofs.n_fields();
+    let node = col / nf;
+    if node >= dofs.n_nodes() {
+        return Error::LinearSolver { solver, reason };
+    }
+    let p = dofs.node_point(node);
+    let u = [x[node * nf + UX], x[node * nf + UY]];
+    let xi = initial_point(p, u);
+    Error::LinearSolver {
+        solver,
+        reason: format!(
+            "{reason} (node {node} at ({:.5}, {:.5}), field {}, u = ({:.3e}, {:.3e}), \
+             initial point ({:.5}, {:.5}))",
+            p[0],
+            p[1],
+            col % nf,
+            u[0],
+            u[1],
+            xi[0],
+            xi[1]
+        ),
+    }
+}
+
 /// Newton's method with the Jacobian kept as long as it contracts well (a chord / Shamanskii
 /// iteration across iterations *and* time steps): the factorization in `lu` is reused while
 /// each iteration reduces `‖R‖` by at least 30 %; otherwise it is recomputed at the current
@@ -1267,8 +1313,8 @@ fn l2(v: &[f64]) -> f64 {
 /// 5 fields fills in), while the Jacobian changes little over a step (the interface moves by
 /// a fraction of a cell).
 ///
-/// With the environment variable `BALL_DEBUG_SINGULAR` set, a failed factorization prints the
-/// node, field and initial point of the zero column the LU names.
+/// A failed factorization's error names the node, field, position, `u` and initial point of
+/// the zero column the LU reports ([`locate_singular_column`]).
 ///
 /// Returns `(iterations, final residual)`.
 ///
@@ -1354,29 +1400,7 @@ fn chord_newton(
             let t_lu = Instant::now();
             let (solver, fallback) = match factorize_with_fallback(solver, a, use_multifrontal) {
                 Ok((s, fallback)) => (s, fallback || (multifrontal && !use_multifrontal)),
-                Err(e) => {
-                    if std::env::var("BALL_DEBUG_SINGULAR").is_ok() {
-                        let dofs = sys.assembler.dofs();
-                        let nf = dofs.n_fields();
-                        let msg = e.to_string();
-                        if let Some(col) = msg
-                            .split("column ")
-                            .nth(1)
-                            .and_then(|t| t.split(' ').next())
-                            .and_then(|t| t.parse::<usize>().ok())
-                        {
-                            let node = col / nf;
-                            let p = dofs.node_point(node);
-                            let u = [x[node * nf + UX], x[node * nf + UY]];
-                            eprintln!(
-                                "DEBUG singular column {col}: node {node} at {p:?} field {}, u {u:?}, X = {:?}",
-                                col % nf,
-                                initial_point(p, u)
-                            );
-                        }
-                    }
-                    return Err(e);
-                }
+                Err(e) => return Err(locate_singular_column(e, sys.assembler.dofs(), x)),
             };
             if settings.verbose {
                 eprintln!(
@@ -2525,7 +2549,7 @@ pub fn run(
         let ts = Instant::now();
         let k = params.dt;
         let guess = match &st.x_prev {
-            Some(p) if std::env::var("BALL_PREDICTOR").as_deref() == Ok("linear") => {
+            Some(p) if params.linear_predictor => {
                 st.x.iter().zip(p).map(|(a, b)| 2.0 * a - b).collect()
             }
             Some(_) => st.x.clone(),
@@ -3191,6 +3215,48 @@ mod tests {
         let resolved = m.iter().flatten().filter(|m| m.resolved).count();
         assert!(resolved > 10, "{resolved} resolved patches");
         assert_exact_against_lagged(&sys0, &x, &a, &a0, 1e-4, "the shape derivative");
+    }
+
+    #[test]
+    fn a_singular_column_is_located_in_the_error() {
+        let mesh = QuadMesh::new(coarse_mesh(), 2).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let node = dofs.n_nodes() / 3;
+        let mut x = vec![0.0; dofs.n_dofs()];
+        x[node * nf + UY] = -0.25;
+        let e = Error::LinearSolver {
+            solver: "multifrontal".into(),
+            reason: format!(
+                "matrix is singular: column {} (ordered position 7) is zero",
+                node * nf + P
+            ),
+        };
+        let p = dofs.node_point(node);
+        let msg = locate_singular_column(e, &dofs, &x).to_string();
+        assert!(
+            msg.contains(&format!(
+                "node {node} at ({:.5}, {:.5}), field {P}",
+                p[0], p[1]
+            )),
+            "{msg}"
+        );
+        assert!(
+            msg.contains(&format!("initial point ({:.5}, {:.5})", p[0], p[1] + 0.25)),
+            "{msg}"
+        );
+        // Other errors, and columns beyond the system, are passed on unchanged.
+        let other = Error::Output("x".into());
+        assert_eq!(
+            locate_singular_column(other, &dofs, &x).to_string(),
+            "output: x"
+        );
+        let beyond = Error::LinearSolver {
+            solver: "lu".into(),
+            reason: format!("column {} is zero", dofs.n_dofs() + nf),
+        };
+        let text = beyond.to_string();
+        assert_eq!(locate_singular_column(beyond, &dofs, &x).to_string(), text);
     }
 
     #[test]
