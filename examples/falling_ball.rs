@@ -168,6 +168,11 @@ struct Args {
     /// (`FsiParams::solid_model`; same Lamé parameters, no limit point under compression).
     #[arg(long)]
     neo_hooke: bool,
+    /// The `J` guard `d` (`FsiParams::solid_det_min`): points of the IPS solid with
+    /// `J = det(I − ∇u)` outside `[d, 1/d]` are fluid, or with `--fold-clamp` the bound of the
+    /// saturated principal stretches (`√d … 1/√d`, onset at `d^{1/4}`) [default: 0.2].
+    #[arg(long)]
+    solid_det_min: Option<f64>,
     /// Newton iterations per frozen-domain solve.
     #[arg(long, default_value_t = BallParams::default().newton.max_iterations)]
     newton_max_iter: usize,
@@ -217,6 +222,9 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.linear_predictor = args.linear_predictor;
                 p.fsi.fold_clamp = args.fold_clamp;
                 p.bottom_free_slip = args.bottom_free_slip;
+                if let Some(d) = args.solid_det_min {
+                    p.fsi.solid_det_min = d;
+                }
                 if args.neo_hooke {
                     p.fsi.solid_model = eulerfsi::physics::solid_law::SolidModel::NeoHooke;
                 }

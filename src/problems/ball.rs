@@ -491,6 +491,12 @@ impl BallParams {
         if f.cut_depth > 6 {
             return bad("cut-depth", format!("must be <= 6, got {}", f.cut_depth));
         }
+        if !(f.solid_det_min > 0.0 && f.solid_det_min < 1.0) {
+            return bad(
+                "solid-det-min",
+                format!("must lie in (0, 1), got {}", f.solid_det_min),
+            );
+        }
         if self.functional_depth > 6 {
             return bad(
                 "functional-depth",
@@ -3400,6 +3406,12 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("refinements"));
+        for d in [0.0, 1.0, f64::NAN] {
+            let mut q = p.clone();
+            q.fsi.solid_det_min = d;
+            let e = q.validate().unwrap_err().to_string();
+            assert!(e.contains("solid-det-min"), "{e}");
+        }
     }
 
     #[test]
