@@ -189,6 +189,15 @@ impl SvkEulerian {
         self.state(grad_u).sigma
     }
 
+    /// Strain energy per unit *reference* volume, $W = \mu\operatorname{tr}(\mathbf E^2) +
+    /// \frac\lambda2(\operatorname{tr}\mathbf E)^2$ with the Green–Lagrange strain of Lemma 6.1
+    /// (Definition 2.18: $\hat\Sigma_s = \partial W/\partial\hat{\mathbf E}$); `NaN` if $\mathbf F$ is
+    /// singular. The energy of a region `S` of the current configuration is `∫_S W J dx`.
+    pub fn energy(&self, grad_u: &Matrix2<f64>) -> f64 {
+        let e = green_strain_eulerian(grad_u);
+        self.mu * (e * e).trace() + 0.5 * self.lambda * e.trace().powi(2)
+    }
+
     /// [`Self::stress`] if [`is_admissible`]`(grad_u)` ($J>0$), otherwise `None`.
     #[inline]
     pub fn try_stress(&self, grad_u: &Matrix2<f64>) -> Option<Matrix2<f64>> {
@@ -297,6 +306,16 @@ impl NeoHookeEulerian {
         self.state(grad_u).2
     }
 
+    /// Strain energy per unit reference volume, $W = \frac\mu2(\operatorname{tr}(\hat{\mathbf F}^T
+    /// \hat{\mathbf F}) - 2) - \mu\ln\hat J + \frac\lambda2(\ln\hat J)^2$ with $\hat{\mathbf F} = A$,
+    /// $\hat J = 1/J$ (the energy whose Cauchy stress is [`Self::stress`]); `NaN` for $J \le 0$.
+    pub fn energy(&self, grad_u: &Matrix2<f64>) -> f64 {
+        let (a, j, _) = self.state(grad_u);
+        let ln_jhat = -j.ln();
+        0.5 * self.mu * ((a.transpose() * a).trace() - 2.0) - self.mu * ln_jhat
+            + 0.5 * self.lambda * ln_jhat * ln_jhat
+    }
+
     /// The stress and its derivatives `tangent[k][l]` $= \partial\sigma_s/\partial(\nabla\mathbf u)_{kl}$:
     /// with $W$ the direction, $dJ = -J\operatorname{tr}(AW)$, $dA = AWA$, so
     /// $d\sigma_s = -\operatorname{tr}(AW)\sigma_s + J\left(\mu(AWAA^T + AA^TW^TA^T)
@@ -353,6 +372,15 @@ impl SolidLaw {
         match self {
             Self::Svk(l) => l.stress(grad_u),
             Self::NeoHooke(l) => l.stress(grad_u),
+        }
+    }
+
+    /// Strain energy per unit reference volume at `grad_u` ([`SvkEulerian::energy`],
+    /// [`NeoHookeEulerian::energy`]).
+    pub fn energy(&self, grad_u: &Matrix2<f64>) -> f64 {
+        match self {
+            Self::Svk(l) => l.energy(grad_u),
+            Self::NeoHooke(l) => l.energy(grad_u),
         }
     }
 
@@ -660,6 +688,50 @@ mod tests {
     /// both or no stretch is saturated, the evaluated stretches within the bounds, the stress
     /// bounded on a sliver-like gradient (`∂u_y/∂y ≈ 1`, J ≈ 0.015, measured on the ball's
     /// h = 2^-5 mesh), the law unchanged inside the onset and C¹ across it.
+    #[test]
+    fn the_energies_generate_the_stresses() {
+        // Hyperelasticity: the first Piola–Kirchhoff stress P = ∂W/∂F̂ equals Ĵ σ F̂^{-T}.
+        // Checked by central differences of W along random directions H of F̂ = (I − ∇u)^{-1}
+        // (∇u' = I − (F̂ + εH)^{-1}), relative error of the O(ε²) difference quotient.
+        let mut rng = Lcg(777);
+        for law in [
+            SolidLaw::new(SolidModel::StVenantKirchhoff, 1e4, 4e4),
+            SolidLaw::new(SolidModel::NeoHooke, 1e4, 4e4),
+        ] {
+            assert_eq!(law.energy(&Matrix2::zeros()), 0.0);
+            for g in sample_gradients() {
+                let fhat = inverse2(&deformation_gradient(&g));
+                let jhat = det2(&fhat);
+                let p = jhat * law.stress(&g) * inverse2(&fhat).transpose();
+                for _ in 0..3 {
+                    let h = rng.matrix(1.0);
+                    let w = |e: f64| {
+                        let gu = Matrix2::identity() - inverse2(&(fhat + h * e));
+                        law.energy(&gu)
+                    };
+                    let eps = 1e-5;
+                    let fd = (w(eps) - w(-eps)) / (2.0 * eps);
+                    let exact = p.component_mul(&h).sum();
+                    let scale = p.norm().max(law.energy(&g).abs()).max(1.0);
+                    assert!(
+                        (fd - exact).abs() < 1e-7 * scale,
+                        "{law:?} at {g}: dW {fd} against P:H {exact}"
+                    );
+                }
+            }
+        }
+        // A uniform dilation F̂ = s I: SVK W = (μ + λ) (s² − 1)²/2 in 2D.
+        let s2: f64 = 1.1 * 1.1;
+        let g = Matrix2::identity() * (1.0 - 1.0 / 1.1);
+        let svk = SolidLaw::new(SolidModel::StVenantKirchhoff, 1e4, 4e4);
+        let expect = 0.5 * (1e4 + 4e4) * (s2 - 1.0).powi(2);
+        assert!(
+            (svk.energy(&g) - expect).abs() < 1e-9 * expect,
+            "{}",
+            svk.energy(&g)
+        );
+    }
+
     #[test]
     fn clamped_law_is_continuous_and_its_tangent_matches_central_differences() {
         let det_min: f64 = 0.2;

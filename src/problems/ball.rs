@@ -42,9 +42,14 @@
 //! `(v − w)·∇u − v`) are weighted `θ` at `U^n` and `1 − θ` at the transferred old state `Û^{n−1}`,
 //! the latter assembled once per geometric iteration on its frozen domain
 //! ([`FullyEulerian::explicit_weight`]); time derivatives, pressure, divergence, extensions and
-//! LPS stay implicit. Measured (h = 2^-4, θ = 0.51, locally modified, wall film 0.1 h): the free
-//! fall as with backward Euler to a few per cent, with undamped elastic oscillations; the step at
-//! t = 0.89 (gap 0.09) fails with initial residuals of 1e5 that do not shrink with `k`.
+//! LPS stay implicit. Measured (h = 2^-4, k = 0.01, θ = 0.51 (`--shifted-cn`), the defaults
+//! otherwise, session 18): without [`BallParams::moved_node_transfer`] `J_v` oscillates from
+//! t = 0.35 on (−0.40, −0.47, −0.35 at t = 0.35, 0.40, 0.45 against backward Euler's −0.33,
+//! −0.36, −0.39) and the residual is not finite at t = 0.62 — the explicit solid stress of an old
+//! state transferred at the unmoved nodes of the locally modified patches; with it the fall
+//! agrees with backward Euler within 4 % (`J_v` −0.4790 against −0.4549 at t = 0.6) and the step
+//! to t = 0.93 (gap 0.053, inside the last cell layer) fails (records `scn_s18h4_k0.01`,
+//! `scnmt_s18h4_k0.01` in `docs/results/falling_ball/`).
 //!
 //! The Jacobians are factorized by the multifrontal LU under nested dissection
 //! ([`BallParams::multifrontal`], the default; its symbolic analysis is kept while the mesh
@@ -79,7 +84,9 @@
 //! `∫_{Γ_bot} σ_f n·n`, `(∫_S σ_s:σ_s)^{1/2}` and the gap between ball and bottom (the lowest
 //! zero of the nodal level set `d(x_i − u_i)` of `∂Ŝ` along the cell edges, linearly
 //! interpolated). The solid integrals use the kernel's quadrature and phase test (cut patches
-//! subdivided [`FsiParams::cut_depth`] times, folded points fluid).
+//! subdivided [`FsiParams::cut_depth`] times, folded points fluid). Besides, the solid's energy
+//! budget: kinetic `∫_S ½ J ρ̂_s |v|²`, strain `∫_S W(F̂) J` ([`SolidLaw::energy`]) and the
+//! weight's `∫_S J ρ̂_s γ_s (y + 1)` (not in the seed; where the energy of the fall goes).
 //!
 //! # Extension parameters (choices, with reasons; compare `problems::csm`)
 //! * `deformation_scale s_d = μ_s / L²` with `L = 0.4` the ball radius: with the time term the
@@ -587,6 +594,16 @@ pub struct StepRow {
     pub wall_stress: f64,
     /// `(∫_S σ_s:σ_s)^{1/2}`.
     pub solid_stress: f64,
+    /// Kinetic energy of the solid, `∫_S ½ J ρ̂_s |v|²` (0 in files written before it existed;
+    /// also below).
+    #[serde(default)]
+    pub kinetic_energy: f64,
+    /// Strain energy of the solid, `∫_S W(F̂) J` (`SolidLaw::energy`, per reference volume).
+    #[serde(default)]
+    pub strain_energy: f64,
+    /// Potential energy of the solid's weight above the bottom, `∫_S J ρ̂_s γ_s (y + 1)`.
+    #[serde(default)]
+    pub potential_energy: f64,
     /// Distance between the lowest point of the ball and the bottom.
     pub gap: f64,
     /// Newton iterations of the step (summed over sub-steps).
@@ -2178,7 +2195,11 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
         .fold(0.0f64, f64::max)
 }
 
-/// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs).
+/// Slots of the per-patch sums in [`functionals`].
+const N_FUNCTIONALS: usize = 8;
+
+/// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs), and the
+/// solid's kinetic, strain and potential energy.
 pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow {
     let xa = wall_affiliation(params, dofs, x);
     let solid = falling_ball();
@@ -2196,23 +2217,33 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
             &fsi.sliding_ids,
         )
     });
-    // One quadrature point (weight `w`, `∇u`, `v_y`) of the solid functionals; with an initial
-    // point it counts only if that lies in `Ŝ`. Inverted points (`J ≤ 0`) are not solid.
-    let add_solid_point =
-        |out: &mut [f64; 5], w: f64, gu: [[f64; 2]; 2], vy: f64, big_x: Option<[f64; 2]>| {
-            let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
-            let j = jacobian_det(&gm);
-            if !(j > 0.0) || big_x.is_some_and(|p| !solid.contains(p)) {
-                return;
-            }
-            let sigma = law.stress(&gm);
-            out[0] += w * j * fsi.rho_s;
-            out[1] += w;
-            out[2] += w * vy;
-            out[3] += w * sigma.component_mul(&sigma).sum();
-        };
-    // Per patch: mass, volume, ∫v_y, ∫σ:σ, wall stress.
-    let per_patch: Vec<[f64; 5]> = (0..dofs.n_patches())
+    // One quadrature point (weight `w`, `∇u`, `v`, height `y`) of the solid functionals; with
+    // an initial point it counts only if that lies in `Ŝ`. Inverted points (`J ≤ 0`) are not
+    // solid. Slots: mass, volume, ∫v_y, ∫σ:σ, (wall stress), kinetic, strain and potential
+    // energy.
+    let add_solid_point = |out: &mut [f64; N_FUNCTIONALS],
+                           w: f64,
+                           gu: [[f64; 2]; 2],
+                           v: [f64; 2],
+                           y: f64,
+                           big_x: Option<[f64; 2]>| {
+        let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
+        let j = jacobian_det(&gm);
+        if !(j > 0.0) || big_x.is_some_and(|p| !solid.contains(p)) {
+            return;
+        }
+        let sigma = law.stress(&gm);
+        let rho = j * fsi.rho_s;
+        out[0] += w * rho;
+        out[1] += w;
+        out[2] += w * v[1];
+        out[3] += w * sigma.component_mul(&sigma).sum();
+        out[5] += w * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
+        out[6] += w * j * law.energy(&gm);
+        out[7] += w * rho * fsi.gravity * (y + 1.0);
+    };
+    // Per patch: the slots of `add_solid_point`, the wall stress in slot 4.
+    let per_patch: Vec<[f64; N_FUNCTIONALS]> = (0..dofs.n_patches())
         .into_par_iter()
         .map_init(
             || {
@@ -2234,7 +2265,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                     u18[k] = ca(UX, k);
                     u18[9 + k] = ca(UY, k);
                 }
-                let mut out = [0.0; 5];
+                let mut out = [0.0; N_FUNCTIONALS];
                 if dofs.patch_face_ids(p)[2] == ids::BOTTOM {
                     face.reinit(&nodes, 2);
                     for q in 0..face.n_points() {
@@ -2274,15 +2305,16 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                                 - (pts[2][0] - pts[0][0]) * (pts[1][1] - pts[0][1]));
                         let grads = crate::ips::modified::barycentric_gradients(pts);
                         let mut gu = [[0.0; 2]; 2];
-                        let mut vy = 0.0;
+                        let mut v = [0.0; 2];
                         for (l, &k) in t.nodes.iter().enumerate() {
                             for a in 0..2 {
                                 gu[a][0] += c(UX + a, k) * grads[l][0];
                                 gu[a][1] += c(UX + a, k) * grads[l][1];
+                                v[a] += c(VX + a, k) / 3.0;
                             }
-                            vy += c(VY, k) / 3.0;
                         }
-                        add_solid_point(&mut out, area, gu, vy, None);
+                        let y = (pts[0][1] + pts[1][1] + pts[2][1]) / 3.0;
+                        add_solid_point(&mut out, area, gu, v, y, None);
                     }
                     return out;
                 }
@@ -2300,25 +2332,26 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                     let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
                     let mut ua = [0.0; 2];
                     let mut gu = [[0.0; 2]; 2];
-                    let mut vy = 0.0;
+                    let mut v = [0.0; 2];
                     for &k in fv.support(q) {
                         for a in 0..2 {
                             let cu = c(UX + a, k);
                             ua[a] += ca(UX + a, k) * phi[k];
                             gu[a][0] += cu * g[k][0];
                             gu[a][1] += cu * g[k][1];
+                            v[a] += c(VX + a, k) * phi[k];
                         }
-                        vy += c(VY, k) * phi[k];
                     }
-                    add_solid_point(&mut out, w, gu, vy, Some(initial_point(fv.point(q), ua)));
+                    let pt = fv.point(q);
+                    add_solid_point(&mut out, w, gu, v, pt[1], Some(initial_point(pt, ua)));
                 }
                 out
             },
         )
         .collect();
-    let mut s = [0.0; 5];
+    let mut s = [0.0; N_FUNCTIONALS];
     for v in &per_patch {
-        for i in 0..5 {
+        for i in 0..N_FUNCTIONALS {
             s[i] += v[i];
         }
     }
@@ -2330,6 +2363,9 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         vy_mean: if s[1] > 0.0 { s[2] / s[1] } else { f64::NAN },
         solid_stress: s[3].sqrt(),
         wall_stress: s[4],
+        kinetic_energy: s[5],
+        strain_energy: s[6],
+        potential_energy: s[7],
         gap: gap(dofs, &xa, &solid),
         n_dofs: dofs.n_dofs(),
         ..Default::default()
@@ -2771,7 +2807,9 @@ pub struct PlotRun<'a> {
 
 /// Writes the time-series plots (the Fig. 6.6/6.7 analogues) into `dir`:
 /// `falling_ball_{jv,vy_mean,volume,mass,gap,wall_stress,solid_stress}.png`, with the contact
-/// (C) and bounce (B) of the first run marked. Returns the file names.
+/// (C) and bounce (B) of the first run marked, and `falling_ball_energy.png` (the solid's
+/// kinetic, strain and potential energy) if a run's series has the energies. Returns the file
+/// names.
 ///
 /// # Errors
 /// Output errors.
@@ -2836,6 +2874,50 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
             }
         }
         let name = format!("falling_ball_{key}.png");
+        write_line_plot(&dir.join(&name), &plot, (900, 560))?;
+        names.push(name);
+    }
+    // The solid's energy budget, for the runs whose series carry it (written since
+    // session 18): each run's K + W + P, the first one's parts as well.
+    let with_energy: Vec<&PlotRun> = runs
+        .iter()
+        .filter(|r| r.rows.iter().any(|row| row.potential_energy != 0.0))
+        .collect();
+    if let Some(first) = with_energy.first() {
+        let mut plot = LinePlot {
+            title: "energy of the solid: kinetic K, strain W, weight P (above the bottom)".into(),
+            x_label: "t (s)".into(),
+            y_label: "J/m".into(),
+            ..Default::default()
+        };
+        for run in &with_energy {
+            plot.series.push(Series {
+                label: format!("{}: K + W + P", run.label),
+                points: run
+                    .rows
+                    .iter()
+                    .map(|r| (r.t, r.kinetic_energy + r.strain_energy + r.potential_energy))
+                    .collect(),
+                style: SeriesStyle::Line,
+            });
+        }
+        type Part = (&'static str, fn(&StepRow) -> f64);
+        let parts: [Part; 3] = [
+            ("K", |r| r.kinetic_energy),
+            ("W", |r| r.strain_energy),
+            ("P", |r| r.potential_energy),
+        ];
+        for (part, get) in parts {
+            plot.series.push(Series {
+                label: format!("{}: {part}", first.label),
+                points: first.rows.iter().map(|r| (r.t, get(r))).collect(),
+                style: SeriesStyle::Dashed,
+            });
+        }
+        if let Some(c) = first.result.contact {
+            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
+        }
+        let name = "falling_ball_energy.png".to_string();
         write_line_plot(&dir.join(&name), &plot, (900, 560))?;
         names.push(name);
     }
@@ -3425,6 +3507,41 @@ mod tests {
         assert!((row.volume - vol).abs() < 2e-3 * vol, "{}", row.volume);
         assert!((row.gap - 0.6).abs() < 1e-12, "{}", row.gap);
         assert_eq!(row.jv, 0.0);
+        // Energies: at rest only the weight's, m γ_s (y_c + 1) with the centre at y_c = 0.
+        let m = exact_mass(&p);
+        assert_eq!((row.kinetic_energy, row.strain_energy), (0.0, 0.0));
+        let pot = m * p.fsi.gravity;
+        assert!(
+            (row.potential_energy - pot).abs() < 2e-3 * pot,
+            "{}",
+            row.potential_energy
+        );
+        // A uniform velocity: ½ m |v|²; a uniform dilation F̂ = s I about the centre (the
+        // ball of radius s r): St. Venant–Kirchhoff's ½ (μ + λ)(s² − 1)² per reference area.
+        let nf = st.dofs.n_fields();
+        let s_dil = 1.05;
+        let mut x = st.x.clone();
+        for i in 0..st.dofs.n_nodes() {
+            let q = st.dofs.node_point(i);
+            x[i * nf + VX] = 0.3;
+            x[i * nf + VY] = -0.5;
+            x[i * nf + UX] = (1.0 - 1.0 / s_dil) * q[0];
+            x[i * nf + UY] = (1.0 - 1.0 / s_dil) * q[1];
+        }
+        let row = functionals(&p, &st.dofs, &x);
+        let kin = 0.5 * m * (0.3f64.powi(2) + 0.5f64.powi(2));
+        assert!(
+            (row.kinetic_energy - kin).abs() < 5e-3 * kin,
+            "{}",
+            row.kinetic_energy
+        );
+        let w = 0.5 * (p.fsi.mu_s + p.fsi.lambda_s) * (s_dil * s_dil - 1.0).powi(2);
+        let strain = w * vol;
+        assert!(
+            (row.strain_energy - strain).abs() < 5e-3 * strain,
+            "{} against {strain}",
+            row.strain_energy
+        );
     }
 
     #[test]
