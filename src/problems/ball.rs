@@ -2884,8 +2884,20 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         .filter(|r| r.rows.iter().any(|row| row.potential_energy != 0.0))
         .collect();
     if let Some(first) = with_energy.first() {
+        // Single steps with a few extreme quadrature points give spikes of W (up to 20× the
+        // start's energy on h = 2^-4); the plot clips at 1.2× the largest energy at rest.
+        let clip = 1.2
+            * with_energy
+                .iter()
+                .filter_map(|r| r.rows.first())
+                .map(|r| r.kinetic_energy + r.strain_energy + r.potential_energy)
+                .fold(0.0, f64::max);
+        let clipped = |v: f64| v.min(clip);
         let mut plot = LinePlot {
-            title: "energy of the solid: kinetic K, strain W, weight P (above the bottom)".into(),
+            title: format!(
+                "energy of the solid: kinetic K, strain W, weight P (above the bottom); \
+                 clipped at {clip:.0}"
+            ),
             x_label: "t (s)".into(),
             y_label: "J/m".into(),
             ..Default::default()
@@ -2896,7 +2908,12 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
                 points: run
                     .rows
                     .iter()
-                    .map(|r| (r.t, r.kinetic_energy + r.strain_energy + r.potential_energy))
+                    .map(|r| {
+                        (
+                            r.t,
+                            clipped(r.kinetic_energy + r.strain_energy + r.potential_energy),
+                        )
+                    })
                     .collect(),
                 style: SeriesStyle::Line,
             });
@@ -2910,7 +2927,7 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         for (part, get) in parts {
             plot.series.push(Series {
                 label: format!("{}: {part}", first.label),
-                points: first.rows.iter().map(|r| (r.t, get(r))).collect(),
+                points: first.rows.iter().map(|r| (r.t, clipped(get(r)))).collect(),
                 style: SeriesStyle::Dashed,
             });
         }
