@@ -340,9 +340,8 @@ pub struct BallParams {
     #[serde(default)]
     pub linearized_transfer: bool,
     /// The first Newton iterate of a step: `2 Uⁿ⁻¹ − Uⁿ⁻²` (linear extrapolation in time)
-    /// instead of `Uⁿ⁻¹`. Off by default (the calibration and the records use `Uⁿ⁻¹`); the
-    /// extrapolated guess of a phase-changing node can start Newton further away. `false` in
-    /// files written before it existed.
+    /// instead of `Uⁿ⁻¹`. Off by default (the calibration and the records use `Uⁿ⁻¹`). `false`
+    /// in files written before it existed.
     #[serde(default)]
     pub linear_predictor: bool,
 }
