@@ -120,6 +120,11 @@ fn ball_newton_failure_keeps_the_series() {
 
 #[test]
 fn bad_ball_input_is_named_before_anything_runs() {
+    assert_refused(
+        &["ball", "--solid-det-min", "1.5"],
+        &["solid-det-min", "(0, 1)"],
+    );
+    assert_refused(&["ball", "--solid-det-min", "0"], &["solid-det-min"]);
     assert_refused(&["ball", "--dt", "0"], &["dt"]);
     assert_refused(&["ball", "--dt", "-0.01"], &["dt"]);
     assert_refused(

@@ -181,6 +181,11 @@ pub struct BallArgs {
     /// (`FsiParams::fold_clamp`), instead of switching such points to fluid.
     #[arg(long)]
     pub fold_clamp: bool,
+    /// The `J` guard `d` (`FsiParams::solid_det_min`): points of the IPS solid with
+    /// `J = det(I − ∇u)` outside `[d, 1/d]` are fluid, or with `--fold-clamp` the bound of the
+    /// saturated principal stretches (`√d … 1/√d`). Must lie in (0, 1).
+    #[arg(long, value_name = "D", default_value_t = eulerfsi::physics::fully_eulerian::default_solid_det_min())]
+    pub solid_det_min: f64,
     /// Continue from the checkpoint in the output directory (same options required).
     #[arg(long)]
     pub resume: bool,
@@ -262,6 +267,7 @@ impl BallArgs {
         p.linearized_transfer = self.linearized_transfer;
         p.linear_predictor = self.linear_predictor;
         p.fsi.fold_clamp = self.fold_clamp;
+        p.fsi.solid_det_min = self.solid_det_min;
         p
     }
 }
@@ -546,6 +552,7 @@ mod tests {
             linearized_transfer: false,
             linear_predictor: false,
             fold_clamp: false,
+            solid_det_min: eulerfsi::physics::fully_eulerian::default_solid_det_min(),
             resume: false,
             vtu_every: 10,
         };
