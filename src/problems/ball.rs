@@ -630,6 +630,13 @@ pub struct StepRow {
     pub seconds: f64,
 }
 
+impl StepRow {
+    /// The solid's energy `K + W + P` (kinetic, strain, weight; see the fields).
+    pub fn solid_energy(&self) -> f64 {
+        self.kinetic_energy + self.strain_energy + self.potential_energy
+    }
+}
+
 /// A turning point of `J_v`, refined by the parabola through the extreme sample and its
 /// neighbours.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -1293,19 +1300,17 @@ fn locate_singular_column(e: Error, dofs: &DofHandler, x: &[f64]) -> Error {
     let Error::LinearSolver { solver, reason } = e else {
         return e;
     };
+    let nf = dofs.n_fields();
     let Some(col) = reason
         .split("column ")
         .nth(1)
         .and_then(|t| t.split(|c: char| !c.is_ascii_digit()).next())
         .and_then(|t| t.parse::<usize>().ok())
+        .filter(|&c| c / nf < dofs.n_nodes())
     else {
         return Error::LinearSolver { solver, reason };
     };
-    let nf = dofs.n_fields();
     let node = col / nf;
-    if node >= dofs.n_nodes() {
-        return Error::LinearSolver { solver, reason };
-    }
     let p = dofs.node_point(node);
     let u = [x[node * nf + UX], x[node * nf + UY]];
     let xi = initial_point(p, u);
@@ -2889,7 +2894,7 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
             * with_energy
                 .iter()
                 .filter_map(|r| r.rows.first())
-                .map(|r| r.kinetic_energy + r.strain_energy + r.potential_energy)
+                .map(StepRow::solid_energy)
                 .fold(0.0, f64::max);
         let clipped = |v: f64| v.min(clip);
         let mut plot = LinePlot {
@@ -2907,12 +2912,7 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
                 points: run
                     .rows
                     .iter()
-                    .map(|r| {
-                        (
-                            r.t,
-                            clipped(r.kinetic_energy + r.strain_energy + r.potential_energy),
-                        )
-                    })
+                    .map(|r| (r.t, clipped(r.solid_energy())))
                     .collect(),
                 style: SeriesStyle::Line,
             });
