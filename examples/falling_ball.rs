@@ -125,6 +125,10 @@ struct Args {
     /// (`BallParams::moved_node_transfer`).
     #[arg(long)]
     moved_node_transfer: bool,
+    /// How the transfer evaluates the old solution (`BallParams::transfer_eval`): q1, q2-velocity
+    /// (the patch's biquadratic interpolant for the velocity) or q2 (for every field)
+    #[arg(long, default_value = "q1")]
+    transfer_eval: eulerfsi::problems::ball::TransferEval,
     /// The transfer recomputed at every Newton iterate with its derivative in the Jacobian
     /// (`BallParams::newton_transfer`).
     #[arg(long)]
@@ -216,6 +220,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.functional_depth = args.functional_depth;
                 p.functionals_on_modified = args.functionals_on_modified;
                 p.moved_node_transfer = args.moved_node_transfer;
+                p.transfer_eval = args.transfer_eval;
                 p.newton_transfer = args.newton_transfer;
                 p.newton_geometry = args.newton_geometry;
                 p.linearized_transfer = args.linearized_transfer;
@@ -406,6 +411,7 @@ fn is_benchmark_configuration(p: &BallParams) -> bool {
         && p.fix_u_bottom == d.fix_u_bottom
         && p.bottom_free_slip == d.bottom_free_slip
         && p.moved_node_transfer == d.moved_node_transfer
+        && p.transfer_eval == d.transfer_eval
         && p.newton_transfer == d.newton_transfer
         && p.newton_geometry == d.newton_geometry
         && p.linearized_transfer == d.linearized_transfer

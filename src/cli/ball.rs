@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 use eulerfsi::error::Error;
 use eulerfsi::output::record::{CycleRecord, RecordWriter, RECORD_FILE, SERIES_FILE};
 use eulerfsi::output::vtu::write_pvd;
-use eulerfsi::problems::ball::{self, BallParams, BallResult, MeshMode, PlotRun};
+use eulerfsi::problems::ball::{self, BallParams, BallResult, MeshMode, PlotRun, TransferEval};
 
 use super::progress::Progress;
 use super::summary::{seconds, Table};
@@ -160,6 +160,11 @@ pub struct BallArgs {
     /// state evaluated by its own P1/Q1 functions (`BallParams::moved_node_transfer`).
     #[arg(long)]
     pub moved_node_transfer: bool,
+    /// How the transfer evaluates the old solution at the transferred points
+    /// (`BallParams::transfer_eval`): q1, q2-velocity (the patch's biquadratic interpolant for
+    /// the velocity) or q2 (for every field).
+    #[arg(long, value_name = "EVAL", default_value = "q1")]
+    pub transfer_eval: TransferEval,
     /// Recompute the old solution's transfer at every Newton iterate, with its derivative in
     /// the Jacobian (`BallParams::newton_transfer`).
     #[arg(long)]
@@ -262,6 +267,7 @@ impl BallArgs {
         p.functional_depth = self.functional_depth;
         p.functionals_on_modified = self.functionals_on_modified;
         p.moved_node_transfer = self.moved_node_transfer;
+        p.transfer_eval = self.transfer_eval;
         p.newton_transfer = self.newton_transfer;
         p.newton_geometry = self.newton_geometry;
         p.linearized_transfer = self.linearized_transfer;
@@ -547,6 +553,7 @@ mod tests {
             functional_depth: BallParams::default().functional_depth,
             functionals_on_modified: false,
             moved_node_transfer: false,
+            transfer_eval: TransferEval::Q1,
             newton_transfer: false,
             newton_geometry: false,
             linearized_transfer: false,

@@ -8,6 +8,7 @@
 //! along the Initial Point Set map, seed §6.3).
 
 use super::dofs::DofHandler;
+use super::element::FeQ;
 use super::values::inverse_map;
 use crate::assembly::norms::PointLocation;
 use crate::mesh::forest::MAX_LEVEL;
@@ -21,6 +22,8 @@ pub struct PointLocator<'a> {
     cells: FxHashMap<CellId, usize>,
     root_boxes: Vec<([f64; 2], [f64; 2])>,
     levels: (u8, u8),
+    /// The element evaluating each field (see [`Self::with_evaluation`]).
+    evaluation: Vec<FeQ>,
 }
 
 impl<'a> PointLocator<'a> {
@@ -62,7 +65,30 @@ impl<'a> PointLocator<'a> {
             cells,
             root_boxes,
             levels: mesh.level_range(),
+            evaluation: vec![dofs.fe(); dofs.n_fields()],
         }
+    }
+
+    /// Evaluate fields ([`Self::evaluate_into`], [`Self::gradient_into`]) with the shape
+    /// functions of `fe` on the patch's nine nodes instead of the dof handler's element: with
+    /// [`FeQ::Q2`] on Q1 fields, the patch's biquadratic interpolant of the nodal values (a
+    /// higher-order reconstruction; it reproduces quadratics, Q1 only linears).
+    pub fn with_evaluation(mut self, fe: FeQ) -> Self {
+        self.evaluation.fill(fe);
+        self
+    }
+
+    /// [`Self::with_evaluation`] for the listed fields only.
+    pub fn with_field_evaluation(mut self, fields: &[usize], fe: FeQ) -> Self {
+        for &f in fields {
+            self.evaluation[f] = fe;
+        }
+        self
+    }
+
+    /// Shape values and reference gradients of both elements at `r` (Q1, Q2).
+    fn shapes(r: [f64; 2]) -> [([f64; 9], [[f64; 2]; 9]); 2] {
+        [FeQ::Q1.shape(r), FeQ::Q2.shape(r)]
     }
 
     /// The patch containing `x` and the reference coordinates of `x` in it; `None` outside the
@@ -127,9 +153,10 @@ impl<'a> PointLocator<'a> {
     /// Values of all fields of `x` (constraints distributed) at a located point, into `out`.
     pub fn evaluate_into(&self, x: &[f64], at: &PointLocation, out: &mut [f64]) {
         let nf = self.dofs.n_fields();
-        let (v, _) = self.dofs.fe().shape(at.reference);
+        let sh = Self::shapes(at.reference);
         let nodes = self.dofs.patch_nodes(at.patch);
         for (f, o) in out.iter_mut().enumerate().take(nf) {
+            let v = &sh[self.evaluation[f].degree() - 1].0;
             *o = (0..9).map(|k| v[k] * x[nodes[k] * nf + f]).sum();
         }
     }
@@ -138,7 +165,9 @@ impl<'a> PointLocator<'a> {
     /// gradient of field `f`; on Q1 patches the gradient of the cell containing the point).
     pub fn gradient_into(&self, x: &[f64], at: &PointLocation, out: &mut [[f64; 2]]) {
         let nf = self.dofs.n_fields();
-        let (_, dv) = self.dofs.fe().shape(at.reference);
+        let sh = Self::shapes(at.reference);
+        // The patch map is the dof handler's element's.
+        let dv = &sh[self.dofs.fe().degree() - 1].1;
         let pts = self.dofs.patch_points(at.patch);
         let nodes = self.dofs.patch_nodes(at.patch);
         // Map Jacobian J[r][c] = ∂x_r/∂ξ_c and its inverse transpose.
@@ -156,6 +185,7 @@ impl<'a> PointLocator<'a> {
             [-j[0][1] / det, j[0][0] / det],
         ];
         for (f, o) in out.iter_mut().enumerate().take(nf) {
+            let dv = &sh[self.evaluation[f].degree() - 1].1;
             let mut gr = [0.0; 2];
             for k in 0..9 {
                 let xv = x[nodes[k] * nf + f];

@@ -296,6 +296,10 @@ pub struct BallParams {
     /// explicit part. `false` in files written before it existed.
     #[serde(default)]
     pub moved_node_transfer: bool,
+    /// How the old solution is evaluated at the transferred points ([`TransferEval`]; `Q1` in
+    /// files written before it existed).
+    #[serde(default)]
+    pub transfer_eval: TransferEval,
     /// The transfer as a function of the Newton iterate, with its derivative in the Jacobian
     /// ([`transferred_old_with_derivative`], [`TimeTerms::old_derivative`]): each frozen-domain solve is
     /// then Newton's method for the step with the IPS map implicit. `false` (the default): the
@@ -404,6 +408,7 @@ impl Default for BallParams {
             functional_depth: 3,
             functionals_on_modified: false,
             moved_node_transfer: false,
+            transfer_eval: TransferEval::Q1,
             newton_transfer: false,
             newton_geometry: false,
             linearized_transfer: false,
@@ -563,9 +568,53 @@ impl BallParams {
         Ok(())
     }
 
+    /// The point locator of the old solution's transfer on `mesh` ([`Self::transfer_eval`]).
+    pub fn locator<'a>(&self, mesh: &'a QuadMesh, dofs: &'a DofHandler) -> PointLocator<'a> {
+        let l = PointLocator::new(mesh, dofs);
+        match self.transfer_eval {
+            TransferEval::Q1 => l,
+            TransferEval::Q2Velocity => l.with_field_evaluation(&[VX, VY], FeQ::Q2),
+            TransferEval::Q2 => l.with_evaluation(FeQ::Q2),
+        }
+    }
+
     /// The finest mesh size `h = 2^{-refinements}`.
     pub fn h(&self) -> f64 {
         0.5f64.powi(i32::from(self.refinements))
+    }
+}
+
+/// How the transfer evaluates the old solution `U^{n−1}` at the points `x_i − u^n_i + u^{n−1}_i`
+/// ([`BallParams::transfer_eval`], [`PointLocator::with_evaluation`]).
+///
+/// The nodal transfer re-interpolates the shifted old state in Q1 every step: a
+/// semi-Lagrangian step, which with Q1 evaluation damps like a viscosity
+/// `≈ h |w| (1 − |w| k / h) / 2` (`w` the frame velocity); the patch's biquadratic interpolant of
+/// the nodal values damps at fourth order in `h` (test
+/// `transfer_damping_is_second_order_with_q1_and_fourth_with_q2`), but overshoots at the
+/// interface, where the fields have kinks.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TransferEval {
+    /// Q1 on the cell containing the point (the default).
+    #[default]
+    Q1,
+    /// The patch's biquadratic interpolant for the velocity, Q1 for pressure and deformation
+    /// (the interface position stays Q1-interpolated).
+    Q2Velocity,
+    /// The patch's biquadratic interpolant for every field.
+    Q2,
+}
+
+impl std::str::FromStr for TransferEval {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "q1" => Ok(Self::Q1),
+            "q2-velocity" => Ok(Self::Q2Velocity),
+            "q2" => Ok(Self::Q2),
+            _ => Err(format!("expected q1, q2-velocity or q2, got '{s}'")),
+        }
     }
 }
 
@@ -603,6 +652,35 @@ pub struct StepRow {
     /// Potential energy of the solid's weight above the bottom, `∫_S J ρ̂_s γ_s (y + 1)`.
     #[serde(default)]
     pub potential_energy: f64,
+    /// Kinetic energy of the fluid, `∫_F ½ ρ_f |v|²` (0 in files written before it existed;
+    /// also the next three).
+    #[serde(default)]
+    pub fluid_kinetic_energy: f64,
+    /// Viscous dissipation rate of the fluid, `∫_F 2 ρ_f ν_f ε(v):ε(v)` (W/m).
+    #[serde(default)]
+    pub viscous_dissipation: f64,
+    /// Power of the pressure on the discrete divergence, `−∫_F p div v` (W/m): zero for a
+    /// divergence-free velocity; testing the continuity rows with `p` makes it
+    /// `s_F(p, p) + α_p ‖∇p‖²_S ≥ 0` at a converged state, the energy the pressure
+    /// stabilization takes (the leak of the unresolved film).
+    #[serde(default)]
+    pub pressure_power: f64,
+    /// Energy flux out through the open boundaries,
+    /// `∫_{Γ_out} ½ ρ_f |v|² v·n − ρ_f ν_f (∇vᵀ n)·v` (W/m; the do-nothing traction
+    /// `ρ_f ν_f ∂_n v − p n` does no work, the rest of `σ_f n` does).
+    #[serde(default)]
+    pub outflow_power: f64,
+    /// Kinetic energy (solid and fluid) the step's nodal transfer takes away:
+    /// `(K + K_f)(U^{n−1}) − (K + K_f)(Û^{n−1})`, `Û^{n−1} = U^{n−1}∘T_n^{−1}` at the nodes
+    /// ([`transferred_old_nodal`] at the converged state; J/m in the step; for a step split into
+    /// sub-steps, the transfer over the whole step). 0 in files written before it existed; also
+    /// the next.
+    #[serde(default)]
+    pub transfer_loss: f64,
+    /// Backward Euler's numerical dissipation in the step: `(K + K_f)` of `v^n − Û^{n−1}` (the
+    /// remainder of `(v^n − v̂)·v^n = ½|v^n|² − ½|v̂|² + ½|v^n − v̂|²`; J/m in the step).
+    #[serde(default)]
+    pub euler_loss: f64,
     /// Distance between the lowest point of the ball and the bottom.
     pub gap: f64,
     /// Newton iterations of the step (summed over sub-steps).
@@ -634,6 +712,23 @@ impl StepRow {
     /// The solid's energy `K + W + P` (kinetic, strain, weight; see the fields).
     pub fn solid_energy(&self) -> f64 {
         self.kinetic_energy + self.strain_energy + self.potential_energy
+    }
+
+    /// The solid's energy and the fluid's kinetic energy, `K + W + P + K_f`.
+    pub fn total_energy(&self) -> f64 {
+        self.solid_energy() + self.fluid_kinetic_energy
+    }
+
+    /// The kinetic energy of the state, solid and fluid (`K + K_f`).
+    pub fn kinetic_total(&self) -> f64 {
+        self.kinetic_energy + self.fluid_kinetic_energy
+    }
+
+    /// The rate at which the fluid's terms take energy out of `K + W + P + K_f`: viscous
+    /// dissipation, the pressure's power on the discrete divergence and the open boundaries'
+    /// flux.
+    pub fn fluid_loss_rate(&self) -> f64 {
+        self.viscous_dissipation + self.pressure_power + self.outflow_power
     }
 }
 
@@ -1643,7 +1738,7 @@ impl<'p> Ball<'p> {
     /// `‖R_load‖`: the residual of the resting ball under gravity (step `dt`).
     fn load_residual(&self, st: &BallState) -> Result<f64> {
         let assembler = Assembler::new(&st.dofs);
-        let locator = PointLocator::new(&st.mesh, &st.dofs);
+        let locator = self.params.locator(&st.mesh, &st.dofs);
         let kernel = self.kernel();
         let sys = StepSystem {
             assembler: &assembler,
@@ -1674,7 +1769,7 @@ impl<'p> Ball<'p> {
         depth: u32,
     ) -> Result<(Vec<f64>, usize, usize, f64, usize, usize)> {
         let assembler = Assembler::new(&st.dofs);
-        let locator = PointLocator::new(&st.mesh, &st.dofs);
+        let locator = self.params.locator(&st.mesh, &st.dofs);
         let mut x = guess;
         st.cons.distribute(&mut x);
         let mut lu = self.lu.borrow_mut();
@@ -2200,10 +2295,12 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
 }
 
 /// Slots of the per-patch sums in [`functionals`].
-const N_FUNCTIONALS: usize = 8;
+const N_FUNCTIONALS: usize = 12;
 
-/// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs), and the
-/// solid's kinetic, strain and potential energy.
+/// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs), the
+/// solid's kinetic, strain and potential energy, and the fluid's kinetic energy, dissipation
+/// and boundary flux ([`StepRow`]). Every quadrature point is solid or fluid by the same test,
+/// so the two parts cover `Ω` once.
 pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow {
     let xa = wall_affiliation(params, dofs, x);
     let solid = falling_ball();
@@ -2224,7 +2321,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     // One quadrature point (weight `w`, `∇u`, `v`, height `y`) of the solid functionals; with
     // an initial point it counts only if that lies in `Ŝ`. Inverted points (`J ≤ 0`) are not
     // solid. Slots: mass, volume, ∫v_y, ∫σ:σ, (wall stress), kinetic, strain and potential
-    // energy.
+    // energy. Returns whether the point is solid.
     let add_solid_point = |out: &mut [f64; N_FUNCTIONALS],
                            w: f64,
                            gu: [[f64; 2]; 2],
@@ -2234,7 +2331,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
         let j = jacobian_det(&gm);
         if !(j > 0.0) || big_x.is_some_and(|p| !solid.contains(p)) {
-            return;
+            return false;
         }
         let sigma = law.stress(&gm);
         let rho = j * fsi.rho_s;
@@ -2245,7 +2342,24 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         out[5] += w * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
         out[6] += w * j * law.energy(&gm);
         out[7] += w * rho * fsi.gravity * (y + 1.0);
+        true
     };
+    let mu_f = fsi.rho_f * fsi.nu_f;
+    // One fluid point (`∇v`, `v`, `p`). Slots: kinetic energy, viscous dissipation, pressure
+    // power (the open boundaries' flux, slot 11, is added per face).
+    let add_fluid_point =
+        |out: &mut [f64; N_FUNCTIONALS], w: f64, gv: [[f64; 2]; 2], v: [f64; 2], p: f64| {
+            let mut eps2 = 0.0;
+            for a in 0..2 {
+                for b in 0..2 {
+                    let e = 0.5 * (gv[a][b] + gv[b][a]);
+                    eps2 += e * e;
+                }
+            }
+            out[8] += w * 0.5 * fsi.rho_f * (v[0] * v[0] + v[1] * v[1]);
+            out[9] += w * 2.0 * mu_f * eps2;
+            out[10] -= w * p * (gv[0][0] + gv[1][1]);
+        };
     // Per patch: the slots of `add_solid_point`, the wall stress in slot 4.
     let per_patch: Vec<[f64; N_FUNCTIONALS]> = (0..dofs.n_patches())
         .into_par_iter()
@@ -2285,7 +2399,6 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                             }
                             pr += c(P, k) * phi[k];
                         }
-                        let mu_f = fsi.rho_f * fsi.nu_f;
                         let mut snn = 0.0;
                         for a in 0..2 {
                             for b in 0..2 {
@@ -2297,35 +2410,70 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                         out[4] += w * snn;
                     }
                 }
+                // The open boundaries' energy flux (slot 11).
+                for f in 0..4 {
+                    if !fsi.outflow_ids.contains(&dofs.patch_face_ids(p)[f]) {
+                        continue;
+                    }
+                    face.reinit(&nodes, f);
+                    for q in 0..face.n_points() {
+                        let (phi, g, w, nrm) =
+                            (face.values(q), face.grads(q), face.jxw(q), face.normal(q));
+                        let mut gv = [[0.0; 2]; 2];
+                        let mut v = [0.0; 2];
+                        for k in 0..N_NODES {
+                            for a in 0..2 {
+                                v[a] += c(VX + a, k) * phi[k];
+                                for b in 0..2 {
+                                    gv[a][b] += c(VX + a, k) * g[k][b];
+                                }
+                            }
+                        }
+                        let vn = v[0] * nrm[0] + v[1] * nrm[1];
+                        // (∇vᵀ n)·v = Σ_a Σ_b ∂_a v_b n_b v_a.
+                        let mut gtn_v = 0.0;
+                        for a in 0..2 {
+                            for b in 0..2 {
+                                gtn_v += gv[b][a] * nrm[b] * v[a];
+                            }
+                        }
+                        out[11] +=
+                            w * (0.5 * fsi.rho_f * (v[0] * v[0] + v[1] * v[1]) * vn - mu_f * gtn_v);
+                    }
+                }
                 if let Some(m) = modified
                     .as_ref()
                     .and_then(|m| m[p].as_ref())
                     .filter(|m| m.resolved)
                 {
-                    for t in m.triangles.iter().filter(|t| t.solid) {
+                    for t in &m.triangles {
                         let pts = t.nodes.map(|k| m.nodes[k]);
                         let area = 0.5
                             * ((pts[1][0] - pts[0][0]) * (pts[2][1] - pts[0][1])
                                 - (pts[2][0] - pts[0][0]) * (pts[1][1] - pts[0][1]));
                         let grads = crate::ips::modified::barycentric_gradients(pts);
                         let mut gu = [[0.0; 2]; 2];
+                        let mut gv = [[0.0; 2]; 2];
                         let mut v = [0.0; 2];
+                        let mut pr = 0.0;
                         for (l, &k) in t.nodes.iter().enumerate() {
                             for a in 0..2 {
-                                gu[a][0] += c(UX + a, k) * grads[l][0];
-                                gu[a][1] += c(UX + a, k) * grads[l][1];
+                                for b in 0..2 {
+                                    gu[a][b] += c(UX + a, k) * grads[l][b];
+                                    gv[a][b] += c(VX + a, k) * grads[l][b];
+                                }
                                 v[a] += c(VX + a, k) / 3.0;
                             }
+                            pr += c(P, k) / 3.0;
                         }
                         let y = (pts[0][1] + pts[1][1] + pts[2][1]) / 3.0;
-                        add_solid_point(&mut out, area, gu, v, y, None);
+                        if !(t.solid && add_solid_point(&mut out, area, gu, v, y, None)) {
+                            add_fluid_point(&mut out, area, gv, v, pr);
+                        }
                     }
                     return out;
                 }
                 let kind = sampler.classify(&solid, &nodes, &u18);
-                if kind == PatchAffiliation::Fluid {
-                    return out;
-                }
                 let fv = if kind == PatchAffiliation::Cut {
                     cut_fv
                 } else {
@@ -2336,18 +2484,26 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                     let (phi, g, w) = (fv.values(q), fv.grads(q), fv.jxw(q));
                     let mut ua = [0.0; 2];
                     let mut gu = [[0.0; 2]; 2];
+                    let mut gv = [[0.0; 2]; 2];
                     let mut v = [0.0; 2];
+                    let mut pr = 0.0;
                     for &k in fv.support(q) {
                         for a in 0..2 {
-                            let cu = c(UX + a, k);
                             ua[a] += ca(UX + a, k) * phi[k];
-                            gu[a][0] += cu * g[k][0];
-                            gu[a][1] += cu * g[k][1];
+                            for b in 0..2 {
+                                gu[a][b] += c(UX + a, k) * g[k][b];
+                                gv[a][b] += c(VX + a, k) * g[k][b];
+                            }
                             v[a] += c(VX + a, k) * phi[k];
                         }
+                        pr += c(P, k) * phi[k];
                     }
                     let pt = fv.point(q);
-                    add_solid_point(&mut out, w, gu, v, pt[1], Some(initial_point(pt, ua)));
+                    let is_solid = kind != PatchAffiliation::Fluid
+                        && add_solid_point(&mut out, w, gu, v, pt[1], Some(initial_point(pt, ua)));
+                    if !is_solid {
+                        add_fluid_point(&mut out, w, gv, v, pr);
+                    }
                 }
                 out
             },
@@ -2370,10 +2526,40 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         kinetic_energy: s[5],
         strain_energy: s[6],
         potential_energy: s[7],
+        fluid_kinetic_energy: s[8],
+        viscous_dissipation: s[9],
+        pressure_power: s[10],
+        outflow_power: s[11],
         gap: gap(dofs, &xa, &solid),
         n_dofs: dofs.n_dofs(),
         ..Default::default()
     }
+}
+
+/// The step's [`StepRow::transfer_loss`] and [`StepRow::euler_loss`] for the old state
+/// `x_old` and the new state `x` on the same mesh (`dofs`, `locator`).
+pub fn transfer_losses(
+    params: &BallParams,
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x_old: &[f64],
+    x: &[f64],
+) -> (f64, f64) {
+    let moved = transferred_old_nodal(dofs, locator, x_old, x);
+    let before = functionals(params, dofs, x_old).kinetic_total();
+    let after = functionals(params, dofs, &moved).kinetic_total();
+    // v^n − v̂ on the new state's affiliation and density.
+    let nf = dofs.n_fields();
+    let mut diff = x.to_vec();
+    for i in 0..dofs.n_nodes() {
+        for f in [VX, VY] {
+            diff[i * nf + f] -= moved[i * nf + f];
+        }
+    }
+    (
+        before - after,
+        functionals(params, dofs, &diff).kinetic_total(),
+    )
 }
 
 /// Distance between the ball and the bottom: the lowest zero of the nodal level set
@@ -2614,10 +2800,16 @@ pub fn run(
                 break;
             }
         };
+        let (transfer_loss, euler_loss) = {
+            let locator = params.locator(&st.mesh, &st.dofs);
+            transfer_losses(params, &st.dofs, &locator, &st.x, &x_new)
+        };
         st.x_prev = Some(std::mem::replace(&mut st.x, x_new));
         st.step += 1;
         st.t = st.step as f64 * k;
         let mut row = functionals(params, &st.dofs, &st.x);
+        row.transfer_loss = transfer_loss;
+        row.euler_loss = euler_loss;
         row.step = st.step;
         row.t = st.t;
         row.k = k;
@@ -2937,7 +3129,122 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         write_line_plot(&dir.join(&name), &plot, (900, 560))?;
         names.push(name);
     }
+    // The whole budget, for the runs whose series carry the fluid's terms (since session 19).
+    let with_fluid: Vec<&PlotRun> = runs
+        .iter()
+        .filter(|r| r.rows.iter().any(|row| row.fluid_kinetic_energy != 0.0))
+        .collect();
+    if let Some(first) = with_fluid.first() {
+        // Clipped as the solid's energy plot (spikes of W).
+        let clip = 1.2
+            * with_fluid
+                .iter()
+                .filter_map(|r| r.rows.first())
+                .map(StepRow::solid_energy)
+                .fold(0.0, f64::max);
+        let clipped = |v: f64| v.min(clip);
+        let mut plot = LinePlot {
+            title: format!(
+                "energy budget: the parts and their sum, the balance; clipped at {clip:.0}"
+            ),
+            x_label: "t (s)".into(),
+            y_label: "J/m".into(),
+            ..Default::default()
+        };
+        for run in &with_fluid {
+            let budget = energy_budget(&run.rows);
+            plot.series.push(Series {
+                label: format!("{}: balance", run.label),
+                points: budget.iter().map(|b| (b.t, clipped(b.balance()))).collect(),
+                style: SeriesStyle::Line,
+            });
+        }
+        type Part = (&'static str, fn(&EnergyBudget) -> f64);
+        let parts: [Part; 7] = [
+            ("K + W + P", |b| b.solid),
+            ("K_f", |b| b.fluid_kinetic),
+            ("∫D", |b| b.viscous),
+            ("∫Π", |b| b.pressure),
+            ("∫Φ", |b| b.outflow),
+            ("Σ transfer", |b| b.transfer),
+            ("Σ Euler", |b| b.euler),
+        ];
+        let budget = energy_budget(&first.rows);
+        for (part, get) in parts {
+            plot.series.push(Series {
+                label: format!("{}: {part}", first.label),
+                points: budget.iter().map(|b| (b.t, clipped(get(b)))).collect(),
+                style: SeriesStyle::Dashed,
+            });
+        }
+        if let Some(c) = first.result.contact {
+            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
+        }
+        let name = "falling_ball_energy_budget.png".to_string();
+        write_line_plot(&dir.join(&name), &plot, (900, 560))?;
+        names.push(name);
+    }
     Ok(names)
+}
+
+/// The energy budget at one step: the energies and the time integrals of the fluid's loss
+/// rates ([`StepRow::fluid_loss_rate`]), by the trapezoidal rule over the steps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct EnergyBudget {
+    /// Time.
+    pub t: f64,
+    /// The solid's `K + W + P`.
+    pub solid: f64,
+    /// The fluid's kinetic energy.
+    pub fluid_kinetic: f64,
+    /// `∫_0^t` viscous dissipation.
+    pub viscous: f64,
+    /// `∫_0^t` pressure power on the discrete divergence.
+    pub pressure: f64,
+    /// `∫_0^t` flux out through the open boundaries.
+    pub outflow: f64,
+    /// The transfer's kinetic energy losses summed over the steps ([`StepRow::transfer_loss`]).
+    pub transfer: f64,
+    /// Backward Euler's dissipation summed over the steps ([`StepRow::euler_loss`]).
+    pub euler: f64,
+}
+
+impl EnergyBudget {
+    /// `K + W + P + K_f + ∫(D + Π + Φ) + Σ transfer + Σ Euler`: the start's energy if every
+    /// loss were measured; its fall is the energy lost elsewhere (the material and strain
+    /// energy leaving the discrete solid, the solid's transfer of `u`).
+    pub fn balance(&self) -> f64 {
+        self.solid
+            + self.fluid_kinetic
+            + self.viscous
+            + self.pressure
+            + self.outflow
+            + self.transfer
+            + self.euler
+    }
+}
+
+/// [`EnergyBudget`] at every row (rows in time order).
+pub fn energy_budget(rows: &[StepRow]) -> Vec<EnergyBudget> {
+    let mut out: Vec<EnergyBudget> = Vec::with_capacity(rows.len());
+    for (i, r) in rows.iter().enumerate() {
+        let mut b = EnergyBudget {
+            t: r.t,
+            solid: r.solid_energy(),
+            fluid_kinetic: r.fluid_kinetic_energy,
+            ..Default::default()
+        };
+        if let (Some(prev), Some(pr)) = (out.last(), i.checked_sub(1).map(|j| &rows[j])) {
+            let dt = r.t - pr.t;
+            b.viscous = prev.viscous + 0.5 * dt * (pr.viscous_dissipation + r.viscous_dissipation);
+            b.pressure = prev.pressure + 0.5 * dt * (pr.pressure_power + r.pressure_power);
+            b.outflow = prev.outflow + 0.5 * dt * (pr.outflow_power + r.outflow_power);
+            b.transfer = prev.transfer + r.transfer_loss;
+            b.euler = prev.euler + r.euler_loss;
+        }
+        out.push(b);
+    }
+    out
 }
 
 #[cfg(test)]
@@ -3557,6 +3864,188 @@ mod tests {
             (row.strain_energy - strain).abs() < 5e-3 * strain,
             "{} against {strain}",
             row.strain_energy
+        );
+    }
+
+    #[test]
+    fn fluid_energy_terms_of_linear_fields() {
+        // Solid and fluid points partition Ω (their weights sum to its area 4), and on linear
+        // fields (interpolated exactly by Q1 on the unmodified mesh) the fluid's terms are the
+        // closed forms.
+        for on_modified in [false, true] {
+            let mut p = BallParams::default();
+            p.refinements = 3;
+            p.functionals_on_modified = on_modified;
+            let ball = Ball::new(&p).unwrap();
+            let st = ball.initial_state().unwrap();
+            let nf = st.dofs.n_fields();
+            let (rho, mu) = (p.fsi.rho_f, p.fsi.rho_f * p.fsi.nu_f);
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-10 * b.abs().max(1.0);
+            // Uniform v = (0.3, −0.5): K_f = ½ ρ |v|² |F|; the flux ½ ρ |v|² ∫ v·n = −½ ρ |v|²
+            // (the top's outflow −0.5 · 2; the sides' cancel), no dissipation.
+            let mut x = st.x.clone();
+            for i in 0..st.dofs.n_nodes() {
+                x[i * nf + VX] = 0.3;
+                x[i * nf + VY] = -0.5;
+            }
+            let row = functionals(&p, &st.dofs, &x);
+            let fluid_area = 4.0 - row.volume;
+            let v2 = 0.3f64.powi(2) + 0.5f64.powi(2);
+            assert!(
+                close(row.fluid_kinetic_energy, 0.5 * rho * v2 * fluid_area),
+                "{on_modified}: {} against {}",
+                row.fluid_kinetic_energy,
+                0.5 * rho * v2 * fluid_area
+            );
+            assert!(
+                close(row.outflow_power, -0.5 * rho * v2),
+                "{}",
+                row.outflow_power
+            );
+            assert!(close(row.viscous_dissipation, 0.0) && close(row.pressure_power, 0.0));
+            if on_modified {
+                // The modified patches' nodes are moved to the interface: a linear field
+                // sampled at the mesh nodes is not linear on their triangles.
+                continue;
+            }
+            // Straining flow v = a (x, −y): 2μ ε:ε = 4 μ a²; through the sides and the top
+            // ½ ρ ∫|v|² v·n = (4/3) ρ a³ and ∫(∇vᵀn)·v = 6 a².
+            let a = 0.2;
+            for i in 0..st.dofs.n_nodes() {
+                let q = st.dofs.node_point(i);
+                x[i * nf + VX] = a * q[0];
+                x[i * nf + VY] = -a * q[1];
+                x[i * nf + P] = 2.0;
+            }
+            let row = functionals(&p, &st.dofs, &x);
+            let d = 4.0 * mu * a * a * fluid_area;
+            assert!(
+                close(row.viscous_dissipation, d),
+                "{} against {d}",
+                row.viscous_dissipation
+            );
+            let flux = 4.0 / 3.0 * rho * a.powi(3) - 6.0 * mu * a * a;
+            assert!(
+                close(row.outflow_power, flux),
+                "{} against {flux}",
+                row.outflow_power
+            );
+            assert!(close(row.pressure_power, 0.0), "{}", row.pressure_power);
+            // Expansion v = (a x, 0) under p = 2: −∫_F p div v = −2 a |F|.
+            for i in 0..st.dofs.n_nodes() {
+                x[i * nf + VY] = 0.0;
+            }
+            let row = functionals(&p, &st.dofs, &x);
+            let pw = -2.0 * a * fluid_area;
+            assert!(
+                close(row.pressure_power, pw),
+                "{} against {pw}",
+                row.pressure_power
+            );
+        }
+    }
+
+    #[test]
+    fn transfer_damping_is_second_order_with_q1_and_fourth_with_q2() {
+        // A smooth velocity (vanishing to second order on ∂Ω, so the clamped boundary points
+        // do not matter) shifted by a third of a cell: the nodal transfer's loss of kinetic
+        // energy per step is Q1 interpolation's diffusion `∝ h²`; the patch's biquadratic
+        // interpolant damps at fourth order (measured, J/m per step at h = 2^-3, 2^-4, 2^-5:
+        // Q1 7.81, 2.05, 0.520, rates 1.93, 1.98; Q2 0.351, 0.0232, 0.00147, rates 3.92,
+        // 3.98). A uniform velocity change Δv at rest shows up as backward Euler's
+        // ½ ρ |Δv|² |Ω| alone.
+        let field = |q: [f64; 2]| {
+            let b = (1.0 - q[0] * q[0]).powi(2) * (1.0 - q[1] * q[1]).powi(2);
+            [b * (2.0 * q[0]).cos(), b * (1.5 * q[1] + 0.3).sin()]
+        };
+        let loss = |level: u8, q2: bool| {
+            let mut p = BallParams::default();
+            p.refinements = level;
+            p.transfer_eval = if q2 {
+                TransferEval::Q2
+            } else {
+                TransferEval::Q1
+            };
+            let ball = Ball::new(&p).unwrap();
+            let st = ball.initial_state().unwrap();
+            let nf = st.dofs.n_fields();
+            let h = p.h();
+            let mut x_old = st.x.clone();
+            for i in 0..st.dofs.n_nodes() {
+                let v = field(st.dofs.node_point(i));
+                x_old[i * nf + VX] = v[0];
+                x_old[i * nf + VY] = v[1];
+            }
+            let mut x = x_old.clone();
+            for i in 0..st.dofs.n_nodes() {
+                x[i * nf + UX] += 0.3 * h;
+                x[i * nf + UY] -= 0.2 * h;
+            }
+            let locator = p.locator(&st.mesh, &st.dofs);
+            transfer_losses(&p, &st.dofs, &locator, &x_old, &x)
+        };
+        let rate = |a: f64, b: f64| (a / b).log2();
+        let (q1_3, q1_4, q1_5) = (loss(3, false).0, loss(4, false).0, loss(5, false).0);
+        let (q2_3, q2_4, q2_5) = (loss(3, true).0, loss(4, true).0, loss(5, true).0);
+        let (r1, r2) = (rate(q1_4, q1_5), rate(q2_4, q2_5));
+        assert!(
+            q1_5 > 0.0 && (1.8..2.3).contains(&r1),
+            "Q1 losses {q1_3:.3e} {q1_4:.3e} {q1_5:.3e}, rate {r1:.2}"
+        );
+        assert!(
+            q2_5.abs() < 0.05 * q1_5 && r2 > 3.5,
+            "Q2 losses {q2_3:.3e} {q2_4:.3e} {q2_5:.3e}, rate {r2:.2}"
+        );
+        // At rest, a uniform velocity change: the transfer loses nothing.
+        let mut p = BallParams::default();
+        p.refinements = 3;
+        let ball = Ball::new(&p).unwrap();
+        let st = ball.initial_state().unwrap();
+        let nf = st.dofs.n_fields();
+        let mut x = st.x.clone();
+        for i in 0..st.dofs.n_nodes() {
+            x[i * nf + VY] = -0.1;
+        }
+        let locator = p.locator(&st.mesh, &st.dofs);
+        let (tl, el) = transfer_losses(&p, &st.dofs, &locator, &st.x, &x);
+        let e = 0.5 * p.fsi.rho_f * 0.01 * 4.0;
+        assert!(
+            tl.abs() < 1e-12 && (el - e).abs() < 1e-9 * e,
+            "{tl} {el} against {e}"
+        );
+    }
+
+    #[test]
+    fn energy_budget_integrates_the_loss_rates() {
+        // Energy moving from the solid into viscous dissipation at a linear rate 2 t, into the
+        // pressure and out of the fluid at rate 1 (trapezoidal rule exact for linear rates),
+        // per-step losses summed.
+        let rows: Vec<StepRow> = (0..=20)
+            .map(|i| {
+                let t = 0.05 * i as f64;
+                StepRow {
+                    t,
+                    potential_energy: 10.0 - t * t,
+                    viscous_dissipation: 2.0 * t,
+                    pressure_power: 1.0,
+                    fluid_kinetic_energy: -t,
+                    transfer_loss: if i > 0 { 0.5 } else { 0.0 },
+                    euler_loss: if i > 0 { 0.25 } else { 0.0 },
+                    ..Default::default()
+                }
+            })
+            .collect();
+        let b = energy_budget(&rows);
+        let last = b.last().unwrap();
+        assert!((last.viscous - 1.0).abs() < 1e-12, "{last:?}");
+        assert!((last.pressure - 1.0).abs() < 1e-12, "{last:?}");
+        assert!((last.transfer - 10.0).abs() < 1e-12 && (last.euler - 5.0).abs() < 1e-12);
+        // The solid's energy 10 − t², the fluid's −t, the rates 2t and 1, the per-step losses
+        // 0.5 and 0.25 (20 steps per second): the balance rises as 15 t.
+        assert!(
+            b.iter()
+                .all(|b| (b.balance() - 10.0 - 15.0 * b.t).abs() < 1e-9),
+            "{b:?}"
         );
     }
 
