@@ -126,7 +126,8 @@ struct Args {
     #[arg(long)]
     moved_node_transfer: bool,
     /// How the transfer evaluates the old solution (`BallParams::transfer_eval`): q1, q2-velocity
-    /// (the patch's biquadratic interpolant for the velocity) or q2 (for every field)
+    /// (the patch's biquadratic interpolant for the velocity), q2 (for every field) or
+    /// q2-off-interface (every field, Q1 on the patches the old interface cuts)
     #[arg(long, default_value = "q1")]
     transfer_eval: eulerfsi::problems::ball::TransferEval,
     /// The transfer recomputed at every Newton iterate with its derivative in the Jacobian

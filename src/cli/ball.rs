@@ -162,7 +162,8 @@ pub struct BallArgs {
     pub moved_node_transfer: bool,
     /// How the transfer evaluates the old solution at the transferred points
     /// (`BallParams::transfer_eval`): q1, q2-velocity (the patch's biquadratic interpolant for
-    /// the velocity) or q2 (for every field).
+    /// the velocity), q2 (for every field) or q2-off-interface (every field, Q1 on the patches
+    /// the old interface cuts).
     #[arg(long, value_name = "EVAL", default_value = "q1")]
     pub transfer_eval: TransferEval,
     /// Recompute the old solution's transfer at every Newton iterate, with its derivative in

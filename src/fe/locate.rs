@@ -24,6 +24,9 @@ pub struct PointLocator<'a> {
     levels: (u8, u8),
     /// The element evaluating each field (see [`Self::with_evaluation`]).
     evaluation: Vec<FeQ>,
+    /// Patches evaluated by the dof handler's element whatever [`Self::evaluation`] says
+    /// (empty: none; [`Self::with_native_patches`]).
+    native: Vec<bool>,
 }
 
 impl<'a> PointLocator<'a> {
@@ -66,6 +69,7 @@ impl<'a> PointLocator<'a> {
             root_boxes,
             levels: mesh.level_range(),
             evaluation: vec![dofs.fe(); dofs.n_fields()],
+            native: Vec::new(),
         }
     }
 
@@ -84,6 +88,22 @@ impl<'a> PointLocator<'a> {
             self.evaluation[f] = fe;
         }
         self
+    }
+
+    /// Evaluate on the patches with `native[p]` by the dof handler's element (e.g. the patches
+    /// an interface cuts, where a biquadratic interpolant of kinked fields overshoots).
+    pub fn with_native_patches(mut self, native: Vec<bool>) -> Self {
+        self.native = native;
+        self
+    }
+
+    /// The element evaluating field `f` at a point of patch `p`.
+    fn element(&self, f: usize, p: usize) -> FeQ {
+        if self.native.get(p).copied().unwrap_or(false) {
+            self.dofs.fe()
+        } else {
+            self.evaluation[f]
+        }
     }
 
     /// Shape values and reference gradients of both elements at `r` (Q1, Q2).
@@ -156,7 +176,7 @@ impl<'a> PointLocator<'a> {
         let sh = Self::shapes(at.reference);
         let nodes = self.dofs.patch_nodes(at.patch);
         for (f, o) in out.iter_mut().enumerate().take(nf) {
-            let v = &sh[self.evaluation[f].degree() - 1].0;
+            let v = &sh[self.element(f, at.patch).degree() - 1].0;
             *o = (0..9).map(|k| v[k] * x[nodes[k] * nf + f]).sum();
         }
     }
@@ -185,7 +205,7 @@ impl<'a> PointLocator<'a> {
             [-j[0][1] / det, j[0][0] / det],
         ];
         for (f, o) in out.iter_mut().enumerate().take(nf) {
-            let dv = &sh[self.evaluation[f].degree() - 1].1;
+            let dv = &sh[self.element(f, at.patch).degree() - 1].1;
             let mut gr = [0.0; 2];
             for k in 0..9 {
                 let xv = x[nodes[k] * nf + f];
@@ -271,5 +291,50 @@ mod tests {
         }
         assert!(n > 400);
         assert!(loc.locate([5.0, 5.0]).is_none());
+    }
+
+    #[test]
+    fn biquadratic_evaluation_reproduces_quadratics() {
+        // Nodal values of a biquadratic field in both fields: the Q2 evaluation reproduces it
+        // (value and gradient) everywhere, Q1 only at the nodes; per field, and Q1 again on
+        // the native patches.
+        let mesh = QuadMesh::new(
+            Arc::new(coarse::rectangle([0.0, 0.0], [1.0, 1.0], 1, 1).unwrap()),
+            3,
+        )
+        .unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, 2);
+        let f = |p: [f64; 2]| p[0] * p[0] - 3.0 * p[0] * p[1] * p[1] + p[1];
+        let df = |p: [f64; 2]| [2.0 * p[0] - 3.0 * p[1] * p[1], 1.0 - 6.0 * p[0] * p[1]];
+        let x: Vec<f64> = (0..dofs.n_dofs())
+            .map(|d| f(dofs.node_point(d / 2)))
+            .collect();
+        let p = [0.337, 0.771];
+        let q1 = PointLocator::new(&mesh, &dofs);
+        let at = q1.locate(p).unwrap();
+        let (mut v, mut g) = ([0.0; 2], [[0.0; 2]; 2]);
+        q1.evaluate_into(&x, &at, &mut v);
+        assert!((v[0] - f(p)).abs() > 1e-4, "Q1 is not exact: {v:?}");
+        let mixed = PointLocator::new(&mesh, &dofs).with_field_evaluation(&[1], FeQ::Q2);
+        mixed.evaluate_into(&x, &at, &mut v);
+        mixed.gradient_into(&x, &at, &mut g);
+        assert!(
+            (v[0] - f(p)).abs() > 1e-4 && (v[1] - f(p)).abs() < 1e-12,
+            "{v:?}"
+        );
+        let d = df(p);
+        assert!(
+            (g[1][0] - d[0]).abs() < 1e-11 && (g[1][1] - d[1]).abs() < 1e-11,
+            "{g:?}"
+        );
+        let mut native = vec![false; dofs.n_patches()];
+        native[at.patch] = true;
+        let limited = PointLocator::new(&mesh, &dofs)
+            .with_evaluation(FeQ::Q2)
+            .with_native_patches(native);
+        limited.evaluate_into(&x, &at, &mut v);
+        let mut v1 = [0.0; 2];
+        q1.evaluate_into(&x, &at, &mut v1);
+        assert_eq!(v, v1);
     }
 }

@@ -568,13 +568,36 @@ impl BallParams {
         Ok(())
     }
 
-    /// The point locator of the old solution's transfer on `mesh` ([`Self::transfer_eval`]).
-    pub fn locator<'a>(&self, mesh: &'a QuadMesh, dofs: &'a DofHandler) -> PointLocator<'a> {
+    /// The point locator of the old solution `x_old`'s transfer on `mesh`
+    /// ([`Self::transfer_eval`]).
+    pub fn locator<'a>(
+        &self,
+        mesh: &'a QuadMesh,
+        dofs: &'a DofHandler,
+        x_old: &[f64],
+    ) -> PointLocator<'a> {
         let l = PointLocator::new(mesh, dofs);
         match self.transfer_eval {
             TransferEval::Q1 => l,
             TransferEval::Q2Velocity => l.with_field_evaluation(&[VX, VY], FeQ::Q2),
             TransferEval::Q2 => l.with_evaluation(FeQ::Q2),
+            TransferEval::Q2OffInterface => {
+                let solid = falling_ball();
+                let nf = dofs.n_fields();
+                let inside: Vec<bool> = (0..dofs.n_nodes())
+                    .map(|i| {
+                        let u = [x_old[i * nf + UX], x_old[i * nf + UY]];
+                        solid.contains(initial_point(dofs.node_point(i), u))
+                    })
+                    .collect();
+                let cut = (0..dofs.n_patches())
+                    .map(|p| {
+                        let n = dofs.patch_nodes(p);
+                        n.iter().any(|&i| inside[i]) && n.iter().any(|&i| !inside[i])
+                    })
+                    .collect();
+                l.with_evaluation(FeQ::Q2).with_native_patches(cut)
+            }
         }
     }
 
@@ -604,6 +627,10 @@ pub enum TransferEval {
     Q2Velocity,
     /// The patch's biquadratic interpolant for every field.
     Q2,
+    /// The patch's biquadratic interpolant for every field except on the patches the old
+    /// state's interface cuts (a node's initial point `x_i − u_i` inside `Ŝ`, another's
+    /// outside), Q1 there.
+    Q2OffInterface,
 }
 
 impl std::str::FromStr for TransferEval {
@@ -613,7 +640,10 @@ impl std::str::FromStr for TransferEval {
             "q1" => Ok(Self::Q1),
             "q2-velocity" => Ok(Self::Q2Velocity),
             "q2" => Ok(Self::Q2),
-            _ => Err(format!("expected q1, q2-velocity or q2, got '{s}'")),
+            "q2-off-interface" => Ok(Self::Q2OffInterface),
+            _ => Err(format!(
+                "expected q1, q2-velocity, q2 or q2-off-interface, got '{s}'"
+            )),
         }
     }
 }
@@ -677,6 +707,12 @@ pub struct StepRow {
     /// the next.
     #[serde(default)]
     pub transfer_loss: f64,
+    /// Strain energy the step's nodal transfer takes away: `W(U^{n−1}) − W(Û^{n−1})` (the
+    /// transported deformation should carry its strain energy; J/m in the step; as
+    /// [`Self::transfer_loss`]). Noisy where the compressed ball has extreme quadrature
+    /// points (single steps of ±10⁴ J/m and swings of ±200 J/m over the contact, h = 2^-4).
+    #[serde(default)]
+    pub transfer_strain_loss: f64,
     /// Backward Euler's numerical dissipation in the step: `(K + K_f)` of `v^n − Û^{n−1}` (the
     /// remainder of `(v^n − v̂)·v^n = ½|v^n|² − ½|v̂|² + ½|v^n − v̂|²`; J/m in the step).
     #[serde(default)]
@@ -1738,7 +1774,7 @@ impl<'p> Ball<'p> {
     /// `‖R_load‖`: the residual of the resting ball under gravity (step `dt`).
     fn load_residual(&self, st: &BallState) -> Result<f64> {
         let assembler = Assembler::new(&st.dofs);
-        let locator = self.params.locator(&st.mesh, &st.dofs);
+        let locator = self.params.locator(&st.mesh, &st.dofs, &st.x);
         let kernel = self.kernel();
         let sys = StepSystem {
             assembler: &assembler,
@@ -1769,7 +1805,7 @@ impl<'p> Ball<'p> {
         depth: u32,
     ) -> Result<(Vec<f64>, usize, usize, f64, usize, usize)> {
         let assembler = Assembler::new(&st.dofs);
-        let locator = self.params.locator(&st.mesh, &st.dofs);
+        let locator = self.params.locator(&st.mesh, &st.dofs, x_old);
         let mut x = guess;
         st.cons.distribute(&mut x);
         let mut lu = self.lu.borrow_mut();
@@ -2536,18 +2572,23 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     }
 }
 
-/// The step's [`StepRow::transfer_loss`] and [`StepRow::euler_loss`] for the old state
-/// `x_old` and the new state `x` on the same mesh (`dofs`, `locator`).
+/// The step's [`StepRow::transfer_loss`], [`StepRow::euler_loss`] and
+/// [`StepRow::transfer_strain_loss`] for the old state `x_old` and the new state `x` on the
+/// same mesh (`dofs`, `locator`).
 pub fn transfer_losses(
     params: &BallParams,
     dofs: &DofHandler,
     locator: &PointLocator,
     x_old: &[f64],
     x: &[f64],
-) -> (f64, f64) {
+) -> (f64, f64, f64) {
     let moved = transferred_old_nodal(dofs, locator, x_old, x);
-    let before = functionals(params, dofs, x_old).kinetic_total();
-    let after = functionals(params, dofs, &moved).kinetic_total();
+    let (before, after) = (
+        functionals(params, dofs, x_old),
+        functionals(params, dofs, &moved),
+    );
+    let strain = before.strain_energy - after.strain_energy;
+    let (before, after) = (before.kinetic_total(), after.kinetic_total());
     // v^n − v̂ on the new state's affiliation and density.
     let nf = dofs.n_fields();
     let mut diff = x.to_vec();
@@ -2559,6 +2600,7 @@ pub fn transfer_losses(
     (
         before - after,
         functionals(params, dofs, &diff).kinetic_total(),
+        strain,
     )
 }
 
@@ -2800,8 +2842,8 @@ pub fn run(
                 break;
             }
         };
-        let (transfer_loss, euler_loss) = {
-            let locator = params.locator(&st.mesh, &st.dofs);
+        let (transfer_loss, euler_loss, transfer_strain_loss) = {
+            let locator = params.locator(&st.mesh, &st.dofs, &st.x);
             transfer_losses(params, &st.dofs, &locator, &st.x, &x_new)
         };
         st.x_prev = Some(std::mem::replace(&mut st.x, x_new));
@@ -2810,6 +2852,7 @@ pub fn run(
         let mut row = functionals(params, &st.dofs, &st.x);
         row.transfer_loss = transfer_loss;
         row.euler_loss = euler_loss;
+        row.transfer_strain_loss = transfer_strain_loss;
         row.step = st.step;
         row.t = st.t;
         row.k = k;
@@ -3203,7 +3246,8 @@ pub struct EnergyBudget {
     pub pressure: f64,
     /// `∫_0^t` flux out through the open boundaries.
     pub outflow: f64,
-    /// The transfer's kinetic energy losses summed over the steps ([`StepRow::transfer_loss`]).
+    /// The transfer's kinetic energy losses summed over the steps ([`StepRow::transfer_loss`];
+    /// its strain energy loss, [`StepRow::transfer_strain_loss`], is left out: too noisy).
     pub transfer: f64,
     /// Backward Euler's dissipation summed over the steps ([`StepRow::euler_loss`]).
     pub euler: f64,
@@ -3981,7 +4025,7 @@ mod tests {
                 x[i * nf + UX] += 0.3 * h;
                 x[i * nf + UY] -= 0.2 * h;
             }
-            let locator = p.locator(&st.mesh, &st.dofs);
+            let locator = p.locator(&st.mesh, &st.dofs, &x_old);
             transfer_losses(&p, &st.dofs, &locator, &x_old, &x)
         };
         let rate = |a: f64, b: f64| (a / b).log2();
@@ -4006,8 +4050,8 @@ mod tests {
         for i in 0..st.dofs.n_nodes() {
             x[i * nf + VY] = -0.1;
         }
-        let locator = p.locator(&st.mesh, &st.dofs);
-        let (tl, el) = transfer_losses(&p, &st.dofs, &locator, &st.x, &x);
+        let locator = p.locator(&st.mesh, &st.dofs, &st.x);
+        let (tl, el, _) = transfer_losses(&p, &st.dofs, &locator, &st.x, &x);
         let e = 0.5 * p.fsi.rho_f * 0.01 * 4.0;
         assert!(
             tl.abs() < 1e-12 && (el - e).abs() < 1e-9 * e,
