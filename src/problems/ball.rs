@@ -3188,7 +3188,8 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         let clipped = |v: f64| v.min(clip);
         let mut plot = LinePlot {
             title: format!(
-                "energy budget: the parts and their sum, the balance; clipped at {clip:.0}"
+                "energy budget: each run's balance (the sum of the parts), the first's parts \
+                 dashed; clipped at {clip:.0}"
             ),
             x_label: "t (s)".into(),
             y_label: "J/m".into(),
@@ -3215,7 +3216,7 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         let budget = energy_budget(&first.rows);
         for (part, get) in parts {
             plot.series.push(Series {
-                label: format!("{}: {part}", first.label),
+                label: part.to_string(),
                 points: budget.iter().map(|b| (b.t, clipped(get(b)))).collect(),
                 style: SeriesStyle::Dashed,
             });
@@ -3224,6 +3225,32 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
             plot.vlines.push((c.t, format!("C {:.3}", c.t)));
         }
         let name = "falling_ball_energy_budget.png".to_string();
+        write_line_plot(&dir.join(&name), &plot, (1000, 640))?;
+        names.push(name);
+        // What the measured parts do not account for: the start's energy minus the balance.
+        let mut plot = LinePlot {
+            title: "energy not accounted for: the start's minus the balance (spikes: single steps of W)"
+                .into(),
+            x_label: "t (s)".into(),
+            y_label: "J/m".into(),
+            ..Default::default()
+        };
+        for run in &with_fluid {
+            let budget = energy_budget(&run.rows);
+            let start = budget.first().map_or(0.0, EnergyBudget::balance);
+            plot.series.push(Series {
+                label: run.label.clone(),
+                points: budget
+                    .iter()
+                    .map(|b| (b.t, (start - b.balance()).clamp(-0.2 * clip, clip)))
+                    .collect(),
+                style: SeriesStyle::Line,
+            });
+        }
+        if let Some(c) = first.result.contact {
+            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
+        }
+        let name = "falling_ball_energy_unaccounted.png".to_string();
         write_line_plot(&dir.join(&name), &plot, (900, 560))?;
         names.push(name);
     }
