@@ -125,6 +125,10 @@ fn bad_ball_input_is_named_before_anything_runs() {
         &["solid-det-min", "(0, 1)"],
     );
     assert_refused(&["ball", "--solid-det-min", "0"], &["solid-det-min"]);
+    assert_refused(
+        &["ball", "--transfer-eval", "q3"],
+        &["transfer-eval", "q2-velocity"],
+    );
     assert_refused(&["ball", "--dt", "0"], &["dt"]);
     assert_refused(&["ball", "--dt", "-0.01"], &["dt"]);
     assert_refused(
