@@ -3123,24 +3123,15 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         .filter(|r| r.rows.iter().any(|row| row.potential_energy != 0.0))
         .collect();
     if let Some(first) = with_energy.first() {
-        // Single steps with a few extreme quadrature points give spikes of W (up to 20× the
-        // start's energy on h = 2^-4); the plot clips at 1.2× the largest energy at rest.
-        let clip = 1.2
-            * with_energy
-                .iter()
-                .filter_map(|r| r.rows.first())
-                .map(StepRow::solid_energy)
-                .fold(0.0, f64::max);
+        let clip = energy_clip(&with_energy);
         let clipped = |v: f64| v.min(clip);
-        let mut plot = LinePlot {
-            title: format!(
+        let mut plot = energy_plot(
+            format!(
                 "energy of the solid: kinetic K, strain W, weight P (above the bottom); \
                  clipped at {clip:.0}"
             ),
-            x_label: "t (s)".into(),
-            y_label: "J/m".into(),
-            ..Default::default()
-        };
+            first,
+        );
         for run in &with_energy {
             plot.series.push(Series {
                 label: format!("{}: K + W + P", run.label),
@@ -3165,9 +3156,6 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
                 style: SeriesStyle::Dashed,
             });
         }
-        if let Some(c) = first.result.contact {
-            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
-        }
         let name = "falling_ball_energy.png".to_string();
         write_line_plot(&dir.join(&name), &plot, (900, 560))?;
         names.push(name);
@@ -3178,23 +3166,15 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         .filter(|r| r.rows.iter().any(|row| row.fluid_kinetic_energy != 0.0))
         .collect();
     if let Some(first) = with_fluid.first() {
-        // Clipped as the solid's energy plot (spikes of W).
-        let clip = 1.2
-            * with_fluid
-                .iter()
-                .filter_map(|r| r.rows.first())
-                .map(StepRow::solid_energy)
-                .fold(0.0, f64::max);
+        let clip = energy_clip(&with_fluid);
         let clipped = |v: f64| v.min(clip);
-        let mut plot = LinePlot {
-            title: format!(
+        let mut plot = energy_plot(
+            format!(
                 "energy budget: each run's balance (the sum of the parts), the first's parts \
                  dashed; clipped at {clip:.0}"
             ),
-            x_label: "t (s)".into(),
-            y_label: "J/m".into(),
-            ..Default::default()
-        };
+            first,
+        );
         for run in &with_fluid {
             let budget = energy_budget(&run.rows);
             plot.series.push(Series {
@@ -3221,20 +3201,15 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
                 style: SeriesStyle::Dashed,
             });
         }
-        if let Some(c) = first.result.contact {
-            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
-        }
         let name = "falling_ball_energy_budget.png".to_string();
         write_line_plot(&dir.join(&name), &plot, (1000, 640))?;
         names.push(name);
         // What the measured parts do not account for: the start's energy minus the balance.
-        let mut plot = LinePlot {
-            title: "energy not accounted for: the start's minus the balance (spikes: single steps of W)"
+        let mut plot = energy_plot(
+            "energy not accounted for: the start's minus the balance (spikes: single steps of W)"
                 .into(),
-            x_label: "t (s)".into(),
-            y_label: "J/m".into(),
-            ..Default::default()
-        };
+            first,
+        );
         for run in &with_fluid {
             let budget = energy_budget(&run.rows);
             let start = budget.first().map_or(0.0, EnergyBudget::balance);
@@ -3247,14 +3222,36 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
                 style: SeriesStyle::Line,
             });
         }
-        if let Some(c) = first.result.contact {
-            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
-        }
         let name = "falling_ball_energy_unaccounted.png".to_string();
         write_line_plot(&dir.join(&name), &plot, (900, 560))?;
         names.push(name);
     }
     Ok(names)
+}
+
+/// 1.2× the largest energy at rest of `runs`, where the energy plots clip: single steps with a
+/// few extreme quadrature points give spikes of `W` (up to 20× the start's energy on
+/// h = 2^-4).
+fn energy_clip(runs: &[&PlotRun]) -> f64 {
+    1.2 * runs
+        .iter()
+        .filter_map(|r| r.rows.first())
+        .map(StepRow::solid_energy)
+        .fold(0.0, f64::max)
+}
+
+/// An empty energy plot over time (J/m) with `first`'s contact marked.
+fn energy_plot(title: String, first: &PlotRun) -> crate::output::plot::LinePlot {
+    let mut plot = crate::output::plot::LinePlot {
+        title,
+        x_label: "t (s)".into(),
+        y_label: "J/m".into(),
+        ..Default::default()
+    };
+    if let Some(c) = first.result.contact {
+        plot.vlines.push((c.t, format!("C {:.3}", c.t)));
+    }
+    plot
 }
 
 /// The energy budget at one step: the energies and the time integrals of the fluid's loss
