@@ -713,6 +713,11 @@ pub struct StepRow {
     /// points (single steps of ±10⁴ J/m and swings of ±200 J/m over the contact, h = 2^-4).
     #[serde(default)]
     pub transfer_strain_loss: f64,
+    /// The solid's mass the step's nodal transfer loses, `J_mass(U^{n−1}) − J_mass(Û^{n−1})`
+    /// (kg/m in the step; as [`Self::transfer_loss`]); the rest of the step's change of the
+    /// mass, `J_mass(Û^{n−1}) − J_mass(U^n)`, is the solve's.
+    #[serde(default)]
+    pub transfer_mass_loss: f64,
     /// Backward Euler's numerical dissipation in the step: `(K + K_f)` of `v^n − Û^{n−1}` (the
     /// remainder of `(v^n − v̂)·v^n = ½|v^n|² − ½|v̂|² + ½|v^n − v̂|²`; J/m in the step).
     #[serde(default)]
@@ -2572,23 +2577,20 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     }
 }
 
-/// The step's [`StepRow::transfer_loss`], [`StepRow::euler_loss`] and
-/// [`StepRow::transfer_strain_loss`] for the old state `x_old` and the new state `x` on the
-/// same mesh (`dofs`, `locator`).
+/// The step's [`TransferLosses`] for the old state `x_old` and the new state `x` on the same
+/// mesh (`dofs`, `locator`).
 pub fn transfer_losses(
     params: &BallParams,
     dofs: &DofHandler,
     locator: &PointLocator,
     x_old: &[f64],
     x: &[f64],
-) -> (f64, f64, f64) {
+) -> TransferLosses {
     let moved = transferred_old_nodal(dofs, locator, x_old, x);
     let (before, after) = (
         functionals(params, dofs, x_old),
         functionals(params, dofs, &moved),
     );
-    let strain = before.strain_energy - after.strain_energy;
-    let (before, after) = (before.kinetic_total(), after.kinetic_total());
     // v^n − v̂ on the new state's affiliation and density.
     let nf = dofs.n_fields();
     let mut diff = x.to_vec();
@@ -2597,11 +2599,25 @@ pub fn transfer_losses(
             diff[i * nf + f] -= moved[i * nf + f];
         }
     }
-    (
-        before - after,
-        functionals(params, dofs, &diff).kinetic_total(),
-        strain,
-    )
+    TransferLosses {
+        kinetic: before.kinetic_total() - after.kinetic_total(),
+        euler: functionals(params, dofs, &diff).kinetic_total(),
+        strain: before.strain_energy - after.strain_energy,
+        mass: before.mass - after.mass,
+    }
+}
+
+/// What the step's nodal transfer and backward Euler take away ([`transfer_losses`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TransferLosses {
+    /// [`StepRow::transfer_loss`].
+    pub kinetic: f64,
+    /// [`StepRow::euler_loss`].
+    pub euler: f64,
+    /// [`StepRow::transfer_strain_loss`].
+    pub strain: f64,
+    /// [`StepRow::transfer_mass_loss`].
+    pub mass: f64,
 }
 
 /// Distance between the ball and the bottom: the lowest zero of the nodal level set
@@ -2842,7 +2858,7 @@ pub fn run(
                 break;
             }
         };
-        let (transfer_loss, euler_loss, transfer_strain_loss) = {
+        let losses = {
             let locator = params.locator(&st.mesh, &st.dofs, &st.x);
             transfer_losses(params, &st.dofs, &locator, &st.x, &x_new)
         };
@@ -2850,9 +2866,10 @@ pub fn run(
         st.step += 1;
         st.t = st.step as f64 * k;
         let mut row = functionals(params, &st.dofs, &st.x);
-        row.transfer_loss = transfer_loss;
-        row.euler_loss = euler_loss;
-        row.transfer_strain_loss = transfer_strain_loss;
+        row.transfer_loss = losses.kinetic;
+        row.euler_loss = losses.euler;
+        row.transfer_strain_loss = losses.strain;
+        row.transfer_mass_loss = losses.mass;
         row.step = st.step;
         row.t = st.t;
         row.k = k;
@@ -4021,7 +4038,7 @@ mod tests {
         // interpolant damps at fourth order (measured, J/m per step at h = 2^-3, 2^-4, 2^-5:
         // Q1 7.81, 2.05, 0.520, rates 1.93, 1.98; Q2 0.351, 0.0232, 0.00147, rates 3.92,
         // 3.98). A uniform velocity change Δv at rest shows up as backward Euler's
-        // ½ ρ |Δv|² |Ω| alone.
+        // ½ ρ |Δv|² |Ω| alone (the transfer is the identity: no mass or strain lost).
         let field = |q: [f64; 2]| {
             let b = (1.0 - q[0] * q[0]).powi(2) * (1.0 - q[1] * q[1]).powi(2);
             [b * (2.0 * q[0]).cos(), b * (1.5 * q[1] + 0.3).sin()]
@@ -4050,11 +4067,11 @@ mod tests {
                 x[i * nf + UY] -= 0.2 * h;
             }
             let locator = p.locator(&st.mesh, &st.dofs, &x_old);
-            transfer_losses(&p, &st.dofs, &locator, &x_old, &x)
+            transfer_losses(&p, &st.dofs, &locator, &x_old, &x).kinetic
         };
         let rate = |a: f64, b: f64| (a / b).log2();
-        let (q1_3, q1_4, q1_5) = (loss(3, false).0, loss(4, false).0, loss(5, false).0);
-        let (q2_3, q2_4, q2_5) = (loss(3, true).0, loss(4, true).0, loss(5, true).0);
+        let (q1_3, q1_4, q1_5) = (loss(3, false), loss(4, false), loss(5, false));
+        let (q2_3, q2_4, q2_5) = (loss(3, true), loss(4, true), loss(5, true));
         let (r1, r2) = (rate(q1_4, q1_5), rate(q2_4, q2_5));
         assert!(
             q1_5 > 0.0 && (1.8..2.3).contains(&r1),
@@ -4075,7 +4092,9 @@ mod tests {
             x[i * nf + VY] = -0.1;
         }
         let locator = p.locator(&st.mesh, &st.dofs, &st.x);
-        let (tl, el, _) = transfer_losses(&p, &st.dofs, &locator, &st.x, &x);
+        let l = transfer_losses(&p, &st.dofs, &locator, &st.x, &x);
+        let (tl, el) = (l.kinetic, l.euler);
+        assert!(l.mass.abs() < 1e-12 && l.strain.abs() < 1e-12, "{l:?}");
         let e = 0.5 * p.fsi.rho_f * 0.01 * 4.0;
         assert!(
             tl.abs() < 1e-12 && (el - e).abs() < 1e-9 * e,
