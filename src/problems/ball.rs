@@ -702,9 +702,11 @@ pub struct StepRow {
     pub outflow_power: f64,
     /// Kinetic energy (solid and fluid) the step's nodal transfer takes away:
     /// `(K + K_f)(U^{n−1}) − (K + K_f)(Û^{n−1})`, `Û^{n−1} = U^{n−1}∘T_n^{−1}` at the nodes
-    /// ([`transferred_old_nodal`] at the converged state; J/m in the step; for a step split into
-    /// sub-steps, the transfer over the whole step). 0 in files written before it existed; also
-    /// the next.
+    /// ([`transferred_old_nodal`] at the converged state, with [`BallParams::transfer_eval`];
+    /// J/m in the step; for a step split into sub-steps, the transfer over the whole step). It
+    /// is this default transfer also in runs with [`BallParams::moved_node_transfer`],
+    /// [`BallParams::newton_transfer`] or [`BallParams::linearized_transfer`], whose own transfer
+    /// differs. 0 in files written before it existed; also the next.
     #[serde(default)]
     pub transfer_loss: f64,
     /// Strain energy the step's nodal transfer takes away: `W(U^{n−1}) − W(Û^{n−1})` (the
