@@ -1111,7 +1111,7 @@ pub fn transferred_old_with_derivative(
 /// modified patches' own nodes — each node at its position in the new frozen domain (moved
 /// onto the interface on `new_mod`'s resolved patches), the old solution evaluated by the old
 /// state's own functions (P1 on `old_mod`'s patches, Q1 elsewhere) both for `u^{n−1}(x_i)` in
-/// the IPS map and at the transferred point ([`transferred_old_modified_parts`]).
+/// the IPS map and at the transferred point (`transferred_old_modified_parts`).
 pub fn transferred_old_modified(
     dofs: &DofHandler,
     locator: &PointLocator,

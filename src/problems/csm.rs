@@ -158,7 +158,7 @@ pub struct CsmParams {
     #[serde(default)]
     pub bottom_free_slip: bool,
     /// Columns of the coarse mesh between the cylinder's box and the outflow
-    /// ([`coarse::channel_with_hole_columns`]; `None`: 22, spacing 0.1, a mesh line on the
+    /// ([`crate::mesh::coarse::channel_with_hole_columns`]; `None`: 22, spacing 0.1, a mesh line on the
     /// bar's tip `x = 0.6` on every level). Other values move the vertical mesh lines
     /// downstream of the box, and with them the cut positions along the bar: a family of
     /// meshes per value measures how much of a level's tip value is the cut position's.

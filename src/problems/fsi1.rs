@@ -922,7 +922,7 @@ pub struct Fsi1Study {
     /// Write a VTU file of every solution.
     pub write_vtu: bool,
     /// Columns of the coarse mesh between the cylinder's box and the outflow
-    /// ([`coarse::channel_with_hole_columns`]; `None`: 22, spacing 0.1, which puts a mesh
+    /// ([`crate::mesh::coarse::channel_with_hole_columns`]; `None`: 22, spacing 0.1, which puts a mesh
     /// line on the bar's tip `x = 0.6` on every level; 21 moves the lines off it).
     #[serde(default)]
     pub downstream_columns: Option<usize>,
