@@ -106,9 +106,18 @@ impl<'a> PointLocator<'a> {
         }
     }
 
-    /// Shape values and reference gradients of both elements at `r` (Q1, Q2).
-    fn shapes(r: [f64; 2]) -> [([f64; 9], [[f64; 2]; 9]); 2] {
-        [FeQ::Q1.shape(r), FeQ::Q2.shape(r)]
+    /// Shape values and reference gradients of Q1 and Q2 at `r`; Q2's only if some field or
+    /// the patch map uses it (zero otherwise, never read).
+    fn shapes(&self, r: [f64; 2]) -> [([f64; 9], [[f64; 2]; 9]); 2] {
+        let q2 = self.dofs.fe() == FeQ::Q2 || self.evaluation.contains(&FeQ::Q2);
+        [
+            FeQ::Q1.shape(r),
+            if q2 {
+                FeQ::Q2.shape(r)
+            } else {
+                ([0.0; 9], [[0.0; 2]; 9])
+            },
+        ]
     }
 
     /// The patch containing `x` and the reference coordinates of `x` in it; `None` outside the
@@ -173,7 +182,7 @@ impl<'a> PointLocator<'a> {
     /// Values of all fields of `x` (constraints distributed) at a located point, into `out`.
     pub fn evaluate_into(&self, x: &[f64], at: &PointLocation, out: &mut [f64]) {
         let nf = self.dofs.n_fields();
-        let sh = Self::shapes(at.reference);
+        let sh = self.shapes(at.reference);
         let nodes = self.dofs.patch_nodes(at.patch);
         for (f, o) in out.iter_mut().enumerate().take(nf) {
             let v = &sh[self.element(f, at.patch).degree() - 1].0;
@@ -185,7 +194,7 @@ impl<'a> PointLocator<'a> {
     /// gradient of field `f`; on Q1 patches the gradient of the cell containing the point).
     pub fn gradient_into(&self, x: &[f64], at: &PointLocation, out: &mut [[f64; 2]]) {
         let nf = self.dofs.n_fields();
-        let sh = Self::shapes(at.reference);
+        let sh = self.shapes(at.reference);
         // The patch map is the dof handler's element's.
         let dv = &sh[self.dofs.fe().degree() - 1].1;
         let pts = self.dofs.patch_points(at.patch);
