@@ -757,21 +757,9 @@ impl StepRow {
         self.kinetic_energy + self.strain_energy + self.potential_energy
     }
 
-    /// The solid's energy and the fluid's kinetic energy, `K + W + P + K_f`.
-    pub fn total_energy(&self) -> f64 {
-        self.solid_energy() + self.fluid_kinetic_energy
-    }
-
     /// The kinetic energy of the state, solid and fluid (`K + K_f`).
     pub fn kinetic_total(&self) -> f64 {
         self.kinetic_energy + self.fluid_kinetic_energy
-    }
-
-    /// The rate at which the fluid's terms take energy out of `K + W + P + K_f`: viscous
-    /// dissipation, the pressure's power on the discrete divergence and the open boundaries'
-    /// flux.
-    pub fn fluid_loss_rate(&self) -> f64 {
-        self.viscous_dissipation + self.pressure_power + self.outflow_power
     }
 }
 
@@ -3274,7 +3262,8 @@ fn energy_plot(title: String, first: &PlotRun) -> crate::output::plot::LinePlot 
 }
 
 /// The energy budget at one step: the energies and the time integrals of the fluid's loss
-/// rates ([`StepRow::fluid_loss_rate`]), by the trapezoidal rule over the steps.
+/// rates (viscous dissipation, pressure power, outflow), by the trapezoidal rule over the
+/// steps, and the sums of the per-step losses.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct EnergyBudget {
     /// Time.
