@@ -113,6 +113,13 @@ struct Args {
     /// ball (`BallParams::wall_film`; 0: off).
     #[arg(long, default_value_t = BallParams::default().wall_film)]
     wall_film: f64,
+    /// Refine the strip y < -1 + --wall-band this many levels more than the ball's h (uniform
+    /// mesh only; the wall film then counts in the strip's cells: `BallParams::wall_refinements`).
+    #[arg(long, default_value_t = 0)]
+    wall_refinements: u8,
+    /// Height of the refined strip along the bottom (`BallParams::wall_band`).
+    #[arg(long, default_value_t = BallParams::default().wall_band)]
+    wall_band: f64,
     /// Subdivision depth of the solid functionals' quadrature (mass, volume, J_v; not the
     /// equations: `BallParams::functional_depth`).
     #[arg(long, default_value_t = BallParams::default().functional_depth)]
@@ -218,6 +225,8 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.geometry_iterations = args.geometry_iterations;
                 p.wall_film = args.wall_film;
+                p.wall_refinements = args.wall_refinements;
+                p.wall_band = args.wall_band;
                 p.functional_depth = args.functional_depth;
                 p.functionals_on_modified = args.functionals_on_modified;
                 p.moved_node_transfer = args.moved_node_transfer;
@@ -408,6 +417,7 @@ fn is_benchmark_configuration(p: &BallParams) -> bool {
     p.fsi == d.fsi
         && p.mesh == d.mesh
         && p.wall_film == d.wall_film
+        && p.wall_refinements == d.wall_refinements
         && p.theta == d.theta
         && p.fix_u_bottom == d.fix_u_bottom
         && p.bottom_free_slip == d.bottom_free_slip

@@ -146,6 +146,13 @@ pub struct BallArgs {
     /// constrained where the ball is in the last cell layer (`BallParams::wall_film`; 0: off).
     #[arg(long, value_name = "DELTA", default_value_t = BallParams::default().wall_film)]
     pub wall_film: f64,
+    /// Refine the strip y < -1 + --wall-band this many levels more than the ball's h (uniform
+    /// mesh only; the wall film then counts in the strip's cells: `BallParams::wall_refinements`).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub wall_refinements: u8,
+    /// Height of the refined strip along the bottom (`BallParams::wall_band`).
+    #[arg(long, value_name = "H", default_value_t = BallParams::default().wall_band)]
+    pub wall_band: f64,
     /// Subdivision depth d of the quadrature of the solid functionals (mass, volume, J_v, solid
     /// stress): cut patches on h/2^d sub-squares (0 to 6). Only the evaluation, not the
     /// equations; the mass error at t = 0 is this rule's area error of the disk.
@@ -265,6 +272,8 @@ impl BallArgs {
         p.fsi.locally_modified = self.locally_modified || !self.cut_rule;
         p.geometry_fallback = !self.no_geometry_fallback;
         p.wall_film = self.wall_film;
+        p.wall_refinements = self.wall_refinements;
+        p.wall_band = self.wall_band;
         p.functional_depth = self.functional_depth;
         p.functionals_on_modified = self.functionals_on_modified;
         p.moved_node_transfer = self.moved_node_transfer;
@@ -551,6 +560,8 @@ mod tests {
             cut_rule: false,
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
+            wall_refinements: 0,
+            wall_band: BallParams::default().wall_band,
             functional_depth: BallParams::default().functional_depth,
             functionals_on_modified: false,
             moved_node_transfer: false,

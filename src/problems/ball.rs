@@ -242,7 +242,8 @@ pub struct BallParams {
     #[serde(default)]
     pub geometry_fallback: bool,
     /// Keep the nodes on the bottom outside the ball: under the ball their `u` is constrained
-    /// such that `x_i − u_i` lies `wall_film · h` outside `∂Ŝ` ([`step_constraints`]), and the
+    /// such that `x_i − u_i` lies `wall_film · h` outside `∂Ŝ` (`h` = [`Self::h_wall`], the size of
+    /// the cells along the bottom; [`step_constraints`]), and the
     /// affiliation treats every bottom node as fluid ([`wall_affiliation`]).
     /// So the no-slip wall never holds solid nodes (the seed: "solid and boundary never touch")
     /// and the solid stress resists the compression across the last cell layer (module docs,
@@ -251,6 +252,17 @@ pub struct BallParams {
     /// with 0.1 it stays at 0.004). `0` in files written before it existed.
     #[serde(default)]
     pub wall_film: f64,
+    /// Extra refinement levels of the strip `y < −1 + wall_band` along the bottom
+    /// ([`MeshMode::Uniform`] only; 0, the default: none). The wall film and its constraint
+    /// then refer to the strip's cells, [`Self::h_wall`] `= 2^{−(refinements + wall_refinements)}`:
+    /// the fluid film between ball and wall is resolved by `wall_refinements` more levels than
+    /// the ball's bulk (on one cell layer its velocity is linear between the wall and the
+    /// interface and cannot carry the squeeze flow). `0` in files written before it existed.
+    #[serde(default)]
+    pub wall_refinements: u8,
+    /// Height of the refined strip along the bottom ([`Self::wall_refinements`]).
+    #[serde(default = "default_wall_band")]
+    pub wall_band: f64,
     /// θ of the θ-scheme in time (`FullyEulerian::theta`): 1 is backward Euler (the default),
     /// `1/2 + k` the shifted Crank–Nicolson scheme. The dynamic terms (convection, viscous and
     /// solid stress, gravity, the deformation equation's `(v − w)·∇u − v`) are weighted `θ` at
@@ -354,6 +366,10 @@ fn one() -> f64 {
     1.0
 }
 
+fn default_wall_band() -> f64 {
+    0.25
+}
+
 fn three() -> u32 {
     3
 }
@@ -403,6 +419,8 @@ impl Default for BallParams {
             multifrontal: true,
             geometry_fallback: true,
             wall_film: 0.5,
+            wall_refinements: 0,
+            wall_band: default_wall_band(),
             theta: 1.0,
             bottom_free_slip: false,
             functional_depth: 3,
@@ -520,6 +538,30 @@ impl BallParams {
                 format!("must be <= 10, got {}", self.max_halvings),
             );
         }
+        if self.wall_refinements > 0 {
+            if self.mesh != MeshMode::Uniform {
+                return bad(
+                    "wall-refinements",
+                    "only with the uniform mesh (the interface mesh refines where the ball is)"
+                        .into(),
+                );
+            }
+            if u32::from(self.refinements) + u32::from(self.wall_refinements) > 9 {
+                return bad(
+                    "wall-refinements",
+                    format!(
+                        "refinements + wall-refinements must be <= 9, got {} + {}",
+                        self.refinements, self.wall_refinements
+                    ),
+                );
+            }
+            if !(self.wall_band.is_finite() && self.wall_band > 0.0 && self.wall_band <= 2.0) {
+                return bad(
+                    "wall-band",
+                    format!("must lie in (0, 2], got {}", self.wall_band),
+                );
+            }
+        }
         if !(self.wall_film.is_finite() && self.wall_film >= 0.0) {
             return bad(
                 "wall-film",
@@ -601,9 +643,15 @@ impl BallParams {
         }
     }
 
-    /// The finest mesh size `h = 2^{-refinements}`.
+    /// The finest mesh size `h = 2^{-refinements}` of the ball's bulk.
     pub fn h(&self) -> f64 {
         0.5f64.powi(i32::from(self.refinements))
+    }
+
+    /// The size of the cells along the bottom, `2^{-(refinements + wall_refinements)}`
+    /// ([`Self::wall_refinements`]; `h` without them): the unit of the wall film.
+    pub fn h_wall(&self) -> f64 {
+        0.5f64.powi(i32::from(self.refinements) + i32::from(self.wall_refinements))
     }
 }
 
@@ -779,8 +827,8 @@ pub struct Extremum {
     pub vy_mean: f64,
 }
 
-/// The first time the gap between ball and bottom falls below `h`, i.e. the ball enters the
-/// last layer of cells (linear interpolation between the two steps around it; `None` if it
+/// The first time the gap between ball and bottom falls below `h` (the size of the cells along
+/// the bottom, [`BallParams::h_wall`]), i.e. the ball enters the last layer of cells (linear interpolation between the two steps around it; `None` if it
 /// does not). This is the seed's "first contact" (Fig. 6.5: "the time where the structure
 /// enters the last layer of elements"), which [`GAMMA_S`] is calibrated to.
 pub fn first_contact_time(rows: &[StepRow], h: f64) -> Option<f64> {
@@ -873,7 +921,7 @@ impl BallResult {
                 .map(|r| r.mass_error.abs() / exact)
                 .fold(0.0, f64::max),
             contact,
-            first_contact: first_contact_time(rows, params.h()),
+            first_contact: first_contact_time(rows, params.h_wall()),
             bounce,
             min_gap,
             min_volume_rel,
@@ -1669,6 +1717,29 @@ pub struct StepView<'a> {
     pub row: &'a StepRow,
 }
 
+/// The mesh of [`MeshMode::Uniform`]: `h = 2^{-refinements}`, the strip `y < −1 + wall_band`
+/// refined [`BallParams::wall_refinements`] times more (with the 2:1 balance above it).
+///
+/// # Errors
+/// If refinement fails (maximum level).
+pub fn uniform_mesh(params: &BallParams) -> Result<QuadMesh> {
+    let mut mesh = QuadMesh::new(coarse_mesh(), params.refinements)?;
+    for _ in 0..params.wall_refinements {
+        let flags: Vec<bool> = (0..mesh.n_active_cells())
+            .map(|c| {
+                let lowest = mesh
+                    .cell_vertices(c)
+                    .iter()
+                    .map(|v| v[1])
+                    .fold(f64::INFINITY, f64::min);
+                lowest < -1.0 + params.wall_band - 1e-12
+            })
+            .collect();
+        mesh = mesh.refine(&flags)?.0;
+    }
+    Ok(mesh)
+}
+
 /// The ball problem on the current mesh: kernel, base mesh, Newton tolerance.
 struct Ball<'p> {
     params: &'p BallParams,
@@ -1690,7 +1761,7 @@ struct Ball<'p> {
 impl<'p> Ball<'p> {
     fn new(params: &'p BallParams) -> Result<Self> {
         let solid: Arc<dyn ReferenceSolid> = Arc::new(falling_ball());
-        let fine = QuadMesh::new(coarse_mesh(), params.refinements)?;
+        let fine = uniform_mesh(params)?;
         let base = match params.mesh {
             MeshMode::Uniform => fine.clone(),
             MeshMode::Interface => QuadMesh::new(fine.coarse().clone(), params.base_refinements)?,
@@ -2172,13 +2243,14 @@ fn theta_debug(
 
 /// The nodal vector whose deformation decides the domain affiliation: `x` itself, or with
 /// [`BallParams::wall_film`] `= δ > 0` the deformation of the bottom nodes `x_i` whose initial
-/// point `X_i = x_i − u_i` lies within `δ h` outside `∂Ŝ` or inside `Ŝ` replaced by
+/// point (`h` = [`BallParams::h_wall`] here and in [`step_constraints`])
+/// `X_i = x_i − u_i` lies within `δ h` outside `∂Ŝ` or inside `Ŝ` replaced by
 /// `x_i − X_i'`, `X_i' = (r + δ h) X_i / |X_i|` (the radial projection to distance `δ h`
 /// outside the reference disk of radius `r`): those nodes are fluid, the rest of the patch keeps
 /// the iterate's deformation.
 pub fn wall_affiliation(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> Vec<f64> {
     let mut xa = x.to_vec();
-    let delta = params.wall_film * params.h();
+    let delta = params.wall_film * params.h_wall();
     if delta <= 0.0 {
         return xa;
     }
@@ -2234,7 +2306,7 @@ pub fn step_constraints(
         c.add_dirichlet(dofs, &[ids::BOTTOM], f, |_| 0.0);
     }
     let mut active = Vec::new();
-    let h = params.h();
+    let h = params.h_wall();
     let delta = params.wall_film * h;
     if delta > 0.0 && !params.fix_u_bottom {
         let nf = dofs.n_fields();
@@ -3744,6 +3816,69 @@ mod tests {
         };
         let text = beyond.to_string();
         assert_eq!(locate_singular_column(beyond, &dofs, &x).to_string(), text);
+    }
+
+    #[test]
+    fn wall_refinements_refine_the_bottom_strip_and_scale_the_film() {
+        // h = 2^-3 with two wall levels: the cells touching y < -1 + 0.25 have size 2^-5, the
+        // ones above the 2:1 transition 2^-3; the wall film counts in the strip's cells.
+        let mut p = BallParams::default();
+        p.refinements = 3;
+        p.wall_refinements = 2;
+        p.wall_film = 0.5;
+        assert!(p.validate().is_ok());
+        assert_eq!(p.h_wall(), 0.5f64.powi(5));
+        let mesh = uniform_mesh(&p).unwrap();
+        let size = |c: usize| {
+            let v = mesh.cell_vertices(c);
+            let ys = v.iter().map(|q| q[1]);
+            (
+                ys.clone().fold(f64::INFINITY, f64::min),
+                v.iter().map(|q| q[0]).fold(f64::NEG_INFINITY, f64::max)
+                    - v.iter().map(|q| q[0]).fold(f64::INFINITY, f64::min),
+            )
+        };
+        for c in 0..mesh.n_active_cells() {
+            let (lowest, w) = size(c);
+            if lowest < -0.75 - 1e-12 {
+                assert!(
+                    (w - p.h_wall()).abs() < 1e-12,
+                    "cell at y = {lowest}: size {w}"
+                );
+            }
+            if lowest > -0.5 + 1e-12 {
+                assert!((w - p.h()).abs() < 1e-12, "cell at y = {lowest}: size {w}");
+            }
+        }
+        // The ball 0.05 below the wall: the active wall nodes' initial points lie 0.5 h_wall
+        // outside the reference disk, every bottom node is fluid in the affiliation.
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for i in 0..dofs.n_nodes() {
+            x[i * nf + UY] = -0.65;
+        }
+        let (c, active) = step_constraints(&p, &dofs, &x);
+        assert!(!active.is_empty());
+        c.distribute(&mut x);
+        let solid = falling_ball();
+        let xa = wall_affiliation(&p, &dofs, &x);
+        let mut closest = f64::INFINITY;
+        for &i in &active {
+            let pt = dofs.node_point(i);
+            let big_x = initial_point(pt, [x[i * nf + UX], x[i * nf + UY]]);
+            closest = closest.min((big_x[0].hypot(big_x[1]) - RADIUS) / p.h_wall());
+            let xa_i = initial_point(pt, [xa[i * nf + UX], xa[i * nf + UY]]);
+            assert!(!solid.contains(xa_i), "node {pt:?} solid");
+        }
+        assert!((closest - 0.5).abs() < 1e-9, "film {closest} h_wall");
+        // Refused where it does not apply.
+        let mut q = p.clone();
+        q.mesh = MeshMode::Interface;
+        assert!(q.validate().is_err());
+        q = p.clone();
+        q.wall_refinements = 7;
+        assert!(q.validate().is_err());
     }
 
     #[test]
