@@ -396,11 +396,16 @@ fn pct(a: f64, b: f64) -> String {
     format!("{:+.1} %", 100.0 * (a - b) / b.abs())
 }
 
-/// A run's time series for the plots, labelled with its folder, h and k.
+/// A run's time series for the plots, labelled with its folder, h (and the wall strip's
+/// cells, `BallParams::wall_refinements`) and k.
 fn plot_run(r: &Loaded) -> PlotRun<'_> {
+    let wall = match r.params.wall_refinements {
+        0 => String::new(),
+        n => format!(", wall 2^-{}", r.params.refinements + n),
+    };
     PlotRun {
         label: format!(
-            "{} (h = 2^-{}, k = {})",
+            "{} (h = 2^-{}{wall}, k = {})",
             r.name, r.params.refinements, r.params.dt
         ),
         rows: &r.rows,
