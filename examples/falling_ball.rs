@@ -115,7 +115,7 @@ struct Args {
     wall_film: f64,
     /// Refine the strip y < -1 + --wall-band this many levels more than the ball's h (uniform
     /// mesh only; the wall film then counts in the strip's cells: `BallParams::wall_refinements`).
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = BallParams::default().wall_refinements)]
     wall_refinements: u8,
     /// Height of the refined strip along the bottom (`BallParams::wall_band`).
     #[arg(long, default_value_t = BallParams::default().wall_band)]

@@ -148,7 +148,7 @@ pub struct BallArgs {
     pub wall_film: f64,
     /// Refine the strip y < -1 + --wall-band this many levels more than the ball's h (uniform
     /// mesh only; the wall film then counts in the strip's cells: `BallParams::wall_refinements`).
-    #[arg(long, value_name = "N", default_value_t = 0)]
+    #[arg(long, value_name = "N", default_value_t = BallParams::default().wall_refinements)]
     pub wall_refinements: u8,
     /// Height of the refined strip along the bottom (`BallParams::wall_band`).
     #[arg(long, value_name = "H", default_value_t = BallParams::default().wall_band)]
@@ -560,7 +560,7 @@ mod tests {
             cut_rule: false,
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
-            wall_refinements: 0,
+            wall_refinements: BallParams::default().wall_refinements,
             wall_band: BallParams::default().wall_band,
             functional_depth: BallParams::default().functional_depth,
             functionals_on_modified: false,

@@ -651,7 +651,7 @@ impl BallParams {
     /// The size of the cells along the bottom, `2^{-(refinements + wall_refinements)}`
     /// ([`Self::wall_refinements`]; `h` without them): the unit of the wall film.
     pub fn h_wall(&self) -> f64 {
-        0.5f64.powi(i32::from(self.refinements) + i32::from(self.wall_refinements))
+        self.h() * 0.5f64.powi(i32::from(self.wall_refinements))
     }
 }
 
