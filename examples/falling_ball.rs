@@ -106,6 +106,10 @@ struct Args {
     /// Geometric iterations per step (re-freezing the domain; `BallParams::geometry_iterations`).
     #[arg(long, default_value_t = BallParams::default().geometry_iterations)]
     geometry_iterations: usize,
+    /// Relaxation ω ∈ (0, 1] of the geometric iteration: the next domain frozen at
+    /// `x_f + ω (x − x_f)` (`BallParams::geometry_relaxation`; 1: at the last solution)
+    #[arg(long, default_value_t = BallParams::default().geometry_relaxation)]
+    geometry_relaxation: f64,
     /// Fail a step whose re-frozen Newton solve fails (no `BallParams::geometry_fallback`).
     #[arg(long)]
     no_geometry_fallback: bool,
@@ -224,6 +228,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.max_halvings = args.max_halvings;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.geometry_iterations = args.geometry_iterations;
+                p.geometry_relaxation = args.geometry_relaxation;
                 p.wall_film = args.wall_film;
                 p.wall_refinements = args.wall_refinements;
                 p.wall_band = args.wall_band;

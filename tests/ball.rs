@@ -67,3 +67,56 @@ fn coarse_ball_falls_conserves_mass_and_accelerates_with_added_mass() {
     // The elastic start: faster than the rigid value at first.
     assert!(a1 > a, "first step {a1} vs later {a}");
 }
+
+/// `BallParams::geometry_relaxation`: freezing the next domain between the last frozen state and
+/// its solution changes the path of the geometric iteration, not its fixed point. In the free
+/// fall the plain iteration converges; with ω = 0.5 both runs must settle in every step, and
+/// their difference in `J_v` must shrink with the iteration's tolerance (each run stops within
+/// `geometry_tol · h` of the same fixed point; Newton solved tightly, else its own tolerance,
+/// 1e-4 relative, is what the two paths differ by). Measured on the first 0.1 s: relative
+/// differences 2.2e-4, 1.7e-5, 1.2e-6 for the tolerances 1e-3, 1e-4, 1e-5; here the first two on
+/// 0.06 s (8.5e-5, 7.0e-6), required: at least 5× smaller for the tighter one.
+/// Values outside (0, 1] are refused.
+#[test]
+fn relaxed_geometric_iteration_keeps_the_fixed_point() {
+    let difference = |tol: f64| {
+        let mut p = BallParams::default();
+        p.refinements = 3;
+        p.dt = 0.02;
+        p.t_end = 0.06;
+        p.geometry_iterations = 30;
+        p.geometry_tol = tol;
+        p.load_rel_tol = 1e-10;
+        let (plain, rows_plain) = ball::run(&p, None, false, &mut |_| Ok(true)).expect("plain");
+        p.geometry_relaxation = 0.5;
+        let (relaxed, rows_relaxed) =
+            ball::run(&p, None, false, &mut |_| Ok(true)).expect("relaxed");
+        assert!(plain.finished && relaxed.finished);
+        assert_eq!(rows_plain.len(), rows_relaxed.len());
+        let mut worst: f64 = 0.0;
+        for (a, b) in rows_plain.iter().zip(&rows_relaxed) {
+            assert_eq!(a.geometry_unconverged, 0, "plain iteration at t = {}", a.t);
+            assert_eq!(
+                b.geometry_unconverged, 0,
+                "relaxed iteration at t = {}",
+                b.t
+            );
+            if a.t > 0.0 {
+                worst = worst.max((a.jv - b.jv).abs() / a.jv.abs());
+            }
+        }
+        eprintln!(
+            "geometry_tol {tol:.0e}: largest relative J_v difference plain / relaxed {worst:.2e}"
+        );
+        worst
+    };
+    let d = [difference(1e-3), difference(1e-4)];
+    assert!(d[0] > 0.0, "the relaxation must change the path");
+    assert!(d[1] < d[0] / 5.0, "differences {d:?}");
+    let mut q = BallParams::default();
+    for bad in [0.0, -0.5, 1.5, f64::NAN] {
+        q.geometry_relaxation = bad;
+        let e = q.validate().unwrap_err().to_string();
+        assert!(e.contains("geometry-relaxation"), "{e}");
+    }
+}

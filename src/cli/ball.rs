@@ -115,6 +115,10 @@ pub struct BallArgs {
     /// changes by at most this times the cell size h (dimensionless, > 0).
     #[arg(long, value_name = "TOL", default_value_t = BallParams::default().geometry_tol, allow_hyphen_values = true)]
     pub geometry_tol: f64,
+    /// Relaxation ω of the geometric iteration, in (0, 1]: the next domain is frozen at
+    /// `x_f + ω (x − x_f)` (1: at the last solution).
+    #[arg(long, value_name = "OMEGA", default_value_t = BallParams::default().geometry_relaxation, allow_hyphen_values = true)]
+    pub geometry_relaxation: f64,
     /// A failed step is repeated as two half steps, at most this many times nested (<= 10).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().max_halvings, allow_hyphen_values = true)]
     pub max_halvings: u32,
@@ -265,6 +269,7 @@ impl BallArgs {
         p.newton.max_iterations = self.newton_max_iter;
         p.geometry_iterations = self.geometry_iterations;
         p.geometry_tol = self.geometry_tol;
+        p.geometry_relaxation = self.geometry_relaxation;
         p.max_halvings = self.max_halvings;
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
@@ -552,6 +557,7 @@ mod tests {
             newton_max_iter: BallParams::default().newton.max_iterations,
             geometry_iterations: BallParams::default().geometry_iterations,
             geometry_tol: BallParams::default().geometry_tol,
+            geometry_relaxation: BallParams::default().geometry_relaxation,
             max_halvings: BallParams::default().max_halvings,
             checkpoint_every: BallParams::default().checkpoint_every,
             fix_u_bottom: false,

@@ -226,6 +226,14 @@ pub struct BallParams {
     pub fix_u_bottom: bool,
     /// The geometric iteration stops when `max |Δu| ≤ geometry_tol · h` over the solid nodes.
     pub geometry_tol: f64,
+    /// Relaxation `ω ∈ (0, 1]` of the geometric iteration: the next domain is frozen at
+    /// `x_f + ω (x − x_f)`, `x_f` the state the last domain was frozen at and `x` its Newton
+    /// solution (which is what a step accepts). 1, the default: frozen at `x` (the plain
+    /// fixed-point iteration). Why: in the contact the plain iteration does not settle
+    /// ([`StepRow::geometry_unconverged`]; h = 2^-6, neo-Hookean ball: every step of
+    /// t = 1.00–1.08, also with eight re-freezes). `1` in files written before it existed.
+    #[serde(default = "one")]
+    pub geometry_relaxation: f64,
     /// Factorize the Jacobians with the multifrontal LU under nested dissection
     /// ([`crate::solver::multifrontal`], its symbolic analysis reused while the mesh stays) instead
     /// of faer's LU (COLAMD) of the equilibrated matrix. `false` in files written before it existed.
@@ -415,6 +423,7 @@ impl Default for BallParams {
             checkpoint_every: 10,
             geometry_iterations: 4,
             geometry_tol: 1e-2,
+            geometry_relaxation: 1.0,
             fix_u_bottom: false,
             multifrontal: true,
             geometry_fallback: true,
@@ -578,6 +587,12 @@ impl BallParams {
             return bad(
                 "geometry-tol",
                 format!("must be finite and positive, got {}", self.geometry_tol),
+            );
+        }
+        if !(self.geometry_relaxation > 0.0 && self.geometry_relaxation <= 1.0) {
+            return bad(
+                "geometry-relaxation",
+                format!("must be in (0, 1], got {}", self.geometry_relaxation),
             );
         }
         if self.newton.max_iterations == 0 {
@@ -2119,6 +2134,13 @@ impl<'p> Ball<'p> {
                     }
                     if g + 1 == self.params.geometry_iterations {
                         unconverged = 1;
+                    } else if self.params.geometry_relaxation < 1.0 {
+                        // BallParams::geometry_relaxation: the next domain frozen between the
+                        // last frozen state and its solution (the accepted one stays `attempt`).
+                        let w = self.params.geometry_relaxation;
+                        for (xi, bi) in x.iter_mut().zip(&before) {
+                            *xi = bi + w * (*xi - bi);
+                        }
                     }
                 }
                 Err(e) => {
@@ -2777,6 +2799,7 @@ fn read_checkpoint(dir: &Path, params: &BallParams, ball: &Ball) -> Result<Optio
         q.load_rel_tol = 0.0;
         q.geometry_iterations = 0;
         q.geometry_tol = 0.0;
+        q.geometry_relaxation = 1.0;
         q.max_halvings = 0;
         q.checkpoint_every = 0;
         q.multifrontal = false;
