@@ -844,8 +844,9 @@ pub struct Extremum {
 
 /// The first time the gap between ball and bottom falls below `h` (the size of the cells along
 /// the bottom, [`BallParams::h_wall`]), i.e. the ball enters the last layer of cells (linear
-/// interpolation between the two steps around it; `None` if it does not). This is the seed's "first contact" (Fig. 6.5: "the time where the structure
-/// enters the last layer of elements"), which [`GAMMA_S`] is calibrated to.
+/// interpolation between the two steps around it; `None` if it does not). This is the seed's
+/// "first contact" (Fig. 6.5: "the time where the structure enters the last layer of
+/// elements"), which [`GAMMA_S`] is calibrated to.
 pub fn first_contact_time(rows: &[StepRow], h: f64) -> Option<f64> {
     rows.windows(2).find_map(|w| {
         (w[0].gap >= h && w[1].gap < h)
@@ -2266,8 +2267,8 @@ fn theta_debug(
 /// The nodal vector whose deformation decides the domain affiliation: `x` itself, or with
 /// [`BallParams::wall_film`] `= δ > 0` the deformation of the bottom nodes `x_i` whose initial
 /// point `X_i = x_i − u_i` (`h` = [`BallParams::h_wall`], here and in [`step_constraints`]) lies
-/// within `δ h` outside `∂Ŝ` or inside `Ŝ` replaced by
-/// `x_i − X_i'`, `X_i' = (r + δ h) X_i / |X_i|` (the radial projection to distance `δ h`
+/// within `δ h` outside `∂Ŝ` or inside `Ŝ` replaced by `x_i − X_i'`,
+/// `X_i' = (r + δ h) X_i / |X_i|` (the radial projection to distance `δ h`
 /// outside the reference disk of radius `r`): those nodes are fluid, the rest of the patch keeps
 /// the iterate's deformation.
 pub fn wall_affiliation(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> Vec<f64> {
@@ -2734,7 +2735,8 @@ pub fn gap(dofs: &DofHandler, x: &[f64], solid: &dyn ReferenceSolid) -> f64 {
 
 /// Checkpoint file names in the output directory.
 pub const CHECKPOINT_JSON: &str = "checkpoint.json";
-/// Binary part: `U^n` and `U^{n−1}` (little-endian `f64`) on the uniform finest mesh ([`uniform_mesh`]).
+/// Binary part: `U^n` and `U^{n−1}` (little-endian `f64`) on the uniform finest mesh
+/// ([`uniform_mesh`]).
 pub const CHECKPOINT_BIN: &str = "checkpoint.bin";
 
 /// The metadata of a checkpoint.
