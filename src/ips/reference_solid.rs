@@ -106,6 +106,58 @@ impl ReferenceSolid for Disk {
     }
 }
 
+impl Disk {
+    /// Signed area of `polygon ∩ disk` (positive for a counter-clockwise polygon, negative for a
+    /// clockwise one; the polygon may be any simple polygon, closed implicitly). Exact up to
+    /// rounding: the sum over the edges `[p, q]` of the signed area of the disk's intersection
+    /// with the triangle `(c, p, q)`, each split at its crossings of the circle into straight
+    /// pieces inside (triangle area) and pieces outside (sector area).
+    pub fn polygon_overlap_area(&self, polygon: &[[f64; 2]]) -> f64 {
+        let [cx, cy] = self.center;
+        let r2 = self.radius * self.radius;
+        let n = polygon.len();
+        let mut area = 0.0;
+        for i in 0..n {
+            let a = [polygon[i][0] - cx, polygon[i][1] - cy];
+            let b = [polygon[(i + 1) % n][0] - cx, polygon[(i + 1) % n][1] - cy];
+            // |a + t d|² = r²: t² |d|² + 2 t a·d + |a|² − r² = 0.
+            let d = [b[0] - a[0], b[1] - a[1]];
+            let dd = d[0] * d[0] + d[1] * d[1];
+            let mut cuts = [0.0, 1.0, 1.0, 1.0];
+            let mut n_cuts = 1;
+            if dd > 0.0 {
+                let ad = a[0] * d[0] + a[1] * d[1];
+                let disc = ad * ad - dd * (a[0] * a[0] + a[1] * a[1] - r2);
+                if disc > 0.0 {
+                    let s = disc.sqrt();
+                    for t in [(-ad - s) / dd, (-ad + s) / dd] {
+                        if t > 0.0 && t < 1.0 {
+                            cuts[n_cuts] = t;
+                            n_cuts += 1;
+                        }
+                    }
+                }
+            }
+            cuts[n_cuts] = 1.0;
+            for k in 0..n_cuts {
+                let (t0, t1) = (cuts[k], cuts[k + 1]);
+                let p = [a[0] + t0 * d[0], a[1] + t0 * d[1]];
+                let q = [a[0] + t1 * d[0], a[1] + t1 * d[1]];
+                let cross = p[0] * q[1] - p[1] * q[0];
+                let tm = 0.5 * (t0 + t1);
+                let m = [a[0] + tm * d[0], a[1] + tm * d[1]];
+                if m[0] * m[0] + m[1] * m[1] <= r2 {
+                    area += 0.5 * cross;
+                } else {
+                    let dot = p[0] * q[0] + p[1] * q[1];
+                    area += 0.5 * r2 * cross.atan2(dot);
+                }
+            }
+        }
+        area
+    }
+}
+
 /// Axis-aligned rectangle $(\text{min}_0,\text{max}_0)\times(\text{min}_1,\text{max}_1)$ with
 /// exact signed distance (Euclidean distance to the nearest corner outside a corner region).
 ///
@@ -378,6 +430,49 @@ mod tests {
         for p in [[xl, 0.19], [xl, 0.21], [0.25, 0.2], [0.6, 0.2]] {
             assert!(bar.signed_distance(p).abs() < 1e-12, "{p:?}");
         }
+    }
+
+    #[test]
+    fn disk_polygon_overlap_is_exact() {
+        let d = Disk {
+            center: [0.3, -0.2],
+            radius: 0.4,
+        };
+        let [cx, cy] = d.center;
+        // Inside: the triangle's own area, with the sign of its orientation.
+        let tri = [[cx, cy], [cx + 0.1, cy], [cx, cy + 0.2]];
+        assert!((d.polygon_overlap_area(&tri) - 0.01).abs() < TOL);
+        let rev = [tri[2], tri[1], tri[0]];
+        assert!((d.polygon_overlap_area(&rev) + 0.01).abs() < TOL);
+        // Around the whole disk: π r².
+        let sq = [[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]];
+        assert!((d.polygon_overlap_area(&sq) - PI * 0.16).abs() < 1e-13);
+        // Disjoint: 0.
+        let far = [[3.0, 3.0], [4.0, 3.0], [3.0, 4.0]];
+        assert!(d.polygon_overlap_area(&far).abs() < TOL);
+        // The half plane above the centre: half the disk.
+        let half = [[-2.0, cy], [2.0, cy], [2.0, 2.0], [-2.0, 2.0]];
+        assert!((d.polygon_overlap_area(&half) - 0.5 * PI * 0.16).abs() < 1e-13);
+        // A segment cut off by the chord at distance s from the centre:
+        // r² acos(s/r) − s √(r² − s²).
+        let s = 0.25;
+        let seg = [[-2.0, cy + s], [2.0, cy + s], [2.0, 2.0], [-2.0, 2.0]];
+        let exact = 0.16 * (s / 0.4_f64).acos() - s * (0.16 - s * s).sqrt();
+        assert!((d.polygon_overlap_area(&seg) - exact).abs() < 1e-13);
+        // The triangles of a grid over the disk sum to π r² (edges crossing twice, vertices
+        // inside and outside).
+        let n = 7;
+        let mut total = 0.0;
+        for i in 0..n {
+            for j in 0..n {
+                let x0 = cx - 0.5 + i as f64 / n as f64;
+                let y0 = cy - 0.45 + j as f64 / n as f64;
+                let h = 1.0 / n as f64;
+                total += d.polygon_overlap_area(&[[x0, y0], [x0 + h, y0], [x0 + h, y0 + h]]);
+                total += d.polygon_overlap_area(&[[x0, y0], [x0 + h, y0 + h], [x0, y0 + h]]);
+            }
+        }
+        assert!((total - PI * 0.16).abs() < 1e-13, "{total}");
     }
 
     #[test]
