@@ -103,6 +103,11 @@ struct Args {
     /// (γ_s is not calibrated for it).
     #[arg(long)]
     cut_rule: bool,
+    /// Where the locally modified patches put their moved nodes: `interpolated` (the Q1
+    /// interpolant's crossing, the default) or `node-value` (the node's own initial point on
+    /// `∂Ŝ`; `FsiParams::crossing_rule`).
+    #[arg(long, default_value = "interpolated")]
+    crossing_rule: eulerfsi::ips::modified::CrossingRule,
     /// Geometric iterations per step (re-freezing the domain; `BallParams::geometry_iterations`).
     #[arg(long, default_value_t = BallParams::default().geometry_iterations)]
     geometry_iterations: usize,
@@ -224,6 +229,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.fix_u_bottom = args.fix_u_bottom && !args.free_u_bottom;
                 p.multifrontal = !args.colamd_lu;
                 p.fsi.locally_modified = args.locally_modified || !args.cut_rule;
+                p.fsi.crossing_rule = args.crossing_rule;
                 p.newton.max_iterations = args.newton_max_iter;
                 p.max_halvings = args.max_halvings;
                 p.geometry_fallback = !args.no_geometry_fallback;

@@ -142,6 +142,11 @@ pub struct BallArgs {
     /// (γ_s is not calibrated for it: the ball reaches the last cell layer about 0.1 s earlier).
     #[arg(long)]
     pub cut_rule: bool,
+    /// Where the locally modified patches put their moved nodes: `interpolated` (where the Q1
+    /// interpolant of `u` changes phase) or `node-value` (where the node's own value puts its
+    /// initial point on `∂Ŝ`).
+    #[arg(long, value_name = "RULE", default_value = "interpolated")]
+    pub crossing_rule: crate::ips::modified::CrossingRule,
     /// Fail a step whose re-frozen Newton solve fails instead of keeping the previous
     /// geometric iterate's converged solution (`BallParams::geometry_fallback`).
     #[arg(long)]
@@ -275,6 +280,7 @@ impl BallArgs {
         p.fix_u_bottom = self.fix_u_bottom;
         p.multifrontal = !self.colamd_lu;
         p.fsi.locally_modified = self.locally_modified || !self.cut_rule;
+        p.fsi.crossing_rule = self.crossing_rule;
         p.geometry_fallback = !self.no_geometry_fallback;
         p.wall_film = self.wall_film;
         p.wall_refinements = self.wall_refinements;
@@ -564,6 +570,7 @@ mod tests {
             colamd_lu: false,
             locally_modified: false,
             cut_rule: false,
+            crossing_rule: Default::default(),
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
             wall_refinements: BallParams::default().wall_refinements,

@@ -63,6 +63,40 @@ const CORNER: [usize; 4] = [2, 8, 6, 0];
 /// Bisection steps (the crossing to 2^-50 of the path length).
 const BISECTION_STEPS: usize = 50;
 
+/// Where a moved node is put on its edge (or, the centre, on its path).
+///
+/// The moved node carries its own value `u_k` of the deformation; the P1 field on the eight
+/// triangles then interpolates between it and the unmoved vertices. Its own initial point
+/// `x_k − u_k` lies on `∂Ŝ` only if the position was found with that value.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CrossingRule {
+    /// Where the unmodified Q1 interpolation of the frozen `u` changes phase (along the
+    /// crossed half-edge: linear between the vertex's and the unmoved midpoint's values). The
+    /// node's own initial point then misses `∂Ŝ` by the interpolant's change between the
+    /// unmoved and the moved position, `O(h |∇u|)`: zero for a rigid motion, up to 0.1–0.3 h in
+    /// a compressed contact (`StepRow::interface_offset_max` of the falling ball).
+    #[default]
+    Interpolated,
+    /// Where the node's own value puts its initial point on `∂Ŝ`: `x − u_k ∈ ∂Ŝ` along the
+    /// crossed half-edge (the centre: along its path). At the geometric fixed point this is
+    /// the interface of the discrete P1 field itself, and every vertex of the discrete
+    /// interface is the image of a point of `∂Ŝ`. Where the node's value has no such point on
+    /// the half-edge (both ends of the path on one side), the interpolated crossing is kept.
+    NodeValue,
+}
+
+impl std::str::FromStr for CrossingRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "interpolated" => Ok(Self::Interpolated),
+            "node-value" => Ok(Self::NodeValue),
+            _ => Err(format!("expected interpolated or node-value, got '{s}'")),
+        }
+    }
+}
+
 /// One triangle of a modified patch.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Triangle {
@@ -192,6 +226,8 @@ struct Local<'a> {
     sliding: [bool; 4],
     /// Distance below which a boundary point counts as on `∂Ŝ` (a fraction of the patch size).
     closed_tol: f64,
+    /// How the moved nodes are placed.
+    rule: CrossingRule,
 }
 
 impl<'a> Local<'a> {
@@ -201,6 +237,7 @@ impl<'a> Local<'a> {
         nodes: &'a [[f64; 2]; N_NODES],
         u: &'a [f64],
         sliding: &[bool; N_NODES],
+        rule: CrossingRule,
     ) -> Self {
         let size = (nodes[8][0] - nodes[0][0]).hypot(nodes[8][1] - nodes[0][1]);
         Local {
@@ -209,6 +246,7 @@ impl<'a> Local<'a> {
             u,
             sliding: EDGE_MID.map(|k| sliding[k]),
             closed_tol: 1e-9 * size,
+            rule,
         }
     }
 
@@ -301,13 +339,22 @@ impl<'a> Local<'a> {
         };
         let (xp, xq) = (self.nodes[p], self.nodes[q]);
         let (up, uq) = ([self.u[p], self.u[9 + p]], [self.u[q], self.u[9 + q]]);
+        let point = |s: f64| [xp[0] + s * (xq[0] - xp[0]), xp[1] + s * (xq[1] - xp[1])];
         let solid_at = |s: f64| {
-            let x = [xp[0] + s * (xq[0] - xp[0]), xp[1] + s * (xq[1] - xp[1])];
             let u = [up[0] + s * (uq[0] - up[0]), up[1] + s * (uq[1] - up[1])];
-            self.solid.contains(initial_point(x, u))
+            self.solid.contains(initial_point(point(s), u))
         };
-        let s0 = solid_at(0.0);
-        let mut s = bisect(|t| solid_at(t) == s0);
+        // The moved node's own value (`CrossingRule::NodeValue`): the node of the two that is
+        // not the vertex.
+        let own = if vertex == p { uq } else { up };
+        let own_solid = |s: f64| self.solid.contains(initial_point(point(s), own));
+        let mut s = if self.rule == CrossingRule::NodeValue && own_solid(0.0) != own_solid(1.0) {
+            let s0 = own_solid(0.0);
+            bisect(|t| own_solid(t) == s0)
+        } else {
+            let s0 = solid_at(0.0);
+            bisect(|t| solid_at(t) == s0)
+        };
         if vertex == p {
             s = s.max(MIN_FRACTION);
         } else {
@@ -363,6 +410,29 @@ impl<'a> Local<'a> {
             found = Some((self.at(r).0, r));
         }
         Some(found)
+    }
+
+    /// The parameter on the reference path `from → to` where the moved centre goes: the
+    /// interpolated crossing `t` ([`Self::path_crossing`]), or with
+    /// [`CrossingRule::NodeValue`] where the centre's own value puts its initial point on `∂Ŝ`
+    /// (if it does somewhere on the path).
+    fn centre_crossing(&self, t: f64, from: [f64; 2], to: [f64; 2]) -> f64 {
+        if self.rule != CrossingRule::NodeValue {
+            return t;
+        }
+        let own = [self.u[4], self.u[9 + 4]];
+        let solid_at = |t: f64| {
+            let r = [
+                from[0] + t * (to[0] - from[0]),
+                from[1] + t * (to[1] - from[1]),
+            ];
+            self.phase(r, initial_point(self.at(r).0, own))
+        };
+        let s0 = solid_at(0.0);
+        if solid_at(1.0) == s0 {
+            return t;
+        }
+        bisect(|t| solid_at(t) == s0)
     }
 
     /// The centre node moved to parameter `t` of the reference path `from → to` (kept half
@@ -428,8 +498,9 @@ pub fn modify_patch(
     u: &[f64],
     fixed: &[bool; N_NODES],
     sliding: &[bool; N_NODES],
+    rule: CrossingRule,
 ) -> Option<ModifiedPatch> {
-    let loc = Local::new(solid, nodes, u, sliding);
+    let loc = Local::new(solid, nodes, u, sliding, rule);
     let phase: [bool; N_NODES] = std::array::from_fn(|k| loc.node_solid(k));
     if phase.iter().all(|&p| p == phase[0]) {
         return None;
@@ -481,7 +552,7 @@ pub fn modify_patch(
             reference(EDGE_MID[(e1 + 3) % 4]),
         );
         let t = loc.path_crossing(from, to)?;
-        let (x, r) = loc.move_centre(t, from, to);
+        let (x, r) = loc.move_centre(loc.centre_crossing(t, from, to), from, to);
         pos[4] = x;
         refs[4] = r;
         moved[4] = true;
@@ -501,7 +572,7 @@ pub fn modify_patch(
             moved[4] = true;
             forced[cell] = Some((corner, 4));
         } else if t >= 0.3 {
-            let (x, r) = loc.move_centre(t, from, to);
+            let (x, r) = loc.move_centre(loc.centre_crossing(t, from, to), from, to);
             pos[4] = x;
             refs[4] = r;
             moved[4] = true;
@@ -570,8 +641,9 @@ pub fn reshape_patch(
     u: &[f64],
     sliding: &[bool; N_NODES],
     m: &ModifiedPatch,
+    rule: CrossingRule,
 ) -> Option<ModifiedPatch> {
-    let loc = Local::new(solid, nodes, u, sliding);
+    let loc = Local::new(solid, nodes, u, sliding, rule);
     let mut pos = m.nodes;
     let mut edges = Vec::with_capacity(2);
     for (e, &mid) in EDGE_MID.iter().enumerate() {
@@ -591,7 +663,9 @@ pub fn reshape_patch(
                 reference(EDGE_MID[(e1 + 1) % 4]),
                 reference(EDGE_MID[(e1 + 3) % 4]),
             );
-            loc.move_centre(loc.path_crossing(from, to)?, from, to).0
+            let t = loc.path_crossing(from, to)?;
+            loc.move_centre(loc.centre_crossing(t, from, to), from, to)
+                .0
         } else {
             let e = if (e1 + 1) % 4 == e2 { e1 } else { e2 };
             let corner = CORNER[e];
@@ -599,7 +673,9 @@ pub fn reshape_patch(
                 Some((x, _)) => x,
                 None => {
                     let (from, to) = (reference(corner), reference(8 - corner));
-                    loc.move_centre(loc.path_crossing(from, to)?, from, to).0
+                    let t = loc.path_crossing(from, to)?;
+                    loc.move_centre(loc.centre_crossing(t, from, to), from, to)
+                        .0
                 }
             }
         };
@@ -730,6 +806,7 @@ pub fn modified_patches(
     solid: &dyn ReferenceSolid,
     u_local: &[[f64; 18]],
     sliding_ids: &[u8],
+    rule: CrossingRule,
 ) -> Vec<Option<ModifiedPatch>> {
     let n_nodes = dofs.n_nodes();
     let mut hanging = vec![false; n_nodes];
@@ -745,7 +822,14 @@ pub fn modified_patches(
                 return None;
             }
             let (fixed, sliding) = patch_flags(dofs, &boundary, p, sliding_ids);
-            modify_patch(solid, &dofs.patch_points(p), &u_local[p], &fixed, &sliding)
+            modify_patch(
+                solid,
+                &dofs.patch_points(p),
+                &u_local[p],
+                &fixed,
+                &sliding,
+                rule,
+            )
         })
         .collect();
     // Every patch touching a node some resolved patch moves.
@@ -857,7 +941,14 @@ mod tests {
         nodes: &[[f64; 2]; N_NODES],
         u: &[f64],
     ) -> Option<ModifiedPatch> {
-        modify_patch(solid, nodes, u, &[false; N_NODES], &[false; N_NODES])
+        modify_patch(
+            solid,
+            nodes,
+            u,
+            &[false; N_NODES],
+            &[false; N_NODES],
+            CrossingRule::Interpolated,
+        )
     }
 
     fn rect(min: [f64; 2], max: [f64; 2]) -> Rectangle {
@@ -890,6 +981,71 @@ mod tests {
         }
     }
 
+    /// `CrossingRule::NodeValue` puts every moved node's own initial point on `∂Ŝ`; the
+    /// interpolated crossing misses it by the interpolant's change between the unmoved and the
+    /// moved position. An affine deformation with gradient `G` (nodal values at the unmoved
+    /// nodes, which the Q1 interpolant reproduces): the interpolated crossing is the exact
+    /// interface of that field, so the moved node's own value is off by `G (x' − x_m)`.
+    #[test]
+    fn node_value_rule_puts_the_moved_nodes_initial_points_on_the_interface() {
+        let nodes = unit_patch(0.0, 0.0, 1.0);
+        let field = |x: [f64; 2]| [0.02 + 0.1 * x[0] - 0.05 * x[1], -0.03 + 0.3 * x[1]];
+        let mut u = [0.0; 18];
+        for k in 0..N_NODES {
+            let d = field(nodes[k]);
+            u[k] = d[0];
+            u[9 + k] = d[1];
+        }
+        // Opposite edges (y ≈ 0.37) and a corner cut off with the centre moved.
+        for solid in [
+            Box::new(rect([-1.0, -1.0], [2.0, 0.37])) as Box<dyn ReferenceSolid>,
+            Box::new(HalfPlane(0.8)),
+        ] {
+            let offsets = |rule: CrossingRule| {
+                let m = modify_patch(solid.as_ref(), &nodes, &u, &[false; 9], &[false; 9], rule)
+                    .expect("resolved");
+                check_partition(&m, 1.0);
+                assert!(m.moved[4], "the centre moves in both configurations");
+                (0..N_NODES)
+                    .filter(|&k| m.moved[k])
+                    .map(|k| {
+                        let x = m.nodes[k];
+                        solid.signed_distance([x[0] - u[k], x[1] - u[9 + k]]).abs()
+                    })
+                    .fold(0.0, f64::max)
+            };
+            let (interpolated, own) = (
+                offsets(CrossingRule::Interpolated),
+                offsets(CrossingRule::NodeValue),
+            );
+            assert!(interpolated > 1e-3, "{interpolated}");
+            assert!(own < 1e-12, "{own}");
+        }
+        // A node whose own value puts its whole half-edge on one side keeps the interpolated
+        // crossing: a midpoint value shifted far into the solid.
+        let half = rect([-1.0, -1.0], [2.0, 0.37]);
+        let mut far = u;
+        far[9 + 3] = -0.5;
+        let a = modify_patch(
+            &half,
+            &nodes,
+            &far,
+            &[false; 9],
+            &[false; 9],
+            CrossingRule::Interpolated,
+        );
+        let b = modify_patch(
+            &half,
+            &nodes,
+            &far,
+            &[false; 9],
+            &[false; 9],
+            CrossingRule::NodeValue,
+        );
+        let (a, b) = (a.expect("resolved"), b.expect("resolved"));
+        assert_eq!(a.nodes[3], b.nodes[3]);
+    }
+
     /// A straight interface is resolved exactly: the solid triangles cover exactly the solid
     /// part of the patch, in the opposite-edge and both corner configurations.
     #[test]
@@ -899,15 +1055,29 @@ mod tests {
         let fixed = [false; N_NODES];
         // Horizontal edge y = 0.37: opposite edges.
         let half = rect([-1.0, -1.0], [2.0, 0.37]);
-        let m = modify_patch(&half, &nodes, &u, &fixed, &[false; N_NODES])
-            .expect("opposite configuration");
+        let m = modify_patch(
+            &half,
+            &nodes,
+            &u,
+            &fixed,
+            &[false; N_NODES],
+            CrossingRule::Interpolated,
+        )
+        .expect("opposite configuration");
         check_partition(&m, 1.0);
         assert!((m.solid_area() - 0.37).abs() < 1e-12, "{}", m.solid_area());
         assert!(m.moved[3] && m.moved[5] && m.moved[4]);
         // A small corner cut off by a straight line (centre stays).
         let small = HalfPlane(0.25);
-        let m = modify_patch(&small, &nodes, &u, &fixed, &[false; N_NODES])
-            .expect("corner configuration");
+        let m = modify_patch(
+            &small,
+            &nodes,
+            &u,
+            &fixed,
+            &[false; N_NODES],
+            CrossingRule::Interpolated,
+        )
+        .expect("corner configuration");
         check_partition(&m, 1.0);
         assert!(!m.moved[4]);
         assert!(
@@ -917,8 +1087,15 @@ mod tests {
         );
         // A rectangle's corner in the patch: the centre moves onto it, resolved exactly.
         let corner = rect([0.8, 0.7], [2.0, 2.0]);
-        let m = modify_patch(&corner, &nodes, &u, &fixed, &[false; N_NODES])
-            .expect("corner configuration");
+        let m = modify_patch(
+            &corner,
+            &nodes,
+            &u,
+            &fixed,
+            &[false; N_NODES],
+            CrossingRule::Interpolated,
+        )
+        .expect("corner configuration");
         check_partition(&m, 1.0);
         assert!(m.moved[4]);
         assert!(
@@ -928,8 +1105,15 @@ mod tests {
         );
         // A large corner, the interface a straight line through the patch near the centre.
         let diag = HalfPlane(0.9);
-        let m = modify_patch(&diag, &nodes, &u, &fixed, &[false; N_NODES])
-            .expect("corner with centre moved");
+        let m = modify_patch(
+            &diag,
+            &nodes,
+            &u,
+            &fixed,
+            &[false; N_NODES],
+            CrossingRule::Interpolated,
+        )
+        .expect("corner with centre moved");
         check_partition(&m, 1.0);
         assert!(m.moved[4]);
         let exact = 0.5 * 0.9 * 0.9;
@@ -1047,7 +1231,15 @@ mod tests {
         let half = rect([-1.0, -1.0], [2.0, 0.37]);
         let mut fixed = [false; N_NODES];
         fixed[3] = true;
-        assert!(modify_patch(&half, &nodes, &u, &fixed, &[false; N_NODES]).is_none());
+        assert!(modify_patch(
+            &half,
+            &nodes,
+            &u,
+            &fixed,
+            &[false; N_NODES],
+            CrossingRule::Interpolated
+        )
+        .is_none());
         // A thin strip entering and leaving through the bottom edge.
         let strip = rect([0.4, -1.0], [0.6, 0.3]);
         assert!(modify_free(&strip, &nodes, &u).is_none());
@@ -1078,10 +1270,24 @@ mod tests {
             sliding[3] = true;
             let u = [0.0; 18];
             // Without sliding the circle's nodes stay (and count as fluid: the open set).
-            assert!(modify_patch(&bar, &nodes, &u, &fixed, &[false; N_NODES])
-                .is_none_or(|m| !m.moved[3]));
-            let m = modify_patch(&bar, &nodes, &u, &fixed, &sliding)
-                .unwrap_or_else(|| panic!("root patch, shift {shift}"));
+            assert!(modify_patch(
+                &bar,
+                &nodes,
+                &u,
+                &fixed,
+                &[false; N_NODES],
+                CrossingRule::Interpolated
+            )
+            .is_none_or(|m| !m.moved[3]));
+            let m = modify_patch(
+                &bar,
+                &nodes,
+                &u,
+                &fixed,
+                &sliding,
+                CrossingRule::Interpolated,
+            )
+            .unwrap_or_else(|| panic!("root patch, shift {shift}"));
             assert!(m.resolved && m.moved[3]);
             let d = (m.nodes[3][0] - xl[0]).hypot(m.nodes[3][1] - xl[1]);
             // To the closed-set tolerance (1e-9 of the patch size).

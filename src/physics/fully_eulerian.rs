@@ -144,6 +144,11 @@ pub struct FsiParams {
     /// handle keep the subdivided cut rule.
     #[serde(default)]
     pub locally_modified: bool,
+    /// Where the locally modified patches put their moved nodes
+    /// ([`crate::ips::modified::CrossingRule`]; files written before it existed read the
+    /// default, the interpolated crossing).
+    #[serde(default)]
+    pub crossing_rule: crate::ips::modified::CrossingRule,
     /// Boundary ids along which the locally modified patches may slide a crossed edge's
     /// midpoint ([`crate::ips::modified::modified_patches`]): boundaries the interface meets
     /// and where every Dirichlet value is zero (fsi-1: the cylinder, the bar's root). Empty:
@@ -463,6 +468,7 @@ impl FullyEulerian {
                 self.solid.as_ref(),
                 &u,
                 &self.params.sliding_ids,
+                self.params.crossing_rule,
             ))
         });
         self.closure_masks = self.modified_patches.as_ref().map(|m| {
@@ -519,7 +525,14 @@ impl FullyEulerian {
                     u[9 + k] = x[nodes[k] * nf + UY];
                 }
                 let flags = patch_flags(dofs, &boundary, p, &self.params.sliding_ids);
-                let r = reshape_patch(self.solid.as_ref(), &dofs.patch_points(p), &u, &flags.1, m)?;
+                let r = reshape_patch(
+                    self.solid.as_ref(),
+                    &dofs.patch_points(p),
+                    &u,
+                    &flags.1,
+                    m,
+                    self.params.crossing_rule,
+                )?;
                 Some((r, u, flags))
             })
             .collect();
@@ -625,7 +638,14 @@ impl FullyEulerian {
             let mut shifted = |sign: f64, r: &mut Vec<f64>| {
                 let mut up = ua;
                 up[j] += sign * eps;
-                let mp = reshape_patch(self.solid.as_ref(), ctx.nodes, &up, sliding, m)?;
+                let mp = reshape_patch(
+                    self.solid.as_ref(),
+                    ctx.nodes,
+                    &up,
+                    sliding,
+                    m,
+                    self.params.crossing_rule,
+                )?;
                 loc.vector.iter_mut().for_each(|v| *v = 0.0);
                 self.evaluate(ctx, s, &mut loc, None, None, Some(&mp));
                 r.copy_from_slice(&loc.vector);
@@ -1265,6 +1285,7 @@ mod tests {
             solid_det_min: default_solid_det_min(),
             solid_strain_max: 0.0,
             locally_modified: false,
+            crossing_rule: Default::default(),
             sliding_ids: Vec::new(),
             solid_model: SolidModel::default(),
             fold_clamp: false,
@@ -1482,6 +1503,7 @@ mod tests {
             &c[UX * 9..],
             &[false; 9],
             &[false; 9],
+            crate::ips::modified::CrossingRule::Interpolated,
         )
         .expect("the slab's edge crosses the patch between opposite edges");
         assert!(mp.resolved && mp.moved[4]);

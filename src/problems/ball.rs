@@ -787,6 +787,34 @@ pub struct StepRow {
     /// remainder of `(v^n − v̂)·v^n = ½|v^n|² − ½|v̂|² + ½|v^n − v̂|²`; J/m in the step).
     #[serde(default)]
     pub euler_loss: f64,
+    /// Where the discrete solid's mass error sits: the material the cells counted as fluid
+    /// hold, `ρ̂_s ∫_F J 1[x − u ∈ Ŝ]` (kg/m; on a resolved locally modified triangle
+    /// `ρ̂_s |X(T) ∩ Ŝ|` exactly, `X = id − u` affine on it). With
+    /// [`Self::foreign_in_solid`] and [`Self::material_image`]:
+    /// `mass_error = foreign_in_solid − material_in_fluid + (material_image − ρ̂_s |Ŝ|)`.
+    /// 0 in files written before it existed; also the next two.
+    #[serde(default)]
+    pub material_in_fluid: f64,
+    /// `ρ̂_s ∫_S J 1[x − u ∉ Ŝ]`: fluid counted as solid (nonzero only on locally modified
+    /// triangles, whose affiliation is the triangle's, not the point's).
+    #[serde(default)]
+    pub foreign_in_solid: f64,
+    /// `ρ̂_s ∫_Ω J 1[x − u ∈ Ŝ]`, the reference solid's mass as the map `x − u` covers it:
+    /// `ρ̂_s |Ŝ|` where the map is one-to-one onto a set containing `Ŝ` (up to the quadrature
+    /// of the patches that are not locally modified); less where the material left the mesh's
+    /// image, more where the map folds over `Ŝ`.
+    #[serde(default)]
+    pub material_image: f64,
+    /// The moved interface nodes' own initial points against `∂Ŝ`: the largest
+    /// `|dist(x_i − u_i, ∂Ŝ)|` over the moved nodes of the resolved locally modified patches
+    /// (m; the crossings are found with the unmodified Q1 interpolation of `u`, so a node's
+    /// own value `u_i` puts it exactly on `∂Ŝ` only where that interpolation is exact). 0 in
+    /// files written before it existed; also the next.
+    #[serde(default)]
+    pub interface_offset_max: f64,
+    /// The mean of `|dist(x_i − u_i, ∂Ŝ)|` over the same nodes (each counted once per patch).
+    #[serde(default)]
+    pub interface_offset_mean: f64,
     /// Distance between the lowest point of the ball and the bottom.
     pub gap: f64,
     /// Newton iterations of the step (summed over sub-steps).
@@ -2421,7 +2449,7 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
 }
 
 /// Slots of the per-patch sums in [`functionals`].
-const N_FUNCTIONALS: usize = 12;
+const N_FUNCTIONALS: usize = 18;
 
 /// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs), the
 /// solid's kinetic, strain and potential energy, and the fluid's kinetic energy, dissipation
@@ -2442,12 +2470,14 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
             &solid,
             &FullyEulerian::local_deformations(dofs, &xa),
             &fsi.sliding_ids,
+            fsi.crossing_rule,
         )
     });
     // One quadrature point (weight `w`, `∇u`, `v`, height `y`) of the solid functionals; with
     // an initial point it counts only if that lies in `Ŝ`. Inverted points (`J ≤ 0`) are not
     // solid. Slots: mass, volume, ∫v_y, ∫σ:σ, (wall stress), kinetic, strain and potential
     // energy. Returns whether the point is solid.
+    let matrix = |gu: [[f64; 2]; 2]| Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
     let add_solid_point = |out: &mut [f64; N_FUNCTIONALS],
                            w: f64,
                            gu: [[f64; 2]; 2],
@@ -2572,6 +2602,16 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                     .and_then(|m| m[p].as_ref())
                     .filter(|m| m.resolved)
                 {
+                    // Slots 15 (max, reduced by max), 16 (count) and 17 (sum).
+                    for k in (0..N_NODES).filter(|&k| m.moved[k]) {
+                        let xi = m.nodes[k];
+                        let d = solid
+                            .signed_distance([xi[0] - c(UX, k), xi[1] - c(UY, k)])
+                            .abs();
+                        out[15] = out[15].max(d);
+                        out[16] += 1.0;
+                        out[17] += d;
+                    }
                     for t in &m.triangles {
                         let pts = t.nodes.map(|k| m.nodes[k]);
                         let area = 0.5
@@ -2593,7 +2633,17 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                             pr += c(P, k) / 3.0;
                         }
                         let y = (pts[0][1] + pts[1][1] + pts[2][1]) / 3.0;
-                        if !(t.solid && add_solid_point(&mut out, area, gu, v, y, None)) {
+                        // The triangle's image under `x − u` (slots 12–14).
+                        let image: [[f64; 2]; 3] = std::array::from_fn(|l| {
+                            let k = t.nodes[l];
+                            [pts[l][0] - c(UX, k), pts[l][1] - c(UY, k)]
+                        });
+                        let overlap = fsi.rho_s * solid.polygon_overlap_area(&image);
+                        out[14] += overlap;
+                        if t.solid && add_solid_point(&mut out, area, gu, v, y, None) {
+                            out[13] += area * jacobian_det(&matrix(gu)) * fsi.rho_s - overlap;
+                        } else {
+                            out[12] += overlap;
                             add_fluid_point(&mut out, area, gv, v, pr);
                         }
                     }
@@ -2625,8 +2675,16 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                         pr += c(P, k) * phi[k];
                     }
                     let pt = fv.point(q);
+                    let big_x = initial_point(pt, ua);
                     let is_solid = kind != PatchAffiliation::Fluid
-                        && add_solid_point(&mut out, w, gu, v, pt[1], Some(initial_point(pt, ua)));
+                        && add_solid_point(&mut out, w, gu, v, pt[1], Some(big_x));
+                    if solid.contains(big_x) {
+                        let m = w * jacobian_det(&matrix(gu)) * fsi.rho_s;
+                        out[14] += m;
+                        if !is_solid {
+                            out[12] += m;
+                        }
+                    }
                     if !is_solid {
                         add_fluid_point(&mut out, w, gv, v, pr);
                     }
@@ -2635,10 +2693,10 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
             },
         )
         .collect();
-    let mut s = [0.0; N_FUNCTIONALS];
+    let mut s = [0.0f64; N_FUNCTIONALS];
     for v in &per_patch {
         for i in 0..N_FUNCTIONALS {
-            s[i] += v[i];
+            s[i] = if i == 15 { s[i].max(v[i]) } else { s[i] + v[i] };
         }
     }
     StepRow {
@@ -2656,6 +2714,11 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         viscous_dissipation: s[9],
         pressure_power: s[10],
         outflow_power: s[11],
+        material_in_fluid: s[12],
+        foreign_in_solid: s[13],
+        material_image: s[14],
+        interface_offset_max: s[15],
+        interface_offset_mean: if s[16] > 0.0 { s[17] / s[16] } else { 0.0 },
         gap: gap(dofs, &xa, &solid),
         n_dofs: dofs.n_dofs(),
         ..Default::default()
@@ -3476,6 +3539,81 @@ mod tests {
         let (a, b) = (rel(3, false, 5), rel(5, false, 3));
         assert!((a - b).abs() <= 1e-12 * a.abs().max(1e-3), "{a} vs {b}");
         assert!((rel(3, false, 3) - a).abs() > 1e-4);
+    }
+
+    #[test]
+    fn the_mass_error_splits_into_misplaced_material_and_the_image_of_the_map() {
+        // `mass_error = foreign_in_solid − material_in_fluid + (material_image − ρ̂_s |Ŝ|)`
+        // (`StepRow::material_in_fluid`). On the resolved modified patches `x − u` is affine on
+        // each triangle and conforming across them, so where it is one-to-one its image covers
+        // `Ŝ` once: `material_image` is the exact mass up to rounding. At rest the solid is the
+        // inscribed polygon: nothing foreign in it, the missing circle segments are fluid.
+        let split = |level: u8, on_modified: bool, u: &dyn Fn([f64; 2]) -> [f64; 2]| {
+            let mut p = BallParams::default();
+            p.refinements = level;
+            p.functionals_on_modified = on_modified;
+            let mesh = QuadMesh::new(coarse_mesh(), level).unwrap();
+            let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+            let nf = dofs.n_fields();
+            let mut x = vec![0.0; dofs.n_dofs()];
+            for i in 0..dofs.n_nodes() {
+                let d = u(dofs.node_point(i));
+                x[i * nf + UX] = d[0];
+                x[i * nf + UY] = d[1];
+            }
+            let r = functionals(&p, &dofs, &x);
+            let m = exact_mass(&p);
+            let identity = r.foreign_in_solid - r.material_in_fluid + r.material_image - m;
+            assert!(
+                (identity - r.mass_error).abs() <= 1e-12 * m,
+                "level {level}: {identity} vs {}",
+                r.mass_error
+            );
+            // The moved nodes' own initial points: on `∂Ŝ` at rest; otherwise off by the
+            // difference of the Q1 interpolant at the moved position and the node's value,
+            // at most |∇u| (≤ 0.1 here) times the shift (≤ h, the cell size).
+            let h = 0.5f64.powi(level as i32);
+            let offset = r.interface_offset_max / h;
+            if u([0.1, 0.2]) == [0.0, 0.0] {
+                assert!(offset < 1e-12, "level {level}: offset {offset} h at rest");
+            } else if on_modified {
+                assert!(
+                    offset > 1e-6 && offset < 0.1,
+                    "level {level}: offset {offset} h"
+                );
+            }
+            eprintln!(
+                "level {level}: interface offset max {offset:.2e} h, mean {:.2e} h",
+                r.interface_offset_mean / h
+            );
+            (
+                r.mass_error / m,
+                r.material_in_fluid / m,
+                r.foreign_in_solid / m,
+                r.material_image / m - 1.0,
+            )
+        };
+        let rest = |_: [f64; 2]| [0.0, 0.0];
+        // Translated by a non-mesh vector and smoothly deformed (|∇u| ≤ 0.1: one-to-one).
+        let moved = |y: [f64; 2]| {
+            [
+                0.013 + 0.02 * y[1],
+                -0.21 + 0.05 * (y[0] * y[0] - 0.3 * y[1]),
+            ]
+        };
+        for level in [3, 4] {
+            let (e, in_fluid, foreign, image) = split(level, true, &rest);
+            assert!(e < 0.0 && foreign.abs() < 1e-13, "{e} {foreign}");
+            assert!((in_fluid + e).abs() < 1e-13 && image.abs() < 1e-13);
+            let (e, in_fluid, foreign, image) = split(level, true, &moved);
+            assert!(image.abs() < 1e-12, "level {level}: image {image}");
+            // The deformed polygon is no longer inscribed: both parts appear.
+            assert!(in_fluid > 0.0 && foreign > 0.0, "{in_fluid} {foreign}");
+            assert!(e.abs() < in_fluid + foreign);
+            // The point test: every solid point has its initial point in `Ŝ`.
+            let (_, _, foreign, _) = split(level, false, &moved);
+            assert!(foreign == 0.0);
+        }
     }
 
     #[test]

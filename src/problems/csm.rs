@@ -57,7 +57,7 @@ use crate::ips::reference_solid::turek_hron_bar;
 use crate::ips::ReferenceSolid;
 use crate::mesh::{coarse, CoarseMesh, QuadMesh};
 use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, UX, UY, VX, VY};
-use crate::solver::direct::{DirectSolver, LinearSolver, Ordering};
+use crate::solver::direct::{DirectSolver, LinearSolver};
 use crate::solver::lagged::{LaggedSettings, LaggedSolver};
 use crate::solver::newton::{self, AssembledSystem, NewtonSettings};
 use std::sync::Arc;
@@ -261,6 +261,7 @@ impl Default for CsmParams {
                 cut_depth: 3,
                 solid_det_min: SOLID_DET_MIN,
                 locally_modified: false,
+                crossing_rule: Default::default(),
                 sliding_ids: Vec::new(),
                 solid_model: Default::default(),
                 solid_strain_max: 0.0,
@@ -1122,11 +1123,7 @@ impl crate::solver::time::TimeProblem for CsmTime<'_> {
         settings.max_iterations = settings
             .max_iterations
             .min(self.params.pseudo_time.settings.max_accepted_iterations);
-        let mut direct = match std::env::var("CSM_ORDERING").as_deref() {
-            Ok("nd") => DirectSolver::new().with_ordering(Ordering::nested_dissection()),
-            Ok("amd") => DirectSolver::new().with_ordering(Ordering::Amd),
-            _ => DirectSolver::new(),
-        };
+        let mut direct = DirectSolver::new();
         let mut lagged = self
             .params
             .lagged_lu
