@@ -146,7 +146,7 @@ pub struct BallArgs {
     /// interpolant of `u` changes phase) or `node-value` (where the node's own value puts its
     /// initial point on `∂Ŝ`).
     #[arg(long, value_name = "RULE", default_value = "interpolated")]
-    pub crossing_rule: crate::ips::modified::CrossingRule,
+    pub crossing_rule: eulerfsi::ips::modified::CrossingRule,
     /// Fail a step whose re-frozen Newton solve fails instead of keeping the previous
     /// geometric iterate's converged solution (`BallParams::geometry_fallback`).
     #[arg(long)]

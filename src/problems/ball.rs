@@ -3215,7 +3215,9 @@ pub struct PlotRun<'a> {
 /// Writes the time-series plots (the Fig. 6.6/6.7 analogues) into `dir`:
 /// `falling_ball_{jv,vy_mean,volume,mass,gap,wall_stress,solid_stress}.png`, with the contact
 /// (C) and bounce (B) of the first run marked, and `falling_ball_energy.png` (the solid's
-/// kinetic, strain and potential energy) if a run's series has the energies. Returns the file
+/// kinetic, strain and potential energy) if a run's series has the energies, the energy
+/// budget plots if it has the fluid's terms, and `falling_ball_mass_split.png` (the mass error
+/// and its two parts, [`StepRow::material_in_fluid`]) if it has the split. Returns the file
 /// names.
 ///
 /// # Errors
@@ -3392,6 +3394,54 @@ pub fn write_plots(dir: &Path, runs: &[PlotRun]) -> Result<Vec<String>> {
         }
         let name = "falling_ball_energy_unaccounted.png".to_string();
         write_line_plot(&dir.join(&name), &plot, (900, 560))?;
+        names.push(name);
+    }
+    // Where the mass error sits, for the runs whose series carry the split (since
+    // session 22): each run's error (solid line), the material its fluid cells hold and the
+    // fluid its solid cells hold (dashed), all relative to the exact mass.
+    let with_split: Vec<&PlotRun> = runs
+        .iter()
+        .filter(|r| r.rows.iter().any(|row| row.material_image != 0.0))
+        .collect();
+    if !with_split.is_empty() {
+        let mut plot = LinePlot {
+            title: "mass error = fluid in solid cells − material in fluid cells (relative)".into(),
+            x_label: "t (s)".into(),
+            y_label: "relative to ρ̂ π r²".into(),
+            ..Default::default()
+        };
+        type Part = (&'static str, fn(&StepRow) -> f64, SeriesStyle);
+        let parts: [Part; 3] = [
+            ("error", |r| r.mass_error, SeriesStyle::Line),
+            (
+                "−material in fluid",
+                |r| -r.material_in_fluid,
+                SeriesStyle::Dashed,
+            ),
+            (
+                "fluid in solid",
+                |r| r.foreign_in_solid,
+                SeriesStyle::Dashed,
+            ),
+        ];
+        for run in &with_split {
+            for (part, get, style) in parts {
+                plot.series.push(Series {
+                    label: format!("{}: {part}", run.label),
+                    points: run
+                        .rows
+                        .iter()
+                        .map(|r| (r.t, get(r) / (r.mass - r.mass_error)))
+                        .collect(),
+                    style,
+                });
+            }
+        }
+        if let Some(c) = with_split[0].result.contact {
+            plot.vlines.push((c.t, format!("C {:.3}", c.t)));
+        }
+        let name = "falling_ball_mass_split.png".to_string();
+        write_line_plot(&dir.join(&name), &plot, (1000, 600))?;
         names.push(name);
     }
     Ok(names)
