@@ -82,7 +82,10 @@ pub enum CrossingRule {
     /// crossed half-edge (the centre: along its path). At the geometric fixed point this is
     /// the interface of the discrete P1 field itself, and every vertex of the discrete
     /// interface is the image of a point of `∂Ŝ`. Where the node's value has no such point on
-    /// the half-edge (both ends of the path on one side), the interpolated crossing is kept.
+    /// the half-edge (both ends on one side: in a compressed contact the node's value can map
+    /// the whole half-edge into `Ŝ`), the node goes to the end whose initial point is nearest
+    /// to `∂Ŝ` (kept [`MIN_FRACTION`] from the vertex): continuous in `u_k`, since the crossing
+    /// leaves the half-edge through that end.
     NodeValue,
 }
 
@@ -347,10 +350,18 @@ impl<'a> Local<'a> {
         // The moved node's own value (`CrossingRule::NodeValue`): the node of the two that is
         // not the vertex.
         let own = if vertex == p { uq } else { up };
-        let own_solid = |s: f64| self.solid.contains(initial_point(point(s), own));
-        let mut s = if self.rule == CrossingRule::NodeValue && own_solid(0.0) != own_solid(1.0) {
-            let s0 = own_solid(0.0);
-            bisect(|t| own_solid(t) == s0)
+        let own_distance = |s: f64| self.solid.signed_distance(initial_point(point(s), own));
+        let mut s = if self.rule == CrossingRule::NodeValue {
+            let (d0, d1) = (own_distance(0.0), own_distance(1.0));
+            if (d0 < 0.0) != (d1 < 0.0) {
+                bisect(|t| (own_distance(t) < 0.0) == (d0 < 0.0))
+            } else if d0.abs() <= d1.abs() {
+                // No point of the half-edge has its initial point on `∂Ŝ`: the end nearest
+                // to it (continuous in `u_k` with the crossing as that leaves the half-edge).
+                0.0
+            } else {
+                1.0
+            }
         } else {
             let s0 = solid_at(0.0);
             bisect(|t| solid_at(t) == s0)
@@ -415,24 +426,27 @@ impl<'a> Local<'a> {
     /// The parameter on the reference path `from → to` where the moved centre goes: the
     /// interpolated crossing `t` ([`Self::path_crossing`]), or with
     /// [`CrossingRule::NodeValue`] where the centre's own value puts its initial point on `∂Ŝ`
-    /// (if it does somewhere on the path).
+    /// (the path's end nearest to that if no point of it does).
     fn centre_crossing(&self, t: f64, from: [f64; 2], to: [f64; 2]) -> f64 {
         if self.rule != CrossingRule::NodeValue {
             return t;
         }
         let own = [self.u[4], self.u[9 + 4]];
-        let solid_at = |t: f64| {
+        let distance = |t: f64| {
             let r = [
                 from[0] + t * (to[0] - from[0]),
                 from[1] + t * (to[1] - from[1]),
             ];
-            self.phase(r, initial_point(self.at(r).0, own))
+            self.solid.signed_distance(initial_point(self.at(r).0, own))
         };
-        let s0 = solid_at(0.0);
-        if solid_at(1.0) == s0 {
-            return t;
+        let (d0, d1) = (distance(0.0), distance(1.0));
+        if (d0 < 0.0) != (d1 < 0.0) {
+            bisect(|t| (distance(t) < 0.0) == (d0 < 0.0))
+        } else if d0.abs() <= d1.abs() {
+            0.0
+        } else {
+            1.0
         }
-        bisect(|t| solid_at(t) == s0)
     }
 
     /// The centre node moved to parameter `t` of the reference path `from → to` (kept half
@@ -1021,19 +1035,13 @@ mod tests {
             assert!(interpolated > 1e-3, "{interpolated}");
             assert!(own < 1e-12, "{own}");
         }
-        // A node whose own value puts its whole half-edge on one side keeps the interpolated
-        // crossing: a midpoint value shifted far into the solid.
+        // A node whose own value puts its whole half-edge on one side goes to the end nearest
+        // to `∂Ŝ`: the left midpoint's value shifted far down maps the half-edge
+        // [(0, 0), (0, 0.5)] to y ∈ [0.5, 1] above the solid y < 0.37, nearest at the vertex,
+        // where the node is kept MIN_FRACTION of the cell edge (0.5) away.
         let half = rect([-1.0, -1.0], [2.0, 0.37]);
         let mut far = u;
         far[9 + 3] = -0.5;
-        let a = modify_patch(
-            &half,
-            &nodes,
-            &far,
-            &[false; 9],
-            &[false; 9],
-            CrossingRule::Interpolated,
-        );
         let b = modify_patch(
             &half,
             &nodes,
@@ -1041,9 +1049,13 @@ mod tests {
             &[false; 9],
             &[false; 9],
             CrossingRule::NodeValue,
+        )
+        .expect("resolved");
+        assert!(
+            (b.nodes[3][1] - MIN_FRACTION * 0.5).abs() < 1e-15,
+            "{:?}",
+            b.nodes[3]
         );
-        let (a, b) = (a.expect("resolved"), b.expect("resolved"));
-        assert_eq!(a.nodes[3], b.nodes[3]);
     }
 
     /// A straight interface is resolved exactly: the solid triangles cover exactly the solid

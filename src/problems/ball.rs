@@ -795,6 +795,11 @@ pub struct StepRow {
     /// 0 in files written before it existed; also the next two.
     #[serde(default)]
     pub material_in_fluid: f64,
+    /// The part of [`Self::material_in_fluid`] in the bottom row of patches (those with a
+    /// face on the bottom wall, where the wall film holds the nodes outside `Ŝ`). 0 in files
+    /// written before it existed.
+    #[serde(default)]
+    pub material_in_fluid_wall: f64,
     /// `ρ̂_s ∫_S J 1[x − u ∉ Ŝ]`: fluid counted as solid (nonzero only on locally modified
     /// triangles, whose affiliation is the triangle's, not the point's).
     #[serde(default)]
@@ -2449,7 +2454,7 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
 }
 
 /// Slots of the per-patch sums in [`functionals`].
-const N_FUNCTIONALS: usize = 18;
+const N_FUNCTIONALS: usize = 19;
 
 /// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs), the
 /// solid's kinetic, strain and potential energy, and the fluid's kinetic energy, dissipation
@@ -2540,6 +2545,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                     u18[9 + k] = ca(UY, k);
                 }
                 let mut out = [0.0; N_FUNCTIONALS];
+                let on_wall = dofs.patch_face_ids(p).contains(&ids::BOTTOM);
                 if dofs.patch_face_ids(p)[2] == ids::BOTTOM {
                     face.reinit(&nodes, 2);
                     for q in 0..face.n_points() {
@@ -2647,6 +2653,9 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                             add_fluid_point(&mut out, area, gv, v, pr);
                         }
                     }
+                    if on_wall {
+                        out[18] = out[12];
+                    }
                     return out;
                 }
                 let kind = sampler.classify(&solid, &nodes, &u18);
@@ -2689,6 +2698,9 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                         add_fluid_point(&mut out, w, gv, v, pr);
                     }
                 }
+                if on_wall {
+                    out[18] = out[12];
+                }
                 out
             },
         )
@@ -2715,6 +2727,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         pressure_power: s[10],
         outflow_power: s[11],
         material_in_fluid: s[12],
+        material_in_fluid_wall: s[18],
         foreign_in_solid: s[13],
         material_image: s[14],
         interface_offset_max: s[15],
