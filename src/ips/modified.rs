@@ -206,6 +206,20 @@ fn bisect(same: impl Fn(f64) -> bool) -> f64 {
     0.5 * (lo + hi)
 }
 
+/// The parameter in `[0, 1]` where the signed distance `d` changes sign (bisection), or, if
+/// `d(0)` and `d(1)` have the same sign, the end where `|d|` is smaller: continuous in the data
+/// as the zero leaves the interval through that end ([`CrossingRule::NodeValue`]).
+fn zero_or_nearest_end(d: impl Fn(f64) -> f64) -> f64 {
+    let (d0, d1) = (d(0.0), d(1.0));
+    if (d0 < 0.0) != (d1 < 0.0) {
+        bisect(|t| (d(t) < 0.0) == (d0 < 0.0))
+    } else if d0.abs() <= d1.abs() {
+        0.0
+    } else {
+        1.0
+    }
+}
+
 /// Largest interior angle (radians) of a triangle.
 fn max_angle(p: [[f64; 2]; 3]) -> f64 {
     let mut m = 0.0f64;
@@ -352,16 +366,7 @@ impl<'a> Local<'a> {
         let own = if vertex == p { uq } else { up };
         let own_distance = |s: f64| self.solid.signed_distance(initial_point(point(s), own));
         let mut s = if self.rule == CrossingRule::NodeValue {
-            let (d0, d1) = (own_distance(0.0), own_distance(1.0));
-            if (d0 < 0.0) != (d1 < 0.0) {
-                bisect(|t| (own_distance(t) < 0.0) == (d0 < 0.0))
-            } else if d0.abs() <= d1.abs() {
-                // No point of the half-edge has its initial point on `∂Ŝ`: the end nearest
-                // to it (continuous in `u_k` with the crossing as that leaves the half-edge).
-                0.0
-            } else {
-                1.0
-            }
+            zero_or_nearest_end(own_distance)
         } else {
             let s0 = solid_at(0.0);
             bisect(|t| solid_at(t) == s0)
@@ -439,14 +444,7 @@ impl<'a> Local<'a> {
             ];
             self.solid.signed_distance(initial_point(self.at(r).0, own))
         };
-        let (d0, d1) = (distance(0.0), distance(1.0));
-        if (d0 < 0.0) != (d1 < 0.0) {
-            bisect(|t| (distance(t) < 0.0) == (d0 < 0.0))
-        } else if d0.abs() <= d1.abs() {
-            0.0
-        } else {
-            1.0
-        }
+        zero_or_nearest_end(distance)
     }
 
     /// The centre node moved to parameter `t` of the reference path `from → to` (kept half
