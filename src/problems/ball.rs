@@ -812,9 +812,11 @@ pub struct StepRow {
     pub material_image: f64,
     /// The moved interface nodes' own initial points against `∂Ŝ`: the largest
     /// `|dist(x_i − u_i, ∂Ŝ)|` over the moved nodes of the resolved locally modified patches
-    /// (m; the crossings are found with the unmodified Q1 interpolation of `u`, so a node's
-    /// own value `u_i` puts it exactly on `∂Ŝ` only where that interpolation is exact). 0 in
-    /// files written before it existed; also the next.
+    /// (m; with the default `CrossingRule::Interpolated` the crossings are found with the
+    /// unmodified Q1 interpolation of `u`, so a node's own value `u_i` puts it on `∂Ŝ` only
+    /// where that interpolation is exact; with `CrossingRule::NodeValue` it is zero at the
+    /// geometric fixed point but where a node has no crossing of its own). 0 in files written
+    /// before it existed; also the next.
     #[serde(default)]
     pub interface_offset_max: f64,
     /// The mean of `|dist(x_i − u_i, ∂Ŝ)|` over the same nodes (each counted once per patch).
