@@ -1062,32 +1062,15 @@ mod tests {
     fn straight_interfaces_are_resolved_exactly() {
         let nodes = unit_patch(0.0, 0.0, 1.0);
         let u = [0.0; 18];
-        let fixed = [false; N_NODES];
         // Horizontal edge y = 0.37: opposite edges.
         let half = rect([-1.0, -1.0], [2.0, 0.37]);
-        let m = modify_patch(
-            &half,
-            &nodes,
-            &u,
-            &fixed,
-            &[false; N_NODES],
-            CrossingRule::Interpolated,
-        )
-        .expect("opposite configuration");
+        let m = modify_free(&half, &nodes, &u).expect("opposite configuration");
         check_partition(&m, 1.0);
         assert!((m.solid_area() - 0.37).abs() < 1e-12, "{}", m.solid_area());
         assert!(m.moved[3] && m.moved[5] && m.moved[4]);
         // A small corner cut off by a straight line (centre stays).
         let small = HalfPlane(0.25);
-        let m = modify_patch(
-            &small,
-            &nodes,
-            &u,
-            &fixed,
-            &[false; N_NODES],
-            CrossingRule::Interpolated,
-        )
-        .expect("corner configuration");
+        let m = modify_free(&small, &nodes, &u).expect("corner configuration");
         check_partition(&m, 1.0);
         assert!(!m.moved[4]);
         assert!(
@@ -1097,15 +1080,7 @@ mod tests {
         );
         // A rectangle's corner in the patch: the centre moves onto it, resolved exactly.
         let corner = rect([0.8, 0.7], [2.0, 2.0]);
-        let m = modify_patch(
-            &corner,
-            &nodes,
-            &u,
-            &fixed,
-            &[false; N_NODES],
-            CrossingRule::Interpolated,
-        )
-        .expect("corner configuration");
+        let m = modify_free(&corner, &nodes, &u).expect("corner configuration");
         check_partition(&m, 1.0);
         assert!(m.moved[4]);
         assert!(
@@ -1115,15 +1090,7 @@ mod tests {
         );
         // A large corner, the interface a straight line through the patch near the centre.
         let diag = HalfPlane(0.9);
-        let m = modify_patch(
-            &diag,
-            &nodes,
-            &u,
-            &fixed,
-            &[false; N_NODES],
-            CrossingRule::Interpolated,
-        )
-        .expect("corner with centre moved");
+        let m = modify_free(&diag, &nodes, &u).expect("corner with centre moved");
         check_partition(&m, 1.0);
         assert!(m.moved[4]);
         let exact = 0.5 * 0.9 * 0.9;

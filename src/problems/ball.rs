@@ -2491,7 +2491,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
                            v: [f64; 2],
                            y: f64,
                            big_x: Option<[f64; 2]>| {
-        let gm = Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
+        let gm = matrix(gu);
         let j = jacobian_det(&gm);
         if !(j > 0.0) || big_x.is_some_and(|p| !solid.contains(p)) {
             return false;
