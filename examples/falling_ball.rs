@@ -103,10 +103,10 @@ struct Args {
     /// (γ_s is not calibrated for it).
     #[arg(long)]
     cut_rule: bool,
-    /// Where the locally modified patches put their moved nodes: `interpolated` (the Q1
-    /// interpolant's crossing, the default) or `node-value` (the node's own initial point on
-    /// `∂Ŝ`; `FsiParams::crossing_rule`).
-    #[arg(long, default_value = "interpolated")]
+    /// Where the locally modified patches put their moved nodes: `node-value` (the node's own
+    /// initial point on `∂Ŝ`, the default, `BallParams::default()`) or `interpolated` (the Q1
+    /// interpolant's crossing, the default before session 23; `FsiParams::crossing_rule`).
+    #[arg(long, default_value = "node-value")]
     crossing_rule: eulerfsi::ips::modified::CrossingRule,
     /// Geometric iterations per step (re-freezing the domain; `BallParams::geometry_iterations`).
     #[arg(long, default_value_t = BallParams::default().geometry_iterations)]

@@ -142,10 +142,10 @@ pub struct BallArgs {
     /// (γ_s is not calibrated for it: the ball reaches the last cell layer about 0.1 s earlier).
     #[arg(long)]
     pub cut_rule: bool,
-    /// Where the locally modified patches put their moved nodes: `interpolated` (where the Q1
-    /// interpolant of `u` changes phase) or `node-value` (where the node's own value puts its
-    /// initial point on `∂Ŝ`).
-    #[arg(long, value_name = "RULE", default_value = "interpolated")]
+    /// Where the locally modified patches put their moved nodes: `node-value` (where the
+    /// node's own value puts its initial point on `∂Ŝ`, the default) or `interpolated` (where
+    /// the Q1 interpolant of `u` changes phase).
+    #[arg(long, value_name = "RULE", default_value = "node-value")]
     pub crossing_rule: eulerfsi::ips::modified::CrossingRule,
     /// Fail a step whose re-frozen Newton solve fails instead of keeping the previous
     /// geometric iterate's converged solution (`BallParams::geometry_fallback`).
@@ -570,7 +570,7 @@ mod tests {
             colamd_lu: false,
             locally_modified: false,
             cut_rule: false,
-            crossing_rule: Default::default(),
+            crossing_rule: BallParams::default().fsi.crossing_rule,
             no_geometry_fallback: false,
             wall_film: BallParams::default().wall_film,
             wall_refinements: BallParams::default().wall_refinements,

@@ -402,6 +402,12 @@ impl Default for BallParams {
         fsi.cut_depth = 3;
         // The calibration of `GAMMA_S` and the contact runs use the locally modified patches.
         fsi.locally_modified = true;
+        // The moved interface nodes where their own initial points lie on `∂Ŝ`: the mass
+        // error is then the inscribed polygon's also in the contact (order ≈ 2 in h on
+        // [0, 2], docs/results/falling_ball.md, session 22), and the St. Venant–Kirchhoff
+        // ball gets through the contact on h = 2^-5. The interpolated crossing (`FsiParams`'s
+        // default, used by the runs before session 23) lets them drift off `∂Ŝ` by up to 0.6 h.
+        fsi.crossing_rule = crate::ips::modified::CrossingRule::NodeValue;
         Self {
             fsi,
             refinements: 5,
@@ -411,7 +417,7 @@ impl Default for BallParams {
             remesh_every: 1,
             dt: 0.01,
             t_end: 2.0,
-            max_halvings: 3,
+            max_halvings: 6,
             newton: NewtonSettings {
                 abs_tol: 0.0,
                 rel_tol: 1e-12,
@@ -3613,50 +3619,60 @@ mod tests {
         // each triangle and conforming across them, so where it is one-to-one its image covers
         // `Ŝ` once: `material_image` is the exact mass up to rounding. At rest the solid is the
         // inscribed polygon: nothing foreign in it, the missing circle segments are fluid.
-        let split = |level: u8, on_modified: bool, u: &dyn Fn([f64; 2]) -> [f64; 2]| {
-            let mut p = BallParams::default();
-            p.refinements = level;
-            p.functionals_on_modified = on_modified;
-            let mesh = QuadMesh::new(coarse_mesh(), level).unwrap();
-            let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
-            let nf = dofs.n_fields();
-            let mut x = vec![0.0; dofs.n_dofs()];
-            for i in 0..dofs.n_nodes() {
-                let d = u(dofs.node_point(i));
-                x[i * nf + UX] = d[0];
-                x[i * nf + UY] = d[1];
-            }
-            let r = functionals(&p, &dofs, &x);
-            let m = exact_mass(&p);
-            let identity = r.foreign_in_solid - r.material_in_fluid + r.material_image - m;
-            assert!(
-                (identity - r.mass_error).abs() <= 1e-12 * m,
-                "level {level}: {identity} vs {}",
-                r.mass_error
-            );
-            // The moved nodes' own initial points: on `∂Ŝ` at rest; otherwise off by the
-            // difference of the Q1 interpolant at the moved position and the node's value,
-            // at most |∇u| (≤ 0.1 here) times the shift (≤ h, the cell size).
-            let h = 0.5f64.powi(level as i32);
-            let offset = r.interface_offset_max / h;
-            if u([0.1, 0.2]) == [0.0, 0.0] {
-                assert!(offset < 1e-12, "level {level}: offset {offset} h at rest");
-            } else if on_modified {
+        use crate::ips::modified::CrossingRule;
+        let split_with =
+            |level: u8, on_modified: bool, rule: CrossingRule, u: &dyn Fn([f64; 2]) -> [f64; 2]| {
+                let mut p = BallParams::default();
+                p.refinements = level;
+                p.functionals_on_modified = on_modified;
+                p.fsi.crossing_rule = rule;
+                let mesh = QuadMesh::new(coarse_mesh(), level).unwrap();
+                let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+                let nf = dofs.n_fields();
+                let mut x = vec![0.0; dofs.n_dofs()];
+                for i in 0..dofs.n_nodes() {
+                    let d = u(dofs.node_point(i));
+                    x[i * nf + UX] = d[0];
+                    x[i * nf + UY] = d[1];
+                }
+                let r = functionals(&p, &dofs, &x);
+                let m = exact_mass(&p);
+                let identity = r.foreign_in_solid - r.material_in_fluid + r.material_image - m;
                 assert!(
-                    offset > 1e-6 && offset < 0.1,
-                    "level {level}: offset {offset} h"
+                    (identity - r.mass_error).abs() <= 1e-12 * m,
+                    "level {level}: {identity} vs {}",
+                    r.mass_error
                 );
-            }
-            eprintln!(
-                "level {level}: interface offset max {offset:.2e} h, mean {:.2e} h",
-                r.interface_offset_mean / h
-            );
-            (
-                r.mass_error / m,
-                r.material_in_fluid / m,
-                r.foreign_in_solid / m,
-                r.material_image / m - 1.0,
-            )
+                // The moved nodes' own initial points: on `∂Ŝ` at rest and with the node-value
+                // rule; with the interpolated one off by the difference of the Q1 interpolant at
+                // the moved position and the node's value, at most |∇u| (≤ 0.1 here) times the
+                // shift (≤ h, the cell size).
+                let h = 0.5f64.powi(level as i32);
+                let offset = r.interface_offset_max / h;
+                if u([0.1, 0.2]) == [0.0, 0.0] || rule == CrossingRule::NodeValue {
+                    assert!(
+                        offset < 1e-12,
+                        "level {level}: offset {offset} h ({rule:?})"
+                    );
+                } else if on_modified {
+                    assert!(
+                        offset > 1e-6 && offset < 0.1,
+                        "level {level}: offset {offset} h"
+                    );
+                }
+                eprintln!(
+                    "level {level}: interface offset max {offset:.2e} h, mean {:.2e} h",
+                    r.interface_offset_mean / h
+                );
+                (
+                    r.mass_error / m,
+                    r.material_in_fluid / m,
+                    r.foreign_in_solid / m,
+                    r.material_image / m - 1.0,
+                )
+            };
+        let split = |level: u8, on_modified: bool, u: &dyn Fn([f64; 2]) -> [f64; 2]| {
+            split_with(level, on_modified, CrossingRule::Interpolated, u)
         };
         let rest = |_: [f64; 2]| [0.0, 0.0];
         // Translated by a non-mesh vector and smoothly deformed (|∇u| ≤ 0.1: one-to-one).
@@ -3678,6 +3694,12 @@ mod tests {
             // The point test: every solid point has its initial point in `Ŝ`.
             let (_, _, foreign, _) = split(level, false, &moved);
             assert!(foreign == 0.0);
+            // The node-value rule (the ball's default): the identity and the exact image hold
+            // as well, the moved nodes' initial points on `∂Ŝ` (asserted in `split_with`).
+            let (e, in_fluid, foreign, image) =
+                split_with(level, true, CrossingRule::NodeValue, &moved);
+            assert!(image.abs() < 1e-12, "level {level}: image {image}");
+            assert!(e.abs() < in_fluid + foreign + 1e-13);
         }
     }
 
