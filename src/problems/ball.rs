@@ -828,6 +828,16 @@ pub struct StepRow {
     /// The mean of `|dist(x_i − u_i, ∂Ŝ)|` over the same nodes (each counted once per patch).
     #[serde(default)]
     pub interface_offset_mean: f64,
+    /// The smallest principal stretch of the material over the solid points,
+    /// `min λ_min(F̂)` with `F̂ = (I − ∇u)^{-1}` (`λ_min = 1/σ_max(I − ∇u)`): below
+    /// `1/√3` a uniaxially compressed St. Venant–Kirchhoff material is past its limit point
+    /// (the stress softens). Capped at 1 (a ball only stretched reads 1). `None` in files
+    /// written before it existed; also the next.
+    #[serde(default)]
+    pub stretch_min: Option<f64>,
+    /// The solid area (m²) whose smallest principal stretch is below `1/√3`.
+    #[serde(default)]
+    pub area_below_limit_stretch: Option<f64>,
     /// Distance between the lowest point of the ball and the bottom.
     pub gap: f64,
     /// Newton iterations of the step (summed over sub-steps).
@@ -2462,7 +2472,7 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
 }
 
 /// Slots of the per-patch sums in [`functionals`].
-const N_FUNCTIONALS: usize = 19;
+const N_FUNCTIONALS: usize = 21;
 
 /// The functionals of BENCHMARKS §3 for the state `x` on `dofs` (see the module docs), the
 /// solid's kinetic, strain and potential energy, and the fluid's kinetic energy, dissipation
@@ -2489,7 +2499,8 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     // One quadrature point (weight `w`, `∇u`, `v`, height `y`) of the solid functionals; with
     // an initial point it counts only if that lies in `Ŝ`. Inverted points (`J ≤ 0`) are not
     // solid. Slots: mass, volume, ∫v_y, ∫σ:σ, (wall stress), kinetic, strain and potential
-    // energy. Returns whether the point is solid.
+    // energy; 19: the largest `1 − λ_min` (reduced by max), 20: the area with
+    // `λ_min < 1/√3`. Returns whether the point is solid.
     let matrix = |gu: [[f64; 2]; 2]| Matrix2::new(gu[0][0], gu[0][1], gu[1][0], gu[1][1]);
     let add_solid_point = |out: &mut [f64; N_FUNCTIONALS],
                            w: f64,
@@ -2511,6 +2522,11 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         out[5] += w * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
         out[6] += w * j * law.energy(&gm);
         out[7] += w * rho * fsi.gravity * (y + 1.0);
+        let stretch = 1.0 / largest_singular_value(&(Matrix2::identity() - gm));
+        out[19] = out[19].max(1.0 - stretch);
+        if stretch < 1.0 / 3f64.sqrt() {
+            out[20] += w;
+        }
         true
     };
     let mu_f = fsi.rho_f * fsi.nu_f;
@@ -2716,7 +2732,11 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
     let mut s = [0.0f64; N_FUNCTIONALS];
     for v in &per_patch {
         for i in 0..N_FUNCTIONALS {
-            s[i] = if i == 15 { s[i].max(v[i]) } else { s[i] + v[i] };
+            s[i] = if i == 15 || i == 19 {
+                s[i].max(v[i])
+            } else {
+                s[i] + v[i]
+            };
         }
     }
     StepRow {
@@ -2740,10 +2760,20 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         material_image: s[14],
         interface_offset_max: s[15],
         interface_offset_mean: if s[16] > 0.0 { s[17] / s[16] } else { 0.0 },
+        stretch_min: (s[1] > 0.0).then(|| 1.0 - s[19]),
+        area_below_limit_stretch: Some(s[20]),
         gap: gap(dofs, &xa, &solid),
         n_dofs: dofs.n_dofs(),
         ..Default::default()
     }
+}
+
+/// The largest singular value of a 2×2 matrix:
+/// `σ_max² = (‖M‖_F² + ((‖M‖_F²)² − 4 det(M)²)^{1/2}) / 2`.
+fn largest_singular_value(m: &Matrix2<f64>) -> f64 {
+    let f2 = m.norm_squared();
+    let d = m.determinant();
+    (0.5 * (f2 + (f2 * f2 - 4.0 * d * d).max(0.0).sqrt())).sqrt()
 }
 
 /// The step's [`TransferLosses`] for the old state `x_old` and the new state `x` on the same
@@ -3700,6 +3730,46 @@ mod tests {
                 split_with(level, true, CrossingRule::NodeValue, &moved);
             assert!(image.abs() < 1e-12, "level {level}: image {image}");
             assert!(e.abs() < in_fluid + foreign + 1e-13);
+        }
+    }
+
+    #[test]
+    fn stretch_diagnostic_of_a_uniform_compression() {
+        // `u = c x + d`: the solid is the reference ball scaled by `1/(1 − c)` and shifted,
+        // compressed uniformly with both principal stretches `1/(1 − c)`; below `1/√3` for
+        // `c = −1`. The point test (the Q1 field at the quadrature points) sees it to rounding
+        // of the cut rule; on the modified patches the dof values are those of the unmoved
+        // nodes, which the moved nodes' P1 field reads at the moved positions, so there only
+        // the translation (`c = 0`) is exact.
+        let m = Matrix2::new(3.0, 1.0, -2.0, 0.5);
+        let svd = m.svd(false, false);
+        assert!((largest_singular_value(&m) - svd.singular_values.max()).abs() < 1e-12);
+        for (on_modified, c) in [(false, -0.5), (false, -1.0), (false, 0.0), (true, 0.0)] {
+            let mut p = BallParams::default();
+            p.refinements = 3;
+            p.functionals_on_modified = on_modified;
+            let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+            let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+            let nf = dofs.n_fields();
+            let mut x = vec![0.0; dofs.n_dofs()];
+            for i in 0..dofs.n_nodes() {
+                let y = dofs.node_point(i);
+                x[i * nf + UX] = c * y[0] + 0.013;
+                x[i * nf + UY] = c * y[1] - 0.21;
+            }
+            let r = functionals(&p, &dofs, &x);
+            let stretch = r.stretch_min.unwrap();
+            assert!(
+                (stretch - 1.0 / (1.0 - c)).abs() < 1e-7,
+                "{on_modified} {c}: {stretch}"
+            );
+            let below = r.area_below_limit_stretch.unwrap();
+            let expected = if c < -0.8 { r.volume } else { 0.0 };
+            assert!(
+                (below - expected).abs() <= 1e-12,
+                "{c}: {below} vs {expected}"
+            );
+            assert!(r.volume > 0.1);
         }
     }
 
