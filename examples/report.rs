@@ -350,62 +350,134 @@ fn seed_index(p: &BallParams) -> Option<(usize, usize)> {
     Some((i, j))
 }
 
+/// The runs of the README's falling-ball tables: the default placement (node value) on the
+/// uniform meshes, neo-Hookean control and St. Venant–Kirchhoff benchmark, k = 0.01 over
+/// h = 2^-3 … 2^-6, and the smaller k on h = 2^-5 (sessions 22, 23; missing folders are
+/// skipped, so a run not yet stored leaves its row out).
+const BALL_RUNS: [&str; 11] = [
+    "nv_s22h3_k0.01",
+    "nv_s22h4_k0.01",
+    "nv_s22h5_k0.01",
+    "nv_s22h6_k0.01",
+    "nv_s23h5_k0.005",
+    "nv_s23h5_k0.0025",
+    "nv_s23h6_k0.005",
+    "svknv_s23h3_k0.01",
+    "svknv_s22h4_k0.01",
+    "svknv_s22h5_k0.01",
+    "svknv_s23h6_k0.01",
+];
+
+/// `‖J_mass − ρ̂_s π r²‖_{L²(t0, t1)} / (ρ̂_s π r²)` over the steps inside `[t0, t1]`.
+fn mass_error_rel(rows: &[StepRow], exact: f64, t0: f64, t1: f64) -> f64 {
+    let mut l2 = 0.0;
+    for w in rows.windows(2) {
+        if w[0].t >= t0 - 1e-9 && w[1].t <= t1 + 1e-9 {
+            l2 += 0.5 * (w[1].t - w[0].t) * (w[0].mass_error.powi(2) + w[1].mass_error.powi(2));
+        }
+    }
+    l2.sqrt() / exact
+}
+
 fn ball_table(root: &Path) -> Res<String> {
+    use eulerfsi::physics::solid_law::SolidModel;
     let dir = root.join("falling_ball");
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "### Falling ball (seed §6.6.3, Tables 6.3, 6.4): first contact and mass conservation\n\n\
-         | run (natural data for u on the bottom) | h | k | unknowns | t reached | t_C (seed ≈ {}) | J_v(C) | seed J_v(C) | t_B (seed ≈ {}) | rel. L² mass error | seed |\n\
-         |---|---|---|---|---|---|---|---|---|---|---|",
+        "### Falling ball (seed §6.6.3, Tables 6.3, 6.4)\n\n\
+         Relative L² error in time of the mass on the solid triangles of the modified patches \
+         (rate: against the same law and k one h coarser), the largest fall velocity (first \
+         minimum of `J_v = ∫_S v_y dx`), the first contact (entry into the last cell layer; \
+         seed ≈ {}), the largest `J_v` after the contact (seed at ≈ {}) and how far the \
+         ball's bottom lifts off after its smallest gap; all over [0, 2] or the interval \
+         reached.\n\n\
+         | run | ball | h | k | unknowns | t reached | mass error [0, 2] (rate) | [0, 0.9] (rate) | seed | first contact | fall `J_v` (t) | seed | after contact `J_v` (t) | seed | lift-off |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ball::T_CONTACT_SEED,
         ball::T_BOUNCE_SEED
     );
-    for name in ["freeu_h3_k0.01", "freeu_h4_k0.01", "freeu_h5_k0.01"] {
+    // (law, k) → (h level, [0, 2] error if reached, [0, 0.9] error) of the previous row.
+    let mut previous: Vec<((SolidModel, u64), (u8, Option<f64>, f64))> = Vec::new();
+    for name in BALL_RUNS {
         let run = dir.join(name);
+        if !run.join("params.json").exists() {
+            continue;
+        }
         let params: BallParams = serde_json::from_value(json(&run.join("params.json"))?)
             .map_err(|e| format!("{name}/params.json: {e}"))?;
         let rows: Vec<StepRow> = read_series(&run.join(SERIES_FILE))
             .map_err(|e| e.to_string())?
             .into_iter()
             .filter_map(|v| serde_json::from_value(v).ok())
+            .filter(|r: &StepRow| r.t <= 2.0 + 1e-9)
             .collect();
         if rows.len() < 2 {
             return Err(format!("{name}: fewer than two rows in {SERIES_FILE}"));
         }
         let r = BallResult::from_rows(&params, &rows);
+        let exact = ball::exact_mass(&params);
+        let whole = (r.t >= 2.0 - 1e-9).then(|| mass_error_rel(&rows, exact, 0.0, 2.0));
+        let fall = (r.t >= 0.9 - 1e-9).then(|| mass_error_rel(&rows, exact, 0.0, 0.9));
+        let law = params.fsi.solid_model;
+        let key = (law, (params.dt * 1e6).round() as u64);
+        let prev = previous
+            .iter()
+            .find(|(k, (l, _, _))| *k == key && *l + 1 == params.refinements)
+            .map(|(_, v)| *v);
+        let rate = |now: Option<f64>, before: Option<f64>| match (now, before) {
+            (Some(a), Some(b)) => format!(" ({:.2})", (b / a).log2()),
+            _ => String::new(),
+        };
+        let whole_s = whole.map_or(
+            format!("{:.2e} on [0, {:.2}]", r.mass_error_l2_rel, r.t),
+            |e| format!("{e:.2e}{}", rate(whole, prev.and_then(|p| p.1))),
+        );
+        let fall_s = fall.map_or(String::new(), |e| {
+            format!("{e:.2e}{}", rate(fall, prev.map(|p| p.2)))
+        });
+        if let Some(f) = fall {
+            previous.push((key, (params.refinements, whole, f)));
+        }
         let seed = seed_index(&params);
-        let (tc, jc) = r
+        let seed_of = |table: &[[f64; 3]; 3], fmt: fn(f64) -> String| {
+            seed.map_or(String::new(), |(i, j)| fmt(table[i][j]))
+        };
+        let (jc, tc) = r
             .contact
-            .map_or(("not reached".into(), String::new()), |c| {
-                (format!("{:.3}", c.t), format!("{:.4}", c.jv))
-            });
-        let tb = r
+            .map_or((String::new(), 0.0), |c| (format!("{:+.4}", c.jv), c.t));
+        let bounce = r
             .bounce
-            .map_or("not reached".into(), |b| format!("{:.3}", b.t));
+            .map_or("–".into(), |b| format!("{:+.3} ({:.2})", b.jv, b.t));
+        let (g_min, t_min) = r.min_gap;
+        let lift = rows
+            .iter()
+            .filter(|x| x.t >= t_min)
+            .map(|x| x.gap - g_min)
+            .fold(0.0, f64::max);
         let _ = writeln!(
             s,
-            "| {name} | 2^-{} | {} | {} | {:.3} | {tc} | {jc} | {} | {tb} | {:.2e} | {} |",
+            "| `{name}` | {} | 2^-{} | {} | {} | {:.2} | {whole_s} | {fall_s} | {} | {} | {jc} ({tc:.2}) | {} | {bounce} | {} | {lift:.3} |",
+            match law {
+                SolidModel::NeoHooke => "neo-Hooke",
+                _ => "St. Venant–Kirchhoff",
+            },
             params.refinements,
             params.dt,
             thousands(r.n_dofs),
             r.t,
-            seed.map_or(String::new(), |(i, j)| format!(
-                "{}",
-                ball::SEED_FALL_VELOCITY[i][j]
-            )),
-            r.mass_error_l2_rel,
-            seed.map_or(String::new(), |(i, j)| format!(
-                "{:.2e}",
-                ball::SEED_MASS_ERROR[i][j]
-            )),
+            seed_of(&ball::SEED_MASS_ERROR, |v| format!("{v:.2e}")),
+            r.first_contact
+                .map_or("–".into(), |t| format!("{t:.4}")),
+            seed_of(&ball::SEED_FALL_VELOCITY, |v| format!("{v:+.4}")),
+            seed_of(&ball::SEED_BOUNCE_VELOCITY, |v| format!("{v:+.3}")),
         );
     }
     let _ = writeln!(
         s,
-        "\nThe mass error is over the interval computed (to `t reached`), the seed's over [0, 2]. \
-         Records: `docs/results/falling_ball/*/{{params.json,series.jsonl}}`; analysis and all \
-         runs in [`docs/results/falling_ball.md`](docs/results/falling_ball.md).\n"
+        "\nThe seed's values are for its St. Venant–Kirchhoff ball on the same h and k. Records: \
+         `docs/results/falling_ball/<run>/{{params.json,series.jsonl}}`; analysis and all runs \
+         in [`docs/results/falling_ball.md`](docs/results/falling_ball.md).\n"
     );
     Ok(s)
 }
