@@ -352,7 +352,7 @@ fn seed_index(p: &BallParams) -> Option<(usize, usize)> {
 
 /// The runs of the README's falling-ball tables: the default placement (node value) on the
 /// uniform meshes, neo-Hookean control and St. Venant–Kirchhoff benchmark, k = 0.01 over
-/// h = 2^-3 … 2^-6, and the smaller k on h = 2^-5 (sessions 22, 23; missing folders are
+/// h = 2^-3 … 2^-6, and the smaller k on h = 2^-5, 2^-6 (sessions 22, 23; missing folders are
 /// skipped, so a run not yet stored leaves its row out).
 const BALL_RUNS: [&str; 11] = [
     "nv_s22h3_k0.01",
