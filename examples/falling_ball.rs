@@ -106,7 +106,7 @@ struct Args {
     /// Where the locally modified patches put their moved nodes: `node-value` (the node's own
     /// initial point on `∂Ŝ`, the default, `BallParams::default()`) or `interpolated` (the Q1
     /// interpolant's crossing, the default before session 23; `FsiParams::crossing_rule`).
-    #[arg(long, default_value = "node-value")]
+    #[arg(long, default_value_t = BallParams::default().fsi.crossing_rule)]
     crossing_rule: eulerfsi::ips::modified::CrossingRule,
     /// Geometric iterations per step (re-freezing the domain; `BallParams::geometry_iterations`).
     #[arg(long, default_value_t = BallParams::default().geometry_iterations)]

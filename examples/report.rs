@@ -368,17 +368,6 @@ const BALL_RUNS: [&str; 11] = [
     "svknv_s23h6_k0.01",
 ];
 
-/// `‖J_mass − ρ̂_s π r²‖_{L²(t0, t1)} / (ρ̂_s π r²)` over the steps inside `[t0, t1]`.
-fn mass_error_rel(rows: &[StepRow], exact: f64, t0: f64, t1: f64) -> f64 {
-    let mut l2 = 0.0;
-    for w in rows.windows(2) {
-        if w[0].t >= t0 - 1e-9 && w[1].t <= t1 + 1e-9 {
-            l2 += 0.5 * (w[1].t - w[0].t) * (w[0].mass_error.powi(2) + w[1].mass_error.powi(2));
-        }
-    }
-    l2.sqrt() / exact
-}
-
 fn ball_table(root: &Path) -> Res<String> {
     use eulerfsi::physics::solid_law::SolidModel;
     let dir = root.join("falling_ball");
@@ -416,9 +405,13 @@ fn ball_table(root: &Path) -> Res<String> {
             return Err(format!("{name}: fewer than two rows in {SERIES_FILE}"));
         }
         let r = BallResult::from_rows(&params, &rows);
-        let exact = ball::exact_mass(&params);
-        let whole = (r.t >= 2.0 - 1e-9).then(|| mass_error_rel(&rows, exact, 0.0, 2.0));
-        let fall = (r.t >= 0.9 - 1e-9).then(|| mass_error_rel(&rows, exact, 0.0, 0.9));
+        // The mass error on [0, 2] and on the fall [0, 0.9]: the summary of the rows up to there.
+        let up_to = |t: f64| {
+            let head: Vec<StepRow> = rows.iter().filter(|x| x.t <= t + 1e-9).cloned().collect();
+            BallResult::from_rows(&params, &head).mass_error_l2_rel
+        };
+        let whole = (r.t >= 2.0 - 1e-9).then_some(r.mass_error_l2_rel);
+        let fall = (r.t >= 0.9 - 1e-9).then(|| up_to(0.9));
         let law = params.fsi.solid_model;
         let key = (law, (params.dt * 1e6).round() as u64);
         let prev = previous

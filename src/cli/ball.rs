@@ -145,7 +145,7 @@ pub struct BallArgs {
     /// Where the locally modified patches put their moved nodes: `node-value` (where the
     /// node's own value puts its initial point on `∂Ŝ`, the default) or `interpolated` (where
     /// the Q1 interpolant of `u` changes phase).
-    #[arg(long, value_name = "RULE", default_value = "node-value")]
+    #[arg(long, value_name = "RULE", default_value_t = BallParams::default().fsi.crossing_rule)]
     pub crossing_rule: eulerfsi::ips::modified::CrossingRule,
     /// Fail a step whose re-frozen Newton solve fails instead of keeping the previous
     /// geometric iterate's converged solution (`BallParams::geometry_fallback`).

@@ -100,6 +100,16 @@ impl std::str::FromStr for CrossingRule {
     }
 }
 
+/// The spelling [`CrossingRule::from_str`](std::str::FromStr) reads (the CLI's defaults).
+impl std::fmt::Display for CrossingRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Interpolated => "interpolated",
+            Self::NodeValue => "node-value",
+        })
+    }
+}
+
 /// One triangle of a modified patch.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Triangle {

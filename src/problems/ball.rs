@@ -818,11 +818,11 @@ pub struct StepRow {
     pub material_image: f64,
     /// The moved interface nodes' own initial points against `∂Ŝ`: the largest
     /// `|dist(x_i − u_i, ∂Ŝ)|` over the moved nodes of the resolved locally modified patches
-    /// (m; with the default `CrossingRule::Interpolated` the crossings are found with the
-    /// unmodified Q1 interpolation of `u`, so a node's own value `u_i` puts it on `∂Ŝ` only
-    /// where that interpolation is exact; with `CrossingRule::NodeValue` it is zero at the
-    /// geometric fixed point but where a node has no crossing of its own). 0 in files written
-    /// before it existed; also the next.
+    /// (m; with `CrossingRule::Interpolated`, `FsiParams`'s default, the crossings are found
+    /// with the unmodified Q1 interpolation of `u`, so a node's own value `u_i` puts it on `∂Ŝ`
+    /// only where that interpolation is exact; with `CrossingRule::NodeValue`, the ball's
+    /// default, it is zero at the geometric fixed point but where a node has no crossing of
+    /// its own). 0 in files written before it existed; also the next.
     #[serde(default)]
     pub interface_offset_max: f64,
     /// The mean of `|dist(x_i − u_i, ∂Ŝ)|` over the same nodes (each counted once per patch).
@@ -2522,7 +2522,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         out[5] += w * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
         out[6] += w * j * law.energy(&gm);
         out[7] += w * rho * fsi.gravity * (y + 1.0);
-        let stretch = 1.0 / largest_singular_value(&(Matrix2::identity() - gm));
+        let stretch = 1.0 / (Matrix2::identity() - gm).singular_values().max();
         out[19] = out[19].max(1.0 - stretch);
         if stretch < 1.0 / 3f64.sqrt() {
             out[20] += w;
@@ -2766,14 +2766,6 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         n_dofs: dofs.n_dofs(),
         ..Default::default()
     }
-}
-
-/// The largest singular value of a 2×2 matrix:
-/// `σ_max² = (‖M‖_F² + ((‖M‖_F²)² − 4 det(M)²)^{1/2}) / 2`.
-fn largest_singular_value(m: &Matrix2<f64>) -> f64 {
-    let f2 = m.norm_squared();
-    let d = m.determinant();
-    (0.5 * (f2 + (f2 * f2 - 4.0 * d * d).max(0.0).sqrt())).sqrt()
 }
 
 /// The step's [`TransferLosses`] for the old state `x_old` and the new state `x` on the same
@@ -3642,6 +3634,21 @@ mod tests {
         assert!((rel(3, false, 3) - a).abs() > 1e-4);
     }
 
+    /// [`functionals`] of the state at rest but for the deformation `u` at the nodes, on the
+    /// uniform mesh of level `p.refinements`.
+    fn functionals_of_deformation(p: &BallParams, u: &dyn Fn([f64; 2]) -> [f64; 2]) -> StepRow {
+        let mesh = QuadMesh::new(coarse_mesh(), p.refinements).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for i in 0..dofs.n_nodes() {
+            let d = u(dofs.node_point(i));
+            x[i * nf + UX] = d[0];
+            x[i * nf + UY] = d[1];
+        }
+        functionals(p, &dofs, &x)
+    }
+
     #[test]
     fn the_mass_error_splits_into_misplaced_material_and_the_image_of_the_map() {
         // `mass_error = foreign_in_solid − material_in_fluid + (material_image − ρ̂_s |Ŝ|)`
@@ -3656,16 +3663,7 @@ mod tests {
                 p.refinements = level;
                 p.functionals_on_modified = on_modified;
                 p.fsi.crossing_rule = rule;
-                let mesh = QuadMesh::new(coarse_mesh(), level).unwrap();
-                let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
-                let nf = dofs.n_fields();
-                let mut x = vec![0.0; dofs.n_dofs()];
-                for i in 0..dofs.n_nodes() {
-                    let d = u(dofs.node_point(i));
-                    x[i * nf + UX] = d[0];
-                    x[i * nf + UY] = d[1];
-                }
-                let r = functionals(&p, &dofs, &x);
+                let r = functionals_of_deformation(&p, u);
                 let m = exact_mass(&p);
                 let identity = r.foreign_in_solid - r.material_in_fluid + r.material_image - m;
                 assert!(
@@ -3741,23 +3739,11 @@ mod tests {
         // of the cut rule; on the modified patches the dof values are those of the unmoved
         // nodes, which the moved nodes' P1 field reads at the moved positions, so there only
         // the translation (`c = 0`) is exact.
-        let m = Matrix2::new(3.0, 1.0, -2.0, 0.5);
-        let svd = m.svd(false, false);
-        assert!((largest_singular_value(&m) - svd.singular_values.max()).abs() < 1e-12);
         for (on_modified, c) in [(false, -0.5), (false, -1.0), (false, 0.0), (true, 0.0)] {
             let mut p = BallParams::default();
             p.refinements = 3;
             p.functionals_on_modified = on_modified;
-            let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
-            let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
-            let nf = dofs.n_fields();
-            let mut x = vec![0.0; dofs.n_dofs()];
-            for i in 0..dofs.n_nodes() {
-                let y = dofs.node_point(i);
-                x[i * nf + UX] = c * y[0] + 0.013;
-                x[i * nf + UY] = c * y[1] - 0.21;
-            }
-            let r = functionals(&p, &dofs, &x);
+            let r = functionals_of_deformation(&p, &|y| [c * y[0] + 0.013, c * y[1] - 0.21]);
             let stretch = r.stretch_min.unwrap();
             assert!(
                 (stretch - 1.0 / (1.0 - c)).abs() < 1e-7,
