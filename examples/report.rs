@@ -171,163 +171,326 @@ fn dfg_table(root: &Path) -> Res<String> {
     Ok(s)
 }
 
-/// One csm-1 run read from a folder of the example (`csm1.json`) or the CLI (`record.json`):
-/// `(u_x, u_y, unknowns, steps, stationary)` or the failure time from the step log.
-enum CsmRun {
-    Done(f64, f64, u64),
-    Failed(f64),
+/// One csm-1 level of a run of the example: the entry of `csm1.json` with gravity `g`, level
+/// `level` (and harmonic-extension weight `alpha_u` if given; a nested run with a continuation
+/// in α_u stores one entry per weight), and its step log (required).
+struct CsmLevel {
+    result: Option<Value>,
+    steps: Vec<Value>,
 }
 
-fn csm1_run(dir: &Path, g: f64) -> Res<CsmRun> {
+fn csm1_level(dir: &Path, g: f64, level: u64, alpha_u: Option<f64>) -> Res<CsmLevel> {
     let rows = json(&dir.join("csm1.json"))?;
-    let row = rows
-        .as_array()
-        .and_then(|r| {
-            r.iter()
-                .find(|r| r["gravity"].as_f64().is_some_and(|x| (x - g).abs() < 1e-12))
+    let close = |v: &Value, x: f64| v.as_f64().is_some_and(|y| (y - x).abs() <= 1e-12 * x.abs());
+    let row = rows.as_array().and_then(|r| {
+        r.iter().rev().find(|r| {
+            close(&r["gravity"], g)
+                && r["level"].as_u64() == Some(level)
+                && alpha_u.is_none_or(|a| close(&r["alpha_u"], a))
         })
-        .ok_or(format!("{}: no run with g = {g}", dir.display()))?;
-    let r = &row["result"];
-    if r.is_object() {
-        let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
-        return Ok(CsmRun::Done(
-            f("ux_a"),
-            f("uy_a"),
-            r["n_dofs"].as_u64().unwrap_or(0),
-        ));
-    }
-    let level = row["level"].as_u64().unwrap_or(0);
+    });
     let log = dir.join(format!("csm1_g{g}_l{level}_steps.jsonl"));
-    let t = std::fs::read_to_string(&log)
-        .ok()
-        .and_then(|t| t.lines().last().map(str::to_string))
-        .and_then(|l| serde_json::from_str::<Value>(&l).ok())
-        .and_then(|v| v["t"].as_f64())
-        .unwrap_or(f64::NAN);
-    Ok(CsmRun::Failed(t))
+    let steps = std::fs::read_to_string(&log)
+        .map_err(|e| format!("{}: {e}", log.display()))?
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .collect();
+    // A level stopped by hand has its step log but no entry.
+    Ok(CsmLevel {
+        result: row
+            .filter(|r| r["result"].is_object())
+            .map(|r| r["result"].clone()),
+        steps,
+    })
 }
 
+/// `u(A)` of a step-log line.
+fn csm1_monitor(step: &Value) -> Option<(f64, f64)> {
+    Some((step["monitor"][0].as_f64()?, step["monitor"][1].as_f64()?))
+}
+
+/// The README's Table 6.1 analogue: the nested Q2 families of g = 2 and 4 (α_u ∝ h), the
+/// g = 8 states with the no-slip and the free-slip bottom. Per row the record's stationary flag
+/// and how far the last accepted step still moved `u(A)`; a run stopped before its stationary
+/// test is shown with the mean of its last 20 steps in parentheses.
 fn csm1_table(root: &Path) -> Res<String> {
     let dir = root.join("csm1");
     let mut s = String::new();
     let _ = writeln!(
         s,
         "### csm-1 (seed Table 6.1): the bar under gravity, fluid at rest\n\n\
-         | g | element, level | unknowns | u_x(A) [1e-3 m] | u_y(A) [1e-3 m] | reference | error u_x / u_y |\n\
-         |---|---|---|---|---|---|---|"
+         | g | bottom | level | h_min | unknowns | u_x(A) [1e-3 m] | u_y(A) [1e-3 m] | error u_x / u_y | stationary | last step's change of u_x / u_y [1e-3 m] | path, record |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|"
     );
-    let q2_ramp10 = match csm1_run(&dir.join("q2_l4_g4_ramp10_failed"), 4.0)? {
-        CsmRun::Failed(t) => format!(" ({t:.1} s with a 10 s ramp)"),
-        CsmRun::Done(..) => String::new(),
-    };
-    for (g, label, folder) in [
-        (2.0, "Q2, 4", "q2_l4"),
-        (2.0, "Q1, 3", "l3_ramp1"),
-        (4.0, "Q2, 4", "q2_l4"),
-        (4.0, "Q2, 4, T_ramp 10 s", "q2_l4_g4_ramp10"),
-        (8.0, "Q2, 4, T_ramp 10 s", "q2_l4_g8_ramp10"),
-    ] {
+    let auh = "α_u ∝ h, nested 3 → … → 7";
+    let mut rows: Vec<(f64, &str, u64, &str, Option<f64>, String)> = Vec::new();
+    for g in [2.0, 4.0] {
+        for level in 3..=7 {
+            let folder = if g == 2.0 {
+                "s10_g2_nested_auh"
+            } else {
+                "s10_g4_nested_auh"
+            };
+            rows.push((g, "no-slip", level, folder, None, auh.to_string()));
+        }
+    }
+    rows.extend([
+        (
+            8.0,
+            "no-slip",
+            4,
+            "s9_g8_cont",
+            Some(1e-2),
+            "α_u 0.1, then 1e-2".to_string(),
+        ),
+        (
+            8.0,
+            "no-slip",
+            5,
+            "s8_g8_l5_300",
+            None,
+            "α_u = 1, from rest".to_string(),
+        ),
+        (
+            8.0,
+            "no-slip",
+            6,
+            "s9_g8_au1_nested",
+            None,
+            "α_u = 1, nested 4 → 5 → 6".to_string(),
+        ),
+        (
+            8.0,
+            "no-slip",
+            7,
+            "s12_g8_au1_nested_l7",
+            None,
+            "α_u = 1, nested 4 → … → 7".to_string(),
+        ),
+        (
+            8.0,
+            "free slip",
+            6,
+            "s9_g8_fs_nested",
+            None,
+            "α_u = 1, nested 4 → 5 → 6".to_string(),
+        ),
+        (
+            8.0,
+            "free slip",
+            7,
+            "s12_g8_fs_nested_l7",
+            None,
+            "α_u = 1, nested 4 → … → 7".to_string(),
+        ),
+        (
+            8.0,
+            "free slip",
+            6,
+            "s14_g8_fs_mtol1e-4_nested_l7",
+            None,
+            "α_u = 1, `--monitor-tol 1e-4`, nested 4 → 5 → 6".to_string(),
+        ),
+        (
+            8.0,
+            "free slip",
+            7,
+            "s14_g8_fs_mtol1e-4_nested_l7",
+            None,
+            "α_u = 1, `--monitor-tol 1e-4`, nested 4 → … → 7".to_string(),
+        ),
+    ]);
+    for (g, bottom, level, folder, alpha_u, path) in rows {
         let (rx, ry) = csm::reference(g).ok_or(format!("no reference for g = {g}"))?;
-        let refs = format!("{:.3} / {:.2}", 1e3 * rx, 1e3 * ry);
-        let _ = match csm1_run(&dir.join(folder), g)? {
-            CsmRun::Done(ux, uy, n) => writeln!(
-                s,
-                "| {g} | {label} | {} | {:.3} | {:.3} | {refs} | {:.2} % / {:.2} % |",
-                thousands(n as usize),
-                1e3 * ux,
-                1e3 * uy,
-                100.0 * rel(ux, rx),
-                100.0 * rel(uy, ry)
-            ),
-            CsmRun::Failed(t) => writeln!(
-                s,
-                "| {g} | {label} | – | failed during the load ramp at t = {t:.1} s{q2_ramp10} | | {refs} | |"
-            ),
+        let run = csm1_level(&dir.join(folder), g, level, alpha_u)?;
+        let change = match run.steps.len() {
+            n if n >= 2 => {
+                match (
+                    csm1_monitor(&run.steps[n - 1]),
+                    csm1_monitor(&run.steps[n - 2]),
+                ) {
+                    (Some(a), Some(b)) => {
+                        format!("{:+.4} / {:+.4}", 1e3 * (a.0 - b.0), 1e3 * (a.1 - b.1))
+                    }
+                    _ => "–".to_string(),
+                }
+            }
+            _ => "–".to_string(),
+        };
+        let record = format!("{path}; `csm1/{folder}`");
+        let _ = match &run.result {
+            Some(r) => {
+                let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+                let (ux, uy) = (f("ux_a"), f("uy_a"));
+                let stationary = if r["stationary"].as_bool() == Some(true) {
+                    "yes"
+                } else {
+                    "no"
+                };
+                writeln!(
+                    s,
+                    "| {g} | {bottom} | {level} | {:.4} | {} | {:.3} | {:.3} | {:.2} % / {:.2} % | {stationary} | {change} | {record} |",
+                    f("h_min"),
+                    thousands(r["n_dofs"].as_u64().unwrap_or(0) as usize),
+                    1e3 * ux,
+                    1e3 * uy,
+                    100.0 * rel(ux, rx),
+                    100.0 * rel(uy, ry)
+                )
+            }
+            None => {
+                // Stopped before its test: the mean of the last 20 steps.
+                let last: Vec<(f64, f64)> = run
+                    .steps
+                    .iter()
+                    .rev()
+                    .take(20)
+                    .filter_map(csm1_monitor)
+                    .collect();
+                if last.is_empty() {
+                    return Err(format!("csm1/{folder}: level {level} has no steps"));
+                }
+                let n = last.len() as f64;
+                let ux = last.iter().map(|m| m.0).sum::<f64>() / n;
+                let uy = last.iter().map(|m| m.1).sum::<f64>() / n;
+                let dofs = run
+                    .steps
+                    .last()
+                    .and_then(|st| st["n_dofs"].as_u64())
+                    .unwrap_or(0);
+                writeln!(
+                    s,
+                    "| {g} | {bottom} | {level} | – | ≈ {} | ({:.3}) | ({:.3}) | ({:.2} % / {:.2} %) | no: stopped after {} steps, means of the last {} | {change} | {record} |",
+                    thousands(dofs as usize),
+                    1e3 * ux,
+                    1e3 * uy,
+                    100.0 * rel(ux, rx),
+                    100.0 * rel(uy, ry),
+                    run.steps.len(),
+                    last.len()
+                )
+            }
         };
     }
+    let refs: Vec<String> = [2.0, 4.0, 8.0]
+        .iter()
+        .filter_map(|&g| {
+            let (x, y) = csm::reference(g)?;
+            Some(format!("g = {g}: {:.3} / {:.2}", 1e3 * x, 1e3 * y))
+        })
+        .collect();
     let _ = writeln!(
         s,
-        "\nRecords: `docs/results/csm1/*/csm1.json` (example) and `cli_g2/record.json` (CLI); \
-         details in [`docs/results/csm1.md`](docs/results/csm1.md).\n"
+        "\nReferences u_x / u_y [1e-3 m]: {} (g = 2, 4: Wick, ALE; g = 8: the seed). \
+         Q2 on patches, J guard [0.8, 1.25]. Records: `docs/results/csm1/<folder>/{{csm1.json, \
+         csm1_g<G>_l<L>_steps.jsonl}}`; every run in [`docs/results/csm1.md`](docs/results/csm1.md). \
+         (This table: `cargo run --release --example report`.)\n",
+        refs.join(", ")
     );
     Ok(s)
 }
 
+/// The README's fsi-1 table: locally modified patches on the 21-column mesh (the uniform,
+/// capped and uncapped DWR, Dörfler, graded and band sequences), the seed's two finest uniform
+/// meshes and the reference.
 fn fsi1_table(root: &Path) -> Res<String> {
     use fsi1::reference::{DRAG, LIFT, SEED_TABLE, UY_A};
-    let dir = root.join("fsi1");
     let mut s = String::new();
     let _ = writeln!(
         s,
         "### fsi-1 (seed Table 6.2, Fig. 6.3): stationary FSI, reference drag {DRAG:.4}, lift {LIFT} N/m\n\n\
-         | mesh (Q1, not aligned with the bar's long edges) | unknowns | drag residual | drag boundary | lift residual | u_y(A) [m] |\n\
+         | mesh (Q1, locally modified patches) | unknowns | drag residual | drag boundary | lift residual | u_y(A) [m] |\n\
          |---|---|---|---|---|---|"
     );
-    let uniform = record(&dir.join("uniform/record.json"))?;
-    let interface = record(&dir.join("interface/record.json"))?;
-    let dwr = record(&dir.join("dwr/record.json"))?;
-    let band = record(&dir.join("band/record.json")).ok();
+    let uniform = record(&root.join("fsi1_modified/uniform/record.json"))?;
+    let capped = record(&root.join("fsi1_modified/dwr/record.json"))?;
+    let doerfler = record(&root.join("fsi1_dwr_doerfler/dwr/record.json"))?;
+    let graded = record(&root.join("fsi1_graded/graded/record.json"))?;
+    let uncapped = record(&root.join("fsi1_dwr_uncapped/dwr/record.json"))?;
+    let band = record(&root.join("fsi1_modified/band/record.json"))?;
     let mut rows: Vec<(String, &eulerfsi::output::record::CycleRecord)> = Vec::new();
-    let first = first_refinements(&uniform).unwrap_or(1) as usize;
-    for (i, c) in uniform.cycles.iter().enumerate().skip(1) {
+    let first = first_refinements(&uniform).unwrap_or(2) as usize;
+    for (i, c) in uniform.cycles.iter().enumerate() {
         rows.push((format!("uniform, {} refinements", first + i), c));
     }
-    if let Some(c) = interface.cycles.last() {
-        let first = first_refinements(&interface).unwrap_or(2) as usize;
-        rows.push((
-            format!(
-                "obstacle refined to level {}",
-                first + interface.cycles.len()
-            ),
-            c,
-        ));
-    }
-    if let Some(c) = dwr.cycles.last() {
-        rows.push((
-            format!("DWR + interface, cycle {}", dwr.cycles.len() - 1),
-            c,
-        ));
-    }
-    // The band study (only the obstacle's boundary at the target level): its last meshes.
-    if let Some(band) = &band {
-        let first = first_refinements(&band).unwrap_or(2) as usize;
-        let n = band.cycles.len();
-        for (i, c) in band.cycles.iter().enumerate().skip(n.saturating_sub(2)) {
-            rows.push((
-                format!(
-                    "band of 3 cells at level {} around the obstacle",
-                    first + 1 + i
-                ),
-                c,
-            ));
+    let pick = |rec: &RunRecord, label: &str, cycles: &[usize]| -> Res<Vec<(String, usize)>> {
+        cycles
+            .iter()
+            .map(|&i| {
+                rec.cycles
+                    .get(i)
+                    .map(|_| (format!("{label}, cycle {i}"), i))
+                    .ok_or(format!("{label}: no cycle {i}"))
+            })
+            .collect()
+    };
+    for (rec, label, cycles) in [
+        (
+            &capped,
+            "DWR + interface, cells at most level 5",
+            &[2, 3, 4][..],
+        ),
+        (
+            &doerfler,
+            "DWR (Dörfler θ = 0.5) + interface, at most level 5",
+            &[9, 12][..],
+        ),
+        (
+            &graded,
+            "graded (first interface mesh refined uniformly)",
+            &[2, 3][..],
+        ),
+        (&uncapped, "DWR + interface, no level cap", &[3, 4][..]),
+    ] {
+        for (l, i) in pick(rec, label, cycles)? {
+            rows.push((l, &rec.cycles[i]));
         }
     }
+    if let Some(c) = band.cycles.last() {
+        rows.push((
+            "band of 3 cells at level 5, bulk 3 refinements".to_string(),
+            c,
+        ));
+    }
+    let pct2 = |v: f64, r: f64| {
+        let e = 100.0 * (v - r) / r.abs();
+        if e.abs() < 0.1 {
+            format!("{e:+.3} %")
+        } else {
+            format!("{e:+.2} %")
+        }
+    };
     for (label, c) in rows {
         let _ = writeln!(
             s,
             "| {label} | {} | {:.4} ({}) | {:.4} ({}) | {:.4} ({}) | {:.3e} ({}) |",
             thousands(c.n_dofs),
             val(c, "drag"),
-            pct(val(c, "drag"), DRAG),
+            pct2(val(c, "drag"), DRAG),
             val(c, "drag_boundary"),
             pct(val(c, "drag_boundary"), DRAG),
             val(c, "lift"),
-            pct(val(c, "lift"), LIFT),
+            pct2(val(c, "lift"), LIFT),
             val(c, "uy_a"),
             pct(val(c, "uy_a"), UY_A),
         );
     }
-    let (_, n, bnd, res) = SEED_TABLE[SEED_TABLE.len() - 2];
+    for &(_, n, bnd, res) in &SEED_TABLE[SEED_TABLE.len() - 2..] {
+        let _ = writeln!(
+            s,
+            "| seed, uniform Q1 | {} | {res:.4} ({}) | {bnd:.4} ({}) | | |",
+            thousands(n),
+            pct2(res, DRAG),
+            pct(bnd, DRAG)
+        );
+    }
     let _ = writeln!(
         s,
-        "| seed, uniform Q1 | {} | {res} | {bnd} | | |\n| reference | | {DRAG:.4} | {DRAG:.4} | {LIFT} | {UY_A:.3e} |",
-        thousands(n)
-    );
-    let _ = writeln!(
-        s,
-        "\nDeviations from the reference in parentheses. Records: \
-         `docs/results/fsi1/{{uniform,interface,dwr,band}}/record.json`; tables \
-         [`docs/results/fsi1.md`](docs/results/fsi1.md).\n"
+        "| reference | | {DRAG:.4} | {DRAG:.4} | {LIFT} | {UY_A:.3e} |\n\n\
+         Coarse mesh with 21 columns downstream of the cylinder: no mesh line on the bar's edges \
+         or its tip. Records: `docs/results/{{fsi1_modified/{{uniform,dwr,band}},\
+         fsi1_dwr_doerfler/dwr,fsi1_graded/graded,fsi1_dwr_uncapped/dwr}}/record.json`. \
+         (This table: `cargo run --release --example report`.)\n"
     );
     Ok(s)
 }
