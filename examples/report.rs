@@ -645,9 +645,12 @@ fn index_page() -> String {
      | benchmark | page | records | regenerate |\n\
      |---|---|---|---|\n\
      | DFG 2D-1 | [results/dfg_2d1.md](results/dfg_2d1.md) | `results/dfg_2d1/*/record.json` | `cargo run --release --example dfg_2d1 -- --report-only` |\n\
-     | csm-1 | [results/csm1.md](results/csm1.md) | `results/csm1/*/{csm1.json,record.json,*_steps.jsonl}` | `cargo run --release --example csm1 -- --report-only` |\n\
-     | fsi-1 | [results/fsi1.md](results/fsi1.md) (analysis: [results/fsi1_analysis.md](results/fsi1_analysis.md)) | `results/fsi1/*/record.json` | `cargo run --release --example fsi1 -- --report-only` |\n\
+     | csm-1 | [results/csm1.md](results/csm1.md) (the findings in words: [results/csm1_findings.md](results/csm1_findings.md); the tip goal's DWR: [results/csm1_dwr.md](results/csm1_dwr.md)) | `results/csm1/*/{csm1.json,record.json,*_steps.jsonl}` | `cargo run --release --example csm1 -- --report-only` |\n\
+     | fsi-1, locally modified patches (the README's) | [results/fsi1_modified.md](results/fsi1_modified.md), [results/fsi1_dwr_doerfler.md](results/fsi1_dwr_doerfler.md), [results/fsi1_dwr_uncapped.md](results/fsi1_dwr_uncapped.md), [results/fsi1_graded.md](results/fsi1_graded.md) (the findings in words: [results/fsi1_findings.md](results/fsi1_findings.md)) | `results/<page>/*/record.json` | `cargo run --release --example fsi1 -- --report-only --out docs/results/<page>` |\n\
+     | fsi-1, cut-cell rule | [results/fsi1.md](results/fsi1.md) (analysis of both rules: [results/fsi1_analysis.md](results/fsi1_analysis.md)) | `results/fsi1/*/record.json` | `cargo run --release --example fsi1 -- --report-only` |\n\
      | falling ball | [results/falling_ball.md](results/falling_ball.md) | `results/falling_ball/*/{params.json,series.jsonl,result.json}`, prose in `notes.md` | `cargo run --release --example falling_ball -- --report-only` |\n\n\
+     Hand-written, not generated: `fsi1_analysis.md`, `csm1_findings.md`, `fsi1_findings.md` \
+     and the falling ball's `notes.md` (which its page includes).\n\n\
      The results tables of the top-level README: `cargo run --release --example report` \
      (this page: `-- --index`). Without `--report-only` each example reruns its study \
      (minutes to hours; see the head of each example).\n\n\
