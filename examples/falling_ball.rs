@@ -200,6 +200,10 @@ struct Args {
     /// How often a failed step may be split into two half steps (`BallParams::max_halvings`).
     #[arg(long, default_value_t = BallParams::default().max_halvings)]
     max_halvings: u32,
+    /// Keep the factorized Jacobian while a Newton step reduces the residual at least by this
+    /// factor (`BallParams::refactor_rate`, in (0, 1]).
+    #[arg(long, default_value_t = BallParams::default().refactor_rate)]
+    refactor_rate: f64,
 }
 
 fn main() {
@@ -232,6 +236,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.fsi.crossing_rule = args.crossing_rule;
                 p.newton.max_iterations = args.newton_max_iter;
                 p.max_halvings = args.max_halvings;
+                p.refactor_rate = args.refactor_rate;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.geometry_iterations = args.geometry_iterations;
                 p.geometry_relaxation = args.geometry_relaxation;

@@ -122,6 +122,10 @@ pub struct BallArgs {
     /// A failed step is repeated as two half steps, at most this many times nested (<= 10).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().max_halvings, allow_hyphen_values = true)]
     pub max_halvings: u32,
+    /// Keep the factorized Jacobian while a Newton step reduces the residual at least by this
+    /// factor, in (0, 1] (smaller: more factorizations, fewer iterations).
+    #[arg(long, value_name = "RATE", default_value_t = BallParams::default().refactor_rate, allow_hyphen_values = true)]
+    pub refactor_rate: f64,
     /// Write a checkpoint every this many steps (0: never).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().checkpoint_every, allow_hyphen_values = true)]
     pub checkpoint_every: usize,
@@ -276,6 +280,7 @@ impl BallArgs {
         p.geometry_tol = self.geometry_tol;
         p.geometry_relaxation = self.geometry_relaxation;
         p.max_halvings = self.max_halvings;
+        p.refactor_rate = self.refactor_rate;
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
         p.multifrontal = !self.colamd_lu;
@@ -565,6 +570,7 @@ mod tests {
             geometry_tol: BallParams::default().geometry_tol,
             geometry_relaxation: BallParams::default().geometry_relaxation,
             max_halvings: BallParams::default().max_halvings,
+            refactor_rate: BallParams::default().refactor_rate,
             checkpoint_every: BallParams::default().checkpoint_every,
             fix_u_bottom: false,
             colamd_lu: false,

@@ -215,6 +215,12 @@ pub struct BallParams {
     pub newton: NewtonSettings,
     /// Newton stops at `‖R‖ ≤ load_rel_tol · ‖R_load‖`.
     pub load_rel_tol: f64,
+    /// The chord Newton solves keep a factorized Jacobian (also across geometric iterations
+    /// and steps) while an accepted step reduces `‖R‖` at least by this factor; a slower step
+    /// refactorizes at the next iterate. Smaller: more factorizations and fewer iterations
+    /// (records written before it existed used 0.7).
+    #[serde(default = "default_refactor_rate")]
+    pub refactor_rate: f64,
     /// Write a checkpoint every this many steps (0: never).
     pub checkpoint_every: usize,
     /// Geometric iterations per step: Newton is run with the domain affiliation frozen at the
@@ -418,6 +424,7 @@ impl Default for BallParams {
             dt: 0.01,
             t_end: 2.0,
             max_halvings: 6,
+            refactor_rate: default_refactor_rate(),
             newton: NewtonSettings {
                 abs_tol: 0.0,
                 rel_tol: 1e-12,
@@ -545,6 +552,12 @@ impl BallParams {
             return bad(
                 "functional-depth",
                 format!("must be <= 6, got {}", self.functional_depth),
+            );
+        }
+        if !(self.refactor_rate > 0.0 && self.refactor_rate <= 1.0) {
+            return bad(
+                "refactor-rate",
+                format!("must lie in (0, 1], got {}", self.refactor_rate),
             );
         }
         if self.max_halvings > 10 {
@@ -1600,6 +1613,7 @@ fn chord_newton(
     settings: &NewtonSettings,
     tol: f64,
     multifrontal: bool,
+    refactor_rate: f64,
 ) -> Result<(usize, f64)> {
     let n = x.len();
     let mut r = vec![0.0; n];
@@ -1732,7 +1746,7 @@ fn chord_newton(
                 }
                 x.copy_from_slice(&trial);
                 std::mem::swap(&mut r, &mut r_trial);
-                if rt > 0.7 * res {
+                if rt > refactor_rate * res {
                     Factorization::invalidate(lu);
                 }
                 fresh = false;
@@ -2143,6 +2157,7 @@ impl<'p> Ball<'p> {
                     &self.params.newton,
                     self.newton_tol,
                     self.params.multifrontal,
+                    self.params.refactor_rate,
                 )
             };
             let mut solved = solve(&sys, &mut x, &mut lu);
@@ -2506,6 +2521,11 @@ struct StepOutcome {
     /// If the last sub-step was kept on a lagged domain: the iterate that domain was frozen at
     /// (the one its functionals are evaluated on, [`functionals_on`]).
     lagged_geometry: Option<Vec<f64>>,
+}
+
+/// Default of [`BallParams::refactor_rate`].
+pub fn default_refactor_rate() -> f64 {
+    0.7
 }
 
 /// Slots of the per-patch sums in [`functionals`].
@@ -4457,6 +4477,12 @@ mod tests {
             q.fsi.solid_det_min = d;
             let e = q.validate().unwrap_err().to_string();
             assert!(e.contains("solid-det-min"), "{e}");
+        }
+        for r in [0.0, 1.5, f64::NAN] {
+            let mut q = p.clone();
+            q.refactor_rate = r;
+            let e = q.validate().unwrap_err().to_string();
+            assert!(e.contains("refactor-rate"), "{e}");
         }
     }
 
