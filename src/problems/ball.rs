@@ -1720,6 +1720,9 @@ fn chord_newton(
         sys.update_constraints().distribute(&mut dx);
         let mut lambda = 1.0f64;
         let mut accepted = None;
+        // Rejected trials: how many had a non-finite residual (an inverted solid point) and
+        // the smallest finite trial residual.
+        let (mut n_nonfinite, mut n_tried, mut best_rejected) = (0usize, 0usize, f64::INFINITY);
         for _ in 0..=settings.max_backtracks {
             for i in 0..n {
                 trial[i] = x[i] + lambda * dx[i];
@@ -1729,6 +1732,12 @@ fn chord_newton(
             if rt.is_finite() && rt < res {
                 accepted = Some(rt);
                 break;
+            }
+            n_tried += 1;
+            if rt.is_finite() {
+                best_rejected = best_rejected.min(rt);
+            } else {
+                n_nonfinite += 1;
             }
             if !fresh {
                 break;
@@ -1762,12 +1771,32 @@ fn chord_newton(
                     &history,
                     its,
                     format!(
-                        "no decrease of the residual with a fresh Jacobian down to damping {lambda:.1e}"
+                        "no decrease of the residual with a fresh Jacobian down to damping \
+                         {lambda:.1e} ({n_nonfinite} of {n_tried} trial residuals not finite, \
+                         i.e. a solid point inverted; smallest finite trial residual \
+                         {best_rejected:.3e} against {res:.3e}; {})",
+                        largest_update(sys.assembler.dofs(), &dx)
                     ),
                 ));
             }
         }
     }
+}
+
+/// Where a Newton update is largest: `|dx|_max`, its field and node (for failure messages).
+fn largest_update(dofs: &DofHandler, dx: &[f64]) -> String {
+    let (i, v) =
+        dx.iter().enumerate().fold(
+            (0, 0.0f64),
+            |(j, m), (i, v)| if v.abs() > m { (i, v.abs()) } else { (j, m) },
+        );
+    let nf = dofs.n_fields();
+    const NAMES: [&str; N_FIELDS] = ["v_x", "v_y", "p", "u_x", "u_y"];
+    format!(
+        "|dx|_max {v:.3e} in {} at {:?}",
+        NAMES[i % nf],
+        dofs.node_point(i / nf)
+    )
 }
 
 /// The fields of the natural monotonicity test: `v` and `u`.
