@@ -858,10 +858,10 @@ pub struct StepRow {
     /// Sub-steps the step was split into (1: none).
     pub substeps: usize,
     /// Sub-steps solved on the domain frozen one geometric iterate behind
-    /// ([`BallParams::geometry_fallback`]; 0 in files written before it existed). If the
-    /// step's last sub-step is one of them, the row's functionals are evaluated on that domain
-    /// ([`functionals_on`]); records written before this evaluated them on the solution's own
-    /// domain (single-step spikes of mass and strain energy).
+    /// ([`BallParams::geometry_fallback`]; 0 in files written before it existed). The row's
+    /// functionals are evaluated on the solution's own domain; a lagged step's state is
+    /// consistent with neither that nor its frozen domain (evaluated on the frozen one the
+    /// mass spikes were measured larger, `docs/results/falling_ball/notes.md`, session 24).
     #[serde(default)]
     pub lagged_geometry: usize,
     /// Sub-steps accepted when the geometric iteration ran out
@@ -1973,7 +1973,8 @@ impl<'p> Ball<'p> {
     }
 
     /// One step `t → t + k` from `x_old` with predictor `guess`; on failure two half steps,
-    /// up to `depth` times nested.
+    /// up to `depth` times nested. Returns `(U^n, Newton iterations, sub-steps, residual,
+    /// sub-steps kept on a lagged domain, sub-steps whose geometric iteration ran out)`.
     fn step(
         &self,
         st: &BallState,
@@ -1981,7 +1982,7 @@ impl<'p> Ball<'p> {
         guess: Vec<f64>,
         k: f64,
         depth: u32,
-    ) -> Result<StepOutcome> {
+    ) -> Result<(Vec<f64>, usize, usize, f64, usize, usize)> {
         let assembler = Assembler::new(&st.dofs);
         let locator = self.params.locator(&st.mesh, &st.dofs, x_old);
         let mut x = guess;
@@ -1997,8 +1998,6 @@ impl<'p> Ball<'p> {
         let mut its = 0;
         let mut lagged = 0;
         let mut unconverged = 0;
-        // The iterate the kept solve's domain was frozen at.
-        let mut attempt_geometry: Option<Vec<f64>> = None;
         let mut attempt = Err(Error::NewtonFailed {
             iterations: 0,
             reason: "no geometric iteration".into(),
@@ -2224,7 +2223,6 @@ impl<'p> Ball<'p> {
                         eprintln!("  geometry {g}: {i} Newton, max|Δu| = {:.3e} h", change / h);
                     }
                     attempt = Ok((x.clone(), its, res));
-                    attempt_geometry = Some(before.clone());
                     if debug_theta {
                         aff_ok = Some(aff.clone());
                     }
@@ -2264,33 +2262,20 @@ impl<'p> Ball<'p> {
             *self.theta_debug_aff.borrow_mut() = Some(a);
         }
         match attempt {
-            Ok((x, its, res)) => Ok(StepOutcome {
-                x,
-                iterations: its,
-                substeps: 1,
-                residual: res,
-                lagged,
-                unconverged,
-                lagged_geometry: attempt_geometry.filter(|_| lagged > 0),
-            }),
+            Ok((x, its, res)) => Ok((x, its, 1, res, lagged, unconverged)),
             Err(e) if depth > 0 => {
                 if self.params.newton.verbose {
                     eprintln!("  step k = {k:.3e} failed ({e}); two half steps");
                 }
                 let half = 0.5 * k;
-                let first = self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
-                let mut guess = first.x.clone();
+                let (x1, i1, s1, _, l1, u1) =
+                    self.step(st, x_old, x_old.to_vec(), half, depth - 1)?;
+                let mut guess = x1.clone();
                 for (g, o) in guess.iter_mut().zip(x_old) {
                     *g += *g - o;
                 }
-                let second = self.step(st, &first.x, guess, half, depth - 1)?;
-                Ok(StepOutcome {
-                    iterations: first.iterations + second.iterations,
-                    substeps: first.substeps + second.substeps,
-                    lagged: first.lagged + second.lagged,
-                    unconverged: first.unconverged + second.unconverged,
-                    ..second
-                })
+                let (x2, i2, s2, r2, l2, u2) = self.step(st, &x1, guess, half, depth - 1)?;
+                Ok((x2, i1 + i2, s1 + s2, r2, l1 + l2, u1 + u2))
             }
             Err(e) => Err(e),
         }
@@ -2533,25 +2518,6 @@ fn solid_motion(dofs: &DofHandler, solid: &dyn ReferenceSolid, a: &[f64], b: &[f
         .fold(0.0f64, f64::max)
 }
 
-/// What `Ball::step` returns.
-struct StepOutcome {
-    /// `U^n`.
-    x: Vec<f64>,
-    /// Newton iterations, summed over the sub-steps.
-    iterations: usize,
-    /// Sub-steps (1: none).
-    substeps: usize,
-    /// The last solve's residual.
-    residual: f64,
-    /// Sub-steps kept on a lagged domain ([`BallParams::geometry_fallback`]).
-    lagged: usize,
-    /// Sub-steps whose geometric iteration ran out.
-    unconverged: usize,
-    /// If the last sub-step was kept on a lagged domain: the iterate that domain was frozen at
-    /// (the one its functionals are evaluated on, [`functionals_on`]).
-    lagged_geometry: Option<Vec<f64>>,
-}
-
 /// Default of [`BallParams::refactor_rate`].
 pub fn default_refactor_rate() -> f64 {
     0.7
@@ -2565,24 +2531,7 @@ const N_FUNCTIONALS: usize = 21;
 /// and boundary flux ([`StepRow`]). Every quadrature point is solid or fluid by the same test,
 /// so the two parts cover `Ω` once.
 pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow {
-    functionals_on(params, dofs, x, x)
-}
-
-/// [`functionals`] of the state `x` on the domain of the deformation `geometry`: the solid and
-/// fluid parts (the IPS affiliation and, with [`BallParams::functionals_on_modified`], the
-/// modified patches and their triangles) are those of `geometry`, every field (`u`, `v`, `p`,
-/// and with them `J`, the stresses and the image of `x − u`) is `x`'s. A step kept on a lagged
-/// geometric iterate ([`BallParams::geometry_fallback`]) was solved on the domain frozen at the
-/// iterate before it; its functionals are evaluated on that domain, the one its equations
-/// hold on (on `x`'s own domain its solid holds material the solve never saw: single-step
-/// spikes of the mass and the strain energy).
-pub fn functionals_on(
-    params: &BallParams,
-    dofs: &DofHandler,
-    x: &[f64],
-    geometry: &[f64],
-) -> StepRow {
-    let xa = wall_affiliation(params, dofs, geometry);
+    let xa = wall_affiliation(params, dofs, x);
     let solid = falling_ball();
     let fsi = &params.fsi;
     let law = SolidLaw::new(fsi.solid_model, fsi.mu_s, fsi.lambda_s);
@@ -3143,15 +3092,7 @@ pub fn run(
             None => st.x.clone(),
         };
         let solved = ball.step(&st, &st.x, guess, k, params.max_halvings);
-        let StepOutcome {
-            x: x_new,
-            iterations: its,
-            substeps: subs,
-            residual: res,
-            lagged,
-            unconverged,
-            lagged_geometry,
-        } = match solved {
+        let (x_new, its, subs, res, lagged, unconverged) = match solved {
             Ok(s) => s,
             Err(e) => {
                 error = Some(format!(
@@ -3170,10 +3111,7 @@ pub fn run(
         st.x_prev = Some(std::mem::replace(&mut st.x, x_new));
         st.step += 1;
         st.t = st.step as f64 * k;
-        // A step kept on a lagged geometric iterate: its functionals on the domain it was
-        // solved on (functionals_on).
-        let geometry = lagged_geometry.as_deref().unwrap_or(&st.x);
-        let mut row = functionals_on(params, &st.dofs, &st.x, geometry);
+        let mut row = functionals(params, &st.dofs, &st.x);
         row.transfer_loss = losses.kinetic;
         row.euler_loss = losses.euler;
         row.transfer_strain_loss = losses.strain;
@@ -3761,64 +3699,6 @@ mod tests {
             x[i * nf + UY] = d[1];
         }
         functionals(p, &dofs, &x)
-    }
-
-    #[test]
-    fn functionals_on_a_lagged_domain_take_the_domain_from_the_geometry_and_the_fields_from_the_state(
-    ) {
-        // `functionals_on(x, g)`: the state `x` translates the ball by `d1` and carries the
-        // velocity `v_y = y`, the geometry `g` translates it by `d2`. A translation has `J = 1`,
-        // so the solid's area and mass are those of `g`'s own solid, and `∫_S v_y / |S|` is the
-        // centroid height of `g`'s discrete disk, `d2_y` up to the polygon's O(h²), not `d1_y`.
-        let mut p = BallParams::default();
-        p.refinements = 5;
-        p.functionals_on_modified = true;
-        let mesh = QuadMesh::new(coarse_mesh(), p.refinements).unwrap();
-        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
-        let nf = dofs.n_fields();
-        let translated = |d: [f64; 2]| {
-            let mut x = vec![0.0; dofs.n_dofs()];
-            for i in 0..dofs.n_nodes() {
-                x[i * nf + UX] = d[0];
-                x[i * nf + UY] = d[1];
-                x[i * nf + VX + 1] = dofs.node_point(i)[1];
-            }
-            x
-        };
-        let (d1, d2) = ([0.0137, -0.1037], [-0.0211, -0.2213]);
-        let (x, g) = (translated(d1), translated(d2));
-        let own = functionals(&p, &dofs, &x);
-        let of_g = functionals(&p, &dofs, &g);
-        let lagged = functionals_on(&p, &dofs, &x, &g);
-        let rel = |a: f64, b: f64| (a - b).abs() / b.abs();
-        assert!(
-            rel(lagged.volume, of_g.volume) < 1e-12,
-            "{} vs {}",
-            lagged.volume,
-            of_g.volume
-        );
-        assert!(
-            rel(lagged.mass, of_g.mass) < 1e-12,
-            "{} vs {}",
-            lagged.mass,
-            of_g.mass
-        );
-        let h = 0.5f64.powi(p.refinements as i32);
-        let centroid = |r: &StepRow| r.jv / r.volume;
-        assert!(
-            (centroid(&lagged) - d2[1]).abs() < h * h,
-            "{}",
-            centroid(&lagged)
-        );
-        assert!((centroid(&own) - d1[1]).abs() < h * h, "{}", centroid(&own));
-        // The same on the point test (without the modified patches' triangles).
-        p.functionals_on_modified = false;
-        let lagged = functionals_on(&p, &dofs, &x, &g);
-        assert!(
-            (centroid(&lagged) - d2[1]).abs() < h * h,
-            "{}",
-            centroid(&lagged)
-        );
     }
 
     #[test]
