@@ -1767,6 +1767,9 @@ fn chord_newton(
                 Factorization::invalidate(lu);
             }
             None => {
+                if settings.verbose {
+                    modified_patches_at_largest_update(sys, &dx);
+                }
                 return Err(fail(
                     &history,
                     its,
@@ -1797,6 +1800,56 @@ fn largest_update(dofs: &DofHandler, dx: &[f64]) -> String {
         NAMES[i % nf],
         dofs.node_point(i / nf)
     )
+}
+
+/// Diagnostic (`--verbose`, after a failed line search): the frozen modified patches around
+/// the node of the largest update — per patch whether it resolves the interface, whether the
+/// node moved, and the areas of its triangles at the node by phase.
+fn modified_patches_at_largest_update(sys: &StepSystem, dx: &[f64]) {
+    let dofs = sys.assembler.dofs();
+    let nf = dofs.n_fields();
+    let i = dx
+        .iter()
+        .enumerate()
+        .fold(
+            (0, 0.0f64),
+            |(j, m), (i, v)| if v.abs() > m { (i, v.abs()) } else { (j, m) },
+        )
+        .0
+        / nf;
+    let Some(mp) = sys.kernel.modified_patches.as_ref() else {
+        eprintln!("  node {:?}: no modified patches", dofs.node_point(i));
+        return;
+    };
+    for p in 0..dofs.n_patches() {
+        let Some(k) = dofs.patch_nodes(p).iter().position(|&n| n == i) else {
+            continue;
+        };
+        match &mp[p] {
+            None => eprintln!("  node {:?}: patch {p} not modified", dofs.node_point(i)),
+            Some(m) => {
+                let (mut solid, mut fluid) = (0.0, 0.0);
+                for t in m.triangles.iter().filter(|t| t.nodes.contains(&k)) {
+                    let q = t.nodes.map(|l| m.nodes[l]);
+                    let a = 0.5
+                        * ((q[1][0] - q[0][0]) * (q[2][1] - q[0][1])
+                            - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]));
+                    if t.solid {
+                        solid += a;
+                    } else {
+                        fluid += a;
+                    }
+                }
+                eprintln!(
+                    "  node {:?}: patch {p} resolved {} local {k} moved {} at {:?}; its triangles: solid area {solid:.3e}, fluid area {fluid:.3e}",
+                    dofs.node_point(i),
+                    m.resolved,
+                    m.moved[k],
+                    m.nodes[k]
+                );
+            }
+        }
+    }
 }
 
 /// The fields of the natural monotonicity test: `v` and `u`.
