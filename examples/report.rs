@@ -517,7 +517,7 @@ fn seed_index(p: &BallParams) -> Option<(usize, usize)> {
 /// uniform meshes, neo-Hookean control and St. Venant–Kirchhoff benchmark, k = 0.01 over
 /// h = 2^-3 … 2^-6, and the smaller k on h = 2^-5, 2^-6 (sessions 22, 23; missing folders are
 /// skipped, so a run not yet stored leaves its row out).
-const BALL_RUNS: [&str; 11] = [
+const BALL_RUNS: [&str; 12] = [
     "nv_s22h3_k0.01",
     "nv_s22h4_k0.01",
     "nv_s22h5_k0.01",
@@ -529,6 +529,7 @@ const BALL_RUNS: [&str; 11] = [
     "svknv_s22h4_k0.01",
     "svknv_s22h5_k0.01",
     "svknv_s23h6_k0.01",
+    "svknv_s24h7_k0.01",
 ];
 
 fn ball_table(root: &Path) -> Res<String> {
@@ -599,9 +600,10 @@ fn ball_table(root: &Path) -> Res<String> {
         let seed_of = |table: &[[f64; 3]; 3], fmt: fn(f64) -> String| {
             seed.map_or(String::new(), |(i, j)| fmt(table[i][j]))
         };
-        let (jc, tc) = r
+        // The largest fall velocity: "–" while the run has not passed it.
+        let fall_jv = r
             .contact
-            .map_or((String::new(), 0.0), |c| (format!("{:+.4}", c.jv), c.t));
+            .map_or("–".into(), |c| format!("{:+.4} ({:.2})", c.jv, c.t));
         let bounce = r
             .bounce
             .map_or("–".into(), |b| format!("{:+.3} ({:.2})", b.jv, b.t));
@@ -613,7 +615,7 @@ fn ball_table(root: &Path) -> Res<String> {
             .fold(0.0, f64::max);
         let _ = writeln!(
             s,
-            "| `{name}` | {} | 2^-{} | {} | {} | {:.2} | {whole_s} | {fall_s} | {} | {} | {jc} ({tc:.2}) | {} | {bounce} | {} | {lift:.3} |",
+            "| `{name}` | {} | 2^-{} | {} | {} | {:.2} | {whole_s} | {fall_s} | {} | {} | {fall_jv} | {} | {bounce} | {} | {lift:.3} |",
             match law {
                 SolidModel::NeoHooke => "neo-Hooke",
                 _ => "St. Venant–Kirchhoff",
