@@ -223,17 +223,16 @@ fn csm1_table(root: &Path) -> Res<String> {
          |---|---|---|---|---|---|---|---|---|---|---|"
     );
     let auh = "α_u ∝ h, nested 3 → … → 7";
-    let mut rows: Vec<(f64, &str, u64, &str, Option<f64>, String)> = Vec::new();
-    for g in [2.0, 4.0] {
-        for level in 3..=7 {
-            let folder = if g == 2.0 {
-                "s10_g2_nested_auh"
-            } else {
-                "s10_g4_nested_auh"
-            };
-            rows.push((g, "no-slip", level, folder, None, auh.to_string()));
-        }
+    let mut rows: Vec<(f64, &str, u64, &str, Option<f64>, &str)> = Vec::new();
+    for (g, folder) in [(2.0, "s10_g2_nested_auh"), (4.0, "s10_g4_nested_auh")] {
+        rows.extend((3..=7).map(|level| (g, "no-slip", level, folder, None, auh)));
     }
+    let (nested6, nested7) = ("α_u = 1, nested 4 → 5 → 6", "α_u = 1, nested 4 → … → 7");
+    let (tight6, tight7) = (
+        "α_u = 1, `--monitor-tol 1e-4`, nested 4 → 5 → 6",
+        "α_u = 1, `--monitor-tol 1e-4`, nested 4 → … → 7",
+    );
+    let tight = "s14_g8_fs_mtol1e-4_nested_l7";
     rows.extend([
         (
             8.0,
@@ -241,7 +240,7 @@ fn csm1_table(root: &Path) -> Res<String> {
             4,
             "s9_g8_cont",
             Some(1e-2),
-            "α_u 0.1, then 1e-2".to_string(),
+            "α_u 0.1, then 1e-2",
         ),
         (
             8.0,
@@ -249,72 +248,21 @@ fn csm1_table(root: &Path) -> Res<String> {
             5,
             "s8_g8_l5_300",
             None,
-            "α_u = 1, from rest".to_string(),
+            "α_u = 1, from rest",
         ),
-        (
-            8.0,
-            "no-slip",
-            6,
-            "s9_g8_au1_nested",
-            None,
-            "α_u = 1, nested 4 → 5 → 6".to_string(),
-        ),
-        (
-            8.0,
-            "no-slip",
-            7,
-            "s12_g8_au1_nested_l7",
-            None,
-            "α_u = 1, nested 4 → … → 7".to_string(),
-        ),
-        (
-            8.0,
-            "free slip",
-            6,
-            "s9_g8_fs_nested",
-            None,
-            "α_u = 1, nested 4 → 5 → 6".to_string(),
-        ),
-        (
-            8.0,
-            "free slip",
-            7,
-            "s12_g8_fs_nested_l7",
-            None,
-            "α_u = 1, nested 4 → … → 7".to_string(),
-        ),
-        (
-            8.0,
-            "free slip",
-            6,
-            "s14_g8_fs_mtol1e-4_nested_l7",
-            None,
-            "α_u = 1, `--monitor-tol 1e-4`, nested 4 → 5 → 6".to_string(),
-        ),
-        (
-            8.0,
-            "free slip",
-            7,
-            "s14_g8_fs_mtol1e-4_nested_l7",
-            None,
-            "α_u = 1, `--monitor-tol 1e-4`, nested 4 → … → 7".to_string(),
-        ),
+        (8.0, "no-slip", 6, "s9_g8_au1_nested", None, nested6),
+        (8.0, "no-slip", 7, "s12_g8_au1_nested_l7", None, nested7),
+        (8.0, "free slip", 6, "s9_g8_fs_nested", None, nested6),
+        (8.0, "free slip", 7, "s12_g8_fs_nested_l7", None, nested7),
+        (8.0, "free slip", 6, tight, None, tight6),
+        (8.0, "free slip", 7, tight, None, tight7),
     ]);
     for (g, bottom, level, folder, alpha_u, path) in rows {
         let (rx, ry) = csm::reference(g).ok_or(format!("no reference for g = {g}"))?;
         let run = csm1_level(&dir.join(folder), g, level, alpha_u)?;
-        let change = match run.steps.len() {
-            n if n >= 2 => {
-                match (
-                    csm1_monitor(&run.steps[n - 1]),
-                    csm1_monitor(&run.steps[n - 2]),
-                ) {
-                    (Some(a), Some(b)) => {
-                        format!("{:+.4} / {:+.4}", 1e3 * (a.0 - b.0), 1e3 * (a.1 - b.1))
-                    }
-                    _ => "–".to_string(),
-                }
-            }
+        let mut latest = run.steps.iter().rev().map(csm1_monitor);
+        let change = match (latest.next().flatten(), latest.next().flatten()) {
+            (Some(a), Some(b)) => format!("{:+.4} / {:+.4}", 1e3 * (a.0 - b.0), 1e3 * (a.1 - b.1)),
             _ => "–".to_string(),
         };
         let record = format!("{path}; `csm1/{folder}`");
@@ -413,17 +361,6 @@ fn fsi1_table(root: &Path) -> Res<String> {
     for (i, c) in uniform.cycles.iter().enumerate() {
         rows.push((format!("uniform, {} refinements", first + i), c));
     }
-    let pick = |rec: &RunRecord, label: &str, cycles: &[usize]| -> Res<Vec<(String, usize)>> {
-        cycles
-            .iter()
-            .map(|&i| {
-                rec.cycles
-                    .get(i)
-                    .map(|_| (format!("{label}, cycle {i}"), i))
-                    .ok_or(format!("{label}: no cycle {i}"))
-            })
-            .collect()
-    };
     for (rec, label, cycles) in [
         (
             &capped,
@@ -442,8 +379,9 @@ fn fsi1_table(root: &Path) -> Res<String> {
         ),
         (&uncapped, "DWR + interface, no level cap", &[3, 4][..]),
     ] {
-        for (l, i) in pick(rec, label, cycles)? {
-            rows.push((l, &rec.cycles[i]));
+        for &i in cycles {
+            let c = rec.cycles.get(i).ok_or(format!("{label}: no cycle {i}"))?;
+            rows.push((format!("{label}, cycle {i}"), c));
         }
     }
     if let Some(c) = band.cycles.last() {

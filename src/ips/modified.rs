@@ -153,7 +153,8 @@ fn reference(k: usize) -> [f64; 2] {
     [(k % 3) as f64 * 0.5, (k / 3) as f64 * 0.5]
 }
 
-fn triangle_area(p: [[f64; 2]; 3]) -> f64 {
+/// Signed area of the triangle `p` (positive if counter-clockwise).
+pub fn triangle_area(p: [[f64; 2]; 3]) -> f64 {
     0.5 * ((p[1][0] - p[0][0]) * (p[2][1] - p[0][1]) - (p[2][0] - p[0][0]) * (p[1][1] - p[0][1]))
 }
 

@@ -94,6 +94,8 @@ pub const UX: usize = 3;
 pub const UY: usize = 4;
 /// Number of fields.
 pub const N_FIELDS: usize = 5;
+/// The fields' names, by field index (for messages).
+pub const FIELD_NAMES: [&str; N_FIELDS] = ["v_x", "v_y", "p", "u_x", "u_y"];
 
 /// Material, load, extension and quadrature parameters of the Fully Eulerian system.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -121,7 +121,7 @@ use crate::ips::reference_solid::falling_ball;
 use crate::ips::ReferenceSolid;
 use crate::mesh::{coarse, QuadMesh};
 use crate::physics::fully_eulerian::{
-    FsiParams, FullyEulerian, TimeTerms, N_FIELDS, P, UX, UY, VX, VY,
+    FsiParams, FullyEulerian, TimeTerms, FIELD_NAMES, N_FIELDS, P, UX, UY, VX, VY,
 };
 use crate::physics::solid_law::{jacobian_det, SolidLaw};
 use crate::problems::csm;
@@ -1786,18 +1786,21 @@ fn chord_newton(
     }
 }
 
+/// The entry of `dx` largest in magnitude: `(index, |value|)`.
+fn largest_entry(dx: &[f64]) -> (usize, f64) {
+    dx.iter().enumerate().fold(
+        (0, 0.0f64),
+        |(j, m), (i, v)| if v.abs() > m { (i, v.abs()) } else { (j, m) },
+    )
+}
+
 /// Where a Newton update is largest: `|dx|_max`, its field and node (for failure messages).
 fn largest_update(dofs: &DofHandler, dx: &[f64]) -> String {
-    let (i, v) =
-        dx.iter().enumerate().fold(
-            (0, 0.0f64),
-            |(j, m), (i, v)| if v.abs() > m { (i, v.abs()) } else { (j, m) },
-        );
+    let (i, v) = largest_entry(dx);
     let nf = dofs.n_fields();
-    const NAMES: [&str; N_FIELDS] = ["v_x", "v_y", "p", "u_x", "u_y"];
     format!(
         "|dx|_max {v:.3e} in {} at {:?}",
-        NAMES[i % nf],
+        FIELD_NAMES[i % nf],
         dofs.node_point(i / nf)
     )
 }
@@ -1807,16 +1810,7 @@ fn largest_update(dofs: &DofHandler, dx: &[f64]) -> String {
 /// node moved, and the areas of its triangles at the node by phase.
 fn modified_patches_at_largest_update(sys: &StepSystem, dx: &[f64]) {
     let dofs = sys.assembler.dofs();
-    let nf = dofs.n_fields();
-    let i = dx
-        .iter()
-        .enumerate()
-        .fold(
-            (0, 0.0f64),
-            |(j, m), (i, v)| if v.abs() > m { (i, v.abs()) } else { (j, m) },
-        )
-        .0
-        / nf;
+    let i = largest_entry(dx).0 / dofs.n_fields();
     let Some(mp) = sys.kernel.modified_patches.as_ref() else {
         eprintln!("  node {:?}: no modified patches", dofs.node_point(i));
         return;
@@ -1830,10 +1824,7 @@ fn modified_patches_at_largest_update(sys: &StepSystem, dx: &[f64]) {
             Some(m) => {
                 let (mut solid, mut fluid) = (0.0, 0.0);
                 for t in m.triangles.iter().filter(|t| t.nodes.contains(&k)) {
-                    let q = t.nodes.map(|l| m.nodes[l]);
-                    let a = 0.5
-                        * ((q[1][0] - q[0][0]) * (q[2][1] - q[0][1])
-                            - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]));
+                    let a = crate::ips::modified::triangle_area(t.nodes.map(|l| m.nodes[l]));
                     if t.solid {
                         solid += a;
                     } else {

@@ -56,7 +56,9 @@ use crate::ips::branch::MaterialBranch;
 use crate::ips::reference_solid::turek_hron_bar;
 use crate::ips::ReferenceSolid;
 use crate::mesh::{coarse, CoarseMesh, QuadMesh};
-use crate::physics::fully_eulerian::{FsiParams, FullyEulerian, N_FIELDS, UX, UY, VX, VY};
+use crate::physics::fully_eulerian::{
+    FsiParams, FullyEulerian, FIELD_NAMES, N_FIELDS, UX, UY, VX, VY,
+};
 use crate::solver::direct::{DirectSolver, LinearSolver};
 use crate::solver::lagged::{LaggedSettings, LaggedSolver};
 use crate::solver::newton::{self, AssembledSystem, NewtonSettings};
@@ -1275,7 +1277,6 @@ fn largest_residuals(
     solid: &dyn ReferenceSolid,
     x: &[f64],
 ) -> String {
-    const NAMES: [&str; 5] = ["v_x", "v_y", "p", "u_x", "u_y"];
     let mut r = vec![0.0; x.len()];
     if newton::NonlinearSystem::residual(system, x, &mut r).is_err() {
         return "(residual not computable)".into();
@@ -1297,7 +1298,7 @@ fn largest_residuals(
             format!(
                 "{:.3e} ({} at ({:.5}, {:.5}), {phase})",
                 r[i],
-                NAMES.get(i % nf).copied().unwrap_or("?"),
+                FIELD_NAMES.get(i % nf).copied().unwrap_or("?"),
                 pt[0],
                 pt[1]
             )
