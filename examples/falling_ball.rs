@@ -204,6 +204,10 @@ struct Args {
     /// factor (`BallParams::refactor_rate`, in (0, 1]).
     #[arg(long, default_value_t = BallParams::default().refactor_rate)]
     refactor_rate: f64,
+    /// On re-freezing the domain, re-interpolate the iterate at the nodes whose position
+    /// changes (`BallParams::refreeze_transfer`).
+    #[arg(long)]
+    refreeze_transfer: bool,
 }
 
 fn main() {
@@ -237,6 +241,7 @@ fn run(args: Args) -> eulerfsi::Result<()> {
                 p.newton.max_iterations = args.newton_max_iter;
                 p.max_halvings = args.max_halvings;
                 p.refactor_rate = args.refactor_rate;
+                p.refreeze_transfer = args.refreeze_transfer;
                 p.geometry_fallback = !args.no_geometry_fallback;
                 p.geometry_iterations = args.geometry_iterations;
                 p.geometry_relaxation = args.geometry_relaxation;

@@ -126,6 +126,10 @@ pub struct BallArgs {
     /// factor, in (0, 1] (smaller: more factorizations, fewer iterations).
     #[arg(long, value_name = "RATE", default_value_t = BallParams::default().refactor_rate, allow_hyphen_values = true)]
     pub refactor_rate: f64,
+    /// On re-freezing the domain, re-interpolate the iterate at the nodes whose position
+    /// changes (`BallParams::refreeze_transfer`).
+    #[arg(long)]
+    pub refreeze_transfer: bool,
     /// Write a checkpoint every this many steps (0: never).
     #[arg(long, value_name = "N", default_value_t = BallParams::default().checkpoint_every, allow_hyphen_values = true)]
     pub checkpoint_every: usize,
@@ -281,6 +285,7 @@ impl BallArgs {
         p.geometry_relaxation = self.geometry_relaxation;
         p.max_halvings = self.max_halvings;
         p.refactor_rate = self.refactor_rate;
+        p.refreeze_transfer = self.refreeze_transfer;
         p.checkpoint_every = self.checkpoint_every;
         p.fix_u_bottom = self.fix_u_bottom;
         p.multifrontal = !self.colamd_lu;
@@ -571,6 +576,7 @@ mod tests {
             geometry_relaxation: BallParams::default().geometry_relaxation,
             max_halvings: BallParams::default().max_halvings,
             refactor_rate: BallParams::default().refactor_rate,
+            refreeze_transfer: false,
             checkpoint_every: BallParams::default().checkpoint_every,
             fix_u_bottom: false,
             colamd_lu: false,

@@ -221,6 +221,19 @@ pub struct BallParams {
     /// (records written before it existed used 0.7).
     #[serde(default = "default_refactor_rate")]
     pub refactor_rate: f64,
+    /// At every re-freezing of the domain (geometric iterations 2, 3, ...) the iterate's values
+    /// at the nodes whose position changes (moved onto the interface, or back) are replaced by
+    /// the iterate evaluated at the new position by the previous frozen domain's own functions
+    /// (P1 on its modified patches, Q1 elsewhere): the Newton solve then starts from the same
+    /// discrete field on the new domain instead of moving the nodes with their values. Why:
+    /// a node moved next to a vertex (down to `ips::modified::MIN_FRACTION` of a cell) carries
+    /// a value solved for a point up to half a cell away, and the thin solid triangle between
+    /// them gets that difference as its strain (measured on h = 2^-6: smallest stretch 0.61 on
+    /// a re-frozen start, 0.33 after one damped Newton step, below St. Venant–Kirchhoff's limit
+    /// stretch `1/√3`). Only the start of the re-frozen solves changes, not the equations.
+    /// `false` (off) in files written before it existed.
+    #[serde(default)]
+    pub refreeze_transfer: bool,
     /// Write a checkpoint every this many steps (0: never).
     pub checkpoint_every: usize,
     /// Geometric iterations per step: Newton is run with the domain affiliation frozen at the
@@ -425,6 +438,7 @@ impl Default for BallParams {
             t_end: 2.0,
             max_halvings: 6,
             refactor_rate: default_refactor_rate(),
+            refreeze_transfer: false,
             newton: NewtonSettings {
                 abs_tol: 0.0,
                 rel_tol: 1e-12,
@@ -1342,6 +1356,45 @@ fn old_value_at(
     true
 }
 
+/// [`BallParams::refreeze_transfer`]: the state `x`, frozen on the modified patches `old_mod`,
+/// moved onto the patches `new_mod` — every node whose position differs between the two gets
+/// the values of `x` at its new position, evaluated by `old_mod`'s functions
+/// ([`old_value_at`]). Returns how many nodes changed position.
+fn refreeze_values(
+    dofs: &DofHandler,
+    locator: &PointLocator,
+    x: &mut [f64],
+    new_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+    old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
+) -> usize {
+    let nf = dofs.n_fields();
+    let positions = |patches: &[Option<crate::ips::modified::ModifiedPatch>]| {
+        let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
+        for (p, m) in patches.iter().enumerate() {
+            if let Some(m) = m {
+                let nodes = dofs.patch_nodes(p);
+                for k in (0..N_NODES).filter(|&k| m.moved[k]) {
+                    pos[nodes[k]] = m.nodes[k];
+                }
+            }
+        }
+        pos
+    };
+    let (new_pos, old_pos) = (positions(new_mod), positions(old_mod));
+    let changed: Vec<(usize, [f64; N_FIELDS])> = (0..dofs.n_nodes())
+        .into_par_iter()
+        .filter(|&i| new_pos[i] != old_pos[i])
+        .filter_map(|i| {
+            let mut out = [0.0; N_FIELDS];
+            old_value_at(dofs, locator, x, old_mod, new_pos[i], &mut out).then_some((i, out))
+        })
+        .collect();
+    for (i, v) in &changed {
+        x[i * nf..i * nf + N_FIELDS].copy_from_slice(v);
+    }
+    changed.len()
+}
+
 /// The nodal vector `Û` of [`transferred_old_modified`] and the old solution at the node
 /// positions themselves: `(Û, U^{n−1}(x_i))` with `x_i` the node's position in the new frozen domain (moved onto the
 /// interface on `new_mod`'s patches) and `Û_i = U^{n−1}(x_i − u^n_i + u^{n−1}(x_i))`, every
@@ -1642,6 +1695,7 @@ fn chord_newton(
             dofs.node_point(node),
             [x[node * nf + UX], x[node * nf + UY]]
         );
+        solid_triangle_stretches(sys, x, "start");
     }
     let mut fresh = false;
     // A multifrontal solve failed: factorize the next Jacobian with faer's LU.
@@ -1769,6 +1823,16 @@ fn chord_newton(
             None => {
                 if settings.verbose {
                     modified_patches_at_largest_update(sys, &dx);
+                    if let Some(a) = matrix.as_ref() {
+                        linear_solve_at_largest_update(sys, a, f.solver.as_ref(), &r, &dx);
+                    }
+                    solid_triangle_stretches(sys, x, "iterate");
+                    let smallest: Vec<f64> = (0..n).map(|i| x[i] + 2.0 * lambda * dx[i]).collect();
+                    solid_triangle_stretches(
+                        sys,
+                        &smallest,
+                        &format!("trial {:.1e}", 2.0 * lambda),
+                    );
                 }
                 return Err(fail(
                     &history,
@@ -1841,6 +1905,125 @@ fn modified_patches_at_largest_update(sys: &StepSystem, dx: &[f64]) {
             }
         }
     }
+}
+
+/// Diagnostic (`--verbose`, after a failed line search): how well the Newton update solves its
+/// linear system (`‖J dx + R‖ / ‖R‖`, solved again), the update's largest entries per field
+/// with their nodes, and the Jacobian's row and column at the largest entry's dof (their
+/// largest entries), to tell a nearly singular Jacobian from an inaccurate factorization.
+fn linear_solve_at_largest_update(
+    sys: &StepSystem,
+    a: &SparseMatrix,
+    solver: &dyn crate::solver::direct::LinearSolver,
+    r: &[f64],
+    dx: &[f64],
+) {
+    let dofs = sys.assembler.dofs();
+    let nf = dofs.n_fields();
+    let name = |j: usize| format!("{} at {:?}", FIELD_NAMES[j % nf], dofs.node_point(j / nf));
+    let mut z: Vec<f64> = r.iter().map(|v| -v).collect();
+    if solver.solve_in_place(&mut z).is_ok() {
+        let mut q = vec![0.0; r.len()];
+        a.matvec_into(&z, &mut q);
+        let lin: f64 = q.iter().zip(r).map(|(qi, ri)| (qi + ri) * (qi + ri)).sum();
+        eprintln!(
+            "  linear solve ({}): |J dx + R| / |R| = {:.3e}",
+            solver.name(),
+            lin.sqrt() / l2(r)
+        );
+    }
+    let top = |v: &[f64], n: usize| {
+        let mut idx: Vec<usize> = (0..v.len()).filter(|&j| v[j] != 0.0).collect();
+        idx.sort_by(|&i, &j| v[j].abs().total_cmp(&v[i].abs()));
+        idx.truncate(n);
+        idx
+    };
+    for f in 0..nf {
+        let d: Vec<f64> = (0..dx.len())
+            .map(|j| if j % nf == f { dx[j] } else { 0.0 })
+            .collect();
+        for j in top(&d, 4) {
+            eprintln!("  dx {:+.3e} {}", dx[j], name(j));
+        }
+    }
+    let i = largest_entry(dx).0;
+    let (cols, vals) = {
+        let pat = a.pattern();
+        let (lo, hi) = (pat.row_ptr()[i], pat.row_ptr()[i + 1]);
+        (&pat.col_idx()[lo..hi], &a.values()[lo..hi])
+    };
+    let mut row = vec![0.0; r.len()];
+    for (&c, &v) in cols.iter().zip(vals) {
+        row[c] = v;
+    }
+    let mut e = vec![0.0; r.len()];
+    e[i] = 1.0;
+    let mut col = vec![0.0; r.len()];
+    a.matvec_transpose_into(&e, &mut col);
+    eprintln!(
+        "  Jacobian at {}: diagonal {:.3e}, |row| {:.3e}, |column| {:.3e}, R there {:.3e}",
+        name(i),
+        a.get(i, i),
+        l2(&row),
+        l2(&col),
+        r[i]
+    );
+    for j in top(&row, 8) {
+        eprintln!("    row    {:+.3e} {}", row[j], name(j));
+    }
+    for j in top(&col, 8) {
+        eprintln!("    column {:+.3e} {}", col[j], name(j));
+    }
+}
+
+/// Diagnostic (`--verbose`, after a failed line search): the smallest principal stretch of
+/// `I − ∇u` on the solid P1 triangles of the frozen resolved modified patches at the state `x`,
+/// where it lies, and how many of these triangles are inverted (`J ≤ 0`) or compressed beyond
+/// St. Venant–Kirchhoff's limit stretch `1/√3` (where its tangent stiffness changes sign).
+fn solid_triangle_stretches(sys: &StepSystem, x: &[f64], label: &str) {
+    let Some(mp) = sys.kernel.modified_patches.as_ref() else {
+        return;
+    };
+    let dofs = sys.assembler.dofs();
+    let nf = dofs.n_fields();
+    let (mut n, mut inverted, mut below) = (0usize, 0usize, 0usize);
+    let mut smallest = (f64::INFINITY, [0.0; 2]);
+    for (p, m) in mp.iter().enumerate() {
+        let Some(m) = m.as_ref().filter(|m| m.resolved) else {
+            continue;
+        };
+        let nodes = dofs.patch_nodes(p);
+        for t in m.triangles.iter().filter(|t| t.solid) {
+            let pts = t.nodes.map(|k| m.nodes[k]);
+            let grads = crate::ips::modified::barycentric_gradients(pts);
+            let mut gu = Matrix2::zeros();
+            for (l, &k) in t.nodes.iter().enumerate() {
+                for a in 0..2 {
+                    for b in 0..2 {
+                        gu[(a, b)] += x[nodes[k] * nf + UX + a] * grads[l][b];
+                    }
+                }
+            }
+            n += 1;
+            if !(jacobian_det(&gu) > 0.0) {
+                inverted += 1;
+                continue;
+            }
+            let stretch = 1.0 / (Matrix2::identity() - gu).singular_values().max();
+            if stretch < 1.0 / 3f64.sqrt() {
+                below += 1;
+            }
+            if stretch < smallest.0 {
+                let c = [0, 1].map(|a| (pts[0][a] + pts[1][a] + pts[2][a]) / 3.0);
+                smallest = (stretch, c);
+            }
+        }
+    }
+    eprintln!(
+        "  {label}: {n} solid triangles on resolved patches, {inverted} inverted, {below} with \
+         stretch < 1/√3, smallest stretch {:.3} at {:?}",
+        smallest.0, smallest.1
+    );
 }
 
 /// The fields of the natural monotonicity test: `v` and `u`.
@@ -2061,6 +2244,13 @@ impl<'p> Ball<'p> {
         let mut aff_ok: Option<Vec<f64>> = None;
         // The frozen kernel of the last geometric iterate.
         let mut last_kernel: Option<FullyEulerian> = None;
+        // BallParams::refreeze_transfer: the modified patches of the last frozen domain.
+        let mut last_mod: Option<Arc<Vec<Option<crate::ips::modified::ModifiedPatch>>>> = None;
+        // ... and the iterate's own functions off them (Q1, whatever BallParams::transfer_eval).
+        let q1_locator = self
+            .params
+            .refreeze_transfer
+            .then(|| PointLocator::new(&st.mesh, &st.dofs));
         // Geometric fixed point: Newton on the domain frozen at the last iterate (a smooth
         // residual), then re-freeze, until the deformation no longer moves.
         for g in 0..self.params.geometry_iterations {
@@ -2098,6 +2288,20 @@ impl<'p> Ball<'p> {
                     k
                 }
             };
+            if self.params.refreeze_transfer {
+                if let (Some(om), Some(nm), Some(l)) =
+                    (&last_mod, &kernel.modified_patches, &q1_locator)
+                {
+                    let n_moved = refreeze_values(&st.dofs, l, &mut x, nm, om);
+                    cons.distribute(&mut x);
+                    if self.params.newton.verbose {
+                        eprintln!(
+                            "  re-frozen: {n_moved} node positions changed, values re-interpolated"
+                        );
+                    }
+                }
+                last_mod = kernel.modified_patches.clone();
+            }
             // The old solution transferred along the IPS map of this geometric iterate (nodal
             // values and the old state at the nodes for the frame velocity), once: the fixed
             // transfer and the θ-scheme's explicit part use it.
@@ -3853,6 +4057,70 @@ mod tests {
             );
             assert!(r.volume > 0.1);
         }
+    }
+
+    #[test]
+    fn refreeze_values_are_exact_for_affine_fields_at_the_new_positions() {
+        // An affine state `U(x) = A x + b` given by its values at the node positions of the
+        // domain frozen at rest (`a`); re-frozen on the domain of the ball moved by `c` (`b`),
+        // every node whose position changes gets `U` at its new position (P1 and Q1 reproduce
+        // affine fields), every other node keeps its value; moving the nodes with their
+        // values instead is off by `A` times the node's shift there.
+        let p = BallParams::default();
+        let mesh = QuadMesh::new(coarse_mesh(), 3).unwrap();
+        let dofs = DofHandler::new(&mesh, FeQ::Q1, N_FIELDS);
+        let nf = dofs.n_fields();
+        let frozen = |c: [f64; 2]| {
+            let mut kernel = FullyEulerian::new(FeQ::Q1, p.fsi.clone(), Arc::new(falling_ball()));
+            let mut aff = vec![0.0; dofs.n_dofs()];
+            for i in 0..dofs.n_nodes() {
+                aff[i * nf + UX] = c[0];
+                aff[i * nf + UY] = c[1];
+            }
+            kernel.freeze(&dofs, &aff);
+            kernel.modified_patches.expect("locally modified patches")
+        };
+        let (a, b) = (frozen([0.0, 0.0]), frozen([0.021, -0.037]));
+        let positions = |patches: &[Option<crate::ips::modified::ModifiedPatch>]| {
+            let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
+            for (pi, m) in patches.iter().enumerate() {
+                if let Some(m) = m {
+                    for (kk, &i) in dofs.patch_nodes(pi).iter().enumerate() {
+                        pos[i] = m.nodes[kk];
+                    }
+                }
+            }
+            pos
+        };
+        let (pos_a, pos_b) = (positions(&a), positions(&b));
+        let affine = |f: usize, y: [f64; 2]| 0.01 * (f as f64 + 1.0) * (y[0] - 2.0 * y[1]) + 0.003;
+        let mut x = vec![0.0; dofs.n_dofs()];
+        for i in 0..dofs.n_nodes() {
+            for f in 0..N_FIELDS {
+                x[i * nf + f] = affine(f, pos_a[i]);
+            }
+        }
+        let kept = x.clone();
+        let locator = PointLocator::new(&mesh, &dofs);
+        let n_changed = refreeze_values(&dofs, &locator, &mut x, &b, &a);
+        let expected = (0..dofs.n_nodes())
+            .filter(|&i| pos_a[i] != pos_b[i])
+            .count();
+        assert!(n_changed > 10, "{n_changed}");
+        assert_eq!(n_changed, expected);
+        let mut kept_err = 0.0f64;
+        for i in 0..dofs.n_nodes() {
+            for f in 0..N_FIELDS {
+                let want = affine(f, pos_b[i]);
+                assert!(
+                    (x[i * nf + f] - want).abs() < 1e-12,
+                    "node {i} field {f}: {} against {want}",
+                    x[i * nf + f]
+                );
+                kept_err = kept_err.max((kept[i * nf + f] - want).abs());
+            }
+        }
+        assert!(kept_err > 1e-4, "{kept_err}");
     }
 
     #[test]
