@@ -1978,7 +1978,7 @@ fn linear_solve_at_largest_update(
 
 /// Diagnostic (`--verbose`, after a failed line search): the smallest principal stretch of
 /// `I − ∇u` on the solid P1 triangles of the frozen resolved modified patches at the state `x`,
-/// where it lies, and how many of these triangles are inverted (`J ≤ 0`) or compressed beyond
+/// the triangle's vertices, and how many of these triangles are inverted (`J ≤ 0`) or compressed beyond
 /// St. Venant–Kirchhoff's limit stretch `1/√3` (where its tangent stiffness changes sign).
 fn solid_triangle_stretches(sys: &StepSystem, x: &[f64], label: &str) {
     let Some(mp) = sys.kernel.modified_patches.as_ref() else {
@@ -1987,7 +1987,7 @@ fn solid_triangle_stretches(sys: &StepSystem, x: &[f64], label: &str) {
     let dofs = sys.assembler.dofs();
     let nf = dofs.n_fields();
     let (mut n, mut inverted, mut below) = (0usize, 0usize, 0usize);
-    let mut smallest = (f64::INFINITY, [0.0; 2]);
+    let mut smallest = (f64::INFINITY, [[0.0; 2]; 3]);
     for (p, m) in mp.iter().enumerate() {
         let Some(m) = m.as_ref().filter(|m| m.resolved) else {
             continue;
@@ -2014,14 +2014,13 @@ fn solid_triangle_stretches(sys: &StepSystem, x: &[f64], label: &str) {
                 below += 1;
             }
             if stretch < smallest.0 {
-                let c = [0, 1].map(|a| (pts[0][a] + pts[1][a] + pts[2][a]) / 3.0);
-                smallest = (stretch, c);
+                smallest = (stretch, pts);
             }
         }
     }
     eprintln!(
         "  {label}: {n} solid triangles on resolved patches, {inverted} inverted, {below} with \
-         stretch < 1/√3, smallest stretch {:.3} at {:?}",
+         stretch < 1/√3, smallest stretch {:.3} on the triangle {:?}",
         smallest.0, smallest.1
     );
 }
