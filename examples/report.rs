@@ -478,7 +478,7 @@ fn ball_table(root: &Path) -> Res<String> {
         s,
         "### Falling ball (seed §6.6.3, Tables 6.3, 6.4)\n\n\
          Relative L² error in time of the mass on the solid triangles of the modified patches \
-         (rate: against the same law and k one h coarser), the largest fall velocity (first \
+         (rate: against the same law, k and options one h coarser), the largest fall velocity (first \
          minimum of `J_v = ∫_S v_y dx`), the first contact (entry into the last cell layer; \
          seed ≈ {}), the largest `J_v` after the contact (seed at ≈ {}) and how far the \
          ball's bottom lifts off after its smallest gap; all over [0, 2] or the interval \
@@ -488,8 +488,9 @@ fn ball_table(root: &Path) -> Res<String> {
         ball::T_CONTACT_SEED,
         ball::T_BOUNCE_SEED
     );
-    // (law, k) → (h level, [0, 2] error if reached, [0, 0.9] error) of the previous row.
-    let mut previous: Vec<((SolidModel, u64), (u8, Option<f64>, f64))> = Vec::new();
+    // (law, k, re-frozen values interpolated) → (h level, [0, 2] error if reached, [0, 0.9]
+    // error) of the previous row.
+    let mut previous: Vec<((SolidModel, u64, bool), (u8, Option<f64>, f64))> = Vec::new();
     for name in BALL_RUNS {
         let run = dir.join(name);
         if !run.join("params.json").exists() {
@@ -515,7 +516,11 @@ fn ball_table(root: &Path) -> Res<String> {
         let whole = (r.t >= 2.0 - 1e-9).then_some(r.mass_error_l2_rel);
         let fall = (r.t >= 0.9 - 1e-9).then(|| up_to(0.9));
         let law = params.fsi.solid_model;
-        let key = (law, (params.dt * 1e6).round() as u64);
+        let key = (
+            law,
+            (params.dt * 1e6).round() as u64,
+            params.refreeze_transfer,
+        );
         let prev = previous
             .iter()
             .find(|(k, (l, _, _))| *k == key && *l + 1 == params.refinements)
@@ -554,10 +559,18 @@ fn ball_table(root: &Path) -> Res<String> {
         let _ = writeln!(
             s,
             "| `{name}` | {} | 2^-{} | {} | {} | {:.2} | {whole_s} | {fall_s} | {} | {} | {fall_jv} | {} | {bounce} | {} | {lift:.3} |",
-            match law {
-                SolidModel::NeoHooke => "neo-Hooke",
-                _ => "St. Venant–Kirchhoff",
-            },
+            format!(
+                "{}{}",
+                match law {
+                    SolidModel::NeoHooke => "neo-Hooke",
+                    _ => "St. Venant–Kirchhoff",
+                },
+                if params.refreeze_transfer {
+                    ", `--refreeze-transfer`"
+                } else {
+                    ""
+                }
+            ),
             params.refinements,
             params.dt,
             thousands(r.n_dofs),

@@ -120,3 +120,44 @@ fn relaxed_geometric_iteration_keeps_the_fixed_point() {
         assert!(e.contains("geometry-relaxation"), "{e}");
     }
 }
+
+/// `BallParams::refreeze_transfer`: re-interpolating the iterate at the nodes that change
+/// position on re-freezing changes where each re-frozen Newton solve starts, not the fixed
+/// point of the geometric iteration (at the fixed point no node changes position). As for the
+/// relaxation: both runs settle in every step, and their difference in `J_v` shrinks with the
+/// iteration's tolerance. Measured (first 0.06 s): 9.4e-6, 2.1e-6, 1.5e-7, 5.4e-9 for the
+/// tolerances 1e-3 … 1e-6 (the first two only 4.5× apart); required: at least 20× smaller for
+/// a tolerance 100× tighter (1e-4 against 1e-6).
+#[test]
+fn refreeze_transfer_keeps_the_fixed_point() {
+    let difference = |tol: f64| {
+        let mut p = BallParams::default();
+        p.refinements = 3;
+        p.dt = 0.02;
+        p.t_end = 0.06;
+        p.geometry_iterations = 30;
+        p.geometry_tol = tol;
+        p.load_rel_tol = 1e-10;
+        let (plain, rows_plain) = ball::run(&p, None, false, &mut |_| Ok(true)).expect("plain");
+        p.refreeze_transfer = true;
+        let (moved, rows_moved) =
+            ball::run(&p, None, false, &mut |_| Ok(true)).expect("re-interpolated");
+        assert!(plain.finished && moved.finished);
+        assert_eq!(rows_plain.len(), rows_moved.len());
+        let mut worst: f64 = 0.0;
+        for (a, b) in rows_plain.iter().zip(&rows_moved) {
+            assert_eq!(a.geometry_unconverged, 0, "plain iteration at t = {}", a.t);
+            assert_eq!(b.geometry_unconverged, 0, "re-interpolated at t = {}", b.t);
+            if a.t > 0.0 {
+                worst = worst.max((a.jv - b.jv).abs() / a.jv.abs());
+            }
+        }
+        eprintln!(
+            "geometry_tol {tol:.0e}: largest relative J_v difference plain / re-interpolated {worst:.2e}"
+        );
+        worst
+    };
+    let d = [difference(1e-4), difference(1e-6)];
+    assert!(d[0] > 0.0, "the re-interpolation must change the path");
+    assert!(d[1] < d[0] / 20.0, "differences {d:?}");
+}
