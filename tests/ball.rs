@@ -79,37 +79,8 @@ fn coarse_ball_falls_conserves_mass_and_accelerates_with_added_mass() {
 /// Values outside (0, 1] are refused.
 #[test]
 fn relaxed_geometric_iteration_keeps_the_fixed_point() {
-    let difference = |tol: f64| {
-        let mut p = BallParams::default();
-        p.refinements = 3;
-        p.dt = 0.02;
-        p.t_end = 0.06;
-        p.geometry_iterations = 30;
-        p.geometry_tol = tol;
-        p.load_rel_tol = 1e-10;
-        let (plain, rows_plain) = ball::run(&p, None, false, &mut |_| Ok(true)).expect("plain");
-        p.geometry_relaxation = 0.5;
-        let (relaxed, rows_relaxed) =
-            ball::run(&p, None, false, &mut |_| Ok(true)).expect("relaxed");
-        assert!(plain.finished && relaxed.finished);
-        assert_eq!(rows_plain.len(), rows_relaxed.len());
-        let mut worst: f64 = 0.0;
-        for (a, b) in rows_plain.iter().zip(&rows_relaxed) {
-            assert_eq!(a.geometry_unconverged, 0, "plain iteration at t = {}", a.t);
-            assert_eq!(
-                b.geometry_unconverged, 0,
-                "relaxed iteration at t = {}",
-                b.t
-            );
-            if a.t > 0.0 {
-                worst = worst.max((a.jv - b.jv).abs() / a.jv.abs());
-            }
-        }
-        eprintln!(
-            "geometry_tol {tol:.0e}: largest relative J_v difference plain / relaxed {worst:.2e}"
-        );
-        worst
-    };
+    let difference =
+        |tol: f64| difference_to_plain_iteration(tol, "relaxed", &|p| p.geometry_relaxation = 0.5);
     let d = [difference(1e-3), difference(1e-4)];
     assert!(d[0] > 0.0, "the relaxation must change the path");
     assert!(d[1] < d[0] / 5.0, "differences {d:?}");
@@ -131,33 +102,43 @@ fn relaxed_geometric_iteration_keeps_the_fixed_point() {
 #[test]
 fn refreeze_transfer_keeps_the_fixed_point() {
     let difference = |tol: f64| {
-        let mut p = BallParams::default();
-        p.refinements = 3;
-        p.dt = 0.02;
-        p.t_end = 0.06;
-        p.geometry_iterations = 30;
-        p.geometry_tol = tol;
-        p.load_rel_tol = 1e-10;
-        let (plain, rows_plain) = ball::run(&p, None, false, &mut |_| Ok(true)).expect("plain");
-        p.refreeze_transfer = true;
-        let (moved, rows_moved) =
-            ball::run(&p, None, false, &mut |_| Ok(true)).expect("re-interpolated");
-        assert!(plain.finished && moved.finished);
-        assert_eq!(rows_plain.len(), rows_moved.len());
-        let mut worst: f64 = 0.0;
-        for (a, b) in rows_plain.iter().zip(&rows_moved) {
-            assert_eq!(a.geometry_unconverged, 0, "plain iteration at t = {}", a.t);
-            assert_eq!(b.geometry_unconverged, 0, "re-interpolated at t = {}", b.t);
-            if a.t > 0.0 {
-                worst = worst.max((a.jv - b.jv).abs() / a.jv.abs());
-            }
-        }
-        eprintln!(
-            "geometry_tol {tol:.0e}: largest relative J_v difference plain / re-interpolated {worst:.2e}"
-        );
-        worst
+        difference_to_plain_iteration(tol, "re-interpolated", &|p| p.refreeze_transfer = true)
     };
     let d = [difference(1e-4), difference(1e-6)];
     assert!(d[0] > 0.0, "the re-interpolation must change the path");
     assert!(d[1] < d[0] / 20.0, "differences {d:?}");
+}
+
+/// The largest relative difference in `J_v` between the plain geometric iteration and one
+/// changed by `variant`, both run to a fixed point within `geometry_tol = tol` on the first
+/// 0.06 s (h = 2^-3, k = 0.02, Newton solved tightly); both must settle in every step.
+fn difference_to_plain_iteration(tol: f64, label: &str, variant: &dyn Fn(&mut BallParams)) -> f64 {
+    let mut p = BallParams::default();
+    p.refinements = 3;
+    p.dt = 0.02;
+    p.t_end = 0.06;
+    p.geometry_iterations = 30;
+    p.geometry_tol = tol;
+    p.load_rel_tol = 1e-10;
+    let (plain, rows_plain) = ball::run(&p, None, false, &mut |_| Ok(true)).expect("plain");
+    variant(&mut p);
+    let (changed, rows_changed) = ball::run(&p, None, false, &mut |_| Ok(true)).expect(label);
+    assert!(plain.finished && changed.finished);
+    assert_eq!(rows_plain.len(), rows_changed.len());
+    let mut worst: f64 = 0.0;
+    for (a, b) in rows_plain.iter().zip(&rows_changed) {
+        assert_eq!(a.geometry_unconverged, 0, "plain iteration at t = {}", a.t);
+        assert_eq!(
+            b.geometry_unconverged, 0,
+            "{label} iteration at t = {}",
+            b.t
+        );
+        if a.t > 0.0 {
+            worst = worst.max((a.jv - b.jv).abs() / a.jv.abs());
+        }
+    }
+    eprintln!(
+        "geometry_tol {tol:.0e}: largest relative J_v difference plain / {label} {worst:.2e}"
+    );
+    worst
 }
