@@ -221,13 +221,11 @@ pub struct BallParams {
     /// (records written before it existed used 0.7).
     #[serde(default = "default_refactor_rate")]
     pub refactor_rate: f64,
-    /// At every freezing of the domain the iterate's values at the nodes whose position changes
-    /// (moved onto the interface, or back) are replaced by the iterate evaluated at the new
-    /// position by the functions of the domain it was solved on (P1 on its modified patches,
-    /// Q1 elsewhere): at geometric iterations 2, 3, ... the previous frozen domain, at the first
-    /// the domain of the last step's kept solve (which differs from the predictor's own after
-    /// a lagged step). The Newton solve then starts from the same discrete field on the new
-    /// domain instead of moving the nodes with their values. Why:
+    /// At every re-freezing of the domain (geometric iterations 2, 3, ...) the iterate's values
+    /// at the nodes whose position changes (moved onto the interface, or back) are replaced by
+    /// the iterate evaluated at the new position by the previous frozen domain's own functions
+    /// (P1 on its modified patches, Q1 elsewhere): the Newton solve then starts from the same
+    /// discrete field on the new domain instead of moving the nodes with their values. Why:
     /// a node moved next to a vertex (down to `ips::modified::MIN_FRACTION` of a cell) carries
     /// a value solved for a point up to half a cell away, and the thin solid triangle between
     /// them gets that difference as its strain (measured on h = 2^-6: smallest stretch 0.61 on
@@ -1540,10 +1538,6 @@ static NEXT_GENERATION: std::sync::atomic::AtomicUsize = std::sync::atomic::Atom
 /// A factorized Jacobian with what it belongs to (step size, mesh). The solver object is kept
 /// when the factorization is dropped (`valid = false`), so that the multifrontal LU reuses its
 /// symbolic analysis (ordering and fronts) for the next Jacobian of the same pattern.
-/// Modified patches of a frozen domain with the mesh generation they belong to.
-type KeptPatches =
-    std::cell::RefCell<Option<(usize, Arc<Vec<Option<crate::ips::modified::ModifiedPatch>>>)>>;
-
 pub struct Factorization {
     solver: Box<dyn crate::solver::direct::LinearSolver>,
     k: f64,
@@ -2101,9 +2095,6 @@ struct Ball<'p> {
     theta_debug_last: std::cell::RefCell<Option<(Vec<f64>, Option<Vec<f64>>)>>,
     /// `BALL_DEBUG_THETA=1` only: the affiliation the last step's kept solve was frozen at.
     theta_debug_aff: std::cell::RefCell<Option<Vec<f64>>>,
-    /// [`BallParams::refreeze_transfer`]: the modified patches of the frozen domain the last
-    /// step's kept solution was solved on, with the mesh generation.
-    kept_mod: KeptPatches,
 }
 
 impl<'p> Ball<'p> {
@@ -2124,7 +2115,6 @@ impl<'p> Ball<'p> {
             wall_active: std::cell::RefCell::new(Vec::new()),
             theta_debug_last: std::cell::RefCell::new(None),
             theta_debug_aff: std::cell::RefCell::new(None),
-            kept_mod: std::cell::RefCell::new(None),
         })
     }
 
@@ -2254,16 +2244,7 @@ impl<'p> Ball<'p> {
         // The frozen kernel of the last geometric iterate.
         let mut last_kernel: Option<FullyEulerian> = None;
         // BallParams::refreeze_transfer: the modified patches of the last frozen domain.
-        // At the first geometric iteration: the domain the guess's values were solved on, the
-        // last step's kept solve (the guess is the last solution or extrapolated from it).
-        let mut last_mod: Option<Arc<Vec<Option<crate::ips::modified::ModifiedPatch>>>> = self
-            .kept_mod
-            .borrow()
-            .as_ref()
-            .filter(|(generation, _)| *generation == st.generation)
-            .map(|(_, m)| m.clone());
-        // The patches of the solve that is kept (`attempt`).
-        let mut attempt_mod = None;
+        let mut last_mod: Option<Arc<Vec<Option<crate::ips::modified::ModifiedPatch>>>> = None;
         // ... and the iterate's own functions off them (Q1, whatever BallParams::transfer_eval).
         let q1_locator = self
             .params
@@ -2489,7 +2470,6 @@ impl<'p> Ball<'p> {
                         eprintln!("  geometry {g}: {i} Newton, max|Δu| = {:.3e} h", change / h);
                     }
                     attempt = Ok((x.clone(), its, res));
-                    attempt_mod = kernel.modified_patches.clone();
                     if debug_theta {
                         aff_ok = Some(aff.clone());
                     }
@@ -2525,9 +2505,6 @@ impl<'p> Ball<'p> {
             }
         }
         drop(lu);
-        if let (Ok(_), Some(m), true) = (&attempt, attempt_mod, self.params.refreeze_transfer) {
-            *self.kept_mod.borrow_mut() = Some((st.generation, m));
-        }
         if let (Ok(_), Some(a)) = (&attempt, aff_ok) {
             *self.theta_debug_aff.borrow_mut() = Some(a);
         }
