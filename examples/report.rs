@@ -455,7 +455,7 @@ fn seed_index(p: &BallParams) -> Option<(usize, usize)> {
 /// uniform meshes, neo-Hookean control and St. Venant–Kirchhoff benchmark, k = 0.01 over
 /// h = 2^-3 … 2^-6, and the smaller k on h = 2^-5, 2^-6 (sessions 22, 23; missing folders are
 /// skipped, so a run not yet stored leaves its row out).
-const BALL_RUNS: [&str; 15] = [
+const BALL_RUNS: [&str; 16] = [
     "nv_s22h3_k0.01",
     "nv_s22h4_k0.01",
     "nv_s22h5_k0.01",
@@ -463,6 +463,7 @@ const BALL_RUNS: [&str; 15] = [
     "nv_s23h5_k0.005",
     "nv_s23h5_k0.0025",
     "nv_s23h6_k0.005",
+    "nv_s24h7_k0.01",
     "svknv_s23h3_k0.01",
     "svknv_s22h4_k0.01",
     "svknv_s22h5_k0.01",
