@@ -1356,6 +1356,25 @@ fn old_value_at(
     true
 }
 
+/// The node positions of a frozen domain: every node at its grid point, the nodes the modified
+/// patches moved at their moved positions (unmoved nodes of a modified patch are at their grid
+/// point, so the result does not depend on which patch sets a shared node).
+fn node_positions(
+    dofs: &DofHandler,
+    patches: &[Option<crate::ips::modified::ModifiedPatch>],
+) -> Vec<[f64; 2]> {
+    let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
+    for (p, m) in patches.iter().enumerate() {
+        if let Some(m) = m {
+            let nodes = dofs.patch_nodes(p);
+            for k in (0..N_NODES).filter(|&k| m.moved[k]) {
+                pos[nodes[k]] = m.nodes[k];
+            }
+        }
+    }
+    pos
+}
+
 /// [`BallParams::refreeze_transfer`]: the state `x`, frozen on the modified patches `old_mod`,
 /// moved onto the patches `new_mod` — every node whose position differs between the two gets
 /// the values of `x` at its new position, evaluated by `old_mod`'s functions
@@ -1368,19 +1387,7 @@ fn refreeze_values(
     old_mod: &[Option<crate::ips::modified::ModifiedPatch>],
 ) -> usize {
     let nf = dofs.n_fields();
-    let positions = |patches: &[Option<crate::ips::modified::ModifiedPatch>]| {
-        let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
-        for (p, m) in patches.iter().enumerate() {
-            if let Some(m) = m {
-                let nodes = dofs.patch_nodes(p);
-                for k in (0..N_NODES).filter(|&k| m.moved[k]) {
-                    pos[nodes[k]] = m.nodes[k];
-                }
-            }
-        }
-        pos
-    };
-    let (new_pos, old_pos) = (positions(new_mod), positions(old_mod));
+    let (new_pos, old_pos) = (node_positions(dofs, new_mod), node_positions(dofs, old_mod));
     let changed: Vec<(usize, [f64; N_FIELDS])> = (0..dofs.n_nodes())
         .into_par_iter()
         .filter(|&i| new_pos[i] != old_pos[i])
@@ -1410,17 +1417,7 @@ fn transferred_old_modified_parts(
 ) -> (Vec<f64>, Vec<f64>) {
     let nf = dofs.n_fields();
     let n_nodes = dofs.n_nodes();
-    let mut pos: Vec<[f64; 2]> = (0..n_nodes).map(|i| dofs.node_point(i)).collect();
-    for (p, m) in new_mod.iter().enumerate() {
-        if let Some(m) = m {
-            let nodes = dofs.patch_nodes(p);
-            for k in 0..N_NODES {
-                if m.moved[k] {
-                    pos[nodes[k]] = m.nodes[k];
-                }
-            }
-        }
-    }
+    let pos = node_positions(dofs, new_mod);
     let mut flat = vec![0.0; n_nodes * nf];
     let mut at_node = x_old.to_vec();
     for i in 0..n_nodes {
@@ -1932,17 +1929,15 @@ fn linear_solve_at_largest_update(
             lin.sqrt() / l2(r)
         );
     }
-    let top = |v: &[f64], n: usize| {
-        let mut idx: Vec<usize> = (0..v.len()).filter(|&j| v[j] != 0.0).collect();
+    // The indices of the `n` largest nonzero entries of `v` among those `keep` accepts.
+    let top = |v: &[f64], n: usize, keep: &dyn Fn(usize) -> bool| {
+        let mut idx: Vec<usize> = (0..v.len()).filter(|&j| v[j] != 0.0 && keep(j)).collect();
         idx.sort_by(|&i, &j| v[j].abs().total_cmp(&v[i].abs()));
         idx.truncate(n);
         idx
     };
     for f in 0..nf {
-        let d: Vec<f64> = (0..dx.len())
-            .map(|j| if j % nf == f { dx[j] } else { 0.0 })
-            .collect();
-        for j in top(&d, 4) {
+        for j in top(dx, 4, &|j| j % nf == f) {
             eprintln!("  dx {:+.3e} {}", dx[j], name(j));
         }
     }
@@ -1968,12 +1963,18 @@ fn linear_solve_at_largest_update(
         l2(&col),
         r[i]
     );
-    for j in top(&row, 8) {
+    for j in top(&row, 8, &|_| true) {
         eprintln!("    row    {:+.3e} {}", row[j], name(j));
     }
-    for j in top(&col, 8) {
+    for j in top(&col, 8, &|_| true) {
         eprintln!("    column {:+.3e} {}", col[j], name(j));
     }
+}
+
+/// The smallest principal stretch of the deformation whose inverse is `F = I − ∇u`:
+/// `1 / σ_max(F)`.
+fn smallest_stretch(grad_u: &Matrix2<f64>) -> f64 {
+    1.0 / (Matrix2::identity() - grad_u).singular_values().max()
 }
 
 /// Diagnostic (`--verbose`, after a failed line search): the smallest principal stretch of
@@ -2009,7 +2010,7 @@ fn solid_triangle_stretches(sys: &StepSystem, x: &[f64], label: &str) {
                 inverted += 1;
                 continue;
             }
-            let stretch = 1.0 / (Matrix2::identity() - gu).singular_values().max();
+            let stretch = smallest_stretch(&gu);
             if stretch < 1.0 / 3f64.sqrt() {
                 below += 1;
             }
@@ -2821,7 +2822,7 @@ pub fn functionals(params: &BallParams, dofs: &DofHandler, x: &[f64]) -> StepRow
         out[5] += w * 0.5 * rho * (v[0] * v[0] + v[1] * v[1]);
         out[6] += w * j * law.energy(&gm);
         out[7] += w * rho * fsi.gravity * (y + 1.0);
-        let stretch = 1.0 / (Matrix2::identity() - gm).singular_values().max();
+        let stretch = smallest_stretch(&gm);
         out[19] = out[19].max(1.0 - stretch);
         if stretch < 1.0 / 3f64.sqrt() {
             out[20] += w;
@@ -4080,18 +4081,7 @@ mod tests {
             kernel.modified_patches.expect("locally modified patches")
         };
         let (a, b) = (frozen([0.0, 0.0]), frozen([0.021, -0.037]));
-        let positions = |patches: &[Option<crate::ips::modified::ModifiedPatch>]| {
-            let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
-            for (pi, m) in patches.iter().enumerate() {
-                if let Some(m) = m {
-                    for (kk, &i) in dofs.patch_nodes(pi).iter().enumerate() {
-                        pos[i] = m.nodes[kk];
-                    }
-                }
-            }
-            pos
-        };
-        let (pos_a, pos_b) = (positions(&a), positions(&b));
+        let (pos_a, pos_b) = (node_positions(&dofs, &a), node_positions(&dofs, &b));
         let affine = |f: usize, y: [f64; 2]| 0.01 * (f as f64 + 1.0) * (y[0] - 2.0 * y[1]) + 0.003;
         let mut x = vec![0.0; dofs.n_dofs()];
         for i in 0..dofs.n_nodes() {
@@ -4141,14 +4131,7 @@ mod tests {
             .expect("locally modified patches");
         let affine = |f: usize, y: [f64; 2]| 0.01 * (f as f64 + 1.0) * (y[0] - 2.0 * y[1]) + 0.003;
         // The nodal values of the affine field: at the moved positions on resolved patches.
-        let mut pos: Vec<[f64; 2]> = (0..dofs.n_nodes()).map(|i| dofs.node_point(i)).collect();
-        for (pi, m) in patches.iter().enumerate() {
-            if let Some(m) = m {
-                for (kk, &i) in dofs.patch_nodes(pi).iter().enumerate() {
-                    pos[i] = m.nodes[kk];
-                }
-            }
-        }
+        let pos = node_positions(&dofs, &patches);
         let mut x_old = vec![0.0; dofs.n_dofs()];
         for i in 0..dofs.n_nodes() {
             for f in 0..N_FIELDS {
